@@ -1,0 +1,461 @@
+//! The batch description: many curves (and many independent averages) laid
+//! out flat, read alike by the CPU engine and the GPU engine.
+//!
+//! A [`CurveBatch`] holds curves of any length, degree and knot vector, on
+//! `S^2` or `S^3`, side by side: control points in one array (every point
+//! padded to 4 coordinates, `w = 0` on `S^2`), knots in another, and one
+//! [`CurveDesc`] per curve with offsets into both. The samples wanted come in
+//! two regions of one output array:
+//!
+//! 1. *evenly spaced*: curve `c` asks for `even_count` samples at
+//!    `t_j = lo + (hi - lo) j / (even_count - 1)` over its domain `[lo, hi]`
+//!    (both ends included; one sample sits at `lo`). Nothing but the count is
+//!    stored: both engines derive `t_j` from the sample index. These samples
+//!    come first, curve after curve.
+//! 2. *explicit pairs* `(curve, t)`, in the order given, after all evenly
+//!    spaced samples.
+//!
+//! An [`AverageBatch`] holds independent point sets with weights, one output
+//! per set.
+//!
+//! The `#[repr(C)]` structs here are uploaded to the GPU as they are; each
+//! names its WGSL twin in `shaders/`, and a test checks that the sizes naga
+//! computes for the WGSL structs equal `size_of` here.
+
+use bytemuck::{Pod, Zeroable};
+
+use crate::average::{prepare_point, prepare_weights};
+use crate::bspline::KnotVector;
+use crate::error::{Error, Result};
+
+/// One curve of a batch. WGSL twin: `CurveDesc` in `shaders/layout.wgsl`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Pod, Zeroable)]
+pub struct CurveDesc {
+    /// Index of the first control point in [`CurveBatch::points`].
+    pub point_offset: u32,
+    /// Number of control points `n + 1`.
+    pub point_count: u32,
+    /// Index of the first knot in [`CurveBatch::knots`]; the curve owns
+    /// `point_count + degree + 1` knots from there.
+    pub knot_offset: u32,
+    /// Degree `k`.
+    pub degree: u32,
+    /// Ambient dimension: 3 (`S^2`) or 4 (`S^3`).
+    pub dim: u32,
+    /// Output index of the curve's first evenly spaced sample.
+    pub even_offset: u32,
+    /// Number of evenly spaced samples.
+    pub even_count: u32,
+    /// Padding to 32 bytes; always 0.
+    pub _pad: u32,
+}
+
+/// One explicit sample request. WGSL twin: `SamplePair` in `shaders/layout.wgsl`
+/// (where `t` arrives as `f32`, converted on upload).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SamplePair {
+    /// Index of the curve in the batch.
+    pub curve: u32,
+    /// Curve parameter, inside the curve's domain.
+    pub t: f64,
+}
+
+/// One point set of an [`AverageBatch`]. WGSL twin: `AverageDesc` in
+/// `shaders/layout.wgsl`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Pod, Zeroable)]
+pub struct AverageDesc {
+    /// Index of the first point (and weight) in the batch arrays.
+    pub point_offset: u32,
+    /// Number of points.
+    pub point_count: u32,
+    /// Ambient dimension: 3 (`S^2`) or 4 (`S^3`).
+    pub dim: u32,
+    /// Padding to 16 bytes; always 0.
+    pub _pad: u32,
+}
+
+/// How a sample's computation ended. The same codes are written by the GPU
+/// kernels (`STATUS_*` in `shaders/layout.wgsl`).
+#[repr(u32)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Status {
+    /// Converged to the tolerance.
+    Converged = 0,
+    /// The iteration cap was reached first; the point is the last iterate.
+    NotConverged = 1,
+    /// The points of non-zero weight do not lie in an open hemisphere: no
+    /// average exists. The point is all zeros.
+    IllPosed = 2,
+}
+
+impl Status {
+    /// The status for a raw code, `None` for codes no kernel writes (for
+    /// example the poison value of an unwritten output).
+    pub fn from_code(code: u32) -> Option<Status> {
+        match code {
+            0 => Some(Status::Converged),
+            1 => Some(Status::NotConverged),
+            2 => Some(Status::IllPosed),
+            _ => None,
+        }
+    }
+
+    /// Lower-case name for reports and files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Status::Converged => "converged",
+            Status::NotConverged => "not_converged",
+            Status::IllPosed => "ill_posed",
+        }
+    }
+}
+
+/// Many curves and the samples wanted of them. See the module docs.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct CurveBatch {
+    /// One descriptor per curve.
+    pub curves: Vec<CurveDesc>,
+    /// Control points of all curves, unit vectors padded to 4 coordinates.
+    pub points: Vec<[f64; 4]>,
+    /// Knots of all curves.
+    pub knots: Vec<f64>,
+    /// Explicit samples, after all evenly spaced ones.
+    pub pairs: Vec<SamplePair>,
+    even_total: u32,
+}
+
+/// The largest index any array of a batch may reach (kernels index with `u32`).
+const MAX_INDEX: usize = u32::MAX as usize - 1;
+
+fn too_large(what: &str) -> Error {
+    Error::InvalidParameter(format!(
+        "batch too large: {what} exceeds {MAX_INDEX} entries"
+    ))
+}
+
+impl CurveBatch {
+    /// An empty batch.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Adds a curve with `even_count` evenly spaced samples and returns its
+    /// index. `control_points` have 3 or 4 coordinates (normalised here);
+    /// `knots` default to clamped uniform.
+    ///
+    /// Every curve must be added before any explicit pair, because evenly
+    /// spaced samples come first in the output.
+    pub fn push_curve<P: AsRef<[f64]>>(
+        &mut self,
+        control_points: &[P],
+        degree: usize,
+        knots: Option<Vec<f64>>,
+        even_count: usize,
+    ) -> Result<u32> {
+        if !self.pairs.is_empty() {
+            return Err(Error::InvalidParameter(
+                "curves must be added before explicit (curve, t) samples".into(),
+            ));
+        }
+        let curve = self.curves.len();
+        let at = |e: Error| e.at(format!("curve {curve}"));
+        let Some(first) = control_points.first() else {
+            return Err(at(Error::Empty));
+        };
+        let dim = first.as_ref().len();
+        if dim != 3 && dim != 4 {
+            return Err(at(Error::InvalidParameter(format!(
+                "batches hold curves on S^2 or S^3 (3 or 4 coordinates), got {dim}"
+            ))));
+        }
+        let kv = match knots {
+            Some(k) => KnotVector::new(k, degree, control_points.len()),
+            None => KnotVector::clamped_uniform(control_points.len(), degree),
+        }
+        .map_err(at)?;
+        let mut flat = Vec::with_capacity(dim * control_points.len());
+        for (i, p) in control_points.iter().enumerate() {
+            prepare_point(p.as_ref(), dim, i, &mut flat).map_err(at)?;
+        }
+        let even_total = self.even_total as usize + even_count;
+        if even_total > MAX_INDEX || self.points.len() + control_points.len() > MAX_INDEX {
+            return Err(too_large("the sample or point count"));
+        }
+        self.curves.push(CurveDesc {
+            point_offset: self.points.len() as u32,
+            point_count: control_points.len() as u32,
+            knot_offset: self.knots.len() as u32,
+            degree: degree as u32,
+            dim: dim as u32,
+            even_offset: self.even_total,
+            even_count: even_count as u32,
+            _pad: 0,
+        });
+        self.points.extend(flat.chunks_exact(dim).map(|p| {
+            let mut q = [0.0; 4];
+            q[..dim].copy_from_slice(p);
+            q
+        }));
+        self.knots.extend_from_slice(kv.knots());
+        self.even_total = even_total as u32;
+        Ok(curve as u32)
+    }
+
+    /// Adds an explicit sample of curve `curve` at parameter `t`.
+    pub fn push_sample(&mut self, curve: u32, t: f64) -> Result<()> {
+        let desc = self.curves.get(curve as usize).ok_or_else(|| {
+            Error::InvalidParameter(format!(
+                "sample {}: curve {curve} does not exist ({} curves)",
+                self.pairs.len(),
+                self.curves.len()
+            ))
+        })?;
+        let (lo, hi) = self.domain(desc);
+        if !(t >= lo && t <= hi) {
+            return Err(Error::OutOfDomain { t, lo, hi }
+                .at(format!("sample {}, curve {curve}", self.pairs.len())));
+        }
+        if self.len() >= MAX_INDEX {
+            return Err(too_large("the sample count"));
+        }
+        self.pairs.push(SamplePair { curve, t });
+        Ok(())
+    }
+
+    /// The domain `[u_k, u_(n+1)]` of a curve of this batch.
+    pub fn domain(&self, desc: &CurveDesc) -> (f64, f64) {
+        let k = &self.knots[desc.knot_offset as usize..];
+        (k[desc.degree as usize], k[desc.point_count as usize])
+    }
+
+    /// The knots of a curve of this batch.
+    pub fn curve_knots(&self, desc: &CurveDesc) -> &[f64] {
+        let start = desc.knot_offset as usize;
+        &self.knots[start..start + (desc.point_count + desc.degree + 1) as usize]
+    }
+
+    /// Number of evenly spaced samples (the first region of the output).
+    pub fn even_len(&self) -> usize {
+        self.even_total as usize
+    }
+
+    /// Total number of samples (both regions).
+    pub fn len(&self) -> usize {
+        self.even_total as usize + self.pairs.len()
+    }
+
+    /// Whether the batch asks for no samples.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Curve index and parameter of output sample `i`: the rule both engines
+    /// follow (the GPU kernel computes the same in `f32`).
+    pub fn sample(&self, i: usize) -> (u32, f64) {
+        if i >= self.even_total as usize {
+            let p = self.pairs[i - self.even_total as usize];
+            return (p.curve, p.t);
+        }
+        // Last curve whose first sample is at or before i; curves with no
+        // evenly spaced samples share their offset with the next curve and
+        // are skipped by taking the last match.
+        let c = self.curves.partition_point(|d| d.even_offset as usize <= i) - 1;
+        let desc = &self.curves[c];
+        (
+            c as u32,
+            even_param(
+                self.domain(desc),
+                i - desc.even_offset as usize,
+                desc.even_count,
+            ),
+        )
+    }
+}
+
+/// `t_j = lo + (hi - lo) j / (count - 1)`, exactly `hi` at the last sample.
+#[inline]
+pub fn even_param((lo, hi): (f64, f64), j: usize, count: u32) -> f64 {
+    if count <= 1 {
+        return lo;
+    }
+    let last = count as usize - 1;
+    if j == last {
+        hi
+    } else {
+        lo + (hi - lo) * (j as f64 / last as f64)
+    }
+}
+
+/// Many independent weighted averages. See the module docs.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct AverageBatch {
+    /// One descriptor per point set.
+    pub sets: Vec<AverageDesc>,
+    /// Points of all sets, unit vectors padded to 4 coordinates.
+    pub points: Vec<[f64; 4]>,
+    /// Weights of all points, normalised to sum 1 within each set.
+    pub weights: Vec<f64>,
+}
+
+impl AverageBatch {
+    /// An empty batch.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Adds a point set (3 or 4 coordinates per point) with its weights;
+    /// returns its index. Points and weights are checked and normalised as
+    /// for [`crate::weighted_average`].
+    pub fn push<P: AsRef<[f64]>>(&mut self, points: &[P], weights: &[f64]) -> Result<u32> {
+        let set = self.sets.len();
+        let at = |e: Error| e.at(format!("average {set}"));
+        let Some(first) = points.first() else {
+            return Err(at(Error::Empty));
+        };
+        if points.len() != weights.len() {
+            return Err(at(Error::LengthMismatch {
+                points: points.len(),
+                weights: weights.len(),
+            }));
+        }
+        let dim = first.as_ref().len();
+        if dim != 3 && dim != 4 {
+            return Err(at(Error::InvalidParameter(format!(
+                "batches hold points on S^2 or S^3 (3 or 4 coordinates), got {dim}"
+            ))));
+        }
+        let mut flat = Vec::with_capacity(dim * points.len());
+        for (i, p) in points.iter().enumerate() {
+            prepare_point(p.as_ref(), dim, i, &mut flat).map_err(at)?;
+        }
+        let w = prepare_weights(weights).map_err(at)?;
+        if self.points.len() + points.len() > MAX_INDEX {
+            return Err(too_large("the point count"));
+        }
+        self.sets.push(AverageDesc {
+            point_offset: self.points.len() as u32,
+            point_count: points.len() as u32,
+            dim: dim as u32,
+            _pad: 0,
+        });
+        self.points.extend(flat.chunks_exact(dim).map(|p| {
+            let mut q = [0.0; 4];
+            q[..dim].copy_from_slice(p);
+            q
+        }));
+        self.weights.extend(w);
+        Ok(set as u32)
+    }
+
+    /// Number of averages.
+    pub fn len(&self) -> usize {
+        self.sets.len()
+    }
+
+    /// Whether the batch is empty.
+    pub fn is_empty(&self) -> bool {
+        self.sets.is_empty()
+    }
+}
+
+/// The results of a batch, in output order, from either engine (GPU results
+/// widened to `f64`), so that the two compare sample by sample.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct BatchOutput {
+    /// The points, padded to 4 coordinates (`w = 0` on `S^2`); all zeros for
+    /// ill-posed samples.
+    pub points: Vec<[f64; 4]>,
+    /// The status of each sample.
+    pub status: Vec<Status>,
+    /// Iterations each sample took.
+    pub iterations: Vec<u32>,
+}
+
+impl BatchOutput {
+    /// An output of `len` samples, all zero and ill-posed, to be filled in.
+    pub fn with_len(len: usize) -> Self {
+        BatchOutput {
+            points: vec![[0.0; 4]; len],
+            status: vec![Status::IllPosed; len],
+            iterations: vec![0; len],
+        }
+    }
+
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    /// Whether there are no samples.
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn quarter(n: usize) -> Vec<[f64; 3]> {
+        (0..n)
+            .map(|i| {
+                let a = i as f64 * 0.2;
+                [a.cos(), a.sin(), 0.0]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn batch_sample_maps_index_to_curve_and_param() {
+        let mut b = CurveBatch::new();
+        b.push_curve(&quarter(4), 3, None, 3).unwrap();
+        b.push_curve(&quarter(5), 2, None, 0).unwrap();
+        b.push_curve(
+            &quarter(6),
+            3,
+            Some(vec![0., 0., 0., 0., 1., 2., 3., 3., 3., 3.]),
+            4,
+        )
+        .unwrap();
+        b.push_sample(1, 0.25).unwrap();
+        assert_eq!(b.len(), 8);
+        assert_eq!(b.sample(0), (0, 0.0));
+        assert_eq!(b.sample(1), (0, 0.5));
+        assert_eq!(b.sample(2), (0, 1.0));
+        assert_eq!(b.sample(3), (2, 0.0));
+        assert_eq!(b.sample(4), (2, 1.0));
+        assert_eq!(b.sample(6), (2, 3.0));
+        assert_eq!(b.sample(7), (1, 0.25));
+        assert_eq!(b.curve_knots(&b.curves[1]).len(), 8);
+    }
+
+    #[test]
+    fn batch_rejects_bad_curves_with_location() {
+        let mut b = CurveBatch::new();
+        let e = b
+            .push_curve(&[[1.0, 0.0], [0.0, 1.0]], 1, None, 2)
+            .unwrap_err();
+        assert!(e.to_string().starts_with("curve 0"), "{e}");
+        let e = b
+            .push_curve(&[[1.0, 0.0, 0.0], [0.0, f64::NAN, 0.0]], 1, None, 2)
+            .unwrap_err();
+        assert_eq!(e.root(), &Error::NonFinitePoint { index: 1 });
+        b.push_curve(&quarter(3), 2, None, 2).unwrap();
+        assert!(matches!(
+            b.push_sample(0, 2.0).unwrap_err().root(),
+            Error::OutOfDomain { .. }
+        ));
+        assert!(b.push_sample(5, 0.5).is_err());
+        b.push_sample(0, 0.5).unwrap();
+        assert!(b.push_curve(&quarter(3), 2, None, 2).is_err());
+    }
+
+    #[test]
+    fn even_param_hits_both_ends_exactly() {
+        assert_eq!(even_param((0.1, 0.7), 0, 5), 0.1);
+        assert_eq!(even_param((0.1, 0.7), 4, 5), 0.7);
+        assert_eq!(even_param((0.1, 0.7), 0, 1), 0.1);
+    }
+}

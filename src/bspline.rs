@@ -1,0 +1,380 @@
+//! B-spline basis functions on a knot vector (de Boor; Piegl & Tiller, *The
+//! NURBS Book*, ch. 2).
+//!
+//! For control points `p_0..p_n` and degree `k`, a knot vector is
+//! `u_0 <= u_1 <= ... <= u_(n+k+1)` (`n + k + 2` knots). On the domain
+//! `[u_k, u_(n+1)]` the basis functions `N_0..N_n` are non-negative and sum to
+//! 1, and at `t` in the span `[u_s, u_(s+1))` only `N_(s-k)..N_s` are non-zero.
+//! No knot may appear more than `k + 1` times.
+
+use crate::error::{Error, Result};
+
+/// A validated knot vector for a given degree and number of control points.
+#[derive(Debug, Clone, PartialEq)]
+pub struct KnotVector {
+    knots: Vec<f64>,
+    degree: usize,
+}
+
+impl KnotVector {
+    /// Checks `knots` for `control_points` control points of degree `degree`:
+    /// finite, non-decreasing, `control_points + degree + 1` of them, no knot
+    /// repeated more than `degree + 1` times, and a non-empty domain
+    /// `u_k < u_(n+1)`.
+    pub fn new(knots: Vec<f64>, degree: usize, control_points: usize) -> Result<Self> {
+        check_degree(degree, control_points)?;
+        let want = control_points + degree + 1;
+        if knots.len() != want {
+            return Err(Error::InvalidKnots(format!(
+                "{} knots given; degree {degree} with {control_points} control points needs {want}",
+                knots.len()
+            )));
+        }
+        if let Some(i) = knots.iter().position(|u| !u.is_finite()) {
+            return Err(Error::InvalidKnots(format!(
+                "knot {i}: not a finite number"
+            )));
+        }
+        if let Some(i) = knots.windows(2).position(|w| w[1] < w[0]) {
+            return Err(Error::InvalidKnots(format!(
+                "knot {} ({}) is less than knot {i} ({}): knots must be non-decreasing",
+                i + 1,
+                knots[i + 1],
+                knots[i]
+            )));
+        }
+        let mut start = 0;
+        while start < knots.len() {
+            let run = knots[start..]
+                .iter()
+                .take_while(|&&u| u == knots[start])
+                .count();
+            if run > degree + 1 {
+                return Err(Error::InvalidKnots(format!(
+                    "knot value {} at index {start} repeats {run} times; at most degree + 1 = {} allowed",
+                    knots[start],
+                    degree + 1
+                )));
+            }
+            start += run;
+        }
+        let (lo, hi) = (knots[degree], knots[control_points]);
+        if !(lo < hi) {
+            return Err(Error::InvalidKnots(format!(
+                "empty domain: u_{degree} = {lo} must be less than u_{control_points} = {hi}"
+            )));
+        }
+        Ok(KnotVector { knots, degree })
+    }
+
+    /// Clamped uniform knots on `[0, 1]`: `0` and `1` repeated `degree + 1`
+    /// times, interior knots evenly spaced. The curve starts at the first
+    /// control point and ends at the last.
+    pub fn clamped_uniform(control_points: usize, degree: usize) -> Result<Self> {
+        check_degree(degree, control_points)?;
+        let interior = control_points - degree - 1;
+        let mut knots = vec![0.0; degree + 1];
+        knots.extend((1..=interior).map(|j| j as f64 / (interior + 1) as f64));
+        knots.extend(std::iter::repeat_n(1.0, degree + 1));
+        Ok(KnotVector { knots, degree })
+    }
+
+    /// The Bezier knot vector of degree `control_points - 1`: `0` and `1`
+    /// each repeated `control_points` times. Its basis functions are the
+    /// Bernstein polynomials.
+    pub fn bezier(control_points: usize) -> Result<Self> {
+        if control_points == 0 {
+            return Err(Error::Empty);
+        }
+        Self::clamped_uniform(control_points, control_points - 1)
+    }
+
+    /// The knots `u_0..u_(n+k+1)`.
+    pub fn knots(&self) -> &[f64] {
+        &self.knots
+    }
+
+    /// The degree `k`.
+    pub fn degree(&self) -> usize {
+        self.degree
+    }
+
+    /// The number of control points `n + 1`.
+    pub fn control_points(&self) -> usize {
+        self.knots.len() - self.degree - 1
+    }
+
+    /// The parameter domain `[u_k, u_(n+1)]`.
+    pub fn domain(&self) -> (f64, f64) {
+        (self.knots[self.degree], self.knots[self.control_points()])
+    }
+
+    /// The knot span `s` (with `k <= s <= n` and `u_s < u_(s+1)`) holding `t`:
+    /// `u_s <= t < u_(s+1)`, or the last non-empty span when `t` is the end of
+    /// the domain.
+    pub fn span(&self, t: f64) -> Result<usize> {
+        let (lo, hi) = self.domain();
+        if !(t >= lo && t <= hi) {
+            return Err(Error::OutOfDomain { t, lo, hi });
+        }
+        Ok(find_span(
+            &self.knots,
+            self.degree,
+            self.control_points(),
+            t,
+        ))
+    }
+
+    /// The `k + 1` non-zero basis values `N_(s-k)(t)..N_s(t)` at `t` in span
+    /// `s`, written into `out` (length `k + 1`).
+    pub fn basis(&self, span: usize, t: f64, out: &mut [f64]) {
+        basis_funs(&self.knots, self.degree, span, t, out);
+    }
+
+    /// Basis values and derivatives up to `order` at `t` in span `s`:
+    /// `ders[r][j]` is the `r`-th derivative of `N_(s-k+j)` at `t`
+    /// (Piegl & Tiller algorithm A2.3). Derivatives above the degree are zero.
+    pub fn basis_derivatives(&self, span: usize, t: f64, order: usize) -> Vec<Vec<f64>> {
+        ders_basis_funs(&self.knots, self.degree, span, t, order)
+    }
+
+    /// The non-empty spans `s` (`u_s < u_(s+1)`, `k <= s <= n`).
+    pub fn spans(&self) -> impl Iterator<Item = usize> + '_ {
+        (self.degree..self.control_points()).filter(|&s| self.knots[s] < self.knots[s + 1])
+    }
+}
+
+fn check_degree(degree: usize, control_points: usize) -> Result<()> {
+    if control_points == 0 {
+        return Err(Error::Empty);
+    }
+    if control_points < degree + 1 {
+        return Err(Error::InvalidParameter(format!(
+            "degree {degree} needs at least {} control points, got {control_points}",
+            degree + 1
+        )));
+    }
+    Ok(())
+}
+
+/// Span search on raw knots (`count` = `n + 1` control points), `t` already
+/// known to be in the domain. See [`KnotVector::span`].
+#[inline]
+pub(crate) fn find_span(knots: &[f64], degree: usize, count: usize, t: f64) -> usize {
+    let n = count - 1;
+    if t >= knots[n + 1] {
+        let mut s = n;
+        while s > degree && knots[s] >= knots[s + 1] {
+            s -= 1;
+        }
+        return s;
+    }
+    // Largest s with u_s <= t; u_k <= t < u_(n+1) puts it in [k, n].
+    let s = knots[..=n + 1].partition_point(|&u| u <= t) - 1;
+    s.clamp(degree, n)
+}
+
+/// Cox-de Boor basis values (Piegl & Tiller algorithm A2.2) without scratch
+/// arrays: `left_j + right_(r+1) = u_(s+r+1) - u_(s+r+1-j)` is read straight
+/// from the knots.
+#[inline]
+pub(crate) fn basis_funs(knots: &[f64], degree: usize, span: usize, t: f64, out: &mut [f64]) {
+    out[0] = 1.0;
+    for j in 1..=degree {
+        let mut saved = 0.0;
+        for r in 0..j {
+            let right = knots[span + r + 1] - t;
+            let left = t - knots[span + r + 1 - j];
+            let temp = out[r] / (right + left);
+            out[r] = saved + right * temp;
+            saved = left * temp;
+        }
+        out[j] = saved;
+    }
+}
+
+fn ders_basis_funs(knots: &[f64], p: usize, span: usize, t: f64, order: usize) -> Vec<Vec<f64>> {
+    let mut ndu = vec![vec![0.0; p + 1]; p + 1];
+    let mut left = vec![0.0; p + 1];
+    let mut right = vec![0.0; p + 1];
+    ndu[0][0] = 1.0;
+    for j in 1..=p {
+        left[j] = t - knots[span + 1 - j];
+        right[j] = knots[span + j] - t;
+        let mut saved = 0.0;
+        for r in 0..j {
+            ndu[j][r] = right[r + 1] + left[j - r];
+            let temp = ndu[r][j - 1] / ndu[j][r];
+            ndu[r][j] = saved + right[r + 1] * temp;
+            saved = left[j - r] * temp;
+        }
+        ndu[j][j] = saved;
+    }
+    let mut ders = vec![vec![0.0; p + 1]; order + 1];
+    for j in 0..=p {
+        ders[0][j] = ndu[j][p];
+    }
+    let top = order.min(p);
+    let mut a = [vec![0.0; p + 1], vec![0.0; p + 1]];
+    for r in 0..=p {
+        let (mut s1, mut s2) = (0usize, 1usize);
+        a[0][0] = 1.0;
+        for k in 1..=top {
+            let mut d = 0.0;
+            let rk = r as isize - k as isize;
+            let pk = p - k;
+            if r >= k {
+                a[s2][0] = a[s1][0] / ndu[pk + 1][rk as usize];
+                d = a[s2][0] * ndu[rk as usize][pk];
+            }
+            let j1 = if rk >= -1 { 1 } else { (-rk) as usize };
+            let j2 = if (r as isize - 1) <= pk as isize {
+                k - 1
+            } else {
+                p - r
+            };
+            for j in j1..=j2 {
+                let idx = (rk + j as isize) as usize;
+                a[s2][j] = (a[s1][j] - a[s1][j - 1]) / ndu[pk + 1][idx];
+                d += a[s2][j] * ndu[idx][pk];
+            }
+            if r <= pk {
+                a[s2][k] = -a[s1][k - 1] / ndu[pk + 1][r];
+                d += a[s2][k] * ndu[r][pk];
+            }
+            ders[k][r] = d;
+            std::mem::swap(&mut s1, &mut s2);
+        }
+    }
+    let mut factor = p as f64;
+    for (k, row) in ders.iter_mut().enumerate().skip(1).take(top) {
+        row.iter_mut().for_each(|v| *v *= factor);
+        factor *= (p - k) as f64;
+    }
+    ders
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Cox-de Boor recursion written out directly, as an independent reference.
+    fn cox_de_boor(knots: &[f64], i: usize, k: usize, t: f64, last: bool) -> f64 {
+        if k == 0 {
+            let inside = knots[i] <= t && t < knots[i + 1];
+            let at_end = last && t == knots[i + 1] && knots[i] < knots[i + 1];
+            return if inside || at_end { 1.0 } else { 0.0 };
+        }
+        let mut v = 0.0;
+        let d1 = knots[i + k] - knots[i];
+        if d1 > 0.0 {
+            v += (t - knots[i]) / d1 * cox_de_boor(knots, i, k - 1, t, last);
+        }
+        let d2 = knots[i + k + 1] - knots[i + 1];
+        if d2 > 0.0 {
+            v += (knots[i + k + 1] - t) / d2 * cox_de_boor(knots, i + 1, k - 1, t, last);
+        }
+        v
+    }
+
+    #[test]
+    fn basis_matches_cox_de_boor_and_sums_to_one() {
+        let knots = vec![0.0, 0.0, 0.0, 0.0, 0.2, 0.5, 0.5, 0.9, 1.0, 1.0, 1.0, 1.0];
+        let kv = KnotVector::new(knots.clone(), 3, 8).unwrap();
+        let mut out = [0.0; 4];
+        for i in 0..=100 {
+            let t = i as f64 / 100.0;
+            let s = kv.span(t).unwrap();
+            kv.basis(s, t, &mut out);
+            assert!((out.iter().sum::<f64>() - 1.0).abs() < 1e-15);
+            // Span s of the last segment ends at u_(n+1); the reference
+            // treats t = 1 as inside the last non-empty interval.
+            let last = t == 1.0;
+            for j in 0..8 {
+                let want = cox_de_boor(&knots, j, 3, t, last);
+                let got = if j + 3 >= s && j <= s {
+                    out[j + 3 - s]
+                } else {
+                    0.0
+                };
+                assert!((got - want).abs() < 1e-14, "t={t} j={j}: {got} vs {want}");
+            }
+        }
+    }
+
+    #[test]
+    fn basis_derivatives_match_finite_differences() {
+        let kv =
+            KnotVector::new(vec![0.0, 0.0, 0.0, 0.0, 0.3, 0.6, 1.0, 1.0, 1.0, 1.0], 3, 6).unwrap();
+        let t = 0.45;
+        let s = kv.span(t).unwrap();
+        let d = kv.basis_derivatives(s, t, 3);
+        let h = 1e-5;
+        let f = |t: f64| {
+            let mut o = [0.0; 4];
+            kv.basis(s, t, &mut o);
+            o
+        };
+        let (a, b, c) = (f(t - h), f(t), f(t + h));
+        for j in 0..4 {
+            assert!((d[0][j] - b[j]).abs() < 1e-15);
+            assert!((d[1][j] - (c[j] - a[j]) / (2.0 * h)).abs() < 1e-8);
+            assert!((d[2][j] - (c[j] - 2.0 * b[j] + a[j]) / (h * h)).abs() < 1e-4);
+        }
+        let sum: f64 = d[3].iter().sum();
+        assert!(
+            sum.abs() < 1e-9,
+            "third derivatives must sum to zero, got {sum}"
+        );
+    }
+
+    #[test]
+    fn bezier_basis_is_bernstein() {
+        let kv = KnotVector::bezier(4).unwrap();
+        let t: f64 = 0.3;
+        let mut out = [0.0; 4];
+        kv.basis(kv.span(t).unwrap(), t, &mut out);
+        let u = 1.0 - t;
+        let want = [u * u * u, 3.0 * t * u * u, 3.0 * t * t * u, t * t * t];
+        for j in 0..4 {
+            assert!((out[j] - want[j]).abs() < 1e-16);
+        }
+    }
+
+    #[test]
+    fn knot_vector_rejects_bad_input() {
+        let bad = |k: Vec<f64>| KnotVector::new(k, 2, 4).unwrap_err();
+        assert!(matches!(bad(vec![0.0; 6]), Error::InvalidKnots(_)));
+        assert!(matches!(
+            bad(vec![0.0, 0.0, 0.0, 0.5, 0.4, 1.0, 1.0]),
+            Error::InvalidKnots(_)
+        ));
+        assert!(matches!(
+            bad(vec![0.0, 0.0, 0.0, f64::NAN, 1.0, 1.0, 1.0]),
+            Error::InvalidKnots(_)
+        ));
+        assert!(matches!(
+            bad(vec![0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0]),
+            Error::InvalidKnots(_)
+        ));
+        assert!(matches!(
+            bad(vec![0.0, 0.0, 0.0, 1.0, 1.0, 1.0]),
+            Error::InvalidKnots(_)
+        ));
+        assert!(matches!(
+            KnotVector::clamped_uniform(2, 3),
+            Err(Error::InvalidParameter(_))
+        ));
+        let kv = KnotVector::clamped_uniform(5, 3).unwrap();
+        assert!(matches!(kv.span(1.5), Err(Error::OutOfDomain { .. })));
+        assert!(matches!(kv.span(f64::NAN), Err(Error::OutOfDomain { .. })));
+    }
+
+    #[test]
+    fn span_at_domain_end_skips_empty_spans() {
+        let kv = KnotVector::clamped_uniform(6, 3).unwrap();
+        assert_eq!(kv.span(1.0).unwrap(), 5);
+        assert_eq!(kv.span(0.0).unwrap(), 3);
+        assert_eq!(kv.spans().collect::<Vec<_>>(), vec![3, 4, 5]);
+    }
+}

@@ -1,0 +1,210 @@
+//! The CPU engine: evaluates a [`CurveBatch`] or [`AverageBatch`] in `f64`
+//! (A2 by default), in parallel, with output in the same shape as the GPU
+//! engine's so that the two compare sample by sample.
+//!
+//! The output array is cut into chunks of [`CHUNK`] consecutive samples that
+//! run in parallel (rayon). Inside a chunk, each sample of the same curve as
+//! its predecessor starts from the predecessor's answer (neighbouring samples
+//! are close, so A2 needs one or two iterations fewer than from the
+//! Euclidean mean); the first sample of each curve and of each chunk starts
+//! from the normalised Euclidean mean.
+//!
+//! Every sample is checked for an open hemisphere (a quick test on the mean,
+//! then Wolfe's algorithm), so batches built from arbitrary data get
+//! [`Status::IllPosed`] where no average exists, never a NaN.
+
+use rayon::prelude::*;
+
+use crate::average::{solve, Algorithm, AverageParams, DEFAULT_MAX_ITERATIONS, DEFAULT_TOLERANCE};
+use crate::batch::{AverageBatch, BatchOutput, CurveBatch, Status};
+use crate::curve::{SampleKernel, SampleScratch};
+use crate::dim::{Const, Dim};
+use crate::error::Error;
+use crate::hemisphere::{find_hemisphere, Hemisphere};
+
+/// Samples per parallel work item.
+pub const CHUNK: usize = 2048;
+
+/// Knobs of the CPU engine.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CpuParams {
+    /// Iteration per sample.
+    pub algorithm: Algorithm,
+    /// Residual tolerance per sample (radians).
+    pub tolerance: f64,
+    /// Iteration cap per sample.
+    pub max_iterations: usize,
+}
+
+impl Default for CpuParams {
+    fn default() -> Self {
+        CpuParams {
+            algorithm: Algorithm::A2,
+            tolerance: DEFAULT_TOLERANCE,
+            max_iterations: DEFAULT_MAX_ITERATIONS,
+        }
+    }
+}
+
+impl CpuParams {
+    fn average_params(&self) -> AverageParams {
+        AverageParams {
+            algorithm: self.algorithm,
+            tolerance: self.tolerance,
+            max_iterations: self.max_iterations,
+            initial: None,
+        }
+    }
+}
+
+/// Evaluates every sample of `batch`.
+pub fn evaluate_curves(batch: &CurveBatch, params: &CpuParams) -> BatchOutput {
+    evaluate_curve_range(batch, 0..batch.len(), params)
+}
+
+/// Evaluates samples `range` of `batch` (for streaming a huge batch in
+/// pieces); the output holds `range.len()` samples.
+pub fn evaluate_curve_range(
+    batch: &CurveBatch,
+    range: std::ops::Range<usize>,
+    params: &CpuParams,
+) -> BatchOutput {
+    let mut out = BatchOutput::with_len(range.len());
+    let start = range.start;
+    out.points
+        .par_chunks_mut(CHUNK)
+        .zip(out.status.par_chunks_mut(CHUNK))
+        .zip(out.iterations.par_chunks_mut(CHUNK))
+        .enumerate()
+        .for_each(|(c, ((pts, st), its))| {
+            let first = start + c * CHUNK;
+            let mut scratch = SampleScratch::default();
+            let mut prev: Option<(u32, [f64; 4])> = None;
+            for j in 0..pts.len() {
+                let i = first + j;
+                let curve = batch.sample(i).0;
+                let warm = prev.filter(|p| p.0 == curve).map(|p| p.1);
+                let (p, s, n) = sample_with(batch, i, warm.as_ref(), params, &mut scratch);
+                pts[j] = p;
+                st[j] = s;
+                its[j] = n;
+                prev = (s == Status::Converged).then_some((curve, p));
+            }
+        });
+    out
+}
+
+/// Evaluates output sample `i` of `batch`, starting from `warm` if given.
+/// Returns the point (padded to 4 coordinates), its status and iterations.
+pub fn evaluate_sample(
+    batch: &CurveBatch,
+    i: usize,
+    warm: Option<&[f64; 4]>,
+    params: &CpuParams,
+) -> ([f64; 4], Status, u32) {
+    sample_with(batch, i, warm, params, &mut SampleScratch::default())
+}
+
+fn sample_with(
+    batch: &CurveBatch,
+    i: usize,
+    warm: Option<&[f64; 4]>,
+    params: &CpuParams,
+    scratch: &mut SampleScratch,
+) -> ([f64; 4], Status, u32) {
+    let (c, t) = batch.sample(i);
+    let desc = &batch.curves[c as usize];
+    let knots = batch.curve_knots(desc);
+    let pts = &batch.points[desc.point_offset as usize..][..desc.point_count as usize];
+    let ap = params.average_params();
+    let count = desc.point_count as usize;
+    let degree = desc.degree as usize;
+    macro_rules! run {
+        ($n:literal) => {{
+            let kernel = SampleKernel::new(Const::<$n>, &ap);
+            let w = warm.map(|w| &w[..$n]);
+            let r = kernel.eval(scratch, knots, degree, count, |j| &pts[j][..$n], t, w, true);
+            finish(r.map(|s| (pad(&s.point), s.converged, s.iterations)))
+        }};
+    }
+    if desc.dim == 3 {
+        run!(3)
+    } else {
+        run!(4)
+    }
+}
+
+fn pad(p: &[f64]) -> [f64; 4] {
+    let mut q = [0.0; 4];
+    q[..p.len()].copy_from_slice(p);
+    q
+}
+
+fn finish(r: Result<([f64; 4], bool, usize), Error>) -> ([f64; 4], Status, u32) {
+    match r {
+        Ok((p, true, n)) => (p, Status::Converged, n as u32),
+        Ok((p, false, n)) => (p, Status::NotConverged, n as u32),
+        Err(_) => ([0.0; 4], Status::IllPosed, 0),
+    }
+}
+
+/// Evaluates every average of `batch`, one output per point set.
+pub fn evaluate_averages(batch: &AverageBatch, params: &CpuParams) -> BatchOutput {
+    let mut out = BatchOutput::with_len(batch.len());
+    out.points
+        .par_iter_mut()
+        .zip(out.status.par_iter_mut())
+        .zip(out.iterations.par_iter_mut())
+        .enumerate()
+        .with_min_len(64)
+        .for_each(|(i, ((p, s), n))| {
+            (*p, *s, *n) = evaluate_average_set(batch, i, params);
+        });
+    out
+}
+
+/// Evaluates point set `set` of `batch`.
+pub fn evaluate_average_set(
+    batch: &AverageBatch,
+    set: usize,
+    params: &CpuParams,
+) -> ([f64; 4], Status, u32) {
+    let desc = &batch.sets[set];
+    let range = desc.point_offset as usize..(desc.point_offset + desc.point_count) as usize;
+    let (pts, w) = (&batch.points[range.clone()], &batch.weights[range]);
+    macro_rules! run {
+        ($n:literal) => {{
+            let d = Const::<$n>;
+            let flat: Vec<f64> = pts.iter().flat_map(|p| p[..$n].iter().copied()).collect();
+            let mut mean = d.vector();
+            for (p, &wi) in flat.chunks_exact($n).zip(w) {
+                for k in 0..$n {
+                    mean[k] += wi * p[k];
+                }
+            }
+            let r = match find_hemisphere(&flat, $n, |i| w[i] > 0.0, Some(&mean)) {
+                Hemisphere::None { margin } => Err(Error::IllPosed { margin }),
+                Hemisphere::Open { centre, .. } => {
+                    let mut q = d.vector();
+                    q.copy_from_slice(&centre);
+                    let s = solve(
+                        d,
+                        &flat,
+                        w,
+                        q,
+                        params.algorithm,
+                        params.tolerance,
+                        params.max_iterations,
+                    );
+                    Ok((pad(&s.point), s.converged, s.iterations))
+                }
+            };
+            finish(r)
+        }};
+    }
+    if desc.dim == 3 {
+        run!(3)
+    } else {
+        run!(4)
+    }
+}

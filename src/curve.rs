@@ -1,0 +1,346 @@
+//! B-spline curves on the sphere: `s(t)` is the spherical weighted average of
+//! the control points `p_j`, weighted by the B-spline basis functions
+//! `N_j(t)` (Buss & Fillmore, section 5).
+//!
+//! At any `t` only the `k + 1` control points of the knot span holding `t`
+//! have non-zero weight, so a sample costs one average of `k + 1` points.
+//! The curve is as smooth as its basis (`C^(k-1)` across simple knots), stays
+//! in the spherical convex hull of the control points, is invariant under
+//! rotations, and reduces to the Euclidean B-spline in the flat limit. With
+//! clamped knots it starts at `p_0` and ends at `p_n`; with the Bezier knot
+//! vector ([`SphereBSpline::bezier`]) its weights are the Bernstein
+//! polynomials.
+
+use crate::average::{solve, Algorithm, Average, AverageParams, Solved};
+use crate::bspline::{basis_funs, find_span, KnotVector};
+use crate::dim::{dispatch_dim, Dim};
+use crate::error::{Error, Result};
+use crate::hemisphere::{find_hemisphere, Hemisphere};
+use crate::sphere::dot;
+
+/// A B-spline curve on `S^d`: control points (unit vectors, `d + 1`
+/// coordinates each) and a knot vector.
+///
+/// Construction checks every non-empty knot span: the `k + 1` control
+/// points that blend there must lie in an open hemisphere, so that the curve
+/// is defined on its whole domain.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SphereBSpline {
+    dim: usize,
+    points: Vec<f64>,
+    knots: KnotVector,
+}
+
+impl SphereBSpline {
+    /// A curve of degree `degree` through the control points (normalised on
+    /// input), with `knots` or, if `None`, clamped uniform knots on `[0, 1]`.
+    pub fn new<P: AsRef<[f64]>>(
+        control_points: &[P],
+        degree: usize,
+        knots: Option<Vec<f64>>,
+    ) -> Result<Self> {
+        let kv = match knots {
+            Some(k) => KnotVector::new(k, degree, control_points.len())?,
+            None => KnotVector::clamped_uniform(control_points.len(), degree)?,
+        };
+        Self::with_knots(control_points, kv)
+    }
+
+    /// A curve with a validated knot vector (which fixes the degree and the
+    /// number of control points).
+    pub fn with_knots<P: AsRef<[f64]>>(control_points: &[P], knots: KnotVector) -> Result<Self> {
+        let (dim, points) = prepare_points(control_points)?;
+        if points.len() / dim != knots.control_points() {
+            return Err(Error::InvalidKnots(format!(
+                "the knot vector is for {} control points, {} given",
+                knots.control_points(),
+                points.len() / dim
+            )));
+        }
+        let curve = SphereBSpline { dim, points, knots };
+        curve.check_spans()?;
+        Ok(curve)
+    }
+
+    /// The Bezier curve of degree `n` on `n + 1` control points: the special
+    /// case of clamped knots with no interior knot, whose basis functions
+    /// are the Bernstein polynomials `C(n, j) t^j (1 - t)^(n - j)` on `[0, 1]`.
+    pub fn bezier<P: AsRef<[f64]>>(control_points: &[P]) -> Result<Self> {
+        Self::with_knots(control_points, KnotVector::bezier(control_points.len())?)
+    }
+
+    pub(crate) fn from_parts(dim: usize, points: Vec<f64>, knots: KnotVector) -> Self {
+        SphereBSpline { dim, points, knots }
+    }
+
+    fn check_spans(&self) -> Result<()> {
+        let k = self.degree();
+        let n = self.dim;
+        for s in self.knots.spans() {
+            let pts = &self.points[(s - k) * n..(s + 1) * n];
+            let mut mean = vec![0.0; n];
+            for p in pts.chunks_exact(n) {
+                mean.iter_mut().zip(p).for_each(|(m, x)| *m += x);
+            }
+            if let Hemisphere::None { margin } = find_hemisphere(pts, n, |_| true, Some(&mean)) {
+                let u = self.knots.knots();
+                return Err(Error::IllPosed { margin }.at(format!(
+                    "span {s} (t in [{}, {}], control points {}..={s})",
+                    u[s],
+                    u[s + 1],
+                    s - k
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// Ambient dimension `d + 1`.
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+
+    /// Degree `k`.
+    pub fn degree(&self) -> usize {
+        self.knots.degree()
+    }
+
+    /// The knot vector.
+    pub fn knots(&self) -> &KnotVector {
+        &self.knots
+    }
+
+    /// Number of control points `n + 1`.
+    pub fn len(&self) -> usize {
+        self.points.len() / self.dim
+    }
+
+    /// Always `false`: a curve has at least one control point.
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+
+    /// Control point `j` (a unit vector).
+    pub fn control_point(&self, j: usize) -> &[f64] {
+        &self.points[j * self.dim..(j + 1) * self.dim]
+    }
+
+    /// All control points, in order.
+    pub fn control_points(&self) -> impl ExactSizeIterator<Item = &[f64]> {
+        self.points.chunks_exact(self.dim)
+    }
+
+    /// The parameter domain `[u_k, u_(n+1)]`.
+    pub fn domain(&self) -> (f64, f64) {
+        self.knots.domain()
+    }
+
+    /// `s(t)`, with default parameters (A2 to full `f64` accuracy).
+    pub fn eval(&self, t: f64) -> Result<Vec<f64>> {
+        Ok(self.eval_with(t, None, &AverageParams::default())?.point)
+    }
+
+    /// `s(t)` with explicit parameters and an optional warm start (for
+    /// example the previous sample of a sweep), reporting iterations and
+    /// residual.
+    pub fn eval_with(
+        &self,
+        t: f64,
+        warm: Option<&[f64]>,
+        params: &AverageParams,
+    ) -> Result<Average> {
+        params.check()?;
+        self.knots.span(t)?;
+        if let Some(w) = warm {
+            if w.len() != self.dim || w.iter().any(|x| !x.is_finite()) || dot(w, w) == 0.0 {
+                return Err(Error::InvalidParameter(format!(
+                    "warm start must be a finite non-zero vector of {} coordinates",
+                    self.dim
+                )));
+            }
+        }
+        let mut scratch = SampleScratch::default();
+        dispatch_dim!(self.dim, |d| {
+            let kernel = SampleKernel::new(d, params);
+            kernel
+                .eval(
+                    &mut scratch,
+                    self.knots.knots(),
+                    self.degree(),
+                    self.len(),
+                    |j| self.control_point(j),
+                    t,
+                    warm,
+                    false,
+                )
+                .and_then(|s| s.into_average())
+                .map_err(|e| e.at(format!("t = {t}")))
+        })
+    }
+
+    /// `s(t)` at every `t` of `ts`, each average warm-started from the
+    /// previous sample (so sweeps in increasing `t` take few iterations).
+    pub fn eval_many(&self, ts: &[f64], params: &AverageParams) -> Result<Vec<Vec<f64>>> {
+        params.check()?;
+        for &t in ts {
+            self.knots.span(t)?;
+        }
+        let mut scratch = SampleScratch::default();
+        dispatch_dim!(self.dim, |d| {
+            let kernel = SampleKernel::new(d, params);
+            let mut out: Vec<Vec<f64>> = Vec::with_capacity(ts.len());
+            for (i, &t) in ts.iter().enumerate() {
+                let warm = out.last().map(|v| v.as_slice());
+                let s = kernel
+                    .eval(
+                        &mut scratch,
+                        self.knots.knots(),
+                        self.degree(),
+                        self.len(),
+                        |j| self.control_point(j),
+                        t,
+                        warm,
+                        false,
+                    )
+                    .and_then(|s| s.into_average())
+                    .map_err(|e| e.at(format!("sample {i} (t = {t})")))?;
+                out.push(s.point);
+            }
+            Ok(out)
+        })
+    }
+
+    /// `count` samples evenly spaced over the domain, both ends included:
+    /// `(t_j, s(t_j))`.
+    pub fn sample(&self, count: usize, params: &AverageParams) -> Result<Vec<(f64, Vec<f64>)>> {
+        let ts = self.even_params(count);
+        let pts = self.eval_many(&ts, params)?;
+        Ok(ts.into_iter().zip(pts).collect())
+    }
+
+    /// `count` parameters evenly spaced over the domain, both ends included
+    /// (the same rule as the batch engine, [`crate::batch::even_param`]).
+    pub fn even_params(&self, count: usize) -> Vec<f64> {
+        let count32 = u32::try_from(count).unwrap_or(u32::MAX);
+        (0..count)
+            .map(|j| crate::batch::even_param(self.domain(), j, count32))
+            .collect()
+    }
+}
+
+/// Checks a list of points (same dimension, at least 2 coordinates, finite,
+/// non-zero) and returns them flat and normalised.
+pub(crate) fn prepare_points<P: AsRef<[f64]>>(points: &[P]) -> Result<(usize, Vec<f64>)> {
+    let first = points.first().ok_or(Error::Empty)?;
+    let dim = first.as_ref().len();
+    if dim < 2 {
+        return Err(Error::DimensionTooSmall { found: dim });
+    }
+    let mut flat = Vec::with_capacity(points.len() * dim);
+    for (i, p) in points.iter().enumerate() {
+        crate::average::prepare_point(p.as_ref(), dim, i, &mut flat)?;
+    }
+    Ok((dim, flat))
+}
+
+/// Reusable buffers for [`SampleKernel::eval`], so that sweeps do not allocate.
+#[derive(Debug, Default, Clone)]
+pub(crate) struct SampleScratch {
+    weights: Vec<f64>,
+    points: Vec<f64>,
+}
+
+/// One curve sample, the computation shared by [`SphereBSpline`], the
+/// interpolation solver and the CPU batch engine.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct SampleKernel<D: Dim> {
+    d: D,
+    algorithm: Algorithm,
+    tolerance: f64,
+    max_iterations: usize,
+}
+
+impl<D: Dim> SampleKernel<D> {
+    pub(crate) fn new(d: D, params: &AverageParams) -> Self {
+        SampleKernel {
+            d,
+            algorithm: params.algorithm,
+            tolerance: params.tolerance,
+            max_iterations: params.max_iterations,
+        }
+    }
+
+    /// `s(t)` for a curve given by raw parts: `knots` (validated), `degree`,
+    /// `count` control points reached through `point(j)` (unit, `D::n()`
+    /// coordinates). `t` must be in the domain. With `check_hemisphere` the
+    /// blended points are tested for an open hemisphere first (the quick
+    /// mean test, then Wolfe's algorithm); without it the caller vouches
+    /// for it. The start is `warm` if given, else the normalised mean.
+    ///
+    /// Returns the kernel's result even when it did not converge (see
+    /// [`Solved::converged`]), and [`Error::IllPosed`] when no average exists.
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    pub(crate) fn eval<'a>(
+        &self,
+        scratch: &mut SampleScratch,
+        knots: &[f64],
+        degree: usize,
+        count: usize,
+        point: impl Fn(usize) -> &'a [f64],
+        t: f64,
+        warm: Option<&[f64]>,
+        check_hemisphere: bool,
+    ) -> Result<Solved<D::Vector>> {
+        let n = self.d.n();
+        let span = find_span(knots, degree, count, t);
+        scratch.weights.resize(degree + 1, 0.0);
+        basis_funs(knots, degree, span, t, &mut scratch.weights);
+        // The basis sums to 1 up to rounding; make it exact so that the
+        // average sees weights of the documented kind.
+        let total: f64 = scratch.weights.iter().sum();
+        scratch
+            .weights
+            .iter_mut()
+            .for_each(|w| *w = w.max(0.0) / total);
+        scratch.points.clear();
+        for j in span - degree..=span {
+            scratch.points.extend_from_slice(point(j));
+        }
+        let mut q = self.d.vector();
+        let qm = q.as_mut();
+        for (p, &w) in scratch.points.chunks_exact(n).zip(&scratch.weights) {
+            for k in 0..n {
+                qm[k] += w * p[k];
+            }
+        }
+        if check_hemisphere {
+            let quick = scratch
+                .points
+                .chunks_exact(n)
+                .zip(&scratch.weights)
+                .all(|(p, &w)| w == 0.0 || dot(p, qm) > crate::hemisphere::MIN_MARGIN);
+            if !quick {
+                let w = &scratch.weights;
+                match find_hemisphere(&scratch.points, n, |i| w[i] > 0.0, None) {
+                    Hemisphere::None { margin } => return Err(Error::IllPosed { margin }),
+                    Hemisphere::Open { centre, .. } => qm.copy_from_slice(&centre),
+                }
+            }
+        }
+        if let Some(w) = warm {
+            qm.copy_from_slice(w);
+        }
+        let len = dot(qm, qm).sqrt();
+        qm.iter_mut().for_each(|x| *x /= len);
+        Ok(solve(
+            self.d,
+            &scratch.points,
+            &scratch.weights,
+            q,
+            self.algorithm,
+            self.tolerance,
+            self.max_iterations,
+        ))
+    }
+}

@@ -1,0 +1,185 @@
+//! The one error type of the crate.
+//!
+//! Every variant names what was wrong and where (an index into the caller's
+//! input), so that a message can point at the offending point, weight, knot or
+//! sample. Nothing in the crate panics on bad input, and no NaN is ever
+//! returned in place of an error.
+
+use thiserror::Error;
+
+/// Everything that can go wrong in `sphspline`.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// No points were given.
+    #[error("no points were given")]
+    Empty,
+
+    /// The points and weights have different lengths.
+    #[error("{points} points but {weights} weights: the lengths must match")]
+    LengthMismatch {
+        /// Number of points.
+        points: usize,
+        /// Number of weights.
+        weights: usize,
+    },
+
+    /// A point has a different number of coordinates than the first one.
+    #[error("point {index}: {found} coordinates, expected {expected}")]
+    DimensionMismatch {
+        /// Index of the offending point.
+        index: usize,
+        /// Coordinates of the first point (or the dimension required).
+        expected: usize,
+        /// Coordinates of this point.
+        found: usize,
+    },
+
+    /// Points need at least two coordinates (`S^d` with `d >= 1`).
+    #[error("points have {found} coordinates: at least 2 are needed (S^d with d >= 1)")]
+    DimensionTooSmall {
+        /// Coordinates of the points.
+        found: usize,
+    },
+
+    /// A coordinate of a point is NaN or infinite.
+    #[error("point {index}: not a finite number")]
+    NonFinitePoint {
+        /// Index of the offending point.
+        index: usize,
+    },
+
+    /// A point is the zero vector (or too short to normalise).
+    #[error("point {index}: zero-length vector, it has no direction on the sphere")]
+    ZeroVector {
+        /// Index of the offending point.
+        index: usize,
+    },
+
+    /// A weight is NaN or infinite.
+    #[error("weight {index}: not a finite number")]
+    NonFiniteWeight {
+        /// Index of the offending weight.
+        index: usize,
+    },
+
+    /// A weight is negative.
+    #[error("weight {index}: negative ({value}); weights must be >= 0")]
+    NegativeWeight {
+        /// Index of the offending weight.
+        index: usize,
+        /// Its value.
+        value: f64,
+    },
+
+    /// All weights are zero.
+    #[error("the weights sum to zero: at least one must be positive")]
+    ZeroTotalWeight,
+
+    /// The points of non-zero weight do not lie in an open hemisphere.
+    #[error(
+        "points do not lie in an open hemisphere, so the spherical average is not defined \
+         (distance from the origin to their convex hull: {margin:e})"
+    )]
+    IllPosed {
+        /// Distance from the origin to the convex hull of the points of
+        /// non-zero weight: zero (up to rounding) when the hull holds the origin.
+        margin: f64,
+    },
+
+    /// The iteration did not reach the tolerance within the cap.
+    #[error("no convergence after {iterations} iterations (residual {residual:e})")]
+    NoConvergence {
+        /// Iterations taken.
+        iterations: usize,
+        /// Residual `|sum w_i l_q(p_i)|` (or, for interpolation, the largest
+        /// angular miss in radians) when the cap was reached.
+        residual: f64,
+    },
+
+    /// A parameter (tolerance, iteration cap, sample count, degree...) is invalid.
+    #[error("invalid parameter: {0}")]
+    InvalidParameter(String),
+
+    /// The knot vector is not valid for the degree and number of control points.
+    #[error("invalid knot vector: {0}")]
+    InvalidKnots(String),
+
+    /// A curve parameter lies outside the knot domain `[u_k, u_(n+1)]`.
+    #[error("parameter t = {t} lies outside the curve's domain [{lo}, {hi}]")]
+    OutOfDomain {
+        /// The parameter asked for.
+        t: f64,
+        /// Start of the domain.
+        lo: f64,
+        /// End of the domain.
+        hi: f64,
+    },
+
+    /// Two consecutive interpolation points coincide.
+    #[error("points {index} and {} coincide: an interpolating curve cannot pass through both at different parameters", index + 1)]
+    DuplicatePoints {
+        /// Index of the first of the two.
+        index: usize,
+    },
+
+    /// Interpolation parameters are not finite and strictly increasing.
+    #[error("parameter {index}: parameters must be finite and strictly increasing")]
+    InvalidParams {
+        /// Index of the offending parameter.
+        index: usize,
+    },
+
+    /// No GPU adapter could be found (or the `gpu` backend was asked for on
+    /// a machine without one).
+    #[error("no GPU adapter available: {0}")]
+    NoAdapter(String),
+
+    /// The GPU failed: device lost, out of memory, a validation error, or a
+    /// read-back that did not finish in time.
+    #[error("GPU error: {0}")]
+    Gpu(String),
+
+    /// A batch exceeds what the device can hold even when split into chunks.
+    #[error("batch too large for the GPU: {0}")]
+    BatchTooLarge(String),
+
+    /// Reading or writing a file failed.
+    #[error("{path}: {message}")]
+    Io {
+        /// The file.
+        path: String,
+        /// What happened.
+        message: String,
+    },
+
+    /// An error located at one span, sample or interpolation point of a curve.
+    #[error("{location}: {source}")]
+    At {
+        /// Where on the curve (for example "span 4 (t in [0.25, 0.5])").
+        location: String,
+        /// What went wrong there.
+        source: Box<Error>,
+    },
+}
+
+impl Error {
+    /// Wraps `self` with a location on a curve.
+    pub fn at(self, location: impl Into<String>) -> Error {
+        Error::At {
+            location: location.into(),
+            source: Box::new(self),
+        }
+    }
+
+    /// The innermost error, with every [`Error::At`] location removed.
+    pub fn root(&self) -> &Error {
+        match self {
+            Error::At { source, .. } => source.root(),
+            e => e,
+        }
+    }
+}
+
+/// Shorthand for `Result<T, sphspline::Error>`.
+pub type Result<T, E = Error> = std::result::Result<T, E>;

@@ -1,0 +1,404 @@
+//! Interpolating B-spline curves on the sphere: control points chosen so that
+//! the curve passes through given points `c_0..c_n` at parameters
+//! `t_0 < ... < t_n`.
+//!
+//! - Parameters: uniform (`t_i = i / n`), chord length (cumulative geodesic
+//!   distance, normalised to `[0, 1]`), centripetal (cumulative square root of
+//!   the distance), or given by the caller (keyframe times).
+//! - Knots by averaging (Piegl & Tiller eq. 9.8): clamped ends and
+//!   `u_(j+k) = (t_j + ... + t_(j+k-1)) / k`, which keeps the collocation
+//!   matrix `A_ij = N_j(t_i)` non-singular (Schoenberg-Whitney) for every
+//!   parametrisation.
+//! - Solve `s(t_i) = c_i`. Both iterations evaluate `s(t_i)` and the tangent
+//!   residuals `e_i = l_(s(t_i))(c_i)`, then move the control points along
+//!   their tangent planes:
+//!   - [`Solver::FixedPoint`], the talk's linear-rate iteration,
+//!     `p_i <- exp_(p_i)(e_i)`;
+//!   - [`Solver::Collocation`] (default), `p_j <- exp_(p_j)(x_j)` with
+//!     `A x = e` solved by banded LU: exact in the flat limit, so each
+//!     iteration removes all but the curvature part of the error. It starts
+//!     from the normalised Euclidean interpolant `A^(-1) c`. It takes a few
+//!     iterations where the fixed point takes tens, and measures faster (see
+//!     `BENCHMARKS.md`).
+//!
+//! The residual reported is the largest miss `max_i theta(s(t_i), c_i)` in
+//! radians.
+
+use crate::average::AverageParams;
+use crate::bspline::{basis_funs, find_span, KnotVector};
+use crate::curve::{prepare_points, SampleKernel, SampleScratch, SphereBSpline};
+use crate::dim::{dispatch_dim, Dim};
+use crate::error::{Error, Result};
+use crate::sphere::{angle, cos_sinc, dot, log_map, norm};
+
+/// How the parameters `t_i` of the interpolated points are chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
+pub enum Parametrization {
+    /// `t_i = i / n`.
+    Uniform,
+    /// Cumulative geodesic (chord) length, normalised to `[0, 1]`.
+    #[default]
+    Chordal,
+    /// Cumulative square root of the geodesic length, normalised to `[0, 1]`.
+    Centripetal,
+}
+
+impl Parametrization {
+    /// Lower-case name (`"uniform"`, `"chordal"`, `"centripetal"`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Parametrization::Uniform => "uniform",
+            Parametrization::Chordal => "chordal",
+            Parametrization::Centripetal => "centripetal",
+        }
+    }
+}
+
+/// The iteration that solves for the control points.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
+pub enum Solver {
+    /// Buss & Fillmore's iteration: each control point moves by its own
+    /// point's residual. Linear rate, set by the diagonal dominance of `A`.
+    FixedPoint,
+    /// Residuals pulled back through the collocation matrix (banded LU):
+    /// a quasi-Newton step exact in the flat limit.
+    #[default]
+    Collocation,
+}
+
+/// Default largest miss `max_i theta(s(t_i), c_i)`, in radians.
+pub const DEFAULT_INTERPOLATION_TOLERANCE: f64 = 1e-14;
+
+/// Knobs of the interpolation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InterpolationParams {
+    /// Degree wanted (lowered to `n` when there are only `n + 1` points).
+    pub degree: usize,
+    /// How parameters are chosen when none are given.
+    pub parametrization: Parametrization,
+    /// Stop when every point is missed by at most this many radians.
+    pub tolerance: f64,
+    /// Give up after this many solver iterations.
+    pub max_iterations: usize,
+    /// The iteration used.
+    pub solver: Solver,
+    /// Parameters of the averages evaluated inside (tolerance, algorithm).
+    pub average: AverageParams,
+}
+
+impl Default for InterpolationParams {
+    fn default() -> Self {
+        InterpolationParams {
+            degree: 3,
+            parametrization: Parametrization::Chordal,
+            tolerance: DEFAULT_INTERPOLATION_TOLERANCE,
+            max_iterations: 500,
+            solver: Solver::Collocation,
+            average: AverageParams::default(),
+        }
+    }
+}
+
+/// An interpolating curve and how it was found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Interpolant {
+    /// The curve; `curve.eval(params[i])` is `points[i]` to within `residual`.
+    pub curve: SphereBSpline,
+    /// The parameter `t_i` of each interpolated point.
+    pub params: Vec<f64>,
+    /// The interpolated points, normalised.
+    pub points: Vec<Vec<f64>>,
+    /// The degree asked for; `curve.degree()` is lower when there were too
+    /// few points for it.
+    pub requested_degree: usize,
+    /// Solver iterations taken.
+    pub iterations: usize,
+    /// Largest miss `max_i theta(s(t_i), c_i)`, radians.
+    pub residual: f64,
+}
+
+impl Interpolant {
+    /// Whether the degree was lowered because there were too few points.
+    pub fn degree_lowered(&self) -> bool {
+        self.curve.degree() < self.requested_degree
+    }
+}
+
+/// The parameters `t_0..t_n` of `points` (unit vectors, flat) under a
+/// parametrisation. Consecutive equal points are an error.
+pub fn parameters(points: &[f64], dim: usize, kind: Parametrization) -> Result<Vec<f64>> {
+    let pts: Vec<&[f64]> = points.chunks_exact(dim).collect();
+    let mut t = Vec::with_capacity(pts.len());
+    t.push(0.0);
+    for i in 1..pts.len() {
+        let d = angle(pts[i - 1], pts[i]);
+        if d == 0.0 {
+            return Err(Error::DuplicatePoints { index: i - 1 });
+        }
+        let step = match kind {
+            Parametrization::Uniform => 1.0,
+            Parametrization::Chordal => d,
+            Parametrization::Centripetal => d.sqrt(),
+        };
+        t.push(t[i - 1] + step);
+    }
+    let total = *t.last().unwrap_or(&0.0);
+    if total > 0.0 {
+        t.iter_mut().for_each(|x| *x /= total);
+        if let Some(last) = t.last_mut() {
+            *last = 1.0;
+        }
+    }
+    Ok(t)
+}
+
+/// Knots by averaging (Piegl & Tiller eq. 9.8) for parameters `t` and degree `k`.
+pub fn averaged_knots(t: &[f64], k: usize) -> Vec<f64> {
+    let n = t.len() - 1;
+    let mut u = vec![t[0]; k + 1];
+    for j in 1..=n.saturating_sub(k) {
+        u.push(t[j..j + k].iter().sum::<f64>() / k as f64);
+    }
+    u.extend(std::iter::repeat_n(t[n], k + 1));
+    u
+}
+
+/// The curve through `points` with parameters from `params.parametrization`.
+/// See the module docs.
+pub fn interpolate<P: AsRef<[f64]>>(
+    points: &[P],
+    params: &InterpolationParams,
+) -> Result<Interpolant> {
+    interpolate_impl(points, None, params)
+}
+
+/// The curve through `points[i]` at the given parameters `times[i]` (finite,
+/// strictly increasing; for example keyframe times).
+pub fn interpolate_at<P: AsRef<[f64]>>(
+    points: &[P],
+    times: &[f64],
+    params: &InterpolationParams,
+) -> Result<Interpolant> {
+    interpolate_impl(points, Some(times), params)
+}
+
+fn interpolate_impl<P: AsRef<[f64]>>(
+    points: &[P],
+    times: Option<&[f64]>,
+    params: &InterpolationParams,
+) -> Result<Interpolant> {
+    params.average.check()?;
+    if !(params.tolerance.is_finite() && params.tolerance > 0.0) || params.max_iterations == 0 {
+        return Err(Error::InvalidParameter(format!(
+            "interpolation tolerance must be positive and finite (got {}) and max_iterations at least 1",
+            params.tolerance
+        )));
+    }
+    let (dim, flat) = prepare_points(points)?;
+    let count = flat.len() / dim;
+    if count < 2 {
+        return Err(Error::InvalidParameter(format!(
+            "interpolation needs at least 2 points, got {count}"
+        )));
+    }
+    let t = match times {
+        Some(ts) => {
+            if ts.len() != count {
+                return Err(Error::LengthMismatch {
+                    points: count,
+                    weights: ts.len(),
+                });
+            }
+            if let Some(i) = ts.iter().position(|x| !x.is_finite()) {
+                return Err(Error::InvalidParams { index: i });
+            }
+            if let Some(i) = ts.windows(2).position(|w| !(w[1] > w[0])) {
+                return Err(Error::InvalidParams { index: i + 1 });
+            }
+            // Duplicates are still an error: the curve cannot be at one point
+            // for two parameters without stopping there.
+            parameters(&flat, dim, Parametrization::Uniform)?;
+            ts.to_vec()
+        }
+        None => parameters(&flat, dim, params.parametrization)?,
+    };
+    let degree = params.degree.min(count - 1);
+    let knots = KnotVector::new(averaged_knots(&t, degree), degree, count)?;
+    let (ctrl, iterations, residual) =
+        dispatch_dim!(dim, |d| solve_control_points(d, &flat, &t, &knots, params))?;
+    Ok(Interpolant {
+        curve: SphereBSpline::from_parts(dim, ctrl, knots),
+        params: t,
+        points: flat.chunks_exact(dim).map(|p| p.to_vec()).collect(),
+        requested_degree: params.degree,
+        iterations,
+        residual,
+    })
+}
+
+/// The collocation matrix `A_ij = N_j(t_i)` in band storage, LU-factored
+/// without pivoting (it is totally positive, so elimination without
+/// pivoting is stable: de Boor, *A Practical Guide to Splines*, ch. XIII).
+struct BandedLu {
+    n: usize,
+    k: usize,
+    /// Row `i`, column `j` at `band[i * (2k + 1) + (j + k - i)]`.
+    band: Vec<f64>,
+}
+
+impl BandedLu {
+    fn new(t: &[f64], knots: &KnotVector) -> Result<Self> {
+        let n = t.len();
+        let k = knots.degree();
+        let w = 2 * k + 1;
+        let mut band = vec![0.0; n * w];
+        let mut vals = vec![0.0; k + 1];
+        for (i, &ti) in t.iter().enumerate() {
+            let s = find_span(knots.knots(), k, n, ti);
+            basis_funs(knots.knots(), k, s, ti, &mut vals);
+            for (c, &v) in vals.iter().enumerate() {
+                let j = s - k + c;
+                // Averaged knots put t_i in the support of N_i, so |i - j| <= k.
+                if j + k < i || j > i + k {
+                    if v != 0.0 {
+                        return Err(Error::InvalidKnots(format!(
+                            "parameter {i} lies outside the support of basis function {i}"
+                        )));
+                    }
+                    continue;
+                }
+                band[i * w + (j + k - i)] = v;
+            }
+        }
+        for r in 0..n {
+            let piv = band[r * w + k];
+            if !(piv.abs() > 1e-300) {
+                return Err(Error::InvalidParams { index: r });
+            }
+            for i in r + 1..n.min(r + k + 1) {
+                let f = band[i * w + (r + k - i)] / piv;
+                band[i * w + (r + k - i)] = f;
+                for j in r + 1..n.min(r + k + 1) {
+                    band[i * w + (j + k - i)] -= f * band[r * w + (j + k - r)];
+                }
+            }
+        }
+        Ok(BandedLu { n, k, band })
+    }
+
+    /// Solves `A x = b` in place for `b` with `dim` columns, row-major.
+    fn solve(&self, b: &mut [f64], dim: usize) {
+        let (n, k, w) = (self.n, self.k, 2 * self.k + 1);
+        for i in 0..n {
+            for r in i.saturating_sub(k)..i {
+                let f = self.band[i * w + (r + k - i)];
+                for c in 0..dim {
+                    b[i * dim + c] -= f * b[r * dim + c];
+                }
+            }
+        }
+        for i in (0..n).rev() {
+            for j in i + 1..n.min(i + k + 1) {
+                let f = self.band[i * w + (j + k - i)];
+                for c in 0..dim {
+                    b[i * dim + c] -= f * b[j * dim + c];
+                }
+            }
+            let d = self.band[i * w + k];
+            for c in 0..dim {
+                b[i * dim + c] /= d;
+            }
+        }
+    }
+}
+
+/// The solver loop; returns the control points (flat), iterations and the
+/// largest miss.
+fn solve_control_points<D: Dim>(
+    d: D,
+    targets: &[f64],
+    t: &[f64],
+    knots: &KnotVector,
+    params: &InterpolationParams,
+) -> Result<(Vec<f64>, usize, f64)> {
+    let n = d.n();
+    let count = t.len();
+    let lu = match params.solver {
+        Solver::Collocation => Some(BandedLu::new(t, knots)?),
+        Solver::FixedPoint => None,
+    };
+    let mut ctrl = targets.to_vec();
+    if let Some(lu) = &lu {
+        // Start from the Euclidean interpolant, pushed onto the sphere.
+        let mut flat_fit = targets.to_vec();
+        lu.solve(&mut flat_fit, n);
+        for (c, f) in ctrl.chunks_exact_mut(n).zip(flat_fit.chunks_exact(n)) {
+            if norm(f) > 1e-3 {
+                let l = norm(f);
+                c.iter_mut().zip(f).for_each(|(ck, fk)| *ck = fk / l);
+            }
+        }
+    }
+    let kernel = SampleKernel::new(d, &params.average);
+    let mut scratch = SampleScratch::default();
+    // s(t_i) of the last iteration: warm starts, beginning at the targets.
+    let mut on_curve = targets.to_vec();
+    let mut resid = vec![0.0; count * n];
+    let degree = knots.degree();
+    let mut warm = d.vector();
+    let mut iteration = 0;
+    loop {
+        let mut miss = 0.0f64;
+        for i in 0..count {
+            warm.as_mut().copy_from_slice(&on_curve[i * n..(i + 1) * n]);
+            let sol = kernel
+                .eval(
+                    &mut scratch,
+                    knots.knots(),
+                    degree,
+                    count,
+                    |j| &ctrl[j * n..(j + 1) * n],
+                    t[i],
+                    Some(warm.as_ref()),
+                    true,
+                )
+                .and_then(|s| s.into_average())
+                .map_err(|e| {
+                    e.at(format!(
+                        "interpolation point {i} (t = {}), solver iteration {iteration}",
+                        t[i]
+                    ))
+                })?;
+            on_curve[i * n..(i + 1) * n].copy_from_slice(&sol.point);
+            let e = &mut resid[i * n..(i + 1) * n];
+            log_map(&sol.point, &targets[i * n..(i + 1) * n], e);
+            miss = miss.max(norm(e));
+        }
+        if miss <= params.tolerance {
+            return Ok((ctrl, iteration, miss));
+        }
+        if iteration == params.max_iterations {
+            return Err(Error::NoConvergence {
+                iterations: iteration,
+                residual: miss,
+            });
+        }
+        iteration += 1;
+        if let Some(lu) = &lu {
+            lu.solve(&mut resid, n);
+        }
+        for (p, e) in ctrl.chunks_exact_mut(n).zip(resid.chunks_exact_mut(n)) {
+            // Carry the correction to p's tangent plane, then walk along it.
+            let off = dot(e, p);
+            e.iter_mut()
+                .zip(p.iter())
+                .for_each(|(ek, pk)| *ek -= off * pk);
+            let (c, s) = cos_sinc(norm(e));
+            p.iter_mut()
+                .zip(e.iter())
+                .for_each(|(pk, ek)| *pk = c * *pk + s * ek);
+            let l = norm(p);
+            p.iter_mut().for_each(|x| *x /= l);
+        }
+    }
+}
