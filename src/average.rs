@@ -68,7 +68,10 @@ pub const DEFAULT_MAX_ITERATIONS: usize = 1000;
 pub struct AverageParams {
     /// Which iteration to run.
     pub algorithm: Algorithm,
-    /// Stop when the residual `|sum_i w_i l_q(p_i)|` is at most this (radians).
+    /// Stop when the residual `|sum_i w_i l_q(p_i)|` is at most this (radians);
+    /// with [`Algorithm::A2`], the Newton step `|H^-1 g|` (the estimated
+    /// distance to the average) must be at most this too, unless the cap is
+    /// reached with the residual below it.
     /// Because the exact residual is blurred by rounding, the iteration also
     /// stops when the residual stops falling at a level below
     /// `NOISE_FLOOR_FACTOR` times this tolerance (it then counts as converged).
@@ -353,17 +356,25 @@ pub(crate) fn solve<D: Dim>(
     let mut h_new = d.matrix();
     let mut step = d.vector();
     let mut iterations = 0;
-    while res > tolerance {
+    loop {
+        // With A2 the Newton step at q is the next step and also, as Newton
+        // converges quadratically, an estimate of the distance from q to the
+        // average: a residual just below the tolerance can still leave q
+        // `kappa` times that far away (`kappa = 1 / lambda_min(H)`), and one
+        // more step then lands on the rounding floor.
+        let took_newton = newton && newton_step(d, &mut h, q.as_ref(), g.as_ref(), step.as_mut());
+        if res <= tolerance && !(took_newton && norm(step.as_ref()) > tolerance) {
+            break;
+        }
         if iterations >= max_iterations {
             return Solved {
                 point: q,
                 iterations,
                 residual: res,
-                converged: false,
+                converged: res <= tolerance,
             };
         }
         iterations += 1;
-        let took_newton = newton && newton_step(d, &mut h, q.as_ref(), g.as_ref(), step.as_mut());
         if !took_newton {
             step.as_mut().copy_from_slice(g.as_ref());
         }
@@ -377,7 +388,16 @@ pub(crate) fn solve<D: Dim>(
             newton.then_some(&mut h_new),
         );
         if took_newton && !(res_new < res) && res > NOISE_FLOOR_FACTOR * tolerance {
-            // The Newton step overshot: take the A1 step from q instead.
+            // The Newton step overshot: take the A1 step from q instead. It
+            // is a step of its own, so it counts against the cap.
+            if iterations >= max_iterations {
+                return Solved {
+                    point: q,
+                    iterations,
+                    residual: res,
+                    converged: false,
+                };
+            }
             iterations += 1;
             exp_step(q.as_ref(), g.as_ref(), q_new.as_mut());
             res_new = evaluate(
@@ -404,6 +424,26 @@ pub(crate) fn solve<D: Dim>(
         residual: res,
         converged: true,
     }
+}
+
+/// Solves `H x = rhs` on the tangent plane at `q` (the Hessian of `f` at
+/// `q`, for unit `points` and `weights` summing to 1), writing `x` into `out`.
+/// Returns `false` when `H` is not positive definite there.
+///
+/// At the average this gives the derivative of the average with respect to
+/// the weights: `q' = H^(-1) sum_i w_i' l_q(p_i)` (implicit function theorem).
+pub(crate) fn hessian_solve<D: Dim>(
+    d: D,
+    points: &[f64],
+    weights: &[f64],
+    q: &[f64],
+    rhs: &[f64],
+    out: &mut [f64],
+) -> bool {
+    let mut g = d.vector();
+    let mut h = d.matrix();
+    evaluate(d, points, weights, q, g.as_mut(), Some(&mut h));
+    newton_step(d, &mut h, q, rhs, out)
 }
 
 /// `out = exp_q(v)`, renormalised.

@@ -210,6 +210,41 @@ impl SphereBSpline {
         })
     }
 
+    /// The velocity `s'(t)`: a tangent vector at `s(t)`, in radians per unit
+    /// of `t`, from the implicit function theorem,
+    /// `s'(t) = H^(-1) sum_j N_j'(t) l_s(p_j)` with `H` the Hessian of the
+    /// averaged squared distance at `s(t)` (Buss & Fillmore, section 3).
+    ///
+    /// At a knot of multiplicity `k` (where the curve may have a corner) the
+    /// one-sided velocity from the right is returned (from the left at the end
+    /// of the domain).
+    pub fn velocity(&self, t: f64) -> Result<Vec<f64>> {
+        let q = self.eval(t)?;
+        let span = self.knots.span(t)?;
+        let k = self.degree();
+        let ders = self.knots.basis_derivatives(span, t, 1);
+        let n = self.dim;
+        let mut weights = vec![0.0; k + 1];
+        self.knots.basis(span, t, &mut weights);
+        let total: f64 = weights.iter().sum();
+        weights.iter_mut().for_each(|w| *w /= total);
+        let pts = &self.points[(span - k) * n..(span + 1) * n];
+        let mut rhs = vec![0.0; n];
+        let mut l = vec![0.0; n];
+        for (p, dw) in pts.chunks_exact(n).zip(&ders[1]) {
+            crate::sphere::log_map(&q, p, &mut l);
+            rhs.iter_mut().zip(&l).for_each(|(r, lk)| *r += dw * lk);
+        }
+        let mut out = vec![0.0; n];
+        let ok = dispatch_dim!(n, |d| crate::average::hessian_solve(
+            d, pts, &weights, &q, &rhs, &mut out
+        ));
+        if !ok {
+            return Err(Error::IllPosed { margin: 0.0 }.at(format!("velocity at t = {t}")));
+        }
+        Ok(out)
+    }
+
     /// `count` samples evenly spaced over the domain, both ends included:
     /// `(t_j, s(t_j))`.
     pub fn sample(&self, count: usize, params: &AverageParams) -> Result<Vec<(f64, Vec<f64>)>> {

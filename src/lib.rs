@@ -18,6 +18,7 @@ pub(crate) mod dim;
 pub mod error;
 pub mod hemisphere;
 pub mod interpolate;
+pub mod rotation;
 pub mod sphere;
 
 pub use average::{average, weighted_average, Algorithm, Average, AverageParams};
@@ -28,3 +29,4 @@ pub use error::{Error, Result};
 pub use interpolate::{
     interpolate, interpolate_at, Interpolant, InterpolationParams, Parametrization, Solver,
 };
+pub use rotation::RotationSpline;

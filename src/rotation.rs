@@ -1,0 +1,160 @@
+//! Orientation paths: unit quaternions as spline curves on `S^3`.
+//!
+//! A rotation is a unit quaternion, stored as the point `[x, y, z, w]` of
+//! `S^3` (vector part first, scalar last: the order of glam, scipy and most
+//! game engines). `q` and `-q` are the same rotation, so before a spline is
+//! built through key orientations, signs are flipped so that neighbouring
+//! keys have `q_i . q_(i-1) >= 0`; otherwise the curve would take the long
+//! way round (MATH.md, "Quaternions").
+//!
+//! Because spherical averages are invariant under rotations of `S^3`, and
+//! left and right multiplication by a unit quaternion are such rotations, the
+//! resulting orientation curves do not depend on the choice of world or body
+//! frame.
+
+use glam::{DQuat, DVec3};
+
+use crate::error::{Error, Result};
+use crate::interpolate::{interpolate, interpolate_at, Interpolant, InterpolationParams};
+use crate::SphereBSpline;
+
+/// The point `[x, y, z, w]` of `S^3` for a quaternion.
+pub fn quat_to_point(q: DQuat) -> [f64; 4] {
+    [q.x, q.y, q.z, q.w]
+}
+
+/// The quaternion of a point `[x, y, z, w]` of `S^3`.
+///
+/// # Errors
+/// [`Error::DimensionMismatch`] unless `p` has 4 coordinates.
+pub fn point_to_quat(p: &[f64]) -> Result<DQuat> {
+    match p {
+        [x, y, z, w] => Ok(DQuat::from_xyzw(*x, *y, *z, *w)),
+        _ => Err(Error::DimensionMismatch {
+            index: 0,
+            expected: 4,
+            found: p.len(),
+        }),
+    }
+}
+
+/// Flips the signs of quaternions (in place) so that each has a
+/// non-negative dot product with its predecessor: same rotations, shortest
+/// arcs between neighbours.
+pub fn align_signs(points: &mut [[f64; 4]]) {
+    for i in 1..points.len() {
+        let d: f64 = (0..4).map(|k| points[i][k] * points[i - 1][k]).sum();
+        if d < 0.0 {
+            points[i].iter_mut().for_each(|x| *x = -*x);
+        }
+    }
+}
+
+/// An orientation spline: a B-spline curve on `S^3` through key rotations.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RotationSpline {
+    interp: Interpolant,
+}
+
+impl RotationSpline {
+    /// The spline through `keys` (signs aligned first), at the given `times`
+    /// (strictly increasing, for example keyframe times in seconds) or at
+    /// parameters from `params.parametrization` when `times` is `None`.
+    pub fn interpolate(
+        keys: &[DQuat],
+        times: Option<&[f64]>,
+        params: &InterpolationParams,
+    ) -> Result<Self> {
+        let mut pts: Vec<[f64; 4]> = keys.iter().map(|&q| quat_to_point(q)).collect();
+        align_signs(&mut pts);
+        let interp = match times {
+            Some(t) => interpolate_at(&pts, t, params)?,
+            None => interpolate(&pts, params)?,
+        };
+        Ok(RotationSpline { interp })
+    }
+
+    /// The underlying curve on `S^3`.
+    pub fn curve(&self) -> &SphereBSpline {
+        &self.interp.curve
+    }
+
+    /// The interpolation result (parameters, iterations, residual).
+    pub fn interpolant(&self) -> &Interpolant {
+        &self.interp
+    }
+
+    /// The parameter domain (the first and last key times).
+    pub fn domain(&self) -> (f64, f64) {
+        self.interp.curve.domain()
+    }
+
+    /// The orientation at `t`.
+    pub fn eval(&self, t: f64) -> Result<DQuat> {
+        point_to_quat(&self.interp.curve.eval(t)?)
+    }
+
+    /// The angular velocity at `t` in the space (world) frame, radians per
+    /// unit of `t`: the vector part of `2 q'(t) conj(q(t))`.
+    pub fn angular_velocity(&self, t: f64) -> Result<DVec3> {
+        let q = self.eval(t)?;
+        let dq = point_to_quat(&self.interp.curve.velocity(t)?)?;
+        let w = (dq * q.conjugate()) * 2.0;
+        Ok(DVec3::new(w.x, w.y, w.z))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rotation_two_keys_is_slerp() {
+        let a = DQuat::from_axis_angle(DVec3::new(1.0, 2.0, 0.5).normalize(), 0.4);
+        let b = DQuat::from_axis_angle(DVec3::new(-0.3, 1.0, 0.2).normalize(), 1.9);
+        let s =
+            RotationSpline::interpolate(&[a, b], None, &InterpolationParams::default()).unwrap();
+        assert_eq!(s.curve().degree(), 1);
+        for i in 0..=10 {
+            let t = i as f64 / 10.0;
+            let want = a.slerp(b, t);
+            let got = s.eval(t).unwrap();
+            assert!(
+                want.dot(got).abs() > 1.0 - 1e-14,
+                "t={t}: {want:?} vs {got:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn rotation_signs_are_aligned() {
+        let a = DQuat::from_rotation_z(0.1);
+        let b = -DQuat::from_rotation_z(0.5);
+        let s =
+            RotationSpline::interpolate(&[a, b], None, &InterpolationParams::default()).unwrap();
+        let mid = s.eval(0.5).unwrap();
+        // The short way: rotation by 0.3 about z, not the long way round.
+        assert!(mid.dot(DQuat::from_rotation_z(0.3)).abs() > 1.0 - 1e-14);
+    }
+
+    #[test]
+    fn rotation_angular_velocity_about_fixed_axis() {
+        // Keys rotating about z at a constant rate 0.5 rad per unit time:
+        // the spline turns about z only; the speed matches finite differences.
+        let keys: Vec<DQuat> = (0..6)
+            .map(|i| DQuat::from_rotation_z(0.5 * i as f64))
+            .collect();
+        let times: Vec<f64> = (0..6).map(|i| i as f64).collect();
+        let s = RotationSpline::interpolate(&keys, Some(&times), &InterpolationParams::default())
+            .unwrap();
+        for &t in &[0.5, 1.7, 2.5, 4.2] {
+            let w = s.angular_velocity(t).unwrap();
+            assert!(w.x.abs() < 1e-12 && w.y.abs() < 1e-12, "{w:?}");
+            let h = 1e-6;
+            let (q0, q1) = (s.eval(t - h).unwrap(), s.eval(t + h).unwrap());
+            let fd = (q1 * q0.conjugate()).to_axis_angle();
+            let rate = fd.1 * fd.0.z.signum() / (2.0 * h);
+            assert!((w.z - rate).abs() < 1e-7, "t={t}: {} vs {rate}", w.z);
+        }
+    }
+}
