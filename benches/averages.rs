@@ -1,3 +1,4 @@
+#![allow(missing_docs)] // criterion_group! generates undocumented functions
 //! Seed Table 1: one weighted average of 4 and of 12 points on S^2 and S^3,
 //! to about 16 digits, with A1 and A2 (points within 60 degrees of a random
 //! centre, random positive weights). Also the general run-time-dimension

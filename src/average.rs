@@ -27,7 +27,7 @@
 
 use crate::dim::{dispatch_dim, Dim, Dyn};
 use crate::error::{Error, Result};
-use crate::hemisphere::{find_hemisphere, Hemisphere};
+use crate::hemisphere::{find_hemisphere, Hemisphere, MIN_MARGIN};
 use crate::sphere::{cos_sinc, dot, norm};
 
 /// The iteration used to find the average.
@@ -70,8 +70,8 @@ pub struct AverageParams {
     pub algorithm: Algorithm,
     /// Stop when the residual `|sum_i w_i l_q(p_i)|` is at most this (radians);
     /// with [`Algorithm::A2`], the Newton step `|H^-1 g|` (the estimated
-    /// distance to the average) must be at most this too, unless the cap is
-    /// reached with the residual below it.
+    /// distance to the average) must also be at most [`NEWTON_STEP_FACTOR`]
+    /// times this, unless the cap is reached with the residual below it.
     /// Because the exact residual is blurred by rounding, the iteration also
     /// stops when the residual stops falling at a level below
     /// `NOISE_FLOOR_FACTOR` times this tolerance (it then counts as converged).
@@ -123,6 +123,14 @@ impl AverageParams {
 /// floor: it stops and reports convergence with the residual it reached.
 pub const NOISE_FLOOR_FACTOR: f64 = 16.0;
 
+/// With [`Algorithm::A2`], the iteration stops only once the Newton step
+/// `|H^-1 g|`, an estimate of the distance to the true average, is at most
+/// this multiple of the tolerance. The residual alone is not enough: at
+/// `|g| = tolerance` the point can still be `|g| / lambda_min(H)` away, more
+/// than the tolerance, and one more (cheap, quadratically convergent) step
+/// brings it to the rounding floor.
+pub const NEWTON_STEP_FACTOR: f64 = 0.25;
+
 /// A computed spherical weighted average.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Average {
@@ -134,16 +142,15 @@ pub struct Average {
     pub residual: f64,
 }
 
-/// Checked, normalised input: flat unit points and weights summing to 1.
-#[derive(Debug, Clone)]
-pub(crate) struct Prepared {
-    pub dim: usize,
-    pub points: Vec<f64>,
-    pub weights: Vec<f64>,
-}
-
-/// Checks one point and returns it normalised, flat; `index` names it in errors.
-pub(crate) fn prepare_point(p: &[f64], dim: usize, index: usize, out: &mut Vec<f64>) -> Result<()> {
+/// Checks one point and writes it, normalised, into `out` (`dim` entries);
+/// `index` names it in errors.
+#[inline]
+pub(crate) fn normalize_point_into(
+    p: &[f64],
+    dim: usize,
+    index: usize,
+    out: &mut [f64],
+) -> Result<()> {
     if p.len() != dim {
         return Err(Error::DimensionMismatch {
             index,
@@ -151,25 +158,45 @@ pub(crate) fn prepare_point(p: &[f64], dim: usize, index: usize, out: &mut Vec<f
             found: p.len(),
         });
     }
-    if p.iter().any(|x| !x.is_finite()) {
-        return Err(Error::NonFinitePoint { index });
+    let mut big = 0.0f64;
+    let mut sum = 0.0;
+    for &x in p {
+        if !x.is_finite() {
+            return Err(Error::NonFinitePoint { index });
+        }
+        big = big.max(x.abs());
+        sum += x * x;
     }
-    // Scale first so that huge or tiny (but non-zero) vectors normalise
-    // without overflow or underflow.
-    let big = p.iter().fold(0.0f64, |m, x| m.max(x.abs()));
     if big == 0.0 {
         return Err(Error::ZeroVector { index });
     }
-    let len = p.iter().map(|x| (x / big) * (x / big)).sum::<f64>().sqrt() * big;
-    if !(len > f64::MIN_POSITIVE) {
-        return Err(Error::ZeroVector { index });
+    if (1e-150..1e150).contains(&big) {
+        // No overflow or underflow possible in the squares.
+        let inv = 1.0 / sum.sqrt();
+        out.iter_mut().zip(p).for_each(|(o, x)| *o = x * inv);
+    } else {
+        // Scale first so that huge or tiny (but non-zero) vectors normalise
+        // without overflow or underflow.
+        let len = p.iter().map(|x| (x / big) * (x / big)).sum::<f64>().sqrt();
+        out.iter_mut()
+            .zip(p)
+            .for_each(|(o, x)| *o = (x / big) / len);
     }
-    out.extend(p.iter().map(|x| (x / big) / (len / big)));
     Ok(())
 }
 
-/// Checks weights (finite, non-negative, positive sum) and normalises them.
-pub(crate) fn prepare_weights(weights: &[f64]) -> Result<Vec<f64>> {
+/// Checks one point and appends it, normalised, to `out`.
+pub(crate) fn prepare_point(p: &[f64], dim: usize, index: usize, out: &mut Vec<f64>) -> Result<()> {
+    let at = out.len();
+    out.resize(at + dim, 0.0);
+    normalize_point_into(p, dim, index, &mut out[at..]).inspect_err(|_| out.truncate(at))
+}
+
+/// Checks weights (finite, non-negative, positive sum) and writes them,
+/// normalised to sum 1, into `out`.
+#[inline]
+pub(crate) fn normalize_weights_into(weights: &[f64], out: &mut [f64]) -> Result<()> {
+    let mut total = 0.0;
     for (index, &w) in weights.iter().enumerate() {
         if !w.is_finite() {
             return Err(Error::NonFiniteWeight { index });
@@ -177,8 +204,8 @@ pub(crate) fn prepare_weights(weights: &[f64]) -> Result<Vec<f64>> {
         if w < 0.0 {
             return Err(Error::NegativeWeight { index, value: w });
         }
+        total += w;
     }
-    let total: f64 = weights.iter().sum();
     if !(total > 0.0) {
         return Err(Error::ZeroTotalWeight);
     }
@@ -186,12 +213,29 @@ pub(crate) fn prepare_weights(weights: &[f64]) -> Result<Vec<f64>> {
         // Finite weights whose sum overflows: rescale before summing.
         let big = weights.iter().fold(0.0f64, |m, &w| m.max(w));
         let total: f64 = weights.iter().map(|w| w / big).sum();
-        return Ok(weights.iter().map(|w| (w / big) / total).collect());
+        out.iter_mut()
+            .zip(weights)
+            .for_each(|(o, w)| *o = (w / big) / total);
+        return Ok(());
     }
-    Ok(weights.iter().map(|w| w / total).collect())
+    let inv = 1.0 / total;
+    out.iter_mut().zip(weights).for_each(|(o, w)| *o = w * inv);
+    Ok(())
 }
 
-pub(crate) fn prepare<P: AsRef<[f64]>>(points: &[P], weights: &[f64]) -> Result<Prepared> {
+/// Checks weights and returns them normalised to sum 1.
+pub(crate) fn prepare_weights(weights: &[f64]) -> Result<Vec<f64>> {
+    let mut out = vec![0.0; weights.len()];
+    normalize_weights_into(weights, &mut out)?;
+    Ok(out)
+}
+
+/// Point sets up to this size, in up to 4 coordinates, are prepared on the
+/// stack: no allocation but the result's.
+const SMALL_POINTS: usize = 16;
+
+/// Checks the shape of the input; returns the ambient dimension.
+fn check_shape<P: AsRef<[f64]>>(points: &[P], weights: &[f64]) -> Result<usize> {
     if points.is_empty() {
         return Err(Error::Empty);
     }
@@ -205,15 +249,43 @@ pub(crate) fn prepare<P: AsRef<[f64]>>(points: &[P], weights: &[f64]) -> Result<
     if dim < 2 {
         return Err(Error::DimensionTooSmall { found: dim });
     }
-    let mut flat = Vec::with_capacity(points.len() * dim);
-    for (i, p) in points.iter().enumerate() {
-        prepare_point(p.as_ref(), dim, i, &mut flat)?;
+    Ok(dim)
+}
+
+/// Checks and normalises the input into `flat` and `w`, then averages.
+fn average_in<D: Dim, P: AsRef<[f64]>>(
+    d: D,
+    points: &[P],
+    weights: &[f64],
+    flat: &mut [f64],
+    w: &mut [f64],
+    params: &AverageParams,
+) -> Result<Average> {
+    let n = d.n();
+    for (i, (p, out)) in points.iter().zip(flat.chunks_exact_mut(n)).enumerate() {
+        normalize_point_into(p.as_ref(), n, i, out)?;
     }
-    Ok(Prepared {
-        dim,
-        points: flat,
-        weights: prepare_weights(weights)?,
-    })
+    normalize_weights_into(weights, w)?;
+    average_prepared(d, flat, w, params)
+}
+
+/// Runs [`average_in`] with stack buffers when the input is small.
+fn average_dispatch<D: Dim, P: AsRef<[f64]>>(
+    d: D,
+    points: &[P],
+    weights: &[f64],
+    params: &AverageParams,
+) -> Result<Average> {
+    let (m, n) = (points.len(), d.n());
+    if m <= SMALL_POINTS && n <= 4 {
+        let mut flat = [0.0; 4 * SMALL_POINTS];
+        let mut w = [0.0; SMALL_POINTS];
+        average_in(d, points, weights, &mut flat[..m * n], &mut w[..m], params)
+    } else {
+        let mut flat = vec![0.0; m * n];
+        let mut w = vec![0.0; m];
+        average_in(d, points, weights, &mut flat, &mut w, params)
+    }
 }
 
 /// The spherical weighted average of `points` with `weights`.
@@ -241,8 +313,8 @@ pub fn weighted_average<P: AsRef<[f64]>>(
     params: &AverageParams,
 ) -> Result<Average> {
     params.check()?;
-    let prep = prepare(points, weights)?;
-    dispatch_dim!(prep.dim, |d| average_prepared(d, &prep, params))
+    let dim = check_shape(points, weights)?;
+    dispatch_dim!(dim, |d| average_dispatch(d, points, weights, params))
 }
 
 /// The spherical average with equal weights. See [`weighted_average`].
@@ -260,43 +332,67 @@ pub fn weighted_average_general<P: AsRef<[f64]>>(
     params: &AverageParams,
 ) -> Result<Average> {
     params.check()?;
-    let prep = prepare(points, weights)?;
-    average_prepared(Dyn(prep.dim), &prep, params)
+    let dim = check_shape(points, weights)?;
+    average_dispatch(Dyn(dim), points, weights, params)
 }
 
-fn average_prepared<D: Dim>(d: D, prep: &Prepared, params: &AverageParams) -> Result<Average> {
+fn average_prepared<D: Dim>(
+    d: D,
+    points: &[f64],
+    w: &[f64],
+    params: &AverageParams,
+) -> Result<Average> {
     let n = d.n();
-    let mut mean = d.vector();
-    for (p, &w) in prep.points.chunks_exact(n).zip(&prep.weights) {
-        for (m, pk) in mean.as_mut().iter_mut().zip(p) {
-            *m += w * pk;
+    let mut centre = d.vector();
+    for (p, &wi) in points.chunks_exact(n).zip(w) {
+        for (m, pk) in centre.as_mut().iter_mut().zip(p) {
+            *m += wi * pk;
         }
     }
-    let w = &prep.weights;
-    let hemi = find_hemisphere(&prep.points, n, |i| w[i] > 0.0, Some(mean.as_ref()));
-    let centre = match hemi {
-        Hemisphere::Open { centre, .. } => centre,
-        Hemisphere::None { margin } => return Err(Error::IllPosed { margin }),
+    // The quick test (every point of non-zero weight on the positive side of
+    // the Euclidean mean) settles nearly every input without Wolfe's algorithm.
+    let margin = MIN_MARGIN * norm(centre.as_ref());
+    let quick = points
+        .chunks_exact(n)
+        .zip(w)
+        .all(|(p, &wi)| wi == 0.0 || dot(p, centre.as_ref()) > margin);
+    if quick {
+        let len = norm(centre.as_ref());
+        centre.as_mut().iter_mut().for_each(|x| *x /= len);
+    } else {
+        match find_hemisphere(points, n, |i| w[i] > 0.0, None) {
+            Hemisphere::Open { centre: c, .. } => centre.as_mut().copy_from_slice(&c),
+            Hemisphere::None { margin } => return Err(Error::IllPosed { margin }),
+        }
+    }
+    let run = |q: D::Vector| {
+        solve(
+            d,
+            points,
+            w,
+            q,
+            params.algorithm,
+            params.tolerance,
+            params.max_iterations,
+        )
+    };
+    let Some(init) = &params.initial else {
+        return run(centre).into_average();
     };
     let mut q = d.vector();
-    match &params.initial {
-        Some(init) => {
-            let mut v = Vec::with_capacity(n);
-            prepare_point(init, n, 0, &mut v)
-                .map_err(|e| Error::InvalidParameter(format!("initial guess: {e}")))?;
-            q.as_mut().copy_from_slice(&v);
-        }
-        None => q.as_mut().copy_from_slice(&centre),
+    normalize_point_into(init, n, 0, q.as_mut())
+        .map_err(|e| Error::InvalidParameter(format!("initial guess: {e}")))?;
+    let out = run(q);
+    // f has other critical points (on S^1 a second minimum the long way
+    // round, on S^d saddles), and an iteration started far from the average
+    // can end on one. The average is the only critical point in the open
+    // hemisphere around `centre`: keep the answer only if it lies there.
+    if out.converged && dot(out.point.as_ref(), centre.as_ref()) <= 0.0 {
+        let spent = out.iterations;
+        let mut again = run(centre);
+        again.iterations += spent;
+        return again.into_average();
     }
-    let out = solve(
-        d,
-        &prep.points,
-        w,
-        q,
-        params.algorithm,
-        params.tolerance,
-        params.max_iterations,
-    );
     out.into_average()
 }
 
@@ -343,6 +439,16 @@ pub(crate) fn solve<D: Dim>(
     let newton = algorithm == Algorithm::A2;
     let mut g = d.vector();
     let mut h = d.matrix();
+    let m = weights.len();
+    let mut stack = [Angle::default(); 2 * SMALL_POINTS];
+    let mut heap = Vec::new();
+    let (mut angles, mut angles_new) = if m <= SMALL_POINTS {
+        let (a, b) = stack.split_at_mut(SMALL_POINTS);
+        (&mut a[..m], &mut b[..m])
+    } else {
+        heap.resize(2 * m, Angle::default());
+        heap.split_at_mut(m)
+    };
     let mut res = evaluate(
         d,
         points,
@@ -350,6 +456,8 @@ pub(crate) fn solve<D: Dim>(
         q.as_ref(),
         g.as_mut(),
         newton.then_some(&mut h),
+        angles,
+        None,
     );
     let mut q_new = d.vector();
     let mut g_new = d.vector();
@@ -363,7 +471,9 @@ pub(crate) fn solve<D: Dim>(
         // `kappa` times that far away (`kappa = 1 / lambda_min(H)`), and one
         // more step then lands on the rounding floor.
         let took_newton = newton && newton_step(d, &mut h, q.as_ref(), g.as_ref(), step.as_mut());
-        if res <= tolerance && !(took_newton && norm(step.as_ref()) > tolerance) {
+        if res <= tolerance
+            && !(took_newton && norm(step.as_ref()) > NEWTON_STEP_FACTOR * tolerance)
+        {
             break;
         }
         if iterations >= max_iterations {
@@ -379,6 +489,7 @@ pub(crate) fn solve<D: Dim>(
             step.as_mut().copy_from_slice(g.as_ref());
         }
         exp_step(q.as_ref(), step.as_ref(), q_new.as_mut());
+        let near = norm(step.as_ref()) <= INCREMENTAL_STEP;
         let mut res_new = evaluate(
             d,
             points,
@@ -386,6 +497,8 @@ pub(crate) fn solve<D: Dim>(
             q_new.as_ref(),
             g_new.as_mut(),
             newton.then_some(&mut h_new),
+            angles_new,
+            near.then_some(&*angles),
         );
         if took_newton && !(res_new < res) && res > NOISE_FLOOR_FACTOR * tolerance {
             // The Newton step overshot: take the A1 step from q instead. It
@@ -400,6 +513,7 @@ pub(crate) fn solve<D: Dim>(
             }
             iterations += 1;
             exp_step(q.as_ref(), g.as_ref(), q_new.as_mut());
+            let near = norm(g.as_ref()) <= INCREMENTAL_STEP;
             res_new = evaluate(
                 d,
                 points,
@@ -407,6 +521,8 @@ pub(crate) fn solve<D: Dim>(
                 q_new.as_ref(),
                 g_new.as_mut(),
                 newton.then_some(&mut h_new),
+                angles_new,
+                near.then_some(&*angles),
             );
         }
         if !(res_new < res) && res <= NOISE_FLOOR_FACTOR * tolerance {
@@ -416,6 +532,7 @@ pub(crate) fn solve<D: Dim>(
         std::mem::swap(&mut q, &mut q_new);
         std::mem::swap(&mut g, &mut g_new);
         std::mem::swap(&mut h, &mut h_new);
+        std::mem::swap(&mut angles, &mut angles_new);
         res = res_new;
     }
     Solved {
@@ -442,7 +559,17 @@ pub(crate) fn hessian_solve<D: Dim>(
 ) -> bool {
     let mut g = d.vector();
     let mut h = d.matrix();
-    evaluate(d, points, weights, q, g.as_mut(), Some(&mut h));
+    let mut angles = vec![Angle::default(); weights.len()];
+    evaluate(
+        d,
+        points,
+        weights,
+        q,
+        g.as_mut(),
+        Some(&mut h),
+        &mut angles,
+        None,
+    );
     newton_step(d, &mut h, q, rhs, out)
 }
 
@@ -457,14 +584,47 @@ fn exp_step(q: &[f64], v: &[f64], out: &mut [f64]) {
     out.iter_mut().for_each(|o| *o *= inv);
 }
 
+/// The angle from the current iterate to one point, with its sine and
+/// cosine (`s = |p - (p.q) q|`, `c = p.q`), kept from one evaluation to the next.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct Angle {
+    theta: f64,
+    s: f64,
+    c: f64,
+}
+
+/// Steps up to this length (radians) update the angles incrementally
+/// instead of calling `atan2`: `|theta_new - theta_old| <= |step|` (triangle
+/// inequality), and for `|x| <= 1e-2` the series in [`angle_change`] is exact
+/// to `x^11 / 11 < 1e-23`, far below rounding.
+pub(crate) const INCREMENTAL_STEP: f64 = 1e-2;
+
+/// `theta_new - theta_old` from the sines and cosines of both angles:
+/// `delta = atan(sin(delta) / cos(delta))` with
+/// `sin(delta) = s c_old - c s_old` and `cos(delta) = c c_old + s s_old`,
+/// and `atan x = x - x^3/3 + x^5/5 - x^7/7 + x^9/9` for the small `x` at hand.
+/// The rounding error is that of `atan2(s, c)` itself: a few ulps of the
+/// inputs `s` and `c`.
+#[inline(always)]
+fn angle_change(old: &Angle, s: f64, c: f64) -> f64 {
+    let x = (s * old.c - c * old.s) / (c * old.c + s * old.s);
+    let x2 = x * x;
+    x * (1.0 - x2 * (1.0 / 3.0 - x2 * (1.0 / 5.0 - x2 * (1.0 / 7.0 - x2 / 9.0))))
+}
+
 /// Computes `g = sum_i w_i l_q(p_i)` and returns `|g|`; with `hess`, also
 /// `H + q q^T` (the Hessian of `f` on the tangent plane, made invertible on
 /// the normal line), row-major.
 ///
 /// Per point, with `c = p.q`, `r = p - c q`, `s = |r| = sin(theta)`:
-/// `l_q(p) = (theta / s) r` and `theta cot(theta) = theta c / s`, so one
-/// `atan2` per point is the only transcendental call.
+/// `l_q(p) = (theta / s) r` and `theta cot(theta) = theta c / s`, so the
+/// angle is the only transcendental quantity. It is `atan2(s, c)`, or, when
+/// `prev` holds the angles at a point at most [`INCREMENTAL_STEP`] away,
+/// the previous angle plus the change (see [`angle_change`]), which needs no
+/// transcendental call at all. Each point's `(theta, s, c)` is stored in
+/// `angles` for the next evaluation.
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 fn evaluate<D: Dim>(
     d: D,
     points: &[f64],
@@ -472,6 +632,8 @@ fn evaluate<D: Dim>(
     q: &[f64],
     g: &mut [f64],
     hess: Option<&mut D::Matrix>,
+    angles: &mut [Angle],
+    prev: Option<&[Angle]>,
 ) -> f64 {
     let n = d.n();
     g.iter_mut().for_each(|x| *x = 0.0);
@@ -483,7 +645,7 @@ fn evaluate<D: Dim>(
         f
     });
     let mut sum_cot = 0.0;
-    for (p, &w) in points.chunks_exact(n).zip(weights) {
+    for (i, (p, &w)) in points.chunks_exact(n).zip(weights).enumerate() {
         if w == 0.0 {
             continue;
         }
@@ -493,7 +655,11 @@ fn evaluate<D: Dim>(
         }
         let s2 = dot(r, r);
         let s = s2.sqrt();
-        let theta = s.atan2(c);
+        let theta = match prev {
+            Some(prev) => prev[i].theta + angle_change(&prev[i], s, c),
+            None => s.atan2(c),
+        };
+        angles[i] = Angle { theta, s, c };
         let f = if s > 0.0 {
             theta / s
         } else if c > 0.0 {
@@ -509,20 +675,23 @@ fn evaluate<D: Dim>(
             let tc = c * f;
             sum_cot += w * tc;
             if s2 > 0.0 {
+                // Only the lower triangle: the Cholesky factor reads no more.
                 let a = w * (1.0 - tc) / s2;
                 for i in 0..n {
-                    for j in 0..n {
-                        m[i * n + j] += a * r[i] * r[j];
+                    let ar = a * r[i];
+                    for j in 0..=i {
+                        m[i * n + j] += ar * r[j];
                     }
                 }
             }
         }
     }
     if let Some(m) = hess {
-        // H + q q^T = sum_cot (I - q q^T) + sum a r r^T + q q^T.
+        // H + q q^T = sum_cot (I - q q^T) + sum a r r^T + q q^T (lower triangle).
         for i in 0..n {
-            for j in 0..n {
-                m[i * n + j] += (1.0 - sum_cot) * q[i] * q[j];
+            let bq = (1.0 - sum_cot) * q[i];
+            for j in 0..=i {
+                m[i * n + j] += bq * q[j];
             }
             m[i * n + i] += sum_cot;
         }
@@ -530,7 +699,8 @@ fn evaluate<D: Dim>(
     norm(g)
 }
 
-/// Solves `(H + q q^T) step = g` by Cholesky in place (`h` is overwritten).
+/// Solves `(H + q q^T) step = g` by Cholesky in place (`h` is overwritten;
+/// only its lower triangle is read).
 /// Returns `false`, leaving `step` unspecified, when the matrix is not
 /// positive definite; the caller then takes an A1 step.
 #[inline(always)]

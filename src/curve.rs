@@ -69,8 +69,13 @@ impl SphereBSpline {
         Self::with_knots(control_points, KnotVector::bezier(control_points.len())?)
     }
 
-    pub(crate) fn from_parts(dim: usize, points: Vec<f64>, knots: KnotVector) -> Self {
-        SphereBSpline { dim, points, knots }
+    /// A curve from checked unit control points (flat) and knots for them;
+    /// the spans are still checked for open hemispheres, as in
+    /// [`SphereBSpline::with_knots`].
+    pub(crate) fn from_parts(dim: usize, points: Vec<f64>, knots: KnotVector) -> Result<Self> {
+        let curve = SphereBSpline { dim, points, knots };
+        curve.check_spans()?;
+        Ok(curve)
     }
 
     fn check_spans(&self) -> Result<()> {
@@ -310,7 +315,12 @@ impl<D: Dim> SampleKernel<D> {
     /// coordinates). `t` must be in the domain. With `check_hemisphere` the
     /// blended points are tested for an open hemisphere first (the quick
     /// mean test, then Wolfe's algorithm); without it the caller vouches
-    /// for it. The start is `warm` if given, else the normalised mean.
+    /// for it (a warm start runs the test anyway, to find a hemisphere
+    /// centre). The start is `warm` if given, else the normalised mean (or
+    /// the hemisphere centre where the mean fails the quick test); an
+    /// answer reached from `warm` that lies outside the open hemisphere
+    /// around that start is another critical point, and the solve is
+    /// redone from the start (iterations of both solves counted).
     ///
     /// Returns the kernel's result even when it did not converge (see
     /// [`Solved::converged`]), and [`Error::IllPosed`] when no average exists.
@@ -349,7 +359,9 @@ impl<D: Dim> SampleKernel<D> {
                 qm[k] += w * p[k];
             }
         }
-        if check_hemisphere {
+        // A warm start needs the centre of an open hemisphere holding the
+        // blended points, to vet the answer it leads to (see below).
+        if check_hemisphere || warm.is_some() {
             let quick = scratch
                 .points
                 .chunks_exact(n)
@@ -363,12 +375,37 @@ impl<D: Dim> SampleKernel<D> {
                 }
             }
         }
-        if let Some(w) = warm {
-            qm.copy_from_slice(w);
-        }
         let len = dot(qm, qm).sqrt();
         qm.iter_mut().for_each(|x| *x /= len);
-        Ok(solve(
+        let mut spent = 0;
+        if let Some(w) = warm {
+            // f has other critical points (on S^1 a second local minimum the
+            // long way round, on S^d saddles), and Newton's method or A1
+            // started far away can converge to one of them. The average lies
+            // in the spherical convex hull of the points, so in every open
+            // hemisphere holding them, here the one centred on `q`; those
+            // other critical points lie outside it (the tests check this on
+            // random wide sets). Keep the warm-started answer only if it
+            // lies there, else start again from `q`.
+            let mut start = self.d.vector();
+            start.as_mut().copy_from_slice(w);
+            let len = dot(w, w).sqrt();
+            start.as_mut().iter_mut().for_each(|x| *x /= len);
+            let solved = solve(
+                self.d,
+                &scratch.points,
+                &scratch.weights,
+                start,
+                self.algorithm,
+                self.tolerance,
+                self.max_iterations,
+            );
+            if dot(solved.point.as_ref(), q.as_ref()) > 0.0 {
+                return Ok(solved);
+            }
+            spent = solved.iterations;
+        }
+        let mut solved = solve(
             self.d,
             &scratch.points,
             &scratch.weights,
@@ -376,6 +413,8 @@ impl<D: Dim> SampleKernel<D> {
             self.algorithm,
             self.tolerance,
             self.max_iterations,
-        ))
+        );
+        solved.iterations += spent;
+        Ok(solved)
     }
 }

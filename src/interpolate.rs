@@ -17,9 +17,13 @@
 //!   - [`Solver::Collocation`] (default), `p_j <- exp_(p_j)(x_j)` with
 //!     `A x = e` solved by banded LU: exact in the flat limit, so each
 //!     iteration removes all but the curvature part of the error. It starts
-//!     from the normalised Euclidean interpolant `A^(-1) c`. It takes a few
-//!     iterations where the fixed point takes tens, and measures faster (see
-//!     `BENCHMARKS.md`).
+//!     from the normalised Euclidean interpolant `A^(-1) c` (or from the
+//!     points themselves where that start has a span with no open
+//!     hemisphere). It takes a few iterations where the fixed point takes
+//!     tens, and measures faster (see `BENCHMARKS.md`). On wide curves a
+//!     full step can overshoot, even cycle: a step that does not lower the
+//!     largest miss is retried at half length (each try counts as an
+//!     iteration).
 //!
 //! The residual reported is the largest miss `max_i theta(s(t_i), c_i)` in
 //! radians.
@@ -124,15 +128,21 @@ impl Interpolant {
     }
 }
 
+/// Consecutive interpolation points closer than this many radians are the
+/// same point ([`Error::DuplicatePoints`]): rounding alone (normalising,
+/// then measuring the angle) leaves copies of one point a few `1e-16` apart.
+pub const DUPLICATE_ANGLE: f64 = 8.0 * f64::EPSILON;
+
 /// The parameters `t_0..t_n` of `points` (unit vectors, flat) under a
-/// parametrisation. Consecutive equal points are an error.
+/// parametrisation. Consecutive equal points (less than
+/// [`DUPLICATE_ANGLE`] apart) are an error.
 pub fn parameters(points: &[f64], dim: usize, kind: Parametrization) -> Result<Vec<f64>> {
     let pts: Vec<&[f64]> = points.chunks_exact(dim).collect();
     let mut t = Vec::with_capacity(pts.len());
     t.push(0.0);
     for i in 1..pts.len() {
         let d = angle(pts[i - 1], pts[i]);
-        if d == 0.0 {
+        if d < DUPLICATE_ANGLE {
             return Err(Error::DuplicatePoints { index: i - 1 });
         }
         let step = match kind {
@@ -226,8 +236,13 @@ fn interpolate_impl<P: AsRef<[f64]>>(
     let knots = KnotVector::new(averaged_knots(&t, degree), degree, count)?;
     let (ctrl, iterations, residual) =
         dispatch_dim!(dim, |d| solve_control_points(d, &flat, &t, &knots, params))?;
+    // The solver only evaluates the curve at the t_i; a span in between can
+    // still blend points with no open hemisphere (two antipodal points, for
+    // example, interpolated at t = 0 and 1 by weights 1 and 0).
+    let curve =
+        SphereBSpline::from_parts(dim, ctrl, knots).map_err(|e| e.at("interpolating curve"))?;
     Ok(Interpolant {
-        curve: SphereBSpline::from_parts(dim, ctrl, knots),
+        curve,
         params: t,
         points: flat.chunks_exact(dim).map(|p| p.to_vec()).collect(),
         requested_degree: params.degree,
@@ -346,34 +361,84 @@ fn solve_control_points<D: Dim>(
     let mut resid = vec![0.0; count * n];
     let degree = knots.degree();
     let mut warm = d.vector();
+    // The collocation step is exact only in the flat limit; on wide curves
+    // a full step can overshoot (and cycle, or reach control points with no
+    // open hemisphere). So the last accepted state is kept, and a step that
+    // fails to lower the miss is retried at half length from it.
+    let mut base = lu.as_ref().map(|_| Base {
+        ctrl: ctrl.clone(),
+        step: vec![0.0; count * n],
+        on_curve: on_curve.clone(),
+        miss: f64::INFINITY,
+        alpha: 0.0,
+    });
+    let mut from_targets = lu.is_none();
     let mut iteration = 0;
     loop {
-        let mut miss = 0.0f64;
-        for i in 0..count {
-            warm.as_mut().copy_from_slice(&on_curve[i * n..(i + 1) * n]);
-            let sol = kernel
-                .eval(
-                    &mut scratch,
-                    knots.knots(),
-                    degree,
-                    count,
-                    |j| &ctrl[j * n..(j + 1) * n],
-                    t[i],
-                    Some(warm.as_ref()),
-                    true,
-                )
-                .and_then(|s| s.into_average())
-                .map_err(|e| {
-                    e.at(format!(
-                        "interpolation point {i} (t = {}), solver iteration {iteration}",
-                        t[i]
-                    ))
-                })?;
-            on_curve[i * n..(i + 1) * n].copy_from_slice(&sol.point);
-            let e = &mut resid[i * n..(i + 1) * n];
-            log_map(&sol.point, &targets[i * n..(i + 1) * n], e);
-            miss = miss.max(norm(e));
+        let evaluated = (|| -> Result<f64> {
+            let mut miss = 0.0f64;
+            for i in 0..count {
+                warm.as_mut().copy_from_slice(&on_curve[i * n..(i + 1) * n]);
+                let sol = kernel
+                    .eval(
+                        &mut scratch,
+                        knots.knots(),
+                        degree,
+                        count,
+                        |j| &ctrl[j * n..(j + 1) * n],
+                        t[i],
+                        Some(warm.as_ref()),
+                        true,
+                    )
+                    .and_then(|s| s.into_average())
+                    .map_err(|e| {
+                        e.at(format!(
+                            "interpolation point {i} (t = {}), solver iteration {iteration}",
+                            t[i]
+                        ))
+                    })?;
+                on_curve[i * n..(i + 1) * n].copy_from_slice(&sol.point);
+                let e = &mut resid[i * n..(i + 1) * n];
+                log_map(&sol.point, &targets[i * n..(i + 1) * n], e);
+                miss = miss.max(norm(e));
+            }
+            Ok(miss)
+        })();
+        if let Some(b) = base.as_mut() {
+            let worse = match &evaluated {
+                Ok(miss) => !(*miss < b.miss),
+                Err(e) => matches!(
+                    e.root(),
+                    Error::IllPosed { .. } | Error::NoConvergence { .. }
+                ),
+            };
+            if worse && iteration < params.max_iterations {
+                if b.alpha > MIN_STEP {
+                    // Back to the accepted state, half the step.
+                    iteration += 1;
+                    b.alpha *= 0.5;
+                    ctrl.copy_from_slice(&b.ctrl);
+                    on_curve.copy_from_slice(&b.on_curve);
+                    apply_step(&mut ctrl, &b.step, b.alpha, n);
+                    continue;
+                }
+                if b.alpha == 0.0 && !from_targets {
+                    // The Euclidean start is unusable: start from the targets.
+                    iteration += 1;
+                    from_targets = true;
+                    ctrl.copy_from_slice(targets);
+                    on_curve.copy_from_slice(targets);
+                    continue;
+                }
+            }
+            if worse && iteration == params.max_iterations && b.miss.is_finite() {
+                return Err(Error::NoConvergence {
+                    iterations: iteration,
+                    residual: b.miss,
+                });
+            }
         }
+        let miss = evaluated?;
         if miss <= params.tolerance {
             return Ok((ctrl, iteration, miss));
         }
@@ -387,18 +452,46 @@ fn solve_control_points<D: Dim>(
         if let Some(lu) = &lu {
             lu.solve(&mut resid, n);
         }
-        for (p, e) in ctrl.chunks_exact_mut(n).zip(resid.chunks_exact_mut(n)) {
-            // Carry the correction to p's tangent plane, then walk along it.
-            let off = dot(e, p);
-            e.iter_mut()
-                .zip(p.iter())
-                .for_each(|(ek, pk)| *ek -= off * pk);
-            let (c, s) = cos_sinc(norm(e));
-            p.iter_mut()
-                .zip(e.iter())
-                .for_each(|(pk, ek)| *pk = c * *pk + s * ek);
-            let l = norm(p);
-            p.iter_mut().for_each(|x| *x /= l);
+        if let Some(b) = base.as_mut() {
+            b.ctrl.copy_from_slice(&ctrl);
+            b.step.copy_from_slice(&resid);
+            b.on_curve.copy_from_slice(&on_curve);
+            b.miss = miss;
+            b.alpha = 1.0;
         }
+        apply_step(&mut ctrl, &resid, 1.0, n);
+    }
+}
+
+/// The state a damped collocation step returns to.
+struct Base {
+    ctrl: Vec<f64>,
+    step: Vec<f64>,
+    on_curve: Vec<f64>,
+    /// Its largest miss (infinite before the first evaluation).
+    miss: f64,
+    /// Fraction of `step` last tried (0 before the first step).
+    alpha: f64,
+}
+
+/// The smallest fraction of a collocation step tried before the step is
+/// taken even though it does not lower the miss.
+const MIN_STEP: f64 = 1.0 / 1024.0;
+
+/// Moves each control point `p_j` by `alpha` times its correction `step_j`,
+/// carried to `p_j`'s tangent plane, along the great circle.
+fn apply_step(ctrl: &mut [f64], step: &[f64], alpha: f64, n: usize) {
+    let mut e = vec![0.0; n];
+    for (p, x) in ctrl.chunks_exact_mut(n).zip(step.chunks_exact(n)) {
+        let off = alpha * dot(x, p);
+        e.iter_mut()
+            .zip(x.iter().zip(p.iter()))
+            .for_each(|(ek, (xk, pk))| *ek = alpha * xk - off * pk);
+        let (c, s) = cos_sinc(norm(&e));
+        p.iter_mut()
+            .zip(e.iter())
+            .for_each(|(pk, ek)| *pk = c * *pk + s * ek);
+        let l = norm(p);
+        p.iter_mut().for_each(|x| *x /= l);
     }
 }

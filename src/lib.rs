@@ -1,13 +1,4 @@
-//! # sphspline
-//!
-//! Spherical weighted averages and the spline curves on the sphere built on
-//! them, after S. R. Buss and J. P. Fillmore, "Spherical averages and
-//! applications to spherical splines and interpolation", ACM Transactions on
-//! Graphics 20(2), 2001.
-//!
-//! - [`weighted_average`]: the point of `S^d` minimising the weighted sum of
-//!   squared geodesic distances, by Newton's method (A2) or the tangent-plane
-//!   fixed point (A1).
+//! Spline curves on the sphere after Buss & Fillmore (README.md has the overview).
 
 pub mod average;
 pub mod batch;
@@ -18,6 +9,7 @@ pub(crate) mod dim;
 pub mod error;
 pub mod hemisphere;
 pub mod interpolate;
+pub mod random;
 pub mod rotation;
 pub mod sphere;
 

@@ -1,0 +1,57 @@
+#![allow(missing_docs)] // criterion_group! generates undocumented functions
+//! Seed Table 2: interpolating spline curves through 4 and 12 points on S^2
+//! and S^3: the control-point solve alone, then with 64 and 256 evenly spaced
+//! curve points. Also the talk's fixed-point solver beside the default
+//! collocation solver, which is how the default was chosen.
+
+use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion};
+use sphspline::{interpolate, AverageParams, InterpolationParams, Solver};
+
+mod support;
+
+fn table2(c: &mut Criterion) {
+    let mut g = c.benchmark_group("interpolate");
+    for &dim in &[3usize, 4] {
+        for &n in &[4usize, 12] {
+            let mut rng = support::rng(11 + (dim * 100 + n) as u64);
+            let inputs: Vec<Vec<Vec<f64>>> = (0..32)
+                .map(|_| {
+                    let c = support::unit(&mut rng, dim);
+                    support::points_around(&mut rng, &c, n, 60f64.to_radians())
+                })
+                .collect();
+            for solver in [Solver::Collocation, Solver::FixedPoint] {
+                let params = InterpolationParams {
+                    solver,
+                    ..Default::default()
+                };
+                let name = match solver {
+                    Solver::Collocation => "collocation",
+                    Solver::FixedPoint => "fixed-point",
+                };
+                for &samples in &[0usize, 64, 256] {
+                    if solver == Solver::FixedPoint && samples > 0 {
+                        continue;
+                    }
+                    let id = format!("{name}/S{}/{n}pts/{samples}samples", dim - 1);
+                    let mut k = 0;
+                    let avg = AverageParams::default();
+                    g.bench_function(BenchmarkId::from_parameter(id), |b| {
+                        b.iter(|| {
+                            k = (k + 1) % inputs.len();
+                            let it = interpolate(black_box(&inputs[k]), &params).unwrap();
+                            if samples > 0 {
+                                black_box(it.curve.sample(samples, &avg).unwrap());
+                            }
+                            black_box(it)
+                        })
+                    });
+                }
+            }
+        }
+    }
+    g.finish();
+}
+
+criterion_group!(benches, table2);
+criterion_main!(benches);
