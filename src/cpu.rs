@@ -79,19 +79,67 @@ pub fn evaluate_curve_range(
         .for_each(|(c, ((pts, st), its))| {
             let first = start + c * CHUNK;
             let mut scratch = SampleScratch::default();
-            let mut prev: Option<(u32, [f64; 4])> = None;
+            let mut history = History::default();
             for j in 0..pts.len() {
                 let i = first + j;
-                let curve = batch.sample(i).0;
-                let warm = prev.filter(|p| p.0 == curve).map(|p| p.1);
-                let (p, s, n) = sample_with(batch, i, warm.as_ref(), params, &mut scratch);
+                let (curve, t) = batch.sample(i);
+                let even = i < batch.even_len();
+                let warm = history.predict(curve, even);
+                let (p, s, n) = sample_with(batch, (curve, t), warm.as_ref(), params, &mut scratch);
                 pts[j] = p;
                 st[j] = s;
                 its[j] = n;
-                prev = (s == Status::Converged).then_some((curve, p));
+                history.record(curve, even, s == Status::Converged, p);
             }
         });
     out
+}
+
+/// The last converged samples of the curve being swept, for warm starts.
+///
+/// Evenly spaced samples `s(t_(j-3)), s(t_(j-2)), s(t_(j-1))` predict
+/// `s(t_j) ~ 3 s(t_(j-1)) - 3 s(t_(j-2)) + s(t_(j-3))` to `O(h^3)` (quadratic
+/// extrapolation; `h` the spacing), about `1e-9` rad for a thousand samples
+/// of a curve, so one Newton step usually lands on the rounding floor.
+/// Fewer samples, or explicit `(curve, t)` pairs (arbitrary order), warm
+/// start from the last sample alone.
+#[derive(Debug, Default)]
+struct History {
+    curve: u32,
+    even: bool,
+    len: usize,
+    last: [[f64; 4]; 3],
+}
+
+impl History {
+    fn predict(&self, curve: u32, even: bool) -> Option<[f64; 4]> {
+        if self.len == 0 || self.curve != curve || self.even != even {
+            return None;
+        }
+        let [a, b, c] = &self.last;
+        if !even || self.len < 3 {
+            return Some(*a);
+        }
+        let mut q = [0.0; 4];
+        for k in 0..4 {
+            q[k] = 3.0 * a[k] - 3.0 * b[k] + c[k];
+        }
+        Some(q)
+    }
+
+    fn record(&mut self, curve: u32, even: bool, converged: bool, p: [f64; 4]) {
+        if !converged {
+            self.len = 0;
+            return;
+        }
+        if self.len == 0 || self.curve != curve || self.even != even {
+            self.len = 0;
+            self.curve = curve;
+            self.even = even;
+        }
+        self.last = [p, self.last[0], self.last[1]];
+        self.len = (self.len + 1).min(3);
+    }
 }
 
 /// Evaluates output sample `i` of `batch`, starting from `warm` if given.
@@ -102,17 +150,22 @@ pub fn evaluate_sample(
     warm: Option<&[f64; 4]>,
     params: &CpuParams,
 ) -> ([f64; 4], Status, u32) {
-    sample_with(batch, i, warm, params, &mut SampleScratch::default())
+    sample_with(
+        batch,
+        batch.sample(i),
+        warm,
+        params,
+        &mut SampleScratch::default(),
+    )
 }
 
 fn sample_with(
     batch: &CurveBatch,
-    i: usize,
+    (c, t): (u32, f64),
     warm: Option<&[f64; 4]>,
     params: &CpuParams,
     scratch: &mut SampleScratch,
 ) -> ([f64; 4], Status, u32) {
-    let (c, t) = batch.sample(i);
     let desc = &batch.curves[c as usize];
     let knots = batch.curve_knots(desc);
     let pts = &batch.points[desc.point_offset as usize..][..desc.point_count as usize];

@@ -1,1 +1,34 @@
-fn main() {}
+//! `sphspline`: spherical weighted averages and B-spline curves on the
+//! sphere from the command line. Run `sphspline --help`, or start with
+//! `sphspline demo`.
+//!
+//! Exit codes: 0 success (also when standard output is closed early);
+//! 1 runtime failure (GPU or I/O error, no convergence, validation above
+//! tolerance, no GPU for `validate`); 2 invalid input or usage (nothing is
+//! written to the output).
+
+use std::process::ExitCode;
+
+use clap::Parser;
+
+mod cli;
+
+use cli::error::{CliResult, Kind};
+
+fn main() -> ExitCode {
+    match run() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            if e.kind != Kind::BrokenPipe {
+                eprintln!("error: {e}");
+            }
+            e.exit_code()
+        }
+    }
+}
+
+fn run() -> CliResult {
+    // clap prints help and version itself and exits 0; usage errors exit 2.
+    let args = cli::args::Cli::parse();
+    cli::commands::run(args)
+}

@@ -1,0 +1,278 @@
+// sphere.wgsl: the spherical weighted average in f32, shared by both kernels.
+//
+// The average of points p_i with weights w_i minimises
+// f(q) = 1/2 sum_i w_i theta(q, p_i)^2; at the minimum the weighted log maps
+// cancel, g(q) = sum_i w_i log_q(p_i) = 0 (Buss & Fillmore 2001). The CPU
+// twin of this file is `sphspline::average::solve`/`evaluate` (same stopping
+// rule, same safeguard), which runs in f64.
+//
+// Each kernel defines `fn gradient(q: vec4<f32>, newton: bool, dim: u32) -> Eval`
+// over its own point source (the k + 1 control points of a curve sample, or
+// a point set in storage) by calling `accumulate` per point and
+// `finish_eval` at the end; `solve` below runs the iteration on it. Points
+// are 4-vectors throughout: on S^2 the w coordinate is 0 and stays 0, since
+// every update is a linear combination of q and the p_i.
+
+// Cheap hemisphere test margin: a sample is decided on the GPU when every
+// point of non-zero weight has q0 . p > HEMISPHERE_MARGIN, q0 the normalised
+// Euclidean mean. The margin is far above the f32 rounding of the dot product
+// (a few 1e-7), so a pass proves an open hemisphere exists; samples that fail
+// (ill-posed, or nearly so, where f32 would be inaccurate anyway) go to the
+// host's exact f64 decision.
+const HEMISPHERE_MARGIN: f32 = 1e-3;
+
+// When a step fails to lower |g| and |g| is already below this multiple of
+// the tolerance, the iteration has reached the f32 rounding floor: it stops
+// and reports convergence. Rust twin: `sphspline::average::NOISE_FLOOR_FACTOR`.
+const NOISE_FLOOR_FACTOR: f32 = 16.0;
+
+// In f32, |g| itself is only known to a few 1e-7 when the points are spread
+// (each term w_i log_q(p_i), up to pi/2 long, carries a relative rounding of
+// a few ulp), so a stall below this level is the floor whatever the
+// tolerance asked for. Stopping there (converged) keeps a tolerance below the
+// f32 floor from turning accurate samples into NOT_CONVERGED ones; with the
+// default tolerance NOISE_FLOOR_FACTOR * tolerance is larger anyway. A stall
+// for any other reason is not expected this close to the answer: A1 is a
+// contraction there and Newton converges quadratically.
+const F32_RESIDUAL_FLOOR: f32 = 1e-6;
+
+// Smallest pivot accepted in the Cholesky factorisation of H + q q^T (whose
+// eigenvalues are 1 in the normal direction and about theta cot theta in the
+// tangent plane); below it the Newton step is skipped for an A1 step.
+const MIN_PIVOT: f32 = 1e-6;
+
+// The current iterate q with the quantities every point term needs.
+// `q` itself need not be exactly unit (f32 normalisation leaves an error of an
+// ulp or so); the terms below are computed for the direction q / |q|, so that
+// no normal component leaks into g.
+struct Frame {
+    q: vec4<f32>,
+    // |q|^2 and 1 / |q|^2, 1 / |q|.
+    qq: f32,
+    inv_qq: f32,
+    inv_len: f32,
+}
+
+fn make_frame(q: vec4<f32>) -> Frame {
+    let qq = dot(q, q);
+    return Frame(q, qq, 1.0 / qq, 1.0 / sqrt(qq));
+}
+
+// Running sums over the points.
+struct Accum {
+    // g = sum_i w_i log_q(p_i).
+    g: vec4<f32>,
+    // sum_i w_i (1 - theta_i cot theta_i) / sin^2 theta_i  r_i r_i^T (Newton only).
+    m: mat4x4<f32>,
+    // sum_i w_i theta_i cot theta_i (Newton only).
+    sum_cot: f32,
+}
+
+fn new_accum() -> Accum {
+    return Accum(vec4<f32>(0.0), mat4x4<f32>(vec4<f32>(0.0), vec4<f32>(0.0), vec4<f32>(0.0), vec4<f32>(0.0)), 0.0);
+}
+
+// Adds w log_q(p) (and, with `newton`, the Hessian terms) for one point.
+//
+// With e = p - q, the tangent part r = p - (p.q^) q^ equals
+// e - (e.q / q.q) q: computed from e, it is accurate relative to |r| even
+// when p is close to q, where p - (p.q) q would lose the digits of r to the
+// cancellation. theta = atan2(|r|, p.q^) (never acos), and
+// log_q(p) = theta / |r| r; both are invariant under scaling p, so an f32
+// point a rounding away from unit length costs nothing.
+fn accumulate(acc: ptr<function, Accum>, fr: Frame, p: vec4<f32>, w: f32, newton: bool) {
+    let e = p - fr.q;
+    let eq = dot(e, fr.q);
+    let r = e - (eq * fr.inv_qq) * fr.q;
+    // p.q^ = (e.q + q.q) / |q|.
+    let c = (eq + fr.qq) * fr.inv_len;
+    let s2 = dot(r, r);
+    let s = sqrt(s2);
+    let theta = atan2_poly(s, c);
+    // theta / sin(theta); at s = 0 the point is q (factor 1) or -q (no
+    // direction: the CPU uses 0, and such samples are never hemisphere-valid).
+    let f = select(select(0.0, 1.0, c > 0.0), theta / s, s > 0.0);
+    (*acc).g += (w * f) * r;
+    if newton {
+        // theta cot theta = c theta / s = c f.
+        let tc = c * f;
+        (*acc).sum_cot += w * tc;
+        if s2 > 0.0 {
+            let a = w * (1.0 - tc) / s2;
+            let ar = a * r;
+            (*acc).m += mat4x4<f32>(ar * r.x, ar * r.y, ar * r.z, ar * r.w);
+        }
+    }
+}
+
+// The sums at q, ready for a step.
+struct Eval {
+    // g = sum_i w_i log_q(p_i), tangent at q.
+    g: vec4<f32>,
+    // |g|: the residual the tolerance applies to (radians).
+    res: f32,
+    // H + q^ q^T (Newton only): the Hessian of f on the tangent plane, made
+    // invertible on the normal line; on S^2 the unused w row is the identity.
+    hess: mat4x4<f32>,
+}
+
+fn finish_eval(acc: Accum, fr: Frame, newton: bool, dim: u32) -> Eval {
+    var ev: Eval;
+    ev.g = acc.g;
+    ev.res = sqrt(dot(acc.g, acc.g));
+    if newton {
+        // H + q^ q^T = sum_cot (I - q^ q^T) + sum a r r^T + q^ q^T.
+        let qh = fr.q * fr.inv_len;
+        let b = (1.0 - acc.sum_cot) * qh;
+        var h = acc.m + mat4x4<f32>(b * qh.x, b * qh.y, b * qh.z, b * qh.w);
+        h[0][0] += acc.sum_cot;
+        h[1][1] += acc.sum_cot;
+        h[2][2] += acc.sum_cot;
+        h[3][3] = select(h[3][3] + acc.sum_cot, 1.0, dim == 3u);
+        ev.hess = h;
+    }
+    return ev;
+}
+
+// exp_q(v) = cos|v| q + (sin|v| / |v|) v, renormalised (v tangent at q).
+fn exp_map(q: vec4<f32>, v: vec4<f32>) -> vec4<f32> {
+    let cs = cos_sinc(sqrt(dot(v, v)));
+    let p = cs.x * (q * inverse_len(q)) + cs.y * v;
+    return p * inverse_len(p);
+}
+
+fn inverse_len(v: vec4<f32>) -> f32 {
+    return 1.0 / sqrt(dot(v, v));
+}
+
+struct NewtonStep {
+    step: vec4<f32>,
+    ok: bool,
+}
+
+// Solves (H + q^ q^T) step = g by Cholesky (unrolled 4 x 4); `ok` is false
+// when a pivot falls below MIN_PIVOT (H not safely positive definite, as
+// happens far from the answer when some theta_i > pi/2), and the caller then
+// takes the A1 step. The exact step is tangent; its rounding in the normal
+// direction is removed.
+fn newton_step(ev: Eval, fr: Frame) -> NewtonStep {
+    let a = ev.hess;
+    let d0 = a[0][0];
+    if !(d0 > MIN_PIVOT) { return NewtonStep(vec4<f32>(0.0), false); }
+    let l00 = sqrt(d0);
+    let l10 = a[0][1] / l00;
+    let l20 = a[0][2] / l00;
+    let l30 = a[0][3] / l00;
+    let d1 = a[1][1] - l10 * l10;
+    if !(d1 > MIN_PIVOT) { return NewtonStep(vec4<f32>(0.0), false); }
+    let l11 = sqrt(d1);
+    let l21 = (a[1][2] - l20 * l10) / l11;
+    let l31 = (a[1][3] - l30 * l10) / l11;
+    let d2 = a[2][2] - l20 * l20 - l21 * l21;
+    if !(d2 > MIN_PIVOT) { return NewtonStep(vec4<f32>(0.0), false); }
+    let l22 = sqrt(d2);
+    let l32 = (a[2][3] - l30 * l20 - l31 * l21) / l22;
+    let d3 = a[3][3] - l30 * l30 - l31 * l31 - l32 * l32;
+    if !(d3 > MIN_PIVOT) { return NewtonStep(vec4<f32>(0.0), false); }
+    let l33 = sqrt(d3);
+    // L y = g.
+    let g = ev.g;
+    let y0 = g.x / l00;
+    let y1 = (g.y - l10 * y0) / l11;
+    let y2 = (g.z - l20 * y0 - l21 * y1) / l22;
+    let y3 = (g.w - l30 * y0 - l31 * y1 - l32 * y2) / l33;
+    // L^T x = y.
+    let x3 = y3 / l33;
+    let x2 = (y2 - l32 * x3) / l22;
+    let x1 = (y1 - l21 * x2 - l31 * x3) / l11;
+    let x0 = (y0 - l10 * x1 - l20 * x2 - l30 * x3) / l00;
+    var x = vec4<f32>(x0, x1, x2, x3);
+    x -= (dot(x, fr.q) * fr.inv_qq) * fr.q;
+    return NewtonStep(x, true);
+}
+
+struct Solved {
+    q: vec4<f32>,
+    status: u32,
+    iterations: u32,
+}
+
+// The iteration from q0 (unit), mirroring `sphspline::average::solve`:
+// A1 steps q <- exp_q(g(q)), or with FLAG_NEWTON Newton steps
+// q <- exp_q((H + q q^T)^-1 g) safeguarded by A1 (a step that does not lower
+// |g| is retried as an A1 step). Stops with CONVERGED when |g| <= tolerance,
+// or when a step fails to lower |g| below max(NOISE_FLOOR_FACTOR * tolerance,
+// F32_RESIDUAL_FLOOR) (the rounding floor; the previous iterate is kept); with NOT_CONVERGED after
+// max_iterations steps.
+fn solve(q0: vec4<f32>, dim: u32) -> Solved {
+    let newton = (params.flags & FLAG_NEWTON) != 0u;
+    let tol = params.tolerance;
+    let noise_floor = max(NOISE_FLOOR_FACTOR * tol, F32_RESIDUAL_FLOOR);
+    var q = q0;
+    var ev = gradient(q, newton, dim);
+    var iterations = 0u;
+    var status = STATUS_CONVERGED;
+    loop {
+        if ev.res <= tol {
+            break;
+        }
+        if iterations >= params.max_iterations {
+            status = STATUS_NOT_CONVERGED;
+            break;
+        }
+        iterations += 1u;
+        var step = ev.g;
+        var took_newton = false;
+        if newton {
+            let ns = newton_step(ev, make_frame(q));
+            if ns.ok {
+                step = ns.step;
+                took_newton = true;
+            }
+        }
+        var q_new = exp_map(q, step);
+        var ev_new = gradient(q_new, newton, dim);
+        if took_newton && !(ev_new.res < ev.res) && ev.res > noise_floor {
+            // The Newton step overshot: take the A1 step from q instead.
+            iterations += 1u;
+            q_new = exp_map(q, ev.g);
+            ev_new = gradient(q_new, newton, dim);
+        }
+        if !(ev_new.res < ev.res) && ev.res <= noise_floor {
+            // Rounding floor: |g| can fall no further; keep q.
+            break;
+        }
+        q = q_new;
+        ev = ev_new;
+    }
+    return Solved(q, status, iterations);
+}
+
+// The start of the iteration and the cheap hemisphere test, from the
+// unnormalised weighted mean m = sum_i w_i p_i: q0 = m / |m|, valid when
+// every point of non-zero weight has q0 . p > HEMISPHERE_MARGIN. Kernels call
+// `mean_accumulate` per point, then `mean_start`, then `mean_check` per point.
+fn mean_start(m: vec4<f32>) -> vec4<f32> {
+    let mm = dot(m, m);
+    // A tiny |m| means the points nearly cancel: not for the GPU to decide.
+    if !(mm > 1e-12) {
+        return vec4<f32>(0.0);
+    }
+    return m * (1.0 / sqrt(mm));
+}
+
+fn mean_check(q0: vec4<f32>, p: vec4<f32>) -> bool {
+    return dot(q0, p) > HEMISPHERE_MARGIN;
+}
+
+// Writes output element `local` (the chunk's output buffer holds the chunk
+// alone: element 0 is sample chunk_base).
+fn write_sample(local: u32, s: Solved) {
+    samples[local].point = array<f32, 4>(s.q.x, s.q.y, s.q.z, s.q.w);
+    samples[local].status = s.status;
+    samples[local].iterations = s.iterations;
+}
+
+fn write_undecided(local: u32) {
+    write_sample(local, Solved(vec4<f32>(0.0), STATUS_UNDECIDED, 0u));
+}

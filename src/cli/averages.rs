@@ -1,0 +1,309 @@
+//! `average`: one spherical weighted average or a batch, from JSON or NPY.
+//!
+//! Sets on `S^2` and `S^3` go through one [`AverageBatch`] on the engine;
+//! sets in other dimensions are computed on the CPU with
+//! [`weighted_average`]. The residual `|sum_i w_i log_q(p_i)|` is computed
+//! in `f64` at the returned point whichever engine found it.
+
+use rayon::prelude::*;
+use serde_json::Value;
+
+use sphspline::sphere::{log_map, norm};
+use sphspline::{weighted_average, AverageBatch, AverageParams, Error, Status};
+
+use super::backend::Runner;
+use super::curves::npy_point_sets;
+use super::error::{CliError, CliResult};
+use super::json::{fmt_f64, xyz_to_latlon, Doc, Out};
+use super::npy;
+use super::output::{Format, Target};
+
+/// One point set as read.
+#[derive(Debug, Clone)]
+pub struct Set {
+    /// The points (any non-zero length).
+    pub points: Vec<Vec<f64>>,
+    /// The weights (equal if none were given).
+    pub weights: Vec<f64>,
+}
+
+/// One computed average.
+#[derive(Debug, Clone)]
+pub struct Avg {
+    /// The average, a unit vector.
+    pub point: Vec<f64>,
+    /// Iterations taken.
+    pub iterations: usize,
+    /// `|sum_i w_i log_q(p_i)|` at the average, radians.
+    pub residual: f64,
+}
+
+fn parse_set(doc: &Doc, v: &Value, at: &str, latlon: bool) -> CliResult<Set> {
+    let m = doc.object(v, at)?;
+    doc.check_fields(m, at, &["points", "weights"], &[])?;
+    let pts = m
+        .get("points")
+        .ok_or_else(|| doc.err(at, "missing field \"points\" (see --help for the format)"))?;
+    let points = doc.points(pts, at, "point", latlon)?;
+    let weights = match m.get("weights") {
+        Some(w) => doc.numbers(w, &super::json::join(at, "\"weights\""))?,
+        None => vec![1.0; points.len()],
+    };
+    Ok(Set { points, weights })
+}
+
+/// Reads `average` JSON input: one set, or `{"batch": [...]}`. Returns
+/// whether it was a batch, and the sets.
+pub fn parse_json(doc: &Doc, latlon: bool) -> CliResult<(bool, Vec<Set>)> {
+    let top = doc.object(&doc.root, "")?;
+    if let Some(b) = top.get("batch") {
+        doc.check_fields(top, "", &["batch"], &[])?;
+        let items = doc.array(b, "\"batch\"")?;
+        let sets = items
+            .iter()
+            .enumerate()
+            .map(|(i, v)| parse_set(doc, v, &format!("average {i}"), latlon))
+            .collect::<CliResult<Vec<_>>>()?;
+        return Ok((true, sets));
+    }
+    Ok((false, vec![parse_set(doc, &doc.root, "", latlon)?]))
+}
+
+/// Reads `--points P.npy [--weights W.npy]`.
+pub fn from_npy(
+    p: &std::path::Path,
+    w: Option<&std::path::Path>,
+    latlon: bool,
+) -> CliResult<Vec<Set>> {
+    let pname = p.display().to_string();
+    let sets = npy_point_sets(&npy::read(p)?, &pname, latlon)?;
+    let n = sets.first().map_or(0, |s| s.len());
+    let weights = match w {
+        Some(w) => Some(super::curves::npy_rows(
+            &npy::read(w)?,
+            &w.display().to_string(),
+            sets.len(),
+            Some(n),
+            "weights",
+        )?),
+        None => None,
+    };
+    Ok(sets
+        .into_iter()
+        .enumerate()
+        .map(|(i, points)| Set {
+            weights: weights
+                .as_ref()
+                .map_or_else(|| vec![1.0; points.len()], |w| w[i].clone()),
+            points,
+        })
+        .collect())
+}
+
+/// `|sum_i w_i log_q(p_i)|` (points unit, weights summing to 1).
+fn residual<'a>(points: impl Iterator<Item = &'a [f64]>, weights: &[f64], q: &[f64]) -> f64 {
+    let mut g = vec![0.0; q.len()];
+    let mut l = vec![0.0; q.len()];
+    for (p, &w) in points.zip(weights) {
+        if w == 0.0 {
+            continue;
+        }
+        log_map(q, p, &mut l);
+        g.iter_mut().zip(&l).for_each(|(gk, lk)| *gk += w * lk);
+    }
+    norm(&g)
+}
+
+/// Computes every average. `single` drops the `average 0` location from
+/// messages. Returns the backend name (`"cpu"` when no set went through the
+/// batch) and the averages in order.
+pub fn compute(
+    sets: &[Set],
+    runner: &Runner,
+    params: &AverageParams,
+    name: &str,
+    single: bool,
+) -> CliResult<(&'static str, Vec<Avg>)> {
+    let lib = |i: usize, e: Error| {
+        let e = if single {
+            e
+        } else {
+            e.at(format!("average {i}"))
+        };
+        CliError::from_lib(name, &e)
+    };
+    let unwrap_single = |e: Error| match e {
+        Error::At { location, source } if single && location == "average 0" => *source,
+        e => e,
+    };
+    let in_batch: Vec<usize> = (0..sets.len())
+        .filter(|&i| matches!(sets[i].points.first().map(|p| p.len()), Some(3 | 4)))
+        .collect();
+    let mut out: Vec<Option<Avg>> = vec![None; sets.len()];
+    if !in_batch.is_empty() {
+        let mut batch = AverageBatch::new();
+        for &i in &in_batch {
+            let s = &sets[i];
+            // Index the batch by the input's index, so messages name it.
+            let r = batch.push(&s.points, &s.weights);
+            if let Err(e) = r {
+                let e = match e {
+                    Error::At { source, .. } => *source,
+                    e => e,
+                };
+                return Err(lib(i, e));
+            }
+        }
+        let res = runner
+            .evaluate_averages(&batch)
+            .map_err(|e| CliError::from_lib(name, &unwrap_single(e)))?;
+        for (k, &i) in in_batch.iter().enumerate() {
+            match res.status[k] {
+                Status::Converged => {}
+                Status::NotConverged => {
+                    let at = if single {
+                        String::new()
+                    } else {
+                        format!("average {i}: ")
+                    };
+                    return Err(CliError::runtime(format!(
+                        "{name}: {at}no convergence after {} iterations (raise --max-iterations or --tolerance)",
+                        res.iterations[k]
+                    )));
+                }
+                Status::IllPosed => {
+                    // The CPU says exactly why (with the margin).
+                    let s = &sets[i];
+                    let e = weighted_average(&s.points, &s.weights, params)
+                        .err()
+                        .unwrap_or(Error::IllPosed { margin: 0.0 });
+                    return Err(lib(i, e));
+                }
+            }
+            let desc = &batch.sets[k];
+            let dim = desc.dim as usize;
+            let range = desc.point_offset as usize..(desc.point_offset + desc.point_count) as usize;
+            let q = &res.points[k][..dim];
+            let r = residual(
+                batch.points[range.clone()].iter().map(|p| &p[..dim]),
+                &batch.weights[range],
+                q,
+            );
+            out[i] = Some(Avg {
+                point: q.to_vec(),
+                iterations: res.iterations[k] as usize,
+                residual: r,
+            });
+        }
+    }
+    let rest: Vec<(usize, Result<Avg, Error>)> = (0..sets.len())
+        .into_par_iter()
+        .filter(|i| out[*i].is_none())
+        .map(|i| {
+            let s = &sets[i];
+            let r = weighted_average(&s.points, &s.weights, params).map(|a| Avg {
+                point: a.point,
+                iterations: a.iterations,
+                residual: a.residual,
+            });
+            (i, r)
+        })
+        .collect();
+    for (i, r) in rest {
+        out[i] = Some(r.map_err(|e| lib(i, e))?);
+    }
+    let backend = if in_batch.is_empty() {
+        "cpu"
+    } else {
+        runner.name()
+    };
+    Ok((
+        backend,
+        out.into_iter()
+            .map(|a| a.expect("every set computed"))
+            .collect(),
+    ))
+}
+
+/// Writes the averages to `target`.
+pub fn write(
+    avgs: &[Avg],
+    batch: bool,
+    backend: &str,
+    algorithm: &str,
+    target: &Target,
+    latlon: bool,
+) -> CliResult {
+    let point = |p: &[f64]| -> Vec<f64> {
+        if latlon && p.len() == 3 {
+            xyz_to_latlon(p).to_vec()
+        } else {
+            p.to_vec()
+        }
+    };
+    let one = |a: &Avg| {
+        vec![
+            ("average", Out::nums(&point(&a.point))),
+            ("iterations", Out::Int(a.iterations as u64)),
+            ("residual", Out::Num(a.residual)),
+            ("algorithm", Out::Str(algorithm.to_string())),
+        ]
+    };
+    let dims = || -> CliResult<usize> {
+        let d = avgs.first().map_or(3, |a| a.point.len());
+        match avgs.iter().position(|a| a.point.len() != d) {
+            Some(i) => Err(CliError::input(format!(
+                "CSV and NPY output need every average in one dimension: average 0 has {d} \
+                 coordinates, average {i} has {} (use JSON)",
+                avgs[i].point.len()
+            ))),
+            None => Ok(if latlon { 2 } else { d }),
+        }
+    };
+    match target.format {
+        Format::Json => {
+            let doc = if batch {
+                Out::Obj(vec![
+                    (
+                        "averages",
+                        Out::Arr(avgs.iter().map(|a| Out::Obj(one(a))).collect()),
+                    ),
+                    ("backend", Out::Str(backend.to_string())),
+                ])
+            } else {
+                let mut f = one(&avgs[0]);
+                f.push(("backend", Out::Str(backend.to_string())));
+                Out::Obj(f)
+            };
+            target.write_text(&doc.to_text())
+        }
+        Format::Csv => {
+            let d = dims()?;
+            let names: Vec<String> = match (d, latlon) {
+                (2, true) => vec!["lat".into(), "lon".into()],
+                (3, _) => ["x", "y", "z"].map(String::from).to_vec(),
+                (4, _) => ["x", "y", "z", "w"].map(String::from).to_vec(),
+                _ => (0..d).map(|k| format!("x{k}")).collect(),
+            };
+            let mut o = format!("average,{},iterations,residual\n", names.join(","));
+            for (i, a) in avgs.iter().enumerate() {
+                o.push_str(&i.to_string());
+                for x in point(&a.point) {
+                    o.push(',');
+                    o.push_str(&fmt_f64(x));
+                }
+                o.push_str(&format!(",{},{}\n", a.iterations, fmt_f64(a.residual)));
+            }
+            target.write_text(&o)
+        }
+        Format::Npy => {
+            let d = dims()?;
+            let path = target.path.as_ref().expect("NPY output has a path");
+            let data: Vec<f64> = avgs.iter().flat_map(|a| point(&a.point)).collect();
+            let mut f = super::output::AtomicFile::create(path)?;
+            npy::write_all(f.writer(), &[avgs.len(), d], &data)
+                .map_err(|e| CliError::write(&path.display().to_string(), &e))?;
+            f.commit()
+        }
+    }
+}

@@ -1,0 +1,548 @@
+//! The subcommands: flags resolved into settings, then run.
+
+use std::io::Write as _;
+use std::path::Path;
+
+use sphspline::engine::BACKEND_ENV;
+use sphspline::gpu::ADAPTER_ENV;
+use sphspline::{
+    AverageBatch, AverageParams, Backend, Engine, InterpolationParams, Parametrization,
+    ValidationReport,
+};
+
+use super::args::{
+    AverageArgs, BackendArg, Cli, Command, CurveArgs, EngineArgs, EvalArgs, InfoArgs,
+    InterpolateArgs, ParametrizationArg, ReportFormat, ValidateArgs,
+};
+use super::averages;
+use super::backend::{EngineKnobs, Runner};
+use super::curves::{self, Job, Settings};
+use super::demo;
+use super::error::{CliError, CliResult};
+use super::json::{Doc, Out};
+use super::output::{self, Target};
+
+/// Runs the command line.
+pub fn run(cli: Cli) -> CliResult {
+    match cli.command {
+        Command::Demo(a) => demo::run(&a),
+        Command::Average(a) => average(&a),
+        Command::Eval(a) => eval(&a),
+        Command::Interpolate(a) => interpolate_cmd(&a),
+        Command::Validate(a) => validate(&a),
+        Command::Info(a) => info(&a),
+    }
+}
+
+fn knobs(e: &EngineArgs) -> EngineKnobs {
+    EngineKnobs::new(e.algorithm, e.tolerance, e.max_iterations)
+}
+
+fn average_params(e: &EngineArgs) -> AverageParams {
+    let k = knobs(e);
+    let mut p = AverageParams::default();
+    if let Some(a) = k.algorithm {
+        p.algorithm = a;
+    }
+    if let Some(t) = k.tolerance {
+        p.tolerance = t;
+    }
+    if let Some(m) = k.max_iterations {
+        p.max_iterations = usize::try_from(m).unwrap_or(usize::MAX);
+    }
+    p
+}
+
+/// The library's parametrization for a flag value.
+pub fn parametrization(p: ParametrizationArg) -> Parametrization {
+    match p {
+        ParametrizationArg::Uniform => Parametrization::Uniform,
+        ParametrizationArg::Chordal => Parametrization::Chordal,
+        ParametrizationArg::Centripetal => Parametrization::Centripetal,
+    }
+}
+
+fn settings(
+    c: &CurveArgs,
+    e: &EngineArgs,
+    par: ParametrizationArg,
+    interpolating: bool,
+) -> Settings {
+    let avg = average_params(e);
+    let mut interpolation = InterpolationParams::default();
+    interpolation.average.algorithm = avg.algorithm;
+    if interpolating {
+        if let Some(t) = e.tolerance {
+            interpolation.tolerance = t;
+        }
+        if let Some(m) = e.max_iterations {
+            interpolation.max_iterations = usize::try_from(m).unwrap_or(usize::MAX);
+        }
+    }
+    Settings {
+        samples: c.samples,
+        degree: c.degree,
+        latlon: c.latlon,
+        parametrization: parametrization(par),
+        interpolation,
+        average: if interpolating {
+            AverageParams {
+                algorithm: avg.algorithm,
+                ..AverageParams::default()
+            }
+        } else {
+            avg
+        },
+    }
+}
+
+fn average(a: &AverageArgs) -> CliResult {
+    let target = Target::resolve(&a.out)?;
+    let (name, batch, sets) = match &a.points {
+        Some(p) => (
+            p.display().to_string(),
+            true,
+            averages::from_npy(p, a.weights.as_deref(), a.latlon)?,
+        ),
+        None => {
+            let (name, text) = output::read_input(a.input.as_deref())?;
+            let doc = Doc::parse(&name, text)?;
+            let (batch, sets) = averages::parse_json(&doc, a.latlon)?;
+            (name, batch, sets)
+        }
+    };
+    let runner = Runner::new(a.engine.backend, &knobs(&a.engine), sets.len())?;
+    let params = average_params(&a.engine);
+    let (backend, avgs) = averages::compute(&sets, &runner, &params, &name, !batch)?;
+    let algorithm = if backend == "gpu" {
+        runner.algorithm()
+    } else {
+        params.algorithm
+    };
+    averages::write(&avgs, batch, backend, algorithm.name(), &target, a.latlon)
+}
+
+fn finish_curves(
+    jobs: &[Job],
+    s: &Settings,
+    engine: &EngineArgs,
+    target: &Target,
+    plot: Option<&Path>,
+    title: &str,
+) -> CliResult {
+    let runner = Runner::new(engine.backend, &knobs(engine), curves::total_samples(jobs))?;
+    // The picture first, into a temporary file: a bad --plot path fails the
+    // run before any output is written.
+    let picture = plot
+        .map(|p| curves::plot_jobs(jobs, p, title))
+        .transpose()?;
+    curves::write_jobs(jobs, &runner, &s.average, target, s.latlon)?;
+    if let Some((file, line)) = picture {
+        if let Some(f) = file {
+            f.commit()?;
+        }
+        eprintln!("{line}");
+    }
+    Ok(())
+}
+
+fn eval(a: &EvalArgs) -> CliResult {
+    let target = Target::resolve(&a.out)?;
+    let s = settings(&a.curve, &a.engine, ParametrizationArg::Chordal, false);
+    let jobs = match &a.control_points {
+        Some(c) => curves::eval_from_npy(c, a.knots.as_deref(), &s)?,
+        None => {
+            let (name, text) = output::read_input(a.input.as_deref())?;
+            curves::parse_eval(&Doc::parse(&name, text)?, &s)?
+        }
+    };
+    finish_curves(
+        &jobs,
+        &s,
+        &a.engine,
+        &target,
+        a.curve.plot.as_deref(),
+        "sphspline eval",
+    )
+}
+
+fn interpolate_cmd(a: &InterpolateArgs) -> CliResult {
+    let target = Target::resolve(&a.out)?;
+    let s = settings(&a.curve, &a.engine, a.parametrization, true);
+    let jobs = match &a.points {
+        Some(p) => curves::interpolate_from_npy(p, a.params.as_deref(), &s)?,
+        None => {
+            let (name, text) = output::read_input(a.input.as_deref())?;
+            curves::parse_interpolate(&Doc::parse(&name, text)?, &s)?
+        }
+    };
+    // The interpolation tolerance and cap are the solver's, not the samples'.
+    let mut engine = a.engine.clone();
+    engine.tolerance = None;
+    engine.max_iterations = None;
+    finish_curves(
+        &jobs,
+        &s,
+        &engine,
+        &target,
+        a.curve.plot.as_deref(),
+        "sphspline interpolate",
+    )
+}
+
+/// What `validate` compares.
+enum Work {
+    Curves(sphspline::CurveBatch),
+    Averages(AverageBatch),
+}
+
+fn validate(a: &ValidateArgs) -> CliResult {
+    let curve_args = CurveArgs {
+        samples: a.samples,
+        degree: a.degree,
+        latlon: a.latlon,
+        plot: None,
+    };
+    let engine_args = EngineArgs {
+        backend: BackendArg::Gpu,
+        algorithm: a.algorithm,
+        tolerance: None,
+        max_iterations: None,
+    };
+    let work = match &a.input {
+        None => Work::Curves(demo::validation_batch()?),
+        Some(p) => {
+            let (name, text) = output::read_input(Some(p))?;
+            let doc = Doc::parse(&name, text)?;
+            let first_curve = doc
+                .root
+                .get("curves")
+                .and_then(|c| c.as_array())
+                .and_then(|c| c.first());
+            let jobs = if doc.root.get("curves").is_none() {
+                None
+            } else if first_curve.is_some_and(|c| c.get("points").is_some()) {
+                let s = settings(&curve_args, &engine_args, a.parametrization, true);
+                Some(curves::parse_interpolate(&doc, &s)?)
+            } else {
+                let s = settings(&curve_args, &engine_args, a.parametrization, false);
+                Some(curves::parse_eval(&doc, &s)?)
+            };
+            match jobs {
+                Some(jobs) => {
+                    if let Some((i, j)) = jobs
+                        .iter()
+                        .enumerate()
+                        .find(|(_, j)| !matches!(j.curve.dim(), 3 | 4))
+                    {
+                        return Err(CliError::input(format!(
+                            "{name}: curve {i}: validate compares batches of curves on S^2 and \
+                             S^3; this one has {} coordinates",
+                            j.curve.dim()
+                        )));
+                    }
+                    let refs: Vec<&Job> = jobs.iter().collect();
+                    Work::Curves(curves::make_batch(&refs)?)
+                }
+                None => {
+                    let (_, sets) = averages::parse_json(&doc, a.latlon)?;
+                    let mut batch = AverageBatch::new();
+                    for s in &sets {
+                        batch
+                            .push(&s.points, &s.weights)
+                            .map_err(|e| CliError::from_lib(&name, &e))?;
+                    }
+                    Work::Averages(batch)
+                }
+            }
+        }
+    };
+    let runner = Runner::new(
+        BackendArg::Gpu,
+        &EngineKnobs::new(a.algorithm, None, None),
+        usize::MAX,
+    )
+    .map_err(|e| CliError::runtime(format!("validate needs a GPU, and there is none: {e}")))?;
+    if !runner.is_gpu() {
+        return Err(CliError::runtime(format!(
+            "validate needs a GPU, but {BACKEND_ENV}={} selects the CPU",
+            Runner::env_override().unwrap_or_default()
+        )));
+    }
+    let report = match &work {
+        Work::Curves(b) => runner.validate_curves(b),
+        Work::Averages(b) => runner.validate_averages(b),
+    }
+    .expect("the runner has a GPU")
+    .map_err(|e| CliError::from_lib("", &e))?;
+    let pass = report.max_error <= a.max_error && report.status_mismatches == 0;
+    let worst = report.worst_sample.map(|i| match &work {
+        Work::Curves(b) => {
+            let (c, t) = b.sample(i);
+            format!("sample {i}: curve {c}, t = {t}")
+        }
+        Work::Averages(_) => format!("average {i}"),
+    });
+    let text = match a.format {
+        ReportFormat::Text => report_text(&report, worst.as_deref(), a.max_error, pass),
+        ReportFormat::Json => Out::Obj(vec![
+            ("adapter", Out::Str(report.adapter.clone())),
+            ("samples", Out::Int(report.samples as u64)),
+            ("max_error", Out::Num(report.max_error)),
+            ("mean_error", Out::Num(report.mean_error)),
+            (
+                "worst_sample",
+                report
+                    .worst_sample
+                    .map_or(Out::Str(String::new()), |i| Out::Int(i as u64)),
+            ),
+            (
+                "status_mismatches",
+                Out::Int(report.status_mismatches as u64),
+            ),
+            ("gpu_seconds", Out::Num(report.gpu_time.as_secs_f64())),
+            ("cpu_seconds", Out::Num(report.cpu_time.as_secs_f64())),
+            ("max_error_allowed", Out::Num(a.max_error)),
+            ("pass", Out::Str(if pass { "yes" } else { "no" }.into())),
+        ])
+        .to_text(),
+    };
+    output::write_stdout(text.as_bytes())?;
+    if pass {
+        Ok(())
+    } else {
+        Err(CliError::runtime(format!(
+            "validation failed: max error {:e} rad (allowed {:e}), {} status mismatches",
+            report.max_error, a.max_error, report.status_mismatches
+        )))
+    }
+}
+
+fn report_text(r: &ValidationReport, worst: Option<&str>, allowed: f64, pass: bool) -> String {
+    let mut o = String::new();
+    let mut line = |k: &str, v: String| o.push_str(&format!("{k:<19} {v}\n"));
+    line("adapter", r.adapter.clone());
+    line("samples", r.samples.to_string());
+    line(
+        "max error",
+        format!(
+            "{:.3e} rad{}",
+            r.max_error,
+            worst.map(|w| format!(" ({w})")).unwrap_or_default()
+        ),
+    );
+    line("mean error", format!("{:.3e} rad", r.mean_error));
+    line("status mismatches", r.status_mismatches.to_string());
+    line(
+        "time",
+        format!(
+            "GPU {:.1} ms, CPU {:.1} ms",
+            r.gpu_time.as_secs_f64() * 1e3,
+            r.cpu_time.as_secs_f64() * 1e3
+        ),
+    );
+    line(
+        "result",
+        if pass {
+            format!("PASS: max error {:.3e} rad <= {allowed:e} rad", r.max_error)
+        } else {
+            format!(
+                "FAIL: max error {:.3e} rad, allowed {allowed:e} rad, {} status mismatches",
+                r.max_error, r.status_mismatches
+            )
+        },
+    );
+    o
+}
+
+fn info(a: &InfoArgs) -> CliResult {
+    let instance =
+        wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+    let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
+    let engine = Engine::new(Backend::Auto);
+    let used = engine
+        .as_ref()
+        .ok()
+        .and_then(|e| e.gpu().map(|g| g.adapter_info().clone()));
+    let used_index = used.as_ref().and_then(|u| {
+        adapters.iter().position(|ad| {
+            let i = ad.get_info();
+            i.name == u.name && i.backend == u.backend && i.device == u.device
+        })
+    });
+    let env = |k: &str| std::env::var(k).ok().filter(|v| !v.is_empty());
+    let choice = match (&engine, &used) {
+        (Err(e), _) => format!("none: {e}"),
+        (Ok(_), Some(u)) => format!("{} ({:?}, {:?})", u.name, u.backend, u.device_type),
+        (Ok(e), None) => match e.fallback_reason() {
+            Some(r) => format!("the CPU ({r})"),
+            None => format!("the CPU ({BACKEND_ENV} selects it)"),
+        },
+    };
+    let feature_names =
+        |f: wgpu::Features| -> Vec<String> { f.iter_names().map(|(n, _)| n.to_string()).collect() };
+    match a.format {
+        ReportFormat::Text => {
+            let mut o = String::new();
+            o.push_str(&format!("sphspline {}\n", env!("CARGO_PKG_VERSION")));
+            o.push_str(&format!(
+                "CPU engine        {} threads (f64, A2)\n",
+                rayon::current_num_threads()
+            ));
+            o.push_str(&format!(
+                "{BACKEND_ENV:<17} {}\n{ADAPTER_ENV:<17} {}\n",
+                env(BACKEND_ENV).unwrap_or_else(|| "(not set)".into()),
+                env(ADAPTER_ENV).unwrap_or_else(|| "(not set)".into())
+            ));
+            o.push_str(&format!("GPU adapters      {} found\n", adapters.len()));
+            for (k, ad) in adapters.iter().enumerate() {
+                let i = ad.get_info();
+                let f64s = ad.features().contains(wgpu::Features::SHADER_F64);
+                o.push_str(&format!(
+                    "  [{k}]{} {} ({:?}, {:?}, driver {} {}) SHADER_F64: {}\n",
+                    if Some(k) == used_index { " *" } else { "" },
+                    i.name,
+                    i.backend,
+                    i.device_type,
+                    i.driver,
+                    i.driver_info,
+                    if f64s { "yes" } else { "no" }
+                ));
+            }
+            o.push_str(&format!("would use         {choice}\n"));
+            if let Some(k) = used_index {
+                let ad = &adapters[k];
+                let l = ad.limits();
+                o.push_str("limits\n");
+                for (n, v) in limits_list(&l) {
+                    o.push_str(&format!("  {n:<42} {v}\n"));
+                }
+                let f = ad.features();
+                o.push_str(&format!(
+                    "features          SHADER_F64: {}\n",
+                    if f.contains(wgpu::Features::SHADER_F64) {
+                        "yes"
+                    } else {
+                        "no (the kernels compute in f32)"
+                    }
+                ));
+                o.push_str(&wrap(&feature_names(f).join(" "), 2, 100));
+            }
+            output::write_stdout(o.as_bytes())
+        }
+        ReportFormat::Json => {
+            let list = adapters
+                .iter()
+                .enumerate()
+                .map(|(k, ad)| {
+                    let i = ad.get_info();
+                    Out::Obj(vec![
+                        ("name", Out::Str(i.name.clone())),
+                        ("backend", Out::Str(format!("{:?}", i.backend))),
+                        ("device_type", Out::Str(format!("{:?}", i.device_type))),
+                        (
+                            "driver",
+                            Out::Str(format!("{} {}", i.driver, i.driver_info)),
+                        ),
+                        (
+                            "used",
+                            Out::Str(if Some(k) == used_index { "yes" } else { "no" }.into()),
+                        ),
+                        (
+                            "shader_f64",
+                            Out::Str(
+                                if ad.features().contains(wgpu::Features::SHADER_F64) {
+                                    "yes"
+                                } else {
+                                    "no"
+                                }
+                                .into(),
+                            ),
+                        ),
+                        (
+                            "features",
+                            Out::Arr(
+                                feature_names(ad.features())
+                                    .into_iter()
+                                    .map(Out::Str)
+                                    .collect(),
+                            ),
+                        ),
+                        (
+                            "limits",
+                            Out::Obj(
+                                limits_list(&ad.limits())
+                                    .into_iter()
+                                    .map(|(n, v)| (n, Out::Int(v)))
+                                    .collect(),
+                            ),
+                        ),
+                    ])
+                })
+                .collect();
+            let doc = Out::Obj(vec![
+                ("version", Out::Str(env!("CARGO_PKG_VERSION").into())),
+                ("cpu_threads", Out::Int(rayon::current_num_threads() as u64)),
+                ("would_use", Out::Str(choice)),
+                ("adapters", Out::Arr(list)),
+            ]);
+            output::write_stdout(doc.to_text().as_bytes())
+        }
+    }
+    .and_then(|_| {
+        std::io::stdout()
+            .flush()
+            .map_err(|e| CliError::write("standard output", &e))
+    })
+}
+
+/// `text` wrapped at `width` columns, each line indented by `indent`.
+fn wrap(text: &str, indent: usize, width: usize) -> String {
+    let mut o = String::new();
+    let mut line = String::new();
+    for w in text.split_whitespace() {
+        if !line.is_empty() && indent + line.len() + 1 + w.len() > width {
+            o.push_str(&format!("{:indent$}{line}\n", ""));
+            line.clear();
+        }
+        if !line.is_empty() {
+            line.push(' ');
+        }
+        line.push_str(w);
+    }
+    if !line.is_empty() {
+        o.push_str(&format!("{:indent$}{line}\n", ""));
+    }
+    o
+}
+
+/// The limits that bound batch sizes.
+fn limits_list(l: &wgpu::Limits) -> Vec<(&'static str, u64)> {
+    vec![
+        ("max_buffer_size", l.max_buffer_size),
+        (
+            "max_storage_buffer_binding_size",
+            l.max_storage_buffer_binding_size,
+        ),
+        (
+            "max_storage_buffers_per_shader_stage",
+            l.max_storage_buffers_per_shader_stage as u64,
+        ),
+        (
+            "max_compute_workgroups_per_dimension",
+            l.max_compute_workgroups_per_dimension as u64,
+        ),
+        (
+            "max_compute_invocations_per_workgroup",
+            l.max_compute_invocations_per_workgroup as u64,
+        ),
+        (
+            "max_compute_workgroup_size_x",
+            l.max_compute_workgroup_size_x as u64,
+        ),
+        (
+            "max_compute_workgroup_storage_size",
+            l.max_compute_workgroup_storage_size as u64,
+        ),
+    ]
+}

@@ -1,0 +1,960 @@
+//! Curves for `eval` and `interpolate`: reading them (JSON or NPY), building
+//! and checking them (in parallel), sampling them on the engine, and writing
+//! the samples (JSON, CSV or NPY, the last streamed).
+//!
+//! Curves on `S^2` and `S^3` go through one [`CurveBatch`] on the engine
+//! (the GPU when there is one); curves of other dimensions (and, on the
+//! GPU, of a degree above its limit) are sampled on the CPU with
+//! [`SphereBSpline::eval_many`].
+
+use rayon::prelude::*;
+use serde_json::Value;
+
+use sphspline::gpu::MAX_GPU_DEGREE;
+use sphspline::plot::{Figure, Panel, PlotCurve, DEFAULT_PLOT_SAMPLES};
+use sphspline::{
+    interpolate, interpolate_at, AverageParams, BatchOutput, CurveBatch, Error,
+    InterpolationParams, Parametrization, SphereBSpline, Status,
+};
+
+use super::backend::Runner;
+use super::error::{CliError, CliResult};
+use super::json::{join, xyz_to_latlon, Doc, Out};
+use super::npy::{self, Array};
+use super::output::{self, AtomicFile, Format, Target};
+
+/// Samples when neither the input nor `--samples` says.
+pub const DEFAULT_SAMPLES: usize = 64;
+
+/// Samples per piece when the CPU streams a batch.
+const CPU_PIECE: usize = 1 << 16;
+
+/// Curves drawn at most by `--plot`.
+const MAX_PLOTTED: usize = 24;
+
+/// The samples of one curve: `(t, point)` in order.
+pub type CurveSamples = Vec<(f64, Vec<f64>)>;
+
+/// Which samples of a curve are wanted.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Samples {
+    /// This many, evenly spaced over the knot domain, both ends included.
+    Even(usize),
+    /// At these parameters.
+    At(Vec<f64>),
+}
+
+impl Samples {
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        match self {
+            Samples::Even(n) => *n,
+            Samples::At(ts) => ts.len(),
+        }
+    }
+
+    /// The parameters on `curve`.
+    pub fn params(&self, curve: &SphereBSpline) -> Vec<f64> {
+        match self {
+            Samples::Even(n) => curve.even_params(*n),
+            Samples::At(ts) => ts.clone(),
+        }
+    }
+}
+
+/// How an interpolating curve was found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Interp {
+    /// The parameter of each point.
+    pub params: Vec<f64>,
+    /// The points passed through (unit vectors).
+    pub points: Vec<Vec<f64>>,
+    /// With `--latlon`, the points as given (`[lat, lon]`), echoed as they are.
+    pub given: Option<Vec<Vec<f64>>>,
+    /// Solver iterations.
+    pub iterations: usize,
+    /// Largest miss, radians.
+    pub residual: f64,
+}
+
+/// One checked curve and the samples wanted of it.
+#[derive(Debug, Clone)]
+pub struct Job {
+    /// The curve.
+    pub curve: SphereBSpline,
+    /// Its samples.
+    pub samples: Samples,
+    /// For interpolated curves, how they were found.
+    pub interp: Option<Interp>,
+}
+
+/// The flags that shape curves, resolved.
+#[derive(Debug, Clone)]
+pub struct Settings {
+    /// `--samples`.
+    pub samples: Option<usize>,
+    /// `--degree`.
+    pub degree: Option<usize>,
+    /// `--latlon`.
+    pub latlon: bool,
+    /// `--parametrization` (interpolate).
+    pub parametrization: Parametrization,
+    /// Interpolation knobs (tolerance, iteration cap, average parameters).
+    pub interpolation: InterpolationParams,
+    /// Parameters of averages computed on the CPU outside the batch.
+    pub average: AverageParams,
+}
+
+/// A curve as read, before it is built.
+enum Spec {
+    Eval {
+        points: Vec<Vec<f64>>,
+        degree: Option<usize>,
+        explicit_degree: bool,
+        knots: Option<Vec<f64>>,
+        samples: Samples,
+    },
+    Interpolate {
+        points: Vec<Vec<f64>>,
+        given: Option<Vec<Vec<f64>>>,
+        degree: usize,
+        parametrization: Parametrization,
+        times: Option<Vec<f64>>,
+        samples: Samples,
+    },
+}
+
+/// Fields of an output curve, accepted and ignored on input so that the
+/// output of `eval`/`interpolate` can be fed back to `eval`.
+const OUTPUT_CURVE_FIELDS: &[&str] = &["interpolated", "iterations", "residual"];
+
+fn parse_parametrization(doc: &Doc, v: &Value, at: &str) -> CliResult<Parametrization> {
+    match v.as_str() {
+        Some("uniform") => Ok(Parametrization::Uniform),
+        Some("chordal") | Some("chord") | Some("chord_length") => Ok(Parametrization::Chordal),
+        Some("centripetal") => Ok(Parametrization::Centripetal),
+        _ => Err(doc.err(
+            at,
+            format!(
+                "\"parametrization\" must be \"uniform\", \"chordal\" or \"centripetal\", found {v}"
+            ),
+        )),
+    }
+}
+
+/// The samples a curve asks for (see the module docs of `args` and the
+/// help of `eval`): per-curve `sample_params`, per-curve `samples` (a count,
+/// which `--samples` overrides), top-level `sample_params`, then
+/// `--samples`, top-level `samples`, or [`DEFAULT_SAMPLES`].
+fn parse_samples(
+    doc: &Doc,
+    curve: &serde_json::Map<String, Value>,
+    top: &serde_json::Map<String, Value>,
+    at: &str,
+    cli: Option<usize>,
+) -> CliResult<Samples> {
+    let params_of = |m: &serde_json::Map<String, Value>, at: &str| -> CliResult<Option<Vec<f64>>> {
+        match m.get("sample_params") {
+            None => Ok(None),
+            Some(v) => Ok(Some(doc.numbers(v, &join(at, "\"sample_params\""))?)),
+        }
+    };
+    // A per-curve "samples" array is the output of an earlier run: ignored.
+    let count_of = |m: &serde_json::Map<String, Value>, at: &str| -> CliResult<Option<usize>> {
+        match m.get("samples") {
+            None | Some(Value::Array(_)) => Ok(None),
+            Some(v) => Ok(Some(doc.count(v, &join(at, "\"samples\""))?)),
+        }
+    };
+    for (m, here) in [(curve, at), (top, "")] {
+        if m.contains_key("sample_params") && count_of(m, here)?.is_some() {
+            return Err(doc.err(
+                here,
+                "give either \"samples\" or \"sample_params\", not both",
+            ));
+        }
+    }
+    if let Some(ts) = params_of(curve, at)? {
+        return Ok(Samples::At(ts));
+    }
+    if let Some(n) = count_of(curve, at)? {
+        return Ok(Samples::Even(cli.unwrap_or(n)));
+    }
+    if let Some(ts) = params_of(top, "")? {
+        return Ok(Samples::At(ts));
+    }
+    Ok(Samples::Even(
+        cli.or(count_of(top, "")?).unwrap_or(DEFAULT_SAMPLES),
+    ))
+}
+
+fn top_and_curves(doc: &Doc) -> CliResult<(&serde_json::Map<String, Value>, &Vec<Value>)> {
+    let top = doc.object(&doc.root, "")?;
+    doc.check_fields(
+        top,
+        "",
+        &["curves", "samples", "sample_params"],
+        &["backend"],
+    )?;
+    let curves = top
+        .get("curves")
+        .ok_or_else(|| doc.err("", "missing field \"curves\" (see --help for the format)"))?;
+    Ok((top, doc.array(curves, "\"curves\"")?))
+}
+
+fn degree_of(doc: &Doc, m: &serde_json::Map<String, Value>, at: &str) -> CliResult<Option<usize>> {
+    m.get("degree")
+        .map(|v| doc.count(v, &join(at, "\"degree\"")))
+        .transpose()
+}
+
+/// Reads `eval` input.
+pub fn parse_eval(doc: &Doc, s: &Settings) -> CliResult<Vec<Job>> {
+    let (top, curves) = top_and_curves(doc)?;
+    let mut specs = Vec::with_capacity(curves.len());
+    for (i, c) in curves.iter().enumerate() {
+        let at = format!("curve {i}");
+        let m = doc.object(c, &at)?;
+        doc.check_fields(
+            m,
+            &at,
+            &[
+                "control_points",
+                "degree",
+                "knots",
+                "samples",
+                "sample_params",
+            ],
+            OUTPUT_CURVE_FIELDS,
+        )?;
+        let cps = m.get("control_points").ok_or_else(|| {
+            doc.err(&at, "missing field \"control_points\" (eval takes control points; interpolate takes \"points\")")
+        })?;
+        let points = doc.points(cps, &at, "control point", s.latlon)?;
+        let knots = m
+            .get("knots")
+            .map(|v| doc.numbers(v, &join(&at, "\"knots\"")))
+            .transpose()?;
+        let degree = degree_of(doc, m, &at)?;
+        specs.push(Spec::Eval {
+            points,
+            explicit_degree: degree.is_some() || s.degree.is_some(),
+            degree: degree.or(s.degree),
+            knots,
+            samples: parse_samples(doc, m, top, &at, s.samples)?,
+        });
+    }
+    build(&doc.name, specs, s)
+}
+
+/// Reads `interpolate` input.
+pub fn parse_interpolate(doc: &Doc, s: &Settings) -> CliResult<Vec<Job>> {
+    let (top, curves) = top_and_curves(doc)?;
+    let mut specs = Vec::with_capacity(curves.len());
+    for (i, c) in curves.iter().enumerate() {
+        let at = format!("curve {i}");
+        let m = doc.object(c, &at)?;
+        doc.check_fields(
+            m,
+            &at,
+            &[
+                "points",
+                "parametrization",
+                "params",
+                "degree",
+                "samples",
+                "sample_params",
+            ],
+            &[],
+        )?;
+        let pts = m.get("points").ok_or_else(|| {
+            doc.err(
+                &at,
+                "missing field \"points\" (the points the curve passes through)",
+            )
+        })?;
+        let points = doc.points(pts, &at, "point", s.latlon)?;
+        let given = if s.latlon {
+            Some(doc.points(pts, &at, "point", false)?)
+        } else {
+            None
+        };
+        if m.contains_key("params") && m.contains_key("parametrization") {
+            return Err(doc.err(
+                &at,
+                "give either \"params\" or \"parametrization\", not both",
+            ));
+        }
+        let parametrization = match m.get("parametrization") {
+            Some(v) => parse_parametrization(doc, v, &at)?,
+            None => s.parametrization,
+        };
+        let times = m
+            .get("params")
+            .map(|v| doc.numbers(v, &join(&at, "\"params\"")))
+            .transpose()?;
+        specs.push(Spec::Interpolate {
+            points,
+            given,
+            degree: degree_of(doc, m, &at)?.or(s.degree).unwrap_or(3),
+            parametrization,
+            times,
+            samples: parse_samples(doc, m, top, &at, s.samples)?,
+        });
+    }
+    build(&doc.name, specs, s)
+}
+
+/// Splits an NPY array of shape `[m, n, d]` into `m` lists of `n` points
+/// (with `latlon`, `d` must be 2 and the pairs are converted).
+pub fn npy_point_sets(a: &Array, name: &str, latlon: bool) -> CliResult<Vec<Vec<Vec<f64>>>> {
+    let [m, n, d] = a.shape[..] else {
+        return Err(CliError::input(format!(
+            "{name}: expected an array of shape [m, n, d+1] (m sets of n points), got shape {:?}",
+            a.shape
+        )));
+    };
+    if latlon && d != 2 {
+        return Err(CliError::input(format!(
+            "{name}: with --latlon the last axis holds [latitude, longitude], so it must have length 2, got {d}"
+        )));
+    }
+    let mut out = Vec::with_capacity(m);
+    for s in 0..m {
+        let mut set = Vec::with_capacity(n);
+        for p in 0..n {
+            let x = &a.data[(s * n + p) * d..(s * n + p + 1) * d];
+            set.push(if latlon {
+                super::json::latlon_to_xyz(x[0], x[1]).to_vec()
+            } else {
+                x.to_vec()
+            });
+        }
+        out.push(set);
+    }
+    Ok(out)
+}
+
+/// Rows of a 2-D NPY array of shape `[m, cols]`; `cols = None` accepts any.
+pub fn npy_rows(
+    a: &Array,
+    name: &str,
+    m: usize,
+    cols: Option<usize>,
+    what: &str,
+) -> CliResult<Vec<Vec<f64>>> {
+    let ok = a.shape.len() == 2 && a.shape[0] == m && cols.is_none_or(|c| a.shape[1] == c);
+    if !ok {
+        let want = match cols {
+            Some(c) => format!("[{m}, {c}]"),
+            None => format!("[{m}, _]"),
+        };
+        return Err(CliError::input(format!(
+            "{name}: expected {what} of shape {want}, got shape {:?}",
+            a.shape
+        )));
+    }
+    let c = a.shape[1];
+    Ok(a.data
+        .chunks_exact(c.max(1))
+        .take(m)
+        .map(|r| r.to_vec())
+        .collect())
+}
+
+/// `eval --control-points C.npy [--knots K.npy]`.
+pub fn eval_from_npy(
+    cp_path: &std::path::Path,
+    knots_path: Option<&std::path::Path>,
+    s: &Settings,
+) -> CliResult<Vec<Job>> {
+    let name = cp_path.display().to_string();
+    let sets = npy_point_sets(&npy::read(cp_path)?, &name, s.latlon)?;
+    let knots = match knots_path {
+        Some(k) => Some(npy_rows(
+            &npy::read(k)?,
+            &k.display().to_string(),
+            sets.len(),
+            None,
+            "knots",
+        )?),
+        None => None,
+    };
+    let specs = sets
+        .into_iter()
+        .enumerate()
+        .map(|(i, points)| Spec::Eval {
+            points,
+            degree: s.degree,
+            explicit_degree: s.degree.is_some(),
+            knots: knots.as_ref().map(|k| k[i].clone()),
+            samples: Samples::Even(s.samples.unwrap_or(DEFAULT_SAMPLES)),
+        })
+        .collect();
+    build(&name, specs, s)
+}
+
+/// `interpolate --points P.npy [--params T.npy]`.
+pub fn interpolate_from_npy(
+    p_path: &std::path::Path,
+    params_path: Option<&std::path::Path>,
+    s: &Settings,
+) -> CliResult<Vec<Job>> {
+    let name = p_path.display().to_string();
+    let array = npy::read(p_path)?;
+    let sets = npy_point_sets(&array, &name, s.latlon)?;
+    let given = if s.latlon {
+        Some(npy_point_sets(&array, &name, false)?)
+    } else {
+        None
+    };
+    let n = sets.first().map_or(0, |p| p.len());
+    let times = match params_path {
+        Some(t) => Some(npy_rows(
+            &npy::read(t)?,
+            &t.display().to_string(),
+            sets.len(),
+            Some(n),
+            "parameters",
+        )?),
+        None => None,
+    };
+    let specs = sets
+        .into_iter()
+        .enumerate()
+        .map(|(i, points)| Spec::Interpolate {
+            points,
+            given: given.as_ref().map(|g| g[i].clone()),
+            degree: s.degree.unwrap_or(3),
+            parametrization: s.parametrization,
+            times: times.as_ref().map(|t| t[i].clone()),
+            samples: Samples::Even(s.samples.unwrap_or(DEFAULT_SAMPLES)),
+        })
+        .collect();
+    build(&name, specs, s)
+}
+
+/// Builds and checks every curve, in parallel; the error reported is that of
+/// the first bad curve.
+fn build(name: &str, specs: Vec<Spec>, s: &Settings) -> CliResult<Vec<Job>> {
+    let results: Vec<CliResult<Job>> = specs
+        .into_par_iter()
+        .enumerate()
+        .map(|(i, spec)| build_one(name, i, spec, s))
+        .collect();
+    results.into_iter().collect()
+}
+
+fn build_one(name: &str, i: usize, spec: Spec, s: &Settings) -> CliResult<Job> {
+    let lib = |e: Error| CliError::from_lib(name, &e.at(format!("curve {i}")));
+    let job = match spec {
+        Spec::Eval {
+            points,
+            degree,
+            explicit_degree,
+            knots,
+            samples,
+        } => {
+            let n = points.len();
+            let mut implied = None;
+            let degree = match (degree, &knots) {
+                (Some(k), _) if explicit_degree => k,
+                // Knots without a degree: the degree their number implies.
+                (_, Some(kn)) if kn.len() > n => {
+                    implied = Some(kn.len());
+                    kn.len() - n - 1
+                }
+                (_, Some(kn)) => {
+                    return Err(CliError::input(format!(
+                        "{name}: curve {i}: {} knots for {n} control points: a curve of degree k needs n + k + 1 knots",
+                        kn.len()
+                    )))
+                }
+                // The default degree, lowered for short curves.
+                (d, None) => d.unwrap_or(3).min(n.saturating_sub(1)),
+            };
+            let curve = SphereBSpline::new(&points, degree, knots).map_err(|e| match implied {
+                Some(k) => CliError::from_lib(
+                    name,
+                    &e.at(format!(
+                        "curve {i} (degree {degree}, implied by {k} knots for {n} control points)"
+                    )),
+                ),
+                None => lib(e),
+            })?;
+            Job {
+                curve,
+                samples,
+                interp: None,
+            }
+        }
+        Spec::Interpolate {
+            points,
+            given,
+            degree,
+            parametrization,
+            times,
+            samples,
+        } => {
+            let params = InterpolationParams {
+                degree,
+                parametrization,
+                ..s.interpolation.clone()
+            };
+            let r = match &times {
+                Some(ts) => interpolate_at(&points, ts, &params),
+                None => interpolate(&points, &params),
+            }
+            .map_err(lib)?;
+            Job {
+                curve: r.curve,
+                samples,
+                interp: Some(Interp {
+                    params: r.params,
+                    points: r.points,
+                    given,
+                    iterations: r.iterations,
+                    residual: r.residual,
+                }),
+            }
+        }
+    };
+    if let Samples::At(ts) = &job.samples {
+        let (lo, hi) = job.curve.domain();
+        for (j, &t) in ts.iter().enumerate() {
+            if !t.is_finite() {
+                return Err(CliError::input(format!(
+                    "{name}: curve {i}, sample {j}: t is not a finite number"
+                )));
+            }
+            if !(t >= lo && t <= hi) {
+                return Err(CliError::input(format!(
+                    "{name}: curve {i}, sample {j}: t = {t} lies outside the curve's domain [{lo}, {hi}]"
+                )));
+            }
+        }
+    }
+    Ok(job)
+}
+
+/// Total samples of `jobs`.
+pub fn total_samples(jobs: &[Job]) -> usize {
+    jobs.iter().map(|j| j.samples.len()).sum()
+}
+
+/// Whether `job` goes through the batch engine.
+fn batchable(job: &Job, runner: &Runner) -> bool {
+    matches!(job.curve.dim(), 3 | 4)
+        && (!runner.is_gpu() || job.curve.degree() <= MAX_GPU_DEGREE as usize)
+}
+
+/// The batch of `jobs` (all batchable), its samples in job order: evenly
+/// spaced samples when every job wants those, else explicit pairs.
+pub fn make_batch(jobs: &[&Job]) -> CliResult<CurveBatch> {
+    let mut batch = CurveBatch::new();
+    let all_even = jobs.iter().all(|j| matches!(j.samples, Samples::Even(_)));
+    for j in jobs {
+        let cps: Vec<&[f64]> = j.curve.control_points().collect();
+        let even = match j.samples {
+            Samples::Even(n) if all_even => n,
+            _ => 0,
+        };
+        batch
+            .push_curve(
+                &cps,
+                j.curve.degree(),
+                Some(j.curve.knots().knots().to_vec()),
+                even,
+            )
+            .map_err(|e| CliError::from_lib("", &e))?;
+    }
+    if !all_even {
+        for (c, j) in jobs.iter().enumerate() {
+            for t in j.samples.params(&j.curve) {
+                batch
+                    .push_sample(c as u32, t)
+                    .map_err(|e| CliError::from_lib("", &e))?;
+            }
+        }
+    }
+    Ok(batch)
+}
+
+/// The status of a sample as an error, if it is not converged.
+fn status_error(
+    status: Status,
+    iterations: u32,
+    curve: usize,
+    sample: usize,
+    t: f64,
+) -> Option<CliError> {
+    match status {
+        Status::Converged => None,
+        Status::NotConverged => Some(CliError::runtime(format!(
+            "curve {curve}, sample {sample} (t = {t}): no convergence after {iterations} iterations \
+             (raise --max-iterations or --tolerance)"
+        ))),
+        Status::IllPosed => Some(CliError::input(format!(
+            "curve {curve}, sample {sample} (t = {t}): the control points blended there do not \
+             lie in an open hemisphere, so the spherical average is not defined"
+        ))),
+    }
+}
+
+/// Samples every job, calling `sink(job, t, point)` in job order, sample
+/// order. Returns the name of the backend that ran the batch (`"cpu"` when
+/// no curve went through it).
+pub fn evaluate_stream(
+    jobs: &[Job],
+    runner: &Runner,
+    average: &AverageParams,
+    sink: &mut dyn FnMut(usize, f64, &[f64]) -> CliResult,
+) -> CliResult<&'static str> {
+    let total = total_samples(jobs);
+    let bar = output::progress(total, runner.name());
+    let in_batch: Vec<usize> = (0..jobs.len())
+        .filter(|&i| batchable(&jobs[i], runner))
+        .collect();
+    let backend = if in_batch.is_empty() {
+        "cpu"
+    } else {
+        runner.name()
+    };
+    if in_batch.len() == jobs.len() {
+        let refs: Vec<&Job> = jobs.iter().collect();
+        run_batch(&refs, runner, &bar, &mut |c, t, p| sink(c, t, p))?;
+        bar.finish_and_clear();
+        return Ok(backend);
+    }
+    // Mixed: the batch in memory, the rest on the CPU, then everything in order.
+    let mut is_batched = vec![false; jobs.len()];
+    in_batch.iter().for_each(|&i| is_batched[i] = true);
+    let mut results: Vec<CurveSamples> = vec![Vec::new(); jobs.len()];
+    let refs: Vec<&Job> = in_batch.iter().map(|&i| &jobs[i]).collect();
+    run_batch(&refs, runner, &bar, &mut |c, t, p| {
+        results[in_batch[c]].push((t, p.to_vec()));
+        Ok(())
+    })?;
+    let cpu: Vec<(usize, CliResult<CurveSamples>)> = (0..jobs.len())
+        .into_par_iter()
+        .filter(|&i| !is_batched[i])
+        .map(|i| {
+            let j = &jobs[i];
+            let ts = j.samples.params(&j.curve);
+            let r = j
+                .curve
+                .eval_many(&ts, average)
+                .map(|pts| ts.into_iter().zip(pts).collect())
+                .map_err(|e| CliError::from_lib("", &e.at(format!("curve {i}"))));
+            (i, r)
+        })
+        .collect();
+    for (i, r) in cpu {
+        results[i] = r?;
+    }
+    for (i, samples) in results.iter().enumerate() {
+        for (t, p) in samples {
+            sink(i, *t, p)?;
+        }
+    }
+    bar.finish_and_clear();
+    Ok(backend)
+}
+
+fn run_batch(
+    jobs: &[&Job],
+    runner: &Runner,
+    bar: &indicatif::ProgressBar,
+    sink: &mut dyn FnMut(usize, f64, &[f64]) -> CliResult,
+) -> CliResult {
+    if jobs.is_empty() {
+        return Ok(());
+    }
+    let batch = make_batch(jobs)?;
+    let mut offsets = Vec::with_capacity(jobs.len() + 1);
+    offsets.push(0usize);
+    for j in jobs {
+        offsets.push(offsets.last().copied().unwrap_or(0) + j.samples.len());
+    }
+    // The sink's own error, kept apart from the library's.
+    let mut failure: Option<CliError> = None;
+    let r = runner.evaluate_curves_streaming(&batch, CPU_PIECE, &mut |first, out: &BatchOutput| {
+        for k in 0..out.len() {
+            let i = first + k;
+            let (c, t) = batch.sample(i);
+            let c = c as usize;
+            let dim = jobs[c].curve.dim();
+            let res = match status_error(out.status[k], out.iterations[k], c, i - offsets[c], t) {
+                Some(e) => Err(e),
+                None => sink(c, t, &out.points[k][..dim]),
+            };
+            if let Err(e) = res {
+                failure = Some(e);
+                return Err(Error::InvalidParameter("stopped".into()));
+            }
+        }
+        bar.inc(out.len() as u64);
+        Ok(())
+    });
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    r.map_err(|e| CliError::from_lib("", &e))
+}
+
+/// The samples of every job, in memory.
+pub fn evaluate_all(
+    jobs: &[Job],
+    runner: &Runner,
+    average: &AverageParams,
+) -> CliResult<(&'static str, Vec<CurveSamples>)> {
+    let mut results: Vec<CurveSamples> = jobs
+        .iter()
+        .map(|j| Vec::with_capacity(j.samples.len()))
+        .collect();
+    let backend = evaluate_stream(jobs, runner, average, &mut |c, t, p| {
+        results[c].push((t, p.to_vec()));
+        Ok(())
+    })?;
+    Ok((backend, results))
+}
+
+/// A point as written: `[lat, lon]` with `latlon`, else as is.
+fn out_point(p: &[f64], latlon: bool) -> Out {
+    if latlon && p.len() == 3 {
+        Out::nums(&xyz_to_latlon(p))
+    } else {
+        Out::nums(p)
+    }
+}
+
+/// Column names of the coordinates.
+fn coord_names(dim: usize, latlon: bool) -> Vec<String> {
+    match (dim, latlon) {
+        (3, true) => vec!["lat".into(), "lon".into()],
+        (3, false) => ["x", "y", "z"].map(String::from).to_vec(),
+        (4, false) => ["x", "y", "z", "w"].map(String::from).to_vec(),
+        _ => (0..dim).map(|k| format!("x{k}")).collect(),
+    }
+}
+
+/// The one dimension of all jobs, for CSV and NPY output.
+fn common_dim(jobs: &[Job], format: &str) -> CliResult<usize> {
+    let dim = jobs.first().map_or(3, |j| j.curve.dim());
+    if let Some((i, j)) = jobs.iter().enumerate().find(|(_, j)| j.curve.dim() != dim) {
+        return Err(CliError::input(format!(
+            "{format} output needs every curve in one dimension: curve 0 has {dim} coordinates, \
+             curve {i} has {} (use JSON)",
+            j.curve.dim()
+        )));
+    }
+    Ok(dim)
+}
+
+/// Samples `jobs` and writes them to `target`.
+pub fn write_jobs(
+    jobs: &[Job],
+    runner: &Runner,
+    average: &AverageParams,
+    target: &Target,
+    latlon: bool,
+) -> CliResult {
+    if latlon {
+        if let Some((i, j)) = jobs.iter().enumerate().find(|(_, j)| j.curve.dim() != 3) {
+            return Err(CliError::input(format!(
+                "--latlon is for points on S^2, but curve {i} has {} coordinates",
+                j.curve.dim()
+            )));
+        }
+    }
+    match target.format {
+        Format::Json => {
+            let (backend, samples) = evaluate_all(jobs, runner, average)?;
+            target.write_text(&to_json(jobs, backend, &samples, latlon).to_text())
+        }
+        Format::Csv => {
+            let dim = common_dim(jobs, "CSV")?;
+            let (_, samples) = evaluate_all(jobs, runner, average)?;
+            let mut o = String::from("curve,t,");
+            o.push_str(&coord_names(dim, latlon).join(","));
+            o.push('\n');
+            for (c, rows) in samples.iter().enumerate() {
+                for (t, p) in rows {
+                    o.push_str(&format!("{c},{}", super::json::fmt_f64(*t)));
+                    let xs: Vec<f64> = if latlon {
+                        xyz_to_latlon(p).to_vec()
+                    } else {
+                        p.clone()
+                    };
+                    for x in xs {
+                        o.push(',');
+                        o.push_str(&super::json::fmt_f64(x));
+                    }
+                    o.push('\n');
+                }
+            }
+            target.write_text(&o)
+        }
+        Format::Npy => {
+            let dim = common_dim(jobs, "NPY")?;
+            let path = target.path.as_ref().expect("NPY output has a path");
+            write_npy(jobs, runner, average, path, dim, latlon)
+        }
+    }
+}
+
+/// Streams the samples to `path` (`[total, d+1]`, or `[total, 2]` with
+/// `latlon`) and their parameters and curve indices to the companion file
+/// (`[total, 2]`).
+fn write_npy(
+    jobs: &[Job],
+    runner: &Runner,
+    average: &AverageParams,
+    path: &std::path::Path,
+    dim: usize,
+    latlon: bool,
+) -> CliResult {
+    let total = total_samples(jobs);
+    let cols = if latlon { 2 } else { dim };
+    let side = npy::companion_path(path);
+    let mut points_file = AtomicFile::create(path)?;
+    let mut params_file = AtomicFile::create(&side)?;
+    let (pname, sname) = (path.display().to_string(), side.display().to_string());
+    {
+        let mut pw = npy::writer(points_file.writer(), &[total, cols])
+            .map_err(|e| CliError::write(&pname, &e))?;
+        let mut sw = npy::writer(params_file.writer(), &[total, 2])
+            .map_err(|e| CliError::write(&sname, &e))?;
+        evaluate_stream(jobs, runner, average, &mut |c, t, p| {
+            let r = if latlon {
+                pw.extend(xyz_to_latlon(p))
+            } else {
+                pw.extend(p.iter().copied())
+            };
+            r.map_err(|e| CliError::write(&pname, &e))?;
+            sw.extend([t, c as f64])
+                .map_err(|e| CliError::write(&sname, &e))
+        })?;
+        pw.finish().map_err(|e| CliError::write(&pname, &e))?;
+        sw.finish().map_err(|e| CliError::write(&sname, &e))?;
+    }
+    output::commit_all(vec![points_file, params_file])
+}
+
+/// The JSON output of `eval` and `interpolate`.
+pub fn to_json(jobs: &[Job], backend: &str, samples: &[CurveSamples], latlon: bool) -> Out {
+    let curves = jobs
+        .iter()
+        .zip(samples)
+        .map(|(j, rows)| {
+            let mut fields = vec![
+                ("degree", Out::Int(j.curve.degree() as u64)),
+                ("knots", Out::nums(j.curve.knots().knots())),
+                (
+                    "control_points",
+                    Out::Arr(
+                        j.curve
+                            .control_points()
+                            .map(|p| out_point(p, latlon))
+                            .collect(),
+                    ),
+                ),
+                (
+                    "samples",
+                    Out::Arr(
+                        rows.iter()
+                            .map(|(t, p)| {
+                                Out::Obj(vec![("t", Out::Num(*t)), ("point", out_point(p, latlon))])
+                            })
+                            .collect(),
+                    ),
+                ),
+            ];
+            if let Some(ip) = &j.interp {
+                fields.push((
+                    "interpolated",
+                    Out::Arr(
+                        ip.params
+                            .iter()
+                            .enumerate()
+                            .map(|(k, t)| {
+                                let point = match &ip.given {
+                                    Some(g) if latlon => Out::nums(&g[k]),
+                                    _ => out_point(&ip.points[k], latlon),
+                                };
+                                Out::Obj(vec![("t", Out::Num(*t)), ("point", point)])
+                            })
+                            .collect(),
+                    ),
+                ));
+                fields.push(("iterations", Out::Int(ip.iterations as u64)));
+                fields.push(("residual", Out::Num(ip.residual)));
+            }
+            Out::Obj(fields)
+        })
+        .collect();
+    Out::Obj(vec![
+        ("backend", Out::Str(backend.to_string())),
+        ("curves", Out::Arr(curves)),
+    ])
+}
+
+/// Draws the curves on `S^2` of `jobs` into a temporary file for `path`,
+/// to be committed once the main output is written; returns it (`None` when
+/// there is nothing to draw) and a line for the user (what was drawn, and
+/// what was not).
+pub fn plot_jobs(
+    jobs: &[Job],
+    path: &std::path::Path,
+    title: &str,
+) -> CliResult<(Option<AtomicFile>, String)> {
+    let on_s2: Vec<&Job> = jobs.iter().filter(|j| j.curve.dim() == 3).collect();
+    let skipped = jobs.len() - on_s2.len();
+    let mut notes = Vec::new();
+    if skipped > 0 {
+        notes.push(format!(
+            "only curves on S^2 are drawn: {skipped} curve{} in other dimensions (S^3 included) {} not",
+            if skipped == 1 { "" } else { "s" },
+            if skipped == 1 { "is" } else { "are" }
+        ));
+    }
+    if on_s2.is_empty() {
+        return Ok((
+            None,
+            format!(
+                "no picture written to {}: no curve on S^2 ({})",
+                path.display(),
+                notes.join("; ")
+            ),
+        ));
+    }
+    if on_s2.len() > MAX_PLOTTED {
+        notes.push(format!(
+            "the first {MAX_PLOTTED} of {} curves on S^2 are drawn",
+            on_s2.len()
+        ));
+    }
+    let mut panel = Panel::new(title);
+    for j in on_s2.iter().take(MAX_PLOTTED) {
+        let mut c = PlotCurve::from_spline(&j.curve, DEFAULT_PLOT_SAMPLES)
+            .map_err(|e| CliError::from_lib("plot", &e))?;
+        if let Some(ip) = &j.interp {
+            c.interpolated = ip.points.iter().map(|p| [p[0], p[1], p[2]]).collect();
+        }
+        panel.curves.push(c);
+    }
+    panel.auto_view();
+    let mut file = AtomicFile::create(path)?;
+    std::io::Write::write_all(file.writer(), Figure::single(panel).to_svg().as_bytes())
+        .map_err(|e| CliError::write(&path.display().to_string(), &e))?;
+    let drawn = on_s2.len().min(MAX_PLOTTED);
+    let mut line = format!(
+        "wrote picture {} ({drawn} curve{} on S^2)",
+        path.display(),
+        if drawn == 1 { "" } else { "s" }
+    );
+    if !notes.is_empty() {
+        line.push_str(&format!("; {}", notes.join("; ")));
+    }
+    Ok((Some(file), line))
+}

@@ -1,0 +1,147 @@
+//! The command line's error type and its exit codes.
+//!
+//! | exit code | meaning |
+//! | --- | --- |
+//! | 0 | success (also when standard output is closed early: a broken pipe) |
+//! | 1 | runtime failure: GPU or I/O error, no convergence, validation above tolerance, no GPU for `validate` |
+//! | 2 | invalid input or usage: nothing was written to the output |
+
+use std::fmt;
+use std::process::ExitCode;
+
+use sphspline::Error;
+
+/// Why a command stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    /// Bad input data or command-line usage (exit 2).
+    Input,
+    /// The computation or the output failed (exit 1).
+    Runtime,
+    /// Standard output was closed by the reader: stop quietly (exit 0).
+    BrokenPipe,
+}
+
+/// An error with its exit code and a message that names the file, the
+/// item (curve, point, average) and the reason.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CliError {
+    /// Which exit code it gives.
+    pub kind: Kind,
+    /// The message, without the leading `error: `.
+    pub message: String,
+}
+
+/// Shorthand for results of the command line.
+pub type CliResult<T = ()> = Result<T, CliError>;
+
+impl CliError {
+    /// An input or usage error (exit 2).
+    pub fn input(message: impl Into<String>) -> Self {
+        CliError {
+            kind: Kind::Input,
+            message: message.into(),
+        }
+    }
+
+    /// A runtime failure (exit 1).
+    pub fn runtime(message: impl Into<String>) -> Self {
+        CliError {
+            kind: Kind::Runtime,
+            message: message.into(),
+        }
+    }
+
+    /// A library error, classified: GPU, I/O and convergence failures are
+    /// runtime failures, everything else is bad input. `context` (a file
+    /// name, say) is put in front of the message when not empty.
+    pub fn from_lib(context: &str, e: &Error) -> Self {
+        let kind = match e.root() {
+            Error::NoConvergence { .. }
+            | Error::NoAdapter(_)
+            | Error::Gpu(_)
+            | Error::BatchTooLarge(_)
+            | Error::Io { .. } => Kind::Runtime,
+            _ => Kind::Input,
+        };
+        CliError {
+            kind,
+            message: prefix(context, &describe(e)),
+        }
+    }
+
+    /// An I/O error while writing `what` (standard output: a broken pipe
+    /// is not an error).
+    pub fn write(what: &str, e: &std::io::Error) -> Self {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            return CliError {
+                kind: Kind::BrokenPipe,
+                message: String::new(),
+            };
+        }
+        CliError::runtime(format!("{what}: {e}"))
+    }
+
+    /// The process exit code.
+    pub fn exit_code(&self) -> ExitCode {
+        match self.kind {
+            Kind::Input => ExitCode::from(2),
+            Kind::Runtime => ExitCode::from(1),
+            Kind::BrokenPipe => ExitCode::SUCCESS,
+        }
+    }
+}
+
+impl fmt::Display for CliError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.message)
+    }
+}
+
+fn prefix(context: &str, message: &str) -> String {
+    if context.is_empty() {
+        message.to_string()
+    } else {
+        format!("{context}: {message}")
+    }
+}
+
+/// A library error as one line, its locations joined by commas:
+/// `curve 3, point 7: not a finite number`.
+pub fn describe(e: &Error) -> String {
+    let mut locations = Vec::new();
+    let mut cur = e;
+    while let Error::At { location, source } = cur {
+        locations.push(location.as_str());
+        cur = source;
+    }
+    let message = cur.to_string();
+    if locations.is_empty() {
+        return message;
+    }
+    // "curve 3, point 7: ..." when the message starts with an index of its
+    // own; "curve 3, span 4: ..." otherwise.
+    let indexed = ["point ", "points ", "weight ", "knot ", "parameter "]
+        .iter()
+        .any(|w| {
+            message
+                .strip_prefix(w)
+                .is_some_and(|r| r.starts_with(|c: char| c.is_ascii_digit()))
+        });
+    let sep = if indexed { ", " } else { ": " };
+    format!("{}{sep}{message}", locations.join(", "))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn describe_joins_locations_with_commas() {
+        let e = Error::NonFinitePoint { index: 7 }.at("curve 3");
+        assert_eq!(describe(&e), "curve 3, point 7: not a finite number");
+        let e = CliError::from_lib("in.json", &e);
+        assert_eq!(e.message, "in.json: curve 3, point 7: not a finite number");
+        assert_eq!(e.kind, Kind::Input);
+    }
+}

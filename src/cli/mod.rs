@@ -1,0 +1,22 @@
+//! The `sphspline` command line, module by module:
+//!
+//! - [`args`]: the flags (clap), with the help texts that show each input
+//!   format;
+//! - [`commands`]: each subcommand, from resolved flags to output;
+//! - [`averages`] and [`curves`]: reading, building, evaluating and writing
+//!   averages and curves;
+//! - [`demo`]: the built-in example;
+//! - [`backend`]: the engine (GPU or CPU) as the commands use it;
+//! - [`json`], [`npy`], [`output`]: the formats, atomic files, progress;
+//! - [`error`]: messages and exit codes.
+
+pub mod args;
+pub mod averages;
+pub mod backend;
+pub mod commands;
+pub mod curves;
+pub mod demo;
+pub mod error;
+pub mod json;
+pub mod npy;
+pub mod output;

@@ -1,0 +1,165 @@
+//! NumPy `.npy` files in and out, through `npyz`.
+//!
+//! Read: any float (`f4`, `f8`) or integer dtype, either byte order, C or
+//! Fortran order, converted to `f64` in C order. Written: `<f8` (f64,
+//! little-endian), C order, readable by `numpy.load` without options.
+
+use std::io::{self, BufReader, Write};
+use std::path::Path;
+
+use npyz::{DType, NpyFile, Order, TypeChar, WriterBuilder};
+
+use super::error::{CliError, CliResult};
+
+/// An n-dimensional `f64` array in C order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Array {
+    /// The shape.
+    pub shape: Vec<usize>,
+    /// The values, last index fastest.
+    pub data: Vec<f64>,
+}
+
+/// Integers to floats (64-bit integers round to the nearest `f64`).
+macro_rules! conv {
+    ($v:expr) => {
+        $v.into_iter().map(|x| x as f64).collect()
+    };
+}
+
+/// Reads the array in `path`. Errors are input errors naming the file.
+pub fn read(path: &Path) -> CliResult<Array> {
+    let name = path.display().to_string();
+    let bad = |m: String| CliError::input(format!("{name}: {m}"));
+    let file = std::fs::File::open(path).map_err(|e| bad(format!("cannot open: {e}")))?;
+    let npy = NpyFile::new(BufReader::new(file))
+        .map_err(|e| bad(format!("not a readable NPY file: {e}")))?;
+    let shape: Vec<usize> = npy.shape().iter().map(|&s| s as usize).collect();
+    let order = npy.order();
+    let DType::Plain(ts) = npy.dtype() else {
+        return Err(bad(
+            "structured NPY arrays are not supported: expected plain floats".into(),
+        ));
+    };
+    let read_err = |e: io::Error| bad(format!("cannot read the data: {e}"));
+    let data: Vec<f64> = match (ts.type_char(), ts.size_field()) {
+        (TypeChar::Float, 8) => npy.into_vec::<f64>().map_err(read_err)?,
+        (TypeChar::Float, 4) => npy
+            .into_vec::<f32>()
+            .map_err(read_err)?
+            .into_iter()
+            .map(f64::from)
+            .collect(),
+        (TypeChar::Int, 8) => conv!(npy.into_vec::<i64>().map_err(read_err)?),
+        (TypeChar::Int, 4) => conv!(npy.into_vec::<i32>().map_err(read_err)?),
+        (TypeChar::Int, 2) => conv!(npy.into_vec::<i16>().map_err(read_err)?),
+        (TypeChar::Int, 1) => conv!(npy.into_vec::<i8>().map_err(read_err)?),
+        (TypeChar::Uint, 8) => conv!(npy.into_vec::<u64>().map_err(read_err)?),
+        (TypeChar::Uint, 4) => conv!(npy.into_vec::<u32>().map_err(read_err)?),
+        (TypeChar::Uint, 2) => conv!(npy.into_vec::<u16>().map_err(read_err)?),
+        (TypeChar::Uint, 1) => conv!(npy.into_vec::<u8>().map_err(read_err)?),
+        _ => {
+            return Err(bad(format!(
+                "dtype {ts} is not supported: expected floats (f8 or f4) or integers"
+            )))
+        }
+    };
+    let data = match order {
+        Order::C => data,
+        Order::Fortran => fortran_to_c(&data, &shape),
+    };
+    Ok(Array { shape, data })
+}
+
+/// Reorders Fortran-order data (first index fastest) into C order.
+fn fortran_to_c(data: &[f64], shape: &[usize]) -> Vec<f64> {
+    let n = data.len();
+    let mut out = vec![0.0; n];
+    let mut idx = vec![0usize; shape.len()];
+    for slot in out.iter_mut() {
+        // idx runs in C order; its Fortran offset is sum idx_k * prod_{j<k} shape_j.
+        let mut off = 0;
+        let mut stride = 1;
+        for (k, &i) in idx.iter().enumerate() {
+            off += i * stride;
+            stride *= shape[k];
+        }
+        *slot = data[off];
+        for k in (0..shape.len()).rev() {
+            idx[k] += 1;
+            if idx[k] < shape[k] {
+                break;
+            }
+            idx[k] = 0;
+        }
+    }
+    out
+}
+
+/// A streaming writer of an `f64` array of `shape`: push exactly
+/// `prod(shape)` values in C order, then [`npyz::NpyWriter::finish`].
+pub fn writer<W: Write>(w: W, shape: &[usize]) -> io::Result<npyz::NpyWriter<f64, W>> {
+    let dtype = DType::Plain("<f8".parse().expect("<f8 is a valid type string"));
+    let shape: Vec<u64> = shape.iter().map(|&s| s as u64).collect();
+    npyz::WriteOptions::new()
+        .dtype(dtype)
+        .shape(&shape)
+        .writer(w)
+        .begin_nd()
+}
+
+/// Writes a whole `f64` array of `shape`.
+pub fn write_all<W: Write>(w: W, shape: &[usize], data: &[f64]) -> io::Result<()> {
+    let mut npy = writer(w, shape)?;
+    npy.extend(data.iter().copied())?;
+    npy.finish()
+}
+
+/// The companion file of an NPY sample output: `S.npy` gives
+/// `S.params.npy` (t and curve index of each sample row).
+pub fn companion_path(path: &Path) -> std::path::PathBuf {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let stem = name
+        .strip_suffix(".npy")
+        .or_else(|| name.strip_suffix(".NPY"))
+        .unwrap_or(&name);
+    path.with_file_name(format!("{stem}.params.npy"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fortran_order_is_transposed() {
+        // 2 x 3 array [[0, 1, 2], [3, 4, 5]] stored column-major.
+        let f = [0.0, 3.0, 1.0, 4.0, 2.0, 5.0];
+        assert_eq!(
+            fortran_to_c(&f, &[2, 3]),
+            vec![0.0, 1.0, 2.0, 3.0, 4.0, 5.0]
+        );
+    }
+
+    #[test]
+    fn write_then_read_round_trips() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("a.npy");
+        let data: Vec<f64> = (0..12).map(|i| i as f64 * 0.1).collect();
+        write_all(std::fs::File::create(&p).unwrap(), &[2, 3, 2], &data).unwrap();
+        let a = read(&p).unwrap();
+        assert_eq!(a.shape, vec![2, 3, 2]);
+        assert_eq!(a.data, data);
+    }
+
+    #[test]
+    fn companion_names() {
+        assert_eq!(
+            companion_path(Path::new("out/S.npy")),
+            Path::new("out/S.params.npy")
+        );
+        assert_eq!(companion_path(Path::new("S")), Path::new("S.params.npy"));
+    }
+}

@@ -1,0 +1,862 @@
+//! The GPU engine against the CPU engine, on whatever adapter wgpu finds
+//! (lavapipe on CI). Without an adapter each test prints why and passes,
+//! except under `CI=true`, where it fails (`sphspline::gpu::engine_for_tests`).
+//!
+//! Figures measured on lavapipe (llvmpipe, LLVM 15, 2 cores), debug build:
+//! see the comments at each assertion.
+
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use rand_distr::StandardNormal;
+use sphspline::chunking::ChunkLimits;
+use sphspline::cpu::{self, CpuParams};
+use sphspline::gpu::{engine_for_tests, GpuEngine, GpuParams};
+use sphspline::{Algorithm, AverageBatch, BatchOutput, CurveBatch, Status};
+
+/// Angle between two points, `2 atan2(|a - b|, |a + b|)`: accurate over all
+/// of `[0, pi]` (independent of the crate's own helpers).
+fn angle(a: &[f64; 4], b: &[f64; 4]) -> f64 {
+    let (mut d, mut s) = (0.0, 0.0);
+    for k in 0..4 {
+        d += (a[k] - b[k]).powi(2);
+        s += (a[k] + b[k]).powi(2);
+    }
+    2.0 * d.sqrt().atan2(s.sqrt())
+}
+
+fn unit(rng: &mut StdRng, dim: usize) -> Vec<f64> {
+    loop {
+        let v: Vec<f64> = (0..dim).map(|_| rng.sample(StandardNormal)).collect();
+        let n = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        if n > 1e-3 {
+            return v.iter().map(|x| x / n).collect();
+        }
+    }
+}
+
+/// `count` random points within `radius` rad of a random centre on `S^(dim-1)`
+/// (so at most `2 radius` apart).
+fn cap(rng: &mut StdRng, dim: usize, count: usize, radius: f64) -> Vec<Vec<f64>> {
+    let c = unit(rng, dim);
+    (0..count)
+        .map(|_| {
+            let d = unit(rng, dim);
+            let dc: f64 = d.iter().zip(&c).map(|(a, b)| a * b).sum();
+            let mut t: Vec<f64> = d.iter().zip(&c).map(|(a, b)| a - dc * b).collect();
+            let n = t.iter().map(|x| x * x).sum::<f64>().sqrt();
+            t.iter_mut().for_each(|x| *x /= n);
+            let a = radius * rng.random::<f64>().sqrt();
+            c.iter()
+                .zip(&t)
+                .map(|(ci, ti)| a.cos() * ci + a.sin() * ti)
+                .collect()
+        })
+        .collect()
+}
+
+/// A random knot vector for `n` control points of degree `k`: clamped or
+/// unclamped, uniform or random, on a random interval (offset up to 10,
+/// length 0.1 to 10), sometimes with a repeated interior knot.
+fn knots(rng: &mut StdRng, n: usize, k: usize) -> Vec<f64> {
+    let len = n + k + 1;
+    let offset = rng.random_range(-10.0..10.0);
+    let scale = rng.random_range(0.1..10.0);
+    let uniform = rng.random_bool(0.4);
+    let mut u: Vec<f64> = if rng.random_bool(0.5) {
+        // Clamped: k + 1 equal knots at each end.
+        let interior = n - k - 1;
+        let mut inner: Vec<f64> = (1..=interior)
+            .map(|j| {
+                if uniform {
+                    j as f64 / (interior + 1) as f64
+                } else {
+                    rng.random_range(0.0..1.0)
+                }
+            })
+            .collect();
+        inner.sort_by(f64::total_cmp);
+        if interior >= 2 && k >= 2 && rng.random_bool(0.2) {
+            inner[1] = inner[0]; // a double interior knot
+        }
+        let mut u = vec![0.0; k + 1];
+        u.extend(inner);
+        u.extend(vec![1.0; k + 1]);
+        u
+    } else {
+        let mut u: Vec<f64> = (0..len)
+            .map(|j| {
+                if uniform {
+                    j as f64 / (len - 1) as f64
+                } else {
+                    rng.random_range(0.0..1.0)
+                }
+            })
+            .collect();
+        u.sort_by(f64::total_cmp);
+        u
+    };
+    u.iter_mut().for_each(|x| *x = offset + scale * *x);
+    u
+}
+
+/// A random batch: `curves` curves on S^2 and S^3 with 2..=16 control points
+/// within 45 degrees of a centre (spread up to 90 degrees), degrees 1..=5,
+/// random knots, `samples` evenly spaced samples per curve on average, then
+/// `pairs` explicit samples at `f32`-representable parameters.
+fn random_batch(seed: u64, curves: usize, samples: usize, pairs: usize) -> CurveBatch {
+    random_batch_spread(seed, curves, samples, pairs, std::f64::consts::FRAC_PI_4)
+}
+
+/// [`random_batch`] with control points within `radius` of a centre.
+fn random_batch_spread(
+    seed: u64,
+    curves: usize,
+    samples: usize,
+    pairs: usize,
+    radius: f64,
+) -> CurveBatch {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let mut b = CurveBatch::new();
+    while b.curves.len() < curves {
+        let dim = if rng.random_bool(0.5) { 3 } else { 4 };
+        let n = rng.random_range(2..=16);
+        let k = rng.random_range(1..=5.min(n - 1));
+        let pts = cap(&mut rng, dim, n, radius);
+        let count = rng.random_range(0..=2 * samples);
+        let u = knots(&mut rng, n, k);
+        // Random knots may (rarely) repeat too often or leave an empty
+        // domain; such curves are simply redrawn.
+        let _ = b.push_curve(&pts, k, Some(u), count);
+    }
+    for _ in 0..pairs {
+        let c = rng.random_range(0..curves as u32);
+        let (lo, hi) = b.domain(&b.curves[c as usize]);
+        let t = (rng.random_range(lo..=hi) as f32) as f64;
+        if t >= lo && t <= hi {
+            b.push_sample(c, t).unwrap();
+        }
+    }
+    b
+}
+
+struct Comparison {
+    max_error: f64,
+    worst: usize,
+    mean_iterations: f64,
+}
+
+/// Compares GPU and CPU outputs: same length and statuses, zero points where
+/// ill-posed; returns the largest angular error over converged samples.
+fn compare(gpu: &BatchOutput, cpu: &BatchOutput) -> Comparison {
+    assert_eq!(gpu.len(), cpu.len());
+    let (mut max_error, mut worst, mut iters) = (0.0f64, 0, 0u64);
+    for i in 0..gpu.len() {
+        assert_eq!(
+            gpu.status[i], cpu.status[i],
+            "sample {i}: GPU {:?} vs CPU {:?}",
+            gpu.points[i], cpu.points[i]
+        );
+        iters += gpu.iterations[i] as u64;
+        match gpu.status[i] {
+            Status::IllPosed => assert_eq!(gpu.points[i], [0.0; 4], "sample {i}"),
+            _ => {
+                let e = angle(&gpu.points[i], &cpu.points[i]);
+                if e > max_error {
+                    (max_error, worst) = (e, i);
+                }
+            }
+        }
+    }
+    Comparison {
+        max_error,
+        worst,
+        mean_iterations: iters as f64 / gpu.len().max(1) as f64,
+    }
+}
+
+#[test]
+fn gpu_curves_match_cpu_on_random_batches() {
+    let Some(mut gpu) = engine_for_tests() else {
+        return;
+    };
+    gpu.set_poison_output(true);
+    let batch = random_batch(1, 2000, 50, 5000);
+    assert!(batch.len() >= 100_000, "{} samples", batch.len());
+    let start = std::time::Instant::now();
+    let cpu = cpu::evaluate_curves(&batch, &CpuParams::default());
+    let cpu_time = start.elapsed();
+    for algorithm in [Algorithm::A1, Algorithm::A2] {
+        gpu.set_algorithm(algorithm);
+        let start = std::time::Instant::now();
+        let out = gpu.evaluate_curves(&batch, &GpuParams::default()).unwrap();
+        let gpu_time = start.elapsed();
+        let c = compare(&out, &cpu);
+        println!(
+            "{algorithm:?}: {} samples, max error {:.3e} rad at sample {} ({:?}), {:.2} iterations per sample, \
+             GPU {gpu_time:?}, CPU {cpu_time:?}",
+            batch.len(),
+            c.max_error,
+            c.worst,
+            batch.sample(c.worst),
+            c.mean_iterations
+        );
+        // Measured on lavapipe (103556 samples): A1 1.86e-7 rad, A2 1.85e-7 rad
+        // (2.55 and 1.13 iterations per sample). Target: 1e-6 rad.
+        assert!(
+            c.max_error <= 1e-6,
+            "{algorithm:?}: max error {:e} at sample {}",
+            c.max_error,
+            c.worst
+        );
+        assert!(out.status.iter().all(|&s| s == Status::Converged));
+    }
+}
+
+#[test]
+fn gpu_curves_match_cpu_with_wide_spreads() {
+    let Some(mut gpu) = engine_for_tests() else {
+        return;
+    };
+    // Control points up to 160 degrees apart: worse conditioning, and many
+    // samples fail the cheap hemisphere test and are decided on the CPU.
+    let batch = random_batch_spread(9, 800, 25, 0, 80f64.to_radians());
+    let cpu = cpu::evaluate_curves(&batch, &CpuParams::default());
+    for algorithm in [Algorithm::A1, Algorithm::A2] {
+        gpu.set_algorithm(algorithm);
+        let out = gpu.evaluate_curves(&batch, &GpuParams::default()).unwrap();
+        let c = compare(&out, &cpu);
+        println!(
+            "wide {algorithm:?}: {} samples, max error {:.3e} rad, {:.2} iterations per sample",
+            batch.len(),
+            c.max_error,
+            c.mean_iterations
+        );
+        // Measured on lavapipe (19950 samples): A1 5.9e-7 rad (its error is
+        // about tolerance / lambda_min(H)), A2 2.3e-7 rad. Target: 1e-6 rad.
+        assert!(
+            c.max_error <= 1e-6,
+            "{algorithm:?}: max error {:e} at sample {}",
+            c.max_error,
+            c.worst
+        );
+    }
+}
+
+#[test]
+fn gpu_edge_curves_match_cpu() {
+    let Some(mut gpu) = engine_for_tests() else {
+        return;
+    };
+    gpu.set_poison_output(true);
+    let mut rng = StdRng::seed_from_u64(10);
+    let pts = cap(&mut rng, 3, 7, 0.6);
+    let quats = cap(&mut rng, 4, 7, 0.6);
+    let mut b = CurveBatch::new();
+    // Degree 0: piecewise constant, samples exactly on the knots 0.25, 0.5, 0.75.
+    b.push_curve(&pts[..4], 0, None, 9).unwrap();
+    // A knot of multiplicity k + 1 inside: the curve jumps at t = 0.5, where
+    // a sample sits exactly.
+    let jump = vec![0.0, 0.0, 0.0, 0.5, 0.5, 0.5, 1.0, 1.0, 1.0];
+    b.push_curve(&quats[..6], 2, Some(jump), 11).unwrap();
+    // One sample (at the start of the domain) and a single span.
+    b.push_curve(&pts[..3], 2, None, 1).unwrap();
+    b.push_curve(&quats[..2], 1, None, 2).unwrap();
+    // No evenly spaced samples, only pairs; knots far from zero.
+    let far: Vec<f64> = (0..11).map(|j| 1000.0 + 0.125 * j as f64).collect();
+    b.push_curve(&pts, 3, Some(far), 0).unwrap();
+    for t in [0.5, 0.25, 0.0, 1.0] {
+        b.push_sample(1, t).unwrap();
+        b.push_sample(0, t).unwrap();
+    }
+    for j in 3..=7 {
+        b.push_sample(4, 1000.0 + 0.125 * j as f64).unwrap();
+        if j < 7 {
+            b.push_sample(4, 1000.0 + 0.125 * j as f64 + 0.0078125)
+                .unwrap();
+        }
+    }
+    let out = gpu.evaluate_curves(&b, &GpuParams::default()).unwrap();
+    let cpu = cpu::evaluate_curves(&b, &CpuParams::default());
+    let c = compare(&out, &cpu);
+    assert!(
+        c.max_error <= 1e-6,
+        "max error {:e} at sample {} ({:?})",
+        c.max_error,
+        c.worst,
+        b.sample(c.worst)
+    );
+    // Degree 0 samples are control points, the jump is taken on the right side.
+    assert!(angle(&out.points[2], &cpu.points[2]) < 1e-7);
+}
+
+#[test]
+fn gpu_chunked_output_is_bit_identical() {
+    let Some(mut gpu) = engine_for_tests() else {
+        return;
+    };
+    let batch = random_batch(2, 600, 20, 1000);
+    let params = GpuParams::default();
+    let one = gpu.evaluate_curves(&batch, &params).unwrap();
+    // At least three chunks, each dispatched in at least two rows.
+    let per_chunk = batch.len() / 3 + 1;
+    let groups = per_chunk.div_ceil(sphspline::gpu::WORKGROUP_SIZE as usize);
+    gpu.set_chunk_limits(ChunkLimits {
+        max_chunk_samples: per_chunk as u64,
+        max_workgroups_per_dimension: (groups / 2) as u32,
+        ..gpu.chunk_limits()
+    });
+    gpu.set_poison_output(true);
+    let mut seen = Vec::new();
+    let mut chunked = BatchOutput::default();
+    let timings = gpu
+        .evaluate_curves_streaming(&batch, &params, &mut |first, part| {
+            seen.push((first, part.len()));
+            chunked.points.extend_from_slice(&part.points);
+            chunked.status.extend_from_slice(&part.status);
+            chunked.iterations.extend_from_slice(&part.iterations);
+            Ok(())
+        })
+        .unwrap();
+    assert!(
+        timings.chunks >= 3 && seen.len() == timings.chunks,
+        "{timings:?}"
+    );
+    let mut next = 0;
+    for &(first, len) in &seen {
+        assert_eq!(first, next);
+        next += len;
+    }
+    assert_eq!(next, batch.len());
+    assert_eq!(
+        chunked, one,
+        "chunked output differs from the single-chunk output"
+    );
+}
+
+#[test]
+fn gpu_reports_ill_posed_and_not_converged() {
+    let Some(mut gpu) = engine_for_tests() else {
+        return;
+    };
+    gpu.set_poison_output(true);
+    let mut b = CurveBatch::new();
+    // An antipodal pair in one span: every interior sample is ill-posed
+    // (at t = 0.5 the two weights are equal and the mean is zero).
+    b.push_curve(&[[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]], 1, None, 11)
+        .unwrap();
+    // A cubic whose middle control points are antipodal.
+    b.push_curve(
+        &[
+            [0.0, 1.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0, 0.0],
+            [-1.0, 0.0, 0.0, 0.0],
+            [0.0, 0.0, 1.0, 0.0],
+        ],
+        3,
+        None,
+        9,
+    )
+    .unwrap();
+    // Well posed, but the cheap test fails (points up to 170 degrees apart):
+    // decided on the CPU, converged.
+    let wide: Vec<[f64; 3]> = [0.0f64, 85.0, 170.0]
+        .iter()
+        .map(|d| {
+            let a = d.to_radians();
+            [a.cos(), a.sin(), 0.0]
+        })
+        .collect();
+    b.push_curve(&wide, 2, None, 5).unwrap();
+    b.push_sample(0, 0.5).unwrap();
+    let out = gpu.evaluate_curves(&b, &GpuParams::default()).unwrap();
+    let cpu = cpu::evaluate_curves(&b, &CpuParams::default());
+    let c = compare(&out, &cpu);
+    assert!(c.max_error <= 1e-6, "{:e}", c.max_error);
+    let st = &out.status;
+    assert_eq!(st[0], Status::Converged);
+    assert!(st[1..10].iter().all(|&s| s == Status::IllPosed), "{st:?}");
+    assert_eq!(st[10], Status::Converged);
+    assert!(st[12..19].iter().all(|&s| s == Status::IllPosed), "{st:?}");
+    assert!(st[20..25].iter().all(|&s| s == Status::Converged), "{st:?}");
+    assert_eq!(st[25], Status::IllPosed);
+
+    // One iteration cannot converge on spread points.
+    let batch = random_batch(3, 50, 10, 0);
+    let p = GpuParams {
+        max_iterations: 1,
+        ..GpuParams::default()
+    };
+    // A1: one step from the same start as a cold CPU A1 step (the CPU engine
+    // warm-starts from converged neighbours, evaluate_sample does not).
+    gpu.set_algorithm(Algorithm::A1);
+    let out = gpu.evaluate_curves(&batch, &p).unwrap();
+    let one_step = CpuParams {
+        algorithm: Algorithm::A1,
+        max_iterations: 1,
+        ..CpuParams::default()
+    };
+    let mut not_converged = 0;
+    for (i, (point, status, _)) in (0..batch.len())
+        .map(|i| cpu::evaluate_sample(&batch, i, None, &one_step))
+        .enumerate()
+    {
+        if out.status[i] == Status::NotConverged {
+            not_converged += 1;
+            assert_eq!(out.iterations[i], 1);
+            assert_eq!(status, Status::NotConverged, "sample {i}");
+            // One A1 step from the same start: the same point to f32 accuracy.
+            assert!(angle(&out.points[i], &point) < 1e-6, "sample {i}");
+        } else {
+            // Samples that start at the answer (a single point of non-zero
+            // weight) converge at once, and a few whose start is within the
+            // f32 tolerance after one step (the CPU's f64 tolerance is tighter).
+            assert_eq!(
+                out.status[i],
+                Status::Converged,
+                "sample {i}: {:?}",
+                batch.sample(i)
+            );
+            assert!(out.iterations[i] <= 1);
+            if out.iterations[i] == 0 {
+                assert_eq!(status, Status::Converged, "sample {i}");
+            }
+        }
+    }
+    assert!(
+        not_converged > batch.len() / 2,
+        "{not_converged} of {}",
+        batch.len()
+    );
+    // A2: one Newton step (plus the A1 retry where it overshoots) already
+    // reaches 1e-7 from the Euclidean mean on most samples (measured: 422 of
+    // 486); the others stop at the cap.
+    gpu.set_algorithm(Algorithm::A2);
+    let out = gpu.evaluate_curves(&batch, &p).unwrap();
+    for i in 0..batch.len() {
+        match out.status[i] {
+            Status::NotConverged => assert!((1..=2).contains(&out.iterations[i])),
+            s => assert_eq!(s, Status::Converged),
+        }
+    }
+    let not_converged = out
+        .status
+        .iter()
+        .filter(|&&s| s == Status::NotConverged)
+        .count();
+    assert!(
+        not_converged > batch.len() / 20,
+        "{not_converged} of {}",
+        batch.len()
+    );
+}
+
+#[test]
+fn gpu_explicit_pairs_match_cpu() {
+    let Some(gpu) = engine_for_tests() else {
+        return;
+    };
+    // Curves without evenly spaced samples, sampled only through pairs.
+    let mut batch = random_batch(4, 300, 0, 20_000);
+    assert_eq!(batch.even_len(), 0);
+    // Curve ends, exactly.
+    for c in 0..10 {
+        let (lo, hi) = batch.domain(&batch.curves[c]);
+        for t in [lo, hi] {
+            if (t as f32) as f64 == t {
+                batch.push_sample(c as u32, t).unwrap();
+            }
+        }
+    }
+    let out = gpu.evaluate_curves(&batch, &GpuParams::default()).unwrap();
+    let cpu = cpu::evaluate_curves(&batch, &CpuParams::default());
+    let c = compare(&out, &cpu);
+    println!(
+        "pairs: {} samples, max error {:.3e}",
+        batch.len(),
+        c.max_error
+    );
+    // Measured on lavapipe: 1.90e-7 rad. Target: 1e-6 rad.
+    assert!(
+        c.max_error <= 1e-6,
+        "max error {:e} at sample {}",
+        c.max_error,
+        c.worst
+    );
+}
+
+#[test]
+fn gpu_averages_match_cpu() {
+    let Some(mut gpu) = engine_for_tests() else {
+        return;
+    };
+    gpu.set_poison_output(true);
+    let mut rng = StdRng::seed_from_u64(5);
+    let mut batch = AverageBatch::new();
+    for _ in 0..5000 {
+        let dim = if rng.random_bool(0.5) { 3 } else { 4 };
+        let n = rng.random_range(1..=20);
+        let pts = cap(&mut rng, dim, n, std::f64::consts::FRAC_PI_4);
+        let mut w: Vec<f64> = (0..n).map(|_| rng.random_range(0.0..1.0)).collect();
+        if n > 2 {
+            w[0] = 0.0;
+        }
+        batch.push(&pts, &w).unwrap();
+    }
+    // Ill-posed: an antipodal pair; well posed but beyond the cheap test.
+    batch
+        .push(&[[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]], &[1.0, 2.0])
+        .unwrap();
+    batch
+        .push(
+            &[[1.0, 0.0, 0.0], [-0.98, 0.2, 0.0], [0.0, 1.0, 0.0]],
+            &[1.0, 1.0, 0.1],
+        )
+        .unwrap();
+    // A zero weight on an antipodal point does not count.
+    batch
+        .push(
+            &[
+                [0.0, 1.0, 0.0, 0.0],
+                [0.0, -1.0, 0.0, 0.0],
+                [0.6, 0.8, 0.0, 0.0],
+            ],
+            &[1.0, 0.0, 1.0],
+        )
+        .unwrap();
+    for algorithm in [Algorithm::A1, Algorithm::A2] {
+        gpu.set_algorithm(algorithm);
+        let out = gpu
+            .evaluate_averages(&batch, &GpuParams::default())
+            .unwrap();
+        let cpu = cpu::evaluate_averages(&batch, &CpuParams::default());
+        let c = compare(&out, &cpu);
+        println!(
+            "averages {algorithm:?}: max error {:.3e}, {:.2} iterations",
+            c.max_error, c.mean_iterations
+        );
+        // Measured on lavapipe: A1 1.63e-7 rad, A2 1.62e-7 rad (3.63 and 1.25
+        // iterations per set). Target: 1e-6 rad.
+        assert!(
+            c.max_error <= 1e-6,
+            "max error {:e} at set {}",
+            c.max_error,
+            c.worst
+        );
+        let n = batch.len();
+        assert_eq!(
+            &out.status[n - 3..],
+            &[Status::IllPosed, Status::Converged, Status::Converged]
+        );
+    }
+}
+
+#[test]
+fn gpu_rejects_what_it_cannot_do() {
+    let Some(mut gpu) = engine_for_tests() else {
+        return;
+    };
+    let pts: Vec<[f64; 3]> = (0..20).map(|i| [1.0, i as f64 * 0.01, 0.0]).collect();
+    let mut b = CurveBatch::new();
+    b.push_curve(&pts, 16, None, 3).unwrap();
+    let e = gpu.evaluate_curves(&b, &GpuParams::default()).unwrap_err();
+    assert!(matches!(e, sphspline::Error::InvalidParameter(_)), "{e}");
+    // Degree 15 is the most the kernel takes.
+    let mut b = CurveBatch::new();
+    b.push_curve(&pts, 15, None, 7).unwrap();
+    let out = gpu.evaluate_curves(&b, &GpuParams::default()).unwrap();
+    let c = compare(&out, &cpu::evaluate_curves(&b, &CpuParams::default()));
+    assert!(c.max_error <= 1e-6, "{:e}", c.max_error);
+    // An input array larger than one binding allows.
+    gpu.set_chunk_limits(ChunkLimits {
+        max_input_bytes: 1000,
+        ..gpu.chunk_limits()
+    });
+    let e = gpu.evaluate_curves(&b, &GpuParams::default()).unwrap_err();
+    assert!(
+        matches!(&e, sphspline::Error::BatchTooLarge(m) if m.contains("knots") || m.contains("control points")),
+        "{e}"
+    );
+    let bad = GpuParams {
+        max_iterations: 0,
+        ..GpuParams::default()
+    };
+    assert!(matches!(
+        gpu.evaluate_curves(&b, &bad),
+        Err(sphspline::Error::InvalidParameter(_))
+    ));
+    // Empty batches need no device work.
+    assert!(gpu
+        .evaluate_curves(&CurveBatch::new(), &GpuParams::default())
+        .unwrap()
+        .is_empty());
+    assert!(gpu
+        .evaluate_averages(&AverageBatch::new(), &GpuParams::default())
+        .unwrap()
+        .is_empty());
+}
+
+#[test]
+fn gpu_engine_describes_its_adapter() {
+    let Some(gpu) = engine_for_tests() else {
+        return;
+    };
+    let info = gpu.adapter_info();
+    assert!(!info.name.is_empty());
+    assert!(gpu.limits().max_compute_workgroups_per_dimension >= 1);
+    let _ = gpu.features();
+    let names: Vec<String> = sphspline::gpu::enumerate_adapters()
+        .into_iter()
+        .map(|a| a.name)
+        .collect();
+    assert!(names.contains(&info.name), "{names:?} lacks {}", info.name);
+    let _: &GpuEngine = &gpu;
+}
+
+/// Runs `atan2_poly`, `sincos_poly` and `cos_sinc` of `shaders/math.wgsl` on
+/// the device for every `(x, y)` input: returns
+/// `(atan2(y, x), sin x, cos x, sin|x| / |x|)` per input.
+fn run_math(gpu: &GpuEngine, inputs: &[[f32; 2]]) -> Vec<[f32; 4]> {
+    use wgpu::util::DeviceExt;
+    let source = format!(
+        "{}\n{}",
+        sphspline::gpu::MATH_SHADER,
+        r#"
+@group(0) @binding(0) var<storage, read> inputs: array<vec2<f32>>;
+@group(0) @binding(1) var<storage, read_write> outputs: array<vec4<f32>>;
+@compute @workgroup_size(64)
+fn math_main(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x;
+    if i >= arrayLength(&inputs) { return; }
+    let v = inputs[i];
+    let sc = sincos_poly(v.x);
+    outputs[i] = vec4<f32>(atan2_poly(v.y, v.x), sc.x, sc.y, cos_sinc(abs(v.x)).y);
+}
+"#
+    );
+    let (device, queue) = (gpu.device(), gpu.queue());
+    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some("math test"),
+        source: wgpu::ShaderSource::Wgsl(source.into()),
+    });
+    let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some("math test"),
+        layout: None,
+        module: &module,
+        entry_point: Some("math_main"),
+        compilation_options: Default::default(),
+        cache: None,
+    });
+    let input = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label: Some("math inputs"),
+        contents: bytemuck::cast_slice(inputs),
+        usage: wgpu::BufferUsages::STORAGE,
+    });
+    let size = (inputs.len() * 16) as u64;
+    let output = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("math outputs"),
+        size,
+        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+        mapped_at_creation: false,
+    });
+    let staging = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("math staging"),
+        size,
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some("math test"),
+        layout: &pipeline.get_bind_group_layout(0),
+        entries: &[
+            wgpu::BindGroupEntry {
+                binding: 0,
+                resource: input.as_entire_binding(),
+            },
+            wgpu::BindGroupEntry {
+                binding: 1,
+                resource: output.as_entire_binding(),
+            },
+        ],
+    });
+    let mut encoder = device.create_command_encoder(&Default::default());
+    {
+        let mut pass = encoder.begin_compute_pass(&Default::default());
+        pass.set_pipeline(&pipeline);
+        pass.set_bind_group(0, &bind_group, &[]);
+        pass.dispatch_workgroups(inputs.len().div_ceil(64) as u32, 1, 1);
+    }
+    encoder.copy_buffer_to_buffer(&output, 0, &staging, 0, size);
+    queue.submit([encoder.finish()]);
+    staging
+        .slice(..)
+        .map_async(wgpu::MapMode::Read, |r| r.unwrap());
+    device
+        .poll(wgpu::PollType::Wait {
+            submission_index: None,
+            timeout: Some(std::time::Duration::from_secs(60)),
+        })
+        .unwrap();
+    let out = bytemuck::pod_collect_to_vec(&staging.slice(..).get_mapped_range().unwrap());
+    staging.unmap();
+    out
+}
+
+#[test]
+fn gpu_math_functions_are_accurate() {
+    let Some(gpu) = engine_for_tests() else {
+        return;
+    };
+    let mut rng = StdRng::seed_from_u64(6);
+    let n = 1 << 18;
+    let mut inputs: Vec<[f32; 2]> = (0..n)
+        .map(|i| {
+            // x over [-pi, pi] (the exponential map needs [0, pi]), y of any
+            // sign and size: atan2 in every quadrant and octant.
+            let x = -std::f64::consts::PI + 2.0 * std::f64::consts::PI * i as f64 / (n - 1) as f64;
+            let y = rng.random_range(-2.0..2.0) * 10f64.powi(rng.random_range(-6..=1));
+            [x as f32, y as f32]
+        })
+        .collect();
+    // Small angles: sin(x)/x near 0, atan2(s, c) for nearby points.
+    inputs.extend((0..4096).map(|i| [(i as f64 * 1e-7) as f32, (i as f64 * 1e-9) as f32]));
+    let out = run_math(&gpu, &inputs);
+    let (mut atan_abs, mut atan_rel, mut sincos_abs, mut sinc_rel) =
+        (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    for (v, o) in inputs.iter().zip(&out) {
+        let (x, y) = (v[0] as f64, v[1] as f64);
+        let a = y.atan2(x);
+        atan_abs = atan_abs.max((o[0] as f64 - a).abs());
+        if a != 0.0 {
+            atan_rel = atan_rel.max(((o[0] as f64 - a) / a).abs());
+        }
+        sincos_abs = sincos_abs
+            .max((o[1] as f64 - x.sin()).abs())
+            .max((o[2] as f64 - x.cos()).abs());
+        // sin(x)/x relative to itself where it is not small; near pi, where
+        // it tends to 0, what the exponential map needs is |x| sin(x)/x =
+        // sin|x| to the absolute accuracy of sin.
+        let ax = x.abs();
+        let sinc = if ax == 0.0 { 1.0 } else { ax.sin() / ax };
+        if ax <= std::f64::consts::FRAC_PI_2 {
+            sinc_rel = sinc_rel.max(((o[3] as f64 - sinc) / sinc).abs());
+        }
+        sincos_abs = sincos_abs.max((o[3] as f64 * ax - ax.sin()).abs());
+    }
+    let ulp = f32::EPSILON as f64 / 2.0; // 2^-24, half an ulp at 1
+    println!(
+        "atan2: {atan_abs:.2e} abs, {:.2} x 2^-24 rel; sin/cos (and |x| sin(x)/x): {sincos_abs:.2e} abs; \
+         sin(x)/x on [0, pi/2]: {:.2} x 2^-24 rel",
+        atan_rel / ulp,
+        sinc_rel / ulp
+    );
+    // Measured on lavapipe: atan2 2.6e-7 abs (one ulp of pi, near pi) and
+    // 2.5 x 2^-24 relative; sin, cos and |x| sin(x)/x 1.3e-7 abs; sin(x)/x
+    // 2.9 x 2^-24 relative on [0, pi/2].
+    assert!(
+        atan_abs <= 3e-7 && atan_rel <= 6.0 * ulp,
+        "atan2: {atan_abs:e} abs, {atan_rel:e} rel"
+    );
+    assert!(sincos_abs <= 2e-7, "sin/cos: {sincos_abs:e}");
+    assert!(sinc_rel <= 6.0 * ulp, "sin(x)/x: {sinc_rel:e}");
+}
+
+/// Throughput on the benchmark case of the issue: 10^6 samples of cubic
+/// curves with 12 control points on S^3 (1000 curves x 1000 samples).
+/// Run with `cargo test --release --test gpu -- --ignored --nocapture`.
+///
+/// Measured on lavapipe (llvmpipe, LLVM 15, 256-bit SIMD, on this 2-core
+/// machine shared with other jobs; best of three runs):
+/// - A2 (default): 3.7e6 samples/s end to end, compute alone 4.6e6 samples/s,
+///   1.26 iterations per sample, max error 2.0e-7 rad;
+/// - A1: 2.7e6 samples/s end to end, compute alone 3.2e6 samples/s,
+///   3.38 iterations per sample, max error 1.9e-7 rad;
+/// - the CPU engine (f64, A2, warm starts, rayon): 2.4e6 samples/s.
+///
+/// Upload is under 1 ms; read-back (copy, map, widening to f64) about 35 ms.
+#[test]
+#[ignore = "benchmark; run in --release"]
+fn gpu_throughput_cubic_s3() {
+    let Some(mut gpu) = engine_for_tests() else {
+        return;
+    };
+    let mut rng = StdRng::seed_from_u64(7);
+    let mut batch = CurveBatch::new();
+    for _ in 0..1000 {
+        let pts = cap(&mut rng, 4, 12, std::f64::consts::FRAC_PI_4);
+        batch.push_curve(&pts, 3, None, 1000).unwrap();
+    }
+    let start = std::time::Instant::now();
+    let cpu = cpu::evaluate_curves(&batch, &CpuParams::default());
+    let cpu_time = start.elapsed();
+    println!("adapter: {}", gpu.adapter_info().name);
+    println!(
+        "CPU engine (f64, A2): {cpu_time:?}, {:.3e} samples/s",
+        batch.len() as f64 / cpu_time.as_secs_f64()
+    );
+    for algorithm in [Algorithm::A1, Algorithm::A2] {
+        gpu.set_algorithm(algorithm);
+        let _ = gpu.evaluate_curves(&batch, &GpuParams::default()).unwrap(); // warm-up
+        let mut out = BatchOutput::default();
+        let start = std::time::Instant::now();
+        let t = gpu
+            .evaluate_curves_streaming(&batch, &GpuParams::default(), &mut |_, part| {
+                out.points.extend_from_slice(&part.points);
+                out.status.extend_from_slice(&part.status);
+                out.iterations.extend_from_slice(&part.iterations);
+                Ok(())
+            })
+            .unwrap();
+        let wall = start.elapsed();
+        let c = compare(&out, &cpu);
+        println!(
+            "GPU {algorithm:?}: {wall:?} total ({:.3e} samples/s; upload {:?}, compute {:?} = {:.3e} samples/s, \
+             readback {:?}, {} chunks), {:.2} iterations per sample, max error {:.2e} rad",
+            batch.len() as f64 / wall.as_secs_f64(),
+            t.upload,
+            t.compute,
+            batch.len() as f64 / t.compute.as_secs_f64(),
+            t.readback,
+            t.chunks,
+            c.mean_iterations,
+            c.max_error
+        );
+        assert!(c.max_error <= 1e-6);
+    }
+}
+
+#[test]
+fn gpu_failures_are_errors_not_panics() {
+    let Some(gpu) = engine_for_tests() else {
+        return;
+    };
+    // An adapter that does not exist.
+    let e = GpuEngine::with_adapter_name("no such adapter, surely").unwrap_err();
+    assert!(
+        matches!(&e, sphspline::Error::NoAdapter(m) if m.contains(&gpu.adapter_info().name)),
+        "{e}"
+    );
+    let batch = random_batch(8, 200, 500, 0);
+    // A wait that cannot finish in time.
+    let Some(mut impatient) = engine_for_tests() else {
+        return;
+    };
+    impatient.set_timeout(std::time::Duration::from_nanos(1));
+    let e = impatient
+        .evaluate_curves(&batch, &GpuParams::default())
+        .unwrap_err();
+    assert!(
+        matches!(&e, sphspline::Error::Gpu(m) if m.contains("did not finish")),
+        "{e}"
+    );
+    // A lost device.
+    let Some(lost) = engine_for_tests() else {
+        return;
+    };
+    lost.device().destroy();
+    let e = lost
+        .evaluate_curves(&batch, &GpuParams::default())
+        .unwrap_err();
+    assert!(matches!(e, sphspline::Error::Gpu(_)), "{e}");
+    let e = lost.evaluate_averages(&AverageBatch::new(), &GpuParams::default());
+    assert!(e.is_ok(), "an empty batch needs no device");
+}
