@@ -1,8 +1,8 @@
 #![allow(missing_docs)] // criterion_group! generates undocumented functions
 //! Seed Table 2: interpolating spline curves through 4 and 12 points on S^2
 //! and S^3: the control-point solve alone, then with 64 and 256 evenly spaced
-//! curve points. Also the talk's fixed-point solver beside the default
-//! collocation solver, which is how the default was chosen.
+//! curve points. Also the talk's fixed-point solver and the collocation
+//! solver beside the default Newton solver, which is how the default was chosen.
 
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion};
 use sphspline::{interpolate, AverageParams, InterpolationParams, Solver};
@@ -20,17 +20,18 @@ fn table2(c: &mut Criterion) {
                     support::points_around(&mut rng, &c, n, 60f64.to_radians())
                 })
                 .collect();
-            for solver in [Solver::Collocation, Solver::FixedPoint] {
+            for solver in [Solver::Newton, Solver::Collocation, Solver::FixedPoint] {
                 let params = InterpolationParams {
                     solver,
                     ..Default::default()
                 };
                 let name = match solver {
+                    Solver::Newton => "newton",
                     Solver::Collocation => "collocation",
                     Solver::FixedPoint => "fixed-point",
                 };
                 for &samples in &[0usize, 64, 256] {
-                    if solver == Solver::FixedPoint && samples > 0 {
+                    if solver != Solver::Newton && samples > 0 {
                         continue;
                     }
                     let id = format!("{name}/S{}/{n}pts/{samples}samples", dim - 1);

@@ -557,6 +557,13 @@ pub(crate) fn hessian_solve<D: Dim>(
     rhs: &[f64],
     out: &mut [f64],
 ) -> bool {
+    let mut h = hessian_at(d, points, weights, q);
+    newton_step(d, &mut h, q, rhs, out)
+}
+
+/// `H + q q^T` at `q` (lower triangle), for unit `points` and `weights`
+/// summing to 1.
+fn hessian_at<D: Dim>(d: D, points: &[f64], weights: &[f64], q: &[f64]) -> D::Matrix {
     let mut g = d.vector();
     let mut h = d.matrix();
     let mut angles = vec![Angle::default(); weights.len()];
@@ -570,7 +577,36 @@ pub(crate) fn hessian_solve<D: Dim>(
         &mut angles,
         None,
     );
-    newton_step(d, &mut h, q, rhs, out)
+    h
+}
+
+/// `out = H v` for a tangent vector `v` at `q`, with `H` the Hessian of `f`
+/// at `q` (unit `points`, `weights` summing to 1). Returns `false` if the
+/// result is not finite.
+pub(crate) fn hessian_apply<D: Dim>(
+    d: D,
+    points: &[f64],
+    weights: &[f64],
+    q: &[f64],
+    v: &[f64],
+    out: &mut [f64],
+) -> bool {
+    let n = d.n();
+    let mut h = hessian_at(d, points, weights, q);
+    // Only the lower triangle of H + q q^T is built; v is tangent, so the
+    // q q^T part contributes q (q . v) = 0 up to rounding, removed below.
+    let m = D::flat(&mut h);
+    for i in 0..n {
+        let mut acc = 0.0;
+        for j in 0..n {
+            let hij = if j <= i { m[i * n + j] } else { m[j * n + i] };
+            acc += hij * v[j];
+        }
+        out[i] = acc;
+    }
+    let off = dot(out, q);
+    out.iter_mut().zip(q).for_each(|(o, qk)| *o -= off * qk);
+    out.iter().all(|x| x.is_finite())
 }
 
 /// `out = exp_q(v)`, renormalised.

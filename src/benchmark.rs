@@ -41,10 +41,65 @@ pub struct BenchRow {
 /// How long the benchmark runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum BenchSize {
-    /// About ten seconds on two cores.
+    /// Batches of `10^4` samples and fewer repetitions: about a second in a
+    /// release build (a smoke test, not a measurement to quote).
+    Tiny,
+    /// Batches of `10^5` samples: about five seconds on two cores.
     Quick,
-    /// Batches of `10^6` samples, as in `benches/batch.rs`.
+    /// Batches of `10^6` samples, as in `benches/batch.rs`: about half a
+    /// minute on two cores.
     Full,
+}
+
+impl BenchSize {
+    /// Lower-case name (`"tiny"`, `"quick"`, `"full"`).
+    pub fn name(self) -> &'static str {
+        match self {
+            BenchSize::Tiny => "tiny",
+            BenchSize::Quick => "quick",
+            BenchSize::Full => "full",
+        }
+    }
+
+    fn plan(self) -> Plan {
+        match self {
+            BenchSize::Tiny => Plan {
+                runs: 3,
+                average_reps: 1,
+                interpolations: 20,
+                curves: 10,
+                averages: 10_000,
+            },
+            BenchSize::Quick => Plan {
+                runs: 5,
+                average_reps: 20,
+                interpolations: 200,
+                curves: 100,
+                averages: 100_000,
+            },
+            BenchSize::Full => Plan {
+                runs: 5,
+                average_reps: 20,
+                interpolations: 200,
+                curves: 1000,
+                averages: 1_000_000,
+            },
+        }
+    }
+}
+
+/// How much each workload does at one [`BenchSize`].
+struct Plan {
+    /// Timed runs per workload (after one warm-up run).
+    runs: usize,
+    /// Passes over the 1000 single-average inputs per run.
+    average_reps: usize,
+    /// Curves interpolated per run.
+    interpolations: usize,
+    /// Curves of 1000 samples in each batch of curve samples.
+    curves: usize,
+    /// Averages in the batch of independent averages.
+    averages: usize,
 }
 
 fn median(mut v: Vec<Duration>) -> Duration {
@@ -91,7 +146,8 @@ pub fn run(
     gpu: Option<&GpuEngine>,
     progress: &mut dyn FnMut(&BenchRow),
 ) -> Result<Vec<BenchRow>> {
-    let runs = 5;
+    let plan = size.plan();
+    let runs = plan.runs;
     let cpu_name = format!("CPU, {} threads", rayon::current_num_threads());
     let cpu_one = "CPU, 1 thread";
     let mut rows = Vec::new();
@@ -118,7 +174,7 @@ pub fn run(
             })
             .collect();
         let params = AverageParams::with_algorithm(alg);
-        let reps = 20;
+        let reps = plan.average_reps;
         let times = time_runs(runs, || {
             for _ in 0..reps {
                 for (p, w) in &inputs {
@@ -137,7 +193,7 @@ pub fn run(
     // Seed Table 2: interpolation, one thread.
     for (dim, n, samples) in [(4usize, 12usize, 0usize), (4, 12, 256)] {
         let mut rng = random::rng(11 + (dim * 100 + n) as u64);
-        let inputs: Vec<Vec<Vec<f64>>> = (0..200)
+        let inputs: Vec<Vec<Vec<f64>>> = (0..plan.interpolations)
             .map(|_| random::path_around(&mut rng, dim, n, 60f64.to_radians()))
             .collect();
         let params = InterpolationParams::default();
@@ -162,10 +218,7 @@ pub fn run(
     }
 
     // Batch throughput, all cores and the GPU.
-    let (curves, per) = match size {
-        BenchSize::Quick => (100, 1000),
-        BenchSize::Full => (1000, 1000),
-    };
+    let (curves, per) = (plan.curves, 1000);
     for dim in [4usize, 3] {
         let batch = random::curve_batch(2024 + dim as u64, dim, curves, 12, 3, per)?;
         let name = format!("curve samples, cubic, 12 control points, S^{}", dim - 1);
@@ -187,10 +240,7 @@ pub fn run(
             );
         }
     }
-    let count = match size {
-        BenchSize::Quick => 100_000,
-        BenchSize::Full => 1_000_000,
-    };
+    let count = plan.averages;
     let mut rng = random::rng(99);
     let mut batch = AverageBatch::new();
     for _ in 0..count {

@@ -164,23 +164,10 @@ impl SphereBSpline {
                 )));
             }
         }
-        let mut scratch = SampleScratch::default();
-        dispatch_dim!(self.dim, |d| {
-            let kernel = SampleKernel::new(d, params);
-            kernel
-                .eval(
-                    &mut scratch,
-                    self.knots.knots(),
-                    self.degree(),
-                    self.len(),
-                    |j| self.control_point(j),
-                    t,
-                    warm,
-                    false,
-                )
-                .and_then(|s| s.into_average())
-                .map_err(|e| e.at(format!("t = {t}")))
-        })
+        Ok(self
+            .eval_sweep(&[t], Some(warm), params)
+            .map_err(|(_, e)| e.at(format!("t = {t}")))?
+            .remove(0))
     }
 
     /// `s(t)` at every `t` of `ts`, each average warm-started from the
@@ -190,12 +177,30 @@ impl SphereBSpline {
         for &t in ts {
             self.knots.span(t)?;
         }
+        let out = self
+            .eval_sweep(ts, None, params)
+            .map_err(|(i, e)| e.at(format!("sample {i} (t = {})", ts[i])))?;
+        Ok(out.into_iter().map(|a| a.point).collect())
+    }
+
+    /// The averages at every `t` of `ts` (checked to lie in the domain), the
+    /// first from `first_warm` or the mean, each later one warm-started from
+    /// its predecessor. An error comes with the index of its sample.
+    fn eval_sweep(
+        &self,
+        ts: &[f64],
+        first_warm: Option<Option<&[f64]>>,
+        params: &AverageParams,
+    ) -> std::result::Result<Vec<Average>, (usize, Error)> {
         let mut scratch = SampleScratch::default();
         dispatch_dim!(self.dim, |d| {
             let kernel = SampleKernel::new(d, params);
-            let mut out: Vec<Vec<f64>> = Vec::with_capacity(ts.len());
+            let mut out: Vec<Average> = Vec::with_capacity(ts.len());
             for (i, &t) in ts.iter().enumerate() {
-                let warm = out.last().map(|v| v.as_slice());
+                let warm = match (i, first_warm) {
+                    (0, Some(w)) => w,
+                    _ => out.last().map(|a| a.point.as_slice()),
+                };
                 let s = kernel
                     .eval(
                         &mut scratch,
@@ -208,8 +213,8 @@ impl SphereBSpline {
                         false,
                     )
                     .and_then(|s| s.into_average())
-                    .map_err(|e| e.at(format!("sample {i} (t = {t})")))?;
-                out.push(s.point);
+                    .map_err(|e| (i, e))?;
+                out.push(s);
             }
             Ok(out)
         })

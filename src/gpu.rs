@@ -78,9 +78,17 @@ pub const STATUS_UNDECIDED: u32 = 3;
 pub const FLAG_NEWTON: u32 = 1;
 
 /// Default residual tolerance of the `f32` kernels (radians): `|g|` at most
-/// `1e-7`, which leaves the answer within a few `1e-7` rad of the exact
-/// average. Below about `3e-8` the `f32` rounding floor ends the iteration
-/// instead (see [`crate::average::NOISE_FLOOR_FACTOR`]).
+/// `1e-7`, which leaves the answer within about `2e-7` rad of the exact
+/// average (the error is about `|g| / lambda_min(H)`, plus the rounding of the
+/// inputs to `f32`).
+///
+/// In `f32`, `|g|` is itself blurred by rounding (a few `1e-8` to a few
+/// `1e-7`, growing with the spread of the points), so the kernels also stop,
+/// as converged, when a step fails to lower `|g|` once it is below
+/// `max(NOISE_FLOOR_FACTOR * tolerance, 1e-6)` (the CPU's rule,
+/// [`crate::average::NOISE_FLOOR_FACTOR`], with an `f32` floor:
+/// `F32_RESIDUAL_FLOOR` in `shaders/sphere.wgsl`). Tighter tolerances than
+/// `3e-8` buy nothing measurable.
 pub const DEFAULT_GPU_TOLERANCE: f32 = 1e-7;
 
 /// Default iteration cap of the GPU kernels.

@@ -14,16 +14,20 @@
 //!   their tangent planes:
 //!   - [`Solver::FixedPoint`], the talk's linear-rate iteration,
 //!     `p_i <- exp_(p_i)(e_i)`;
-//!   - [`Solver::Collocation`] (default), `p_j <- exp_(p_j)(x_j)` with
-//!     `A x = e` solved by banded LU: exact in the flat limit, so each
-//!     iteration removes all but the curvature part of the error. It starts
-//!     from the normalised Euclidean interpolant `A^(-1) c` (or from the
-//!     points themselves where that start has a span with no open
-//!     hemisphere). It takes a few iterations where the fixed point takes
-//!     tens, and measures faster (see `BENCHMARKS.md`). On wide curves a
-//!     full step can overshoot, even cycle: a step that does not lower the
-//!     largest miss is retried at half length (each try counts as an
-//!     iteration).
+//!   - [`Solver::Collocation`], `p_j <- exp_(p_j)(x_j)` with `A x = e`
+//!     solved by banded LU (`A_ij = N_j(t_i)`): exact in the flat limit, a
+//!     linear rate set by the curvature elsewhere;
+//!   - [`Solver::Newton`] (default), Newton's method with the exact Jacobian
+//!     of the averages (see `newton_step`): quadratic convergence, about 3
+//!     iterations where the collocation step takes 13 to 22 and the fixed
+//!     point about 130, and the fastest of the three (measured in
+//!     `benches/interpolation.rs`; `BENCHMARKS.md`).
+//!
+//!   The collocation and Newton iterations start from the normalised
+//!   Euclidean interpolant `A^(-1) c` (or from the points themselves where
+//!   that start has a span with no open hemisphere). On wide curves a full
+//!   step can overshoot, even cycle: a step that does not lower the largest
+//!   miss is retried at half length (each try counts as an iteration).
 //!
 //! The residual reported is the largest miss `max_i theta(s(t_i), c_i)` in
 //! radians.
@@ -66,8 +70,11 @@ pub enum Solver {
     FixedPoint,
     /// Residuals pulled back through the collocation matrix (banded LU):
     /// a quasi-Newton step exact in the flat limit.
-    #[default]
     Collocation,
+    /// Newton's method on `s(t_i) = c_i`, with the exact Jacobian of the
+    /// averages (implicit function theorem) in block-banded form.
+    #[default]
+    Newton,
 }
 
 /// Default largest miss `max_i theta(s(t_i), c_i)`, in radians.
@@ -97,7 +104,7 @@ impl Default for InterpolationParams {
             parametrization: Parametrization::Chordal,
             tolerance: DEFAULT_INTERPOLATION_TOLERANCE,
             max_iterations: 500,
-            solver: Solver::Collocation,
+            solver: Solver::Newton,
             average: AverageParams::default(),
         }
     }
@@ -259,6 +266,8 @@ struct BandedLu {
     k: usize,
     /// Row `i`, column `j` at `band[i * (2k + 1) + (j + k - i)]`.
     band: Vec<f64>,
+    /// The matrix itself (before factoring), same layout.
+    a: Vec<f64>,
 }
 
 impl BandedLu {
@@ -285,6 +294,7 @@ impl BandedLu {
                 band[i * w + (j + k - i)] = v;
             }
         }
+        let a = band.clone();
         for r in 0..n {
             let piv = band[r * w + k];
             if !(piv.abs() > 1e-300) {
@@ -298,7 +308,16 @@ impl BandedLu {
                 }
             }
         }
-        Ok(BandedLu { n, k, band })
+        Ok(BandedLu { n, k, band, a })
+    }
+
+    /// `A_ij = N_j(t_i)`, zero outside the band.
+    fn entry(&self, i: usize, j: usize) -> f64 {
+        if j + self.k < i || j > i + self.k {
+            0.0
+        } else {
+            self.a[i * (2 * self.k + 1) + (j + self.k - i)]
+        }
     }
 
     /// Solves `A x = b` in place for `b` with `dim` columns, row-major.
@@ -339,7 +358,7 @@ fn solve_control_points<D: Dim>(
     let n = d.n();
     let count = t.len();
     let lu = match params.solver {
-        Solver::Collocation => Some(BandedLu::new(t, knots)?),
+        Solver::Collocation | Solver::Newton => Some(BandedLu::new(t, knots)?),
         Solver::FixedPoint => None,
     };
     let mut ctrl = targets.to_vec();
@@ -450,7 +469,11 @@ fn solve_control_points<D: Dim>(
         }
         iteration += 1;
         if let Some(lu) = &lu {
-            lu.solve(&mut resid, n);
+            let newton =
+                params.solver == Solver::Newton && newton_step(d, lu, &ctrl, &on_curve, &mut resid);
+            if !newton {
+                lu.solve(&mut resid, n);
+            }
         }
         if let Some(b) = base.as_mut() {
             b.ctrl.copy_from_slice(&ctrl);
@@ -460,6 +483,155 @@ fn solve_control_points<D: Dim>(
             b.alpha = 1.0;
         }
         apply_step(&mut ctrl, &resid, 1.0, n);
+    }
+}
+
+/// Replaces the residuals `e_i = l_(s_i)(c_i)` in `resid` by the Newton
+/// step for the control points. Linearising `s_i = avg(p, N(t_i))` by the
+/// implicit function theorem, `ds_i = H_i^(-1) sum_j N_j(t_i) D_ij dp_j`, where
+/// `H_i` is the Hessian of the averaged squared distance at `s_i` and `D_ij`
+/// the derivative of `l_(s_i)(p)` with respect to `p` at `p_j`: `1` along the
+/// geodesic from `s_i` (carrying `p_j`'s outward direction to `s_i`'s) and
+/// `theta / sin(theta)` across it. Near the solution `d l_s(c_i) / ds = -I`,
+/// so the step solves
+///
+/// ```text
+/// sum_j N_j(t_i) D_ij x_j + s_i (p_i . x_i) = H_i e_i      (i = 0..n)
+/// ```
+///
+/// in ambient coordinates; the `s_i (p_i . x_i)` term, normal to the rest of
+/// row `i`, makes `x_i` tangent at `p_i`. The matrix is block banded (blocks
+/// of `d + 1`, block bandwidth `k`) and is solved by banded elimination
+/// without pivoting. Returns `false` (leaving `resid` as it was) when a pivot
+/// vanishes or `H_i` is not positive definite; the caller then takes the
+/// collocation step.
+fn newton_step<D: Dim>(
+    d: D,
+    lu: &BandedLu,
+    ctrl: &[f64],
+    on_curve: &[f64],
+    resid: &mut [f64],
+) -> bool {
+    let n = d.n();
+    let count = lu.n;
+    let k = lu.k;
+    let size = count * n;
+    let bw = (k + 1) * n - 1;
+    let width = 2 * bw + 1;
+    let mut m = vec![0.0; size * width];
+    let at = |r: usize, c: usize| r * width + (c + bw - r);
+    let mut rhs = vec![0.0; size];
+    let mut dblock = vec![0.0; n * n];
+    let mut pts = Vec::with_capacity((2 * k + 1) * n);
+    let mut ws = Vec::with_capacity(2 * k + 1);
+    for i in 0..count {
+        let s_i = &on_curve[i * n..(i + 1) * n];
+        let (lo, hi) = (i.saturating_sub(k), (i + k).min(count - 1));
+        pts.clear();
+        ws.clear();
+        for j in lo..=hi {
+            let w = lu.entry(i, j);
+            if w != 0.0 {
+                pts.extend_from_slice(&ctrl[j * n..(j + 1) * n]);
+                ws.push(w);
+            }
+        }
+        let total: f64 = ws.iter().sum();
+        ws.iter_mut().for_each(|w| *w /= total);
+        if !crate::average::hessian_apply(
+            d,
+            &pts,
+            &ws,
+            s_i,
+            &resid[i * n..(i + 1) * n],
+            &mut rhs[i * n..(i + 1) * n],
+        ) {
+            return false;
+        }
+        for j in lo..=hi {
+            let w = lu.entry(i, j) / total;
+            if w == 0.0 {
+                continue;
+            }
+            log_derivative(d, s_i, &ctrl[j * n..(j + 1) * n], &mut dblock);
+            for a in 0..n {
+                for b in 0..n {
+                    m[at(i * n + a, j * n + b)] += w * dblock[a * n + b];
+                }
+            }
+        }
+        let p_i = &ctrl[i * n..(i + 1) * n];
+        for a in 0..n {
+            for b in 0..n {
+                m[at(i * n + a, i * n + b)] += s_i[a] * p_i[b];
+            }
+        }
+    }
+    // Banded Gaussian elimination without pivoting.
+    for r in 0..size {
+        let piv = m[at(r, r)];
+        if !(piv.abs() > 1e-12) {
+            return false;
+        }
+        let last = (r + bw).min(size - 1);
+        for i in r + 1..=last {
+            let f = m[at(i, r)] / piv;
+            if f == 0.0 {
+                continue;
+            }
+            for c in r + 1..=last {
+                m[at(i, c)] -= f * m[at(r, c)];
+            }
+            rhs[i] -= f * rhs[r];
+        }
+    }
+    for r in (0..size).rev() {
+        let mut v = rhs[r];
+        for c in r + 1..=(r + bw).min(size - 1) {
+            v -= m[at(r, c)] * rhs[c];
+        }
+        rhs[r] = v / m[at(r, r)];
+    }
+    if rhs.iter().any(|x| !x.is_finite()) {
+        return false;
+    }
+    resid.copy_from_slice(&rhs);
+    true
+}
+
+/// The derivative of `l_s(p)` with respect to `p` (unit vectors), as an
+/// ambient `n x n` matrix (row-major) acting on tangent vectors at `p`:
+/// `D = u u_p^T + theta / sin(theta) (I - u_p u_p^T - p p^T)`, with `u` the
+/// unit direction from `s` towards `p` at `s` and `u_p = cos(theta) u -
+/// sin(theta) s` the same geodesic's direction at `p`.
+fn log_derivative<D: Dim>(d: D, s: &[f64], p: &[f64], out: &mut [f64]) {
+    let n = d.n();
+    let c = dot(p, s);
+    let mut u = d.vector();
+    let u = u.as_mut();
+    u.iter_mut()
+        .zip(p.iter().zip(s))
+        .for_each(|(uk, (pk, sk))| *uk = pk - c * sk);
+    let sn = norm(u);
+    let theta = sn.atan2(c);
+    let gain = if sn > 0.0 { theta / sn } else { 1.0 };
+    for a in 0..n {
+        for b in 0..n {
+            out[a * n + b] = gain * ((a == b) as u8 as f64 - p[a] * p[b]);
+        }
+    }
+    if sn > 1e-300 {
+        u.iter_mut().for_each(|x| *x /= sn);
+        let mut up = d.vector();
+        let up = up.as_mut();
+        up.iter_mut()
+            .zip(u.iter().zip(s))
+            .for_each(|(o, (uk, sk))| *o = c * uk - sn * sk);
+        for a in 0..n {
+            for b in 0..n {
+                out[a * n + b] += u[a] * up[b] - gain * up[a] * up[b];
+            }
+        }
     }
 }
 

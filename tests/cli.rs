@@ -1187,3 +1187,175 @@ fn gpu_backend_is_used_and_agrees_with_the_cpu() {
     assert!(d.stdout.contains("backend      gpu"), "{}", d.stdout);
     assert!(d.stdout.contains("GPU against CPU"), "{}", d.stdout);
 }
+
+// ------------------------------------------------------------- bench
+
+/// The CPU workloads of `sphspline bench`, by the start of their names, and
+/// how many rows each gives.
+const BENCH_CPU_WORKLOADS: [(&str, usize); 4] = [
+    ("one average, ", 4),
+    ("interpolate ", 2),
+    ("curve samples, ", 2),
+    ("independent averages, ", 1),
+];
+
+#[test]
+fn bench_json_rows_on_the_cpu() {
+    let r = run_in(
+        cmd(true),
+        &["bench", "--size", "tiny", "--json", "--backend", "cpu"],
+        "",
+        None,
+    )
+    .ok();
+    let v = r.json();
+    let rows = v.as_array().expect("a JSON list");
+    let want: usize = BENCH_CPU_WORKLOADS.iter().map(|(_, n)| n).sum();
+    assert_eq!(rows.len(), want, "{}", r.stdout);
+    for row in rows {
+        for k in ["workload", "backend", "adapter"] {
+            assert!(
+                row[k].as_str().is_some_and(|s| !s.is_empty()),
+                "{k} missing or empty in {row}"
+            );
+        }
+        assert_eq!(row["backend"], "cpu", "{row}");
+        assert!(row["adapter"].as_str().unwrap().starts_with("CPU"), "{row}");
+        for k in [
+            "samples_per_second",
+            "microseconds_per_item",
+            "median_seconds",
+        ] {
+            let x = f(&row[k]);
+            assert!(x.is_finite() && x > 0.0, "{k} = {x} in {row}");
+        }
+        assert!(row["items"].as_u64().is_some_and(|n| n > 0), "{row}");
+    }
+    for (prefix, n) in BENCH_CPU_WORKLOADS {
+        let got = rows
+            .iter()
+            .filter(|row| row["workload"].as_str().unwrap().starts_with(prefix))
+            .count();
+        assert_eq!(got, n, "rows for {prefix:?}:\n{}", r.stdout);
+    }
+    // The JSON stays clean; the note on the skipped GPU rows goes to stderr.
+    assert!(r.stderr.contains("GPU rows skipped"), "{}", r.stderr);
+}
+
+#[test]
+fn bench_without_a_vulkan_driver_prints_a_cpu_table_and_skips_the_gpu() {
+    let r = run_in(
+        hidden_vulkan(),
+        &["bench", "--size", "tiny", "--backend", "auto"],
+        "",
+        None,
+    )
+    .ok();
+    let lines: Vec<&str> = r.stdout.lines().collect();
+    let header = lines.first().expect("a header");
+    let cols = [
+        "workload",
+        "backend",
+        "adapter",
+        "items",
+        "samples/s",
+        "µs per item",
+        "median s",
+    ];
+    let mut at = 0;
+    for c in cols {
+        let i = header[at..]
+            .find(c)
+            .unwrap_or_else(|| panic!("header lacks {c:?} (in order): {header}"));
+        at += i + c.len();
+    }
+    let want: usize = BENCH_CPU_WORKLOADS.iter().map(|(_, n)| n).sum();
+    let rows = &lines[1..=want];
+    for (prefix, n) in BENCH_CPU_WORKLOADS {
+        let got = rows.iter().filter(|l| l.starts_with(prefix)).count();
+        assert_eq!(got, n, "lines for {prefix:?}:\n{}", r.stdout);
+    }
+    // Aligned: every row as wide as the header, the backend column in the
+    // same place.
+    let backend_at = header.find("backend").unwrap();
+    for l in rows {
+        assert_eq!(l.chars().count(), header.chars().count(), "{}", r.stdout);
+        let (before, after) = l.split_at(l.char_indices().nth(backend_at).unwrap().0);
+        assert!(before.ends_with("  "), "{l}");
+        assert!(after.starts_with("cpu "), "{l}");
+    }
+    let rest = &lines[want + 1..];
+    assert_eq!(rest.len(), 1, "{}", r.stdout);
+    assert!(
+        rest[0].starts_with("GPU rows skipped: no GPU adapter"),
+        "{}",
+        r.stdout
+    );
+}
+
+#[test]
+fn bench_backend_gpu_without_a_driver_is_exit_1() {
+    let r = run_in(
+        hidden_vulkan(),
+        &["bench", "--size", "tiny", "--backend", "gpu"],
+        "",
+        None,
+    );
+    assert_eq!(r.code, 1, "stdout:\n{}\nstderr:\n{}", r.stdout, r.stderr);
+    assert!(r.stdout.is_empty(), "{}", r.stdout);
+    assert!(
+        r.stderr
+            .contains("error: bench --backend gpu needs a GPU, and there is none"),
+        "{}",
+        r.stderr
+    );
+}
+
+#[test]
+fn bench_help_explains_the_workloads_and_points_to_cargo_bench() {
+    let h = run(&["bench", "--help"], "").ok();
+    for k in [
+        "one average",
+        "interpolate",
+        "curve samples",
+        "independent averages",
+        "BENCHMARKS.md",
+        "cargo bench",
+        "--size",
+        "--json",
+        "Example",
+    ] {
+        assert!(
+            h.stdout.contains(k),
+            "bench --help lacks {k:?}:\n{}",
+            h.stdout
+        );
+    }
+}
+
+#[test]
+fn bench_on_the_gpu_gives_gpu_rows() {
+    if !gpu_available() {
+        return;
+    }
+    let r = run_in(
+        cmd(true),
+        &["bench", "--size", "tiny", "--backend", "gpu", "--json"],
+        "",
+        None,
+    )
+    .ok();
+    let v = r.json();
+    let rows = v.as_array().expect("a JSON list");
+    let gpu: Vec<&Value> = rows.iter().filter(|row| row["backend"] == "gpu").collect();
+    // The batch workloads run on both engines: 2 curve batches, 1 of averages.
+    assert_eq!(gpu.len(), 3, "{}", r.stdout);
+    for row in gpu {
+        assert!(f(&row["samples_per_second"]) > 0.0, "{row}");
+        assert!(
+            !row["adapter"].as_str().unwrap().starts_with("CPU"),
+            "{row}"
+        );
+    }
+    assert!(!r.stderr.contains("GPU rows skipped"), "{}", r.stderr);
+}

@@ -23,7 +23,7 @@ const PARAMETRIZATIONS: [Parametrization; 3] = [
     Parametrization::Centripetal,
 ];
 
-const SOLVERS: [Solver; 2] = [Solver::FixedPoint, Solver::Collocation];
+const SOLVERS: [Solver; 3] = [Solver::FixedPoint, Solver::Collocation, Solver::Newton];
 
 fn params(solver: Solver, parametrization: Parametrization) -> InterpolationParams {
     InterpolationParams {
@@ -108,7 +108,7 @@ fn walk_points(g: &mut Gen, dim: usize, count: usize) -> Vec<Vec<f64>> {
 fn interpolants_pass_through_their_points_with_both_solvers() {
     let mut g = Gen::new(41);
     let (mut wmiss, mut wgap, mut wpar) = (Worst::default(), Worst::default(), Worst::default());
-    let mut iters = [(0usize, 0usize); 2];
+    let mut iters = [(0usize, 0usize); SOLVERS.len()];
     for &dim in &[3, 4, 6] {
         for count in 2..=30 {
             // S^3 and S^5: every third count, to keep the run short.
@@ -157,7 +157,10 @@ fn interpolants_pass_through_their_points_with_both_solvers() {
                     iters[s].1 += 1;
                     curves.push(r.curve);
                 }
-                let gap = control_gap(&curves[0], &curves[1]);
+                let gap = curves[1..]
+                    .iter()
+                    .map(|c| control_gap(&curves[0], c))
+                    .fold(0.0, f64::max);
                 assert!(
                     gap <= 1e-13,
                     "{ctx}: the solvers' control points differ by {gap:e} rad"
@@ -222,7 +225,10 @@ fn interpolate_at_keyframe_times() {
                 wmiss.see(e, || format!("{ctx} {solver:?}"));
                 curves.push(r.curve);
             }
-            let gap = control_gap(&curves[0], &curves[1]);
+            let gap = curves[1..]
+                .iter()
+                .map(|c| control_gap(&curves[0], c))
+                .fold(0.0, f64::max);
             assert!(
                 gap <= 1e-13,
                 "{ctx}: the solvers' control points differ by {gap:e} rad"
@@ -419,7 +425,9 @@ fn seed_talk_examples_converge() {
                 curves.push(r.curve);
             }
             assert!(
-                control_gap(&curves[0], &curves[1]) <= 1e-13,
+                curves[1..]
+                    .iter()
+                    .all(|c| control_gap(&curves[0], c) <= 1e-13),
                 "{name} {kind:?}"
             );
         }
@@ -611,7 +619,10 @@ fn wide_curves_converge_with_both_solvers() {
                 );
                 curves.push(r.curve);
             }
-            let gap = control_gap(&curves[0], &curves[1]);
+            let gap = curves[1..]
+                .iter()
+                .map(|c| control_gap(&curves[0], c))
+                .fold(0.0, f64::max);
             assert!(
                 gap <= 1e-13,
                 "{ctx}: the solvers' control points differ by {gap:e} rad"
@@ -655,7 +666,7 @@ fn iteration_cap_gives_no_convergence_with_the_residual() {
                         residual.is_finite() && *residual > 1e-14 && *residual < 1.0,
                         "{solver:?} cap {cap}: residual {residual:e}"
                     );
-                    if solver == Solver::Collocation || cap > 3 {
+                    if solver != Solver::FixedPoint || cap > 3 {
                         assert!(
                             *residual <= last,
                             "{solver:?} cap {cap}: residual {residual:e} after {last:e}"
@@ -731,5 +742,31 @@ fn too_few_points_and_bad_parameters_are_rejected() {
             .unwrap_err()
             .root(),
         &Error::ZeroVector { index: 3 }
+    );
+}
+
+/// Four points 120 degrees of longitude apart with uniform parameters: the
+/// collocation step overshoots and, damped, crawls (a 3e-3 rad miss after
+/// 500 iterations); Newton's method converges in a few steps to the same
+/// curve the talk's fixed point reaches in about 120.
+#[test]
+fn newton_converges_where_the_collocation_step_stalls() {
+    let ll = [[-5.0f64, -60.0], [12.0, -48.0], [38.0, 15.0], [-18.0, 62.0]];
+    let pts: Vec<Vec<f64>> = ll
+        .iter()
+        .map(|[la, lo]| {
+            let (la, lo) = (la.to_radians(), lo.to_radians());
+            vec![la.cos() * lo.cos(), la.cos() * lo.sin(), la.sin()]
+        })
+        .collect();
+    let newton = interpolate(&pts, &params(Solver::Newton, Parametrization::Uniform)).unwrap();
+    assert!(newton.iterations <= 10, "{} iterations", newton.iterations);
+    let e = miss(&newton, &pts, &newton.params);
+    assert!(e <= 1.1e-14, "misses a point by {e:e} rad");
+    let fixed = interpolate(&pts, &params(Solver::FixedPoint, Parametrization::Uniform)).unwrap();
+    let gap = control_gap(&newton.curve, &fixed.curve);
+    assert!(
+        gap <= 1e-13,
+        "Newton and the fixed point differ by {gap:e} rad"
     );
 }

@@ -55,6 +55,10 @@ pub enum Command {
     /// features.
     #[command(after_help = SHORT_HELP, after_long_help = INFO_HELP)]
     Info(InfoArgs),
+    /// A quick look at this machine's speed: short versions of the
+    /// benchmarks on every available backend, as a table or JSON.
+    #[command(after_help = SHORT_HELP, after_long_help = BENCH_HELP)]
+    Bench(BenchArgs),
 }
 
 /// `--backend`.
@@ -297,6 +301,36 @@ pub struct InfoArgs {
     pub format: ReportFormat,
 }
 
+/// `bench --size`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Default)]
+pub enum BenchSizeArg {
+    /// Batches of 10,000 samples, fewer repetitions: about a second (a
+    /// smoke test).
+    Tiny,
+    /// Batches of 100,000 samples: about five seconds on two cores.
+    #[default]
+    Quick,
+    /// Batches of 1,000,000 samples, as `cargo bench`: about half a minute
+    /// on two cores.
+    Full,
+}
+
+/// `sphspline bench`.
+#[derive(Debug, Clone, Args)]
+pub struct BenchArgs {
+    /// Which engines to measure: auto = the CPU, and the GPU when there is
+    /// an adapter; cpu = the CPU only; gpu = the CPU and the GPU, an error
+    /// without an adapter.
+    #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
+    pub backend: BackendArg,
+    /// How long to run.
+    #[arg(long, value_enum, default_value_t = BenchSizeArg::Quick)]
+    pub size: BenchSizeArg,
+    /// Print the rows as a JSON list of objects instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
 fn positive_f64(s: &str) -> Result<f64, String> {
     let v: f64 = s.parse().map_err(|e| format!("{e}"))?;
     if v.is_finite() && v > 0.0 {
@@ -416,6 +450,40 @@ between the engines, or when there is no GPU (it says so).
 Examples:
   sphspline validate
   sphspline validate curves.json --max-error 1e-5 --format json"#;
+
+const BENCH_HELP: &str = r#"Workloads (each run once to warm up, then timed a few times; the median run
+is reported):
+  one average, N points, S^d (a1|a2)
+      single spherical averages, one after another on one thread, with
+      algorithm A1 (fixed point) or A2 (Newton): the seed talk's Table 1;
+      items are averages.
+  interpolate 12 points, S^3: control points | with 256 curve points
+      interpolating curves on one thread: solving for the control points,
+      then also sampling the curve at 256 points: the talk's Table 2; items
+      are curves.
+  curve samples, cubic, 12 control points, S^3 | S^2
+      a batch of curve samples on all CPU cores (f64) and on the GPU (f32);
+      items are samples.
+  independent averages, 4 points, S^3
+      a batch of unrelated averages, on all CPU cores and on the GPU; items
+      are averages.
+--size tiny uses batches of 10,000 items (about a second), quick 100,000
+(about five seconds on two cores), full 1,000,000 (about half a minute). GPU rows include copying
+the batch to the GPU and the results back, not building the device.
+
+Columns: workload, backend (cpu or gpu), adapter (the GPU's name, or the CPU
+threads used), items per run, items per second (samples/s), microseconds per
+item, median seconds per run. --json prints the same rows as a JSON list of
+objects: workload, backend, adapter, items, samples_per_second,
+microseconds_per_item, median_seconds, runs.
+
+This is a quick look at what this machine does. The figures in BENCHMARKS.md
+come from `cargo bench` (criterion: many samples, warm-up, outlier analysis)
+and are the ones to quote.
+
+Examples:
+  sphspline bench
+  sphspline bench --size tiny --backend cpu --json"#;
 
 const INFO_HELP: &str = "\
 Lists every GPU adapter wgpu finds, which one `--backend auto` would use

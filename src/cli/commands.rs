@@ -16,6 +16,7 @@ use super::args::{
 };
 use super::averages;
 use super::backend::{EngineKnobs, Runner};
+use super::bench;
 use super::curves::{self, Job, Settings};
 use super::demo;
 use super::error::{CliError, CliResult};
@@ -31,6 +32,7 @@ pub fn run(cli: Cli) -> CliResult {
         Command::Interpolate(a) => interpolate_cmd(&a),
         Command::Validate(a) => validate(&a),
         Command::Info(a) => info(&a),
+        Command::Bench(a) => bench::run(&a),
     }
 }
 

@@ -134,7 +134,8 @@ pub fn validation_batch() -> CliResult<CurveBatch> {
     Ok(batch)
 }
 
-fn thousands(n: usize) -> String {
+/// `n` with commas between groups of three digits: `1,234,567`.
+pub fn thousands(n: usize) -> String {
     let s = n.to_string();
     let mut o = String::new();
     for (i, c) in s.chars().enumerate() {

@@ -6,6 +6,7 @@
 //! - [`averages`] and [`curves`]: reading, building, evaluating and writing
 //!   averages and curves;
 //! - [`demo`]: the built-in example;
+//! - [`bench`]: short benchmarks on every available backend;
 //! - [`backend`]: the engine (GPU or CPU) as the commands use it;
 //! - [`json`], [`npy`], [`output`]: the formats, atomic files, progress;
 //! - [`error`]: messages and exit codes.
@@ -13,6 +14,7 @@
 pub mod args;
 pub mod averages;
 pub mod backend;
+pub mod bench;
 pub mod commands;
 pub mod curves;
 pub mod demo;
