@@ -374,6 +374,7 @@ fn average_prepared<D: Dim>(
             params.algorithm,
             params.tolerance,
             params.max_iterations,
+            None,
         )
     };
     let Some(init) = &params.initial else {
@@ -427,6 +428,7 @@ impl<V: AsRef<[f64]>> Solved<V> {
 /// The iteration itself, on checked input: unit `points` (flat), weights
 /// summing to 1, unit start `q`. Both the public API and the batch engine's
 /// CPU path call this, so there is one implementation of A1 and A2.
+#[allow(clippy::too_many_arguments)] // the kernel's inputs, kept flat for the hot path
 pub(crate) fn solve<D: Dim>(
     d: D,
     points: &[f64],
@@ -435,6 +437,7 @@ pub(crate) fn solve<D: Dim>(
     algorithm: Algorithm,
     tolerance: f64,
     max_iterations: usize,
+    carry: Option<&mut AngleCarry>,
 ) -> Solved<D::Vector> {
     let newton = algorithm == Algorithm::A2;
     let mut g = d.vector();
@@ -449,6 +452,15 @@ pub(crate) fn solve<D: Dim>(
         heap.resize(2 * m, Angle::default());
         heap.split_at_mut(m)
     };
+    // Angles carried over from the previous sample of a sweep, if they are
+    // for these points and near enough to this start.
+    let carried = carry.as_deref().filter(|c| {
+        c.valid
+            && c.hops < MAX_CARRY_HOPS
+            && c.angles.len() == m
+            && chord(&c.point, q.as_ref()) <= 0.9 * INCREMENTAL_STEP
+    });
+    let hops = carried.map_or(0, |c| c.hops + 1);
     let mut res = evaluate(
         d,
         points,
@@ -457,13 +469,14 @@ pub(crate) fn solve<D: Dim>(
         g.as_mut(),
         newton.then_some(&mut h),
         angles,
-        None,
+        carried.map(|c| &c.angles[..]),
     );
     let mut q_new = d.vector();
     let mut g_new = d.vector();
     let mut h_new = d.matrix();
     let mut step = d.vector();
     let mut iterations = 0;
+    let mut converged = true;
     loop {
         // With A2 the Newton step at q is the next step and also, as Newton
         // converges quadratically, an estimate of the distance from q to the
@@ -477,12 +490,8 @@ pub(crate) fn solve<D: Dim>(
             break;
         }
         if iterations >= max_iterations {
-            return Solved {
-                point: q,
-                iterations,
-                residual: res,
-                converged: res <= tolerance,
-            };
+            converged = res <= tolerance;
+            break;
         }
         iterations += 1;
         if !took_newton {
@@ -504,12 +513,8 @@ pub(crate) fn solve<D: Dim>(
             // The Newton step overshot: take the A1 step from q instead. It
             // is a step of its own, so it counts against the cap.
             if iterations >= max_iterations {
-                return Solved {
-                    point: q,
-                    iterations,
-                    residual: res,
-                    converged: false,
-                };
+                converged = false;
+                break;
             }
             iterations += 1;
             exp_step(q.as_ref(), g.as_ref(), q_new.as_mut());
@@ -535,12 +540,56 @@ pub(crate) fn solve<D: Dim>(
         std::mem::swap(&mut angles, &mut angles_new);
         res = res_new;
     }
+    if let Some(c) = carry {
+        c.point.clear();
+        c.point.extend_from_slice(q.as_ref());
+        c.angles.clear();
+        c.angles.extend_from_slice(angles);
+        c.valid = true;
+        c.hops = hops;
+    }
     Solved {
         point: q,
         iterations,
         residual: res,
-        converged: true,
+        converged,
     }
+}
+
+/// The angles from the last point of one solve to its points, handed to the
+/// next solve on the same points (the next sample of a curve in the same
+/// knot span), whose first evaluation then needs no `atan2`.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct AngleCarry {
+    point: Vec<f64>,
+    angles: Vec<Angle>,
+    valid: bool,
+    /// Solves since the angles were last computed by `atan2`.
+    hops: usize,
+}
+
+/// Each incremental update adds about an ulp of rounding to an angle, and
+/// carried angles would pile these up sample after sample; so every few
+/// solves the angles are computed afresh with `atan2`.
+const MAX_CARRY_HOPS: usize = 3;
+
+impl AngleCarry {
+    /// Forgets the carried angles (the points changed).
+    pub(crate) fn invalidate(&mut self) {
+        self.valid = false;
+    }
+}
+
+/// `|a - b|`, an upper bound for the angle between nearby unit vectors
+/// (`theta = 2 asin(|a - b| / 2) <= |a - b| (1 + |a - b|^2 / 20)` for
+/// `|a - b| <= 0.1`; callers leave that margin).
+#[inline(always)]
+fn chord(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y) * (x - y))
+        .sum::<f64>()
+        .sqrt()
 }
 
 /// Solves `H x = rhs` on the tangent plane at `q` (the Hessian of `f` at
@@ -631,21 +680,27 @@ pub(crate) struct Angle {
 
 /// Steps up to this length (radians) update the angles incrementally
 /// instead of calling `atan2`: `|theta_new - theta_old| <= |step|` (triangle
-/// inequality), and for `|x| <= 1e-2` the series in [`angle_change`] is exact
-/// to `x^11 / 11 < 1e-23`, far below rounding.
-pub(crate) const INCREMENTAL_STEP: f64 = 1e-2;
+/// inequality), so `|x| = |tan(delta)| <= tan(0.1) < 0.1004` in
+/// [`angle_change`], whose series is then exact to `x^19 / 19 < 6e-21`, far
+/// below rounding. From the normalised Euclidean mean, A2 usually needs
+/// `atan2` at its first evaluation only.
+pub(crate) const INCREMENTAL_STEP: f64 = 0.1;
 
 /// `theta_new - theta_old` from the sines and cosines of both angles:
 /// `delta = atan(sin(delta) / cos(delta))` with
 /// `sin(delta) = s c_old - c s_old` and `cos(delta) = c c_old + s s_old`,
-/// and `atan x = x - x^3/3 + x^5/5 - x^7/7 + x^9/9` for the small `x` at hand.
-/// The rounding error is that of `atan2(s, c)` itself: a few ulps of the
-/// inputs `s` and `c`.
+/// and `atan x = x - x^3/3 + x^5/5 - ... + x^17/17` for the small `x` at
+/// hand. The rounding error is that of `atan2(s, c)` itself: a few ulps of
+/// the inputs `s` and `c`.
 #[inline(always)]
 fn angle_change(old: &Angle, s: f64, c: f64) -> f64 {
     let x = (s * old.c - c * old.s) / (c * old.c + s * old.s);
     let x2 = x * x;
-    x * (1.0 - x2 * (1.0 / 3.0 - x2 * (1.0 / 5.0 - x2 * (1.0 / 7.0 - x2 / 9.0))))
+    let mut acc = 1.0 / 17.0;
+    for k in [15.0, 13.0, 11.0, 9.0, 7.0, 5.0, 3.0, 1.0] {
+        acc = 1.0 / k - x2 * acc;
+    }
+    x * acc
 }
 
 /// Computes `g = sum_i w_i l_q(p_i)` and returns `|g|`; with `hess`, also
@@ -683,6 +738,9 @@ fn evaluate<D: Dim>(
     let mut sum_cot = 0.0;
     for (i, (p, &w)) in points.chunks_exact(n).zip(weights).enumerate() {
         if w == 0.0 {
+            // Not needed now, but it may be carried to a solve where the
+            // weight is not zero: mark it unknown.
+            angles[i].theta = f64::NAN;
             continue;
         }
         let c = dot(p, q);
@@ -692,8 +750,8 @@ fn evaluate<D: Dim>(
         let s2 = dot(r, r);
         let s = s2.sqrt();
         let theta = match prev {
-            Some(prev) => prev[i].theta + angle_change(&prev[i], s, c),
-            None => s.atan2(c),
+            Some(prev) if !prev[i].theta.is_nan() => prev[i].theta + angle_change(&prev[i], s, c),
+            _ => s.atan2(c),
         };
         angles[i] = Angle { theta, s, c };
         let f = if s > 0.0 {
@@ -782,4 +840,37 @@ fn newton_step<D: Dim>(d: D, h: &mut D::Matrix, q: &[f64], g: &[f64], step: &mut
         step[k] -= off * q[k];
     }
     true
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn angle_change_matches_atan2_over_the_incremental_range() {
+        // Old angles across [0, pi], steps up to INCREMENTAL_STEP either way:
+        // the incremental angle agrees with atan2 of the new (s, c) to a
+        // few ulps of the angle.
+        let mut worst = 0.0f64;
+        for i in 0..=200 {
+            let t0 = std::f64::consts::PI * i as f64 / 200.0;
+            for j in -20..=20 {
+                let delta = INCREMENTAL_STEP * j as f64 / 20.0;
+                let t1 = (t0 + delta).clamp(0.0, std::f64::consts::PI);
+                let old = Angle {
+                    theta: t0,
+                    s: t0.sin(),
+                    c: t0.cos(),
+                };
+                let (s, c) = (t1.sin(), t1.cos());
+                let got = old.theta + angle_change(&old, s, c);
+                let want = s.atan2(c);
+                worst = worst.max((got - want).abs());
+            }
+        }
+        assert!(
+            worst <= 4.0 * f64::EPSILON * std::f64::consts::PI,
+            "worst {worst:e}"
+        );
+    }
 }

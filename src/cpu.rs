@@ -248,6 +248,7 @@ pub fn evaluate_average_set(
                         params.algorithm,
                         params.tolerance,
                         params.max_iterations,
+                        None,
                     );
                     Ok((pad(&s.point), s.converged, s.iterations))
                 }

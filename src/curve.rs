@@ -11,7 +11,7 @@
 //! vector ([`SphereBSpline::bezier`]) its weights are the Bernstein
 //! polynomials.
 
-use crate::average::{solve, Algorithm, Average, AverageParams, Solved};
+use crate::average::{solve, Algorithm, AngleCarry, Average, AverageParams, Solved};
 use crate::bspline::{basis_funs, find_span, KnotVector};
 use crate::dim::{dispatch_dim, Dim};
 use crate::error::{Error, Result};
@@ -293,6 +293,8 @@ pub(crate) fn prepare_points<P: AsRef<[f64]>>(points: &[P]) -> Result<(usize, Ve
 pub(crate) struct SampleScratch {
     weights: Vec<f64>,
     points: Vec<f64>,
+    carry: AngleCarry,
+    carry_points: Vec<f64>,
 }
 
 /// One curve sample, the computation shared by [`SphereBSpline`], the
@@ -357,6 +359,12 @@ impl<D: Dim> SampleKernel<D> {
         for j in span - degree..=span {
             scratch.points.extend_from_slice(point(j));
         }
+        // Angles carried from the previous sample are valid only for the
+        // same blended points (the same knot span of the same curve).
+        if scratch.points != scratch.carry_points {
+            scratch.carry.invalidate();
+            scratch.carry_points.clone_from(&scratch.points);
+        }
         let mut q = self.d.vector();
         let qm = q.as_mut();
         for (p, &w) in scratch.points.chunks_exact(n).zip(&scratch.weights) {
@@ -404,6 +412,7 @@ impl<D: Dim> SampleKernel<D> {
                 self.algorithm,
                 self.tolerance,
                 self.max_iterations,
+                Some(&mut scratch.carry),
             );
             if dot(solved.point.as_ref(), q.as_ref()) > 0.0 {
                 return Ok(solved);
@@ -418,6 +427,7 @@ impl<D: Dim> SampleKernel<D> {
             self.algorithm,
             self.tolerance,
             self.max_iterations,
+            Some(&mut scratch.carry),
         );
         solved.iterations += spent;
         Ok(solved)
