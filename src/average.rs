@@ -606,16 +606,22 @@ pub(crate) fn hessian_solve<D: Dim>(
     rhs: &[f64],
     out: &mut [f64],
 ) -> bool {
-    let mut h = hessian_at(d, points, weights, q);
+    let mut angles = vec![Angle::default(); weights.len()];
+    let mut h = hessian_at(d, points, weights, q, &mut angles);
     newton_step(d, &mut h, q, rhs, out)
 }
 
 /// `H + q q^T` at `q` (lower triangle), for unit `points` and `weights`
-/// summing to 1.
-fn hessian_at<D: Dim>(d: D, points: &[f64], weights: &[f64], q: &[f64]) -> D::Matrix {
+/// summing to 1; the angles from `q` to the points go to `angles`.
+fn hessian_at<D: Dim>(
+    d: D,
+    points: &[f64],
+    weights: &[f64],
+    q: &[f64],
+    angles: &mut [Angle],
+) -> D::Matrix {
     let mut g = d.vector();
     let mut h = d.matrix();
-    let mut angles = vec![Angle::default(); weights.len()];
     evaluate(
         d,
         points,
@@ -623,15 +629,16 @@ fn hessian_at<D: Dim>(d: D, points: &[f64], weights: &[f64], q: &[f64]) -> D::Ma
         q,
         g.as_mut(),
         Some(&mut h),
-        &mut angles,
+        angles,
         None,
     );
     h
 }
 
 /// `out = H v` for a tangent vector `v` at `q`, with `H` the Hessian of `f`
-/// at `q` (unit `points`, `weights` summing to 1). Returns `false` if the
-/// result is not finite.
+/// at `q` (unit `points`, `weights` summing to 1, none zero); the angles
+/// from `q` to the points go to `angles`. Returns `false` if the result is
+/// not finite.
 pub(crate) fn hessian_apply<D: Dim>(
     d: D,
     points: &[f64],
@@ -639,9 +646,10 @@ pub(crate) fn hessian_apply<D: Dim>(
     q: &[f64],
     v: &[f64],
     out: &mut [f64],
+    angles: &mut [Angle],
 ) -> bool {
     let n = d.n();
-    let mut h = hessian_at(d, points, weights, q);
+    let mut h = hessian_at(d, points, weights, q, angles);
     // Only the lower triangle of H + q q^T is built; v is tangent, so the
     // q q^T part contributes q (q . v) = 0 up to rounding, removed below.
     let m = D::flat(&mut h);
@@ -673,9 +681,12 @@ fn exp_step(q: &[f64], v: &[f64], out: &mut [f64]) {
 /// cosine (`s = |p - (p.q) q|`, `c = p.q`), kept from one evaluation to the next.
 #[derive(Debug, Clone, Copy, Default)]
 pub(crate) struct Angle {
-    theta: f64,
-    s: f64,
-    c: f64,
+    /// The angle, radians.
+    pub theta: f64,
+    /// Its sine, `|p - (p.q) q|`.
+    pub s: f64,
+    /// Its cosine, `p.q`.
+    pub c: f64,
 }
 
 /// Steps up to this length (radians) update the angles incrementally

@@ -32,7 +32,7 @@
 //! The residual reported is the largest miss `max_i theta(s(t_i), c_i)` in
 //! radians.
 
-use crate::average::AverageParams;
+use crate::average::{Angle, AverageParams};
 use crate::bspline::{basis_funs, find_span, KnotVector};
 use crate::curve::{prepare_points, SampleKernel, SampleScratch, SphereBSpline};
 use crate::dim::{dispatch_dim, Dim};
@@ -392,6 +392,7 @@ fn solve_control_points<D: Dim>(
         alpha: 0.0,
     });
     let mut from_targets = lu.is_none();
+    let mut work = NewtonWork::default();
     let mut iteration = 0;
     loop {
         let evaluated = (|| -> Result<f64> {
@@ -469,8 +470,8 @@ fn solve_control_points<D: Dim>(
         }
         iteration += 1;
         if let Some(lu) = &lu {
-            let newton =
-                params.solver == Solver::Newton && newton_step(d, lu, &ctrl, &on_curve, &mut resid);
+            let newton = params.solver == Solver::Newton
+                && newton_step(d, lu, &ctrl, &on_curve, &mut resid, &mut work);
             if !newton {
                 lu.solve(&mut resid, n);
             }
@@ -511,6 +512,7 @@ fn newton_step<D: Dim>(
     ctrl: &[f64],
     on_curve: &[f64],
     resid: &mut [f64],
+    work: &mut NewtonWork,
 ) -> bool {
     let n = d.n();
     let count = lu.n;
@@ -518,12 +520,21 @@ fn newton_step<D: Dim>(
     let size = count * n;
     let bw = (k + 1) * n - 1;
     let width = 2 * bw + 1;
-    let mut m = vec![0.0; size * width];
+    let NewtonWork {
+        m,
+        rhs,
+        dblock,
+        pts,
+        ws,
+        angles,
+    } = work;
+    m.clear();
+    m.resize(size * width, 0.0);
+    rhs.clear();
+    rhs.resize(size, 0.0);
+    dblock.resize(n * n, 0.0);
+    angles.resize(2 * k + 1, Angle::default());
     let at = |r: usize, c: usize| r * width + (c + bw - r);
-    let mut rhs = vec![0.0; size];
-    let mut dblock = vec![0.0; n * n];
-    let mut pts = Vec::with_capacity((2 * k + 1) * n);
-    let mut ws = Vec::with_capacity(2 * k + 1);
     for i in 0..count {
         let s_i = &on_curve[i * n..(i + 1) * n];
         let (lo, hi) = (i.saturating_sub(k), (i + k).min(count - 1));
@@ -538,22 +549,26 @@ fn newton_step<D: Dim>(
         }
         let total: f64 = ws.iter().sum();
         ws.iter_mut().for_each(|w| *w /= total);
+        let angles = &mut angles[..ws.len()];
         if !crate::average::hessian_apply(
             d,
-            &pts,
-            &ws,
+            pts,
+            ws,
             s_i,
             &resid[i * n..(i + 1) * n],
             &mut rhs[i * n..(i + 1) * n],
+            angles,
         ) {
             return false;
         }
+        let mut used = 0;
         for j in lo..=hi {
             let w = lu.entry(i, j) / total;
             if w == 0.0 {
                 continue;
             }
-            log_derivative(d, s_i, &ctrl[j * n..(j + 1) * n], &mut dblock);
+            log_derivative(d, s_i, &ctrl[j * n..(j + 1) * n], &angles[used], dblock);
+            used += 1;
             for a in 0..n {
                 for b in 0..n {
                     m[at(i * n + a, j * n + b)] += w * dblock[a * n + b];
@@ -567,21 +582,28 @@ fn newton_step<D: Dim>(
             }
         }
     }
-    // Banded Gaussian elimination without pivoting.
+    // Banded Gaussian elimination without pivoting. Row i's entries in
+    // columns r+1..=last are contiguous in band storage, as are row r's.
     for r in 0..size {
         let piv = m[at(r, r)];
         if !(piv.abs() > 1e-12) {
             return false;
         }
         let last = (r + bw).min(size - 1);
+        let len = last - r;
         for i in r + 1..=last {
             let f = m[at(i, r)] / piv;
             if f == 0.0 {
                 continue;
             }
-            for c in r + 1..=last {
-                m[at(i, c)] -= f * m[at(r, c)];
-            }
+            let (head, tail) = m.split_at_mut(i * width);
+            let from = at(r, r + 1);
+            let row_r = &head[from..from + len];
+            let to = r + 1 + bw - i;
+            tail[to..to + len]
+                .iter_mut()
+                .zip(row_r)
+                .for_each(|(a, b)| *a -= f * b);
             rhs[i] -= f * rhs[r];
         }
     }
@@ -595,25 +617,30 @@ fn newton_step<D: Dim>(
     if rhs.iter().any(|x| !x.is_finite()) {
         return false;
     }
-    resid.copy_from_slice(&rhs);
+    resid.copy_from_slice(rhs);
     true
+}
+
+/// Buffers of [`newton_step`], kept across iterations.
+#[derive(Debug, Default)]
+struct NewtonWork {
+    m: Vec<f64>,
+    rhs: Vec<f64>,
+    dblock: Vec<f64>,
+    pts: Vec<f64>,
+    ws: Vec<f64>,
+    angles: Vec<Angle>,
 }
 
 /// The derivative of `l_s(p)` with respect to `p` (unit vectors), as an
 /// ambient `n x n` matrix (row-major) acting on tangent vectors at `p`:
 /// `D = u u_p^T + theta / sin(theta) (I - u_p u_p^T - p p^T)`, with `u` the
 /// unit direction from `s` towards `p` at `s` and `u_p = cos(theta) u -
-/// sin(theta) s` the same geodesic's direction at `p`.
-fn log_derivative<D: Dim>(d: D, s: &[f64], p: &[f64], out: &mut [f64]) {
+/// sin(theta) s` the same geodesic's direction at `p`. `angle` is the angle
+/// from `s` to `p` with its sine and cosine, already at hand.
+fn log_derivative<D: Dim>(d: D, s: &[f64], p: &[f64], angle: &Angle, out: &mut [f64]) {
     let n = d.n();
-    let c = dot(p, s);
-    let mut u = d.vector();
-    let u = u.as_mut();
-    u.iter_mut()
-        .zip(p.iter().zip(s))
-        .for_each(|(uk, (pk, sk))| *uk = pk - c * sk);
-    let sn = norm(u);
-    let theta = sn.atan2(c);
+    let (theta, sn, c) = (angle.theta, angle.s, angle.c);
     let gain = if sn > 0.0 { theta / sn } else { 1.0 };
     for a in 0..n {
         for b in 0..n {
@@ -621,7 +648,11 @@ fn log_derivative<D: Dim>(d: D, s: &[f64], p: &[f64], out: &mut [f64]) {
         }
     }
     if sn > 1e-300 {
-        u.iter_mut().for_each(|x| *x /= sn);
+        let mut u = d.vector();
+        let u = u.as_mut();
+        u.iter_mut()
+            .zip(p.iter().zip(s))
+            .for_each(|(uk, (pk, sk))| *uk = (pk - c * sk) / sn);
         let mut up = d.vector();
         let up = up.as_mut();
         up.iter_mut()
