@@ -12,7 +12,8 @@
 //! mean of the points. It exists and is unique when the points of non-zero
 //! weight lie in an open hemisphere; otherwise [`Error::IllPosed`] is returned.
 //!
-//! Two algorithms find it, both starting from the normalised Euclidean mean:
+//! Two algorithms find it, starting from the normalised Euclidean mean (A1)
+//! or from that mean corrected to third order in the spread (A2):
 //! - [`Algorithm::A1`], the fixed point `q <- exp_q(g(q))` (linear rate);
 //! - [`Algorithm::A2`] (default), Newton's method with the Hessian
 //!   `H = sum_i w_i [u_i u_i^T + theta_i cot(theta_i) (P - u_i u_i^T)]`
@@ -78,7 +79,11 @@ pub struct AverageParams {
     pub tolerance: f64,
     /// Give up with [`Error::NoConvergence`] after this many iterations.
     pub max_iterations: usize,
-    /// Starting point (normalised on use); the normalised Euclidean mean if `None`.
+    /// Starting point (normalised on use). If `None`: for A1 the normalised
+    /// Euclidean mean (the talk's start), for A2 that mean corrected to
+    /// third order in the spread (see `third_order_start`); either way the
+    /// centre found by Wolfe's algorithm when the mean's hemisphere does not
+    /// hold the points.
     pub initial: Option<Vec<f64>>,
 }
 
@@ -378,7 +383,13 @@ fn average_prepared<D: Dim>(
         )
     };
     let Some(init) = &params.initial else {
-        return run(centre).into_average();
+        let start = if quick && params.algorithm == Algorithm::A2 {
+            third_order_start(d, points, w, &centre)
+        } else {
+            centre.clone()
+        };
+        let out = run(start);
+        return out.into_average();
     };
     let mut q = d.vector();
     normalize_point_into(init, n, 0, q.as_mut())
@@ -395,6 +406,36 @@ fn average_prepared<D: Dim>(
         return again.into_average();
     }
     out.into_average()
+}
+
+/// A start better than the normalised Euclidean mean `m`, from the
+/// expansion of the mean in tangent coordinates at the average `q`
+/// (`p_i = exp_q(v_i)`, `sum w_i v_i = 0`):
+/// `sum w_i p_i = (1 - |v|^2 / 2) q - (1/6) sum w_i |v_i|^2 v_i + O(|v|^4)`,
+/// so `m ~ q - (1/6) sum w_i |v_i|^2 v_i`. With `v_i ~ r_i = p_i - (p_i.m) m`
+/// this gives `q ~ m + (1/6) sum w_i |r_i|^2 r_i`, an error of fifth instead
+/// of third order in the spread, at the price of one pass of dot products.
+/// Newton's method then needs one iteration fewer on most inputs.
+fn third_order_start<D: Dim>(d: D, points: &[f64], w: &[f64], m: &D::Vector) -> D::Vector {
+    let n = d.n();
+    let m = m.as_ref();
+    let mut q = d.vector();
+    q.as_mut().copy_from_slice(m);
+    let mut r = d.vector();
+    for (p, &wi) in points.chunks_exact(n).zip(w) {
+        let c = dot(p, m);
+        let r = r.as_mut();
+        for k in 0..n {
+            r[k] = p[k] - c * m[k];
+        }
+        let f = wi * dot(r, r) / 6.0;
+        for (qk, rk) in q.as_mut().iter_mut().zip(r.iter()) {
+            *qk += f * rk;
+        }
+    }
+    let len = norm(q.as_ref());
+    q.as_mut().iter_mut().for_each(|x| *x /= len);
+    q
 }
 
 /// Result of the kernel, in the kernel's own vector type.
@@ -856,6 +897,7 @@ fn newton_step<D: Dim>(d: D, h: &mut D::Matrix, q: &[f64], g: &[f64], step: &mut
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::dim::Const;
 
     #[test]
     fn angle_change_matches_atan2_over_the_incremental_range() {
@@ -883,5 +925,46 @@ mod tests {
             worst <= 4.0 * f64::EPSILON * std::f64::consts::PI,
             "worst {worst:e}"
         );
+    }
+
+    #[test]
+    fn third_order_start_error_is_fifth_order_in_the_spread() {
+        // Points at angles h * r_i around the north pole of S^2: halving h
+        // divides the start's error by about 2^5 = 32 (the plain mean's by
+        // 2^3 = 8). The average itself is validated against a 192-bit
+        // reference in tests/average.rs.
+        let dirs = [(0.3, 1.0), (2.1, 0.6), (4.0, 0.9), (5.2, 0.4)];
+        let w = [0.1, 0.4, 0.2, 0.3];
+        let err = |h: f64| {
+            let pts: Vec<f64> = dirs
+                .iter()
+                .flat_map(|&(az, r): &(f64, f64)| {
+                    let a = h * r;
+                    [a.sin() * az.cos(), a.sin() * az.sin(), a.cos()]
+                })
+                .collect();
+            let pv: Vec<&[f64]> = pts.chunks(3).collect();
+            let avg = weighted_average(&pv, &w, &AverageParams::default()).unwrap();
+            let mut m = [0.0; 3];
+            for (p, wi) in pts.chunks(3).zip(w) {
+                (0..3).for_each(|k| m[k] += wi * p[k]);
+            }
+            let l = norm(&m);
+            m.iter_mut().for_each(|x| *x /= l);
+            let start = third_order_start(Const::<3>, &pts, &w, &m);
+            (
+                crate::sphere::angle_between(&start, &avg.point),
+                crate::sphere::angle_between(&m, &avg.point),
+            )
+        };
+        let (s1, m1) = err(0.2);
+        let (s2, m2) = err(0.1);
+        let (s3, m3) = err(0.05);
+        for (a, b) in [(s1, s2), (s2, s3)] {
+            assert!((24.0..40.0).contains(&(a / b)), "start: ratio {}", a / b);
+        }
+        for (a, b) in [(m1, m2), (m2, m3)] {
+            assert!((6.0..10.0).contains(&(a / b)), "mean: ratio {}", a / b);
+        }
     }
 }
