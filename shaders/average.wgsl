@@ -17,16 +17,16 @@
 var<private> set_first: u32;
 var<private> set_end: u32;
 
-fn gradient(q: vec4<f32>, newton: bool, dim: u32) -> Eval {
+fn gradient(q: vec4<f32>, dim: u32) -> Eval {
     let fr = make_frame(q);
     var acc = new_accum();
     for (var a = set_first; a < set_end; a++) {
         let w = weights[a];
         if w != 0.0 {
-            accumulate(&acc, fr, points[a], w, newton);
+            accumulate(&acc, fr, points[a], w);
         }
     }
-    return finish_eval(acc, fr, newton, dim);
+    return finish_eval(acc, fr, dim);
 }
 
 @compute @workgroup_size(WORKGROUP_SIZE)

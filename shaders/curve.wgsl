@@ -9,22 +9,56 @@
 //
 // CPU twin: `sphspline::cpu::evaluate_sample` (f64), which the host also
 // runs for every sample this kernel leaves UNDECIDED.
+//
+// Evenly spaced samples find their curve and knot span within bounds the
+// host derives per block of EVEN_BLOCK samples (`blocks`, see `EvenBlock`
+// in layout.wgsl): one block nearly always lies on one curve and one or two
+// spans, so both searches take a step or none. Explicit pairs search the
+// whole curve list and knot vector.
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> curves: array<CurveDesc>;
 @group(0) @binding(2) var<storage, read> points: array<vec4<f32>>;
-@group(0) @binding(3) var<storage, read> knots: array<Knot>;
+// The `Knot` array, read as pairs of words: knot `at` is elements
+// 4 at .. 4 at + 3, (u_hi, u_lo), (x_hi, x_lo), (first_even, _), (_, _), so
+// that each use reads the one pair it needs.
+@group(0) @binding(3) var<storage, read> knots: array<vec2<u32>>;
 @group(0) @binding(4) var<storage, read> pairs: array<SamplePair>;
-@group(0) @binding(5) var<storage, read_write> samples: array<OutSample>;
+@group(0) @binding(5) var<storage, read> blocks: array<EvenBlock>;
+@group(0) @binding(6) var<storage, read_write> samples: array<OutSample>;
+
+// The degree every curve of the batch has, compiled in by the host when the
+// batch allows it (1..=7, see `MAX_SPECIALISED_DEGREE` in src/gpu.rs), or 0:
+// any degree up to MAX_GPU_DEGREE, read per curve. With a fixed degree every
+// loop over the support or the knots has a fixed trip count, so the compiler
+// unrolls it and keeps the basis weights, the knot differences and the
+// control points in registers (on llvmpipe a private array indexed by a
+// per-lane value lives in memory, each access a gather or scatter).
+override DEGREE: u32 = 0u;
 
 // The degree + 1 control points of the current sample,
 // points[support_first..support_first + support_len], and their weights.
-// The points are read from storage at each use rather than copied into a
-// private array: measured 5-10% faster on lavapipe, and on GPUs the repeated
-// reads hit the cache.
+// With DEGREE = 0 the points are read from storage at each use (a private
+// array indexed per lane costs more than the reads); with a fixed DEGREE
+// they are read once into `support_points` (registers after unrolling).
 var<private> support_first: u32;
 var<private> support_len: u32;
 var<private> support_weights: array<f32, 16>;
+var<private> support_points: array<vec4<f32>, 16>;
+
+fn support_count() -> u32 {
+    if DEGREE > 0u {
+        return DEGREE + 1u;
+    }
+    return support_len;
+}
+
+fn support_point(a: u32) -> vec4<f32> {
+    if DEGREE > 0u {
+        return support_points[a];
+    }
+    return points[support_first + a];
+}
 
 // Where the sample sits: for an evenly spaced sample its index j on the
 // curve, for an explicit one its parameter t (rounded to f32).
@@ -34,24 +68,26 @@ struct Where {
     t: f32,
 }
 
-fn gradient(q: vec4<f32>, newton: bool, dim: u32) -> Eval {
+fn gradient(q: vec4<f32>, dim: u32) -> Eval {
     let fr = make_frame(q);
     var acc = new_accum();
-    for (var a = 0u; a < support_len; a++) {
+    for (var a = 0u; a < support_count(); a++) {
         let w = support_weights[a];
-        if w != 0.0 {
-            accumulate(&acc, fr, points[support_first + a], w, newton);
+        // A zero weight adds exact zeros: with a fixed degree no test.
+        if DEGREE > 0u || w != 0.0 {
+            accumulate(&acc, fr, support_point(a), w);
         }
     }
-    return finish_eval(acc, fr, newton, dim);
+    return finish_eval(acc, fr, dim);
 }
 
-// Last curve c with curves[c].even_offset <= i: exactly the rule of
-// `CurveBatch::sample` (curves without evenly spaced samples share their
-// offset with the next curve and are skipped by taking the last match).
-fn find_curve(i: u32) -> u32 {
-    var lo = 0u;
-    var hi = params.desc_count;
+// Last curve c in [c_lo, c_hi] with curves[c].even_offset <= i, given that
+// curves[c_lo].even_offset <= i: exactly the rule of `CurveBatch::sample`
+// (curves without evenly spaced samples share their offset with the next
+// curve and are skipped by taking the last match).
+fn find_curve(i: u32, c_lo: u32, c_hi: u32) -> u32 {
+    var lo = c_lo + 1u;
+    var hi = c_hi + 1u;
     while lo < hi {
         let mid = lo + (hi - lo) / 2u;
         if curves[mid].even_offset <= i {
@@ -63,16 +99,19 @@ fn find_curve(i: u32) -> u32 {
     return lo - 1u;
 }
 
+fn knot_u(at: u32) -> vec2<f32> {
+    return bitcast<vec2<f32>>(knots[4u * at]);
+}
+
 // Whether knot u (at absolute index `at`) satisfies u <= t.
 fn knot_le(at: u32, w: Where) -> bool {
-    let kn = knots[at];
-    if w.even {
-        // Threshold computed by the host with the CPU's own parameters.
-        return kn.first_even <= w.j;
-    }
-    // Sign of t - u, exact: t - u_hi is exact when t and u_hi are within a
-    // factor 2 (Sterbenz), and otherwise |t - u_hi| dwarfs u_lo.
-    return (w.t - kn.u_hi) - kn.u_lo >= 0.0;
+    // Evenly spaced: the threshold computed by the host with the CPU's own
+    // parameters. Explicit: the sign of t - u, exact: t - u_hi is exact when
+    // t and u_hi are within a factor 2 (Sterbenz), and otherwise
+    // |t - u_hi| dwarfs u_lo.
+    let v = knots[4u * at + select(0u, 2u, w.even)];
+    let u = bitcast<vec2<f32>>(v);
+    return select((w.t - u.x) - u.y >= 0.0, v.x <= w.j, w.even);
 }
 
 // t - u for knot `at`, accurate to f32 rounding of the difference itself:
@@ -80,50 +119,43 @@ fn knot_le(at: u32, w: Where) -> bool {
 // spaced samples use sample-index units (x = j exactly at sample j) and
 // explicit ones parameter units.
 fn knot_diff(at: u32, w: Where) -> f32 {
-    let kn = knots[at];
-    if w.even {
-        if w.j < 16777216u {
-            return (f32(w.j) - kn.x_hi) - kn.x_lo;
-        }
-        // j has more than 24 bits: split it into an exact high part (a
-        // multiple of 256) and a small low part.
-        let jh = f32(w.j & 0xffffff00u);
-        let jl = f32(w.j & 0xffu);
-        return ((jh - kn.x_hi) + jl) - kn.x_lo;
-    }
-    return (w.t - kn.u_hi) - kn.u_lo;
-}
-
-fn knots_equal(a: u32, b: u32) -> bool {
-    return knots[a].u_hi == knots[b].u_hi && knots[a].u_lo == knots[b].u_lo;
+    let kn = bitcast<vec2<f32>>(knots[4u * at + select(0u, 1u, w.even)]);
+    // For j of more than 24 bits: an exact high part (a multiple of 256)
+    // and a small low part.
+    let jh = f32(w.j & 0xffffff00u);
+    let jl = f32(w.j & 0xffu);
+    let even = select(((jh - kn.x) + jl) - kn.y, (f32(w.j) - kn.x) - kn.y, w.j < 16777216u);
+    return select((w.t - kn.x) - kn.y, even, w.even);
 }
 
 // The knot span s (k <= s <= n, u_s <= t < u_(s+1)), or at the end of the
-// domain the last non-empty span: `sphspline::bspline::find_span`, with a
-// binary search over u_0..u_(n+1).
-fn find_span(desc: CurveDesc, w: Where) -> u32 {
+// domain the last non-empty span: `sphspline::bspline::find_span`.
+//
+// With `bounded`, the host has bounded the span to [s_lo, s_hi] (the spans
+// of both ends of the sample's block; spans do not decrease along a curve):
+// the answer is the largest s there with u_s <= t. Otherwise the bounds are
+// [k, n], and at the end of the domain (t >= u_(n+1)) the answer is the
+// largest s with u_s < u_(n+1) (a non-empty span), at least k. One binary
+// search serves all three.
+fn find_span(desc: CurveDesc, w: Where, bounded: bool, s_lo: u32, s_hi: u32) -> u32 {
     let base = desc.knot_offset;
-    let k = desc.degree;
+    let k = select(desc.degree, DEGREE, DEGREE > 0u);
     let n = desc.point_count - 1u;
-    if knot_le(base + n + 1u, w) {
-        var s = n;
-        while s > k && knots_equal(base + s, base + s + 1u) {
-            s -= 1u;
-        }
-        return s;
-    }
-    // Largest s with u_s <= t: the partition point of knot_le, less one.
-    var lo = 0u;
-    var hi = n + 2u;
+    let end = !bounded && knot_le(base + n + 1u, w);
+    let u_end = knot_u(base + n + 1u);
+    // Largest s in [lo - 1, hi - 1] with pred(s); pred(lo - 1) is known.
+    var lo = select(k, s_lo, bounded) + 1u;
+    var hi = select(n, s_hi, bounded) + 1u;
     while lo < hi {
         let mid = lo + (hi - lo) / 2u;
-        if knot_le(base + mid, w) {
+        let pred = select(knot_le(base + mid, w), any(knot_u(base + mid) != u_end), end);
+        if pred {
             lo = mid + 1u;
         } else {
             hi = mid;
         }
     }
-    return clamp(max(lo, 1u) - 1u, k, n);
+    return lo - 1u;
 }
 
 // Sets the support to the k + 1 control points p_(s-k)..p_s of span s and
@@ -133,6 +165,15 @@ fn find_span(desc: CurveDesc, w: Where) -> u32 {
 // right = u_(s+r+1) - t = -d_(k+r); their sum, a knot interval holding the
 // span, is positive.
 fn basis(desc: CurveDesc, s: u32, w: Where) {
+    if DEGREE > 0u {
+        basis_fixed(desc, s, w);
+    } else {
+        basis_any(desc, s, w);
+    }
+}
+
+// Any degree k = desc.degree <= MAX_GPU_DEGREE.
+fn basis_any(desc: CurveDesc, s: u32, w: Where) {
     let k = desc.degree;
     var d: array<f32, 30>;
     let first = desc.knot_offset + s + 1u - k;
@@ -155,6 +196,38 @@ fn basis(desc: CurveDesc, s: u32, w: Where) {
     support_len = k + 1u;
 }
 
+// Degree DEGREE, compiled in: the same recurrence with fixed trip counts
+// (the inner loop runs to DEGREE, guarded by r < j, so that both loops
+// unroll), and the control points read once.
+fn basis_fixed(desc: CurveDesc, s: u32, w: Where) {
+    var d: array<f32, 30>;
+    let first = desc.knot_offset + s + 1u - DEGREE;
+    for (var m = 0u; m < 2u * DEGREE; m++) {
+        d[m] = knot_diff(first + m, w);
+    }
+    var n: array<f32, 16>;
+    n[0] = 1.0;
+    for (var j = 1u; j <= DEGREE; j++) {
+        var saved = 0.0;
+        for (var r = 0u; r < DEGREE; r++) {
+            if r < j {
+                let right = -d[DEGREE + r];
+                let left = d[DEGREE + r - j];
+                let temp = n[r] / (right + left);
+                n[r] = saved + right * temp;
+                saved = left * temp;
+            }
+        }
+        n[j] = saved;
+    }
+    support_first = desc.point_offset + s - DEGREE;
+    support_len = DEGREE + 1u;
+    for (var a = 0u; a <= DEGREE; a++) {
+        support_weights[a] = n[a];
+        support_points[a] = points[support_first + a];
+    }
+}
+
 @compute @workgroup_size(WORKGROUP_SIZE)
 fn curve_main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let local = gid.x + gid.y * params.row_width;
@@ -164,8 +237,10 @@ fn curve_main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i = params.chunk_base + local;
     var w: Where;
     var c: u32;
+    var blk: EvenBlock;
     if i < params.even_total {
-        c = find_curve(i);
+        blk = blocks[i / EVEN_BLOCK];
+        c = find_curve(i, blk.curve_lo, blk.curve_hi);
         w = Where(true, i - curves[c].even_offset, 0.0);
     } else {
         let pair = pairs[i - params.even_total];
@@ -173,19 +248,19 @@ fn curve_main(@builtin(global_invocation_id) gid: vec3<u32>) {
         w = Where(false, 0u, pair.t);
     }
     let desc = curves[c];
-    let s = find_span(desc, w);
+    // The span bounds hold when the block lies on one curve.
+    let bounded = w.even && blk.curve_lo == blk.curve_hi;
+    let s = find_span(desc, w, bounded, blk.span_lo, blk.span_hi);
     basis(desc, s, w);
 
     var m = vec4<f32>(0.0);
-    for (var a = 0u; a < support_len; a++) {
-        m += support_weights[a] * points[support_first + a];
+    for (var a = 0u; a < support_count(); a++) {
+        m += support_weights[a] * support_point(a);
     }
     let q0 = mean_start(m);
     var ok = dot(q0, q0) > 0.0;
-    for (var a = 0u; a < support_len; a++) {
-        if support_weights[a] != 0.0 && !mean_check(q0, points[support_first + a]) {
-            ok = false;
-        }
+    for (var a = 0u; a < support_count(); a++) {
+        ok = ok && (support_weights[a] == 0.0 || mean_check(q0, support_point(a)));
     }
     if !ok {
         write_undecided(local);

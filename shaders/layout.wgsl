@@ -9,6 +9,10 @@
 // Invocations per workgroup. Rust twin: `sphspline::gpu::WORKGROUP_SIZE`.
 const WORKGROUP_SIZE: u32 = 64u;
 
+// Evenly spaced samples per entry of the curve kernel's block table.
+// Rust twin: `sphspline::gpu::EVEN_BLOCK`.
+const EVEN_BLOCK: u32 = 64u;
+
 // Highest curve degree the curve kernel supports; the host rejects batches
 // with a higher degree. Rust twin: `sphspline::gpu::MAX_GPU_DEGREE`.
 const MAX_GPU_DEGREE: u32 = 15u;
@@ -71,6 +75,18 @@ struct Knot {
     _pad0: u32,
     _pad1: u32,
     _pad2: u32,
+}
+
+// Bounds for the evenly spaced samples EVEN_BLOCK b .. EVEN_BLOCK (b + 1) - 1
+// (the last block may be short), derived by the host from the batch (a
+// GPU-only table, not part of the batch layout): the curves of the block's
+// first and last samples, and when they are the same curve the knot spans of
+// those two samples (0 otherwise). Rust twin: `sphspline::gpu::GpuEvenBlock`.
+struct EvenBlock {
+    curve_lo: u32,
+    curve_hi: u32,
+    span_lo: u32,
+    span_hi: u32,
 }
 
 // One output sample. `point` is on S^2 (w = 0) or S^3; all zeros unless the

@@ -59,12 +59,18 @@ const PIO2_B: f32 = 4.8382679233e-04;
 const TWO_OVER_PI: f32 = 0.63661977236758134;
 
 // atan(x) for |x| <= 1, within about 1 ulp.
+//
+// Branch-free, one division: llvmpipe (and GPUs on divergent lanes) runs
+// both sides of every branch, so each reduction is chosen by `select`.
 fn atan_unit(x: f32) -> f32 {
     let ax = abs(x);
-    // Reduce: c = 0 (ax < 7/16), 1/2 (ax < 11/16) or 1.
+    // Reduce: c = 0 (ax < 7/16), 1/2 (ax < 11/16) or 1:
+    // y = (ax - c) / (1 + c ax), written as one quotient (ax / 1 when c = 0).
     let mid = ax >= 0.4375;
     let high = ax >= 0.6875;
-    let y = select(ax, select((2.0 * ax - 1.0) / (2.0 + ax), (ax - 1.0) / (ax + 1.0), high), mid);
+    let num = select(ax, select(2.0 * ax - 1.0, ax - 1.0, high), mid);
+    let den = select(1.0, select(2.0 + ax, ax + 1.0, high), mid);
+    let y = num / den;
     let z = y * y;
     let w = z * z;
     let s1 = z * (AT0 + w * (AT2 + w * AT4));
@@ -79,22 +85,20 @@ fn atan_unit(x: f32) -> f32 {
     return select(a, -a, x < 0.0);
 }
 
-// atan2(y, x) in [-pi, pi], without the built-in. The ratio fed to
-// atan_unit is at most 1 in magnitude; the quadrant is restored with pi and
-// pi/2 as hi + lo pairs. atan2(0, 0) = 0.
+// atan2(y, x) in [-pi, pi], without the built-in, branch-free: a = atan(t)
+// of the ratio t = min(|x|, |y|) / max(|x|, |y|) in [0, 1], then the octant
+// is restored as (base_hi +- a) + base_lo with pi and pi/2 as hi + lo pairs:
+// a (|y| <= |x|, x >= 0), pi - a (|y| <= |x|, x < 0), pi/2 - a (|y| > |x|,
+// x >= 0), pi/2 + a (|y| > |x|, x < 0). atan2(0, 0) = 0.
 fn atan2_poly(y: f32, x: f32) -> f32 {
     let ay = abs(y);
     let ax = abs(x);
-    var r: f32;
-    if ay <= ax {
-        // |angle from the x axis| <= pi/4, or from the -x axis.
-        let a = atan_unit(ay / max(ax, 1e-38));
-        r = select((PI_HI - a) + PI_LO, a, x >= 0.0);
-    } else {
-        // Within pi/4 of the y axis: angle = pi/2 - atan(x / |y|).
-        let a = atan_unit(x / ay);
-        r = (PIO2_HI - a) + PIO2_LO;
-    }
+    let steep = ay > ax;
+    let neg = x < 0.0;
+    let a = atan_unit(select(ay, ax, steep) / max(select(ax, ay, steep), 1e-38));
+    let base_hi = select(select(0.0, PI_HI, neg), PIO2_HI, steep);
+    let base_lo = select(select(0.0, PI_LO, neg), PIO2_LO, steep);
+    let r = (base_hi + select(a, -a, steep != neg)) + base_lo;
     return select(r, -r, y < 0.0);
 }
 
@@ -134,28 +138,32 @@ fn reduce_pio2(x: f32) -> Reduced {
     return Reduced(k & 3u, r);
 }
 
-// (sin x, cos x) for |x| < 2^12 pi/2.
-fn sincos_poly(x: f32) -> vec2<f32> {
-    let red = reduce_pio2(abs(x));
+// (sin x, cos x) of r + k pi/2 from the reduction, quadrant by `select`.
+fn quadrant(red: Reduced) -> vec2<f32> {
     let s = sin_kernel(red.r);
     let c = cos_kernel(red.r);
-    var sc: vec2<f32>;
-    switch red.k {
-        case 0u: { sc = vec2<f32>(s, c); }
-        case 1u: { sc = vec2<f32>(c, -s); }
-        case 2u: { sc = vec2<f32>(-s, -c); }
-        default: { sc = vec2<f32>(-c, s); }
-    }
+    // k = 0: (s, c); 1: (c, -s); 2: (-s, -c); 3: (-c, s).
+    let odd = (red.k & 1u) != 0u;
+    let sn = select(s, c, odd);
+    let cs = select(c, s, odd);
+    return vec2<f32>(select(sn, -sn, red.k >= 2u), select(cs, -cs, red.k == 1u || red.k == 2u));
+}
+
+// (sin x, cos x) for |x| < 2^12 pi/2.
+fn sincos_poly(x: f32) -> vec2<f32> {
+    let sc = quadrant(reduce_pio2(abs(x)));
     return vec2<f32>(select(sc.x, -sc.x, x < 0.0), sc.y);
 }
 
 // (cos x, sin(x) / x) for 0 <= x < 2^12 pi/2: the two factors of the
 // exponential map exp_q(v) = cos|v| q + (sin|v| / |v|) v. For x <= pi/4 the
-// quotient comes from its own polynomial, so x = 0 needs no special case.
+// reduction is the identity (k = 0, r = x) and the quotient comes from its
+// own polynomial, so x = 0 needs no special case. Branch-free.
 fn cos_sinc(x: f32) -> vec2<f32> {
-    if x <= 0.78539816 {
-        return vec2<f32>(cos_kernel(x), sinc_kernel(x));
-    }
-    let sc = sincos_poly(x);
-    return vec2<f32>(sc.y, sc.x / x);
+    let small = x <= 0.78539816;
+    var red = reduce_pio2(x);
+    red.k = select(red.k, 0u, small);
+    red.r = select(red.r, x, small);
+    let sc = quadrant(red);
+    return vec2<f32>(sc.y, select(sc.x / x, sinc_kernel(x), small));
 }

@@ -6,12 +6,28 @@
 // twin of this file is `sphspline::average::solve`/`evaluate` (same stopping
 // rule, same safeguard), which runs in f64.
 //
-// Each kernel defines `fn gradient(q: vec4<f32>, newton: bool, dim: u32) -> Eval`
+// Each kernel defines `fn gradient(q: vec4<f32>, dim: u32) -> Eval`
 // over its own point source (the k + 1 control points of a curve sample, or
 // a point set in storage) by calling `accumulate` per point and
 // `finish_eval` at the end; `solve` below runs the iteration on it. Points
 // are 4-vectors throughout: on S^2 the w coordinate is 0 and stays 0, since
 // every update is a linear combination of q and the p_i.
+//
+// Cost model (llvmpipe, Mesa 22): invocations run 8 to a SIMD vector and
+// every `if` is executed on both sides under a lane mask; only a loop's
+// back edge is a real branch (taken while any lane is active). So rarely
+// needed work costs as much as common work unless it sits in loop
+// iterations that no lane needs, the choice between A1 and A2 is a
+// pipeline constant (NEWTON) rather than a runtime flag, and `solve` runs
+// one gradient evaluation per loop iteration with its exit test at the
+// bottom of the loop.
+
+// Newton (A2) steps safeguarded by A1 when true, plain A1 steps when false.
+// A pipeline-overridable constant (the host compiles one pipeline per
+// algorithm), so that A1 does not pay for the Hessian. Host twin:
+// `Algorithm` in `sphspline::average`; `Params.flags` carries FLAG_NEWTON
+// alike, for information.
+override NEWTON: bool = true;
 
 // Cheap hemisphere test margin: a sample is decided on the GPU when every
 // point of non-zero weight has q0 . p > HEMISPHERE_MARGIN, q0 the normalised
@@ -80,7 +96,7 @@ fn new_accum() -> Accum {
 // cancellation. theta = atan2(|r|, p.q^) (never acos), and
 // log_q(p) = theta / |r| r; both are invariant under scaling p, so an f32
 // point a rounding away from unit length costs nothing.
-fn accumulate(acc: ptr<function, Accum>, fr: Frame, p: vec4<f32>, w: f32, newton: bool) {
+fn accumulate(acc: ptr<function, Accum>, fr: Frame, p: vec4<f32>, w: f32) {
     let e = p - fr.q;
     let eq = dot(e, fr.q);
     let r = e - (eq * fr.inv_qq) * fr.q;
@@ -93,15 +109,14 @@ fn accumulate(acc: ptr<function, Accum>, fr: Frame, p: vec4<f32>, w: f32, newton
     // direction: the CPU uses 0, and such samples are never hemisphere-valid).
     let f = select(select(0.0, 1.0, c > 0.0), theta / s, s > 0.0);
     (*acc).g += (w * f) * r;
-    if newton {
+    if NEWTON {
         // theta cot theta = c theta / s = c f.
         let tc = c * f;
         (*acc).sum_cot += w * tc;
-        if s2 > 0.0 {
-            let a = w * (1.0 - tc) / s2;
-            let ar = a * r;
-            (*acc).m += mat4x4<f32>(ar * r.x, ar * r.y, ar * r.z, ar * r.w);
-        }
+        // At s = 0 the term is 0 (r = 0); the quotient is discarded there.
+        let a = select(0.0, w * (1.0 - tc) / s2, s2 > 0.0);
+        let ar = a * r;
+        (*acc).m += mat4x4<f32>(ar * r.x, ar * r.y, ar * r.z, ar * r.w);
     }
 }
 
@@ -116,11 +131,11 @@ struct Eval {
     hess: mat4x4<f32>,
 }
 
-fn finish_eval(acc: Accum, fr: Frame, newton: bool, dim: u32) -> Eval {
+fn finish_eval(acc: Accum, fr: Frame, dim: u32) -> Eval {
     var ev: Eval;
     ev.g = acc.g;
     ev.res = sqrt(dot(acc.g, acc.g));
-    if newton {
+    if NEWTON {
         // H + q^ q^T = sum_cot (I - q^ q^T) + sum a r r^T + q^ q^T.
         let qh = fr.q * fr.inv_len;
         let b = (1.0 - acc.sum_cot) * qh;
@@ -154,27 +169,25 @@ struct NewtonStep {
 // when a pivot falls below MIN_PIVOT (H not safely positive definite, as
 // happens far from the answer when some theta_i > pi/2), and the caller then
 // takes the A1 step. The exact step is tangent; its rounding in the normal
-// direction is removed.
+// direction is removed. Branch-free: a failed pivot is clamped to MIN_PIVOT
+// so that the (discarded) rest stays finite.
 fn newton_step(ev: Eval, fr: Frame) -> NewtonStep {
     let a = ev.hess;
     let d0 = a[0][0];
-    if !(d0 > MIN_PIVOT) { return NewtonStep(vec4<f32>(0.0), false); }
-    let l00 = sqrt(d0);
+    let l00 = sqrt(max(d0, MIN_PIVOT));
     let l10 = a[0][1] / l00;
     let l20 = a[0][2] / l00;
     let l30 = a[0][3] / l00;
     let d1 = a[1][1] - l10 * l10;
-    if !(d1 > MIN_PIVOT) { return NewtonStep(vec4<f32>(0.0), false); }
-    let l11 = sqrt(d1);
+    let l11 = sqrt(max(d1, MIN_PIVOT));
     let l21 = (a[1][2] - l20 * l10) / l11;
     let l31 = (a[1][3] - l30 * l10) / l11;
     let d2 = a[2][2] - l20 * l20 - l21 * l21;
-    if !(d2 > MIN_PIVOT) { return NewtonStep(vec4<f32>(0.0), false); }
-    let l22 = sqrt(d2);
+    let l22 = sqrt(max(d2, MIN_PIVOT));
     let l32 = (a[2][3] - l30 * l20 - l31 * l21) / l22;
     let d3 = a[3][3] - l30 * l30 - l31 * l31 - l32 * l32;
-    if !(d3 > MIN_PIVOT) { return NewtonStep(vec4<f32>(0.0), false); }
-    let l33 = sqrt(d3);
+    let l33 = sqrt(max(d3, MIN_PIVOT));
+    let ok = d0 > MIN_PIVOT && d1 > MIN_PIVOT && d2 > MIN_PIVOT && d3 > MIN_PIVOT;
     // L y = g.
     let g = ev.g;
     let y0 = g.x / l00;
@@ -188,7 +201,7 @@ fn newton_step(ev: Eval, fr: Frame) -> NewtonStep {
     let x0 = (y0 - l10 * x1 - l20 * x2 - l30 * x3) / l00;
     var x = vec4<f32>(x0, x1, x2, x3);
     x -= (dot(x, fr.q) * fr.inv_qq) * fr.q;
-    return NewtonStep(x, true);
+    return NewtonStep(x, ok);
 }
 
 struct Solved {
@@ -198,52 +211,64 @@ struct Solved {
 }
 
 // The iteration from q0 (unit), mirroring `sphspline::average::solve`:
-// A1 steps q <- exp_q(g(q)), or with FLAG_NEWTON Newton steps
+// A1 steps q <- exp_q(g(q)), or with NEWTON Newton steps
 // q <- exp_q((H + q q^T)^-1 g) safeguarded by A1 (a step that does not lower
 // |g| is retried as an A1 step). Stops with CONVERGED when |g| <= tolerance,
 // or when a step fails to lower |g| below max(NOISE_FLOOR_FACTOR * tolerance,
-// F32_RESIDUAL_FLOOR) (the rounding floor; the previous iterate is kept); with NOT_CONVERGED after
-// max_iterations steps.
+// F32_RESIDUAL_FLOOR) (the rounding floor; the previous iterate is kept); with
+// NOT_CONVERGED after max_iterations steps (a retried step counts twice).
+//
+// One candidate point, one gradient evaluation, per loop iteration (an A1
+// retry is the next iteration, with `retry` set), and the exit test at the
+// bottom: a SIMD vector whose lanes all converge after one Newton step runs
+// the body once, with no masked extra pass.
 fn solve(q0: vec4<f32>, dim: u32) -> Solved {
-    let newton = (params.flags & FLAG_NEWTON) != 0u;
     let tol = params.tolerance;
     let noise_floor = max(NOISE_FLOOR_FACTOR * tol, F32_RESIDUAL_FLOOR);
     var q = q0;
-    var ev = gradient(q, newton, dim);
+    var ev = gradient(q, dim);
     var iterations = 0u;
     var status = STATUS_CONVERGED;
-    loop {
-        if ev.res <= tol {
-            break;
-        }
-        if iterations >= params.max_iterations {
+    if ev.res > tol {
+        if params.max_iterations == 0u {
             status = STATUS_NOT_CONVERGED;
-            break;
-        }
-        iterations += 1u;
-        var step = ev.g;
-        var took_newton = false;
-        if newton {
-            let ns = newton_step(ev, make_frame(q));
-            if ns.ok {
-                step = ns.step;
-                took_newton = true;
+        } else {
+            var retry = false;
+            loop {
+                iterations += 1u;
+                var step = ev.g;
+                var took_newton = false;
+                if NEWTON {
+                    let ns = newton_step(ev, make_frame(q));
+                    took_newton = ns.ok && !retry;
+                    step = select(ev.g, ns.step, took_newton);
+                }
+                let q_new = exp_map(q, step);
+                let ev_new = gradient(q_new, dim);
+                let better = ev_new.res < ev.res;
+                // The Newton step overshot: take the A1 step from q next.
+                retry = took_newton && !better && ev.res > noise_floor;
+                var done = false;
+                if !retry {
+                    if !better && ev.res <= noise_floor {
+                        // Rounding floor: |g| can fall no further; keep q.
+                        done = true;
+                    } else {
+                        q = q_new;
+                        ev = ev_new;
+                        if ev.res <= tol {
+                            done = true;
+                        } else if iterations >= params.max_iterations {
+                            status = STATUS_NOT_CONVERGED;
+                            done = true;
+                        }
+                    }
+                }
+                if done {
+                    break;
+                }
             }
         }
-        var q_new = exp_map(q, step);
-        var ev_new = gradient(q_new, newton, dim);
-        if took_newton && !(ev_new.res < ev.res) && ev.res > noise_floor {
-            // The Newton step overshot: take the A1 step from q instead.
-            iterations += 1u;
-            q_new = exp_map(q, ev.g);
-            ev_new = gradient(q_new, newton, dim);
-        }
-        if !(ev_new.res < ev.res) && ev.res <= noise_floor {
-            // Rounding floor: |g| can fall no further; keep q.
-            break;
-        }
-        q = q_new;
-        ev = ev_new;
     }
     return Solved(q, status, iterations);
 }

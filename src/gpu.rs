@@ -19,10 +19,21 @@
 //!   every adapter);
 //! - `sphere.wgsl`: the log map, the exponential map, the A1 and Newton (A2)
 //!   iterations and their stopping rule, mirroring [`crate::average`](mod@crate::average);
-//! - `curve.wgsl`: per sample, the curve (binary search over `even_offset`),
-//!   the parameter (from the sample index, never uploaded), the knot span
-//!   (binary search), the `degree + 1` Cox-de Boor weights, then the average;
+//! - `curve.wgsl`: per sample, the curve and the knot span (evenly spaced
+//!   samples: within the bounds of a small host-derived table, one
+//!   [`GpuEvenBlock`] per [`EVEN_BLOCK`] samples, so a step or none; explicit
+//!   pairs: binary search), the parameter (from the sample index, never
+//!   uploaded), the `degree + 1` Cox-de Boor weights, then the average;
 //! - `average.wgsl`: per point set, the average.
+//!
+//! # Pipelines
+//! Each kernel is compiled per pipeline-overridable constants: `NEWTON`
+//! (A1 or A2) and, for curves, `DEGREE` (the one degree of every curve of
+//! the batch, up to 7, or 0 for any). On lavapipe (Mesa 22) every `if` runs
+//! both sides under a lane mask, so a runtime A1/A2 flag made A1 pay for the
+//! Hessian, and a runtime degree kept the basis in memory; with both
+//! compiled in, loops unroll and the support lives in registers. Pipelines
+//! are compiled on first use and cached (tens of milliseconds each).
 //!
 //! # Deciding hard samples on the CPU
 //! A kernel decides a sample itself only when the normalised Euclidean mean
@@ -63,6 +74,10 @@ use crate::error::{Error, Result};
 
 /// Invocations per workgroup. WGSL twin: `WORKGROUP_SIZE` in `shaders/layout.wgsl`.
 pub const WORKGROUP_SIZE: u32 = 64;
+
+/// Evenly spaced samples per entry of the curve kernel's block table
+/// ([`GpuEvenBlock`]). WGSL twin: `EVEN_BLOCK` in `shaders/layout.wgsl`.
+pub const EVEN_BLOCK: u32 = 64;
 
 /// Highest curve degree the GPU kernel supports (it keeps the `degree + 1`
 /// weights and `2 degree` knot differences in fixed-size arrays). WGSL twin:
@@ -135,7 +150,7 @@ pub fn shader_sources() -> [(&'static str, &'static str, &'static str); 2] {
 
 /// Every struct the kernels share with the host: `(WGSL name, size_of the
 /// Rust twin)`. tests/shaders.rs checks these against naga's layouter.
-pub fn shader_struct_sizes() -> [(&'static str, usize); 6] {
+pub fn shader_struct_sizes() -> [(&'static str, usize); 7] {
     use std::mem::size_of;
     [
         ("CurveDesc", size_of::<CurveDesc>()),
@@ -144,6 +159,7 @@ pub fn shader_struct_sizes() -> [(&'static str, usize); 6] {
         ("Knot", size_of::<GpuKnot>()),
         ("OutSample", size_of::<GpuSample>()),
         ("Params", size_of::<GpuChunkParams>()),
+        ("EvenBlock", size_of::<GpuEvenBlock>()),
     ]
 }
 
@@ -182,6 +198,27 @@ pub struct GpuKnot {
     pub first_even: u32,
     /// Padding to 32 bytes; always 0.
     pub _pad: [u32; 3],
+}
+
+/// Search bounds for one block of [`EVEN_BLOCK`] evenly spaced samples
+/// (output indices `EVEN_BLOCK b ..`, the last block possibly short), derived
+/// on the host from the batch ([`even_blocks`]): a GPU-only table of 16 bytes
+/// per 64 samples, not part of the batch layout. With it the kernel finds a
+/// sample's curve and knot span in a step or none instead of two binary
+/// searches. WGSL twin: `EvenBlock` in `shaders/layout.wgsl`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Pod, Zeroable)]
+pub struct GpuEvenBlock {
+    /// Curve of the block's first sample (the last curve whose
+    /// `even_offset` is at most the sample index, as [`CurveBatch::sample`]).
+    pub curve_lo: u32,
+    /// Curve of the block's last sample.
+    pub curve_hi: u32,
+    /// When `curve_lo == curve_hi`: the knot span of the first sample (as the
+    /// kernel's and the CPU's `find_span` choose it); 0 otherwise.
+    pub span_lo: u32,
+    /// ...and of the last sample.
+    pub span_hi: u32,
 }
 
 /// One output sample as the kernels write it. WGSL twin: `OutSample`.
@@ -287,12 +324,35 @@ struct Health {
     uncaptured: Mutex<Vec<String>>,
 }
 
-/// A bind group layout and the pipeline built on it.
+/// Which pipeline of a kernel: the values of its pipeline-overridable
+/// constants (`NEWTON` in `shaders/sphere.wgsl`, `DEGREE` in
+/// `shaders/curve.wgsl`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Variant {
+    /// Newton (A2) steps rather than A1 steps.
+    newton: bool,
+    /// Curves: the degree every curve of the batch has, compiled in (fixed
+    /// trip counts, basis and control points in registers), or 0 for any
+    /// degree (read per curve). Averages: 0.
+    degree: u32,
+}
+
+/// A shader module, its bind group layout, and the pipelines built on them,
+/// one per [`Variant`] asked for so far (compiled on first use: tens of
+/// milliseconds each on lavapipe).
 #[derive(Debug)]
 struct Kernel {
+    name: &'static str,
+    entry: &'static str,
+    module: wgpu::ShaderModule,
     layout: wgpu::BindGroupLayout,
-    pipeline: wgpu::ComputePipeline,
+    pipeline_layout: wgpu::PipelineLayout,
+    pipelines: Mutex<Vec<(Variant, wgpu::ComputePipeline)>>,
 }
+
+/// Highest degree that gets a pipeline of its own (`DEGREE` compiled in);
+/// batches with higher or mixed degrees run the any-degree pipeline.
+const MAX_SPECIALISED_DEGREE: u32 = 7;
 
 /// The buffers one batch writes and reads back: output, staging, uniform.
 struct Io {
@@ -502,7 +562,8 @@ impl GpuEngine {
                 storage_entry(2, true),
                 storage_entry(3, true),
                 storage_entry(4, true),
-                storage_entry(5, false),
+                storage_entry(5, true),
+                storage_entry(6, false),
             ],
         );
         let average = Self::kernel(
@@ -542,15 +603,19 @@ impl GpuEngine {
             timeout: DEFAULT_TIMEOUT,
             health,
         };
+        // Compile the default pipelines now, so that a broken shader or
+        // device shows up when the engine is made.
+        engine.pipeline(&engine.curve, engine.variant(0))?;
+        engine.pipeline(&engine.average, engine.variant(0))?;
         engine.health_check()?;
         Ok(engine)
     }
 
     fn kernel(
         device: &wgpu::Device,
-        name: &str,
+        name: &'static str,
         source: &str,
-        entry: &str,
+        entry: &'static str,
         entries: &[wgpu::BindGroupLayoutEntry],
     ) -> Kernel {
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
@@ -566,15 +631,47 @@ impl GpuEngine {
             bind_group_layouts: &[Some(&layout)],
             immediate_size: 0,
         });
-        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some(&format!("sphspline {name} pipeline")),
-            layout: Some(&pipeline_layout),
-            module: &module,
-            entry_point: Some(entry),
-            compilation_options: Default::default(),
-            cache: None,
-        });
-        Kernel { layout, pipeline }
+        Kernel {
+            name,
+            entry,
+            module,
+            layout,
+            pipeline_layout,
+            pipelines: Mutex::new(Vec::new()),
+        }
+    }
+
+    /// The pipeline of `kernel` for `variant`, compiled on first use.
+    fn pipeline(&self, kernel: &Kernel, variant: Variant) -> Result<wgpu::ComputePipeline> {
+        let mut cache = kernel
+            .pipelines
+            .lock()
+            .map_err(|_| Error::Gpu("the pipeline cache is poisoned".into()))?;
+        if let Some((_, p)) = cache.iter().find(|(v, _)| *v == variant) {
+            return Ok(p.clone());
+        }
+        let scopes = Scopes::push(&self.device);
+        let mut constants = vec![("NEWTON", if variant.newton { 1.0 } else { 0.0 })];
+        if kernel.name == "curve" {
+            constants.push(("DEGREE", variant.degree as f64));
+        }
+        let pipeline = self
+            .device
+            .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(&format!("sphspline {} pipeline", kernel.name)),
+                layout: Some(&kernel.pipeline_layout),
+                module: &kernel.module,
+                entry_point: Some(kernel.entry),
+                compilation_options: wgpu::PipelineCompilationOptions {
+                    constants: &constants,
+                    ..Default::default()
+                },
+                cache: None,
+            });
+        scopes.pop(&format!("creating the {} pipeline", kernel.name))?;
+        self.health_check()?;
+        cache.push((variant, pipeline.clone()));
+        Ok(pipeline)
     }
 
     /// The adapter in use.
@@ -618,9 +715,9 @@ impl GpuEngine {
     }
 
     /// The iteration the kernels run: [`Algorithm::A2`] (default: Newton,
-    /// safeguarded by A1; about 1.3 iterations per sample from the Euclidean
-    /// mean, and measured 35% faster than A1 end to end on lavapipe, see
-    /// `gpu_throughput_cubic_s3` in tests/gpu.rs) or [`Algorithm::A1`] (the
+    /// safeguarded by A1; about 1 to 1.3 iterations per sample from the
+    /// Euclidean mean; on lavapipe about as fast as A1 end to end, see
+    /// `gpu_throughput_probe_issue_batches` in tests/gpu.rs) or [`Algorithm::A1`] (the
     /// tangent-plane fixed point: cheaper iterations, about 3.4 per sample,
     /// and a little less accurate where the points are widely spread, since
     /// its error is about `tolerance / lambda_min(H)`).
@@ -782,16 +879,20 @@ impl GpuEngine {
         Ok((made, start.elapsed()))
     }
 
-    /// Runs one chunk and reads its raw output back.
-    fn run_chunk(
+    /// Runs one chunk, maps its output and hands the raw samples to `finish`
+    /// (read in place from the mapped staging buffer; the time `finish` takes
+    /// counts as read-back).
+    #[allow(clippy::too_many_arguments)]
+    fn run_chunk<T>(
         &self,
-        kernel: &Kernel,
+        pipeline: &wgpu::ComputePipeline,
         bind_group: &wgpu::BindGroup,
         io: &Io,
         chunk: &Chunk,
         params: GpuChunkParams,
         timings: &mut GpuTimings,
-    ) -> Result<Vec<GpuSample>> {
+        finish: impl FnOnce(&[GpuSample]) -> Result<T>,
+    ) -> Result<T> {
         let bytes = (chunk.count * std::mem::size_of::<GpuSample>()) as u64;
         let scopes = Scopes::push(&self.device);
         self.queue
@@ -811,7 +912,7 @@ impl GpuEngine {
                 label: Some("sphspline compute pass"),
                 timestamp_writes: None,
             });
-            pass.set_pipeline(&kernel.pipeline);
+            pass.set_pipeline(pipeline);
             pass.set_bind_group(0, bind_group, &[]);
             pass.dispatch_workgroups(chunk.dispatch_x, chunk.dispatch_y, 1);
         }
@@ -849,15 +950,19 @@ impl GpuEngine {
                 ))
             }
         }
-        let raw = {
+        let done = {
             let view = slice
                 .get_mapped_range()
                 .map_err(|e| Error::Gpu(format!("reading the staging buffer: {e}")))?;
-            bytemuck::pod_collect_to_vec::<u8, GpuSample>(&view)
+            match bytemuck::try_cast_slice::<u8, GpuSample>(&view) {
+                Ok(raw) => finish(raw),
+                // A mapping not aligned for GpuSample: copy first.
+                Err(_) => finish(&bytemuck::pod_collect_to_vec::<u8, GpuSample>(&view)),
+            }
         };
         io.staging.unmap();
         timings.readback += start.elapsed();
-        Ok(raw)
+        done
     }
 
     /// Widens a chunk's raw output to a [`BatchOutput`], re-evaluating on
@@ -868,29 +973,48 @@ impl GpuEngine {
         first: usize,
         decide: impl Fn(usize) -> ([f64; 4], Status, u32) + Sync,
     ) -> Result<BatchOutput> {
+        // Widened in parts on all cores; each part lists its samples to
+        // redo, and the first bad status code in order is the error.
+        const PART: usize = 1 << 14;
         let mut out = BatchOutput::with_len(raw.len());
+        let parts: Vec<Result<Vec<usize>>> = out
+            .points
+            .par_chunks_mut(PART)
+            .zip(out.status.par_chunks_mut(PART))
+            .zip(out.iterations.par_chunks_mut(PART))
+            .zip(raw.par_chunks(PART))
+            .enumerate()
+            .map(|(part, (((points, status), iterations), raw))| {
+                let mut redo = Vec::new();
+                for (l, s) in raw.iter().enumerate() {
+                    let j = part * PART + l;
+                    let finite = s.point.iter().all(|x| x.is_finite());
+                    match s.status {
+                        0 | 1 if finite => {
+                            points[l] = s.point.map(f64::from);
+                            status[l] = if s.status == 0 {
+                                Status::Converged
+                            } else {
+                                Status::NotConverged
+                            };
+                            iterations[l] = s.iterations;
+                        }
+                        0 | 1 | STATUS_UNDECIDED => redo.push(j),
+                        code => {
+                            return Err(Error::Gpu(format!(
+                                "sample {}: the kernel left status code {code:#x}, which no \
+                                 kernel writes (the output element was not written)",
+                                first + j
+                            )))
+                        }
+                    }
+                }
+                Ok(redo)
+            })
+            .collect();
         let mut redo = Vec::new();
-        for (j, s) in raw.iter().enumerate() {
-            let finite = s.point.iter().all(|x| x.is_finite());
-            match s.status {
-                0 | 1 if finite => {
-                    out.points[j] = s.point.map(f64::from);
-                    out.status[j] = if s.status == 0 {
-                        Status::Converged
-                    } else {
-                        Status::NotConverged
-                    };
-                    out.iterations[j] = s.iterations;
-                }
-                0 | 1 | STATUS_UNDECIDED => redo.push(j),
-                code => {
-                    return Err(Error::Gpu(format!(
-                        "sample {}: the kernel left status code {code:#x}, which no kernel writes \
-                         (the output element was not written)",
-                        first + j
-                    )))
-                }
-            }
+        for part in parts {
+            redo.extend(part?);
         }
         let decided: Vec<_> = redo.par_iter().map(|&j| decide(first + j)).collect();
         for (&j, (p, s, n)) in redo.iter().zip(decided) {
@@ -899,6 +1023,13 @@ impl GpuEngine {
             out.iterations[j] = n;
         }
         Ok(out)
+    }
+
+    fn variant(&self, degree: u32) -> Variant {
+        Variant {
+            newton: self.algorithm == Algorithm::A2,
+            degree,
+        }
     }
 
     fn flags(&self) -> u32 {
@@ -912,10 +1043,18 @@ impl GpuEngine {
     /// [`GpuEngine::evaluate_curves_streaming`], on which it is built.
     pub fn evaluate_curves(&self, batch: &CurveBatch, params: &GpuParams) -> Result<BatchOutput> {
         let mut out = BatchOutput::default();
-        self.evaluate_curves_streaming(batch, params, &mut |_, chunk| {
-            out.points.extend_from_slice(&chunk.points);
-            out.status.extend_from_slice(&chunk.status);
-            out.iterations.extend_from_slice(&chunk.iterations);
+        self.stream_curves(batch, params, &mut |_, chunk| {
+            if out.is_empty() {
+                // The first (often the only) chunk is kept as it is.
+                out = chunk;
+                out.points.reserve(batch.len() - out.len());
+                out.status.reserve(batch.len() - out.len());
+                out.iterations.reserve(batch.len() - out.len());
+            } else {
+                out.points.extend_from_slice(&chunk.points);
+                out.status.extend_from_slice(&chunk.status);
+                out.iterations.extend_from_slice(&chunk.iterations);
+            }
             Ok(())
         })?;
         Ok(out)
@@ -938,6 +1077,16 @@ impl GpuEngine {
         params: &GpuParams,
         sink: &mut dyn FnMut(usize, &BatchOutput) -> Result<()>,
     ) -> Result<GpuTimings> {
+        self.stream_curves(batch, params, &mut |first, chunk| sink(first, &chunk))
+    }
+
+    /// [`GpuEngine::evaluate_curves_streaming`], handing each chunk over.
+    fn stream_curves(
+        &self,
+        batch: &CurveBatch,
+        params: &GpuParams,
+        sink: &mut dyn FnMut(usize, BatchOutput) -> Result<()>,
+    ) -> Result<GpuTimings> {
         params.check()?;
         let mut timings = GpuTimings::default();
         let (curves, knots) = prepare_curves(batch)?;
@@ -956,16 +1105,30 @@ impl GpuEngine {
                     t: p.t as f32,
                 })
                 .collect();
+            let blocks = even_blocks(&curves, &knots, batch.even_len());
             let inputs = [
                 self.input("curves", bytemuck::cast_slice(&curves))?,
                 self.input("control points", bytemuck::cast_slice(&points))?,
                 self.input("knots", bytemuck::cast_slice(&knots))?,
                 self.input("pairs", bytemuck::cast_slice(&pairs))?,
+                self.input("even blocks", bytemuck::cast_slice(&blocks))?,
             ];
             let io = self.io(max_count);
             let bind_group = self.bind_group(&self.curve, "curve", &io, &inputs.each_ref());
             Ok((io, bind_group))
         })?;
+        // Every curve of one degree (the common case): the pipeline with that
+        // degree compiled in.
+        let degree = match batch.curves.first() {
+            Some(c)
+                if c.degree <= MAX_SPECIALISED_DEGREE
+                    && batch.curves.iter().all(|d| d.degree == c.degree) =>
+            {
+                c.degree
+            }
+            _ => 0,
+        };
+        let pipeline = self.pipeline(&self.curve, self.variant(degree))?;
         timings.upload = upload;
         timings.chunks = chunks.len();
         let cpu_params = params.cpu();
@@ -980,14 +1143,20 @@ impl GpuEngine {
                 tolerance: params.tolerance,
                 flags: self.flags(),
             };
-            let raw =
-                self.run_chunk(&self.curve, &bind_group, &io, chunk, uniform, &mut timings)?;
-            let start = Instant::now();
-            let out = Self::finish_chunk(&raw, chunk.first, |i| {
-                cpu::evaluate_sample(batch, i, None, &cpu_params)
-            })?;
-            timings.readback += start.elapsed();
-            sink(chunk.first, &out)?;
+            let out = self.run_chunk(
+                &pipeline,
+                &bind_group,
+                &io,
+                chunk,
+                uniform,
+                &mut timings,
+                |raw| {
+                    Self::finish_chunk(raw, chunk.first, |i| {
+                        cpu::evaluate_sample(batch, i, None, &cpu_params)
+                    })
+                },
+            )?;
+            sink(chunk.first, out)?;
         }
         Ok(timings)
     }
@@ -1021,6 +1190,7 @@ impl GpuEngine {
         })?;
         let cpu_params = params.cpu();
         let mut timings = GpuTimings::default();
+        let pipeline = self.pipeline(&self.average, self.variant(0))?;
         for chunk in &chunks {
             let uniform = GpuChunkParams {
                 chunk_base: chunk.first as u32,
@@ -1032,17 +1202,19 @@ impl GpuEngine {
                 tolerance: params.tolerance,
                 flags: self.flags(),
             };
-            let raw = self.run_chunk(
-                &self.average,
+            let part = self.run_chunk(
+                &pipeline,
                 &bind_group,
                 &io,
                 chunk,
                 uniform,
                 &mut timings,
+                |raw| {
+                    Self::finish_chunk(raw, chunk.first, |i| {
+                        cpu::evaluate_average_set(batch, i, &cpu_params)
+                    })
+                },
             )?;
-            let part = Self::finish_chunk(&raw, chunk.first, |i| {
-                cpu::evaluate_average_set(batch, i, &cpu_params)
-            })?;
             out.points.extend_from_slice(&part.points);
             out.status.extend_from_slice(&part.status);
             out.iterations.extend_from_slice(&part.iterations);
@@ -1107,6 +1279,62 @@ pub fn prepare_curves(batch: &CurveBatch) -> Result<(Vec<CurveDesc>, Vec<GpuKnot
         )));
     }
     Ok((curves, knots))
+}
+
+/// The kernel's knot span for evenly spaced sample `j` of curve `desc` (a
+/// prepared descriptor: `knot_offset` into the prepared `knots`), the rule of
+/// `find_span` in `shaders/curve.wgsl` and of the CPU: the largest `s` in
+/// `k..=n` with `u_s <= t_j` (compared through `first_even`, exactly as the
+/// CPU compares), and at the end of the domain the last non-empty span.
+fn even_span(desc: &CurveDesc, knots: &[GpuKnot], j: u32) -> u32 {
+    let (k, n) = (desc.degree as usize, desc.point_count as usize - 1);
+    let u = &knots[desc.knot_offset as usize..][..n + 2];
+    let pair = |s: usize| (u[s].u_hi, u[s].u_lo);
+    let s = if u[n + 1].first_even <= j {
+        (k + 1..=n)
+            .rev()
+            .find(|&s| pair(s) != pair(n + 1))
+            .unwrap_or(k)
+    } else {
+        let below = u.partition_point(|x| x.first_even <= j);
+        below.saturating_sub(1).clamp(k, n)
+    };
+    s as u32
+}
+
+/// The kernel's block table for a batch with `even_total` evenly spaced
+/// samples, from the prepared descriptors and knots ([`prepare_curves`]):
+/// one [`GpuEvenBlock`] per [`EVEN_BLOCK`] samples.
+pub fn even_blocks(
+    curves: &[CurveDesc],
+    knots: &[GpuKnot],
+    even_total: usize,
+) -> Vec<GpuEvenBlock> {
+    let curve_of = |i: u32| curves.partition_point(|c| c.even_offset <= i) - 1;
+    let block = EVEN_BLOCK as usize;
+    (0..even_total.div_ceil(block))
+        .into_par_iter()
+        .map(|b| {
+            let first = (b * block) as u32;
+            let last = ((b + 1) * block).min(even_total) as u32 - 1;
+            let (lo, hi) = (curve_of(first), curve_of(last));
+            let (span_lo, span_hi) = if lo == hi {
+                let d = &curves[lo];
+                (
+                    even_span(d, knots, first - d.even_offset),
+                    even_span(d, knots, last - d.even_offset),
+                )
+            } else {
+                (0, 0)
+            };
+            GpuEvenBlock {
+                curve_lo: lo as u32,
+                curve_hi: hi as u32,
+                span_lo,
+                span_hi,
+            }
+        })
+        .collect()
 }
 
 /// `(hi, lo)` with `hi = x` rounded to `f32` and `lo` the rest rounded:

@@ -212,6 +212,53 @@ fn gpu_curves_match_cpu_on_random_batches() {
     }
 }
 
+/// A batch whose curves all have one degree runs a pipeline with that degree
+/// compiled in (degrees 1 to 7; above, the any-degree pipeline): each must
+/// match the CPU, with A1 and A2, on random clamped and unclamped knots, with
+/// few evenly spaced samples per curve (so that blocks of the kernel's block
+/// table straddle curves and spans, and some curves have none) and explicit
+/// pairs.
+#[test]
+fn gpu_fixed_degree_pipelines_match_cpu() {
+    let Some(mut gpu) = engine_for_tests() else {
+        return;
+    };
+    gpu.set_poison_output(true);
+    let mut rng = StdRng::seed_from_u64(41);
+    for k in 1..=8usize {
+        let mut b = CurveBatch::new();
+        while b.curves.len() < 80 {
+            let dim = if rng.random_bool(0.5) { 3 } else { 4 };
+            let n = rng.random_range(k + 1..=k + 10);
+            let pts = cap(&mut rng, dim, n, std::f64::consts::FRAC_PI_4);
+            let count = rng.random_range(0..=150);
+            let u = knots(&mut rng, n, k);
+            let _ = b.push_curve(&pts, k, Some(u), count);
+        }
+        for _ in 0..500 {
+            let c = rng.random_range(0..b.curves.len() as u32);
+            let (lo, hi) = b.domain(&b.curves[c as usize]);
+            let t = (rng.random_range(lo..=hi) as f32) as f64;
+            if t >= lo && t <= hi {
+                b.push_sample(c, t).unwrap();
+            }
+        }
+        let cpu = cpu::evaluate_curves(&b, &CpuParams::default());
+        for algorithm in [Algorithm::A1, Algorithm::A2] {
+            gpu.set_algorithm(algorithm);
+            let out = gpu.evaluate_curves(&b, &GpuParams::default()).unwrap();
+            let c = compare(&out, &cpu);
+            assert!(
+                c.max_error <= 1e-6,
+                "degree {k}, {algorithm:?}: max error {:e} at sample {} ({:?})",
+                c.max_error,
+                c.worst,
+                b.sample(c.worst)
+            );
+        }
+    }
+}
+
 #[test]
 fn gpu_curves_match_cpu_with_wide_spreads() {
     let Some(mut gpu) = engine_for_tests() else {
@@ -764,15 +811,8 @@ fn gpu_math_functions_are_accurate() {
 /// curves with 12 control points on S^3 (1000 curves x 1000 samples).
 /// Run with `cargo test --release --test gpu -- --ignored --nocapture`.
 ///
-/// Measured on lavapipe (llvmpipe, LLVM 15, 256-bit SIMD, on this 2-core
-/// machine shared with other jobs; best of three runs):
-/// - A2 (default): 3.7e6 samples/s end to end, compute alone 4.6e6 samples/s,
-///   1.26 iterations per sample, max error 2.0e-7 rad;
-/// - A1: 2.7e6 samples/s end to end, compute alone 3.2e6 samples/s,
-///   3.38 iterations per sample, max error 1.9e-7 rad;
-/// - the CPU engine (f64, A2, warm starts, rayon): 2.4e6 samples/s.
-///
-/// Upload is under 1 ms; read-back (copy, map, widening to f64) about 35 ms.
+/// See `gpu_throughput_probe_issue_batches` for the figures on the issue's
+/// batches (`sphspline::random::curve_batch`).
 #[test]
 #[ignore = "benchmark; run in --release"]
 fn gpu_throughput_cubic_s3() {
@@ -859,4 +899,77 @@ fn gpu_failures_are_errors_not_panics() {
     assert!(matches!(e, sphspline::Error::Gpu(_)), "{e}");
     let e = lost.evaluate_averages(&AverageBatch::new(), &GpuParams::default());
     assert!(e.is_ok(), "an empty batch needs no device");
+}
+
+/// Throughput on the issue's batches: `sphspline::random::curve_batch(seed,
+/// dim, 1000, 12, 3, 1000)` on S^3 and S^2, CPU engine and GPU engine (A2
+/// and A1) in one run, best of `SPHSPLINE_PROBE_RUNS` (default 3) runs each,
+/// with the upload / compute / read-back split of the best GPU run.
+/// Run with `cargo test --release --test gpu -- --ignored --nocapture probe`.
+///
+/// Measured on lavapipe (llvmpipe, LLVM 15, Mesa 22.3, this 2-core machine
+/// shared with other jobs), A2, end to end: S^3 1.0e7 to 1.08e7 samples/s
+/// (3.8x to 3.9x the CPU engine in the same run), S^2 1.55e7 to 1.6e7
+/// (4.3x to 4.6x); compute alone 55 to 85 ms per 10^6 samples, upload
+/// under 1 ms, read-back 8 to 30 ms. Before the kernel rework: 3.3e6 to
+/// 4.5e6 samples/s (1.2x to 1.4x).
+#[test]
+#[ignore = "benchmark; run in --release"]
+fn gpu_throughput_probe_issue_batches() {
+    let Some(mut gpu) = engine_for_tests() else {
+        return;
+    };
+    let runs: usize = std::env::var("SPHSPLINE_PROBE_RUNS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(3);
+    println!("adapter: {}", gpu.adapter_info().name);
+    for dim in [4usize, 3] {
+        let batch =
+            sphspline::random::curve_batch(2024 + dim as u64, dim, 1000, 12, 3, 1000).unwrap();
+        let n = batch.len() as f64;
+        let mut cpu_best = f64::INFINITY;
+        let mut cpu = BatchOutput::default();
+        for _ in 0..runs {
+            let start = std::time::Instant::now();
+            cpu = cpu::evaluate_curves(&batch, &CpuParams::default());
+            cpu_best = cpu_best.min(start.elapsed().as_secs_f64());
+        }
+        println!("S{} CPU (f64, A2): {:.3e} samples/s", dim - 1, n / cpu_best);
+        for algorithm in [Algorithm::A2, Algorithm::A1] {
+            gpu.set_algorithm(algorithm);
+            let _ = gpu.evaluate_curves(&batch, &GpuParams::default()).unwrap(); // warm-up
+                                                                                 // End to end: the best of `runs` calls of `evaluate_curves`; the
+                                                                                 // split: the streaming run (sink doing nothing) of least compute.
+            let mut wall = f64::INFINITY;
+            let mut out = BatchOutput::default();
+            let mut t = sphspline::gpu::GpuTimings::default();
+            for _ in 0..runs {
+                let start = std::time::Instant::now();
+                out = gpu.evaluate_curves(&batch, &GpuParams::default()).unwrap();
+                wall = wall.min(start.elapsed().as_secs_f64());
+                let ti = gpu
+                    .evaluate_curves_streaming(&batch, &GpuParams::default(), &mut |_, _| Ok(()))
+                    .unwrap();
+                if t.chunks == 0 || ti.compute < t.compute {
+                    t = ti;
+                }
+            }
+            let c = compare(&out, &cpu);
+            println!(
+                "S{} GPU {algorithm:?}: {:.3e} samples/s ({:.2}x CPU); upload {:?}, compute {:?} \
+                 ({:.3e} samples/s), readback {:?}; {:.2} iterations/sample, max error {:.2e} rad",
+                dim - 1,
+                n / wall,
+                cpu_best / wall,
+                t.upload,
+                t.compute,
+                n / t.compute.as_secs_f64(),
+                t.readback,
+                c.mean_iterations,
+                c.max_error
+            );
+            assert!(c.max_error <= 1e-6);
+        }
+    }
 }
