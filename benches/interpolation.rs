@@ -1,6 +1,7 @@
 #![allow(missing_docs)] // criterion_group! generates undocumented functions
 //! Seed Table 2: interpolating spline curves through 4 and 12 points on S^2
-//! and S^3: the control-point solve alone, then with 64 and 256 evenly spaced
+//! and S^3 (in order along paths within 60 degrees of a random centre:
+//! `sphspline::random::path_around`): the control-point solve alone, then with 64 and 256 evenly spaced
 //! curve points. Also the talk's fixed-point solver and the collocation
 //! solver beside the default Newton solver, which is how the default was chosen.
 
@@ -15,10 +16,7 @@ fn table2(c: &mut Criterion) {
         for &n in &[4usize, 12] {
             let mut rng = support::rng(11 + (dim * 100 + n) as u64);
             let inputs: Vec<Vec<Vec<f64>>> = (0..32)
-                .map(|_| {
-                    let c = support::unit(&mut rng, dim);
-                    support::points_around(&mut rng, &c, n, 60f64.to_radians())
-                })
+                .map(|_| support::path_around(&mut rng, dim, n, 60f64.to_radians()))
                 .collect();
             for solver in [Solver::Newton, Solver::Collocation, Solver::FixedPoint] {
                 let params = InterpolationParams {

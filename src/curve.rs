@@ -196,9 +196,18 @@ impl SphereBSpline {
         dispatch_dim!(self.dim, |d| {
             let kernel = SampleKernel::new(d, params);
             let mut out: Vec<Average> = Vec::with_capacity(ts.len());
+            let mut predicted = vec![0.0; self.dim];
             for (i, &t) in ts.iter().enumerate() {
                 let warm = match (i, first_warm) {
                     (0, Some(w)) => w,
+                    _ if i >= 3 && evenly_spaced(&ts[i - 3..=i]) => {
+                        // Quadratic extrapolation, as in the CPU engine.
+                        let [a, b, c] = [&out[i - 1].point, &out[i - 2].point, &out[i - 3].point];
+                        for k in 0..self.dim {
+                            predicted[k] = 3.0 * a[k] - 3.0 * b[k] + c[k];
+                        }
+                        Some(predicted.as_slice())
+                    }
                     _ => out.last().map(|a| a.point.as_slice()),
                 };
                 let s = kernel
@@ -271,6 +280,16 @@ impl SphereBSpline {
             .map(|j| crate::batch::even_param(self.domain(), j, count32))
             .collect()
     }
+}
+
+/// Whether consecutive parameters step by the same amount (to rounding), so
+/// that their samples can be extrapolated from one another.
+fn evenly_spaced(ts: &[f64]) -> bool {
+    let h = ts[1] - ts[0];
+    h != 0.0
+        && ts
+            .windows(2)
+            .all(|w| ((w[1] - w[0]) - h).abs() <= 1e-9 * h.abs())
 }
 
 /// Checks a list of points (same dimension, at least 2 coordinates, finite,
