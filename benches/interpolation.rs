@@ -15,9 +15,24 @@ fn table2(c: &mut Criterion) {
     for &dim in &[3usize, 4] {
         for &n in &[4usize, 12] {
             let mut rng = support::rng(11 + (dim * 100 + n) as u64);
-            let inputs: Vec<Vec<Vec<f64>>> = (0..32)
-                .map(|_| support::path_around(&mut rng, dim, n, 60f64.to_radians()))
-                .collect();
+            // Inputs every solver converges on, so that all three are timed
+            // on the same problems (the collocation step occasionally
+            // stalls, which the report counts separately).
+            let all = [Solver::Newton, Solver::Collocation, Solver::FixedPoint];
+            let inputs: Vec<Vec<Vec<f64>>> = std::iter::repeat_with(|| {
+                support::path_around(&mut rng, dim, n, 60f64.to_radians())
+            })
+            .filter(|p| {
+                all.iter().all(|&solver| {
+                    let params = InterpolationParams {
+                        solver,
+                        ..Default::default()
+                    };
+                    interpolate(p, &params).is_ok()
+                })
+            })
+            .take(32)
+            .collect();
             for solver in [Solver::Newton, Solver::Collocation, Solver::FixedPoint] {
                 let params = InterpolationParams {
                     solver,
