@@ -480,6 +480,22 @@ pub(crate) fn solve<D: Dim>(
     max_iterations: usize,
     carry: Option<&mut AngleCarry>,
 ) -> Solved<D::Vector> {
+    let n = d.n();
+    let mut nonzero = weights.iter().enumerate().filter(|(_, &w)| w != 0.0);
+    if let (Some((only, _)), None) = (nonzero.next(), nonzero.next()) {
+        // One point of non-zero weight (a clamped curve's end, a knot of
+        // full multiplicity): the average is that point, exactly.
+        q.as_mut().copy_from_slice(&points[only * n..(only + 1) * n]);
+        if let Some(c) = carry {
+            c.invalidate();
+        }
+        return Solved {
+            point: q,
+            iterations: 0,
+            residual: 0.0,
+            converged: true,
+        };
+    }
     let newton = algorithm == Algorithm::A2;
     let mut g = d.vector();
     let mut h = d.matrix();
