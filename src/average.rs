@@ -485,7 +485,8 @@ pub(crate) fn solve<D: Dim>(
     if let (Some((only, _)), None) = (nonzero.next(), nonzero.next()) {
         // One point of non-zero weight (a clamped curve's end, a knot of
         // full multiplicity): the average is that point, exactly.
-        q.as_mut().copy_from_slice(&points[only * n..(only + 1) * n]);
+        q.as_mut()
+            .copy_from_slice(&points[only * n..(only + 1) * n]);
         if let Some(c) = carry {
             c.invalidate();
         }

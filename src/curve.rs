@@ -459,7 +459,12 @@ mod tests {
 
     #[test]
     fn clamped_curve_ends_are_its_end_control_points_exactly() {
-        let pts = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.6, 0.8], [0.0, 0.0, 1.0]];
+        let pts = [
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, 0.6, 0.8],
+            [0.0, 0.0, 1.0],
+        ];
         let c = SphereBSpline::new(&pts, 2, None).unwrap();
         assert_eq!(c.eval(0.0).unwrap(), pts[0].to_vec());
         assert_eq!(c.eval(1.0).unwrap(), pts[3].to_vec());

@@ -315,7 +315,8 @@ pub fn run(a: &DemoArgs) -> CliResult {
             panels.push(p);
         }
         let mut fig = Figure::new(panels, 2);
-        fig.title = "Interpolating B-spline curves on the sphere (Buss & Fillmore, Figs. 2 and 3)".into();
+        fig.title =
+            "Interpolating B-spline curves on the sphere (Buss & Fillmore, Figs. 2 and 3)".into();
         output::write_file(&a.plot, &fig.to_svg())?;
         line(
             "picture",
