@@ -26,7 +26,9 @@ use bytemuck::{Pod, Zeroable};
 
 use crate::average::{prepare_point, prepare_weights};
 use crate::bspline::KnotVector;
+use crate::location::Location;
 use crate::error::{Error, Result};
+use crate::settings::UsedBackend;
 
 /// One curve of a batch. WGSL twin: `CurveDesc` in `shaders/layout.wgsl`.
 #[repr(C)]
@@ -160,7 +162,7 @@ impl CurveBatch {
             ));
         }
         let curve = self.curves.len();
-        let at = |e: Error| e.at(format!("curve {curve}"));
+        let at = |e: Error| e.at(Location::Curve { index: curve });
         let Some(first) = control_points.first() else {
             return Err(at(Error::Empty));
         };
@@ -215,7 +217,10 @@ impl CurveBatch {
         let (lo, hi) = self.domain(desc);
         if !(t >= lo && t <= hi) {
             return Err(Error::OutOfDomain { t, lo, hi }
-                .at(format!("sample {}, curve {curve}", self.pairs.len())));
+                .at(Location::BatchSample {
+                    index: self.pairs.len(),
+                    curve: curve as usize,
+                }));
         }
         if self.len() >= MAX_INDEX {
             return Err(too_large("the sample count"));
@@ -310,7 +315,7 @@ impl AverageBatch {
     /// for [`crate::weighted_average`].
     pub fn push<P: AsRef<[f64]>>(&mut self, points: &[P], weights: &[f64]) -> Result<u32> {
         let set = self.sets.len();
-        let at = |e: Error| e.at(format!("average {set}"));
+        let at = |e: Error| e.at(Location::Average { index: set });
         let Some(first) = points.first() else {
             return Err(at(Error::Empty));
         };
@@ -362,6 +367,11 @@ impl AverageBatch {
 
 /// The results of a batch, in output order, from either engine (GPU results
 /// widened to `f64`), so that the two compare sample by sample.
+///
+/// Read the points with [`BatchOutput::point`] (the item's own `dim`
+/// coordinates) or [`BatchOutput::coords`] (all rows, contiguous); then
+/// [`BatchOutput::check`] turns the first item that did not converge into a
+/// located error.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct BatchOutput {
     /// The points, padded to 4 coordinates (`w = 0` on `S^2`); all zeros for
@@ -371,6 +381,14 @@ pub struct BatchOutput {
     pub status: Vec<Status>,
     /// Iterations each sample took.
     pub iterations: Vec<u32>,
+    /// Coordinates per item (3 or 4); empty means 4 for every item.
+    pub(crate) dims: Vec<u8>,
+    /// `|sum_i w_i log_q(p_i)|` at each average (radians, in `f64`); empty
+    /// for curve batches.
+    pub(crate) residuals: Vec<f64>,
+    pub(crate) backend: UsedBackend,
+    /// The first item that failed, as a located error.
+    pub(crate) failure: Option<Error>,
 }
 
 impl BatchOutput {
@@ -380,6 +398,7 @@ impl BatchOutput {
             points: vec![[0.0; 4]; len],
             status: vec![Status::IllPosed; len],
             iterations: vec![0; len],
+            ..BatchOutput::default()
         }
     }
 
@@ -391,6 +410,85 @@ impl BatchOutput {
     /// Whether there are no samples.
     pub fn is_empty(&self) -> bool {
         self.points.is_empty()
+    }
+
+    /// Coordinates of item `i` (3 on `S^2`, 4 on `S^3`).
+    pub fn dim(&self, i: usize) -> usize {
+        self.dims.get(i).map_or(4, |&d| d as usize)
+    }
+
+    /// Item `i`: its `dim` coordinates, no padding. All zeros for an
+    /// ill-posed item.
+    ///
+    /// # Panics
+    /// If `i >= self.len()`.
+    pub fn point(&self, i: usize) -> &[f64] {
+        &self.points[i][..self.dim(i)]
+    }
+
+    /// All points, row after row, each row its item's `dim` coordinates (an
+    /// `m x dim` array when every item has the same dimension).
+    pub fn coords(&self) -> Vec<f64> {
+        let mut out = Vec::with_capacity(self.len() * 4);
+        for i in 0..self.len() {
+            out.extend_from_slice(self.point(i));
+        }
+        out
+    }
+
+    /// The status of each item.
+    pub fn status(&self) -> &[Status] {
+        &self.status
+    }
+
+    /// The iterations each item took.
+    pub fn iterations(&self) -> &[u32] {
+        &self.iterations
+    }
+
+    /// For averages, `|sum_i w_i log_q(p_i)|` at each returned point
+    /// (radians, computed in `f64` whichever engine found the point); `None`
+    /// for curve samples.
+    pub fn residuals(&self) -> Option<&[f64]> {
+        (!self.residuals.is_empty()).then_some(&self.residuals[..])
+    }
+
+    /// The engine that computed these results.
+    pub fn backend(&self) -> UsedBackend {
+        self.backend
+    }
+
+    /// `Ok` when every item converged; else the first failure as an error
+    /// located at its average (`average i`) or its curve and sample
+    /// (`curve c, sample k (t = ..)`, `k` counted within the curve):
+    /// [`Error::NoConvergence`] or [`Error::IllPosed`].
+    ///
+    /// ```
+    /// use sphspline::{evaluate_averages, AverageBatch, Error, Location, Settings, Backend};
+    /// // Set 1 is two antipodal points: no average exists.
+    /// let points = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0, 0.0, -1.0, 0.0, 0.0];
+    /// let batch = AverageBatch::from_arrays(&points, None, 2, 2, 3).unwrap();
+    /// let out = evaluate_averages(&batch, &Settings::with_backend(Backend::Cpu)).unwrap();
+    /// let e = out.check().unwrap_err();
+    /// assert_eq!(e.locations(), [&Location::Average { index: 1 }]);
+    /// assert!(matches!(e.root(), Error::IllPosed { .. }));
+    /// ```
+    pub fn check(&self) -> Result<()> {
+        match &self.failure {
+            Some(e) => Err(e.clone()),
+            None => match self.status.iter().position(|&s| s != Status::Converged) {
+                // An output not made by an `Engine`: no location to give.
+                Some(i) => Err(match self.status[i] {
+                    Status::NotConverged => Error::NoConvergence {
+                        iterations: self.iterations[i] as usize,
+                        residual: f64::NAN,
+                    },
+                    _ => Error::IllPosed { margin: 0.0 },
+                }
+                .at(Location::Other(format!("item {i}")))),
+                None => Ok(()),
+            },
+        }
     }
 }
 

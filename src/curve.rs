@@ -14,6 +14,7 @@
 use crate::average::{solve, Algorithm, AngleCarry, Average, AverageParams, Solved};
 use crate::bspline::{basis_funs, find_span, KnotVector};
 use crate::dim::{dispatch_dim, Dim};
+use crate::location::Location;
 use crate::error::{Error, Result};
 use crate::hemisphere::{find_hemisphere, Hemisphere};
 use crate::sphere::dot;
@@ -89,12 +90,12 @@ impl SphereBSpline {
             }
             if let Hemisphere::None { margin } = find_hemisphere(pts, n, |_| true, Some(&mean)) {
                 let u = self.knots.knots();
-                return Err(Error::IllPosed { margin }.at(format!(
-                    "span {s} (t in [{}, {}], control points {}..={s})",
-                    u[s],
-                    u[s + 1],
-                    s - k
-                )));
+                return Err(Error::IllPosed { margin }.at(Location::Span {
+                    index: s,
+                    lo: u[s],
+                    hi: u[s + 1],
+                    first_control_point: s - k,
+                }));
             }
         }
         Ok(())
@@ -166,7 +167,7 @@ impl SphereBSpline {
         }
         Ok(self
             .eval_sweep(&[t], Some(warm), params)
-            .map_err(|(_, e)| e.at(format!("t = {t}")))?
+            .map_err(|(_, e)| e.at(Location::Param { t }))?
             .remove(0))
     }
 
@@ -179,7 +180,12 @@ impl SphereBSpline {
         }
         let out = self
             .eval_sweep(ts, None, params)
-            .map_err(|(i, e)| e.at(format!("sample {i} (t = {})", ts[i])))?;
+            .map_err(|(i, e)| {
+                e.at(Location::Sample {
+                    index: i,
+                    t: Some(ts[i]),
+                })
+            })?;
         Ok(out.into_iter().map(|a| a.point).collect())
     }
 
@@ -259,7 +265,7 @@ impl SphereBSpline {
             d, pts, &weights, &q, &rhs, &mut out
         ));
         if !ok {
-            return Err(Error::IllPosed { margin: 0.0 }.at(format!("velocity at t = {t}")));
+            return Err(Error::SingularHessian.at(Location::Velocity { t }));
         }
         Ok(out)
     }

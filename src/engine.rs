@@ -1,236 +1,505 @@
-//! Backends: one entry point that evaluates a batch on the GPU when one is
-//! there and on the CPU otherwise, and the GPU-against-CPU validation.
+//! The engine: one entry point that evaluates a batch on the CPU or the GPU
+//! as [`Settings`] ask, and the GPU-against-CPU validation.
 //!
-//! [`Backend::Auto`] asks wgpu for an adapter (a real GPU first; a software
-//! one such as Mesa lavapipe when nothing else exists) and falls back to the
-//! CPU engine when there is none, recording why. The environment variable
-//! [`BACKEND_ENV`] (`SPHSPLINE_BACKEND=auto|cpu|gpu`) overrides the choice made
-//! in code, so a deployed program can be switched without a rebuild.
+//! [`Backend::Cpu`] never touches the GPU. [`Backend::Gpu`] opens a device
+//! when the [`Engine`] is made (an error without an adapter).
+//! [`Backend::Auto`] runs batches smaller than
+//! [`Settings::auto_gpu_min_work`] on the CPU and opens a device the first
+//! time a batch is big enough, keeping it for later batches; without an
+//! adapter it uses the CPU and records why ([`Engine::fallback_reason`]).
+//! The environment variable [`BACKEND_ENV`] (`SPHSPLINE_BACKEND`) overrides
+//! the backend requested in code. Every output says which engine ran it
+//! ([`BatchOutput::backend`]), and the first failed item is kept as a located
+//! error ([`BatchOutput::check`]).
 
 use std::fmt;
-use std::str::FromStr;
+use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
+use crate::average::weighted_average;
 use crate::batch::{AverageBatch, BatchOutput, CurveBatch, Status};
+use crate::bspline::{basis_funs, find_span};
 use crate::cpu::{self, CpuParams};
 use crate::error::{Error, Result};
-use crate::gpu::{GpuEngine, GpuParams};
-use crate::sphere::angle_between;
+use crate::gpu::{GpuEngine, GpuParams, MAX_GPU_DEGREE};
+use crate::location::Location;
+use crate::settings::{Backend, Settings, UsedBackend};
+use crate::sphere::{angle_between, log_map, norm};
 
-/// Name of the environment variable that overrides the backend choice.
-pub const BACKEND_ENV: &str = "SPHSPLINE_BACKEND";
-
-/// Which engine evaluates a batch.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
-pub enum Backend {
-    /// The GPU if an adapter exists, else the CPU.
-    #[default]
-    Auto,
-    /// The CPU engine (`f64`, A2).
-    Cpu,
-    /// The GPU engine (`f32`, A1); an error if there is no adapter.
-    Gpu,
-}
-
-impl Backend {
-    /// Lower-case name (`"auto"`, `"cpu"`, `"gpu"`).
-    pub fn name(self) -> &'static str {
-        match self {
-            Backend::Auto => "auto",
-            Backend::Cpu => "cpu",
-            Backend::Gpu => "gpu",
-        }
-    }
-
-    /// `self`, unless [`BACKEND_ENV`] is set, in which case its value.
-    pub fn with_env_override(self) -> Result<Backend> {
-        match std::env::var(BACKEND_ENV) {
-            Ok(v) if !v.trim().is_empty() => v
-                .parse()
-                .map_err(|e: Error| Error::InvalidParameter(format!("{BACKEND_ENV}: {e}"))),
-            _ => Ok(self),
-        }
-    }
-}
-
-impl FromStr for Backend {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        match s.trim().to_ascii_lowercase().as_str() {
-            "auto" => Ok(Backend::Auto),
-            "cpu" => Ok(Backend::Cpu),
-            "gpu" => Ok(Backend::Gpu),
-            other => Err(Error::InvalidParameter(format!(
-                "unknown backend {other:?}: expected auto, cpu or gpu"
-            ))),
-        }
-    }
-}
-
-impl fmt::Display for Backend {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-/// A ready engine: the GPU engine (device and pipelines built once) or the
-/// CPU engine, with the knobs of both.
+/// A ready engine: the settings, and the GPU engine once one is needed
+/// (device and pipelines built once, then reused for every batch).
+///
+/// ```
+/// use sphspline::{AverageBatch, Backend, Engine, Settings, UsedBackend};
+/// // Constructing an engine for CPU work opens no device.
+/// let engine = Engine::new(Settings::with_backend(Backend::Cpu)).unwrap();
+/// let points = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0];
+/// let batch = AverageBatch::from_arrays(&points, None, 1, 2, 3).unwrap();
+/// let out = engine.evaluate_averages(&batch).unwrap();
+/// out.check().unwrap();
+/// let h = 0.5f64.sqrt();
+/// assert!((out.point(0)[0] - h).abs() < 1e-15 && (out.point(0)[1] - h).abs() < 1e-15);
+/// assert_eq!(out.backend(), UsedBackend::Cpu);
+/// ```
 pub struct Engine {
-    gpu: Option<GpuEngine>,
-    /// Parameters of the CPU engine (also used for GPU fallbacks).
-    pub cpu_params: CpuParams,
-    /// Parameters of the GPU engine.
-    pub gpu_params: GpuParams,
-    fallback: Option<String>,
+    settings: Settings,
+    /// The GPU engine, or why none could be made; filled on first need.
+    gpu: OnceLock<std::result::Result<GpuEngine, String>>,
 }
 
 impl fmt::Debug for Engine {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.debug_struct("Engine")
-            .field("backend", &self.backend())
+            .field("settings", &self.settings)
             .field("adapter", &self.adapter())
-            .field("fallback", &self.fallback)
+            .field("fallback", &self.fallback_reason())
             .finish()
     }
 }
 
 impl Engine {
-    /// An engine for `backend` (after the [`BACKEND_ENV`] override).
+    /// An engine with `settings` (after the [`BACKEND_ENV`] override). Only
+    /// [`Backend::Gpu`] opens a device here; [`Backend::Auto`] opens one on
+    /// the first batch worth it.
     ///
     /// # Errors
-    /// [`Error::NoAdapter`] for [`Backend::Gpu`] without an adapter; an
-    /// invalid [`BACKEND_ENV`] value.
-    pub fn new(backend: Backend) -> Result<Engine> {
-        let backend = backend.with_env_override()?;
-        let (gpu, fallback) = match backend {
-            Backend::Cpu => (None, None),
-            Backend::Gpu => (Some(GpuEngine::new()?), None),
-            Backend::Auto => match GpuEngine::new() {
-                Ok(g) => (Some(g), None),
-                Err(e) => (None, Some(e.to_string())),
-            },
+    /// [`Error::InvalidParameter`] for bad settings or an invalid
+    /// [`BACKEND_ENV`] value; [`Error::NoAdapter`] or [`Error::Gpu`] for
+    /// [`Backend::Gpu`] without a working adapter.
+    pub fn new(settings: Settings) -> Result<Engine> {
+        settings.check()?;
+        let settings = Settings {
+            backend: settings.backend.with_env_override()?,
+            ..settings
         };
-        Ok(Engine {
-            gpu,
-            cpu_params: CpuParams::default(),
-            gpu_params: GpuParams::default(),
-            fallback,
-        })
-    }
-
-    /// The CPU engine alone.
-    pub fn cpu() -> Engine {
-        Engine {
-            gpu: None,
-            cpu_params: CpuParams::default(),
-            gpu_params: GpuParams::default(),
-            fallback: None,
+        let engine = Engine {
+            settings,
+            gpu: OnceLock::new(),
+        };
+        if engine.settings.backend == Backend::Gpu {
+            let gpu = engine.open_gpu()?;
+            let _ = engine.gpu.set(Ok(gpu));
         }
+        Ok(engine)
     }
 
-    /// The backend in use: [`Backend::Gpu`] or [`Backend::Cpu`].
-    pub fn backend(&self) -> Backend {
-        if self.gpu.is_some() {
-            Backend::Gpu
-        } else {
-            Backend::Cpu
+    /// An engine on a device the application already has (a renderer's,
+    /// say): the GPU engine builds its pipelines on it, and batches that go
+    /// to the GPU run there. `settings.backend` still decides what runs
+    /// where ([`Backend::Cpu`] uses the CPU alone).
+    ///
+    /// # Errors
+    /// As [`Engine::new`]; [`Error::Gpu`] when the pipelines cannot be built.
+    pub fn from_device(
+        device: wgpu::Device,
+        queue: wgpu::Queue,
+        settings: Settings,
+    ) -> Result<Engine> {
+        settings.check()?;
+        let mut gpu = GpuEngine::from_device(device, queue)?;
+        gpu.set_algorithm(settings.algorithm);
+        let settings = Settings {
+            backend: settings.backend.with_env_override()?,
+            ..settings
+        };
+        let engine = Engine {
+            settings,
+            gpu: OnceLock::new(),
+        };
+        let _ = engine.gpu.set(Ok(gpu));
+        Ok(engine)
+    }
+
+    fn open_gpu(&self) -> Result<GpuEngine> {
+        let mut gpu = GpuEngine::new()?;
+        gpu.set_algorithm(self.settings.algorithm);
+        Ok(gpu)
+    }
+
+    /// The GPU engine, opening it on first call (for [`Backend::Auto`] and
+    /// [`Backend::Gpu`]); `None` for [`Backend::Cpu`] or when no adapter
+    /// works.
+    pub(crate) fn gpu(&self) -> Option<&GpuEngine> {
+        if self.settings.backend == Backend::Cpu {
+            return None;
         }
+        self.gpu
+            .get_or_init(|| self.open_gpu().map_err(|e| e.to_string()))
+            .as_ref()
+            .ok()
     }
 
-    /// The GPU engine, if one is in use.
-    pub fn gpu(&self) -> Option<&GpuEngine> {
-        self.gpu.as_ref()
+    /// The GPU adapter batches go to, opening the device if none is open yet
+    /// (for [`Backend::Auto`] and [`Backend::Gpu`]); `None` for
+    /// [`Backend::Cpu`] or when no adapter works (see
+    /// [`Engine::fallback_reason`]).
+    pub fn gpu_adapter_info(&self) -> Option<wgpu::AdapterInfo> {
+        self.gpu().map(|g| g.adapter_info().clone())
     }
 
-    /// The GPU engine, if one is in use, to change its settings (for
-    /// example [`GpuEngine::set_algorithm`]).
-    pub fn gpu_mut(&mut self) -> Option<&mut GpuEngine> {
-        self.gpu.as_mut()
+    /// The settings in force (the backend after the environment override).
+    pub fn settings(&self) -> &Settings {
+        &self.settings
     }
 
-    /// Why `Auto` fell back to the CPU, if it did.
+    /// Why [`Backend::Auto`] used the CPU for lack of a GPU, once it tried
+    /// one; `None` otherwise.
     pub fn fallback_reason(&self) -> Option<&str> {
-        self.fallback.as_deref()
+        match self.gpu.get() {
+            Some(Err(e)) => Some(e),
+            _ => None,
+        }
     }
 
-    /// A one-line description of what runs the batches: the adapter's name
-    /// and driver, or the CPU with its thread count.
+    /// The engine that a batch of `work` samples (or averages) goes to:
+    /// [`Backend::Auto`] sends work below [`Settings::auto_gpu_min_work`]
+    /// to the CPU, and larger work to the GPU if one opens (opened here on
+    /// first need).
+    pub fn backend_for(&self, work: usize) -> UsedBackend {
+        match self.settings.backend {
+            Backend::Cpu => UsedBackend::Cpu,
+            Backend::Auto if work < self.settings.auto_gpu_min_work => UsedBackend::Cpu,
+            _ if self.gpu().is_some() => UsedBackend::Gpu,
+            _ => UsedBackend::Cpu,
+        }
+    }
+
+    /// The engine for `batch`: as [`Engine::backend_for`], except that
+    /// [`Backend::Auto`] keeps curves of degree above the GPU's maximum on
+    /// the CPU.
+    fn curve_backend(&self, batch: &CurveBatch) -> UsedBackend {
+        let too_high = batch.curves.iter().any(|c| c.degree > MAX_GPU_DEGREE);
+        match self.backend_for(batch.len()) {
+            UsedBackend::Gpu if too_high && self.settings.backend == Backend::Auto => {
+                UsedBackend::Cpu
+            }
+            b => b,
+        }
+    }
+
+    /// Whether the GPU (if used) can evaluate curves of `degree`.
+    pub fn gpu_supports_degree(degree: usize) -> bool {
+        degree <= MAX_GPU_DEGREE as usize
+    }
+
+    /// A one-line description of what runs large batches: the GPU adapter's
+    /// name and driver once one is open, else the CPU with its thread count.
     pub fn adapter(&self) -> String {
-        match &self.gpu {
-            Some(g) => {
+        match self.gpu.get() {
+            Some(Ok(g)) => {
                 let i = g.adapter_info();
                 format!(
                     "{} ({:?}, {:?}, {})",
                     i.name, i.backend, i.device_type, i.driver
                 )
             }
-            None => format!("CPU, {} threads", rayon::current_num_threads()),
+            _ => format!("CPU, {} threads", rayon::current_num_threads()),
         }
+    }
+
+    fn cpu_params(&self) -> CpuParams {
+        self.settings.cpu_params()
+    }
+
+    fn gpu_params(&self) -> GpuParams {
+        self.settings.gpu_params()
     }
 
     /// Evaluates every sample of `batch`.
+    ///
+    /// ```
+    /// use sphspline::{Backend, CurveBatch, Engine, Samples, Settings};
+    /// let cps = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+    /// let batch = CurveBatch::from_arrays(&cps, 1, 3, 3, 2, None, Samples::Even(5)).unwrap();
+    /// let engine = Engine::new(Settings::with_backend(Backend::Cpu)).unwrap();
+    /// let out = engine.evaluate_curves(&batch).unwrap();
+    /// out.check().unwrap();
+    /// assert_eq!(out.coords().len(), 5 * 3);
+    /// assert_eq!(out.point(4), &[0.0, 0.0, 1.0][..]);
+    /// ```
+    ///
+    /// # Errors
+    /// GPU failures ([`Error::Gpu`], [`Error::BatchTooLarge`]) and, on the
+    /// GPU, curves above its maximum degree. Items that do not converge are
+    /// not errors here: see [`BatchOutput::check`].
     pub fn evaluate_curves(&self, batch: &CurveBatch) -> Result<BatchOutput> {
-        match &self.gpu {
-            Some(g) => g.evaluate_curves(batch, &self.gpu_params),
-            None => Ok(cpu::evaluate_curves(batch, &self.cpu_params)),
-        }
+        let used = self.curve_backend(batch);
+        let mut out = match (used, self.gpu()) {
+            (UsedBackend::Gpu, Some(g)) => g.evaluate_curves(batch, &self.gpu_params())?,
+            _ => cpu::evaluate_curves(batch, &self.cpu_params()),
+        };
+        self.finish_curves(batch, 0, &mut out, used);
+        Ok(out)
     }
 
     /// Evaluates `batch` in pieces, calling `sink(first_sample, piece)` in
-    /// order, so that a batch far larger than memory can be streamed to a file.
+    /// order, so that a batch far larger than memory can be streamed to a
+    /// file (pieces of `piece` samples on the CPU; the GPU engine cuts its
+    /// own chunks). Returns the engine that ran.
     pub fn evaluate_curves_streaming(
         &self,
         batch: &CurveBatch,
         piece: usize,
         sink: &mut dyn FnMut(usize, &BatchOutput) -> Result<()>,
-    ) -> Result<()> {
-        match &self.gpu {
-            Some(g) => g
-                .evaluate_curves_streaming(batch, &self.gpu_params, sink)
-                .map(|_| ()),
-            None => {
+    ) -> Result<UsedBackend> {
+        let used = self.curve_backend(batch);
+        match (used, self.gpu()) {
+            (UsedBackend::Gpu, Some(g)) => {
+                g.evaluate_curves_streaming(batch, &self.gpu_params(), &mut |first, out| {
+                    let mut out = out.clone();
+                    self.finish_curves(batch, first, &mut out, used);
+                    sink(first, &out)
+                })?;
+            }
+            _ => {
                 let piece = piece.max(1);
+                let params = self.cpu_params();
                 let mut start = 0;
                 while start < batch.len() {
                     let end = (start + piece).min(batch.len());
-                    let out = cpu::evaluate_curve_range(batch, start..end, &self.cpu_params);
+                    let mut out = cpu::evaluate_curve_range(batch, start..end, &params);
+                    self.finish_curves(batch, start, &mut out, used);
                     sink(start, &out)?;
                     start = end;
                 }
-                Ok(())
             }
         }
+        Ok(used)
     }
 
-    /// Evaluates every average of `batch`.
+    /// Evaluates every average of `batch`, with the residual of each in `f64`.
+    ///
+    /// # Errors
+    /// GPU failures. Averages that do not converge or do not exist are not
+    /// errors here: see [`BatchOutput::check`].
     pub fn evaluate_averages(&self, batch: &AverageBatch) -> Result<BatchOutput> {
-        match &self.gpu {
-            Some(g) => g.evaluate_averages(batch, &self.gpu_params),
-            None => Ok(cpu::evaluate_averages(batch, &self.cpu_params)),
-        }
+        let used = self.backend_for(batch.len());
+        let mut out = match (used, self.gpu()) {
+            (UsedBackend::Gpu, Some(g)) => g.evaluate_averages(batch, &self.gpu_params())?,
+            _ => cpu::evaluate_averages(batch, &self.cpu_params()),
+        };
+        out.backend = used;
+        out.dims = batch.sets.iter().map(|d| d.dim as u8).collect();
+        out.residuals = average_residuals(batch, &out);
+        out.failure = out
+            .status
+            .iter()
+            .position(|&s| s != Status::Converged)
+            .map(|i| self.average_failure(batch, &out, i));
+        Ok(out)
+    }
+
+    fn average_failure(&self, batch: &AverageBatch, out: &BatchOutput, i: usize) -> Error {
+        let e = match out.status[i] {
+            Status::NotConverged => Error::NoConvergence {
+                iterations: out.iterations[i] as usize,
+                residual: out.residuals[i],
+            },
+            // The CPU says exactly why, with the distance to the hull.
+            _ => {
+                let desc = &batch.sets[i];
+                let range =
+                    desc.point_offset as usize..(desc.point_offset + desc.point_count) as usize;
+                let dim = desc.dim as usize;
+                let pts: Vec<&[f64]> = batch.points[range.clone()]
+                    .iter()
+                    .map(|p| &p[..dim])
+                    .collect();
+                weighted_average(&pts, &batch.weights[range], &self.settings.average_params())
+                    .err()
+                    .map(|e| e.root().clone())
+                    .unwrap_or(Error::IllPosed { margin: 0.0 })
+            }
+        };
+        e.at(Location::Average { index: i })
+    }
+
+    /// Fills the dims, backend and first failure of a piece of curve output
+    /// starting at sample `first`.
+    fn finish_curves(
+        &self,
+        batch: &CurveBatch,
+        first: usize,
+        out: &mut BatchOutput,
+        used: UsedBackend,
+    ) {
+        out.backend = used;
+        out.dims = (first..first + out.len())
+            .map(|i| batch.curves[batch.sample(i).0 as usize].dim as u8)
+            .collect();
+        out.failure = out
+            .status
+            .iter()
+            .position(|&s| s != Status::Converged)
+            .map(|k| curve_failure(batch, first + k, out, k));
+    }
+
+    /// Runs `batch` on the GPU engine and on the CPU engine and compares them.
+    ///
+    /// # Errors
+    /// [`Error::NoAdapter`] without a GPU (or with [`Backend::Cpu`]); GPU
+    /// failures.
+    pub fn validate_curves(&self, batch: &CurveBatch) -> Result<ValidationReport> {
+        validate_curves(self.require_gpu()?, batch, &self.gpu_params(), &self.cpu_params())
+    }
+
+    /// Runs the averages of `batch` on both engines and compares them.
+    ///
+    /// # Errors
+    /// As [`Engine::validate_curves`].
+    pub fn validate_averages(&self, batch: &AverageBatch) -> Result<ValidationReport> {
+        validate_averages(self.require_gpu()?, batch, &self.gpu_params(), &self.cpu_params())
+    }
+
+    fn require_gpu(&self) -> Result<&GpuEngine> {
+        self.gpu().ok_or_else(|| {
+            Error::NoAdapter(
+                self.fallback_reason()
+                    .unwrap_or("the CPU backend was asked for")
+                    .to_string(),
+            )
+        })
     }
 }
 
-/// Evaluates the samples of `batch` on `backend` with default parameters;
-/// returns the output and the backend that ran it.
+/// Sample `i` of `batch` (at `out[k]`) as a located error: its curve, its
+/// index within the curve and its parameter.
+fn curve_failure(batch: &CurveBatch, i: usize, out: &BatchOutput, k: usize) -> Error {
+    let (c, t) = batch.sample(i);
+    let desc = &batch.curves[c as usize];
+    let within = if i < batch.even_len() {
+        i - desc.even_offset as usize
+    } else {
+        batch.pairs[..i - batch.even_len()]
+            .iter()
+            .filter(|p| p.curve == c)
+            .count()
+    };
+    let e = match out.status[k] {
+        Status::NotConverged => Error::NoConvergence {
+            iterations: out.iterations[k] as usize,
+            residual: curve_residual(batch, c as usize, t, &out.points[k]),
+        },
+        // The blended control points of the span hold the origin in their
+        // hull: the CPU's own check gives the margin.
+        _ => Error::IllPosed {
+            margin: span_margin(batch, c as usize, t),
+        },
+    };
+    e.at(Location::Sample {
+        index: within,
+        t: Some(t),
+    })
+    .at(Location::Curve { index: c as usize })
+}
+
+/// The basis weights of curve `c` at `t` and the first control point they
+/// apply to.
+fn blend(batch: &CurveBatch, c: usize, t: f64) -> (usize, Vec<f64>) {
+    let desc = &batch.curves[c];
+    let knots = batch.curve_knots(desc);
+    let (k, n) = (desc.degree as usize, desc.point_count as usize);
+    let span = find_span(knots, k, n, t);
+    let mut w = vec![0.0; k + 1];
+    basis_funs(knots, k, span, t, &mut w);
+    (desc.point_offset as usize + span - k, w)
+}
+
+/// `|sum_j N_j(t) log_q(p_j)|` at `q` on curve `c`.
+fn curve_residual(batch: &CurveBatch, c: usize, t: f64, q: &[f64; 4]) -> f64 {
+    let dim = batch.curves[c].dim as usize;
+    let (first, w) = blend(batch, c, t);
+    let pts = batch.points[first..first + w.len()].iter().map(|p| &p[..dim]);
+    residual(pts, &w, &q[..dim])
+}
+
+/// Distance from the origin to the hull of the control points blended at
+/// `t` (0 up to rounding when no average exists there).
+fn span_margin(batch: &CurveBatch, c: usize, t: f64) -> f64 {
+    let dim = batch.curves[c].dim as usize;
+    let (first, w) = blend(batch, c, t);
+    let flat: Vec<f64> = batch.points[first..first + w.len()]
+        .iter()
+        .flat_map(|p| p[..dim].iter().copied())
+        .collect();
+    match crate::hemisphere::find_hemisphere(&flat, dim, |i| w[i] > 0.0, None) {
+        crate::hemisphere::Hemisphere::None { margin } => margin,
+        _ => 0.0,
+    }
+}
+
+/// `|sum_i w_i log_q(p_i)|` (points unit, weights summing to 1).
+fn residual<'a>(points: impl Iterator<Item = &'a [f64]>, weights: &[f64], q: &[f64]) -> f64 {
+    let mut g = [0.0; 4];
+    let mut l = [0.0; 4];
+    let n = q.len();
+    for (p, &w) in points.zip(weights) {
+        if w == 0.0 {
+            continue;
+        }
+        log_map(q, p, &mut l[..n]);
+        g.iter_mut().zip(&l[..n]).for_each(|(gk, lk)| *gk += w * lk);
+    }
+    norm(&g[..n])
+}
+
+/// The residual of every average of `batch` at the points of `out` (0 for
+/// ill-posed sets, which have no point).
+fn average_residuals(batch: &AverageBatch, out: &BatchOutput) -> Vec<f64> {
+    use rayon::prelude::*;
+    batch
+        .sets
+        .par_iter()
+        .zip(out.points.par_iter().zip(out.status.par_iter()))
+        .with_min_len(1024)
+        .map(|(desc, (q, s))| {
+            if *s == Status::IllPosed {
+                return 0.0;
+            }
+            let dim = desc.dim as usize;
+            let range = desc.point_offset as usize..(desc.point_offset + desc.point_count) as usize;
+            residual(
+                batch.points[range.clone()].iter().map(|p| &p[..dim]),
+                &batch.weights[range],
+                &q[..dim],
+            )
+        })
+        .collect()
+}
+
+/// Evaluates the samples of `batch` with `settings` (a one-off [`Engine`]).
 ///
 /// ```
-/// use sphspline::{evaluate_curves, Backend, CurveBatch};
+/// use sphspline::{evaluate_curves, Backend, CurveBatch, Settings, UsedBackend};
 /// let mut batch = CurveBatch::new();
 /// batch.push_curve(&[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], 2, None, 5).unwrap();
-/// let (out, used) = evaluate_curves(&batch, Backend::Cpu).unwrap();
+/// let out = evaluate_curves(&batch, &Settings::with_backend(Backend::Cpu)).unwrap();
 /// assert_eq!(out.len(), 5);
-/// assert_eq!(used, Backend::Cpu);
+/// assert_eq!(out.backend(), UsedBackend::Cpu);
 /// ```
-pub fn evaluate_curves(batch: &CurveBatch, backend: Backend) -> Result<(BatchOutput, Backend)> {
-    let engine = Engine::new(backend)?;
-    Ok((engine.evaluate_curves(batch)?, engine.backend()))
+///
+/// # Errors
+/// As [`Engine::new`] and [`Engine::evaluate_curves`].
+pub fn evaluate_curves(batch: &CurveBatch, settings: &Settings) -> Result<BatchOutput> {
+    Engine::new(settings.clone())?.evaluate_curves(batch)
 }
 
-/// Evaluates the averages of `batch` on `backend` with default parameters.
-pub fn evaluate_averages(batch: &AverageBatch, backend: Backend) -> Result<(BatchOutput, Backend)> {
-    let engine = Engine::new(backend)?;
-    Ok((engine.evaluate_averages(batch)?, engine.backend()))
+/// Evaluates the averages of `batch` with `settings` (a one-off [`Engine`]).
+///
+/// ```
+/// use sphspline::{evaluate_averages, AverageBatch, Settings};
+/// let points = [0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0];
+/// let batch = AverageBatch::from_arrays(&points, Some(&[1.0, 0.0, 1.0, 3.0]), 2, 2, 3).unwrap();
+/// let out = evaluate_averages(&batch, &Settings::default()).unwrap();
+/// out.check().unwrap();
+/// assert_eq!(out.point(0), &[0.0, 0.0, 1.0][..]); // all weight on the first point
+/// assert!(out.residuals().unwrap()[1] < 1e-14);
+/// ```
+///
+/// # Errors
+/// As [`Engine::new`] and [`Engine::evaluate_averages`].
+pub fn evaluate_averages(batch: &AverageBatch, settings: &Settings) -> Result<BatchOutput> {
+    Engine::new(settings.clone())?.evaluate_averages(batch)
 }
 
 /// GPU-against-CPU comparison of one batch.
@@ -256,7 +525,7 @@ pub struct ValidationReport {
 }
 
 /// Compares two outputs of the same batch sample by sample.
-pub fn compare(gpu: &BatchOutput, cpu: &BatchOutput) -> (f64, f64, Option<usize>, usize) {
+pub(crate) fn compare(gpu: &BatchOutput, cpu: &BatchOutput) -> (f64, f64, Option<usize>, usize) {
     let (mut max, mut sum, mut count, mut worst, mut mismatches) = (0.0f64, 0.0, 0usize, None, 0);
     for i in 0..gpu.len().min(cpu.len()) {
         if gpu.status[i] != cpu.status[i] {
@@ -305,7 +574,7 @@ fn report(
 }
 
 /// Runs `batch` on the GPU engine and on the CPU engine and compares them.
-pub fn validate_curves(
+pub(crate) fn validate_curves(
     gpu: &GpuEngine,
     batch: &CurveBatch,
     gpu_params: &GpuParams,
@@ -320,7 +589,7 @@ pub fn validate_curves(
 }
 
 /// Runs the averages of `batch` on both engines and compares them.
-pub fn validate_averages(
+pub(crate) fn validate_averages(
     gpu: &GpuEngine,
     batch: &AverageBatch,
     gpu_params: &GpuParams,

@@ -7,6 +7,8 @@
 
 use thiserror::Error;
 
+use crate::location::Location;
+
 /// Everything that can go wrong in `sphspline`.
 #[derive(Debug, Clone, PartialEq, Error)]
 #[non_exhaustive]
@@ -123,6 +125,22 @@ pub enum Error {
         index: usize,
     },
 
+    /// The keyframe times given for an interpolation do not match the points
+    /// in number.
+    #[error("{points} points but {times} times: the lengths must match")]
+    TimesMismatch {
+        /// Number of points.
+        points: usize,
+        /// Number of times.
+        times: usize,
+    },
+
+    /// The Hessian of the averaging energy `sum_i w_i d(q, p_i)^2 / 2` is
+    /// singular at the average, so quantities defined through it (the
+    /// velocity by the implicit function theorem) do not exist there.
+    #[error("the Hessian of the averaging energy is singular there, so the velocity is not defined")]
+    SingularHessian,
+
     /// Interpolation parameters are not finite and strictly increasing.
     #[error("parameter {index}: parameters must be finite and strictly increasing")]
     InvalidParams {
@@ -153,19 +171,20 @@ pub enum Error {
         message: String,
     },
 
-    /// An error located at one span, sample or interpolation point of a curve.
+    /// An error located at one average, curve, span, sample or
+    /// interpolation point.
     #[error("{location}: {source}")]
     At {
-        /// Where on the curve (for example "span 4 (t in [0.25, 0.5])").
-        location: String,
+        /// Where (for example [`Location::Curve`] or [`Location::Span`]).
+        location: Location,
         /// What went wrong there.
         source: Box<Error>,
     },
 }
 
 impl Error {
-    /// Wraps `self` with a location on a curve.
-    pub fn at(self, location: impl Into<String>) -> Error {
+    /// Wraps `self` with a location.
+    pub fn at(self, location: impl Into<Location>) -> Error {
         Error::At {
             location: location.into(),
             source: Box::new(self),
@@ -178,6 +197,18 @@ impl Error {
             Error::At { source, .. } => source.root(),
             e => e,
         }
+    }
+
+    /// The locations wrapping the innermost error, outermost first (for
+    /// example `[Curve { index: 3 }, Sample { .. }]`).
+    pub fn locations(&self) -> Vec<&Location> {
+        let mut out = Vec::new();
+        let mut cur = self;
+        while let Error::At { location, source } = cur {
+            out.push(location);
+            cur = source;
+        }
+        out
     }
 }
 

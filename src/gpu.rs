@@ -364,8 +364,9 @@ struct Io {
 /// The GPU batch engine. See the module docs.
 #[derive(Debug)]
 pub struct GpuEngine {
-    _instance: wgpu::Instance,
-    _adapter: wgpu::Adapter,
+    /// The instance and adapter, when the engine opened the device itself
+    /// (kept alive with it); `None` for a caller's device.
+    _owned: Option<(wgpu::Instance, wgpu::Adapter)>,
     info: wgpu::AdapterInfo,
     device: wgpu::Device,
     queue: wgpu::Queue,
@@ -533,7 +534,6 @@ impl GpuEngine {
             ..Default::default()
         }))
         .map_err(|e| Error::Gpu(format!("cannot open a device on {}: {e}", info.name)))?;
-
         let health = Arc::new(Health::default());
         let h = Arc::clone(&health);
         device.set_device_lost_callback(move |reason, message| {
@@ -549,6 +549,29 @@ impl GpuEngine {
                 list.push(e.to_string());
             }
         }));
+        Self::build(Some((instance, adapter)), info, device, queue, health)
+    }
+
+    /// Creates the engine on a device the application already has (the
+    /// shaders and pipelines are built on it; nothing else is changed): a
+    /// renderer or game engine shares its device instead of opening a second
+    /// one. The device's lost and uncaptured-error callbacks stay the
+    /// application's; this engine sees errors through its own error scopes.
+    ///
+    /// # Errors
+    /// [`Error::Gpu`] when the pipelines cannot be created on `device`.
+    pub fn from_device(device: wgpu::Device, queue: wgpu::Queue) -> Result<GpuEngine> {
+        let info = device.adapter_info();
+        Self::build(None, info, device, queue, Arc::new(Health::default()))
+    }
+
+    fn build(
+        owned: Option<(wgpu::Instance, wgpu::Adapter)>,
+        info: wgpu::AdapterInfo,
+        device: wgpu::Device,
+        queue: wgpu::Queue,
+        health: Arc<Health>,
+    ) -> Result<GpuEngine> {
 
         let scopes = Scopes::push(&device);
         let curve = Self::kernel(
@@ -590,8 +613,7 @@ impl GpuEngine {
             std::mem::size_of::<GpuSample>() as u64,
         );
         let engine = GpuEngine {
-            _instance: instance,
-            _adapter: adapter,
+            _owned: owned,
             info,
             device,
             queue,

@@ -36,6 +36,7 @@ use crate::average::{Angle, AverageParams};
 use crate::bspline::{basis_funs, find_span, KnotVector};
 use crate::curve::{prepare_points, SampleKernel, SampleScratch, SphereBSpline};
 use crate::dim::{dispatch_dim, Dim};
+use crate::location::Location;
 use crate::error::{Error, Result};
 use crate::sphere::{angle, cos_sinc, dot, log_map, norm};
 
@@ -221,9 +222,9 @@ fn interpolate_impl<P: AsRef<[f64]>>(
     let t = match times {
         Some(ts) => {
             if ts.len() != count {
-                return Err(Error::LengthMismatch {
+                return Err(Error::TimesMismatch {
                     points: count,
-                    weights: ts.len(),
+                    times: ts.len(),
                 });
             }
             if let Some(i) = ts.iter().position(|x| !x.is_finite()) {
@@ -247,7 +248,7 @@ fn interpolate_impl<P: AsRef<[f64]>>(
     // still blend points with no open hemisphere (two antipodal points, for
     // example, interpolated at t = 0 and 1 by weights 1 and 0).
     let curve =
-        SphereBSpline::from_parts(dim, ctrl, knots).map_err(|e| e.at("interpolating curve"))?;
+        SphereBSpline::from_parts(dim, ctrl, knots).map_err(|e| e.at(Location::InterpolatingCurve))?;
     Ok(Interpolant {
         curve,
         params: t,
@@ -412,10 +413,11 @@ fn solve_control_points<D: Dim>(
                     )
                     .and_then(|s| s.into_average())
                     .map_err(|e| {
-                        e.at(format!(
-                            "interpolation point {i} (t = {}), solver iteration {iteration}",
-                            t[i]
-                        ))
+                        e.at(Location::InterpolationPoint {
+                            index: i,
+                            t: t[i],
+                            iteration,
+                        })
                     })?;
                 on_curve[i * n..(i + 1) * n].copy_from_slice(&sol.point);
                 let e = &mut resid[i * n..(i + 1) * n];

@@ -1,30 +1,77 @@
 #![doc = include_str!("../README.md")]
 
-pub mod average;
-pub mod batch;
-pub mod benchmark;
-pub mod bspline;
-pub mod chunking;
-pub mod cpu;
-pub mod curve;
+// The library's surface is the re-exports below; the modules are private
+// (one concept each, see ARCHITECTURE.md). The `test-support` feature, which
+// the crate's own tests and benches enable, opens the engines' internals to
+// them; it is not a stable API.
+
+// Lets `sphspline::` paths resolve inside the crate, for the files shared
+// with the binary (`src/cli/random.rs`).
+extern crate self as sphspline;
+
+macro_rules! internal {
+    ($($(#[$m:meta])* $name:ident),* $(,)?) => {$(
+        $(#[$m])*
+        #[cfg(feature = "test-support")]
+        #[doc(hidden)]
+        pub mod $name;
+        $(#[$m])*
+        #[cfg(not(feature = "test-support"))]
+        #[allow(dead_code)]
+        mod $name;
+    )*};
+}
+
+internal!(
+    average,
+    batch,
+    bspline,
+    chunking,
+    cpu,
+    curve,
+    engine,
+    error,
+    gpu,
+    hemisphere,
+    interpolate,
+    rotation
+);
+
+mod arrays;
 pub(crate) mod dim;
-pub mod engine;
-pub mod error;
-pub mod gpu;
-pub mod hemisphere;
-pub mod interpolate;
-pub mod plot;
-pub mod random;
-pub mod rotation;
+mod location;
+mod many;
+mod settings;
 pub mod sphere;
 
-pub use average::{average, weighted_average, Algorithm, Average, AverageParams};
-pub use batch::{AverageBatch, BatchOutput, CurveBatch, Status};
+/// Seeded random inputs for the crate's tests and benches (the same
+/// generators `sphspline bench` uses).
+#[cfg(feature = "test-support")]
+#[doc(hidden)]
+#[path = "cli/random.rs"]
+pub mod random;
+
+pub use arrays::Samples;
+pub use average::{
+    average, weighted_average, Algorithm, Average, AverageParams, DEFAULT_MAX_ITERATIONS,
+    DEFAULT_TOLERANCE,
+};
+pub use batch::{
+    AverageBatch, AverageDesc, BatchOutput, CurveBatch, CurveDesc, SamplePair, Status,
+};
 pub use bspline::KnotVector;
 pub use curve::SphereBSpline;
-pub use engine::{evaluate_averages, evaluate_curves, Backend, Engine, ValidationReport};
+pub use engine::{evaluate_averages, evaluate_curves, Engine, ValidationReport};
 pub use error::{Error, Result};
+pub use gpu::{DEFAULT_GPU_TOLERANCE, MAX_GPU_DEGREE};
+pub use hemisphere::{find_hemisphere, Hemisphere};
 pub use interpolate::{
     interpolate, interpolate_at, Interpolant, InterpolationParams, Parametrization, Solver,
+    DEFAULT_INTERPOLATION_TOLERANCE,
 };
-pub use rotation::RotationSpline;
+pub use location::Location;
+pub use many::{interpolate_many, ParamSpec};
+pub use rotation::{align_signs, point_to_quat, quat_to_point, RotationSpline};
+pub use settings::{Backend, Settings, UsedBackend, ADAPTER_ENV, AUTO_GPU_MIN_WORK, BACKEND_ENV};
+/// The `wgpu` this crate is built on, for [`Engine::from_device`].
+pub use wgpu;

@@ -8,8 +8,7 @@
 use rayon::prelude::*;
 use serde_json::Value;
 
-use sphspline::sphere::{log_map, norm};
-use sphspline::{weighted_average, AverageBatch, AverageParams, Error, Status};
+use sphspline::{weighted_average, AverageBatch, AverageParams, BatchOutput, Error, Location};
 
 use super::backend::Runner;
 use super::curves::npy_point_sets;
@@ -100,18 +99,29 @@ pub fn from_npy(
         .collect())
 }
 
-/// `|sum_i w_i log_q(p_i)|` (points unit, weights summing to 1).
-fn residual<'a>(points: impl Iterator<Item = &'a [f64]>, weights: &[f64], q: &[f64]) -> f64 {
-    let mut g = vec![0.0; q.len()];
-    let mut l = vec![0.0; q.len()];
-    for (p, &w) in points.zip(weights) {
-        if w == 0.0 {
-            continue;
+/// The library's first failure of a batch as the command line reports it:
+/// `index(k)` maps batch index `k` to the input's index; `single` drops the
+/// `average 0` location.
+fn failure(e: &Error, index: impl Fn(usize) -> usize, name: &str, single: bool) -> CliError {
+    let k = match e.locations().first() {
+        Some(Location::Average { index }) => *index,
+        _ => return CliError::from_lib(name, e),
+    };
+    let i = index(k);
+    match e.root() {
+        Error::NoConvergence { iterations, .. } => {
+            let at = if single {
+                String::new()
+            } else {
+                format!("average {i}: ")
+            };
+            CliError::runtime(format!(
+                "{name}: {at}no convergence after {iterations} iterations (raise --max-iterations or --tolerance)"
+            ))
         }
-        log_map(q, p, &mut l);
-        g.iter_mut().zip(&l).for_each(|(gk, lk)| *gk += w * lk);
+        root if single => CliError::from_lib(name, root),
+        root => CliError::from_lib(name, &root.clone().at(Location::Average { index: i })),
     }
-    norm(&g)
 }
 
 /// Computes every average. `single` drops the `average 0` location from
@@ -128,12 +138,16 @@ pub fn compute(
         let e = if single {
             e
         } else {
-            e.at(format!("average {i}"))
+            e.at(Location::Average { index: i })
         };
         CliError::from_lib(name, &e)
     };
     let unwrap_single = |e: Error| match e {
-        Error::At { location, source } if single && location == "average 0" => *source,
+        Error::At { location, source }
+            if single && location == (Location::Average { index: 0 }) =>
+        {
+            *source
+        }
         e => e,
     };
     let in_batch: Vec<usize> = (0..sets.len())
@@ -157,42 +171,14 @@ pub fn compute(
         let res = runner
             .evaluate_averages(&batch)
             .map_err(|e| CliError::from_lib(name, &unwrap_single(e)))?;
+        res.check()
+            .map_err(|e| failure(&e, |k| in_batch[k], name, single))?;
+        let residuals = res.residuals().unwrap_or_default();
         for (k, &i) in in_batch.iter().enumerate() {
-            match res.status[k] {
-                Status::Converged => {}
-                Status::NotConverged => {
-                    let at = if single {
-                        String::new()
-                    } else {
-                        format!("average {i}: ")
-                    };
-                    return Err(CliError::runtime(format!(
-                        "{name}: {at}no convergence after {} iterations (raise --max-iterations or --tolerance)",
-                        res.iterations[k]
-                    )));
-                }
-                Status::IllPosed => {
-                    // The CPU says exactly why (with the margin).
-                    let s = &sets[i];
-                    let e = weighted_average(&s.points, &s.weights, params)
-                        .err()
-                        .unwrap_or(Error::IllPosed { margin: 0.0 });
-                    return Err(lib(i, e));
-                }
-            }
-            let desc = &batch.sets[k];
-            let dim = desc.dim as usize;
-            let range = desc.point_offset as usize..(desc.point_offset + desc.point_count) as usize;
-            let q = &res.points[k][..dim];
-            let r = residual(
-                batch.points[range.clone()].iter().map(|p| &p[..dim]),
-                &batch.weights[range],
-                q,
-            );
             out[i] = Some(Avg {
-                point: q.to_vec(),
-                iterations: res.iterations[k] as usize,
-                residual: r,
+                point: res.point(k).to_vec(),
+                iterations: res.iterations()[k] as usize,
+                residual: residuals[k],
             });
         }
     }
@@ -223,6 +209,110 @@ pub fn compute(
             .map(|a| a.expect("every set computed"))
             .collect(),
     ))
+}
+
+/// `--points P.npy [--weights W.npy]` read straight into one flat batch
+/// (the path for large inputs): `None` when the points are not on `S^2` or
+/// `S^3`, which [`from_npy`] and [`compute`] handle.
+pub struct FlatInput {
+    /// The batch, built from the flat arrays.
+    pub batch: AverageBatch,
+}
+
+/// Reads `--points P.npy [--weights W.npy]` into a batch when the points
+/// have 3 or 4 coordinates (after `--latlon`); `Ok(None)` otherwise.
+pub fn flat_from_npy(
+    p: &std::path::Path,
+    w: Option<&std::path::Path>,
+    latlon: bool,
+) -> CliResult<Option<FlatInput>> {
+    let pname = p.display().to_string();
+    let a = npy::read(p)?;
+    let [m, n, d] = a.shape[..] else {
+        return Err(CliError::input(format!(
+            "{pname}: expected an array of shape [m, n, d+1] (m sets of n points), got shape {:?}",
+            a.shape
+        )));
+    };
+    if latlon && d != 2 {
+        return Err(CliError::input(format!(
+            "{pname}: with --latlon the last axis holds [latitude, longitude], so it must have length 2, got {d}"
+        )));
+    }
+    let (points, dim) = if latlon {
+        let xyz: Vec<f64> = a
+            .data
+            .chunks_exact(2)
+            .flat_map(|x| super::json::latlon_to_xyz(x[0], x[1]))
+            .collect();
+        (xyz, 3)
+    } else {
+        (a.data, d)
+    };
+    if !(dim == 3 || dim == 4) || n == 0 {
+        return Ok(None);
+    }
+    let weights = match w {
+        Some(w) => {
+            let wname = w.display().to_string();
+            let wa = npy::read(w)?;
+            if wa.shape != [m, n] {
+                return Err(CliError::input(format!(
+                    "{wname}: expected weights of shape [{m}, {n}], got shape {:?}",
+                    wa.shape
+                )));
+            }
+            Some(wa.data)
+        }
+        None => None,
+    };
+    let batch = AverageBatch::from_arrays(&points, weights.as_deref(), m, n, dim)
+        .map_err(|e| CliError::from_lib(&pname, &e))?;
+    Ok(Some(FlatInput { batch }))
+}
+
+/// Computes the averages of a flat batch; returns the backend name and the
+/// output (every average converged).
+pub fn compute_flat(
+    input: &FlatInput,
+    runner: &Runner,
+    name: &str,
+) -> CliResult<(&'static str, BatchOutput)> {
+    let res = runner
+        .evaluate_averages(&input.batch)
+        .map_err(|e| CliError::from_lib(name, &e))?;
+    res.check().map_err(|e| failure(&e, |k| k, name, false))?;
+    Ok((res.backend().name(), res))
+}
+
+/// The averages of a flat output, for the JSON and CSV writers.
+pub fn avgs_of(out: &BatchOutput) -> Vec<Avg> {
+    let residuals = out.residuals().unwrap_or_default();
+    (0..out.len())
+        .map(|k| Avg {
+            point: out.point(k).to_vec(),
+            iterations: out.iterations()[k] as usize,
+            residual: residuals.get(k).copied().unwrap_or(0.0),
+        })
+        .collect()
+}
+
+/// Writes a flat output as NPY (`[m, dim]`, or `[m, 2]` with `latlon`)
+/// without a vector per average.
+pub fn write_flat_npy(out: &BatchOutput, target: &Target, latlon: bool) -> CliResult {
+    let path = target.path.as_ref().expect("NPY output has a path");
+    let dim = if out.is_empty() { 3 } else { out.dim(0) };
+    let mut f = super::output::AtomicFile::create(path)?;
+    let werr = |e: std::io::Error| CliError::write(&path.display().to_string(), &e);
+    if latlon && dim == 3 {
+        let data: Vec<f64> = (0..out.len())
+            .flat_map(|k| xyz_to_latlon(out.point(k)))
+            .collect();
+        npy::write_all(f.writer(), &[out.len(), 2], &data).map_err(werr)?;
+    } else {
+        npy::write_all(f.writer(), &[out.len(), dim], &out.coords()).map_err(werr)?;
+    }
+    f.commit()
 }
 
 /// Writes the averages to `target`.

@@ -1,20 +1,16 @@
-//! The engine as the command line sees it: [`sphspline::Engine`] built from
-//! `--backend` (and `SPHSPLINE_BACKEND`, which overrides it), with the
-//! iteration knobs applied to both the CPU and the GPU parameters.
+//! The engine as the command line sees it: `--backend`, `--algorithm`,
+//! `--tolerance` and `--max-iterations` mapped onto one
+//! [`sphspline::Settings`], and the [`sphspline::Engine`] built from it. Every
+//! numerical decision (the `auto` threshold, the `f32` tolerance, routing)
+//! is the library's.
 
-use sphspline::engine::{validate_averages, validate_curves, BACKEND_ENV};
-use sphspline::gpu::DEFAULT_GPU_TOLERANCE;
 use sphspline::{
-    Algorithm, AverageBatch, Backend, BatchOutput, CurveBatch, Engine, Result, ValidationReport,
+    Algorithm, AverageBatch, Backend, BatchOutput, CurveBatch, Engine, Result, Settings,
+    UsedBackend, ValidationReport, BACKEND_ENV,
 };
 
 use super::args::{AlgorithmArg, BackendArg};
 use super::error::{CliError, CliResult};
-
-/// With `--backend auto`, batches of fewer samples (or averages) than this
-/// run on the CPU: the GPU's start-up (tens to hundreds of milliseconds)
-/// outweighs its speed there, and the CPU computes in `f64`.
-pub const AUTO_GPU_MIN_WORK: usize = 65_536;
 
 /// Knobs given on the command line.
 #[derive(Debug, Clone, Default)]
@@ -43,11 +39,26 @@ impl EngineKnobs {
             max_iterations,
         }
     }
+
+    /// The library's settings for these knobs on `backend`.
+    pub fn settings(&self, backend: Backend) -> Settings {
+        let d = Settings::default();
+        Settings {
+            backend,
+            algorithm: self.algorithm.unwrap_or(d.algorithm),
+            tolerance: self.tolerance.unwrap_or(d.tolerance),
+            max_iterations: self.max_iterations.map_or(d.max_iterations, |m| {
+                usize::try_from(m).unwrap_or(usize::MAX)
+            }),
+            ..d
+        }
+    }
 }
 
-/// A ready engine.
+/// A ready engine, and the engine the command's work goes to.
 pub struct Runner {
     engine: Engine,
+    used: UsedBackend,
 }
 
 impl std::fmt::Debug for Runner {
@@ -66,47 +77,28 @@ pub fn backend(choice: BackendArg) -> Backend {
 }
 
 impl Runner {
-    /// The engine for `--backend` (after the environment override).
+    /// The engine for `--backend` (after the environment override), for
+    /// `work` samples (or averages): the library decides where that much
+    /// work runs.
     ///
     /// # Errors
     /// A bad `SPHSPLINE_BACKEND` is a usage error (exit 2); `gpu` without an
     /// adapter, or a GPU that fails to start, a runtime failure (exit 1).
-    ///
-    /// `work` is the number of samples (or averages) to compute: with
-    /// `--backend auto`, work below [`AUTO_GPU_MIN_WORK`] runs on the CPU
-    /// (in `f64`), where starting a GPU device would cost more than it saves.
     pub fn new(choice: BackendArg, knobs: &EngineKnobs, work: usize) -> CliResult<Runner> {
-        let wanted = match choice {
-            BackendArg::Auto if work < AUTO_GPU_MIN_WORK => Backend::Cpu,
-            c => backend(c),
-        };
-        let mut engine = Engine::new(wanted).map_err(|e| CliError::from_lib("", &e))?;
-        if let Some(a) = knobs.algorithm {
-            engine.cpu_params.algorithm = a;
-            if let Some(g) = engine.gpu_mut() {
-                g.set_algorithm(a);
-            }
-        }
-        if let Some(t) = knobs.tolerance {
-            engine.cpu_params.tolerance = t;
-            // The GPU computes in f32: ask no more of it than its default.
-            engine.gpu_params.tolerance = (t as f32).max(DEFAULT_GPU_TOLERANCE);
-        }
-        if let Some(m) = knobs.max_iterations {
-            engine.cpu_params.max_iterations = usize::try_from(m).unwrap_or(usize::MAX);
-            engine.gpu_params.max_iterations = u32::try_from(m).unwrap_or(u32::MAX);
-        }
-        Ok(Runner { engine })
+        let engine = Engine::new(knobs.settings(backend(choice)).for_work(work))
+            .map_err(|e| CliError::from_lib("", &e))?;
+        let used = engine.backend_for(work);
+        Ok(Runner { engine, used })
     }
 
     /// `"gpu"` or `"cpu"`.
     pub fn name(&self) -> &'static str {
-        self.engine.backend().name()
+        self.used.name()
     }
 
     /// Whether the GPU runs the batches.
     pub fn is_gpu(&self) -> bool {
-        self.engine.backend() == Backend::Gpu
+        self.used == UsedBackend::Gpu
     }
 
     /// What runs the batches, in one line.
@@ -128,10 +120,7 @@ impl Runner {
 
     /// The algorithm each sample runs.
     pub fn algorithm(&self) -> Algorithm {
-        match self.engine.gpu() {
-            Some(g) => g.algorithm(),
-            None => self.engine.cpu_params.algorithm,
-        }
+        self.engine.settings().algorithm
     }
 
     /// Evaluates `batch` in pieces, in order (pieces of `piece` samples on
@@ -141,7 +130,7 @@ impl Runner {
         batch: &CurveBatch,
         piece: usize,
         sink: &mut dyn FnMut(usize, &BatchOutput) -> Result<()>,
-    ) -> Result<()> {
+    ) -> Result<UsedBackend> {
         self.engine.evaluate_curves_streaming(batch, piece, sink)
     }
 
@@ -153,24 +142,12 @@ impl Runner {
     /// Runs `batch` on the GPU and on the CPU and compares them; `None`
     /// without a GPU.
     pub fn validate_curves(&self, batch: &CurveBatch) -> Option<Result<ValidationReport>> {
-        let g = self.engine.gpu()?;
-        Some(validate_curves(
-            g,
-            batch,
-            &self.engine.gpu_params,
-            &self.engine.cpu_params,
-        ))
+        self.is_gpu().then(|| self.engine.validate_curves(batch))
     }
 
     /// Runs the averages of `batch` on both engines and compares them;
     /// `None` without a GPU.
     pub fn validate_averages(&self, batch: &AverageBatch) -> Option<Result<ValidationReport>> {
-        let g = self.engine.gpu()?;
-        Some(validate_averages(
-            g,
-            batch,
-            &self.engine.gpu_params,
-            &self.engine.cpu_params,
-        ))
+        self.is_gpu().then(|| self.engine.validate_averages(batch))
     }
 }

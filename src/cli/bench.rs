@@ -1,14 +1,13 @@
 //! `sphspline bench`: short versions of the benchmarks
-//! ([`sphspline::benchmark`]) on every available backend, printed as a
+//! ([`super::benchmark`]) on every available backend, printed as a
 //! table or as JSON, so that a user sees what their own machine does.
 
 use std::io::{self, IsTerminal};
 use std::time::Instant;
 
-use sphspline::benchmark::{self, BenchRow, BenchSize};
-use sphspline::engine::BACKEND_ENV;
-use sphspline::gpu::GpuEngine;
-use sphspline::Backend;
+use sphspline::{Backend, Engine, Settings, BACKEND_ENV};
+
+use super::benchmark::{self, BenchRow, BenchSize};
 
 use super::args::{BenchArgs, BenchSizeArg};
 use super::backend::{backend, Runner};
@@ -42,7 +41,7 @@ pub fn run(a: &BenchArgs) -> CliResult {
     };
     let (gpu, skipped) = match chosen {
         Backend::Cpu => (None, Some(why_cpu())),
-        Backend::Gpu => match GpuEngine::new() {
+        Backend::Gpu => match Engine::new(Settings::with_backend(Backend::Gpu)) {
             Ok(g) => (Some(g), None),
             Err(e) => {
                 return Err(CliError::runtime(format!(
@@ -50,7 +49,7 @@ pub fn run(a: &BenchArgs) -> CliResult {
                 )))
             }
         },
-        Backend::Auto => match GpuEngine::new() {
+        Backend::Auto => match Engine::new(Settings::with_backend(Backend::Gpu)) {
             Ok(g) => (Some(g), None),
             Err(e) => (
                 None,
@@ -66,7 +65,7 @@ pub fn run(a: &BenchArgs) -> CliResult {
     let terminal = io::stderr().is_terminal();
     if terminal {
         let backends = match &gpu {
-            Some(g) => format!("CPU and GPU ({})", g.adapter_info().name),
+            Some(g) => format!("CPU and GPU ({})", g.adapter()),
             None => "CPU".to_string(),
         };
         eprintln!("sphspline bench --size {}: {backends}", size.name());

@@ -3,11 +3,9 @@
 use std::io::Write as _;
 use std::path::Path;
 
-use sphspline::engine::BACKEND_ENV;
-use sphspline::gpu::ADAPTER_ENV;
 use sphspline::{
-    AverageBatch, AverageParams, Backend, Engine, InterpolationParams, Parametrization,
-    ValidationReport,
+    AverageBatch, AverageParams, Engine, InterpolationParams, Parametrization,
+    Settings as EngineSettings, ValidationReport, ADAPTER_ENV, BACKEND_ENV,
 };
 
 use super::args::{
@@ -100,6 +98,20 @@ fn settings(
 
 fn average(a: &AverageArgs) -> CliResult {
     let target = Target::resolve(&a.out)?;
+    if let Some(p) = &a.points {
+        // Large inputs: the NPY arrays go straight into one flat batch.
+        if let Some(input) = averages::flat_from_npy(p, a.weights.as_deref(), a.latlon)? {
+            let name = p.display().to_string();
+            let runner = Runner::new(a.engine.backend, &knobs(&a.engine), input.batch.len())?;
+            let (backend, out) = averages::compute_flat(&input, &runner, &name)?;
+            if target.format == output::Format::Npy {
+                return averages::write_flat_npy(&out, &target, a.latlon);
+            }
+            let algorithm = runner.algorithm().name();
+            let avgs = averages::avgs_of(&out);
+            return averages::write(&avgs, true, backend, algorithm, &target, a.latlon);
+        }
+    }
     let (name, batch, sets) = match &a.points {
         Some(p) => (
             p.display().to_string(),
@@ -361,11 +373,8 @@ fn info(a: &InfoArgs) -> CliResult {
     let instance =
         wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
     let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
-    let engine = Engine::new(Backend::Auto);
-    let used = engine
-        .as_ref()
-        .ok()
-        .and_then(|e| e.gpu().map(|g| g.adapter_info().clone()));
+    let engine = Engine::new(EngineSettings::default());
+    let used = engine.as_ref().ok().and_then(|e| e.gpu_adapter_info());
     let used_index = used.as_ref().and_then(|u| {
         adapters.iter().position(|ad| {
             let i = ad.get_info();

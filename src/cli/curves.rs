@@ -10,11 +10,9 @@
 use rayon::prelude::*;
 use serde_json::Value;
 
-use sphspline::gpu::MAX_GPU_DEGREE;
-use sphspline::plot::{Figure, Panel, PlotCurve, DEFAULT_PLOT_SAMPLES};
 use sphspline::{
-    interpolate, interpolate_at, AverageParams, BatchOutput, CurveBatch, Error,
-    InterpolationParams, Parametrization, SphereBSpline, Status,
+    interpolate, interpolate_at, AverageParams, BatchOutput, CurveBatch, Engine, Error,
+    InterpolationParams, Location, Parametrization, SphereBSpline, Status,
 };
 
 use super::backend::Runner;
@@ -22,6 +20,7 @@ use super::error::{CliError, CliResult};
 use super::json::{join, xyz_to_latlon, Doc, Out};
 use super::npy::{self, Array};
 use super::output::{self, AtomicFile, Format, Target};
+use super::plot::{Figure, Panel, PlotCurve, DEFAULT_PLOT_SAMPLES};
 
 /// Samples when neither the input nor `--samples` says.
 pub const DEFAULT_SAMPLES: usize = 64;
@@ -545,7 +544,7 @@ pub fn total_samples(jobs: &[Job]) -> usize {
 /// Whether `job` goes through the batch engine.
 fn batchable(job: &Job, runner: &Runner) -> bool {
     matches!(job.curve.dim(), 3 | 4)
-        && (!runner.is_gpu() || job.curve.degree() <= MAX_GPU_DEGREE as usize)
+        && (!runner.is_gpu() || Engine::gpu_supports_degree(job.curve.degree()))
 }
 
 /// The batch of `jobs` (all batchable), its samples in job order: evenly
@@ -580,24 +579,25 @@ pub fn make_batch(jobs: &[&Job]) -> CliResult<CurveBatch> {
     Ok(batch)
 }
 
-/// The status of a sample as an error, if it is not converged.
-fn status_error(
-    status: Status,
-    iterations: u32,
-    curve: usize,
-    sample: usize,
-    t: f64,
-) -> Option<CliError> {
-    match status {
-        Status::Converged => None,
-        Status::NotConverged => Some(CliError::runtime(format!(
+/// A failed sample (the library's located error from
+/// [`BatchOutput::check`]) as the command line reports it.
+fn sample_failure(e: &Error) -> CliError {
+    let (curve, sample, t) = match e.locations()[..] {
+        [Location::Curve { index: c }, Location::Sample {
+            index: k,
+            t: Some(t),
+        }] => (c, k, t),
+        _ => return CliError::from_lib("", e),
+    };
+    match e.root() {
+        Error::NoConvergence { iterations, .. } => CliError::runtime(format!(
             "curve {curve}, sample {sample} (t = {t}): no convergence after {iterations} iterations \
              (raise --max-iterations or --tolerance)"
-        ))),
-        Status::IllPosed => Some(CliError::input(format!(
+        )),
+        _ => CliError::input(format!(
             "curve {curve}, sample {sample} (t = {t}): the control points blended there do not \
              lie in an open hemisphere, so the spherical average is not defined"
-        ))),
+        )),
     }
 }
 
@@ -671,22 +671,16 @@ fn run_batch(
         return Ok(());
     }
     let batch = make_batch(jobs)?;
-    let mut offsets = Vec::with_capacity(jobs.len() + 1);
-    offsets.push(0usize);
-    for j in jobs {
-        offsets.push(offsets.last().copied().unwrap_or(0) + j.samples.len());
-    }
     // The sink's own error, kept apart from the library's.
     let mut failure: Option<CliError> = None;
     let r = runner.evaluate_curves_streaming(&batch, CPU_PIECE, &mut |first, out: &BatchOutput| {
+        let failed = out.check().err();
         for k in 0..out.len() {
             let i = first + k;
             let (c, t) = batch.sample(i);
-            let c = c as usize;
-            let dim = jobs[c].curve.dim();
-            let res = match status_error(out.status[k], out.iterations[k], c, i - offsets[c], t) {
-                Some(e) => Err(e),
-                None => sink(c, t, &out.points[k][..dim]),
+            let res = match (&failed, out.status()[k]) {
+                (Some(e), s) if s != Status::Converged => Err(sample_failure(e)),
+                _ => sink(c as usize, t, out.point(k)),
             };
             if let Err(e) = res {
                 failure = Some(e);
@@ -699,7 +693,7 @@ fn run_batch(
     if let Some(e) = failure {
         return Err(e);
     }
-    r.map_err(|e| CliError::from_lib("", &e))
+    r.map(|_| ()).map_err(|e| CliError::from_lib("", &e))
 }
 
 /// The samples of every job, in memory.

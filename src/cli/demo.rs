@@ -13,7 +13,6 @@ use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
 
-use sphspline::plot::{Figure, Panel, PlotCurve, View, DEFAULT_PLOT_SAMPLES};
 use sphspline::sphere::{angle_between, exp_map, normalize};
 use sphspline::{
     interpolate, CurveBatch, Interpolant, InterpolationParams, Parametrization, Status,
@@ -24,6 +23,7 @@ use super::backend::{EngineKnobs, Runner};
 use super::error::{CliError, CliResult};
 use super::json::latlon_to_xyz;
 use super::output;
+use super::plot::{Figure, Panel, PlotCurve, View, DEFAULT_PLOT_SAMPLES};
 
 /// The 4 points of the first example, [lat, lon] in degrees: one short
 /// gap and two long ones, so that uniform and chord-length knots differ.

@@ -112,7 +112,7 @@ pub fn describe(e: &Error) -> String {
     let mut locations = Vec::new();
     let mut cur = e;
     while let Error::At { location, source } = cur {
-        locations.push(location.as_str());
+        locations.push(location.to_string());
         cur = source;
     }
     let message = cur.to_string();

@@ -6,7 +6,9 @@
 //! - [`averages`] and [`curves`]: reading, building, evaluating and writing
 //!   averages and curves;
 //! - [`demo`]: the built-in example;
-//! - [`bench`]: short benchmarks on every available backend;
+//! - [`bench`] and [`benchmark`]: short benchmarks on every available
+//!   backend, on seeded inputs from [`random`];
+//! - [`plot`]: SVG pictures of curves;
 //! - [`backend`]: the engine (GPU or CPU) as the commands use it;
 //! - [`json`], [`npy`], [`output`]: the formats, atomic files, progress;
 //! - [`error`]: messages and exit codes.
@@ -15,6 +17,7 @@ pub mod args;
 pub mod averages;
 pub mod backend;
 pub mod bench;
+pub mod benchmark;
 pub mod commands;
 pub mod curves;
 pub mod demo;
@@ -22,3 +25,5 @@ pub mod error;
 pub mod json;
 pub mod npy;
 pub mod output;
+pub mod plot;
+pub mod random;

@@ -5,8 +5,7 @@
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
 
-use crate::batch::CurveBatch;
-use crate::error::Result;
+use sphspline::{CurveBatch, Result};
 
 /// A seeded generator, the same on every run and platform.
 pub fn rng(seed: u64) -> rand::rngs::StdRng {

@@ -1,7 +1,7 @@
 //! Short versions of the benchmarks in `benches/`, for `sphspline bench`:
 //! what a user's own machine does, on every backend it has.
 //!
-//! Each workload runs a few times on seeded inputs ([`crate::random`]) and
+//! Each workload runs a few times on seeded inputs ([`super::random`]) and
 //! reports the median. These are quick measurements for orientation; the
 //! figures in `BENCHMARKS.md` come from the criterion benchmarks.
 
@@ -9,13 +9,12 @@ use std::time::{Duration, Instant};
 
 use serde::Serialize;
 
-use crate::average::{weighted_average, Algorithm, AverageParams};
-use crate::batch::AverageBatch;
-use crate::cpu::{self, CpuParams};
-use crate::error::Result;
-use crate::gpu::{GpuEngine, GpuParams};
-use crate::interpolate::{interpolate, InterpolationParams};
-use crate::random;
+use sphspline::{
+    interpolate, weighted_average, Algorithm, AverageBatch, AverageParams, Backend, Engine,
+    InterpolationParams, Result, Settings,
+};
+
+use super::random;
 
 /// One measured workload on one backend.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -143,13 +142,14 @@ fn time_runs(runs: usize, mut f: impl FnMut() -> Result<()>) -> Result<Vec<Durat
 /// `progress(row)` is called as each row is done.
 pub fn run(
     size: BenchSize,
-    gpu: Option<&GpuEngine>,
+    gpu: Option<&Engine>,
     progress: &mut dyn FnMut(&BenchRow),
 ) -> Result<Vec<BenchRow>> {
     let plan = size.plan();
     let runs = plan.runs;
     let cpu_name = format!("CPU, {} threads", rayon::current_num_threads());
     let cpu_one = "CPU, 1 thread";
+    let cpu = Engine::new(Settings::with_backend(Backend::Cpu))?;
     let mut rows = Vec::new();
     let mut push = |r: BenchRow, rows: &mut Vec<BenchRow>| {
         progress(&r);
@@ -222,16 +222,14 @@ pub fn run(
     for dim in [4usize, 3] {
         let batch = random::curve_batch(2024 + dim as u64, dim, curves, 12, 3, per)?;
         let name = format!("curve samples, cubic, 12 control points, S^{}", dim - 1);
-        let cp = CpuParams::default();
         let times = time_runs(runs, || {
-            std::hint::black_box(cpu::evaluate_curves(&batch, &cp));
+            std::hint::black_box(cpu.evaluate_curves(&batch)?);
             Ok(())
         })?;
         push(row(&name, "cpu", &cpu_name, batch.len(), times), &mut rows);
         if let Some(g) = gpu {
-            let gp = GpuParams::default();
             let times = time_runs(runs, || {
-                std::hint::black_box(g.evaluate_curves(&batch, &gp)?);
+                std::hint::black_box(g.evaluate_curves(&batch)?);
                 Ok(())
             })?;
             push(
@@ -249,16 +247,14 @@ pub fn run(
         batch.push(&p, &random::weights(&mut rng, 4))?;
     }
     let name = "independent averages, 4 points, S^3";
-    let cp = CpuParams::default();
     let times = time_runs(runs, || {
-        std::hint::black_box(cpu::evaluate_averages(&batch, &cp));
+        std::hint::black_box(cpu.evaluate_averages(&batch)?);
         Ok(())
     })?;
     push(row(name, "cpu", &cpu_name, batch.len(), times), &mut rows);
     if let Some(g) = gpu {
-        let gp = GpuParams::default();
         let times = time_runs(runs, || {
-            std::hint::black_box(g.evaluate_averages(&batch, &gp)?);
+            std::hint::black_box(g.evaluate_averages(&batch)?);
             Ok(())
         })?;
         push(
@@ -269,7 +265,6 @@ pub fn run(
     Ok(rows)
 }
 
-fn adapter_name(g: &GpuEngine) -> String {
-    let i = g.adapter_info();
-    format!("{} ({:?})", i.name, i.backend)
+fn adapter_name(g: &Engine) -> String {
+    g.adapter()
 }

@@ -9,8 +9,10 @@
 //! is made of 3-vectors, and [`PlotCurve::from_spline`] refuses curves of
 //! any other dimension.
 //!
-//! ```
-//! use sphspline::plot::{Figure, Panel, PlotCurve};
+//! In the binary (`src/cli/`, so this is not run as a doctest):
+//!
+//! ```ignore
+//! use crate::cli::plot::{Figure, Panel, PlotCurve};
 //! use sphspline::SphereBSpline;
 //! let curve = SphereBSpline::new(
 //!     &[[1.0, 0.0, 0.0], [0.6, 0.8, 0.0], [0.0, 0.8, 0.6], [0.0, 0.0, 1.0]],
@@ -27,10 +29,7 @@
 
 use std::fmt::Write as _;
 
-use crate::average::AverageParams;
-use crate::curve::SphereBSpline;
-use crate::error::{Error, Result};
-use crate::interpolate::Interpolant;
+use sphspline::{AverageParams, Error, Interpolant, Result, SphereBSpline};
 
 /// Default number of samples [`PlotCurve::from_spline`] callers should use:
 /// enough for a smooth line at the default panel size.
@@ -97,11 +96,6 @@ impl View {
             [la.cos() * lo.cos(), la.cos() * lo.sin(), la.sin()],
             [0.0, 0.0, 1.0],
         )
-    }
-
-    /// The unit vector toward the viewer.
-    pub fn direction(&self) -> [f64; 3] {
-        self.direction
     }
 
     /// Picture coordinates of `p`: `(x, y, depth)` with `x` to the right,

@@ -1,0 +1,232 @@
+//! Batches from flat arrays: what a front end holding NumPy arrays, NPY files
+//! or a plain `Vec<f64>` calls.
+//!
+//! Every array is row-major `f64`: `m` items of `n` points of `dim`
+//! coordinates are `m * n * dim` numbers, point `j` of item `i` at
+//! `(i * n + j) * dim`. The constructors check and normalise as
+//! [`AverageBatch::push`] and [`CurveBatch::push_curve`] do, without an
+//! allocation per item, and name the item in every error
+//! ([`Location::Average`], [`Location::Curve`]).
+
+use crate::average::{normalize_point_into, normalize_weights_into};
+use crate::batch::{AverageBatch, AverageDesc, CurveBatch};
+use crate::curve::SphereBSpline;
+use crate::error::{Error, Result};
+use crate::location::Location;
+
+/// The largest index any array of a batch may reach (kernels index with `u32`).
+const MAX_INDEX: usize = u32::MAX as usize - 1;
+
+/// The samples wanted of each curve of [`CurveBatch::from_arrays`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Samples<'a> {
+    /// This many evenly spaced samples per curve, both ends of its domain
+    /// included.
+    Even(usize),
+    /// Explicit parameters: `m * k` numbers, row `i` the `k` parameters of
+    /// curve `i` (each inside that curve's domain).
+    At(&'a [f64]),
+}
+
+/// `m * n * dim` without overflow, or an error naming `what`.
+fn shape(what: &str, dims: &[usize]) -> Result<usize> {
+    dims.iter()
+        .try_fold(1usize, |a, &d| a.checked_mul(d))
+        .filter(|&len| len <= isize::MAX as usize / 8)
+        .ok_or_else(|| {
+            Error::InvalidParameter(format!(
+                "{what}: shape {dims:?} overflows the addressable size"
+            ))
+        })
+}
+
+fn check_len(what: &str, got: usize, want: usize, dims: &str) -> Result<()> {
+    if got != want {
+        return Err(Error::InvalidParameter(format!(
+            "{what}: {got} numbers, expected {want} ({dims})"
+        )));
+    }
+    Ok(())
+}
+
+fn check_dim(dim: usize) -> Result<()> {
+    if dim != 3 && dim != 4 {
+        return Err(Error::InvalidParameter(format!(
+            "batches hold points on S^2 or S^3 (3 or 4 coordinates), got {dim}"
+        )));
+    }
+    Ok(())
+}
+
+impl AverageBatch {
+    /// `m` point sets of `n` points in `dim` coordinates (3 or 4) from one
+    /// row-major array of `m * n * dim` numbers, with `m * n` weights
+    /// (`None`: equal weights). Points are normalised, weights normalised to
+    /// sum 1 within each set; errors name the set ([`Location::Average`])
+    /// and, inside it, the point or weight.
+    ///
+    /// ```
+    /// use sphspline::{evaluate_averages, AverageBatch, Settings};
+    /// // Two sets of two points on S^2.
+    /// let points = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 1.0];
+    /// let batch = AverageBatch::from_arrays(&points, None, 2, 2, 3).unwrap();
+    /// let out = evaluate_averages(&batch, &Settings::default()).unwrap();
+    /// out.check().unwrap();
+    /// assert_eq!(out.point(1), &[0.0, 0.0, 1.0][..]);
+    /// assert_eq!(out.coords().len(), 2 * 3);
+    /// ```
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for a length that does not match the shape
+    /// or a `dim` other than 3 or 4; [`Error::Empty`] for `n = 0`; the errors
+    /// of [`weighted_average`](crate::weighted_average) for bad points or
+    /// weights, located at their set.
+    pub fn from_arrays(
+        points: &[f64],
+        weights: Option<&[f64]>,
+        m: usize,
+        n: usize,
+        dim: usize,
+    ) -> Result<AverageBatch> {
+        check_dim(dim)?;
+        let len = shape("points", &[m, n, dim])?;
+        check_len("points", points.len(), len, "m * n * dim")?;
+        if let Some(w) = weights {
+            check_len("weights", w.len(), m * n, "m * n")?;
+        }
+        if n == 0 && m > 0 {
+            return Err(Error::Empty.at(Location::Average { index: 0 }));
+        }
+        if m * n > MAX_INDEX {
+            return Err(Error::InvalidParameter(format!(
+                "batch too large: the point count exceeds {MAX_INDEX} entries"
+            )));
+        }
+        let mut batch = AverageBatch {
+            sets: Vec::with_capacity(m),
+            points: vec![[0.0; 4]; m * n],
+            weights: vec![0.0; m * n],
+        };
+        let equal = vec![1.0; n];
+        for i in 0..m {
+            let at = |e: Error| e.at(Location::Average { index: i });
+            for j in 0..n {
+                let p = &points[(i * n + j) * dim..][..dim];
+                normalize_point_into(p, dim, j, &mut batch.points[i * n + j][..dim]).map_err(at)?;
+            }
+            let w = weights.map_or(&equal[..], |w| &w[i * n..(i + 1) * n]);
+            normalize_weights_into(w, &mut batch.weights[i * n..(i + 1) * n]).map_err(at)?;
+            batch.sets.push(AverageDesc {
+                point_offset: (i * n) as u32,
+                point_count: n as u32,
+                dim: dim as u32,
+                _pad: 0,
+            });
+        }
+        Ok(batch)
+    }
+}
+
+impl CurveBatch {
+    /// `m` curves of `n` control points in `dim` coordinates (3 or 4) and
+    /// degree `degree`, from one row-major array of `m * n * dim` numbers;
+    /// `knots` has `m * (n + degree + 1)` numbers, one knot vector per row
+    /// (`None`: clamped uniform). `samples` asks for evenly spaced samples
+    /// or explicit parameters; the output holds curve 0's samples, then
+    /// curve 1's, and so on.
+    ///
+    /// ```
+    /// use sphspline::{evaluate_curves, CurveBatch, Samples, Settings};
+    /// // One quadratic on S^2, sampled at t = 0, 0.5 and 1.
+    /// let cps = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+    /// let batch = CurveBatch::from_arrays(&cps, 1, 3, 3, 2, None, Samples::At(&[0.0, 0.5, 1.0])).unwrap();
+    /// let out = evaluate_curves(&batch, &Settings::default()).unwrap();
+    /// out.check().unwrap();
+    /// assert_eq!(out.point(0), &[1.0, 0.0, 0.0][..]);
+    /// assert_eq!(out.len(), 3);
+    /// ```
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for lengths that do not match the shape
+    /// (for [`Samples::At`], a length not a multiple of `m`); the errors of
+    /// [`CurveBatch::push_curve`] and [`CurveBatch::push_sample`], located at
+    /// their curve.
+    pub fn from_arrays(
+        control_points: &[f64],
+        m: usize,
+        n: usize,
+        dim: usize,
+        degree: usize,
+        knots: Option<&[f64]>,
+        samples: Samples,
+    ) -> Result<CurveBatch> {
+        check_dim(dim)?;
+        let len = shape("control points", &[m, n, dim])?;
+        check_len("control points", control_points.len(), len, "m * n * dim")?;
+        let per_curve = n + degree + 1;
+        if let Some(k) = knots {
+            let want = shape("knots", &[m, per_curve])?;
+            check_len("knots", k.len(), want, "m * (n + degree + 1)")?;
+        }
+        let (even, at) = match samples {
+            Samples::Even(c) => (c, None),
+            Samples::At(ts) => {
+                if m == 0 {
+                    check_len("samples", ts.len(), 0, "m * k")?;
+                } else if ts.len() % m != 0 {
+                    return Err(Error::InvalidParameter(format!(
+                        "samples: {} numbers, not a multiple of the {m} curves (m * k)",
+                        ts.len()
+                    )));
+                }
+                (0, Some(ts))
+            }
+        };
+        let mut batch = CurveBatch::new();
+        batch.curves.reserve(m);
+        batch.points.reserve(m * n);
+        batch.knots.reserve(m * per_curve);
+        let mut rows: Vec<&[f64]> = Vec::with_capacity(n);
+        for i in 0..m {
+            rows.clear();
+            rows.extend(control_points[i * n * dim..(i + 1) * n * dim].chunks_exact(dim));
+            let kv = knots.map(|k| k[i * per_curve..(i + 1) * per_curve].to_vec());
+            batch.push_curve(&rows, degree, kv, even)?;
+        }
+        if let Some(ts) = at {
+            let k = if m == 0 { 0 } else { ts.len() / m };
+            for i in 0..m {
+                for &t in &ts[i * k..(i + 1) * k] {
+                    batch
+                        .push_sample(i as u32, t)
+                        .map_err(|e| e.at(Location::Curve { index: i }))?;
+                }
+            }
+        }
+        Ok(batch)
+    }
+
+    /// Adds `curve` with `samples` evenly spaced samples; returns its index.
+    ///
+    /// ```
+    /// use sphspline::{evaluate_curves, CurveBatch, Settings, SphereBSpline};
+    /// let curve = SphereBSpline::new(&[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], 2, None).unwrap();
+    /// let mut batch = CurveBatch::new();
+    /// assert_eq!(batch.push_spline(&curve, 9).unwrap(), 0);
+    /// let out = evaluate_curves(&batch, &Settings::default()).unwrap();
+    /// let direct = curve.eval(0.5).unwrap();
+    /// assert!(out.point(4).iter().zip(&direct).all(|(a, b)| (a - b).abs() < 1e-14));
+    /// ```
+    ///
+    /// # Errors
+    /// As [`CurveBatch::push_curve`] (curves on `S^2` or `S^3` only).
+    pub fn push_spline(&mut self, curve: &SphereBSpline, samples: usize) -> Result<u32> {
+        let cps: Vec<&[f64]> = curve.control_points().collect();
+        self.push_curve(
+            &cps,
+            curve.degree(),
+            Some(curve.knots().knots().to_vec()),
+            samples,
+        )
+    }
+}
