@@ -194,7 +194,7 @@ impl CurveBatch {
             batch.push_curve(&rows, degree, kv, even)?;
         }
         if let Some(ts) = at {
-            let k = if m == 0 { 0 } else { ts.len() / m };
+            let k = ts.len().checked_div(m).unwrap_or(0);
             for i in 0..m {
                 for &t in &ts[i * k..(i + 1) * k] {
                     batch

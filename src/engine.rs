@@ -137,6 +137,15 @@ impl Engine {
         self.gpu().map(|g| g.adapter_info().clone())
     }
 
+    /// The GPU engine when `used` is [`UsedBackend::Gpu`]; nothing is opened
+    /// otherwise.
+    fn gpu_if(&self, used: UsedBackend) -> Option<&GpuEngine> {
+        match used {
+            UsedBackend::Gpu => self.gpu(),
+            UsedBackend::Cpu => None,
+        }
+    }
+
     /// The settings in force (the backend after the environment override).
     pub fn settings(&self) -> &Settings {
         &self.settings
@@ -224,9 +233,10 @@ impl Engine {
     /// not errors here: see [`BatchOutput::check`].
     pub fn evaluate_curves(&self, batch: &CurveBatch) -> Result<BatchOutput> {
         let used = self.curve_backend(batch);
-        let mut out = match (used, self.gpu()) {
-            (UsedBackend::Gpu, Some(g)) => g.evaluate_curves(batch, &self.gpu_params())?,
-            _ => cpu::evaluate_curves(batch, &self.cpu_params()),
+        // `used` is Gpu only when the GPU engine opened.
+        let mut out = match self.gpu_if(used) {
+            Some(g) => g.evaluate_curves(batch, &self.gpu_params())?,
+            None => cpu::evaluate_curves(batch, &self.cpu_params()),
         };
         self.finish_curves(batch, 0, &mut out, used);
         Ok(out)
@@ -243,15 +253,15 @@ impl Engine {
         sink: &mut dyn FnMut(usize, &BatchOutput) -> Result<()>,
     ) -> Result<UsedBackend> {
         let used = self.curve_backend(batch);
-        match (used, self.gpu()) {
-            (UsedBackend::Gpu, Some(g)) => {
+        match self.gpu_if(used) {
+            Some(g) => {
                 g.evaluate_curves_streaming(batch, &self.gpu_params(), &mut |first, out| {
                     let mut out = out.clone();
                     self.finish_curves(batch, first, &mut out, used);
                     sink(first, &out)
                 })?;
             }
-            _ => {
+            None => {
                 let piece = piece.max(1);
                 let params = self.cpu_params();
                 let mut start = 0;
@@ -274,9 +284,9 @@ impl Engine {
     /// errors here: see [`BatchOutput::check`].
     pub fn evaluate_averages(&self, batch: &AverageBatch) -> Result<BatchOutput> {
         let used = self.backend_for(batch.len());
-        let mut out = match (used, self.gpu()) {
-            (UsedBackend::Gpu, Some(g)) => g.evaluate_averages(batch, &self.gpu_params())?,
-            _ => cpu::evaluate_averages(batch, &self.cpu_params()),
+        let mut out = match self.gpu_if(used) {
+            Some(g) => g.evaluate_averages(batch, &self.gpu_params())?,
+            None => cpu::evaluate_averages(batch, &self.cpu_params()),
         };
         out.backend = used;
         out.dims = batch.sets.iter().map(|d| d.dim as u8).collect();
