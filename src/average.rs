@@ -71,7 +71,7 @@ pub struct AverageParams {
     pub algorithm: Algorithm,
     /// Stop when the residual `|sum_i w_i l_q(p_i)|` is at most this (radians);
     /// with [`Algorithm::A2`], the Newton step `|H^-1 g|` (the estimated
-    /// distance to the average) must also be at most [`NEWTON_STEP_FACTOR`]
+    /// distance to the average) must also be at most `NEWTON_STEP_FACTOR`
     /// times this, unless the cap is reached with the residual below it.
     /// Because the exact residual is blurred by rounding, the iteration also
     /// stops when the residual stops falling at a level below

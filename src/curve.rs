@@ -279,7 +279,7 @@ impl SphereBSpline {
     }
 
     /// `count` parameters evenly spaced over the domain, both ends included
-    /// (the same rule as the batch engine, [`crate::batch::even_param`]).
+    /// (the same rule as the batch engine, `batch::even_param`).
     pub fn even_params(&self, count: usize) -> Vec<f64> {
         let count32 = u32::try_from(count).unwrap_or(u32::MAX);
         (0..count)

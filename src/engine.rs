@@ -7,7 +7,7 @@
 //! [`Settings::auto_gpu_min_work`] on the CPU and opens a device the first
 //! time a batch is big enough, keeping it for later batches; without an
 //! adapter it uses the CPU and records why ([`Engine::fallback_reason`]).
-//! The environment variable [`BACKEND_ENV`] (`SPHSPLINE_BACKEND`) overrides
+//! The environment variable [`BACKEND_ENV`](crate::BACKEND_ENV) (`SPHSPLINE_BACKEND`) overrides
 //! the backend requested in code. Every output says which engine ran it
 //! ([`BatchOutput::backend`]), and the first failed item is kept as a located
 //! error ([`BatchOutput::check`]).
@@ -58,13 +58,13 @@ impl fmt::Debug for Engine {
 }
 
 impl Engine {
-    /// An engine with `settings` (after the [`BACKEND_ENV`] override). Only
+    /// An engine with `settings` (after the [`BACKEND_ENV`](crate::BACKEND_ENV) override). Only
     /// [`Backend::Gpu`] opens a device here; [`Backend::Auto`] opens one on
     /// the first batch worth it.
     ///
     /// # Errors
     /// [`Error::InvalidParameter`] for bad settings or an invalid
-    /// [`BACKEND_ENV`] value; [`Error::NoAdapter`] or [`Error::Gpu`] for
+    /// [`BACKEND_ENV`](crate::BACKEND_ENV) value; [`Error::NoAdapter`] or [`Error::Gpu`] for
     /// [`Backend::Gpu`] without a working adapter.
     pub fn new(settings: Settings) -> Result<Engine> {
         settings.check()?;

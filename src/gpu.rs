@@ -101,7 +101,7 @@ pub const FLAG_NEWTON: u32 = 1;
 /// `1e-7`, growing with the spread of the points), so the kernels also stop,
 /// as converged, when a step fails to lower `|g|` once it is below
 /// `max(NOISE_FLOOR_FACTOR * tolerance, 1e-6)` (the CPU's rule,
-/// [`crate::average::NOISE_FLOOR_FACTOR`], with an `f32` floor:
+/// `average::NOISE_FLOOR_FACTOR`, with an `f32` floor:
 /// `F32_RESIDUAL_FLOOR` in `shaders/sphere.wgsl`). Tighter tolerances than
 /// `3e-8` buy nothing measurable.
 pub const DEFAULT_GPU_TOLERANCE: f32 = 1e-7;

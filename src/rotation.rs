@@ -5,7 +5,7 @@
 //! game engines). `q` and `-q` are the same rotation, so before a spline is
 //! built through key orientations, signs are flipped so that neighbouring
 //! keys have `q_i . q_(i-1) >= 0`; otherwise the curve would take the long
-//! way round (MATH.md, "Quaternions").
+//! way round.
 //!
 //! Because spherical averages are invariant under rotations of `S^3`, and
 //! left and right multiplication by a unit quaternion are such rotations, the
