@@ -557,7 +557,14 @@ fn bad_keyframe_times_are_rejected() {
     }
     // Times, not weights: its own variant (issue 8).
     let e = interpolate_at(&pts, &[0.0, 1.0, 2.0], &p).unwrap_err();
-    assert_eq!(e.root(), &Error::TimesMismatch { points: 4, times: 3 }, "{e:?}");
+    assert_eq!(
+        e.root(),
+        &Error::TimesMismatch {
+            points: 4,
+            times: 3
+        },
+        "{e:?}"
+    );
 }
 
 #[test]

@@ -1,0 +1,370 @@
+//! The GPU engine: evaluates a [`CurveBatch`] or an [`AverageBatch`] with
+//! WGSL compute kernels (wgpu), in `f32`, to within `1e-6` rad of the CPU
+//! engine's `f64` answers.
+//!
+//! # Pipeline
+//! A [`GpuEngine`] is created once (instance, adapter, device, queue, both
+//! compute pipelines) and reused for every batch. Per batch, the inputs are
+//! uploaded once (control points as `vec4<f32>`, knots in the [`GpuKnot`]
+//! form, pairs with `t` as `f32`); the output is produced chunk by chunk
+//! ([`crate::chunking`]): write the chunk's [`GpuChunkParams`], dispatch,
+//! wait, copy to a staging buffer, map, read, then hand the chunk to the
+//! caller ([`GpuEngine::evaluate_curves_streaming`]).
+//!
+//! # Files
+//! - `device.rs`: adapter choice, opening the device (or taking the
+//!   caller's, [`GpuEngine::from_device`]), error scopes and health;
+//! - `kernels.rs`: the WGSL assembled from `shaders/`, bind group layouts,
+//!   the pipelines per variant;
+//! - `layout.rs`: the `Pod` twins of the WGSL structs;
+//! - `prepare.rs`: knots and even-sample blocks for the kernels, checks;
+//! - `dispatch.rs`: buffers, one dispatch per chunk, read-back, widening,
+//!   undecided samples decided on the CPU.
+//!
+//! # Kernels (`shaders/`)
+//! - `layout.wgsl`: the WGSL twins of the structs here and in
+//!   [`crate::batch`], and the `STATUS_*` codes;
+//! - `math.wgsl`: `atan2`, `sin`, `cos`, `sin(x)/x` as range reduction plus
+//!   fdlibm's minimax polynomials (the built-ins are not accurate enough on
+//!   every adapter);
+//! - `sphere.wgsl`: the log map, the exponential map, the A1 and Newton (A2)
+//!   iterations and their stopping rule, mirroring [`crate::average`](mod@crate::average);
+//! - `curve.wgsl`: per sample, the curve and the knot span (evenly spaced
+//!   samples: within the bounds of a small host-derived table, one
+//!   [`GpuEvenBlock`] per [`EVEN_BLOCK`] samples, so a step or none; explicit
+//!   pairs: binary search), the parameter (from the sample index, never
+//!   uploaded), the `degree + 1` Cox-de Boor weights, then the average;
+//! - `average.wgsl`: per point set, the average.
+//!
+//! # Pipelines
+//! Each kernel is compiled per pipeline-overridable constants: `NEWTON`
+//! (A1 or A2) and, for curves, `DEGREE` (the one degree of every curve of
+//! the batch, up to 7, or 0 for any). On lavapipe (Mesa 22) every `if` runs
+//! both sides under a lane mask, so a runtime A1/A2 flag made A1 pay for the
+//! Hessian, and a runtime degree kept the basis in memory; with both
+//! compiled in, loops unroll and the support lives in registers. Pipelines
+//! are compiled on first use and cached (tens of milliseconds each).
+//!
+//! # Deciding hard samples on the CPU
+//! A kernel decides a sample itself only when the normalised Euclidean mean
+//! `q0` of its points has `q0 . p > 1e-3` for every point of non-zero
+//! weight, which proves an open hemisphere exists. Otherwise it writes the
+//! GPU-only status [`STATUS_UNDECIDED`], and the host re-evaluates the sample
+//! with [`crate::cpu::evaluate_sample`] (Wolfe's algorithm decides the
+//! hemisphere exactly, A2 in `f64` gives the point). Output holds only
+//! [`Status`] values.
+//!
+//! # Precision
+//! Control points and weights are rounded to `f32` (`6e-8` relative). The
+//! parameter is never formed in `f32`: the kernels compute the differences
+//! `t - u_i` that the basis needs from `f32` pairs prepared in `f64` (see
+//! [`GpuKnot`]), accurate to the rounding of the difference itself, so the
+//! weights are accurate to a few ulp even on long knot vectors. Explicit
+//! pairs carry `t` as `f32`: the GPU answers for `t` rounded to `f32`.
+//! Measured on lavapipe (tests/gpu.rs): at most `1.9e-7` rad from the CPU
+//! on 10^5 samples of random curves on `S^2` and `S^3` (degrees 1 to 5, 2 to
+//! 16 control points up to 90 degrees apart, random clamped and unclamped
+//! knots), and with control points up to 160 degrees apart `2.3e-7` rad with
+//! A2 (`5.9e-7` with A1, whose error is about `tolerance / lambda_min(H)`);
+//! the floor is the rounding of the inputs to `f32`.
+
+use std::sync::{mpsc, Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use bytemuck::{Pod, Zeroable};
+use rayon::prelude::*;
+
+use crate::average::Algorithm;
+use crate::batch::{
+    even_param, AverageBatch, AverageDesc, BatchOutput, CurveBatch, CurveDesc, Status,
+};
+use crate::chunking::{check_input, plan_chunks, Chunk, ChunkLimits};
+use crate::cpu::{self, CpuParams};
+use crate::error::{Error, Result};
+
+mod device;
+mod dispatch;
+mod kernels;
+mod layout;
+mod prepare;
+
+// Used by the tests and `test-support`; unused in the library itself.
+#[allow(unused_imports)]
+pub use device::enumerate_adapters;
+#[allow(unused_imports)]
+pub use kernels::{shader_sources, AVERAGE_SHADER, CURVE_SHADER, MATH_SHADER};
+pub use layout::*;
+pub use prepare::{even_blocks, prepare_curves};
+#[allow(unused_imports)]
+use device::*;
+#[allow(unused_imports)]
+use kernels::*;
+#[allow(unused_imports)]
+use prepare::*;
+
+/// Invocations per workgroup. WGSL twin: `WORKGROUP_SIZE` in `shaders/layout.wgsl`.
+pub const WORKGROUP_SIZE: u32 = 64;
+
+/// Evenly spaced samples per entry of the curve kernel's block table
+/// ([`GpuEvenBlock`]). WGSL twin: `EVEN_BLOCK` in `shaders/layout.wgsl`.
+pub const EVEN_BLOCK: u32 = 64;
+
+/// Highest curve degree the GPU kernel supports (it keeps the `degree + 1`
+/// weights and `2 degree` knot differences in fixed-size arrays). WGSL twin:
+/// `MAX_GPU_DEGREE` in `shaders/layout.wgsl`.
+pub const MAX_GPU_DEGREE: u32 = 15;
+
+/// GPU-only status code: the cheap hemisphere test failed and the host
+/// decides the sample on the CPU. WGSL twin: `STATUS_UNDECIDED`.
+pub const STATUS_UNDECIDED: u32 = 3;
+
+/// Bit of [`GpuChunkParams::flags`] selecting Newton (A2) steps. WGSL twin:
+/// `FLAG_NEWTON`.
+pub const FLAG_NEWTON: u32 = 1;
+
+/// Default residual tolerance of the `f32` kernels (radians): `|g|` at most
+/// `1e-7`, which leaves the answer within about `2e-7` rad of the exact
+/// average (the error is about `|g| / lambda_min(H)`, plus the rounding of the
+/// inputs to `f32`).
+///
+/// In `f32`, `|g|` is itself blurred by rounding (a few `1e-8` to a few
+/// `1e-7`, growing with the spread of the points), so the kernels also stop,
+/// as converged, when a step fails to lower `|g|` once it is below
+/// `max(NOISE_FLOOR_FACTOR * tolerance, 1e-6)` (the CPU's rule,
+/// `average::NOISE_FLOOR_FACTOR`, with an `f32` floor:
+/// `F32_RESIDUAL_FLOOR` in `shaders/sphere.wgsl`). Tighter tolerances than
+/// `3e-8` buy nothing measurable.
+pub const DEFAULT_GPU_TOLERANCE: f32 = 1e-7;
+
+/// Default iteration cap of the GPU kernels.
+pub const DEFAULT_GPU_MAX_ITERATIONS: u32 = 256;
+
+/// Default bound on one wait for the device (a compute pass or a read-back).
+pub const DEFAULT_TIMEOUT: Duration = Duration::from_secs(120);
+
+/// Environment variable choosing an adapter: a case-insensitive substring of
+/// the adapter's name (as listed by [`enumerate_adapters`]).
+pub const ADAPTER_ENV: &str = "SPHSPLINE_ADAPTER";
+
+/// Knobs of the GPU kernels.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GpuParams {
+    /// Iteration cap per sample (at least 1); a sample that reaches it is
+    /// [`Status::NotConverged`] with its last iterate.
+    pub max_iterations: u32,
+    /// Stop when `|sum_i w_i log_q(p_i)| <= tolerance` (radians, positive).
+    pub tolerance: f32,
+}
+
+impl Default for GpuParams {
+    fn default() -> Self {
+        GpuParams {
+            max_iterations: DEFAULT_GPU_MAX_ITERATIONS,
+            tolerance: DEFAULT_GPU_TOLERANCE,
+        }
+    }
+}
+
+impl GpuParams {
+    fn check(&self) -> Result<()> {
+        if !(self.tolerance.is_finite() && self.tolerance > 0.0) {
+            return Err(Error::InvalidParameter(format!(
+                "GPU tolerance must be a positive finite number, got {}",
+                self.tolerance
+            )));
+        }
+        if self.max_iterations == 0 {
+            return Err(Error::InvalidParameter(
+                "GPU max_iterations must be at least 1".into(),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The parameters for samples the host decides on the CPU: `f64`
+    /// tolerance and A2, under the same iteration cap.
+    fn cpu(&self) -> CpuParams {
+        CpuParams {
+            max_iterations: self.max_iterations as usize,
+            ..CpuParams::default()
+        }
+    }
+}
+
+/// Where the time of one streamed batch went.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct GpuTimings {
+    /// Preparing and uploading the inputs, allocating the output and staging
+    /// buffers, until the device holds them.
+    pub upload: Duration,
+    /// The compute passes alone (submit to completion), summed over chunks.
+    pub compute: Duration,
+    /// Copying, mapping and reading the outputs, widening them to `f64` and
+    /// deciding undecided samples on the CPU, summed over chunks (the
+    /// caller's sink is not included).
+    pub readback: Duration,
+    /// Number of chunks.
+    pub chunks: usize,
+}
+
+/// What the device's callbacks have reported (they may run on any thread).
+#[derive(Debug, Default)]
+struct Health {
+    lost: Mutex<Option<String>>,
+    uncaptured: Mutex<Vec<String>>,
+}
+
+/// Which pipeline of a kernel: the values of its pipeline-overridable
+/// constants (`NEWTON` in `shaders/sphere.wgsl`, `DEGREE` in
+/// `shaders/curve.wgsl`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Variant {
+    /// Newton (A2) steps rather than A1 steps.
+    newton: bool,
+    /// Curves: the degree every curve of the batch has, compiled in (fixed
+    /// trip counts, basis and control points in registers), or 0 for any
+    /// degree (read per curve). Averages: 0.
+    degree: u32,
+}
+
+/// A shader module, its bind group layout, and the pipelines built on them,
+/// one per [`Variant`] asked for so far (compiled on first use: tens of
+/// milliseconds each on lavapipe).
+#[derive(Debug)]
+struct Kernel {
+    name: &'static str,
+    entry: &'static str,
+    module: wgpu::ShaderModule,
+    layout: wgpu::BindGroupLayout,
+    pipeline_layout: wgpu::PipelineLayout,
+    pipelines: Mutex<Vec<(Variant, wgpu::ComputePipeline)>>,
+}
+
+/// Highest degree that gets a pipeline of its own (`DEGREE` compiled in);
+/// batches with higher or mixed degrees run the any-degree pipeline.
+const MAX_SPECIALISED_DEGREE: u32 = 7;
+
+/// The buffers one batch writes and reads back: output, staging, uniform.
+struct Io {
+    output: wgpu::Buffer,
+    staging: wgpu::Buffer,
+    params: wgpu::Buffer,
+}
+
+/// The GPU batch engine. See the module docs.
+#[derive(Debug)]
+pub struct GpuEngine {
+    /// The instance and adapter, when the engine opened the device itself
+    /// (kept alive with it); `None` for a caller's device.
+    _owned: Option<(wgpu::Instance, wgpu::Adapter)>,
+    info: wgpu::AdapterInfo,
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    curve: Kernel,
+    average: Kernel,
+    chunk_limits: ChunkLimits,
+    algorithm: Algorithm,
+    poison: bool,
+    timeout: Duration,
+    health: Arc<Health>,
+}
+
+/// The engine for a GPU test, or `None` (after printing why) when the machine
+/// has no adapter. With the environment variable `CI=true`, a missing adapter
+/// fails the test instead: CI installs lavapipe, so a skip there would hide a
+/// broken setup. Any other error creating the engine fails the test.
+#[doc(hidden)]
+pub fn engine_for_tests() -> Option<GpuEngine> {
+    match GpuEngine::new() {
+        Ok(engine) => Some(engine),
+        Err(Error::NoAdapter(why)) => {
+            if std::env::var("CI").is_ok_and(|v| v == "true") {
+                panic!("CI=true but no GPU adapter is available ({why}); install mesa-vulkan-drivers (lavapipe)");
+            }
+            eprintln!(
+                "skipping GPU test: no GPU adapter ({why}); set CI=true to make this a failure"
+            );
+            None
+        }
+        Err(e) => panic!("creating the GPU engine failed: {e}"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gpu_knot_thresholds_match_even_param() {
+        // Knots at, between and outside the sample parameters.
+        let (lo, hi) = (0.1, 0.7);
+        for count in [0u32, 1, 2, 5, 7, 1000] {
+            for u in [-0.5, 0.1, 0.25, 0.1 + 0.6 / 3.0, 0.4, 0.7, 0.9] {
+                let k = gpu_knot(u, lo, hi, count);
+                for j in 0..count {
+                    let t = even_param((lo, hi), j as usize, count);
+                    assert_eq!(j >= k.first_even, u <= t, "u={u} count={count} j={j}");
+                }
+                assert!(k.first_even <= count);
+            }
+        }
+    }
+
+    #[test]
+    fn gpu_knot_sample_coordinates_are_exact_at_samples() {
+        let (lo, hi) = (0.0, 3.0);
+        let count = 7; // t_j = j / 2
+        for j in 0..count {
+            let u = even_param((lo, hi), j as usize, count);
+            let k = gpu_knot(u, lo, hi, count);
+            assert_eq!((k.x_hi, k.x_lo), (j as f32, 0.0));
+        }
+        let k = gpu_knot(1.0 / 3.0, lo, hi, count);
+        let x = k.x_hi as f64 + k.x_lo as f64;
+        assert!((x - 2.0 / 9.0 * 3.0).abs() < 1e-14, "{x}");
+        let (h, l) = split(0.1);
+        assert!((h as f64 + l as f64 - 0.1).abs() < 1e-16);
+    }
+
+    #[test]
+    fn prepare_curves_rejects_high_degree_and_bad_pairs() {
+        let pts: Vec<[f64; 3]> = (0..20).map(|i| [1.0, i as f64 * 0.01, 0.0]).collect();
+        let mut b = CurveBatch::new();
+        b.push_curve(&pts, 15, None, 3).unwrap();
+        assert!(prepare_curves(&b).is_ok());
+        b.push_curve(&pts, 16, None, 3).unwrap();
+        let e = prepare_curves(&b).unwrap_err();
+        assert!(
+            matches!(&e, Error::InvalidParameter(m) if m.contains("curve 1") && m.contains("16")),
+            "{e}"
+        );
+        let mut b = CurveBatch::new();
+        b.push_curve(&pts[..4], 3, None, 3).unwrap();
+        b.pairs.push(crate::batch::SamplePair { curve: 3, t: 0.5 });
+        assert!(matches!(
+            prepare_curves(&b),
+            Err(Error::InvalidParameter(_))
+        ));
+    }
+
+    #[test]
+    fn gpu_params_check() {
+        assert!(GpuParams::default().check().is_ok());
+        for p in [
+            GpuParams {
+                max_iterations: 0,
+                tolerance: 1e-7,
+            },
+            GpuParams {
+                max_iterations: 5,
+                tolerance: 0.0,
+            },
+            GpuParams {
+                max_iterations: 5,
+                tolerance: f32::NAN,
+            },
+        ] {
+            assert!(matches!(p.check(), Err(Error::InvalidParameter(_))));
+        }
+    }
+}

@@ -1,0 +1,179 @@
+//! Preparation of a batch for the kernels: knots in the [`GpuKnot`] form,
+//! the [`GpuEvenBlock`] search bounds, and the checks against GPU limits.
+
+use super::*;
+
+/// Checks a curve batch for the kernel and prepares what it reads: the curve
+/// descriptors (with knot offsets into the prepared knot table) and the
+/// [`GpuKnot`] table, one run of knots per curve.
+///
+/// # Errors
+/// [`Error::InvalidParameter`] naming the curve for a degree above
+/// [`MAX_GPU_DEGREE`] or a descriptor inconsistent with the batch arrays,
+/// and naming the pair for a pair on a missing curve.
+pub fn prepare_curves(batch: &CurveBatch) -> Result<(Vec<CurveDesc>, Vec<GpuKnot>)> {
+    let mut curves = Vec::with_capacity(batch.curves.len());
+    let mut knots = Vec::with_capacity(batch.knots.len());
+    let mut even_next = 0u64;
+    for (c, desc) in batch.curves.iter().enumerate() {
+        let bad = |why: String| Error::InvalidParameter(format!("curve {c}: {why}"));
+        if desc.degree > MAX_GPU_DEGREE {
+            return Err(bad(format!(
+                "degree {} is above the GPU engine's maximum of {MAX_GPU_DEGREE}; use the CPU engine",
+                desc.degree
+            )));
+        }
+        let n_knots = desc.point_count as u64 + desc.degree as u64 + 1;
+        if desc.dim != 3 && desc.dim != 4 {
+            return Err(bad(format!("dimension {} (must be 3 or 4)", desc.dim)));
+        }
+        if desc.point_count <= desc.degree
+            || desc.point_offset as u64 + desc.point_count as u64 > batch.points.len() as u64
+            || desc.knot_offset as u64 + n_knots > batch.knots.len() as u64
+            || desc.even_offset as u64 != even_next
+        {
+            return Err(bad("descriptor does not match the batch arrays".into()));
+        }
+        even_next += desc.even_count as u64;
+        let mut gpu_desc = *desc;
+        gpu_desc.knot_offset = knots.len() as u32;
+        curves.push(gpu_desc);
+        let (lo, hi) = batch.domain(desc);
+        for &u in batch.curve_knots(desc) {
+            knots.push(gpu_knot(u, lo, hi, desc.even_count));
+        }
+    }
+    if even_next != batch.even_len() as u64 {
+        return Err(Error::InvalidParameter(
+            "the curves' evenly spaced sample counts do not add up to the batch's".into(),
+        ));
+    }
+    if let Some(i) = batch
+        .pairs
+        .iter()
+        .position(|p| p.curve as usize >= batch.curves.len())
+    {
+        return Err(Error::InvalidParameter(format!(
+            "sample pair {i}: curve {} does not exist",
+            batch.pairs[i].curve
+        )));
+    }
+    Ok((curves, knots))
+}
+
+/// The kernel's knot span for evenly spaced sample `j` of curve `desc` (a
+/// prepared descriptor: `knot_offset` into the prepared `knots`), the rule of
+/// `find_span` in `shaders/curve.wgsl` and of the CPU: the largest `s` in
+/// `k..=n` with `u_s <= t_j` (compared through `first_even`, exactly as the
+/// CPU compares), and at the end of the domain the last non-empty span.
+pub(super) fn even_span(desc: &CurveDesc, knots: &[GpuKnot], j: u32) -> u32 {
+    let (k, n) = (desc.degree as usize, desc.point_count as usize - 1);
+    let u = &knots[desc.knot_offset as usize..][..n + 2];
+    let pair = |s: usize| (u[s].u_hi, u[s].u_lo);
+    let s = if u[n + 1].first_even <= j {
+        (k + 1..=n)
+            .rev()
+            .find(|&s| pair(s) != pair(n + 1))
+            .unwrap_or(k)
+    } else {
+        let below = u.partition_point(|x| x.first_even <= j);
+        below.saturating_sub(1).clamp(k, n)
+    };
+    s as u32
+}
+
+/// The kernel's block table for a batch with `even_total` evenly spaced
+/// samples, from the prepared descriptors and knots ([`prepare_curves`]):
+/// one [`GpuEvenBlock`] per [`EVEN_BLOCK`] samples.
+pub fn even_blocks(
+    curves: &[CurveDesc],
+    knots: &[GpuKnot],
+    even_total: usize,
+) -> Vec<GpuEvenBlock> {
+    let curve_of = |i: u32| curves.partition_point(|c| c.even_offset <= i) - 1;
+    let block = EVEN_BLOCK as usize;
+    (0..even_total.div_ceil(block))
+        .into_par_iter()
+        .map(|b| {
+            let first = (b * block) as u32;
+            let last = ((b + 1) * block).min(even_total) as u32 - 1;
+            let (lo, hi) = (curve_of(first), curve_of(last));
+            let (span_lo, span_hi) = if lo == hi {
+                let d = &curves[lo];
+                (
+                    even_span(d, knots, first - d.even_offset),
+                    even_span(d, knots, last - d.even_offset),
+                )
+            } else {
+                (0, 0)
+            };
+            GpuEvenBlock {
+                curve_lo: lo as u32,
+                curve_hi: hi as u32,
+                span_lo,
+                span_hi,
+            }
+        })
+        .collect()
+}
+
+/// `(hi, lo)` with `hi = x` rounded to `f32` and `lo` the rest rounded:
+/// `hi + lo` carries about 48 bits of `x`.
+pub(super) fn split(x: f64) -> (f32, f32) {
+    let hi = x as f32;
+    (hi, (x - hi as f64) as f32)
+}
+
+/// The [`GpuKnot`] for knot `u` of a curve with domain `[lo, hi]` and
+/// `count` evenly spaced samples.
+pub(super) fn gpu_knot(u: f64, lo: f64, hi: f64, count: u32) -> GpuKnot {
+    // First sample j in 0..=count with u <= t_j: t_j is non-decreasing in j,
+    // so a binary search with the CPU's own even_param finds it.
+    let (mut a, mut b) = (0u32, count);
+    while a < b {
+        let mid = a + (b - a) / 2;
+        if u <= even_param((lo, hi), mid as usize, count) {
+            b = mid;
+        } else {
+            a = mid + 1;
+        }
+    }
+    let first = a;
+    let scale = count.max(2) as f64 - 1.0;
+    let x = if first < count && even_param((lo, hi), first as usize, count) == u {
+        // The knot is sample `first`'s parameter: make the difference 0 exactly.
+        first as f64
+    } else {
+        (u - lo) / (hi - lo) * scale
+    };
+    let (u_hi, u_lo) = split(u);
+    let (x_hi, x_lo) = split(x);
+    GpuKnot {
+        u_hi,
+        u_lo,
+        x_hi,
+        x_lo,
+        first_even: first,
+        _pad: [0; 3],
+    }
+}
+
+pub(super) fn check_average_batch(batch: &AverageBatch) -> Result<()> {
+    if batch.weights.len() != batch.points.len() {
+        return Err(Error::InvalidParameter(format!(
+            "average batch has {} points but {} weights",
+            batch.points.len(),
+            batch.weights.len()
+        )));
+    }
+    for (s, d) in batch.sets.iter().enumerate() {
+        if (d.dim != 3 && d.dim != 4)
+            || d.point_offset as u64 + d.point_count as u64 > batch.points.len() as u64
+        {
+            return Err(Error::InvalidParameter(format!(
+                "average {s}: descriptor does not match the batch arrays"
+            )));
+        }
+    }
+    Ok(())
+}
