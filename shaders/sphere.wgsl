@@ -55,6 +55,10 @@ const F32_RESIDUAL_FLOOR: f32 = 1e-6;
 // Smallest pivot accepted in the Cholesky factorisation of H + q q^T (whose
 // eigenvalues are 1 in the normal direction and about theta cot theta in the
 // tangent plane); below it the Newton step is skipped for an A1 step.
+// Deliberately not the CPU's 1e-12 (`newton_step` in src/average.rs): the
+// entries of H carry f32 rounding of a few 1e-7, so a pivot below 1e-6 is
+// rounding noise in f32 and its step meaningless, while in f64 the same
+// noise is 1e-16. Rust twin: `sphspline::gpu::MIN_PIVOT_F32`.
 const MIN_PIVOT: f32 = 1e-6;
 
 // The current iterate q with the quantities every point term needs.
@@ -216,7 +220,18 @@ struct Solved {
 // |g| is retried as an A1 step). Stops with CONVERGED when |g| <= tolerance,
 // or when a step fails to lower |g| below max(NOISE_FLOOR_FACTOR * tolerance,
 // F32_RESIDUAL_FLOOR) (the rounding floor; the previous iterate is kept); with
-// NOT_CONVERGED after max_iterations steps (a retried step counts twice).
+// NOT_CONVERGED after max_iterations steps. Retries count as the CPU counts
+// them: the A1 retry is a step of its own (+1), and a retry due when the cap
+// is reached ends the iteration NOT_CONVERGED at q.
+//
+// One difference from the CPU, on purpose: with A2 the CPU also requires the
+// Newton step to be below NEWTON_STEP_FACTOR * tolerance (0.25, see
+// `sphspline::average::NEWTON_STEP_FACTOR`) before it stops, i.e. one more
+// quadratically convergent step to the f64 rounding floor. In f32 that step
+// (2.5e-8 rad at the default 1e-7) is below the resolution of q itself
+// (2^-24 = 6e-8 per coordinate), so the condition could not be met reliably
+// and would only add a step; the f32 kernels stop on the residual alone.
+// (The CPU twin documents this at `NEWTON_STEP_FACTOR`.)
 //
 // One candidate point, one gradient evaluation, per loop iteration (an A1
 // retry is the next iteration, with `retry` set), and the exit test at the
@@ -246,9 +261,14 @@ fn solve(q0: vec4<f32>, dim: u32) -> Solved {
                 let q_new = exp_map(q, step);
                 let ev_new = gradient(q_new, dim);
                 let better = ev_new.res < ev.res;
-                // The Newton step overshot: take the A1 step from q next.
+                // The Newton step overshot: take the A1 step from q next,
+                // unless the cap is reached (the CPU's rule).
                 retry = took_newton && !better && ev.res > noise_floor;
                 var done = false;
+                if retry && iterations >= params.max_iterations {
+                    status = STATUS_NOT_CONVERGED;
+                    done = true;
+                }
                 if !retry {
                     if !better && ev.res <= noise_floor {
                         // Rounding floor: |g| can fall no further; keep q.

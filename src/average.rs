@@ -134,6 +134,10 @@ pub const NOISE_FLOOR_FACTOR: f64 = 16.0;
 /// `|g| = tolerance` the point can still be `|g| / lambda_min(H)` away, more
 /// than the tolerance, and one more (cheap, quadratically convergent) step
 /// brings it to the rounding floor.
+///
+/// The GPU's `f32` kernels (`solve` in `shaders/sphere.wgsl`) stop on the
+/// residual alone: a step of `0.25 * 1e-7` rad is below the `f32` resolution
+/// of the iterate, so there the condition could not be met reliably.
 pub const NEWTON_STEP_FACTOR: f64 = 0.25;
 
 /// A computed spherical weighted average.
@@ -876,6 +880,9 @@ fn newton_step<D: Dim>(d: D, h: &mut D::Matrix, q: &[f64], g: &[f64], step: &mut
         for k in 0..j {
             diag -= a[j * n + k] * a[j * n + k];
         }
+        // The GPU's f32 kernels use 1e-6 (`MIN_PIVOT` in
+        // shaders/sphere.wgsl): there the entries of H carry rounding of a
+        // few 1e-7, here of 1e-16.
         if !(diag > 1e-12) {
             return false;
         }

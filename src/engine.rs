@@ -45,6 +45,9 @@ pub struct Engine {
     settings: Settings,
     /// The GPU engine, or why none could be made; filled on first need.
     gpu: OnceLock<std::result::Result<GpuEngine, String>>,
+    /// Why [`Backend::Auto`] last handed a batch meant for the GPU to the
+    /// CPU (what `f32` cannot represent), if it did.
+    handoff: std::sync::Mutex<Option<String>>,
 }
 
 impl fmt::Debug for Engine {
@@ -75,6 +78,7 @@ impl Engine {
         let engine = Engine {
             settings,
             gpu: OnceLock::new(),
+            handoff: Default::default(),
         };
         if engine.settings.backend == Backend::Gpu {
             let gpu = engine.open_gpu()?;
@@ -105,6 +109,7 @@ impl Engine {
         let engine = Engine {
             settings,
             gpu: OnceLock::new(),
+            handoff: Default::default(),
         };
         let _ = engine.gpu.set(Ok(gpu));
         Ok(engine)
@@ -176,14 +181,35 @@ impl Engine {
     /// The engine for `batch`: as [`Engine::backend_for`], except that
     /// [`Backend::Auto`] keeps curves of degree above the GPU's maximum on
     /// the CPU.
+    ///
+    /// It also keeps on the CPU batches whose knots or parameters the GPU's
+    /// `f32` cannot represent ([`crate::gpu::check_representable`]), saying
+    /// why in [`Engine::cpu_handoff_reason`]; [`Backend::Gpu`] then fails
+    /// with that reason instead.
     fn curve_backend(&self, batch: &CurveBatch) -> UsedBackend {
         let too_high = batch.curves.iter().any(|c| c.degree > MAX_GPU_DEGREE);
+        let auto = self.settings.backend == Backend::Auto;
         match self.backend_for(batch.len()) {
-            UsedBackend::Gpu if too_high && self.settings.backend == Backend::Auto => {
-                UsedBackend::Cpu
-            }
+            UsedBackend::Gpu if too_high && auto => UsedBackend::Cpu,
+            UsedBackend::Gpu if auto => match crate::gpu::check_representable(batch) {
+                Ok(()) => UsedBackend::Gpu,
+                Err(e) => {
+                    if let Ok(mut h) = self.handoff.lock() {
+                        *h = Some(e.to_string());
+                    }
+                    UsedBackend::Cpu
+                }
+            },
             b => b,
         }
+    }
+
+    /// Why [`Backend::Auto`] evaluated the last batch it handed to the CPU
+    /// although it was large enough for the GPU (knots or parameters beyond
+    /// the `f32` range or resolution: "curve 3, knot 5: 1e39 is beyond the
+    /// f32 range ..."); `None` if it never did.
+    pub fn cpu_handoff_reason(&self) -> Option<String> {
+        self.handoff.lock().ok().and_then(|h| h.clone())
     }
 
     /// Whether the GPU (if used) can evaluate curves of `degree`.
@@ -534,32 +560,66 @@ pub struct ValidationReport {
     pub cpu_time: Duration,
 }
 
-/// Compares two outputs of the same batch sample by sample.
-pub(crate) fn compare(gpu: &BatchOutput, cpu: &BatchOutput) -> (f64, f64, Option<usize>, usize) {
-    let (mut max, mut sum, mut count, mut worst, mut mismatches) = (0.0f64, 0.0, 0usize, None, 0);
-    for i in 0..gpu.len().min(cpu.len()) {
-        if gpu.status[i] != cpu.status[i] {
-            mismatches += 1;
+/// The sample-by-sample comparison of two outputs of one batch
+/// ([`compare`]): what [`ValidationReport`] summarises and what the GPU
+/// tests assert on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Comparison {
+    /// Largest angular difference (radians) over samples both outputs
+    /// report as converged.
+    pub max_error: f64,
+    /// Mean angular difference over the same samples.
+    pub mean_error: f64,
+    /// Index of the sample with the largest difference.
+    pub worst: Option<usize>,
+    /// Samples whose status differs, plus the difference in length.
+    pub status_mismatches: usize,
+    /// The first sample whose status differs.
+    pub first_mismatch: Option<usize>,
+    /// Samples that are ill-posed in both outputs but whose points differ
+    /// (ill-posed samples carry the zero point by contract).
+    pub ill_posed_point_mismatches: usize,
+}
+
+/// Compares output `a` with output `b` of the same batch sample by sample:
+/// statuses, and the angle between the points of samples both report as
+/// converged ([`Status::NotConverged`] samples are compared for status
+/// only, since their points are whatever the last iterate was).
+pub fn compare(a: &BatchOutput, b: &BatchOutput) -> Comparison {
+    let mut c = Comparison {
+        max_error: 0.0,
+        mean_error: 0.0,
+        worst: None,
+        status_mismatches: 0,
+        first_mismatch: None,
+        ill_posed_point_mismatches: 0,
+    };
+    let (mut sum, mut count) = (0.0, 0usize);
+    for i in 0..a.len().min(b.len()) {
+        if a.status[i] != b.status[i] {
+            c.status_mismatches += 1;
+            c.first_mismatch.get_or_insert(i);
             continue;
         }
-        if gpu.status[i] != Status::Converged {
-            continue;
-        }
-        let e = angle_between(&gpu.points[i], &cpu.points[i]);
-        sum += e;
-        count += 1;
-        if e > max || worst.is_none() {
-            max = e.max(max);
-            worst = Some(i);
+        match a.status[i] {
+            Status::Converged => {
+                let e = angle_between(&a.points[i], &b.points[i]);
+                sum += e;
+                count += 1;
+                if e > c.max_error || c.worst.is_none() {
+                    c.max_error = e.max(c.max_error);
+                    c.worst = Some(i);
+                }
+            }
+            Status::IllPosed if a.points[i] != b.points[i] => c.ill_posed_point_mismatches += 1,
+            _ => {}
         }
     }
-    mismatches += gpu.len().abs_diff(cpu.len());
-    (
-        max,
-        if count > 0 { sum / count as f64 } else { 0.0 },
-        worst,
-        mismatches,
-    )
+    c.status_mismatches += a.len().abs_diff(b.len());
+    if count > 0 {
+        c.mean_error = sum / count as f64;
+    }
+    c
 }
 
 fn report(
@@ -569,15 +629,15 @@ fn report(
     gpu_time: Duration,
     cpu_time: Duration,
 ) -> ValidationReport {
-    let (max_error, mean_error, worst_sample, status_mismatches) = compare(&gpu, &cpu);
+    let c = compare(&gpu, &cpu);
     let info = gpu_engine.adapter_info();
     ValidationReport {
         adapter: format!("{} ({:?})", info.name, info.backend),
         samples: cpu.len(),
-        max_error,
-        mean_error,
-        worst_sample,
-        status_mismatches,
+        max_error: c.max_error,
+        mean_error: c.mean_error,
+        worst_sample: c.worst,
+        status_mismatches: c.status_mismatches,
         gpu_time,
         cpu_time,
     }

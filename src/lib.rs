@@ -63,7 +63,7 @@ pub use bspline::KnotVector;
 pub use curve::SphereBSpline;
 pub use engine::{evaluate_averages, evaluate_curves, Engine, ValidationReport};
 pub use error::{Error, Result};
-pub use gpu::{DEFAULT_GPU_TOLERANCE, MAX_GPU_DEGREE};
+pub use gpu::{compute_instance, DEFAULT_GPU_TOLERANCE, MAX_GPU_DEGREE};
 pub use hemisphere::{find_hemisphere, Hemisphere};
 pub use interpolate::{
     interpolate, interpolate_at, Interpolant, InterpolationParams, Parametrization, Solver,

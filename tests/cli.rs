@@ -1188,6 +1188,45 @@ fn gpu_backend_is_used_and_agrees_with_the_cpu() {
     assert!(d.stdout.contains("GPU against CPU"), "{}", d.stdout);
 }
 
+/// On lavapipe (Mesa), without `XDG_RUNTIME_DIR`, the engine used to print
+/// libwayland's `error: XDG_RUNTIME_DIR is invalid ...` twice per instance
+/// (Mesa's device-select layer connects to Wayland when the instance enables
+/// `VK_KHR_wayland_surface`; the engine now leaves the window-system
+/// extensions out). `demo`, `validate` and `bench` on the GPU print nothing
+/// on standard error.
+#[test]
+fn gpu_runs_print_no_driver_noise() {
+    if !gpu_available() {
+        return;
+    }
+    let dir = tmp();
+    let path = dir.path().join("curves.json");
+    std::fs::write(
+        &path,
+        json!({"curves": [{"control_points": [[1, 0, 0], [0.6, 0.8, 0.1], [0.1, 0.9, 0.5]]}],
+               "samples": 9})
+        .to_string(),
+    )
+    .unwrap();
+    let runs: [&[&str]; 3] = [
+        &["demo", "--quick", "--no-plot", "--backend", "gpu"],
+        &["validate", s(&path)],
+        &["bench", "--size", "tiny", "--backend", "gpu"],
+    ];
+    for args in runs {
+        let mut c = cmd(true);
+        c.env_remove("XDG_RUNTIME_DIR")
+            .env_remove("WAYLAND_DISPLAY")
+            .env_remove("DISPLAY");
+        let r = run_in(c, args, "", Some(dir.path())).ok();
+        assert!(
+            r.stderr.trim().is_empty(),
+            "sphspline {args:?} printed on standard error:\n{}",
+            r.stderr
+        );
+    }
+}
+
 // ------------------------------------------------------------- bench
 
 /// The CPU workloads of `sphspline bench`, by the start of their names, and

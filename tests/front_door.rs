@@ -390,8 +390,7 @@ fn engine_for_small_auto_work_stays_on_the_cpu_without_opening_a_device() {
 /// A wgpu device of the test's own, as an application would hold it.
 fn own_device() -> Option<(sphspline::wgpu::Device, sphspline::wgpu::Queue)> {
     use sphspline::wgpu;
-    let instance =
-        wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+    let instance = sphspline::compute_instance();
     let mut options = wgpu::RequestAdapterOptions::default();
     let adapter = pollster::block_on(instance.request_adapter(&options)).or_else(|_| {
         options.force_fallback_adapter = true;

@@ -139,37 +139,34 @@ fn random_batch_spread(
     b
 }
 
-struct Comparison {
+struct Checked {
     max_error: f64,
     worst: usize,
     mean_iterations: f64,
 }
 
-/// Compares GPU and CPU outputs: same length and statuses, zero points where
-/// ill-posed; returns the largest angular error over converged samples.
-fn compare(gpu: &BatchOutput, cpu: &BatchOutput) -> Comparison {
+/// Compares GPU and CPU outputs with the engine's own comparison
+/// (`engine::compare`, the one `validate` reports), and asserts what every
+/// GPU test needs on top: same length and statuses, zero points where
+/// ill-posed. Returns the largest angular error over converged samples.
+fn compare(gpu: &BatchOutput, cpu: &BatchOutput) -> Checked {
     assert_eq!(gpu.len(), cpu.len());
-    let (mut max_error, mut worst, mut iters) = (0.0f64, 0, 0u64);
-    for i in 0..gpu.len() {
-        assert_eq!(
-            gpu.status[i], cpu.status[i],
-            "sample {i}: GPU {:?} vs CPU {:?}",
-            gpu.points[i], cpu.points[i]
+    let c = sphspline::engine::compare(gpu, cpu);
+    if let Some(i) = c.first_mismatch {
+        panic!(
+            "{} status mismatches; sample {i}: GPU {:?} {:?} vs CPU {:?} {:?}",
+            c.status_mismatches, gpu.status[i], gpu.points[i], cpu.status[i], cpu.points[i]
         );
-        iters += gpu.iterations[i] as u64;
-        match gpu.status[i] {
-            Status::IllPosed => assert_eq!(gpu.points[i], [0.0; 4], "sample {i}"),
-            _ => {
-                let e = angle(&gpu.points[i], &cpu.points[i]);
-                if e > max_error {
-                    (max_error, worst) = (e, i);
-                }
-            }
+    }
+    for i in 0..gpu.len() {
+        if gpu.status[i] == Status::IllPosed {
+            assert_eq!(gpu.points[i], [0.0; 4], "sample {i}");
         }
     }
-    Comparison {
-        max_error,
-        worst,
+    let iters: u64 = gpu.iterations.iter().map(|&n| n as u64).sum();
+    Checked {
+        max_error: c.max_error,
+        worst: c.worst.unwrap_or(0),
         mean_iterations: iters as f64 / gpu.len().max(1) as f64,
     }
 }
@@ -972,4 +969,53 @@ fn gpu_throughput_probe_issue_batches() {
             assert!(c.max_error <= 1e-6);
         }
     }
+}
+
+/// Issue 14 item 6: knots beyond the f32 range (1e39 gave samples 0.14 rad
+/// off with exit 0). `Backend::Gpu` refuses them naming the curve and the
+/// knot; `Backend::Auto` hands the batch to the CPU and says why; the CPU's
+/// answer is the curve's, as the same curve with knots shifted to 0 shows
+/// (a B-spline depends on knot differences only).
+#[test]
+fn gpu_refuses_or_hands_over_what_f32_cannot_represent() {
+    if engine_for_tests().is_none() {
+        return;
+    }
+    use sphspline::{Backend, Engine, Settings, UsedBackend};
+    let pts: Vec<[f64; 3]> = (0..5)
+        .map(|i| [1.0, i as f64 * 0.4, (i as f64 * 0.7).sin()])
+        .collect();
+    let knots = |base: f64, unit: f64| -> Vec<f64> {
+        [0.0, 0.0, 0.0, 1.0, 2.0, 3.0, 3.0, 3.0]
+            .iter()
+            .map(|x| base + x * unit)
+            .collect()
+    };
+    let batch = |k: &[f64]| {
+        let mut b = CurveBatch::new();
+        b.push_curve(&pts, 2, Some(k.to_vec()), 17).unwrap();
+        b
+    };
+    let huge = batch(&knots(1e39, 1e39));
+    let gpu = Engine::new(Settings::with_backend(Backend::Gpu)).unwrap();
+    let e = gpu.evaluate_curves(&huge).unwrap_err().to_string();
+    assert!(
+        e.contains("curve 0, knot 0") && e.contains("f32 range"),
+        "{e}"
+    );
+    let auto = Engine::new(Settings {
+        auto_gpu_min_work: 0,
+        ..Settings::default()
+    })
+    .unwrap();
+    let out = auto.evaluate_curves(&huge).unwrap();
+    out.check().unwrap();
+    assert_eq!(out.backend(), UsedBackend::Cpu);
+    let why = auto.cpu_handoff_reason().expect("a reason");
+    assert!(why.contains("f32 range"), "{why}");
+    // The same curve with ordinary knots, on the GPU.
+    let plain = auto.evaluate_curves(&batch(&knots(0.0, 1.0))).unwrap();
+    assert_eq!(plain.backend(), UsedBackend::Gpu);
+    let c = compare(&plain, &out);
+    assert!(c.max_error < 1e-6, "{:e}", c.max_error);
 }

@@ -370,8 +370,7 @@ fn report_text(r: &ValidationReport, worst: Option<&str>, allowed: f64, pass: bo
 }
 
 fn info(a: &InfoArgs) -> CliResult {
-    let instance =
-        wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+    let instance = sphspline::compute_instance();
     let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
     let engine = Engine::new(EngineSettings::default());
     let used = engine.as_ref().ok().and_then(|e| e.gpu_adapter_info());

@@ -3,10 +3,66 @@
 
 use super::*;
 
+/// Window-system instance extensions the compute engine leaves out: it
+/// never presents, and enabling them has a cost on Mesa. Mesa's implicit
+/// `VK_LAYER_MESA_device_select` layer (installed with every Mesa Vulkan
+/// driver, lavapipe included) sees `VK_KHR_wayland_surface` among the
+/// instance's extensions and, to rank the devices by the compositor's,
+/// calls `wl_display_connect(NULL)` in `vkEnumeratePhysicalDevices`; without
+/// `XDG_RUNTIME_DIR` (a server, a container, CI) libwayland-client then
+/// prints `error: XDG_RUNTIME_DIR is invalid or not set in the environment.`
+/// on standard error, once per enumeration (twice per instance). The xcb
+/// extension makes the layer open an X connection likewise.
+#[cfg(all(unix, not(target_vendor = "apple"), not(target_os = "android")))]
+const WINDOW_SYSTEM_EXTENSIONS: [&std::ffi::CStr; 3] = [
+    c"VK_KHR_wayland_surface",
+    c"VK_KHR_xcb_surface",
+    c"VK_KHR_xlib_surface",
+];
+
+/// A wgpu instance for computing, as the engine opens its own: on Linux and the BSDs a Vulkan instance
+/// without the window-system extensions ([`WINDOW_SYSTEM_EXTENSIONS`]: no
+/// display server is contacted, nothing is printed), elsewhere wgpu's
+/// default instance (options from the `WGPU_*` environment variables).
+pub fn compute_instance() -> wgpu::Instance {
+    let desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+    #[cfg(all(unix, not(target_vendor = "apple"), not(target_os = "android")))]
+    if desc.backends.contains(wgpu::Backends::VULKAN) {
+        if let Some(instance) = vulkan_compute_instance(&desc) {
+            return instance;
+        }
+    }
+    wgpu::Instance::new(desc)
+}
+
+#[cfg(all(unix, not(target_vendor = "apple"), not(target_os = "android")))]
+#[allow(unsafe_code)]
+fn vulkan_compute_instance(desc: &wgpu::InstanceDescriptor) -> Option<wgpu::Instance> {
+    use wgpu::hal;
+    let hal_desc = hal::InstanceDescriptor {
+        name: "sphspline",
+        flags: desc.flags,
+        memory_budget_thresholds: desc.memory_budget_thresholds,
+        backend_options: desc.backend_options.clone(),
+        telemetry: None,
+        display: None,
+    };
+    let callback = Box::new(|args: hal::vulkan::CreateInstanceCallbackArgs| {
+        args.extensions
+            .retain(|e| !WINDOW_SYSTEM_EXTENSIONS.contains(e));
+    });
+    // SAFETY: `init_with_callback` has no preconditions of its own beyond a
+    // valid descriptor; the callback only removes WSI extensions, which wgpu
+    // needs only to create surfaces (`create_surface_from_*` check for them
+    // and fail cleanly), and this instance is never asked for a surface.
+    // `from_hal` takes ownership of a valid Vulkan instance, as required.
+    let hal_instance = unsafe { hal::vulkan::Instance::init_with_callback(&hal_desc, Some(callback)) }.ok()?;
+    Some(unsafe { wgpu::Instance::from_hal::<hal::api::Vulkan>(hal_instance) })
+}
+
 /// Information on every adapter wgpu can see, for an `info` command.
 pub fn enumerate_adapters() -> Vec<wgpu::AdapterInfo> {
-    let instance =
-        wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+    let instance = compute_instance();
     pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()))
         .iter()
         .map(|a| a.get_info())
@@ -100,8 +156,7 @@ impl GpuEngine {
     /// [`Error::NoAdapter`] when no adapter is found (never a panic);
     /// [`Error::Gpu`] when the device or the pipelines cannot be created.
     pub fn new() -> Result<GpuEngine> {
-        let instance =
-            wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+        let instance = compute_instance();
         let adapter = pick_adapter(&instance)?;
         Self::with_adapter(instance, adapter)
     }
@@ -114,8 +169,7 @@ impl GpuEngine {
     /// [`Error::NoAdapter`] listing the adapters found when none matches;
     /// [`Error::Gpu`] as for [`GpuEngine::new`].
     pub fn with_adapter_name(name: &str) -> Result<GpuEngine> {
-        let instance =
-            wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+        let instance = compute_instance();
         let adapter = adapter_named(&instance, name)?;
         Self::with_adapter(instance, adapter)
     }

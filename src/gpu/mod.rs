@@ -90,11 +90,13 @@ mod prepare;
 
 // Used by the tests and `test-support`; unused in the library itself.
 #[allow(unused_imports)]
-pub use device::enumerate_adapters;
+pub use device::{compute_instance, enumerate_adapters};
 #[allow(unused_imports)]
 pub use kernels::{shader_sources, AVERAGE_SHADER, CURVE_SHADER, MATH_SHADER};
 pub use layout::*;
-pub use prepare::{even_blocks, prepare_curves};
+pub use prepare::{
+    check_representable, even_blocks, prepare_curves, KNOT_RESOLUTION, PAIR_RESOLUTION,
+};
 #[allow(unused_imports)]
 use device::*;
 #[allow(unused_imports)]
@@ -135,6 +137,20 @@ pub const FLAG_NEWTON: u32 = 1;
 /// `F32_RESIDUAL_FLOOR` in `shaders/sphere.wgsl`). Tighter tolerances than
 /// `3e-8` buy nothing measurable.
 pub const DEFAULT_GPU_TOLERANCE: f32 = 1e-7;
+
+/// Smallest Cholesky pivot the `f32` kernels accept before falling back to
+/// an A1 step (the CPU's `f64` solver uses `1e-12`; see `MIN_PIVOT` in
+/// `shaders/sphere.wgsl` for why they differ). WGSL twin: `MIN_PIVOT`.
+pub const MIN_PIVOT_F32: f32 = 1e-6;
+
+/// Cheap hemisphere test margin of the kernels (`q0 . p > margin` for every
+/// point of non-zero weight decides the sample on the GPU). WGSL twin:
+/// `HEMISPHERE_MARGIN` in `shaders/sphere.wgsl`.
+pub const HEMISPHERE_MARGIN: f32 = 1e-3;
+
+/// The `f32` rounding floor of the residual below which a stalled step
+/// counts as converged. WGSL twin: `F32_RESIDUAL_FLOOR`.
+pub const F32_RESIDUAL_FLOOR: f32 = 1e-6;
 
 /// Default iteration cap of the GPU kernels.
 pub const DEFAULT_GPU_MAX_ITERATIONS: u32 = 256;
@@ -345,6 +361,48 @@ mod tests {
             prepare_curves(&b),
             Err(Error::InvalidParameter(_))
         ));
+    }
+
+    /// Issue 14 item 6: what the f32 kernels cannot represent is refused
+    /// with the curve, the knot (or pair) and the reason.
+    #[test]
+    fn check_representable_refuses_what_f32_cannot_hold() {
+        let pts: Vec<[f64; 3]> = (0..4).map(|i| [1.0, i as f64 * 0.3, 0.1]).collect();
+        let batch = |knots: &[f64], pairs: &[f64]| {
+            let mut b = CurveBatch::new();
+            b.push_curve(&pts, 2, Some(knots.to_vec()), 9).unwrap();
+            for &t in pairs {
+                b.push_sample(0, t).unwrap();
+            }
+            b
+        };
+        // Ordinary knots, also scaled: fine.
+        for s in [1.0, 1e-20, 1e6, 1e30] {
+            let k: Vec<f64> = [0.0, 0.0, 0.0, 0.5, 1.0, 1.0, 1.0].iter().map(|u| u * s).collect();
+            assert!(check_representable(&batch(&k, &[0.3 * s])).is_ok(), "scale {s}");
+        }
+        // Beyond the f32 range (the issue's 1e39: samples 0.14 rad off).
+        let k = [1e39, 1e39, 1e39, 1.5e39, 2e39, 2e39, 2e39];
+        let e = check_representable(&batch(&k, &[])).unwrap_err().to_string();
+        assert!(e.contains("curve 0, knot 0") && e.contains("f32 range"), "{e}");
+        // In range but not resolved: spans of 0.1 at 1e12 (the (hi, lo)
+        // pair carries about 48 bits: 1e12 * 2^-48 = 3.6e-3, a few percent
+        // of a span).
+        let k = [1e12, 1e12, 1e12, 1e12 + 0.1, 1e12 + 0.2, 1e12 + 0.2, 1e12 + 0.2];
+        let e = check_representable(&batch(&k, &[])).unwrap_err().to_string();
+        assert!(e.contains("not resolved"), "{e}");
+        // ...while 1e3 + spans of 1 is (2^-48 * 1e3 << 2^-24).
+        let k = [1e3, 1e3, 1e3, 1e3 + 1.0, 1e3 + 2.0, 1e3 + 2.0, 1e3 + 2.0];
+        assert!(check_representable(&batch(&k, &[1e3 + 0.5])).is_ok());
+        // A pair whose f32 rounding moves it by a visible part of its span.
+        let k = [1e6, 1e6, 1e6, 1e6 + 0.01, 1e6 + 0.02, 1e6 + 0.02, 1e6 + 0.02];
+        let e = check_representable(&batch(&k, &[1e6 + 0.005]))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("sample pair 0") && e.contains("not resolved"), "{e}");
+        // prepare_curves, which every GPU evaluation runs, refuses alike.
+        let k = [1e39, 1e39, 1e39, 1.5e39, 2e39, 2e39, 2e39];
+        assert!(prepare_curves(&batch(&k, &[])).is_err());
     }
 
     #[test]

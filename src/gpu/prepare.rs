@@ -3,6 +3,96 @@
 
 use super::*;
 
+/// How finely the `f32` kernels must resolve what they read from a curve
+/// batch, relative to the curve's shortest non-empty knot interval `h`: a
+/// knot's `(hi, lo)` pair (in parameter and in sample-index units) must
+/// carry it to within `KNOT_RESOLUTION * h`, so that the knot differences
+/// the basis is built from are as accurate as their own `f32` rounding
+/// (`2^-24`). Knot vectors whose magnitude exceeds about `2^24 h` (the pair
+/// carries 48 bits), or that leave the `f32` range, fail.
+pub const KNOT_RESOLUTION: f64 = 1.0 / (1u64 << 24) as f64;
+
+/// The same bound for an explicit sample's parameter, which is uploaded as
+/// one `f32` (the kernel answers for `t` rounded to `f32`): the rounding
+/// may move `t` by at most `PAIR_RESOLUTION` times the length of the knot
+/// span holding it, else the answer would be for a visibly different
+/// parameter (for `t` near 1, spans shorter than about `2^-12`).
+pub const PAIR_RESOLUTION: f64 = 1.0 / (1u64 << 12) as f64;
+
+/// Whether the `f32` kernels can represent `batch` (knots and explicit
+/// parameters within the `f32` range and resolved finely enough; control
+/// points are unit vectors, always representable).
+///
+/// # Errors
+/// [`Error::InvalidParameter`] naming the curve and the knot or the sample
+/// pair, the value, and the reason ("beyond the f32 range" or "not resolved
+/// in f32"), and saying to use the CPU engine.
+pub fn check_representable(batch: &CurveBatch) -> Result<()> {
+    for (c, desc) in batch.curves.iter().enumerate() {
+        let knots = batch.curve_knots(desc);
+        let (lo, hi) = batch.domain(desc);
+        let h = shortest_interval(knots);
+        let scale = desc.even_count.max(2) as f64 - 1.0;
+        let h_x = h / (hi - lo) * scale;
+        for (i, &u) in knots.iter().enumerate() {
+            let k = gpu_knot(u, lo, hi, desc.even_count);
+            let x = (u - lo) / (hi - lo) * scale;
+            let why = if !(k.u_hi.is_finite() && k.x_hi.is_finite()) {
+                Some("beyond the f32 range")
+            } else if !((u - (k.u_hi as f64 + k.u_lo as f64)).abs() <= KNOT_RESOLUTION * h)
+                || !(desc.even_count == 0
+                    || (x - (k.x_hi as f64 + k.x_lo as f64)).abs() <= KNOT_RESOLUTION * h_x
+                    || k.x_lo == 0.0 && k.x_hi as f64 == k.first_even as f64)
+            {
+                Some("not resolved in f32 against the curve's shortest knot interval")
+            } else {
+                None
+            };
+            if let Some(why) = why {
+                return Err(Error::InvalidParameter(format!(
+                    "curve {c}, knot {i}: {u:e} is {why} ({h:e}); the GPU engine computes in \
+                     f32: use the CPU engine"
+                )));
+            }
+        }
+    }
+    for (i, p) in batch.pairs.iter().enumerate() {
+        let Some(desc) = batch.curves.get(p.curve as usize) else {
+            continue; // reported by prepare_curves
+        };
+        let knots = batch.curve_knots(desc);
+        let (k, n) = (desc.degree as usize, desc.point_count as usize);
+        let s = crate::bspline::find_span(knots, k, n, p.t);
+        let span = knots[s + 1] - knots[s];
+        let t32 = p.t as f32;
+        let why = if !t32.is_finite() {
+            Some("beyond the f32 range")
+        } else if !((p.t - t32 as f64).abs() <= PAIR_RESOLUTION * span) {
+            Some("not resolved in f32 against its knot span")
+        } else {
+            None
+        };
+        if let Some(why) = why {
+            return Err(Error::InvalidParameter(format!(
+                "sample pair {i} (curve {}): t = {:e} is {why} ({span:e}); the GPU engine \
+                 computes in f32: use the CPU engine",
+                p.curve, p.t
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The shortest non-empty interval between consecutive knots (infinite for
+/// a knot vector without one, which the batch builder never makes).
+fn shortest_interval(knots: &[f64]) -> f64 {
+    knots
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .filter(|&d| d > 0.0)
+        .fold(f64::INFINITY, f64::min)
+}
+
 /// Checks a curve batch for the kernel and prepares what it reads: the curve
 /// descriptors (with knot offsets into the prepared knot table) and the
 /// [`GpuKnot`] table, one run of knots per curve.
@@ -10,7 +100,8 @@ use super::*;
 /// # Errors
 /// [`Error::InvalidParameter`] naming the curve for a degree above
 /// [`MAX_GPU_DEGREE`] or a descriptor inconsistent with the batch arrays,
-/// and naming the pair for a pair on a missing curve.
+/// naming the pair for a pair on a missing curve, and as
+/// [`check_representable`] for what `f32` cannot represent.
 pub fn prepare_curves(batch: &CurveBatch) -> Result<(Vec<CurveDesc>, Vec<GpuKnot>)> {
     let mut curves = Vec::with_capacity(batch.curves.len());
     let mut knots = Vec::with_capacity(batch.knots.len());
@@ -58,6 +149,7 @@ pub fn prepare_curves(batch: &CurveBatch) -> Result<(Vec<CurveDesc>, Vec<GpuKnot
             batch.pairs[i].curve
         )));
     }
+    check_representable(batch)?;
     Ok((curves, knots))
 }
 
