@@ -169,12 +169,33 @@ impl Engine {
     /// [`Backend::Auto`] sends work below [`Settings::auto_gpu_min_work`]
     /// to the CPU, and larger work to the GPU if one opens (opened here on
     /// first need).
+    ///
+    /// With [`Precision::F64`](crate::Precision::F64) on an adapter without
+    /// `SHADER_F64`, [`Backend::Auto`] uses the CPU and says why
+    /// ([`Engine::cpu_handoff_reason`]); [`Backend::Gpu`] goes to the GPU,
+    /// which refuses the batch with that reason.
     pub fn backend_for(&self, work: usize) -> UsedBackend {
         match self.settings.backend {
             Backend::Cpu => UsedBackend::Cpu,
             Backend::Auto if work < self.settings.auto_gpu_min_work => UsedBackend::Cpu,
+            Backend::Auto
+                if self.settings.precision == crate::Precision::F64
+                    && self.gpu().is_some_and(|g| !g.supports_f64()) =>
+            {
+                self.hand_off(format!(
+                    "precision f64 needs SHADER_F64, which the adapter {} lacks",
+                    self.gpu().map_or("", |g| g.adapter_info().name.as_str())
+                ));
+                UsedBackend::Cpu
+            }
             _ if self.gpu().is_some() => UsedBackend::Gpu,
             _ => UsedBackend::Cpu,
+        }
+    }
+
+    fn hand_off(&self, why: String) {
+        if let Ok(mut h) = self.handoff.lock() {
+            *h = Some(why);
         }
     }
 
@@ -194,9 +215,7 @@ impl Engine {
             UsedBackend::Gpu if auto => match crate::gpu::check_representable(batch) {
                 Ok(()) => UsedBackend::Gpu,
                 Err(e) => {
-                    if let Ok(mut h) = self.handoff.lock() {
-                        *h = Some(e.to_string());
-                    }
+                    self.hand_off(e.to_string());
                     UsedBackend::Cpu
                 }
             },

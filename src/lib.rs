@@ -72,6 +72,8 @@ pub use interpolate::{
 pub use location::Location;
 pub use many::{interpolate_many, ParamSpec};
 pub use rotation::{align_signs, point_to_quat, quat_to_point, RotationSpline};
-pub use settings::{Backend, Settings, UsedBackend, ADAPTER_ENV, AUTO_GPU_MIN_WORK, BACKEND_ENV};
+pub use settings::{
+    Backend, Precision, Settings, UsedBackend, ADAPTER_ENV, AUTO_GPU_MIN_WORK, BACKEND_ENV,
+};
 /// The `wgpu` this crate is built on, for [`Engine::from_device`].
 pub use wgpu;

@@ -85,6 +85,53 @@ impl fmt::Display for Backend {
     }
 }
 
+/// The arithmetic of the GPU engine's answers.
+///
+/// The CPU engine always computes in `f64`. On the GPU, [`Precision::F32`]
+/// (default) answers to about `2e-7` rad; [`Precision::F64`] converges in
+/// `f32` as before and then polishes every answer with one or two `f64`
+/// Newton steps (`shaders/polish.wgsl`, with the crate's own `f64` `atan2`,
+/// `sin` and `cos`), to within `1e-15` rad of the CPU engine. `F64` needs an
+/// adapter with `SHADER_F64`: without it [`Backend::Gpu`] is an error that
+/// says so and [`Backend::Auto`] uses the CPU.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
+pub enum Precision {
+    /// `f32` kernels alone.
+    #[default]
+    F32,
+    /// `f32` kernels, then an `f64` polish to the CPU's stopping rule.
+    F64,
+}
+
+impl Precision {
+    /// Lower-case name (`"f32"`, `"f64"`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Precision::F32 => "f32",
+            Precision::F64 => "f64",
+        }
+    }
+}
+
+impl FromStr for Precision {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "f32" => Ok(Precision::F32),
+            "f64" => Ok(Precision::F64),
+            other => Err(Error::InvalidParameter(format!(
+                "unknown precision {other:?}: expected f32 or f64"
+            ))),
+        }
+    }
+}
+
+impl fmt::Display for Precision {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 /// The engine that actually evaluated a batch (never "auto").
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
 pub enum UsedBackend {
@@ -137,6 +184,9 @@ pub struct Settings {
     /// [`Backend::Auto`] runs batches of fewer samples (or averages) than
     /// this on the CPU; default [`AUTO_GPU_MIN_WORK`].
     pub auto_gpu_min_work: usize,
+    /// The GPU's arithmetic (default [`Precision::F32`]); the CPU always
+    /// computes in `f64`.
+    pub precision: Precision,
 }
 
 impl Default for Settings {
@@ -147,6 +197,7 @@ impl Default for Settings {
             tolerance: DEFAULT_TOLERANCE,
             max_iterations: DEFAULT_MAX_ITERATIONS,
             auto_gpu_min_work: AUTO_GPU_MIN_WORK,
+            precision: Precision::F32,
         }
     }
 }
@@ -218,6 +269,8 @@ impl Settings {
         GpuParams {
             max_iterations: u32::try_from(self.max_iterations).unwrap_or(u32::MAX),
             tolerance: (self.tolerance as f32).max(DEFAULT_GPU_TOLERANCE),
+            precision: self.precision,
+            tolerance_f64: self.tolerance,
         }
     }
 

@@ -660,7 +660,6 @@ fn gpu_engine_describes_its_adapter() {
 /// the device for every `(x, y)` input: returns
 /// `(atan2(y, x), sin x, cos x, sin|x| / |x|)` per input.
 fn run_math(gpu: &GpuEngine, inputs: &[[f32; 2]]) -> Vec<[f32; 4]> {
-    use wgpu::util::DeviceExt;
     let source = format!(
         "{}\n{}",
         sphspline::gpu::MATH_SHADER,
@@ -677,6 +676,20 @@ fn math_main(@builtin(global_invocation_id) gid: vec3<u32>) {
 }
 "#
     );
+    let out = run_wgsl(gpu, source, bytemuck::cast_slice(inputs), inputs.len(), 16);
+    bytemuck::pod_collect_to_vec(&out)
+}
+
+/// Runs `source`'s `math_main` over `count` inputs (binding 0) and returns
+/// binding 1, `out_stride` bytes per input.
+fn run_wgsl(
+    gpu: &GpuEngine,
+    source: String,
+    inputs: &[u8],
+    count: usize,
+    out_stride: usize,
+) -> Vec<u8> {
+    use wgpu::util::DeviceExt;
     let (device, queue) = (gpu.device(), gpu.queue());
     let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
         label: Some("math test"),
@@ -692,10 +705,10 @@ fn math_main(@builtin(global_invocation_id) gid: vec3<u32>) {
     });
     let input = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
         label: Some("math inputs"),
-        contents: bytemuck::cast_slice(inputs),
+        contents: inputs,
         usage: wgpu::BufferUsages::STORAGE,
     });
-    let size = (inputs.len() * 16) as u64;
+    let size = (count * out_stride) as u64;
     let output = device.create_buffer(&wgpu::BufferDescriptor {
         label: Some("math outputs"),
         size,
@@ -727,7 +740,7 @@ fn math_main(@builtin(global_invocation_id) gid: vec3<u32>) {
         let mut pass = encoder.begin_compute_pass(&Default::default());
         pass.set_pipeline(&pipeline);
         pass.set_bind_group(0, &bind_group, &[]);
-        pass.dispatch_workgroups(inputs.len().div_ceil(64) as u32, 1, 1);
+        pass.dispatch_workgroups(count.div_ceil(64) as u32, 1, 1);
     }
     encoder.copy_buffer_to_buffer(&output, 0, &staging, 0, size);
     queue.submit([encoder.finish()]);
@@ -740,9 +753,133 @@ fn math_main(@builtin(global_invocation_id) gid: vec3<u32>) {
             timeout: Some(std::time::Duration::from_secs(60)),
         })
         .unwrap();
-    let out = bytemuck::pod_collect_to_vec(&staging.slice(..).get_mapped_range().unwrap());
+    let out = staging.slice(..).get_mapped_range().unwrap().to_vec();
     staging.unmap();
     out
+}
+
+/// Distance in units in the last place between two f64 of the same sign
+/// (or zero).
+fn ulps(a: f64, b: f64) -> u64 {
+    if a == b {
+        return 0;
+    }
+    if a.signum() != b.signum() {
+        return u64::MAX;
+    }
+    (a.abs().to_bits() as i64 - b.abs().to_bits() as i64).unsigned_abs()
+}
+
+/// The crate's own f64 `atan2`, `sin`, `cos` and `sin(x)/x` in WGSL
+/// (shaders/math64.wgsl) against Rust's (correctly rounded or within an ulp
+/// on glibc) to within 2 ulp, over the ranges the f64 polish uses: `atan2`
+/// of (|r|, p.q) for every angle in [0, pi] (and both signs of y), with
+/// |r| down to 1e-12 (clusters); sin, cos, sinc on [-pi/4, pi/4], densely
+/// near 0 where the polish steps lie (at most 1e-3).
+#[test]
+fn gpu_f64_math_functions_are_accurate() {
+    let Some(gpu) = engine_for_tests() else {
+        return;
+    };
+    if !gpu.supports_f64() {
+        assert!(
+            std::env::var("CI").map_or(true, |v| v != "true"),
+            "CI=true but the adapter has no SHADER_F64 (lavapipe has)"
+        );
+        eprintln!("skipping: the adapter has no SHADER_F64");
+        return;
+    }
+    let source = format!(
+        "{}\n{}",
+        sphspline::gpu::MATH64_SHADER,
+        r#"
+@group(0) @binding(0) var<storage, read> inputs: array<vec2<f64>>;
+@group(0) @binding(1) var<storage, read_write> outputs: array<vec4<f64>>;
+@compute @workgroup_size(64)
+fn math_main(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x;
+    if i >= arrayLength(&inputs) { return; }
+    let v = inputs[i];
+    outputs[i] = vec4<f64>(atan2_64(v.y, v.x), sin_kernel64(v.x), cos_kernel64(v.x), sinc_kernel64(v.x));
+}
+"#
+    );
+    let mut rng = StdRng::seed_from_u64(64);
+    let mut atan_in: Vec<[f64; 2]> = Vec::new();
+    for _ in 0..20_000 {
+        let theta: f64 = rng.random_range(0.0..std::f64::consts::PI);
+        let r: f64 = rng.random_range(0.5..2.0);
+        let sign = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+        atan_in.push([r * theta.cos(), sign * r * theta.sin()]);
+        let tiny = 10f64.powf(rng.random_range(-12.0..-3.0));
+        atan_in.push([rng.random_range(0.5..1.0), tiny]);
+    }
+    for (x, y) in [
+        (1.0, 0.0),
+        (0.0, 1.0),
+        (-1.0, 0.0),
+        (1.0, 1.0),
+        (-1.0, 1.0),
+        (0.0, 0.0),
+    ] {
+        atan_in.push([x, y]);
+    }
+    let quarter = std::f64::consts::FRAC_PI_4;
+    let mut trig_in: Vec<f64> = (0..20_000)
+        .map(|_| rng.random_range(-quarter..quarter))
+        .collect();
+    trig_in.extend((0..20_000).map(|_| {
+        let x = 10f64.powf(rng.random_range(-12.0..-3.0));
+        if rng.random_bool(0.5) {
+            x
+        } else {
+            -x
+        }
+    }));
+    trig_in.extend([0.0, quarter, -quarter, 1e-3]);
+    // atan2(y, x) of each (x, y) (the trig columns are ignored here).
+    let out: Vec<[f64; 4]> = bytemuck::pod_collect_to_vec(&run_wgsl(
+        &gpu,
+        source.clone(),
+        bytemuck::cast_slice(&atan_in),
+        atan_in.len(),
+        32,
+    ));
+    let mut worst = 0;
+    for (i, &[x, y]) in atan_in.iter().enumerate() {
+        let (got, want) = (out[i][0], y.atan2(x));
+        let u = ulps(got, want);
+        assert!(
+            u <= 2,
+            "atan2({y:e}, {x:e}) = {got:e}, Rust {want:e}: {u} ulp"
+        );
+        worst = worst.max(u);
+    }
+    println!("atan2: at most {worst} ulp over {} inputs", atan_in.len());
+    let trig_inputs: Vec<[f64; 2]> = trig_in.iter().map(|&x| [x, 1.0]).collect();
+    let out: Vec<[f64; 4]> = bytemuck::pod_collect_to_vec(&run_wgsl(
+        &gpu,
+        source,
+        bytemuck::cast_slice(&trig_inputs),
+        trig_inputs.len(),
+        32,
+    ));
+    let (mut ws, mut wc, mut wq) = (0, 0, 0);
+    for (i, &x) in trig_in.iter().enumerate() {
+        let [_, s, c, q] = out[i];
+        let (us, uc) = (ulps(s, x.sin()), ulps(c, x.cos()));
+        let sinc = if x == 0.0 { 1.0 } else { x.sin() / x };
+        // Rust's sin(x)/x is itself rounded twice: allow its half ulp.
+        let uq = ulps(q, sinc);
+        assert!(us <= 2, "sin({x:e}) = {s:e}, Rust {:e}: {us} ulp", x.sin());
+        assert!(uc <= 2, "cos({x:e}) = {c:e}, Rust {:e}: {uc} ulp", x.cos());
+        assert!(uq <= 2, "sinc({x:e}) = {q:e}, Rust {sinc:e}: {uq} ulp");
+        (ws, wc, wq) = (ws.max(us), wc.max(uc), wq.max(uq));
+    }
+    println!(
+        "sin {ws}, cos {wc}, sin(x)/x {wq} ulp at most over {} inputs",
+        trig_in.len()
+    );
 }
 
 #[test]
@@ -1018,4 +1155,87 @@ fn gpu_refuses_or_hands_over_what_f32_cannot_represent() {
     assert_eq!(plain.backend(), UsedBackend::Gpu);
     let c = compare(&plain, &out);
     assert!(c.max_error < 1e-6, "{:e}", c.max_error);
+}
+
+/// Precision::F64 (issue 13): the f32 answer polished in f64 on the GPU is
+/// within 1e-15 rad of the CPU engine's f64 answer, with the same statuses,
+/// on the validation batches: curves and averages with points spread up to
+/// 90 degrees, and clusters down to 1e-8 rad, on S^2 and S^3, A1 and A2 in
+/// the f32 stage.
+#[test]
+fn gpu_f64_precision_matches_cpu_to_1e_15() {
+    let Some(mut gpu) = engine_for_tests() else {
+        return;
+    };
+    let p64 = GpuParams {
+        precision: sphspline::Precision::F64,
+        ..GpuParams::default()
+    };
+    if !gpu.supports_f64() {
+        assert!(
+            std::env::var("CI").map_or(true, |v| v != "true"),
+            "CI=true but the adapter has no SHADER_F64 (lavapipe has)"
+        );
+        let e = gpu
+            .evaluate_curves(&random_batch(1, 2, 3, 0), &p64)
+            .unwrap_err();
+        assert!(e.to_string().contains("SHADER_F64"), "{e}");
+        return;
+    }
+    gpu.set_poison_output(true);
+    let mut worst = 0.0f64;
+    for (seed, radius) in [
+        (11, std::f64::consts::FRAC_PI_4),
+        (12, 1e-2),
+        (13, 1e-5),
+        (14, 1e-8),
+    ] {
+        let batch = random_batch_spread(seed, 400, 25, 2000, radius);
+        let cpu = cpu::evaluate_curves(&batch, &CpuParams::default());
+        for algorithm in [Algorithm::A1, Algorithm::A2] {
+            gpu.set_algorithm(algorithm);
+            let out = gpu.evaluate_curves(&batch, &p64).unwrap();
+            let c = compare(&out, &cpu);
+            println!(
+                "f64 curves, radius {radius:e}, {algorithm:?}: {} samples, max error {:.3e} rad \
+                 at {:?}, {:.2} iterations per sample",
+                batch.len(),
+                c.max_error,
+                batch.sample(c.worst),
+                c.mean_iterations
+            );
+            assert!(
+                c.max_error <= 1e-15,
+                "radius {radius:e} {algorithm:?}: max error {:e} at sample {} {:?}",
+                c.max_error,
+                c.worst,
+                batch.sample(c.worst)
+            );
+            worst = worst.max(c.max_error);
+        }
+        let mut rng = StdRng::seed_from_u64(seed + 100);
+        let mut ab = AverageBatch::new();
+        for _ in 0..3000 {
+            let dim = if rng.random_bool(0.5) { 3 } else { 4 };
+            let n = rng.random_range(2..=12);
+            let pts = cap(&mut rng, dim, n, radius);
+            let w: Vec<f64> = (0..n).map(|_| rng.random_range(0.01..1.0)).collect();
+            ab.push(&pts, &w).unwrap();
+        }
+        let cpu = cpu::evaluate_averages(&ab, &CpuParams::default());
+        gpu.set_algorithm(Algorithm::A2);
+        let out = gpu.evaluate_averages(&ab, &p64).unwrap();
+        let c = compare(&out, &cpu);
+        println!(
+            "f64 averages, radius {radius:e}: max error {:.3e} rad, {:.2} iterations",
+            c.max_error, c.mean_iterations
+        );
+        assert!(
+            c.max_error <= 1e-15,
+            "averages radius {radius:e}: {:e}",
+            c.max_error
+        );
+        worst = worst.max(c.max_error);
+    }
+    println!("f64: worst {worst:.3e} rad from the CPU");
 }

@@ -178,7 +178,10 @@ impl GpuEngine {
         let info = adapter.get_info();
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("sphspline device"),
-            required_features: wgpu::Features::empty(),
+            // f64 for Precision::F64, timestamps for compute-only timings,
+            // where the adapter has them.
+            required_features: adapter.features()
+                & (wgpu::Features::SHADER_F64 | wgpu::Features::TIMESTAMP_QUERY),
             // Ask for everything the adapter offers: bigger bindings mean
             // bigger batches and fewer chunks.
             required_limits: adapter.limits(),
@@ -231,29 +234,27 @@ impl GpuEngine {
             "curve",
             CURVE_SHADER,
             "curve_main",
-            &[
-                uniform_entry(0),
-                storage_entry(1, true),
-                storage_entry(2, true),
-                storage_entry(3, true),
-                storage_entry(4, true),
-                storage_entry(5, true),
-                storage_entry(6, false),
-            ],
+            &layout_entries("curve"),
         );
         let average = Self::kernel(
             &device,
             "average",
             AVERAGE_SHADER,
             "average_main",
-            &[
-                uniform_entry(0),
-                storage_entry(1, true),
-                storage_entry(2, true),
-                storage_entry(3, true),
-                storage_entry(4, false),
-            ],
+            &layout_entries("average"),
         );
+        let polish = device
+            .features()
+            .contains(wgpu::Features::SHADER_F64)
+            .then(|| {
+                Self::kernel(
+                    &device,
+                    "polish",
+                    POLISH_SHADER,
+                    "polish_main",
+                    &layout_entries("polish"),
+                )
+            });
         scopes.pop("creating the compute pipelines")?;
 
         let limits = device.limits();
@@ -271,6 +272,7 @@ impl GpuEngine {
             queue,
             curve,
             average,
+            polish,
             chunk_limits,
             algorithm: Algorithm::A2,
             poison: false,
@@ -281,6 +283,9 @@ impl GpuEngine {
         // device shows up when the engine is made.
         engine.pipeline(&engine.curve, engine.variant(0))?;
         engine.pipeline(&engine.average, engine.variant(0))?;
+        if let Some(polish) = &engine.polish {
+            engine.pipeline(polish, engine.variant(0))?;
+        }
         engine.health_check()?;
         Ok(engine)
     }
@@ -293,6 +298,12 @@ impl GpuEngine {
     /// The device's limits (as granted: everything the adapter offers).
     pub fn limits(&self) -> wgpu::Limits {
         self.device.limits()
+    }
+
+    /// Whether the engine can answer in [`Precision::F64`] (the device has
+    /// `SHADER_F64`).
+    pub fn supports_f64(&self) -> bool {
+        self.polish.is_some()
     }
 
     /// The device's features.

@@ -3,7 +3,120 @@
 
 use super::*;
 
+/// The buffers of the `f64` polish of one batch: per-chunk parameters,
+/// supports and weights; the batch's `f64` points (and, for averages, its
+/// weights); the `f64` output and its staging buffer.
+pub(super) struct PolishIo {
+    params: wgpu::Buffer,
+    items: wgpu::Buffer,
+    weights: wgpu::Buffer,
+    out: wgpu::Buffer,
+    staging: wgpu::Buffer,
+    bind_group: wgpu::BindGroup,
+    pipeline: wgpu::ComputePipeline,
+}
+
+/// What one chunk's polish uploads: the supports, and for curves the
+/// weights (averages upload theirs once).
+pub(super) struct PolishChunk {
+    items: Vec<GpuPolishItem>,
+    weights: Option<Vec<f64>>,
+    tolerance: f64,
+}
+
 impl GpuEngine {
+    /// The polish kernel, or the error saying why `F64` is impossible here.
+    pub(super) fn polish_kernel(&self) -> Result<&Kernel> {
+        self.polish.as_ref().ok_or_else(|| {
+            Error::Gpu(format!(
+                "precision f64 needs SHADER_F64, which the adapter {} lacks; use precision f32 \
+                 or the CPU engine",
+                self.info.name
+            ))
+        })
+    }
+
+    /// Chunk limits for `F64` with `stride` weights per sample: the polish's
+    /// per-sample buffers must fit one binding too.
+    pub(super) fn polish_limits(&self, stride: usize) -> ChunkLimits {
+        let mut l = self.chunk_limits;
+        let per_sample = (8 * stride).max(32) as u64;
+        l.max_chunk_samples = l.max_chunk_samples.min(l.max_input_bytes / per_sample);
+        l
+    }
+
+    /// The polish's buffers for chunks of up to `max_count` samples with
+    /// `stride` weights each (`weights`: the batch's, uploaded once, or
+    /// `None` for per-chunk weights), over the batch's `f64` `points`.
+    pub(super) fn polish_io(
+        &self,
+        io: &Io,
+        max_count: usize,
+        stride: usize,
+        points: &[[f64; 4]],
+        weights: Option<&[f64]>,
+    ) -> Result<PolishIo> {
+        let kernel = self.polish_kernel()?;
+        let storage = |label: &str, size: usize, extra: wgpu::BufferUsages| {
+            self.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: size.max(32) as u64,
+                usage: wgpu::BufferUsages::STORAGE | extra,
+                mapped_at_creation: false,
+            })
+        };
+        let points = self.input("f64 points", bytemuck::cast_slice(points))?;
+        let weights = match weights {
+            Some(w) => self.input("f64 weights", bytemuck::cast_slice(w))?,
+            None => storage("sphspline f64 weights", max_count * stride * 8, wgpu::BufferUsages::COPY_DST),
+        };
+        let items = storage(
+            "sphspline polish supports",
+            max_count * std::mem::size_of::<GpuPolishItem>(),
+            wgpu::BufferUsages::COPY_DST,
+        );
+        let out = storage("sphspline f64 output", max_count * 32, wgpu::BufferUsages::COPY_SRC);
+        let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("sphspline f64 staging"),
+            size: (max_count * 32).max(32) as u64,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let params = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("sphspline polish params"),
+            size: std::mem::size_of::<GpuPolishParams>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let entries = [
+            (0, &params),
+            (1, &items),
+            (2, &points),
+            (3, &weights),
+            (4, &io.output),
+            (5, &out),
+        ]
+        .map(|(binding, b)| wgpu::BindGroupEntry {
+            binding,
+            resource: b.as_entire_binding(),
+        });
+        let bind_group = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("sphspline polish bind group"),
+            layout: &kernel.layout,
+            entries: &entries,
+        });
+        let pipeline = self.pipeline(kernel, self.variant(0))?;
+        Ok(PolishIo {
+            params,
+            items,
+            weights,
+            out,
+            staging,
+            bind_group,
+            pipeline,
+        })
+    }
+
     /// A storage buffer holding `data`, after checking it fits one binding.
     /// An empty array gets one zeroed element of the largest input struct
     /// (32 bytes): a binding must hold at least one element.
@@ -100,6 +213,9 @@ impl GpuEngine {
     /// Runs one chunk, maps its output and hands the raw samples to `finish`
     /// (read in place from the mapped staging buffer; the time `finish` takes
     /// counts as read-back).
+    ///
+    /// With `polish` (Precision::F64), the `f64` polish runs as a second
+    /// pass of the same submission, and `finish` also gets its `f64` points.
     #[allow(clippy::too_many_arguments)]
     pub(super) fn run_chunk<T>(
         &self,
@@ -108,13 +224,28 @@ impl GpuEngine {
         io: &Io,
         chunk: &Chunk,
         params: GpuChunkParams,
+        polish: Option<(&PolishIo, PolishChunk)>,
         timings: &mut GpuTimings,
-        finish: impl FnOnce(&[GpuSample]) -> Result<T>,
+        finish: impl FnOnce(&[GpuSample], Option<&[[f64; 4]]>) -> Result<T>,
     ) -> Result<T> {
         let bytes = (chunk.count * std::mem::size_of::<GpuSample>()) as u64;
+        let wide_bytes = (chunk.count * 32) as u64;
         let scopes = Scopes::push(&self.device);
         self.queue
             .write_buffer(&io.params, 0, bytemuck::bytes_of(&params));
+        if let Some((p, data)) = &polish {
+            let pp = GpuPolishParams {
+                chunk_count: params.chunk_count,
+                row_width: params.row_width,
+                tolerance: data.tolerance,
+            };
+            self.queue.write_buffer(&p.params, 0, bytemuck::bytes_of(&pp));
+            self.queue
+                .write_buffer(&p.items, 0, bytemuck::cast_slice(&data.items));
+            if let Some(w) = &data.weights {
+                self.queue.write_buffer(&p.weights, 0, bytemuck::cast_slice(w));
+            }
+        }
         if self.poison {
             self.queue
                 .write_buffer(&io.output, 0, &vec![0xff; bytes as usize]);
@@ -134,6 +265,15 @@ impl GpuEngine {
             pass.set_bind_group(0, bind_group, &[]);
             pass.dispatch_workgroups(chunk.dispatch_x, chunk.dispatch_y, 1);
         }
+        if let Some((p, _)) = &polish {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("sphspline f64 polish pass"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(&p.pipeline);
+            pass.set_bind_group(0, &p.bind_group, &[]);
+            pass.dispatch_workgroups(chunk.dispatch_x, chunk.dispatch_y, 1);
+        }
         let index = self.queue.submit([encoder.finish()]);
         scopes.pop("dispatching a chunk")?;
         self.wait(index, "compute pass")?;
@@ -147,38 +287,62 @@ impl GpuEngine {
                 label: Some("sphspline readback encoder"),
             });
         encoder.copy_buffer_to_buffer(&io.output, 0, &io.staging, 0, bytes);
+        if let Some((p, _)) = &polish {
+            encoder.copy_buffer_to_buffer(&p.out, 0, &p.staging, 0, wide_bytes);
+        }
         let index = self.queue.submit([encoder.finish()]);
         let slice = io.staging.slice(0..bytes);
+        let wide_slice = polish.as_ref().map(|(p, _)| p.staging.slice(0..wide_bytes));
         let (tx, rx) = mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
-        });
+        for sl in std::iter::once(&slice).chain(wide_slice.as_ref()) {
+            let tx = tx.clone();
+            sl.map_async(wgpu::MapMode::Read, move |r| {
+                let _ = tx.send(r);
+            });
+        }
         scopes.pop("reading a chunk back")?;
         self.wait(index, "read-back")?;
-        match rx.try_recv() {
-            Ok(Ok(())) => {}
-            Ok(Err(e)) => {
-                return Err(Error::Gpu(format!(
-                    "mapping the staging buffer failed: {e}"
-                )))
-            }
-            Err(_) => {
-                return Err(Error::Gpu(
-                    "mapping the staging buffer did not complete".into(),
-                ))
+        for _ in 0..1 + wide_slice.is_some() as usize {
+            match rx.try_recv() {
+                Ok(Ok(())) => {}
+                Ok(Err(e)) => {
+                    return Err(Error::Gpu(format!(
+                        "mapping the staging buffer failed: {e}"
+                    )))
+                }
+                Err(_) => {
+                    return Err(Error::Gpu(
+                        "mapping the staging buffer did not complete".into(),
+                    ))
+                }
             }
         }
         let done = {
             let view = slice
                 .get_mapped_range()
                 .map_err(|e| Error::Gpu(format!("reading the staging buffer: {e}")))?;
+            let wide_view = match &wide_slice {
+                Some(sl) => Some(
+                    sl.get_mapped_range()
+                        .map_err(|e| Error::Gpu(format!("reading the f64 staging buffer: {e}")))?,
+                ),
+                None => None,
+            };
+            let wide: Option<Vec<[f64; 4]>> =
+                wide_view.as_ref().map(|v| bytemuck::pod_collect_to_vec(v));
             match bytemuck::try_cast_slice::<u8, GpuSample>(&view) {
-                Ok(raw) => finish(raw),
+                Ok(raw) => finish(raw, wide.as_deref()),
                 // A mapping not aligned for GpuSample: copy first.
-                Err(_) => finish(&bytemuck::pod_collect_to_vec::<u8, GpuSample>(&view)),
+                Err(_) => finish(
+                    &bytemuck::pod_collect_to_vec::<u8, GpuSample>(&view),
+                    wide.as_deref(),
+                ),
             }
         };
         io.staging.unmap();
+        if let Some((p, _)) = &polish {
+            p.staging.unmap();
+        }
         timings.readback += start.elapsed();
         done
     }
@@ -188,6 +352,7 @@ impl GpuEngine {
     /// any with a non-finite point (a safety net; none is expected).
     pub(super) fn finish_chunk(
         raw: &[GpuSample],
+        wide: Option<&[[f64; 4]]>,
         first: usize,
         decide: impl Fn(usize) -> ([f64; 4], Status, u32) + Sync,
     ) -> Result<BatchOutput> {
@@ -206,10 +371,16 @@ impl GpuEngine {
                 let mut redo = Vec::new();
                 for (l, s) in raw.iter().enumerate() {
                     let j = part * PART + l;
-                    let finite = s.point.iter().all(|x| x.is_finite());
+                    // Precision::F64: converged samples carry the polished
+                    // f64 point.
+                    let point = match wide {
+                        Some(w) if s.status == 0 => w[j],
+                        _ => s.point.map(f64::from),
+                    };
+                    let finite = point.iter().all(|x| x.is_finite());
                     match s.status {
                         0 | 1 if finite => {
-                            points[l] = s.point.map(f64::from);
+                            points[l] = point;
                             status[l] = if s.status == 0 {
                                 Status::Converged
                             } else {
@@ -294,12 +465,22 @@ impl GpuEngine {
         params.check()?;
         let mut timings = GpuTimings::default();
         let (curves, knots) = prepare_curves(batch)?;
+        let f64 = params.precision == Precision::F64;
+        if f64 {
+            self.polish_kernel()?;
+        }
         if batch.is_empty() {
             return Ok(timings);
         }
-        let chunks = plan_chunks(batch.len(), &self.chunk_limits)?;
+        let stride = batch.curves.iter().map(|c| c.degree as usize + 1).max().unwrap_or(1);
+        let limits = if f64 {
+            self.polish_limits(stride)
+        } else {
+            self.chunk_limits
+        };
+        let chunks = plan_chunks(batch.len(), &limits)?;
         let max_count = chunks.iter().map(|c| c.count).max().unwrap_or(0);
-        let ((io, bind_group), upload) = self.upload("uploading a curve batch", || {
+        let ((io, bind_group, polish), upload) = self.upload("uploading a curve batch", || {
             let points: Vec<[f32; 4]> = batch.points.iter().map(|p| p.map(|x| x as f32)).collect();
             let pairs: Vec<GpuSamplePair> = batch
                 .pairs
@@ -319,7 +500,12 @@ impl GpuEngine {
             ];
             let io = self.io(max_count);
             let bind_group = self.bind_group(&self.curve, "curve", &io, &inputs.each_ref());
-            Ok((io, bind_group))
+            let polish = if f64 {
+                Some(self.polish_io(&io, max_count, stride, &batch.points, None)?)
+            } else {
+                None
+            };
+            Ok((io, bind_group, polish))
         })?;
         // Every curve of one degree (the common case): the pipeline with that
         // degree compiled in.
@@ -347,15 +533,28 @@ impl GpuEngine {
                 tolerance: params.tolerance,
                 flags: self.flags(),
             };
+            let polish_chunk = polish.as_ref().map(|p| {
+                let (items, weights) =
+                    curve_polish_items(batch, chunk.first..chunk.first + chunk.count, stride);
+                (
+                    p,
+                    PolishChunk {
+                        items,
+                        weights: Some(weights),
+                        tolerance: params.tolerance_f64,
+                    },
+                )
+            });
             let out = self.run_chunk(
                 &pipeline,
                 &bind_group,
                 &io,
                 chunk,
                 uniform,
+                polish_chunk,
                 &mut timings,
-                |raw| {
-                    Self::finish_chunk(raw, chunk.first, |i| {
+                |raw, wide| {
+                    Self::finish_chunk(raw, wide, chunk.first, |i| {
                         cpu::evaluate_sample(batch, i, None, &cpu_params)
                     })
                 },
@@ -374,13 +573,22 @@ impl GpuEngine {
     ) -> Result<BatchOutput> {
         params.check()?;
         check_average_batch(batch)?;
+        let f64 = params.precision == Precision::F64;
+        if f64 {
+            self.polish_kernel()?;
+        }
         let mut out = BatchOutput::default();
         if batch.is_empty() {
             return Ok(out);
         }
-        let chunks = plan_chunks(batch.len(), &self.chunk_limits)?;
+        let limits = if f64 {
+            self.polish_limits(1)
+        } else {
+            self.chunk_limits
+        };
+        let chunks = plan_chunks(batch.len(), &limits)?;
         let max_count = chunks.iter().map(|c| c.count).max().unwrap_or(0);
-        let ((io, bind_group), _) = self.upload("uploading an average batch", || {
+        let ((io, bind_group, polish), _) = self.upload("uploading an average batch", || {
             let points: Vec<[f32; 4]> = batch.points.iter().map(|p| p.map(|x| x as f32)).collect();
             let weights: Vec<f32> = batch.weights.iter().map(|&w| w as f32).collect();
             let inputs = [
@@ -390,7 +598,12 @@ impl GpuEngine {
             ];
             let io = self.io(max_count);
             let bind_group = self.bind_group(&self.average, "average", &io, &inputs.each_ref());
-            Ok((io, bind_group))
+            let polish = if f64 {
+                Some(self.polish_io(&io, max_count, 1, &batch.points, Some(&batch.weights))?)
+            } else {
+                None
+            };
+            Ok((io, bind_group, polish))
         })?;
         let cpu_params = params.cpu();
         let mut timings = GpuTimings::default();
@@ -406,15 +619,27 @@ impl GpuEngine {
                 tolerance: params.tolerance,
                 flags: self.flags(),
             };
+            let polish_chunk = polish.as_ref().map(|p| {
+                let items = average_polish_items(batch, chunk.first..chunk.first + chunk.count);
+                (
+                    p,
+                    PolishChunk {
+                        items,
+                        weights: None,
+                        tolerance: params.tolerance_f64,
+                    },
+                )
+            });
             let part = self.run_chunk(
                 &pipeline,
                 &bind_group,
                 &io,
                 chunk,
                 uniform,
+                polish_chunk,
                 &mut timings,
-                |raw| {
-                    Self::finish_chunk(raw, chunk.first, |i| {
+                |raw, wide| {
+                    Self::finish_chunk(raw, wide, chunk.first, |i| {
                         cpu::evaluate_average_set(batch, i, &cpu_params)
                     })
                 },

@@ -20,6 +20,46 @@ pub fn shader_struct_sizes() -> [(&'static str, usize); 7] {
     ]
 }
 
+/// The structs of the `f64` polish module (`shaders/polish.wgsl`):
+/// `(WGSL name, size_of the Rust twin)`.
+pub fn polish_struct_sizes() -> [(&'static str, usize); 3] {
+    use std::mem::size_of;
+    [
+        ("PolishItem", size_of::<GpuPolishItem>()),
+        ("PolishParams", size_of::<GpuPolishParams>()),
+        ("OutSample", size_of::<GpuSample>()),
+    ]
+}
+
+/// One sample's support for the `f64` polish: its points (indices into the
+/// batch's `f64` points) and weights (indices into the polish weights).
+/// WGSL twin: `PolishItem` in `shaders/polish.wgsl`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Pod, Zeroable)]
+pub struct GpuPolishItem {
+    /// First point.
+    pub point_offset: u32,
+    /// Number of points (and weights).
+    pub point_count: u32,
+    /// First weight.
+    pub weight_offset: u32,
+    /// 3 (`S^2`) or 4 (`S^3`).
+    pub dim: u32,
+}
+
+/// Per-chunk parameters of the polish. WGSL twin: `PolishParams` in
+/// `shaders/polish.wgsl`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct GpuPolishParams {
+    /// Samples in the chunk.
+    pub chunk_count: u32,
+    /// Invocations per dispatch row.
+    pub row_width: u32,
+    /// The CPU's residual tolerance (radians).
+    pub tolerance: f64,
+}
+
 /// An explicit sample as uploaded: [`crate::batch::SamplePair`] with `t`
 /// rounded to `f32`. WGSL twin: `SamplePair` in `shaders/layout.wgsl`.
 #[repr(C)]

@@ -81,6 +81,7 @@ use crate::batch::{
 use crate::chunking::{check_input, plan_chunks, Chunk, ChunkLimits};
 use crate::cpu::{self, CpuParams};
 use crate::error::{Error, Result};
+use crate::settings::Precision;
 
 mod device;
 mod dispatch;
@@ -92,8 +93,12 @@ mod prepare;
 #[allow(unused_imports)]
 pub use device::{compute_instance, enumerate_adapters};
 #[allow(unused_imports)]
-pub use kernels::{shader_sources, AVERAGE_SHADER, CURVE_SHADER, MATH_SHADER};
+pub use kernels::{
+    f64_shader_sources, kernel_bindings, BindingKind, shader_sources, AVERAGE_SHADER, CURVE_SHADER, MATH64_SHADER, MATH_SHADER,
+    POLISH_SHADER,
+};
 pub use layout::*;
+#[allow(unused_imports)]
 pub use prepare::{
     check_representable, even_blocks, prepare_curves, KNOT_RESOLUTION, PAIR_RESOLUTION,
 };
@@ -152,6 +157,15 @@ pub const HEMISPHERE_MARGIN: f32 = 1e-3;
 /// counts as converged. WGSL twin: `F32_RESIDUAL_FLOOR`.
 pub const F32_RESIDUAL_FLOOR: f32 = 1e-6;
 
+/// Most `f64` Newton steps the polish takes (Precision::F64) before
+/// handing the sample to the CPU. WGSL twin: `POLISH_MAX_STEPS` in
+/// `shaders/polish.wgsl`.
+pub const POLISH_MAX_STEPS: u32 = 4;
+
+/// Longest `f64` polish step (radians); a longer one hands the sample to the
+/// CPU. WGSL twin: `POLISH_MAX_STEP`.
+pub const POLISH_MAX_STEP: f64 = 1e-3;
+
 /// Default iteration cap of the GPU kernels.
 pub const DEFAULT_GPU_MAX_ITERATIONS: u32 = 256;
 
@@ -170,6 +184,11 @@ pub struct GpuParams {
     pub max_iterations: u32,
     /// Stop when `|sum_i w_i log_q(p_i)| <= tolerance` (radians, positive).
     pub tolerance: f32,
+    /// [`Precision::F64`]: polish every converged answer in `f64`
+    /// (`shaders/polish.wgsl`; needs `SHADER_F64`).
+    pub precision: Precision,
+    /// The polish's tolerance (the CPU's, radians, positive).
+    pub tolerance_f64: f64,
 }
 
 impl Default for GpuParams {
@@ -177,6 +196,8 @@ impl Default for GpuParams {
         GpuParams {
             max_iterations: DEFAULT_GPU_MAX_ITERATIONS,
             tolerance: DEFAULT_GPU_TOLERANCE,
+            precision: Precision::F32,
+            tolerance_f64: crate::average::DEFAULT_TOLERANCE,
         }
     }
 }
@@ -194,6 +215,12 @@ impl GpuParams {
                 "GPU max_iterations must be at least 1".into(),
             ));
         }
+        if !(self.tolerance_f64.is_finite() && self.tolerance_f64 > 0.0) {
+            return Err(Error::InvalidParameter(format!(
+                "GPU f64 tolerance must be a positive finite number, got {}",
+                self.tolerance_f64
+            )));
+        }
         Ok(())
     }
 
@@ -202,6 +229,7 @@ impl GpuParams {
     fn cpu(&self) -> CpuParams {
         CpuParams {
             max_iterations: self.max_iterations as usize,
+            tolerance: self.tolerance_f64,
             ..CpuParams::default()
         }
     }
@@ -278,6 +306,8 @@ pub struct GpuEngine {
     queue: wgpu::Queue,
     curve: Kernel,
     average: Kernel,
+    /// The `f64` polish, when the device has `SHADER_F64`.
+    polish: Option<Kernel>,
     chunk_limits: ChunkLimits,
     algorithm: Algorithm,
     poison: bool,
@@ -408,18 +438,23 @@ mod tests {
     #[test]
     fn gpu_params_check() {
         assert!(GpuParams::default().check().is_ok());
+        let d = GpuParams::default();
         for p in [
             GpuParams {
                 max_iterations: 0,
-                tolerance: 1e-7,
+                ..d
             },
             GpuParams {
-                max_iterations: 5,
                 tolerance: 0.0,
+                ..d
             },
             GpuParams {
-                max_iterations: 5,
                 tolerance: f32::NAN,
+                ..d
+            },
+            GpuParams {
+                tolerance_f64: -1.0,
+                ..d
             },
         ] {
             assert!(matches!(p.check(), Err(Error::InvalidParameter(_))));

@@ -269,3 +269,52 @@ pub(super) fn check_average_batch(batch: &AverageBatch) -> Result<()> {
     }
     Ok(())
 }
+
+/// The `f64` polish's supports for curve samples `range` of `batch`: for
+/// each, the `degree + 1` control points of its knot span and their basis
+/// values, found exactly as the CPU engine finds them (`find_span`,
+/// `basis_funs` in `f64`), `stride` weights per sample.
+pub(super) fn curve_polish_items(
+    batch: &CurveBatch,
+    range: std::ops::Range<usize>,
+    stride: usize,
+) -> (Vec<GpuPolishItem>, Vec<f64>) {
+    let mut weights = vec![0.0; range.len() * stride];
+    let items = weights
+        .par_chunks_mut(stride)
+        .zip(range.into_par_iter())
+        .enumerate()
+        .map(|(local, (w, i))| {
+            let (c, t) = batch.sample(i);
+            let desc = &batch.curves[c as usize];
+            let knots = batch.curve_knots(desc);
+            let (k, n) = (desc.degree as usize, desc.point_count as usize);
+            let span = crate::bspline::find_span(knots, k, n, t);
+            crate::bspline::basis_funs(knots, k, span, t, &mut w[..k + 1]);
+            GpuPolishItem {
+                point_offset: (desc.point_offset as usize + span - k) as u32,
+                point_count: k as u32 + 1,
+                weight_offset: (local * stride) as u32,
+                dim: desc.dim,
+            }
+        })
+        .collect();
+    (items, weights)
+}
+
+/// The `f64` polish's supports for point sets `range` of `batch` (their
+/// points and normalised weights, uploaded once for the batch).
+pub(super) fn average_polish_items(
+    batch: &AverageBatch,
+    range: std::ops::Range<usize>,
+) -> Vec<GpuPolishItem> {
+    batch.sets[range]
+        .iter()
+        .map(|d| GpuPolishItem {
+            point_offset: d.point_offset,
+            point_count: d.point_count,
+            weight_offset: d.point_offset,
+            dim: d.dim,
+        })
+        .collect()
+}
