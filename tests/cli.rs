@@ -1227,6 +1227,68 @@ fn gpu_runs_print_no_driver_noise() {
     }
 }
 
+/// `--precision f64`: the GPU's answers within 1e-15 rad of the CPU's, by
+/// `validate` and by `eval` against `--backend cpu`.
+#[test]
+fn gpu_precision_f64_agrees_with_the_cpu_to_1e_15() {
+    if !gpu_available() {
+        return;
+    }
+    let input = json!({"curves": [
+        {"control_points": [[1, 0, 0], [0.6, 0.8, 0.1], [0.1, 0.9, 0.5], [0, 0.5, 1]]},
+        {"control_points": [[1, 0, 0, 0], [0.8, 0.6, 0, 0], [0.6, 0.6, 0.5, 0.1]], "degree": 2}
+    ], "samples": 33})
+    .to_string();
+    let dir = tmp();
+    let path = dir.path().join("curves.json");
+    std::fs::write(&path, &input).unwrap();
+    let v = run_in(
+        cmd(true),
+        &[
+            "validate",
+            s(&path),
+            "--precision",
+            "f64",
+            "--max-error",
+            "1e-15",
+        ],
+        "",
+        None,
+    )
+    .ok();
+    assert!(v.stdout.contains("PASS"), "{}", v.stdout);
+    let g = run_in(
+        cmd(true),
+        &["eval", "-", "--backend", "gpu", "--precision", "f64"],
+        &input,
+        None,
+    )
+    .ok()
+    .json();
+    let c = run(&["eval", "-"], &input).ok().json();
+    assert_eq!(g["backend"], "gpu");
+    for (gc, cc) in g["curves"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(c["curves"].as_array().unwrap())
+    {
+        for (gs, cs) in gc["samples"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .zip(cc["samples"].as_array().unwrap())
+        {
+            assert_close(
+                &vecf(&gs["point"]),
+                &vecf(&cs["point"]),
+                1e-15,
+                "GPU f64 vs CPU",
+            );
+        }
+    }
+}
+
 // ------------------------------------------------------------- bench
 
 /// The CPU workloads of `sphspline bench`, by the start of their names, and

@@ -83,6 +83,16 @@ pub enum AlgorithmArg {
     A2,
 }
 
+/// `--precision`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum PrecisionArg {
+    /// The GPU answers in f32 (about 2e-7 rad).
+    F32,
+    /// The GPU polishes its f32 answers in f64 (within 1e-15 rad of the
+    /// CPU); needs SHADER_F64 (else --backend gpu fails, auto uses the CPU).
+    F64,
+}
+
 /// `--parametrization`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum ParametrizationArg {
@@ -135,6 +145,10 @@ pub struct EngineArgs {
     /// solver).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     pub max_iterations: Option<u64>,
+    /// Arithmetic of the GPU's answers [default: f32]; the CPU always
+    /// computes in f64.
+    #[arg(long, value_enum)]
+    pub precision: Option<PrecisionArg>,
 }
 
 /// Where and how results are written.
@@ -288,6 +302,10 @@ pub struct ValidateArgs {
     /// offers a choice).
     #[arg(long, value_enum)]
     pub algorithm: Option<AlgorithmArg>,
+    /// Arithmetic of the GPU's answers [default: f32]; with f64, compare
+    /// with --max-error down to 1e-15.
+    #[arg(long, value_enum)]
+    pub precision: Option<PrecisionArg>,
     /// Report format.
     #[arg(long, value_enum, default_value_t = ReportFormat::Text)]
     pub format: ReportFormat,

@@ -5,11 +5,11 @@
 //! is the library's.
 
 use sphspline::{
-    Algorithm, AverageBatch, Backend, BatchOutput, CurveBatch, Engine, Result, Settings,
+    Algorithm, AverageBatch, Backend, BatchOutput, CurveBatch, Engine, Precision, Result, Settings,
     UsedBackend, ValidationReport, BACKEND_ENV,
 };
 
-use super::args::{AlgorithmArg, BackendArg};
+use super::args::{AlgorithmArg, BackendArg, PrecisionArg};
 use super::error::{CliError, CliResult};
 
 /// Knobs given on the command line.
@@ -21,6 +21,8 @@ pub struct EngineKnobs {
     pub tolerance: Option<f64>,
     /// `--max-iterations`, for per-sample averages.
     pub max_iterations: Option<u64>,
+    /// `--precision`, of the GPU's answers.
+    pub precision: Option<Precision>,
 }
 
 impl EngineKnobs {
@@ -37,7 +39,17 @@ impl EngineKnobs {
             }),
             tolerance,
             max_iterations,
+            precision: None,
         }
+    }
+
+    /// These knobs with `--precision`.
+    pub fn with_precision(mut self, precision: Option<PrecisionArg>) -> Self {
+        self.precision = precision.map(|p| match p {
+            PrecisionArg::F32 => Precision::F32,
+            PrecisionArg::F64 => Precision::F64,
+        });
+        self
     }
 
     /// The library's settings for these knobs on `backend`.
@@ -50,6 +62,7 @@ impl EngineKnobs {
             max_iterations: self.max_iterations.map_or(d.max_iterations, |m| {
                 usize::try_from(m).unwrap_or(usize::MAX)
             }),
+            precision: self.precision.unwrap_or(d.precision),
             ..d
         }
     }

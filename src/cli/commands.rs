@@ -35,7 +35,7 @@ pub fn run(cli: Cli) -> CliResult {
 }
 
 fn knobs(e: &EngineArgs) -> EngineKnobs {
-    EngineKnobs::new(e.algorithm, e.tolerance, e.max_iterations)
+    EngineKnobs::new(e.algorithm, e.tolerance, e.max_iterations).with_precision(e.precision)
 }
 
 fn average_params(e: &EngineArgs) -> AverageParams {
@@ -222,6 +222,7 @@ fn validate(a: &ValidateArgs) -> CliResult {
         algorithm: a.algorithm,
         tolerance: None,
         max_iterations: None,
+        precision: a.precision,
     };
     let work = match &a.input {
         None => Work::Curves(demo::validation_batch()?),
@@ -273,7 +274,7 @@ fn validate(a: &ValidateArgs) -> CliResult {
     };
     let runner = Runner::new(
         BackendArg::Gpu,
-        &EngineKnobs::new(a.algorithm, None, None),
+        &EngineKnobs::new(a.algorithm, None, None).with_precision(a.precision),
         usize::MAX,
     )
     .map_err(|e| CliError::runtime(format!("validate needs a GPU, and there is none: {e}")))?;
