@@ -2,8 +2,9 @@
 //! Batch throughput: 10^6 samples of cubic curves with 12 control points
 //! (1000 curves x 1000 evenly spaced samples) on S^3 and S^2, on the CPU
 //! engine (f64, all cores) and on the GPU engine (f32, whatever adapter wgpu
-//! finds: lavapipe on a machine without a GPU). For the GPU, upload, compute
-//! and read-back are also timed separately and printed.
+//! finds: lavapipe on a machine without a GPU), in f32 and, where the adapter
+//! has SHADER_F64, in f64 (f32 then the f64 polish). For the GPU, upload,
+//! compute and read-back are also timed separately and printed.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion, Throughput};
 use sphspline::cpu::{self, CpuParams};
@@ -35,6 +36,15 @@ fn throughput(c: &mut Criterion) {
             g.bench_function(format!("gpu-f32/S{}", dim - 1), |b| {
                 b.iter(|| black_box(gpu.evaluate_curves(black_box(&batch), &gp).unwrap()))
             });
+            if gpu.supports_f64() {
+                let gp64 = GpuParams {
+                    precision: sphspline::Precision::F64,
+                    ..GpuParams::default()
+                };
+                g.bench_function(format!("gpu-f64/S{}", dim - 1), |b| {
+                    b.iter(|| black_box(gpu.evaluate_curves(black_box(&batch), &gp64).unwrap()))
+                });
+            }
             let mut total = [std::time::Duration::ZERO; 3];
             let runs = 5;
             for _ in 0..runs {

@@ -165,6 +165,36 @@ impl GpuEngine {
                 usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
                 mapped_at_creation: false,
             }),
+            timestamps: self
+                .device
+                .features()
+                .contains(wgpu::Features::TIMESTAMP_QUERY)
+                .then(|| {
+                    let set = self.device.create_query_set(&wgpu::QuerySetDescriptor {
+                        label: Some("sphspline timestamps"),
+                        ty: wgpu::QueryType::Timestamp,
+                        count: 4,
+                    });
+                    let buffer = |label, usage| {
+                        self.device.create_buffer(&wgpu::BufferDescriptor {
+                            label: Some(label),
+                            size: 32,
+                            usage,
+                            mapped_at_creation: false,
+                        })
+                    };
+                    (
+                        set,
+                        buffer(
+                            "sphspline timestamp resolve",
+                            wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+                        ),
+                        buffer(
+                            "sphspline timestamp staging",
+                            wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                        ),
+                    )
+                }),
         }
     }
 
@@ -259,7 +289,13 @@ impl GpuEngine {
         {
             let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
                 label: Some("sphspline compute pass"),
-                timestamp_writes: None,
+                timestamp_writes: io.timestamps.as_ref().map(|(set, _, _)| {
+                    wgpu::ComputePassTimestampWrites {
+                        query_set: set,
+                        beginning_of_pass_write_index: Some(0),
+                        end_of_pass_write_index: Some(1),
+                    }
+                }),
             });
             pass.set_pipeline(pipeline);
             pass.set_bind_group(0, bind_group, &[]);
@@ -268,16 +304,31 @@ impl GpuEngine {
         if let Some((p, _)) = &polish {
             let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
                 label: Some("sphspline f64 polish pass"),
-                timestamp_writes: None,
+                timestamp_writes: io.timestamps.as_ref().map(|(set, _, _)| {
+                    wgpu::ComputePassTimestampWrites {
+                        query_set: set,
+                        beginning_of_pass_write_index: Some(2),
+                        end_of_pass_write_index: Some(3),
+                    }
+                }),
             });
             pass.set_pipeline(&p.pipeline);
             pass.set_bind_group(0, &p.bind_group, &[]);
             pass.dispatch_workgroups(chunk.dispatch_x, chunk.dispatch_y, 1);
         }
+        let passes = if polish.is_some() { 4 } else { 2 };
+        if let Some((set, resolve, staging)) = &io.timestamps {
+            encoder.resolve_query_set(set, 0..passes, resolve, 0);
+            encoder.copy_buffer_to_buffer(resolve, 0, staging, 0, 8 * passes as u64);
+        }
         let index = self.queue.submit([encoder.finish()]);
         scopes.pop("dispatching a chunk")?;
         self.wait(index, "compute pass")?;
         timings.compute += start.elapsed();
+        if let Some((_, _, staging)) = &io.timestamps {
+            let device_time = self.read_timestamps(staging, passes)?;
+            *timings.device_compute.get_or_insert(Duration::ZERO) += device_time;
+        }
 
         let start = Instant::now();
         let scopes = Scopes::push(&self.device);
@@ -345,6 +396,34 @@ impl GpuEngine {
         }
         timings.readback += start.elapsed();
         done
+    }
+
+    /// The time between timestamps 0 and 1 (and 2 and 3) in `staging`.
+    fn read_timestamps(&self, staging: &wgpu::Buffer, passes: u32) -> Result<Duration> {
+        let slice = staging.slice(0..8 * passes as u64);
+        let (tx, rx) = mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        let index = self.queue.submit(std::iter::empty());
+        self.wait(index, "reading timestamps")?;
+        match rx.try_recv() {
+            Ok(Ok(())) => {}
+            _ => return Err(Error::Gpu("mapping the timestamps failed".into())),
+        }
+        let ticks: Vec<u64> = {
+            let view = slice
+                .get_mapped_range()
+                .map_err(|e| Error::Gpu(format!("reading the timestamps: {e}")))?;
+            bytemuck::pod_collect_to_vec(&view)
+        };
+        staging.unmap();
+        let period = self.queue.get_timestamp_period() as f64;
+        let ns: f64 = ticks
+            .chunks(2)
+            .map(|p| p[1].saturating_sub(p[0]) as f64 * period)
+            .sum();
+        Ok(Duration::from_nanos(ns as u64))
     }
 
     /// Widens a chunk's raw output to a [`BatchOutput`], re-evaluating on

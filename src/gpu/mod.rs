@@ -249,6 +249,11 @@ pub struct GpuTimings {
     pub readback: Duration,
     /// Number of chunks.
     pub chunks: usize,
+    /// The compute passes as the device's own clock measured them
+    /// (timestamp queries around each pass, the f64 polish included),
+    /// summed over chunks: compute alone, without submission, waiting or
+    /// transfers. `None` where the adapter lacks `TIMESTAMP_QUERY`.
+    pub device_compute: Option<Duration>,
 }
 
 /// What the device's callbacks have reported (they may run on any thread).
@@ -293,6 +298,10 @@ struct Io {
     output: wgpu::Buffer,
     staging: wgpu::Buffer,
     params: wgpu::Buffer,
+    /// Where the device has `TIMESTAMP_QUERY`: four timestamps (begin and
+    /// end of the f32 pass and of the polish pass), their resolve buffer and
+    /// its staging buffer.
+    timestamps: Option<(wgpu::QuerySet, wgpu::Buffer, wgpu::Buffer)>,
 }
 
 /// The GPU batch engine. See the module docs.
