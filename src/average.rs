@@ -134,6 +134,16 @@ pub const NOISE_FLOOR_FACTOR: f64 = 16.0;
 /// `|g| = tolerance` the point can still be `|g| / lambda_min(H)` away, more
 /// than the tolerance, and one more (cheap, quadratically convergent) step
 /// brings it to the rounding floor.
+///
+/// That last step is not followed by an evaluation where Newton's quadratic
+/// convergence already bounds what it would find: after a step `delta`,
+/// `|g| <= (M / 2) |delta|^2` (`M` bounding the third derivative of `f`,
+/// from the widest angle at hand) and the distance left is at most that
+/// over `sum_i w_i theta_i cot(theta_i) <= lambda_min(H)`; when the bound on
+/// `|g|` is at most a quarter of the tolerance and the distance at most a
+/// quarter of this factor times it, the step's end point is returned as it
+/// is. This saves one evaluation of `g` and `H` (of typically three or
+/// four) at no loss of accuracy, as the 192-bit reference tests check.
 pub const NEWTON_STEP_FACTOR: f64 = 0.25;
 
 /// A computed spherical weighted average.
@@ -143,7 +153,10 @@ pub struct Average {
     pub point: Vec<f64>,
     /// Iterations taken (steps applied, including rejected Newton trials).
     pub iterations: usize,
-    /// `|sum_i w_i l_q(p_i)|` at the returned point (radians).
+    /// `|sum_i w_i l_q(p_i)|` at the returned point (radians). Where A2
+    /// accepted its last Newton step on the quadratic-convergence bound
+    /// without evaluating at its end (see [`NEWTON_STEP_FACTOR`]), this is
+    /// that bound plus one ulp, an upper estimate of the residual.
     pub residual: f64,
 }
 
@@ -519,7 +532,7 @@ pub(crate) fn solve<D: Dim>(
             && chord(&c.point, q.as_ref()) <= 0.9 * INCREMENTAL_STEP
     });
     let hops = carried.map_or(0, |c| c.hops + 1);
-    let mut res = evaluate(
+    let mut ev = evaluate(
         d,
         points,
         weights,
@@ -529,12 +542,17 @@ pub(crate) fn solve<D: Dim>(
         angles,
         carried.map(|c| &c.angles[..]),
     );
+    let mut res = ev.residual;
     let mut q_new = d.vector();
     let mut g_new = d.vector();
     let mut h_new = d.matrix();
     let mut step = d.vector();
     let mut iterations = 0;
     let mut converged = true;
+    // Set when the last Newton step was accepted on the quadratic bound
+    // without evaluating at its end point (`q_new`); `q` stays the last
+    // point evaluated, whose angles are carried.
+    let mut accepted_on_bound = false;
     loop {
         // With A2 the Newton step at q is the next step and also, as Newton
         // converges quadratically, an estimate of the distance from q to the
@@ -556,8 +574,22 @@ pub(crate) fn solve<D: Dim>(
             step.as_mut().copy_from_slice(g.as_ref());
         }
         exp_step(q.as_ref(), step.as_ref(), q_new.as_mut());
-        let near = norm(step.as_ref()) <= INCREMENTAL_STEP;
-        let mut res_new = evaluate(
+        let step_len = norm(step.as_ref());
+        // A step this short ends within rounding of the average whenever
+        // the quadratic bound says so; longer ones cannot pass it.
+        if took_newton && step_len * step_len < tolerance {
+            if let Some(bound) = ev.after_newton_step(step_len) {
+                if bound <= tolerance / 4.0
+                    && bound / ev.curvature_floor <= NEWTON_STEP_FACTOR * tolerance / 4.0
+                {
+                    accepted_on_bound = true;
+                    res = bound + f64::EPSILON;
+                    break;
+                }
+            }
+        }
+        let near = step_len <= INCREMENTAL_STEP;
+        let mut ev_new = evaluate(
             d,
             points,
             weights,
@@ -567,6 +599,7 @@ pub(crate) fn solve<D: Dim>(
             angles_new,
             near.then_some(&*angles),
         );
+        let mut res_new = ev_new.residual;
         if took_newton && !(res_new < res) && res > NOISE_FLOOR_FACTOR * tolerance {
             // The Newton step overshot: take the A1 step from q instead. It
             // is a step of its own, so it counts against the cap.
@@ -577,7 +610,7 @@ pub(crate) fn solve<D: Dim>(
             iterations += 1;
             exp_step(q.as_ref(), g.as_ref(), q_new.as_mut());
             let near = norm(g.as_ref()) <= INCREMENTAL_STEP;
-            res_new = evaluate(
+            ev_new = evaluate(
                 d,
                 points,
                 weights,
@@ -587,6 +620,7 @@ pub(crate) fn solve<D: Dim>(
                 angles_new,
                 near.then_some(&*angles),
             );
+            res_new = ev_new.residual;
         }
         if !(res_new < res) && res <= NOISE_FLOOR_FACTOR * tolerance {
             // Rounding floor: the residual can fall no further.
@@ -597,6 +631,7 @@ pub(crate) fn solve<D: Dim>(
         std::mem::swap(&mut h, &mut h_new);
         std::mem::swap(&mut angles, &mut angles_new);
         res = res_new;
+        ev = ev_new;
     }
     if let Some(c) = carry {
         c.point.clear();
@@ -605,6 +640,9 @@ pub(crate) fn solve<D: Dim>(
         c.angles.extend_from_slice(angles);
         c.valid = true;
         c.hops = hops;
+    }
+    if accepted_on_bound {
+        std::mem::swap(&mut q, &mut q_new);
     }
     Solved {
         point: q,
@@ -765,6 +803,12 @@ pub(crate) const INCREMENTAL_STEP: f64 = 0.1;
 fn angle_change(old: &Angle, s: f64, c: f64) -> f64 {
     let x = (s * old.c - c * old.s) / (c * old.c + s * old.s);
     let x2 = x * x;
+    if x2 < 1e-6 {
+        // |x| < 1e-3: the series to x^5 / 5 leaves x^7 / 7 < 1.5e-22, far
+        // below an ulp of any angle it is added to. Near convergence every
+        // update is of this kind.
+        return x * (1.0 - x2 * (1.0 / 3.0 - x2 * (1.0 / 5.0)));
+    }
     let mut acc = 1.0 / 17.0;
     for k in [15.0, 13.0, 11.0, 9.0, 7.0, 5.0, 3.0, 1.0] {
         acc = 1.0 / k - x2 * acc;
@@ -794,7 +838,7 @@ fn evaluate<D: Dim>(
     hess: Option<&mut D::Matrix>,
     angles: &mut [Angle],
     prev: Option<&[Angle]>,
-) -> f64 {
+) -> Evaluated {
     let n = d.n();
     g.iter_mut().for_each(|x| *x = 0.0);
     let mut r = d.vector();
@@ -805,6 +849,7 @@ fn evaluate<D: Dim>(
         f
     });
     let mut sum_cot = 0.0;
+    let mut widest = Angle::default();
     for (i, (p, &w)) in points.chunks_exact(n).zip(weights).enumerate() {
         if w == 0.0 {
             // Not needed now, but it may be carried to a solve where the
@@ -823,6 +868,9 @@ fn evaluate<D: Dim>(
             _ => s.atan2(c),
         };
         angles[i] = Angle { theta, s, c };
+        if theta > widest.theta {
+            widest = angles[i];
+        }
         let f = if s > 0.0 {
             theta / s
         } else if c > 0.0 {
@@ -859,7 +907,60 @@ fn evaluate<D: Dim>(
             m[i * n + i] += sum_cot;
         }
     }
-    norm(g)
+    Evaluated {
+        residual: norm(g),
+        curvature_floor: sum_cot,
+        widest,
+    }
+}
+
+/// What [`evaluate`] found at `q` besides `g` and `H`.
+#[derive(Debug, Clone, Copy)]
+struct Evaluated {
+    /// `|g(q)|`.
+    residual: f64,
+    /// `sum_i w_i theta_i cot(theta_i)`, a lower bound for the smallest
+    /// eigenvalue of `H` on the tangent plane: `H = sum_cot P + sum_i w_i
+    /// (1 - theta_i cot theta_i) u_i u_i^T` and `theta cot theta <= 1`.
+    /// Zero when the Hessian was not asked for.
+    curvature_floor: f64,
+    /// The largest angle from `q` to a point of non-zero weight, with its
+    /// sine and cosine.
+    widest: Angle,
+}
+
+impl Evaluated {
+    /// An upper estimate of `|g|` at the end of a Newton step of length
+    /// `step` from this point, from the quadratic convergence of Newton's
+    /// method: `|g(exp_q(delta))| <= (M / 2) |delta|^2`, with `M` a bound on
+    /// the third derivative of `f` near `q`. Dividing by
+    /// [`Evaluated::curvature_floor`] then bounds the distance left to the
+    /// average. `None` where no such bound is at hand (no Hessian, a point
+    /// near the antipode of `q`, an almost singular `H`).
+    ///
+    /// The third derivative of `theta^2 / 2` at distance `theta` has two
+    /// parts: the change of the across-curvature along the geodesic,
+    /// `beta = theta / sin^2 theta - cot theta` (about `2 theta / 3`), and the
+    /// turning of the along/across frame as `q` moves across, at most
+    /// `2 (1 - theta cot theta) / sin theta` (also about `2 theta / 3`); both
+    /// grow with `theta`, so `mu(theta_max)` bounds every point's. `M = 3 mu
+    /// + 1` leaves a factor of 3 and a unit for the exp map and the tangent
+    /// projection, which enter at the same order times `|g|`.
+    #[inline(always)]
+    fn after_newton_step(&self, step: f64) -> Option<f64> {
+        let Angle { theta: t, s, c } = self.widest;
+        if !(self.curvature_floor > 0.05) || !(t < 3.0) {
+            return None;
+        }
+        let mu = if t < 0.1 {
+            // 4 theta / 3 + O(theta^3), below 1.4 theta on [0, 0.1].
+            1.4 * t
+        } else {
+            let tcot = t * c / s;
+            (t / (s * s) - c / s) + 2.0 * (1.0 - tcot) / s
+        };
+        Some(0.5 * (3.0 * mu + 1.0) * step * step)
+    }
 }
 
 /// Solves `(H + q q^T) step = g` by Cholesky in place (`h` is overwritten;
@@ -924,8 +1025,14 @@ mod tests {
         let mut worst = 0.0f64;
         for i in 0..=200 {
             let t0 = std::f64::consts::PI * i as f64 / 200.0;
-            for j in -20..=20 {
-                let delta = INCREMENTAL_STEP * j as f64 / 20.0;
+            for j in -40..=40 {
+                // Steps up to INCREMENTAL_STEP, and (j odd) steps below 1e-3,
+                // where the short series is used.
+                let delta = if j % 2 == 0 {
+                    INCREMENTAL_STEP * j as f64 / 40.0
+                } else {
+                    1e-3 * j as f64 / 41.0
+                };
                 let t1 = (t0 + delta).clamp(0.0, std::f64::consts::PI);
                 let old = Angle {
                     theta: t0,

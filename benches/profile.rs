@@ -1,0 +1,94 @@
+#![allow(missing_docs)]
+//! A plain driver for instruction counts (not a criterion benchmark): runs
+//! one workload a fixed number of times on seeded inputs, so that
+//! `valgrind --tool=callgrind target/release/deps/profile-* WORKLOAD N`
+//! gives instructions per call (total over N, minus the N = 0 run).
+//!
+//! Workloads: `avg-s2-4`, `avg-s3-4`, `avg-s3-12` (A2, points within 60
+//! degrees), `interp-s3-12`, `interp-s2-12` (default solver, chordal),
+//! `interp-uniform-s3-12`, `interp-uniform-s2-12` (uniform parameters,
+//! points within 55 degrees: the authors' workload), `samples-s3`,
+//! `samples-s2` (N cubic curves of 12 control points, 1000 samples each,
+//! CPU engine).
+
+use sphspline::cpu::{self, CpuParams};
+use sphspline::{
+    interpolate, weighted_average, AverageParams, InterpolationParams, Parametrization,
+};
+use std::hint::black_box;
+
+mod support;
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    // cargo bench passes `--bench`; ignore flags.
+    let args: Vec<&String> = args
+        .iter()
+        .skip(1)
+        .filter(|a| !a.starts_with("--"))
+        .collect();
+    let (Some(work), Some(n)) = (args.first(), args.get(1)) else {
+        eprintln!("usage: profile WORKLOAD N");
+        return;
+    };
+    let n: usize = n.parse().expect("N");
+    let avg = |dim: usize, m: usize| {
+        let mut rng = support::rng(7 + (dim * 100 + m) as u64);
+        let inputs: Vec<(Vec<Vec<f64>>, Vec<f64>)> = (0..64)
+            .map(|_| {
+                let c = support::unit(&mut rng, dim);
+                (
+                    support::points_around(&mut rng, &c, m, 60f64.to_radians()),
+                    support::weights(&mut rng, m),
+                )
+            })
+            .collect();
+        let params = AverageParams::default();
+        let mut its = 0;
+        for k in 0..n {
+            let (p, w) = &inputs[k % inputs.len()];
+            its += black_box(weighted_average(p, w, &params).unwrap()).iterations;
+        }
+        eprintln!("mean iterations {}", its as f64 / n.max(1) as f64);
+    };
+    let interp = |dim: usize, m: usize, uniform: bool| {
+        let mut rng = support::rng(11 + (dim * 100 + m) as u64);
+        let angle = if uniform { 55.0 } else { 60.0 };
+        let inputs: Vec<Vec<Vec<f64>>> = (0..32)
+            .map(|_| support::path_around(&mut rng, dim, m, f64::to_radians(angle)))
+            .collect();
+        let params = InterpolationParams {
+            parametrization: if uniform {
+                Parametrization::Uniform
+            } else {
+                Parametrization::Chordal
+            },
+            ..Default::default()
+        };
+        let mut its = 0;
+        for k in 0..n {
+            its += black_box(interpolate(&inputs[k % inputs.len()], &params).unwrap()).iterations;
+        }
+        eprintln!("mean iterations {}", its as f64 / n.max(1) as f64);
+    };
+    let samples = |dim: usize| {
+        let batch = support::curve_batch(2024 + dim as u64, dim, n.max(1), 12, 3, 1000).unwrap();
+        if n > 0 {
+            let out = black_box(cpu::evaluate_curves(&batch, &CpuParams::default()));
+            let its: u64 = out.iterations.iter().map(|&i| i as u64).sum();
+            eprintln!("mean iterations {}", its as f64 / batch.len() as f64);
+        }
+    };
+    match work.as_str() {
+        "avg-s2-4" => avg(3, 4),
+        "avg-s3-4" => avg(4, 4),
+        "avg-s3-12" => avg(4, 12),
+        "interp-s3-12" => interp(4, 12, false),
+        "interp-s2-12" => interp(3, 12, false),
+        "interp-uniform-s3-12" => interp(4, 12, true),
+        "interp-uniform-s2-12" => interp(3, 12, true),
+        "samples-s3" => samples(4),
+        "samples-s2" => samples(3),
+        other => eprintln!("unknown workload {other}"),
+    }
+}
