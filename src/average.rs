@@ -514,9 +514,16 @@ pub(crate) fn solve<D: Dim>(
     let mut g = d.vector();
     let mut h = d.matrix();
     let m = weights.len();
-    let mut stack = [Angle::default(); 2 * SMALL_POINTS];
+    // Scratch for the angles, sized to the input: zeroing the 16-point
+    // buffers cost ~100 instructions per curve sample of 4 points.
+    let mut tiny = [Angle::default(); 8];
+    let mut stack: [Angle; 2 * SMALL_POINTS];
     let mut heap = Vec::new();
-    let (mut angles, mut angles_new) = if m <= SMALL_POINTS {
+    let (mut angles, mut angles_new) = if m <= 4 {
+        let (a, b) = tiny.split_at_mut(4);
+        (&mut a[..m], &mut b[..m])
+    } else if m <= SMALL_POINTS {
+        stack = [Angle::default(); 2 * SMALL_POINTS];
         let (a, b) = stack.split_at_mut(SMALL_POINTS);
         (&mut a[..m], &mut b[..m])
     } else {

@@ -14,7 +14,7 @@ use crate::batch::AverageBatch;
 use crate::cpu::{self, CpuParams};
 use crate::error::Result;
 use crate::gpu::{GpuEngine, GpuParams};
-use crate::interpolate::{interpolate, InterpolationParams};
+use crate::interpolate::{interpolate, InterpolationParams, Parametrization};
 use crate::random;
 
 /// One measured workload on one backend.
@@ -159,6 +159,7 @@ pub fn run(
     // Seed Table 1: single averages, one thread.
     for (dim, n, alg) in [
         (3, 4, Algorithm::A2),
+        (4, 4, Algorithm::A2),
         (4, 12, Algorithm::A2),
         (3, 4, Algorithm::A1),
         (4, 12, Algorithm::A1),
@@ -190,13 +191,31 @@ pub fn run(
         );
     }
 
-    // Seed Table 2: interpolation, one thread.
-    for (dim, n, samples) in [(4usize, 12usize, 0usize), (4, 12, 256)] {
+    // Seed Table 2: interpolation, one thread. Our default (chordal
+    // parameters, points within 60 degrees), then the authors' workload
+    // (Buss's SolveTriDiagSphere): uniform parameters, so that the inner
+    // points sit at the knots with weights 1/6, 2/3, 1/6, points within 55
+    // degrees; our ends are clamped (the curve starts and ends at the end
+    // points), theirs natural.
+    for (dim, n, samples, uniform) in [
+        (4usize, 12usize, 0usize, false),
+        (4, 12, 256, false),
+        (4, 12, 0, true),
+        (3, 12, 0, true),
+    ] {
         let mut rng = random::rng(11 + (dim * 100 + n) as u64);
+        let angle: f64 = if uniform { 55.0 } else { 60.0 };
         let inputs: Vec<Vec<Vec<f64>>> = (0..plan.interpolations)
-            .map(|_| random::path_around(&mut rng, dim, n, 60f64.to_radians()))
+            .map(|_| random::path_around(&mut rng, dim, n, angle.to_radians()))
             .collect();
-        let params = InterpolationParams::default();
+        let params = InterpolationParams {
+            parametrization: if uniform {
+                Parametrization::Uniform
+            } else {
+                Parametrization::Chordal
+            },
+            ..InterpolationParams::default()
+        };
         let times = time_runs(runs, || {
             for p in &inputs {
                 let it = interpolate(p, &params)?;
@@ -206,13 +225,16 @@ pub fn run(
             }
             Ok(())
         })?;
-        let name = if samples == 0 {
-            format!("interpolate {n} points, S^{}: control points", dim - 1)
-        } else {
-            format!(
+        let name = match (samples, uniform) {
+            (0, false) => format!("interpolate {n} points, S^{}: control points", dim - 1),
+            (0, true) => format!(
+                "interpolate {n} points, S^{}, uniform (authors' workload): control points",
+                dim - 1
+            ),
+            _ => format!(
                 "interpolate {n} points, S^{}: with {samples} curve points",
                 dim - 1
-            )
+            ),
         };
         push(row(&name, "cpu", cpu_one, inputs.len(), times), &mut rows);
     }

@@ -97,18 +97,23 @@ pub fn evaluate_curve_range(
 
 /// The last converged samples of the curve being swept, for warm starts.
 ///
-/// Evenly spaced samples `s(t_(j-3)), s(t_(j-2)), s(t_(j-1))` predict
-/// `s(t_j) ~ 3 s(t_(j-1)) - 3 s(t_(j-2)) + s(t_(j-3))` to `O(h^3)` (quadratic
-/// extrapolation; `h` the spacing), about `1e-9` rad for a thousand samples
-/// of a curve, so one Newton step usually lands on the rounding floor.
-/// Fewer samples, or explicit `(curve, t)` pairs (arbitrary order), warm
-/// start from the last sample alone.
+/// Evenly spaced samples `s(t_(j-4)) .. s(t_(j-1))` predict
+/// `s(t_j) ~ 4 s(t_(j-1)) - 6 s(t_(j-2)) + 4 s(t_(j-3)) - s(t_(j-4))` (cubic
+/// extrapolation, exact for cubic polynomials): inside a knot span of a
+/// cubic curve the error is the small fourth-order part of the spherical
+/// curve, about `1e-10` rad for a thousand samples of a curve, so one
+/// Newton step lands within rounding of the answer and the quadratic bound
+/// accepts it with no second evaluation (`average::solve`). Quadratic
+/// extrapolation left `1e-6` rad and needed two evaluations. Where the
+/// stencil straddles a knot (the third derivative jumps) the error is
+/// `O(h^3)` again, as before. Fewer samples, or explicit `(curve, t)` pairs
+/// (arbitrary order), warm start from the last sample alone.
 #[derive(Debug, Default)]
 struct History {
     curve: u32,
     even: bool,
     len: usize,
-    last: [[f64; 4]; 3],
+    last: [[f64; 4]; 4],
 }
 
 impl History {
@@ -116,13 +121,13 @@ impl History {
         if self.len == 0 || self.curve != curve || self.even != even {
             return None;
         }
-        let [a, b, c] = &self.last;
-        if !even || self.len < 3 {
+        let [a, b, c, d] = &self.last;
+        if !even || self.len < 4 {
             return Some(*a);
         }
         let mut q = [0.0; 4];
         for k in 0..4 {
-            q[k] = 3.0 * a[k] - 3.0 * b[k] + c[k];
+            q[k] = 4.0 * (a[k] + c[k]) - 6.0 * b[k] - d[k];
         }
         Some(q)
     }
@@ -137,8 +142,8 @@ impl History {
             self.curve = curve;
             self.even = even;
         }
-        self.last = [p, self.last[0], self.last[1]];
-        self.len = (self.len + 1).min(3);
+        self.last = [p, self.last[0], self.last[1], self.last[2]];
+        self.len = (self.len + 1).min(4);
     }
 }
 

@@ -200,11 +200,18 @@ impl SphereBSpline {
             for (i, &t) in ts.iter().enumerate() {
                 let warm = match (i, first_warm) {
                     (0, Some(w)) => w,
-                    _ if i >= 3 && evenly_spaced(&ts[i - 3..=i]) => {
-                        // Quadratic extrapolation, as in the CPU engine.
-                        let [a, b, c] = [&out[i - 1].point, &out[i - 2].point, &out[i - 3].point];
+                    _ if i >= 4 && evenly_spaced(&ts[i - 4..=i]) => {
+                        // Cubic extrapolation, as in the CPU engine (see
+                        // `cpu::History`): close enough that one Newton
+                        // step is accepted on the quadratic bound.
+                        let [a, b, c, e] = [
+                            &out[i - 1].point,
+                            &out[i - 2].point,
+                            &out[i - 3].point,
+                            &out[i - 4].point,
+                        ];
                         for k in 0..self.dim {
-                            predicted[k] = 3.0 * a[k] - 3.0 * b[k] + c[k];
+                            predicted[k] = 4.0 * (a[k] + c[k]) - 6.0 * b[k] - e[k];
                         }
                         Some(predicted.as_slice())
                     }

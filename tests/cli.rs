@@ -1193,8 +1193,8 @@ fn gpu_backend_is_used_and_agrees_with_the_cpu() {
 /// The CPU workloads of `sphspline bench`, by the start of their names, and
 /// how many rows each gives.
 const BENCH_CPU_WORKLOADS: [(&str, usize); 4] = [
-    ("one average, ", 4),
-    ("interpolate ", 2),
+    ("one average, ", 5),
+    ("interpolate ", 4),
     ("curve samples, ", 2),
     ("independent averages, ", 1),
 ];
