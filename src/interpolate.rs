@@ -394,11 +394,17 @@ fn solve_control_points<D: Dim>(
     let mut from_targets = lu.is_none();
     let mut work = NewtonWork::default();
     let mut iteration = 0;
+    // Whether ctrl is the result of a full (undamped) Newton step.
+    let mut full_newton = false;
     loop {
         let evaluated = (|| -> Result<f64> {
             let mut miss = 0.0f64;
             for i in 0..count {
-                warm.as_mut().copy_from_slice(&on_curve[i * n..(i + 1) * n]);
+                // After a full Newton step the curve passes through the
+                // targets up to the square of the last miss, so they are the
+                // better start; otherwise the last curve points are.
+                let from = if full_newton { targets } else { &on_curve[..] };
+                warm.as_mut().copy_from_slice(&from[i * n..(i + 1) * n]);
                 let sol = kernel
                     .eval(
                         &mut scratch,
@@ -437,6 +443,7 @@ fn solve_control_points<D: Dim>(
                     // Back to the accepted state, half the step.
                     iteration += 1;
                     b.alpha *= 0.5;
+                    full_newton = false;
                     ctrl.copy_from_slice(&b.ctrl);
                     on_curve.copy_from_slice(&b.on_curve);
                     apply_step(&mut ctrl, &b.step, b.alpha, n);
@@ -446,6 +453,7 @@ fn solve_control_points<D: Dim>(
                     // The Euclidean start is unusable: start from the targets.
                     iteration += 1;
                     from_targets = true;
+                    full_newton = false;
                     ctrl.copy_from_slice(targets);
                     on_curve.copy_from_slice(targets);
                     continue;
@@ -469,12 +477,14 @@ fn solve_control_points<D: Dim>(
             });
         }
         iteration += 1;
+        full_newton = false;
         if let Some(lu) = &lu {
             let newton = params.solver == Solver::Newton
                 && newton_step(d, lu, &ctrl, &on_curve, &mut resid, &mut work);
             if !newton {
                 lu.solve(&mut resid, n);
             }
+            full_newton = newton;
         }
         if let Some(b) = base.as_mut() {
             b.ctrl.copy_from_slice(&ctrl);
@@ -527,7 +537,21 @@ fn newton_step<D: Dim>(
         pts,
         ws,
         angles,
+        first_col,
+        first_row,
+        row_last,
+        col_last,
     } = work;
+    // The block profile: block row i is non-zero from block column
+    // first_col[i] on (the first basis function non-zero at t_i, or i), and
+    // block column j from block row first_row[j] on. Elimination without
+    // pivoting fills in only inside this envelope, so its loops run over
+    // it instead of the full band: for points at the knots of uniform
+    // knots (three basis functions per row) that is about half the band.
+    first_col.clear();
+    first_col.resize(count, usize::MAX);
+    first_row.clear();
+    first_row.resize(count, usize::MAX);
     m.clear();
     m.resize(size * width, 0.0);
     rhs.clear();
@@ -562,11 +586,15 @@ fn newton_step<D: Dim>(
             return false;
         }
         let mut used = 0;
+        first_col[i] = first_col[i].min(i);
+        first_row[i] = first_row[i].min(i);
         for j in lo..=hi {
             let w = lu.entry(i, j) / total;
             if w == 0.0 {
                 continue;
             }
+            first_col[i] = first_col[i].min(j);
+            first_row[j] = first_row[j].min(i);
             log_derivative(d, s_i, &ctrl[j * n..(j + 1) * n], &angles[used], dblock);
             used += 1;
             for a in 0..n {
@@ -582,6 +610,27 @@ fn newton_step<D: Dim>(
             }
         }
     }
+    // Elimination of column r touches rows r+1..=row_last[r] (those whose
+    // profile starts at or before r) and columns r+1..=col_last[r]; both are
+    // non-decreasing in r and within the band.
+    row_last.clear();
+    row_last.resize(size, 0);
+    col_last.clear();
+    col_last.resize(size, 0);
+    {
+        let mut i = 0;
+        let mut c = 0;
+        for r in 0..size {
+            while i + 1 < size && first_col[(i + 1) / n] * n <= r {
+                i += 1;
+            }
+            while c + 1 < size && first_row[(c + 1) / n] * n <= r {
+                c += 1;
+            }
+            row_last[r] = i.max(r).min(r + bw);
+            col_last[r] = c.max(r).min(r + bw);
+        }
+    }
     // Banded Gaussian elimination without pivoting. Row i's entries in
     // columns r+1..=last are contiguous in band storage, as are row r's.
     for r in 0..size {
@@ -589,9 +638,8 @@ fn newton_step<D: Dim>(
         if !(piv.abs() > 1e-12) {
             return false;
         }
-        let last = (r + bw).min(size - 1);
-        let len = last - r;
-        for i in r + 1..=last {
+        let len = col_last[r] - r;
+        for i in r + 1..=row_last[r] {
             let f = m[at(i, r)] / piv;
             if f == 0.0 {
                 continue;
@@ -609,7 +657,7 @@ fn newton_step<D: Dim>(
     }
     for r in (0..size).rev() {
         let mut v = rhs[r];
-        for c in r + 1..=(r + bw).min(size - 1) {
+        for c in r + 1..=col_last[r] {
             v -= m[at(r, c)] * rhs[c];
         }
         rhs[r] = v / m[at(r, r)];
@@ -630,6 +678,10 @@ struct NewtonWork {
     pts: Vec<f64>,
     ws: Vec<f64>,
     angles: Vec<Angle>,
+    first_col: Vec<usize>,
+    first_row: Vec<usize>,
+    row_last: Vec<usize>,
+    col_last: Vec<usize>,
 }
 
 /// The derivative of `l_s(p)` with respect to `p` (unit vectors), as an
