@@ -77,9 +77,8 @@ fn cases(seed: u64, per: usize) -> Vec<Case> {
             for k in 0..per {
                 let n = g.int(2, 16);
                 let (_, points) = g.cap(dim, n, spread);
-                let total: f64;
                 let mut weights = g.weights(n);
-                total = weights.iter().sum();
+                let total: f64 = weights.iter().sum();
                 weights.iter_mut().for_each(|w| *w /= total);
                 out.push(Case {
                     label: format!("dim {dim}, spread {spread:e} rad, {n} points, case {k}"),
