@@ -6,7 +6,7 @@
 //! solver beside the default Newton solver, which is how the default was chosen.
 
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion};
-use sphspline::{interpolate, AverageParams, InterpolationParams, Solver};
+use sphspline::{interpolate, AverageParams, InterpolationParams, Parametrization, Solver};
 
 mod support;
 
@@ -67,5 +67,34 @@ fn table2(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, table2);
+/// The authors' interpolation workload (Buss's `SolveTriDiagSphere`, as
+/// the performance issue describes it): 12 points in order along a path
+/// within 55 degrees of a centre, uniform parameters, so that the inner
+/// points sit at the knots (weights 1/6, 2/3, 1/6). Our ends are clamped
+/// (the curve starts and ends at the end points); theirs are natural.
+fn authors(c: &mut Criterion) {
+    let mut g = c.benchmark_group("interpolate-uniform");
+    for &dim in &[3usize, 4] {
+        let n = 12;
+        let mut rng = support::rng(11 + (dim * 100 + n) as u64);
+        let inputs: Vec<Vec<Vec<f64>>> = (0..32)
+            .map(|_| support::path_around(&mut rng, dim, n, 55f64.to_radians()))
+            .collect();
+        let params = InterpolationParams {
+            parametrization: Parametrization::Uniform,
+            ..Default::default()
+        };
+        let mut k = 0;
+        let id = format!("newton/S{}/{n}pts", dim - 1);
+        g.bench_function(BenchmarkId::from_parameter(id), |b| {
+            b.iter(|| {
+                k = (k + 1) % inputs.len();
+                black_box(interpolate(black_box(&inputs[k]), &params).unwrap())
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, table2, authors);
 criterion_main!(benches);

@@ -978,7 +978,9 @@ impl Evaluated {
 fn newton_step<D: Dim>(d: D, h: &mut D::Matrix, q: &[f64], g: &[f64], step: &mut [f64]) -> bool {
     let n = d.n();
     let a = D::flat(h);
-    // Lower-triangular factor L with L L^T = a, stored in the lower half.
+    // Lower-triangular factor L with L L^T = a, stored in the lower half;
+    // the diagonal holds 1 / L_jj, so that the factorisation and both
+    // triangular solves need n divisions instead of n (n + 3) / 2 + n.
     for j in 0..n {
         let mut diag = a[j * n + j];
         for k in 0..j {
@@ -987,14 +989,14 @@ fn newton_step<D: Dim>(d: D, h: &mut D::Matrix, q: &[f64], g: &[f64], step: &mut
         if !(diag > 1e-12) {
             return false;
         }
-        let l = diag.sqrt();
-        a[j * n + j] = l;
+        let inv = 1.0 / diag.sqrt();
+        a[j * n + j] = inv;
         for i in j + 1..n {
             let mut v = a[i * n + j];
             for k in 0..j {
                 v -= a[i * n + k] * a[j * n + k];
             }
-            a[i * n + j] = v / l;
+            a[i * n + j] = v * inv;
         }
     }
     for i in 0..n {
@@ -1002,14 +1004,14 @@ fn newton_step<D: Dim>(d: D, h: &mut D::Matrix, q: &[f64], g: &[f64], step: &mut
         for k in 0..i {
             v -= a[i * n + k] * step[k];
         }
-        step[i] = v / a[i * n + i];
+        step[i] = v * a[i * n + i];
     }
     for i in (0..n).rev() {
         let mut v = step[i];
         for k in i + 1..n {
             v -= a[k * n + i] * step[k];
         }
-        step[i] = v / a[i * n + i];
+        step[i] = v * a[i * n + i];
     }
     // The exact step is tangent; remove the rounding in the normal direction.
     let off = dot(step, q);
