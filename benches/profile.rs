@@ -32,6 +32,37 @@ fn main() {
         return;
     };
     let n: usize = n.parse().expect("N");
+    if args.get(2).is_some_and(|a| a.as_str() == "time") {
+        // Process CPU time (user + system, all threads) per call, from
+        // /proc/self/stat in clock ticks of 10 ms: on a machine shared with
+        // other jobs far steadier than wall time. 7 rounds of N calls (make
+        // a round take about half a second); the median round is printed.
+        let cpu = || -> f64 {
+            let s = std::fs::read_to_string("/proc/self/stat").expect("/proc/self/stat");
+            let f: Vec<&str> = s.rsplit(')').next().unwrap().split_whitespace().collect();
+            (f[11].parse::<f64>().unwrap() + f[12].parse::<f64>().unwrap()) / 100.0
+        };
+        let mut rounds: Vec<f64> = (0..7)
+            .map(|_| {
+                let t0 = cpu();
+                workload(work, n);
+                cpu() - t0
+            })
+            .collect();
+        rounds.sort_by(f64::total_cmp);
+        let per = |x: f64| x / n as f64 * 1e6;
+        println!(
+            "{work}: median CPU time {:.3} us per call (rounds of {n}: min {:.3}, max {:.3})",
+            per(rounds[3]),
+            per(rounds[0]),
+            per(rounds[6])
+        );
+        return;
+    }
+    workload(work, n);
+}
+
+fn workload(work: &str, n: usize) {
     let avg = |dim: usize, m: usize| {
         let mut rng = support::rng(7 + (dim * 100 + m) as u64);
         let inputs: Vec<(Vec<Vec<f64>>, Vec<f64>)> = (0..64)
@@ -79,7 +110,7 @@ fn main() {
             eprintln!("mean iterations {}", its as f64 / batch.len() as f64);
         }
     };
-    match work.as_str() {
+    match work {
         "avg-s2-4" => avg(3, 4),
         "avg-s3-4" => avg(4, 4),
         "avg-s3-12" => avg(4, 12),
