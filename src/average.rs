@@ -980,7 +980,7 @@ fn newton_step<D: Dim>(d: D, h: &mut D::Matrix, q: &[f64], g: &[f64], step: &mut
     let a = D::flat(h);
     // Lower-triangular factor L with L L^T = a, stored in the lower half;
     // the diagonal holds 1 / L_jj, so that the factorisation and both
-    // triangular solves need n divisions instead of n (n + 3) / 2 + n.
+    // triangular solves need n divisions instead of n (n + 3) / 2.
     for j in 0..n {
         let mut diag = a[j * n + j];
         for k in 0..j {
