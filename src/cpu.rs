@@ -101,12 +101,14 @@ pub fn evaluate_curve_range(
 /// `s(t_j) ~ 4 s(t_(j-1)) - 6 s(t_(j-2)) + 4 s(t_(j-3)) - s(t_(j-4))` (cubic
 /// extrapolation, exact for cubic polynomials): inside a knot span of a
 /// cubic curve the error is the small fourth-order part of the spherical
-/// curve, about `1e-10` rad for a thousand samples of a curve, so one
-/// Newton step lands within rounding of the answer and the quadratic bound
-/// accepts it with no second evaluation (`average::solve`). Quadratic
-/// extrapolation left `1e-6` rad and needed two evaluations. Where the
-/// stencil straddles a knot (the third derivative jumps) the error is
-/// `O(h^3)` again, as before. Fewer samples, or explicit `(curve, t)` pairs
+/// curve. For a thousand samples of the benchmark's 12-point curves the
+/// first Newton step (about the start's miss) was below `1e-9` rad for 80%
+/// of the samples and above `1e-8` for 6% (measured once), so one Newton
+/// step usually lands within rounding of the answer and the quadratic
+/// bound accepts it with no second evaluation (`average::solve`).
+/// Quadratic extrapolation missed by about `1e-6` rad and needed two
+/// evaluations. Where the stencil straddles a knot (the third derivative
+/// jumps) the error is `O(h^3)` again, as before. Fewer samples, or explicit `(curve, t)` pairs
 /// (arbitrary order), warm start from the last sample alone.
 #[derive(Debug, Default)]
 struct History {
