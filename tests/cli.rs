@@ -1294,8 +1294,8 @@ fn gpu_precision_f64_agrees_with_the_cpu_to_1e_15() {
 /// The CPU workloads of `sphspline bench`, by the start of their names, and
 /// how many rows each gives.
 const BENCH_CPU_WORKLOADS: [(&str, usize); 4] = [
-    ("one average, ", 4),
-    ("interpolate ", 2),
+    ("one average, ", 5),
+    ("interpolate ", 4),
     ("curve samples, ", 2),
     ("independent averages, ", 1),
 ];
