@@ -21,7 +21,10 @@ fn arg(name: &str, default: usize) -> usize {
     args.iter()
         .position(|a| a == name)
         .and_then(|i| args.get(i + 1))
-        .map(|v| v.parse().unwrap_or_else(|_| panic!("{name} {v}: not a count")))
+        .map(|v| {
+            v.parse()
+                .unwrap_or_else(|_| panic!("{name} {v}: not a count"))
+        })
         .unwrap_or(default)
 }
 
@@ -44,7 +47,8 @@ fn main() {
     println!(
         "SHADER_F64: {}, TIMESTAMP_QUERY: {}",
         gpu.supports_f64(),
-        gpu.features().contains(sphspline::wgpu::Features::TIMESTAMP_QUERY)
+        gpu.features()
+            .contains(sphspline::wgpu::Features::TIMESTAMP_QUERY)
     );
     println!("samples per run: {samples}; median of {runs} runs; error over the first {check}");
     println!();
@@ -53,8 +57,9 @@ fn main() {
     let per_curve = 1000;
     for dim in [3usize, 4] {
         let curves = samples.div_ceil(per_curve);
-        let batch: CurveBatch = sphspline::random::curve_batch(2024 + dim as u64, dim, curves, 12, 3, per_curve)
-            .expect("valid curves");
+        let batch: CurveBatch =
+            sphspline::random::curve_batch(2024 + dim as u64, dim, curves, 12, 3, per_curve)
+                .expect("valid curves");
         let small: CurveBatch = sphspline::random::curve_batch(
             2024 + dim as u64,
             dim,

@@ -13,7 +13,11 @@
 // above the floor, a step longer than POLISH_MAX_STEP, more than
 // POLISH_MAX_STEPS steps) is written UNDECIDED instead, and the host decides
 // the sample on the CPU: the polish never reports an answer it has not
-// brought to the CPU's stopping rule.
+// brought to the CPU's stopping rule. One difference, on purpose: where the
+// CPU returns a last Newton step's end point without evaluating it (its
+// quadratic-convergence bound already proves the rule met, see
+// `NEWTON_STEP_FACTOR`), the polish evaluates it and applies the rule: one
+// more evaluation, the same answer to rounding, and no bound to mirror.
 //
 // The support of each sample (its points and f64 weights, the B-spline
 // basis for curve samples, computed by the host exactly as the CPU engine

@@ -1,7 +1,8 @@
 //! What a caller asks of the engines: one [`Settings`] for both, the
 //! [`Backend`] requested and the [`UsedBackend`] that ran.
 //!
-//! The CPU engine computes in `f64`, the GPU engine in `f32`; one set of
+//! The CPU engine computes in `f64`, the GPU engine in `f32` (or `f32`
+//! polished in `f64`, [`Precision::F64`]); one set of
 //! knobs serves both, translated here ([`Settings::cpu_params`],
 //! [`Settings::gpu_params`]) so that no front end repeats the translation.
 

@@ -34,7 +34,13 @@
 //!   [`GpuEvenBlock`] per [`EVEN_BLOCK`] samples, so a step or none; explicit
 //!   pairs: binary search), the parameter (from the sample index, never
 //!   uploaded), the `degree + 1` Cox-de Boor weights, then the average;
-//! - `average.wgsl`: per point set, the average.
+//! - `average.wgsl`: per point set, the average;
+//! - `math64.wgsl`, `polish.wgsl` ([`Precision::F64`]): the crate's own
+//!   `f64` `atan2`, `sin`, `cos`, and a second pass in the same submission
+//!   that takes each converged `f32` answer through `f64` Newton steps over
+//!   the sample's support (basis weights computed on the host with the CPU's
+//!   `find_span`/`basis_funs`), to the CPU's stopping rule; what it cannot
+//!   finish goes to the CPU. Needs `SHADER_F64`.
 //!
 //! # Pipelines
 //! Each kernel is compiled per pipeline-overridable constants: `NEWTON`
@@ -66,7 +72,16 @@
 //! 16 control points up to 90 degrees apart, random clamped and unclamped
 //! knots), and with control points up to 160 degrees apart `2.3e-7` rad with
 //! A2 (`5.9e-7` with A1, whose error is about `tolerance / lambda_min(H)`);
-//! the floor is the rounding of the inputs to `f32`.
+//! the floor is the rounding of the inputs to `f32`. With
+//! [`Precision::F64`], at most `5.0e-16` rad from the CPU on curves and
+//! averages with spreads to 90 degrees and clusters down to `1e-8` rad
+//! (tests/gpu.rs, `gpu_f64_precision_matches_cpu_to_1e_15`).
+//!
+//! Inputs the `f32` kernels cannot represent (knots beyond the `f32` range
+//! or not resolved by their `(hi, lo)` pairs, explicit parameters whose
+//! rounding to `f32` moves them visibly within their span) are refused
+//! ([`check_representable`]); [`Backend::Auto`](crate::Backend::Auto) hands
+//! such batches to the CPU.
 
 use std::sync::{mpsc, Arc, Mutex};
 use std::time::{Duration, Instant};
