@@ -130,6 +130,28 @@ pub enum Error {
         index: usize,
     },
 
+    /// A data time of a fit is less than the one before it.
+    #[error("time {index} ({value}) is less than time {} ({previous}): times must be non-decreasing", index - 1)]
+    DecreasingTime {
+        /// Index of the offending time.
+        index: usize,
+        /// Its value.
+        value: f64,
+        /// The time before it.
+        previous: f64,
+    },
+
+    /// A fit has less data than the curve asked for needs.
+    #[error(
+        "the fit needs data of positive weight at {needed} distinct times or more, found {found}"
+    )]
+    TooFewPoints {
+        /// Distinct times needed.
+        needed: usize,
+        /// Distinct times found (or matched to control points).
+        found: usize,
+    },
+
     /// No GPU adapter could be found (or the `gpu` backend was asked for on
     /// a machine without one).
     #[error("no GPU adapter available: {0}")]

@@ -10,6 +10,7 @@ pub mod curve;
 pub(crate) mod dim;
 pub mod engine;
 pub mod error;
+pub mod fit;
 pub mod gpu;
 pub mod hemisphere;
 pub mod interpolate;
@@ -24,6 +25,7 @@ pub use bspline::KnotVector;
 pub use curve::SphereBSpline;
 pub use engine::{evaluate_averages, evaluate_curves, Backend, Engine, ValidationReport};
 pub use error::{Error, Result};
+pub use fit::{fit, ControlPoints, Fit, FitParams, FitReport, Smoothing};
 pub use interpolate::{
     interpolate, interpolate_at, Interpolant, InterpolationParams, Parametrization, Solver,
 };
