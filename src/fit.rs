@@ -139,8 +139,12 @@ pub const DEFAULT_OBJECTIVE_TOLERANCE: f64 = 1e-14;
 /// [`GCV_LOG_TOLERANCE`] decades.
 pub const GCV_DECADES: std::ops::RangeInclusive<i32> = -10..=3;
 
+/// Step tolerance (radians) of the solves inside the GCV search; the chosen
+/// `lambda` is then solved to [`FitParams::step_tolerance`].
+pub const GCV_STEP_TOLERANCE: f64 = 1e-7;
+
 /// Width, in decades of `lambda`, at which the GCV search stops.
-pub const GCV_LOG_TOLERANCE: f64 = 0.02;
+pub const GCV_LOG_TOLERANCE: f64 = 0.05;
 
 /// Knobs of [`fit`].
 #[derive(Debug, Clone, PartialEq)]
@@ -1395,20 +1399,21 @@ fn solve_lambda<D: Dim>(
             mu = if mu == 0.0 { 1e-6 } else { mu * 10.0 };
         };
         match accepted {
+            // The normal equations at hand are those of `state`.
             None => break,
             Some(done) => {
                 std::mem::swap(&mut state, &mut trial);
                 if done {
+                    if !assemble(d, problem, lambda, &state, work) {
+                        return Err(Error::IllPosed { margin: 0.0 }
+                            .at("fit: an average's Hessian is not positive definite"));
+                    }
                     break;
                 }
             }
         }
     }
     // Effective degrees of freedom at the solution, undamped.
-    if !assemble(d, problem, lambda, &state, work) {
-        return Err(Error::IllPosed { margin: 0.0 }
-            .at("fit: an average's Hessian is not positive definite"));
-    }
     work.total.combine(&work.data, &work.pen, 0.0);
     let size = work.total.n as f64;
     // tr(A^-1 J^T W J) directly, not m d - tr(A^-1 P): for large lambda
@@ -1457,7 +1462,10 @@ impl<D: Dim> GcvSearch<'_, D> {
     /// The GCV score at `scale * 10^e` from `from`, with the iterations spent.
     fn score(&self, e: f64, from: State, work: &mut Work) -> Option<(f64, State, usize)> {
         let lambda = self.scale * 10f64.powf(e);
-        let tol = self.params.step_tolerance.max(1e-9);
+        // The score needs far less than full accuracy: rss is stationary
+        // (an error e in the control points changes it by O(e^2)) and edf
+        // moves by O(e) relative.
+        let tol = self.params.step_tolerance.max(GCV_STEP_TOLERANCE);
         let solved = solve_lambda(
             self.d,
             self.kernel,
