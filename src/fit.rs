@@ -99,6 +99,7 @@ use crate::dim::{dispatch_dim, Dim};
 use crate::error::{Error, Result};
 use crate::hemisphere::{find_hemisphere, Hemisphere};
 use crate::interpolate::Parametrization;
+use crate::location::Location;
 use crate::sphere::{angle, cos_sinc, dot, log_map, norm};
 
 /// The control points of the fitted curve: how many, or the knots.
@@ -277,10 +278,10 @@ pub fn fit<P: AsRef<[f64]>>(
     let t = match times {
         Some(ts) => {
             if ts.len() != count {
-                return Err(Error::InvalidParameter(format!(
-                    "{count} points but {} times: the lengths must match",
-                    ts.len()
-                )));
+                return Err(Error::TimesMismatch {
+                    points: count,
+                    times: ts.len(),
+                });
             }
             if let Some(i) = ts.iter().position(|x| !x.is_finite()) {
                 return Err(Error::InvalidParams { index: i });
@@ -337,7 +338,8 @@ pub fn fit<P: AsRef<[f64]>>(
             let (lo, hi) = kv.domain();
             for (i, &ti) in t.iter().enumerate() {
                 if !(ti >= lo && ti <= hi) {
-                    return Err(Error::OutOfDomain { t: ti, lo, hi }.at(format!("data point {i}")));
+                    return Err(Error::OutOfDomain { t: ti, lo, hi }
+                        .at(Location::DataPoint { index: i, t: ti }));
                 }
             }
             kv
@@ -1327,8 +1329,7 @@ fn solve_lambda<D: Dim>(
     let mut last_big = f64::INFINITY;
     loop {
         if !assemble(d, problem, lambda, &state, work) {
-            return Err(Error::IllPosed { margin: 0.0 }
-                .at("fit: an average's Hessian is not positive definite"));
+            return Err(Error::SingularHessian.at("fit: the Hessian of an average on the curve"));
         }
         let accepted = loop {
             if iterations >= params.max_iterations {
@@ -1405,8 +1406,8 @@ fn solve_lambda<D: Dim>(
                 std::mem::swap(&mut state, &mut trial);
                 if done {
                     if !assemble(d, problem, lambda, &state, work) {
-                        return Err(Error::IllPosed { margin: 0.0 }
-                            .at("fit: an average's Hessian is not positive definite"));
+                        return Err(Error::SingularHessian
+                            .at("fit: the Hessian of an average on the curve"));
                     }
                     break;
                 }
@@ -1640,7 +1641,7 @@ fn run<D: Dim>(
         } else {
             let s = curve
                 .eval_with(t[i], None, &params.average)
-                .map_err(|e| e.at(format!("data point {i}")))?;
+                .map_err(|e| e.at(Location::DataPoint { index: i, t: t[i] }))?;
             residuals[i] = angle(&s.point, yi);
         }
     }
@@ -1682,8 +1683,8 @@ mod tests {
 
     /// A banded SPD matrix: a random band plus a dominant diagonal.
     fn spd(n: usize, bw: usize, seed: u64) -> Vec<Vec<f64>> {
-        use rand::Rng;
-        let mut rng = crate::random::rng(seed);
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
         let mut a = vec![vec![0.0; n]; n];
         for i in 0..n {
             for j in i.saturating_sub(bw)..i {

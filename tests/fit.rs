@@ -9,10 +9,9 @@ mod curve_support;
 mod support;
 
 use curve_support as cs;
-use sphspline::fit::roughness;
 use sphspline::{
-    fit, interpolate, ControlPoints, Error, Fit, FitParams, InterpolationParams, Smoothing,
-    SphereBSpline,
+    fit, interpolate, roughness, ControlPoints, Error, Fit, FitParams, InterpolationParams,
+    Location, Smoothing, SphereBSpline,
 };
 use support::{angle, dot, mat_vec, norm, unit, Gen};
 
@@ -548,7 +547,10 @@ fn fit_bad_input_is_a_located_error() {
     ));
     assert!(matches!(
         err(&y, Some(&t[1..]), None, &p),
-        Error::InvalidParameter(_)
+        Error::TimesMismatch {
+            points: 40,
+            times: 39
+        }
     ));
     // Weights: all zero, negative, not finite, wrong length.
     let mut w = vec![1.0; y.len()];
@@ -603,7 +605,8 @@ fn fit_bad_input_is_a_located_error() {
         },
     );
     assert!(
-        matches!(e.root(), Error::OutOfDomain { .. }) && e.to_string().contains("data point"),
+        matches!(e.root(), Error::OutOfDomain { .. })
+            && matches!(e.locations()[..], [Location::DataPoint { index: 36, .. }]),
         "{e}"
     );
     // Knobs.
