@@ -47,6 +47,10 @@ pub enum Command {
     /// Curves through given points (control points solved for), sampled.
     #[command(after_help = SHORT_HELP, after_long_help = INTERPOLATE_HELP)]
     Interpolate(InterpolateArgs),
+    /// Curves fitted to noisy data: least squares, or smoothing with a
+    /// weight chosen by cross-validation; sampled, with the residuals.
+    #[command(after_help = SHORT_HELP, after_long_help = FIT_HELP)]
+    Fit(FitArgs),
     /// Run a batch on the GPU and on the CPU and compare (exit 1 above
     /// --max-error, or without a GPU).
     #[command(after_help = SHORT_HELP, after_long_help = VALIDATE_HELP)]
@@ -262,6 +266,47 @@ pub struct InterpolateArgs {
     pub out: OutputArgs,
 }
 
+/// `sphspline fit`.
+#[derive(Debug, Clone, Args)]
+pub struct FitArgs {
+    /// JSON input file, or - for standard input.
+    #[arg(value_name = "INPUT", conflicts_with = "points")]
+    pub input: Option<PathBuf>,
+    /// The data as NPY, shape [n, d+1] (one curve) or [m, n, d+1] (instead
+    /// of INPUT).
+    #[arg(long, value_name = "Y.npy")]
+    pub points: Option<PathBuf>,
+    /// Time of each data point as NPY, shape [n] or [m, n], non-decreasing
+    /// (with --points; default: --parametrization).
+    #[arg(long, value_name = "T.npy", requires = "points")]
+    pub times: Option<PathBuf>,
+    /// Weight of each data point as NPY, shape [n] or [m, n], >= 0 (with
+    /// --points; default: all 1).
+    #[arg(long, value_name = "W.npy", requires = "points")]
+    pub weights: Option<PathBuf>,
+    /// Control points of each fitted curve (sets or overrides the input's
+    /// "control_points"; "knots" in the input are kept) [default: 10].
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    pub control_points: Option<u64>,
+    /// Smoothing weight lambda >= 0, or "auto" to choose it by generalised
+    /// cross-validation (sets or overrides the input's "smoothing")
+    /// [default: auto].
+    #[arg(long, value_name = "LAMBDA|auto", value_parser = super::fit::parse_smoothing)]
+    pub smoothing: Option<sphspline::Smoothing>,
+    /// How the times of the data are chosen when not given.
+    #[arg(long, value_enum, default_value_t = ParametrizationArg::Chordal)]
+    pub parametrization: ParametrizationArg,
+    #[command(flatten)]
+    #[allow(missing_docs)]
+    pub curve: CurveArgs,
+    #[command(flatten)]
+    #[allow(missing_docs)]
+    pub engine: EngineArgs,
+    #[command(flatten)]
+    #[allow(missing_docs)]
+    pub out: OutputArgs,
+}
+
 /// `sphspline validate`.
 #[derive(Debug, Clone, Args)]
 pub struct ValidateArgs {
@@ -402,6 +447,35 @@ in f32); curves in other dimensions are sampled on the CPU.
 Examples:
   echo '{"curves": [{"control_points": [[1,0,0],[0,1,0],[0,0,1]]}]}' | sphspline eval - --samples 3
   sphspline eval --control-points C.npy --samples 1000 --output S.npy"#;
+
+const FIT_HELP: &str = r#"Input (JSON): per curve the data "points", optionally their "times"
+(non-decreasing; default from "parametrization" or --parametrization, on [0, 1])
+and "weights" (>= 0, for example 1 / a95^2 for poles; default all 1); the curve:
+"control_points" (a count, default 10, on clamped knots evenly spaced over the
+times) or "knots", "degree" (default 3), "smoothing" (lambda >= 0, or "auto"
+for generalised cross-validation, the default), "closed" (only false for now);
+samples as for eval:
+  {"curves": [{"points": [[1, 0, 0], [0.8, 0.6, 0.05], [0.3, 0.95, -0.02], [0, 1, 0.1],
+               [-0.4, 0.9, 0.2]], "times": [0, 1, 2, 3, 4], "control_points": 4,
+               "smoothing": 1e-3}]}
+NPY: --points Y.npy [--times T.npy] [--weights W.npy], shapes [n, d+1], [n], [n]
+(one curve) or [m, n, d+1], [m, n], [m, n].
+
+The fit minimises sum_k w_k theta(s(t_k), y_k)^2 + lambda R over the control
+points, theta the angle in radians and R the roughness (second divided
+differences of the control points by the log map over the Greville abscissae:
+zero exactly for a geodesic at constant speed); see the library's `fit`.
+
+Output: as for eval (the fitted curve's degree, knots, control points and
+samples, which eval can resample), plus per curve "data" (each point's t,
+point, weight and residual in radians) and "fit" (lambda and whether GCV chose
+it, iterations, RMS and largest residual, roughness, objective, effective
+degrees of freedom, GCV score). CSV and NPY outputs hold the samples; a summary
+line per curve goes to standard error. --plot draws the data (dots), the fitted
+curve and its control points (circles).
+
+Bad input (too few points for the curve, times decreasing, all weights zero,
+data with no open hemisphere) is an error naming the curve and the point, exit 2."#;
 
 const INTERPOLATE_HELP: &str = r#"Input (JSON): the points each curve passes through, with "parametrization"
 (uniform, chordal, centripetal; default --parametrization) or "params" (the

@@ -9,7 +9,7 @@ use sphspline::{
 };
 
 use super::args::{
-    AverageArgs, BackendArg, Cli, Command, CurveArgs, EngineArgs, EvalArgs, InfoArgs,
+    AverageArgs, BackendArg, Cli, Command, CurveArgs, EngineArgs, EvalArgs, FitArgs, InfoArgs,
     InterpolateArgs, ParametrizationArg, ReportFormat, ValidateArgs,
 };
 use super::averages;
@@ -18,6 +18,7 @@ use super::bench;
 use super::curves::{self, Job, Settings};
 use super::demo;
 use super::error::{CliError, CliResult};
+use super::fit as fitting;
 use super::json::{Doc, Out};
 use super::output::{self, Target};
 
@@ -28,6 +29,7 @@ pub fn run(cli: Cli) -> CliResult {
         Command::Average(a) => average(&a),
         Command::Eval(a) => eval(&a),
         Command::Interpolate(a) => interpolate_cmd(&a),
+        Command::Fit(a) => fit_cmd(&a),
         Command::Validate(a) => validate(&a),
         Command::Info(a) => info(&a),
         Command::Bench(a) => bench::run(&a),
@@ -202,6 +204,61 @@ fn interpolate_cmd(a: &InterpolateArgs) -> CliResult {
         a.curve.plot.as_deref(),
         "sphspline interpolate",
     )
+}
+
+fn fit_cmd(a: &FitArgs) -> CliResult {
+    let target = Target::resolve(&a.out)?;
+    let s = settings(&a.curve, &a.engine, a.parametrization, false);
+    let mut params = sphspline::FitParams {
+        parametrization: parametrization(a.parametrization),
+        ..Default::default()
+    };
+    params.average.algorithm = s.average.algorithm;
+    if let Some(t) = a.engine.tolerance {
+        params.step_tolerance = t;
+    }
+    if let Some(m) = a.engine.max_iterations {
+        params.max_iterations = usize::try_from(m).unwrap_or(usize::MAX);
+    }
+    let f = fitting::FitSettings {
+        control_points: a
+            .control_points
+            .map(|n| usize::try_from(n).unwrap_or(usize::MAX)),
+        smoothing: a.smoothing,
+        params,
+    };
+    let jobs = match &a.points {
+        Some(p) => fitting::from_npy(p, a.times.as_deref(), a.weights.as_deref(), &s, &f)?,
+        None => {
+            let (name, text) = output::read_input(a.input.as_deref())?;
+            fitting::parse_json(&Doc::parse(&name, text)?, &s, &f)?
+        }
+    };
+    // The tolerance and cap are the fit's, not the samples'.
+    let mut engine = a.engine.clone();
+    engine.tolerance = None;
+    engine.max_iterations = None;
+    let s = Settings {
+        average: AverageParams {
+            algorithm: s.average.algorithm,
+            ..AverageParams::default()
+        },
+        ..s
+    };
+    finish_curves(
+        &jobs,
+        &s,
+        &engine,
+        &target,
+        a.curve.plot.as_deref(),
+        "sphspline fit",
+    )?;
+    for (i, j) in jobs.iter().enumerate() {
+        if let Some(f) = &j.fit {
+            eprintln!("{}", f.summary(i));
+        }
+    }
+    Ok(())
 }
 
 /// What `validate` compares.

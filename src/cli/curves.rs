@@ -85,6 +85,8 @@ pub struct Job {
     pub samples: Samples,
     /// For interpolated curves, how they were found.
     pub interp: Option<Interp>,
+    /// For fitted curves, the data and how well the curve fits it.
+    pub fit: Option<super::fit::FitInfo>,
 }
 
 /// The flags that shape curves, resolved.
@@ -125,9 +127,9 @@ enum Spec {
 
 /// Fields of an output curve, accepted and ignored on input so that the
 /// output of `eval`/`interpolate` can be fed back to `eval`.
-const OUTPUT_CURVE_FIELDS: &[&str] = &["interpolated", "iterations", "residual"];
+const OUTPUT_CURVE_FIELDS: &[&str] = &["interpolated", "iterations", "residual", "data", "fit"];
 
-fn parse_parametrization(doc: &Doc, v: &Value, at: &str) -> CliResult<Parametrization> {
+pub fn parse_parametrization(doc: &Doc, v: &Value, at: &str) -> CliResult<Parametrization> {
     match v.as_str() {
         Some("uniform") => Ok(Parametrization::Uniform),
         Some("chordal") | Some("chord") | Some("chord_length") => Ok(Parametrization::Chordal),
@@ -145,7 +147,7 @@ fn parse_parametrization(doc: &Doc, v: &Value, at: &str) -> CliResult<Parametriz
 /// help of `eval`): per-curve `sample_params`, per-curve `samples` (a count,
 /// which `--samples` overrides), top-level `sample_params`, then
 /// `--samples`, top-level `samples`, or [`DEFAULT_SAMPLES`].
-fn parse_samples(
+pub fn parse_samples(
     doc: &Doc,
     curve: &serde_json::Map<String, Value>,
     top: &serde_json::Map<String, Value>,
@@ -187,7 +189,7 @@ fn parse_samples(
     ))
 }
 
-fn top_and_curves(doc: &Doc) -> CliResult<(&serde_json::Map<String, Value>, &Vec<Value>)> {
+pub fn top_and_curves(doc: &Doc) -> CliResult<(&serde_json::Map<String, Value>, &Vec<Value>)> {
     let top = doc.object(&doc.root, "")?;
     doc.check_fields(
         top,
@@ -201,7 +203,11 @@ fn top_and_curves(doc: &Doc) -> CliResult<(&serde_json::Map<String, Value>, &Vec
     Ok((top, doc.array(curves, "\"curves\"")?))
 }
 
-fn degree_of(doc: &Doc, m: &serde_json::Map<String, Value>, at: &str) -> CliResult<Option<usize>> {
+pub fn degree_of(
+    doc: &Doc,
+    m: &serde_json::Map<String, Value>,
+    at: &str,
+) -> CliResult<Option<usize>> {
     m.get("degree")
         .map(|v| doc.count(v, &join(at, "\"degree\"")))
         .transpose()
@@ -445,6 +451,11 @@ fn build(name: &str, specs: Vec<Spec>, s: &Settings) -> CliResult<Vec<Job>> {
 }
 
 fn build_one(name: &str, i: usize, spec: Spec, s: &Settings) -> CliResult<Job> {
+    let job = build_curve(name, i, spec, s)?;
+    check_samples(name, i, job)
+}
+
+fn build_curve(name: &str, i: usize, spec: Spec, s: &Settings) -> CliResult<Job> {
     let lib = |e: Error| CliError::from_lib(name, &e.at(format!("curve {i}")));
     let job = match spec {
         Spec::Eval {
@@ -485,6 +496,7 @@ fn build_one(name: &str, i: usize, spec: Spec, s: &Settings) -> CliResult<Job> {
                 curve,
                 samples,
                 interp: None,
+                fit: None,
             }
         }
         Spec::Interpolate {
@@ -515,9 +527,15 @@ fn build_one(name: &str, i: usize, spec: Spec, s: &Settings) -> CliResult<Job> {
                     iterations: r.iterations,
                     residual: r.residual,
                 }),
+                fit: None,
             }
         }
     };
+    Ok(job)
+}
+
+/// Checks explicit sample parameters against the curve's domain.
+pub fn check_samples(name: &str, i: usize, job: Job) -> CliResult<Job> {
     if let Samples::At(ts) = &job.samples {
         let (lo, hi) = job.curve.domain();
         for (j, &t) in ts.iter().enumerate() {
@@ -714,7 +732,7 @@ pub fn evaluate_all(
 }
 
 /// A point as written: `[lat, lon]` with `latlon`, else as is.
-fn out_point(p: &[f64], latlon: bool) -> Out {
+pub fn out_point(p: &[f64], latlon: bool) -> Out {
     if latlon && p.len() == 3 {
         Out::nums(&xyz_to_latlon(p))
     } else {
@@ -884,6 +902,9 @@ pub fn to_json(jobs: &[Job], backend: &str, samples: &[CurveSamples], latlon: bo
                 fields.push(("iterations", Out::Int(ip.iterations as u64)));
                 fields.push(("residual", Out::Num(ip.residual)));
             }
+            if let Some(f) = &j.fit {
+                fields.extend(f.json_fields(latlon));
+            }
             Out::Obj(fields)
         })
         .collect();
@@ -934,6 +955,9 @@ pub fn plot_jobs(
             .map_err(|e| CliError::from_lib("plot", &e))?;
         if let Some(ip) = &j.interp {
             c.interpolated = ip.points.iter().map(|p| [p[0], p[1], p[2]]).collect();
+        }
+        if let Some(f) = &j.fit {
+            c.interpolated = f.plotted_points();
         }
         panel.curves.push(c);
     }

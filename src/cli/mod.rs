@@ -5,6 +5,7 @@
 //! - [`commands`]: each subcommand, from resolved flags to output;
 //! - [`averages`] and [`curves`]: reading, building, evaluating and writing
 //!   averages and curves;
+//! - [`fit`]: curves fitted to noisy data (`sphspline fit`);
 //! - [`demo`]: the built-in example;
 //! - [`bench`] and [`benchmark`]: short benchmarks on every available
 //!   backend, on seeded inputs from [`random`];
@@ -22,6 +23,7 @@ pub mod commands;
 pub mod curves;
 pub mod demo;
 pub mod error;
+pub mod fit;
 pub mod json;
 pub mod npy;
 pub mod output;

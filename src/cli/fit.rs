@@ -1,0 +1,399 @@
+//! `sphspline fit`: curves fitted to noisy data. Reads the data (JSON or
+//! NPY) into the library's [`FitParams`], calls [`sphspline::fit`], and hands
+//! the fitted curves to the writers of `eval` (samples, so that the output
+//! can be resampled), with the data, their residuals and the fit's report.
+
+use rayon::prelude::*;
+use serde_json::Value;
+
+use sphspline::{fit, ControlPoints, FitParams, FitReport, Smoothing, DEFAULT_CONTROL_POINTS};
+
+use super::curves::{
+    check_samples, degree_of, out_point, parse_parametrization, parse_samples, top_and_curves, Job,
+    Samples, Settings, DEFAULT_SAMPLES,
+};
+use super::error::{CliError, CliResult};
+use super::json::{join, latlon_to_xyz, Doc, Out};
+use super::npy::{self, Array};
+
+/// Data points drawn at most by `--plot` (evenly thinned beyond).
+const MAX_PLOTTED_DATA: usize = 2000;
+
+/// The data of a fitted curve and how well the curve fits them.
+#[derive(Debug, Clone)]
+pub struct FitInfo {
+    /// The time of each data point.
+    pub times: Vec<f64>,
+    /// The data points (unit vectors).
+    pub points: Vec<Vec<f64>>,
+    /// With `--latlon`, the points as given (`[lat, lon]`).
+    pub given: Option<Vec<Vec<f64>>>,
+    /// The weights (all 1 when none were given).
+    pub weights: Vec<f64>,
+    /// Angular residual of each point, radians.
+    pub residuals: Vec<f64>,
+    /// Whether `lambda` was chosen by GCV.
+    pub auto: bool,
+    /// The library's report.
+    pub report: FitReport,
+}
+
+impl FitInfo {
+    /// The output fields: `"data"` (time, point, weight, residual of each
+    /// data point) and `"fit"` (the report).
+    pub fn json_fields(&self, latlon: bool) -> Vec<(&'static str, Out)> {
+        let data = (0..self.times.len())
+            .map(|k| {
+                let point = match &self.given {
+                    Some(g) if latlon => Out::nums(&g[k]),
+                    _ => out_point(&self.points[k], latlon),
+                };
+                Out::Obj(vec![
+                    ("t", Out::Num(self.times[k])),
+                    ("point", point),
+                    ("weight", Out::Num(self.weights[k])),
+                    ("residual", Out::Num(self.residuals[k])),
+                ])
+            })
+            .collect();
+        let r = &self.report;
+        let report = Out::Obj(vec![
+            (
+                "smoothing",
+                Out::Str(if self.auto { "auto" } else { "fixed" }.into()),
+            ),
+            ("lambda", Out::Num(r.lambda)),
+            ("iterations", Out::Int(r.iterations as u64)),
+            ("total_iterations", Out::Int(r.total_iterations as u64)),
+            ("lambdas_tried", Out::Int(r.lambdas_tried as u64)),
+            ("rms_residual", Out::Num(r.rms_residual)),
+            ("max_residual", Out::Num(r.max_residual)),
+            ("rss", Out::Num(r.rss)),
+            ("roughness", Out::Num(r.roughness)),
+            ("objective", Out::Num(r.objective)),
+            ("effective_dof", Out::Num(r.effective_dof)),
+            ("gcv", Out::Num(r.gcv)),
+        ]);
+        vec![("data", Out::Arr(data)), ("fit", report)]
+    }
+
+    /// The data points to draw (at most [`MAX_PLOTTED_DATA`], evenly thinned).
+    pub fn plotted_points(&self) -> Vec<[f64; 3]> {
+        let step = self.points.len().div_ceil(MAX_PLOTTED_DATA).max(1);
+        self.points
+            .iter()
+            .step_by(step)
+            .map(|p| [p[0], p[1], p[2]])
+            .collect()
+    }
+
+    /// One line for standard error.
+    pub fn summary(&self, i: usize) -> String {
+        let r = &self.report;
+        format!(
+            "curve {i}: lambda {:.3e}{}, rms residual {:.3e} rad, max {:.3e} rad, \
+             effective dof {:.2}, {} iterations",
+            r.lambda,
+            if self.auto { " (GCV)" } else { "" },
+            r.rms_residual,
+            r.max_residual,
+            r.effective_dof,
+            r.total_iterations
+        )
+    }
+}
+
+/// The flags of `fit` beyond those of every curve command, resolved.
+#[derive(Debug, Clone)]
+pub struct FitSettings {
+    /// `--control-points`.
+    pub control_points: Option<usize>,
+    /// `--smoothing`.
+    pub smoothing: Option<Smoothing>,
+    /// `--tolerance` and `--max-iterations`, as the fit's step tolerance and cap.
+    pub params: FitParams,
+}
+
+/// One fit as read.
+struct Spec {
+    points: Vec<Vec<f64>>,
+    given: Option<Vec<Vec<f64>>>,
+    times: Option<Vec<f64>>,
+    weights: Option<Vec<f64>>,
+    params: FitParams,
+    samples: Samples,
+}
+
+/// `--smoothing`: `auto` or a number `>= 0`.
+pub fn parse_smoothing(s: &str) -> Result<Smoothing, String> {
+    if s.eq_ignore_ascii_case("auto") {
+        return Ok(Smoothing::Gcv);
+    }
+    match s.parse::<f64>() {
+        Ok(l) if l >= 0.0 && l.is_finite() => Ok(Smoothing::Fixed(l)),
+        _ => Err(format!(
+            "expected \"auto\" or a finite number >= 0, got \"{s}\""
+        )),
+    }
+}
+
+/// Reads `fit` input (see the command's help for the format).
+pub fn parse_json(doc: &Doc, s: &Settings, f: &FitSettings) -> CliResult<Vec<Job>> {
+    let (top, curves) = top_and_curves(doc)?;
+    let mut specs = Vec::with_capacity(curves.len());
+    for (i, c) in curves.iter().enumerate() {
+        let at = format!("curve {i}");
+        let m = doc.object(c, &at)?;
+        doc.check_fields(
+            m,
+            &at,
+            &[
+                "points",
+                "times",
+                "weights",
+                "control_points",
+                "knots",
+                "degree",
+                "smoothing",
+                "parametrization",
+                "closed",
+                "samples",
+                "sample_params",
+            ],
+            &[],
+        )?;
+        let pts = m
+            .get("points")
+            .ok_or_else(|| doc.err(&at, "missing field \"points\" (the data to fit)"))?;
+        let points = doc.points(pts, &at, "point", s.latlon)?;
+        let given = if s.latlon {
+            Some(doc.points(pts, &at, "point", false)?)
+        } else {
+            None
+        };
+        if let Some(v) = m.get("closed") {
+            match v {
+                Value::Bool(false) => {}
+                Value::Bool(true) => {
+                    return Err(doc.err(
+                        &at,
+                        "\"closed\": true is not supported yet: closed fitted curves come with \
+                         the closed curves of issue #11",
+                    ))
+                }
+                _ => return Err(doc.err(&join(&at, "\"closed\""), "expected true or false")),
+            }
+        }
+        if m.contains_key("times") && m.contains_key("parametrization") {
+            return Err(doc.err(
+                &at,
+                "give either \"times\" or \"parametrization\", not both",
+            ));
+        }
+        if m.contains_key("knots") && m.contains_key("control_points") {
+            return Err(doc.err(
+                &at,
+                "give either \"control_points\" (a count) or \"knots\", not both",
+            ));
+        }
+        let mut params = f.params.clone();
+        if let Some(v) = m.get("parametrization") {
+            params.parametrization = parse_parametrization(doc, v, &at)?;
+        }
+        if let Some(k) = degree_of(doc, m, &at)?.or(s.degree) {
+            params.degree = k;
+        }
+        // Knots in the input win; else --control-points overrides the
+        // input's count, as --samples does.
+        params.control_points = match (m.get("knots"), f.control_points, m.get("control_points")) {
+            (Some(v), _, _) => ControlPoints::Knots(doc.numbers(v, &join(&at, "\"knots\""))?),
+            (None, Some(n), _) => ControlPoints::Count(n),
+            (None, None, Some(v)) => {
+                ControlPoints::Count(doc.count(v, &join(&at, "\"control_points\""))?)
+            }
+            (None, None, None) => ControlPoints::Count(DEFAULT_CONTROL_POINTS),
+        };
+        params.smoothing = match (f.smoothing, m.get("smoothing")) {
+            (Some(sm), _) => sm,
+            (None, None) => Smoothing::Gcv,
+            (None, Some(Value::String(v))) => {
+                parse_smoothing(v).map_err(|e| doc.err(&join(&at, "\"smoothing\""), e))?
+            }
+            (None, Some(v)) => match doc.number(v, &join(&at, "\"smoothing\""))? {
+                l if l >= 0.0 && l.is_finite() => Smoothing::Fixed(l),
+                l => {
+                    return Err(doc.err(
+                        &join(&at, "\"smoothing\""),
+                        format!("expected \"auto\" or a finite number >= 0, got {l}"),
+                    ))
+                }
+            },
+        };
+        let times = m
+            .get("times")
+            .map(|v| doc.numbers(v, &join(&at, "\"times\"")))
+            .transpose()?;
+        let weights = m
+            .get("weights")
+            .map(|v| doc.numbers(v, &join(&at, "\"weights\"")))
+            .transpose()?;
+        specs.push(Spec {
+            points,
+            given,
+            times,
+            weights,
+            params,
+            samples: parse_samples(doc, m, top, &at, s.samples)?,
+        });
+    }
+    build(&doc.name, specs)
+}
+
+/// The points of one curve.
+type PointSet = Vec<Vec<f64>>;
+
+/// The point sets of an NPY array: shape `[n, d+1]` (one curve) or
+/// `[m, n, d+1]`; with `latlon` the last axis is `[lat, lon]`. Returns the
+/// points and the rows as given.
+fn npy_sets(a: &Array, name: &str, latlon: bool) -> CliResult<(Vec<PointSet>, Vec<PointSet>)> {
+    let (m, n, d) = match a.shape[..] {
+        [n, d] => (1, n, d),
+        [m, n, d] => (m, n, d),
+        _ => {
+            return Err(CliError::input(format!(
+                "{name}: expected data of shape [n, d+1] (one curve) or [m, n, d+1] (m curves), \
+                 got shape {:?}",
+                a.shape
+            )))
+        }
+    };
+    if latlon && d != 2 {
+        return Err(CliError::input(format!(
+            "{name}: with --latlon the last axis holds [latitude, longitude], so it must have \
+             length 2, got {d}"
+        )));
+    }
+    let mut sets = Vec::with_capacity(m);
+    let mut given = Vec::with_capacity(m);
+    for s in 0..m {
+        let rows: Vec<Vec<f64>> = (0..n)
+            .map(|p| a.data[(s * n + p) * d..(s * n + p + 1) * d].to_vec())
+            .collect();
+        sets.push(if latlon {
+            rows.iter()
+                .map(|x| latlon_to_xyz(x[0], x[1]).to_vec())
+                .collect()
+        } else {
+            rows.clone()
+        });
+        given.push(rows);
+    }
+    Ok((sets, given))
+}
+
+/// Per-point values (times or weights) of an NPY array: shape `[n]` for one
+/// curve, or `[m, n]`, matching the data.
+fn npy_values(path: &std::path::Path, m: usize, n: usize, what: &str) -> CliResult<Vec<Vec<f64>>> {
+    let a = npy::read(path)?;
+    let name = path.display().to_string();
+    let ok = match a.shape[..] {
+        [k] => m == 1 && k == n,
+        [mm, k] => mm == m && k == n,
+        _ => false,
+    };
+    if !ok {
+        return Err(CliError::input(format!(
+            "{name}: expected {what} of shape {} to match the data, got shape {:?}",
+            if m == 1 {
+                format!("[{n}] or [1, {n}]")
+            } else {
+                format!("[{m}, {n}]")
+            },
+            a.shape
+        )));
+    }
+    Ok(a.data
+        .chunks_exact(n.max(1))
+        .take(m)
+        .map(|r| r.to_vec())
+        .collect())
+}
+
+/// `fit --points Y.npy [--times T.npy] [--weights W.npy]`.
+pub fn from_npy(
+    points: &std::path::Path,
+    times: Option<&std::path::Path>,
+    weights: Option<&std::path::Path>,
+    s: &Settings,
+    f: &FitSettings,
+) -> CliResult<Vec<Job>> {
+    let name = points.display().to_string();
+    let (sets, given) = npy_sets(&npy::read(points)?, &name, s.latlon)?;
+    let (m, n) = (sets.len(), sets.first().map_or(0, |p| p.len()));
+    let times = times.map(|t| npy_values(t, m, n, "times")).transpose()?;
+    let weights = weights
+        .map(|w| npy_values(w, m, n, "weights"))
+        .transpose()?;
+    let mut params = f.params.clone();
+    params.control_points =
+        ControlPoints::Count(f.control_points.unwrap_or(DEFAULT_CONTROL_POINTS));
+    params.smoothing = f.smoothing.unwrap_or(Smoothing::Gcv);
+    if let Some(k) = s.degree {
+        params.degree = k;
+    }
+    let specs = sets
+        .into_iter()
+        .zip(given)
+        .enumerate()
+        .map(|(i, (points, g))| Spec {
+            points,
+            given: s.latlon.then_some(g),
+            times: times.as_ref().map(|t| t[i].clone()),
+            weights: weights.as_ref().map(|w| w[i].clone()),
+            params: params.clone(),
+            samples: Samples::Even(s.samples.unwrap_or(DEFAULT_SAMPLES)),
+        })
+        .collect();
+    build(&name, specs)
+}
+
+/// Fits every curve, in parallel; the error reported is that of the first
+/// bad curve.
+fn build(name: &str, specs: Vec<Spec>) -> CliResult<Vec<Job>> {
+    let results: Vec<CliResult<Job>> = specs
+        .into_par_iter()
+        .enumerate()
+        .map(|(i, spec)| {
+            let r = fit(
+                &spec.points,
+                spec.times.as_deref(),
+                spec.weights.as_deref(),
+                &spec.params,
+            )
+            .map_err(|e| CliError::from_lib(name, &e.at(format!("curve {i}"))))?;
+            let job = Job {
+                curve: r.curve,
+                samples: spec.samples,
+                interp: None,
+                fit: Some(FitInfo {
+                    times: r.times,
+                    points: spec
+                        .points
+                        .iter()
+                        .map(|p| {
+                            let l = p.iter().map(|x| x * x).sum::<f64>().sqrt();
+                            p.iter().map(|x| x / l).collect()
+                        })
+                        .collect(),
+                    given: spec.given,
+                    weights: spec.weights.unwrap_or_else(|| vec![1.0; spec.points.len()]),
+                    residuals: r.residuals,
+                    auto: spec.params.smoothing == Smoothing::Gcv,
+                    report: r.report,
+                }),
+            };
+            check_samples(name, i, job)
+        })
+        .collect();
+    results.into_iter().collect()
+}

@@ -1,0 +1,407 @@
+//! Integration tests of `sphspline fit`, spawning the built binary: the
+//! JSON contract against closed forms computed here (a geodesic at constant
+//! speed is fitted exactly at any smoothing; residuals are the angles from
+//! the curve's own samples to the data), NPY input against the same data as
+//! JSON, `--latlon`, `--plot`, the output fed back to `eval`, and every
+//! class of bad input with exit code 2 and a message naming the place.
+
+use std::io::Write;
+use std::path::Path;
+use std::process::{Command, Stdio};
+
+use serde_json::{json, Value};
+
+const BIN: &str = env!("CARGO_BIN_EXE_sphspline");
+
+struct Run {
+    code: i32,
+    stdout: String,
+    stderr: String,
+}
+
+impl Run {
+    fn json(&self) -> Value {
+        serde_json::from_str(&self.stdout).unwrap_or_else(|e| {
+            panic!(
+                "stdout is not JSON ({e}):\n{}\nstderr: {}",
+                self.stdout, self.stderr
+            )
+        })
+    }
+
+    fn ok(self) -> Self {
+        assert_eq!(
+            self.code, 0,
+            "exit code {}; stderr:\n{}",
+            self.code, self.stderr
+        );
+        self
+    }
+}
+
+/// Runs the binary (CPU backend) with `args`, feeding `stdin`.
+fn run(args: &[&str], stdin: &str) -> Run {
+    let mut child = Command::new(BIN)
+        .env("SPHSPLINE_BACKEND", "cpu")
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn sphspline");
+    let mut input = child.stdin.take().expect("stdin");
+    let text = stdin.to_string();
+    let writer = std::thread::spawn(move || {
+        let _ = input.write_all(text.as_bytes());
+    });
+    let out = child.wait_with_output().expect("wait");
+    writer.join().expect("stdin writer");
+    Run {
+        code: out.status.code().expect("exited normally"),
+        stdout: String::from_utf8(out.stdout).expect("UTF-8"),
+        stderr: String::from_utf8(out.stderr).expect("UTF-8"),
+    }
+}
+
+fn f(v: &Value) -> f64 {
+    v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
+}
+
+fn vecf(v: &Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap_or_else(|| panic!("not an array: {v}"))
+        .iter()
+        .map(f)
+        .collect()
+}
+
+fn norm(a: &[f64]) -> f64 {
+    a.iter().map(|x| x * x).sum::<f64>().sqrt()
+}
+
+/// Angle between two vectors, stable near 0 and pi: 2 atan2(|a-b|, |a+b|).
+fn angle(a: &[f64], b: &[f64]) -> f64 {
+    let (na, nb) = (norm(a), norm(b));
+    let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| x / na - y / nb).collect();
+    let s: Vec<f64> = a.iter().zip(b).map(|(x, y)| x / na + y / nb).collect();
+    2.0 * norm(&d).atan2(norm(&s))
+}
+
+/// The point at angle `a` on the equator.
+fn eq(a: f64) -> Vec<f64> {
+    vec![a.cos(), a.sin(), 0.0]
+}
+
+/// Little-endian f64 C-order NPY (version 1.0), written here.
+fn npy_write(path: &Path, shape: &[usize], data: &[f64]) {
+    let dims: String = shape.iter().map(|s| format!("{s}, ")).collect();
+    let mut header = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': ({dims}), }}");
+    while (10 + header.len() + 1) % 64 != 0 {
+        header.push(' ');
+    }
+    header.push('\n');
+    let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
+    bytes.extend((header.len() as u16).to_le_bytes());
+    bytes.extend(header.as_bytes());
+    for x in data {
+        bytes.extend(x.to_le_bytes());
+    }
+    std::fs::write(path, bytes).unwrap();
+}
+
+/// Noisy data along a curve that bends: angle `u` along the equator,
+/// latitude `0.3 sin(3 u)`, a deterministic "noise" of 0.01 rad.
+fn wiggly(n: usize) -> (Vec<f64>, Vec<Vec<f64>>) {
+    let t: Vec<f64> = (0..n).map(|i| i as f64 / (n - 1) as f64).collect();
+    let y = t
+        .iter()
+        .enumerate()
+        .map(|(i, &s)| {
+            let u = 1.5 * s;
+            let lat = 0.3 * (3.0 * u).sin() + 0.01 * ((i * 7919 % 13) as f64 / 6.0 - 1.0);
+            vec![lat.cos() * u.cos(), lat.cos() * u.sin(), lat.sin()]
+        })
+        .collect();
+    (t, y)
+}
+
+#[test]
+fn fit_json_recovers_a_constant_speed_geodesic_at_any_smoothing() {
+    let n = 25;
+    let times: Vec<f64> = (0..n).map(|i| 2.0 * i as f64 / (n - 1) as f64).collect();
+    let pts: Vec<Vec<f64>> = times.iter().map(|&t| eq(0.2 + 0.7 * t)).collect();
+    for smoothing in [json!(0.0), json!(1e-2), json!(100.0), json!("auto")] {
+        let input = json!({"curves": [{"points": pts, "times": times, "control_points": 7,
+                                       "smoothing": smoothing, "samples": 9}]});
+        let out = run(&["fit", "-"], &input.to_string()).ok().json();
+        let c = &out["curves"][0];
+        assert_eq!(c["degree"], 3);
+        assert_eq!(c["control_points"].as_array().unwrap().len(), 7);
+        assert_eq!(vecf(&c["knots"]).len(), 11);
+        for s in c["samples"].as_array().unwrap() {
+            let t = f(&s["t"]);
+            let e = angle(&vecf(&s["point"]), &eq(0.2 + 0.7 * t));
+            assert!(
+                e < 1e-10,
+                "smoothing {smoothing}: sample at t = {t} is {e:e} rad off"
+            );
+        }
+        let data = c["data"].as_array().unwrap();
+        assert_eq!(data.len(), n);
+        for d in data {
+            assert!(f(&d["residual"]) < 1e-10);
+            assert_eq!(f(&d["weight"]), 1.0);
+        }
+        let rep = &c["fit"];
+        assert!(f(&rep["max_residual"]) < 1e-10);
+        assert_eq!(
+            rep["smoothing"],
+            if smoothing == "auto" { "auto" } else { "fixed" }
+        );
+        if let Some(l) = smoothing.as_f64() {
+            assert_eq!(f(&rep["lambda"]), l);
+        }
+    }
+}
+
+#[test]
+fn fit_residuals_are_angles_from_the_curve_to_the_data() {
+    let (t, y) = wiggly(40);
+    let w: Vec<f64> = (0..40).map(|i| 1.0 + (i % 3) as f64).collect();
+    let input = json!({"curves": [{"points": y, "times": t, "weights": w, "control_points": 8,
+                                   "smoothing": 1e-4, "sample_params": t}]});
+    let run1 = run(&["fit", "-"], &input.to_string()).ok();
+    assert!(
+        run1.stderr.contains("curve 0: lambda 1.000e-4"),
+        "{}",
+        run1.stderr
+    );
+    let out = run1.json();
+    let c = &out["curves"][0];
+    let samples = c["samples"].as_array().unwrap();
+    let data = c["data"].as_array().unwrap();
+    let (mut rss, mut wsum, mut max) = (0.0, 0.0, 0.0f64);
+    for k in 0..40 {
+        assert_eq!(f(&samples[k]["t"]), t[k]);
+        let r = angle(&vecf(&samples[k]["point"]), &y[k]);
+        assert!((f(&data[k]["residual"]) - r).abs() < 1e-14, "point {k}");
+        assert_eq!(f(&data[k]["weight"]), w[k]);
+        rss += w[k] * r * r;
+        wsum += w[k];
+        max = max.max(r);
+    }
+    let rep = &c["fit"];
+    assert!((f(&rep["rss"]) - rss).abs() < 1e-13 * rss.max(1.0));
+    assert!((f(&rep["rms_residual"]) - (rss / wsum).sqrt()).abs() < 1e-13);
+    assert!((f(&rep["max_residual"]) - max).abs() < 1e-14);
+    // The objective is rss + lambda R.
+    let obj = f(&rep["rss"]) + 1e-4 * f(&rep["roughness"]);
+    assert!((f(&rep["objective"]) - obj).abs() < 1e-14 * obj);
+    assert!(f(&rep["effective_dof"]) > 4.0 && f(&rep["effective_dof"]) < 16.0);
+}
+
+#[test]
+fn fit_output_is_resampled_by_eval() {
+    let (t, y) = wiggly(30);
+    let input = json!({"curves": [{"points": y, "times": t, "control_points": 6, "samples": 5}]});
+    let out = run(&["fit", "-"], &input.to_string()).ok();
+    let again = run(&["eval", "-", "--samples", "5"], &out.stdout)
+        .ok()
+        .json();
+    let first = out.json();
+    for (a, b) in first["curves"][0]["samples"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(again["curves"][0]["samples"].as_array().unwrap())
+    {
+        assert_eq!(f(&a["t"]), f(&b["t"]));
+        assert!(angle(&vecf(&a["point"]), &vecf(&b["point"])) < 1e-15);
+    }
+}
+
+#[test]
+fn fit_npy_input_equals_json_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let (t, y) = wiggly(50);
+    let w: Vec<f64> = (0..50)
+        .map(|i| if i % 5 == 0 { 0.0 } else { 1.0 })
+        .collect();
+    let (py, pt, pw) = (
+        dir.path().join("y.npy"),
+        dir.path().join("t.npy"),
+        dir.path().join("w.npy"),
+    );
+    npy_write(&py, &[50, 3], &y.concat());
+    npy_write(&pt, &[50], &t);
+    npy_write(&pw, &[50], &w);
+    let args = [
+        "fit",
+        "--points",
+        py.to_str().unwrap(),
+        "--times",
+        pt.to_str().unwrap(),
+        "--weights",
+        pw.to_str().unwrap(),
+        "--control-points",
+        "9",
+        "--smoothing",
+        "auto",
+    ];
+    let a = run(&args, "").ok().json();
+    let input = json!({"curves": [{"points": y, "times": t, "weights": w, "control_points": 9,
+                                   "smoothing": "auto"}]});
+    let b = run(&["fit", "-"], &input.to_string()).ok().json();
+    let (ca, cb) = (&a["curves"][0], &b["curves"][0]);
+    assert_eq!(ca["fit"]["lambda"], cb["fit"]["lambda"]);
+    for (p, q) in ca["control_points"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(cb["control_points"].as_array().unwrap())
+    {
+        assert_eq!(vecf(p), vecf(q));
+    }
+    // Zero weights are reported, with the residual of the curve there.
+    assert_eq!(f(&ca["data"][5]["weight"]), 0.0);
+    assert!(f(&ca["data"][5]["residual"]) > 0.0);
+}
+
+#[test]
+fn fit_latlon_in_and_out() {
+    let lons: Vec<f64> = (0..20).map(|i| 10.0 + 3.0 * i as f64).collect();
+    let pts: Vec<Vec<f64>> = lons.iter().map(|&l| vec![0.0, l]).collect();
+    let input = json!({"curves": [{"points": pts, "control_points": 5, "smoothing": 1e-3,
+                                   "samples": 3}]});
+    let out = run(&["fit", "-", "--latlon"], &input.to_string())
+        .ok()
+        .json();
+    let c = &out["curves"][0];
+    // A constant-speed geodesic (the equator) by chord length: exact.
+    let s = c["samples"].as_array().unwrap();
+    for (k, want) in [(0, 10.0), (1, 38.5), (2, 67.0)] {
+        let p = vecf(&s[k]["point"]);
+        assert!(
+            p[0].abs() < 1e-9 && (p[1] - want).abs() < 1e-9,
+            "sample {k}: {p:?}"
+        );
+    }
+    assert_eq!(vecf(&c["data"][3]["point"]), vec![0.0, 19.0]);
+}
+
+#[test]
+fn fit_plot_draws_an_svg() {
+    let dir = tempfile::tempdir().unwrap();
+    let svg = dir.path().join("fit.svg");
+    let (t, y) = wiggly(30);
+    let input = json!({"curves": [{"points": y, "times": t, "control_points": 6}]});
+    let r = run(
+        &["fit", "-", "--plot", svg.to_str().unwrap()],
+        &input.to_string(),
+    )
+    .ok();
+    assert!(r.stderr.contains("wrote picture"), "{}", r.stderr);
+    let text = std::fs::read_to_string(&svg).unwrap();
+    assert!(
+        text.starts_with("<svg") || text.contains("<svg"),
+        "not an SVG"
+    );
+    // The data are drawn: one mark per point at least.
+    assert!(
+        text.matches("<circle").count() >= 30,
+        "{} circles",
+        text.matches("<circle").count()
+    );
+}
+
+#[test]
+fn fit_bad_input_exits_2_naming_the_place() {
+    let dir = tempfile::tempdir().unwrap();
+    let outfile = dir.path().join("out.json");
+    let o = outfile.to_str().unwrap();
+    let bad = |input: Value, needle: &str| {
+        let r = run(&["fit", "-", "-o", o], &input.to_string());
+        assert_eq!(r.code, 2, "{input}: exit {}; stderr {}", r.code, r.stderr);
+        assert!(
+            r.stderr.contains(needle),
+            "{input}: stderr {:?} lacks {needle:?}",
+            r.stderr
+        );
+        assert!(!outfile.exists(), "an output was written for bad input");
+    };
+    let (t, y) = wiggly(12);
+    bad(
+        json!({"curves": [{"points": y, "times": t, "control_points": 20, "smoothing": 0}]}),
+        "curve 0: the fit needs data of positive weight at 20 distinct times",
+    );
+    let mut tb = t.clone();
+    tb[4] = -1.0;
+    bad(
+        json!({"curves": [{"points": y, "times": tb}]}),
+        "curve 0: time 4 (-1) is less than time 3",
+    );
+    bad(
+        json!({"curves": [{"points": y, "weights": vec![0.0; 12]}]}),
+        "curve 0: the weights sum to zero",
+    );
+    let mut wb = vec![1.0; 12];
+    wb[7] = -2.0;
+    bad(
+        json!({"curves": [{"points": y, "weights": wb}]}),
+        "weight 7",
+    );
+    let ring: Vec<Vec<f64>> = (0..12)
+        .map(|i| eq(i as f64 * std::f64::consts::TAU / 12.0))
+        .collect();
+    bad(json!({"curves": [{"points": ring}]}), "open hemisphere");
+    bad(
+        json!({"curves": [{"points": y, "closed": true}]}),
+        "issue #11",
+    );
+    bad(
+        json!({"curves": [{"points": y, "smoothing": -1}]}),
+        "\"smoothing\"",
+    );
+    bad(
+        json!({"curves": [{"points": y, "smoothing": "often"}]}),
+        "\"smoothing\"",
+    );
+    bad(
+        json!({"curves": [{"points": y, "times": &t[1..]}]}),
+        "12 points but 11 times",
+    );
+    bad(
+        json!({"curves": [{"points": y, "knots": [0, 0, 0, 0, 0.5, 0.9, 0.9, 0.9, 0.9], "times": t}]}),
+        "data point 10 (t = 0.9090909090909091)",
+    );
+    bad(
+        json!({"curves": [{"points": y, "controlpoints": 5}]}),
+        "unknown field \"controlpoints\"",
+    );
+    bad(
+        json!({"curves": [{"points": y, "control_points": 5, "knots": [0, 1]}]}),
+        "not both",
+    );
+    // Flags and NPY shapes.
+    let r = run(&["fit", "-", "--smoothing", "-3"], "{}");
+    assert_eq!(r.code, 2);
+    let (py, pt) = (dir.path().join("y.npy"), dir.path().join("t.npy"));
+    npy_write(&py, &[12, 3], &y.concat());
+    npy_write(&pt, &[11], &t[1..]);
+    let r = run(
+        &[
+            "fit",
+            "--points",
+            py.to_str().unwrap(),
+            "--times",
+            pt.to_str().unwrap(),
+        ],
+        "",
+    );
+    assert_eq!(r.code, 2, "{}", r.stderr);
+    assert!(
+        r.stderr.contains("t.npy") && r.stderr.contains("[12]"),
+        "{}",
+        r.stderr
+    );
+}
