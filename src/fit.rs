@@ -69,10 +69,16 @@
 //! the diagonal) and solved by banded Cholesky. The start is the Euclidean
 //! version of the same problem in the tangent plane at the data's spherical
 //! mean (data mapped there by the log map, control points mapped back by the
-//! exp map). Iteration stops when the largest control-point step is at most
+//! exp map). Each trial step gets a second-order correction (see
+//! `second_order_correction`), which keeps steps along the curved set of
+//! near-geodesic control polygons long when `lambda` is large; a step is
+//! accepted when it does not raise `F` beyond `F`'s rounding error.
+//! Iteration stops when the largest control-point step is at most
 //! [`FitParams::step_tolerance`] radians, or when an accepted step lowers
-//! `F` by at most [`FitParams::objective_tolerance`] times `F` (the rounding
-//! floor).
+//! `F` by at most [`FitParams::objective_tolerance`] times `F` while the
+//! steps have stopped shrinking (the rounding floor). Very large `lambda`
+//! (past about `10^12` times the balance of [`GCV_DECADES`]) makes the normal
+//! equations singular in double precision, an error that says so.
 //!
 //! # Effective degrees of freedom and GCV
 //!
@@ -130,7 +136,8 @@ pub const DEFAULT_CONTROL_POINTS: usize = 10;
 pub const DEFAULT_STEP_TOLERANCE: f64 = 1e-12;
 
 /// Default objective tolerance: stop when an accepted step lowers the
-/// objective by at most this fraction of it (about the rounding floor).
+/// objective by at most this fraction of it and the steps no longer shrink
+/// (the rounding floor).
 pub const DEFAULT_OBJECTIVE_TOLERANCE: f64 = 1e-14;
 
 /// GCV evaluates `lambda = scale * 10^e` for each integer `e` in this range,
@@ -234,15 +241,40 @@ pub struct Fit {
 ///
 /// Errors: [`Error::Empty`], the point errors of the averages (with the
 /// point's index), [`Error::LengthMismatch`] (weights),
-/// [`Error::InvalidParameter`] (times of the wrong length, bad knobs),
+/// [`Error::TimesMismatch`] (times), [`Error::InvalidParameter`] (bad knobs,
+/// or normal equations singular in double precision),
 /// [`Error::InvalidParams`] (a non-finite time), [`Error::DecreasingTime`],
 /// [`Error::NonFiniteWeight`], [`Error::NegativeWeight`],
 /// [`Error::ZeroTotalWeight`], [`Error::TooFewPoints`] (less data than the
 /// curve needs; located at the first control point without data of its own
 /// when `lambda = 0`), [`Error::IllPosed`] (the points of positive weight do
 /// not lie in an open hemisphere), [`Error::OutOfDomain`] (a time outside
-/// the given knots' domain), [`Error::InvalidKnots`], and
-/// [`Error::NoConvergence`].
+/// the given knots' domain, located at the data point), [`Error::InvalidKnots`],
+/// [`Error::SingularHessian`], and [`Error::NoConvergence`].
+///
+/// ```
+/// use sphspline::{fit, ControlPoints, FitParams, Smoothing};
+///
+/// // Noisy samples of a quarter of the equator; a least-squares cubic.
+/// let times: Vec<f64> = (0..40).map(|i| i as f64 / 39.0).collect();
+/// let data: Vec<[f64; 3]> = times
+///     .iter()
+///     .enumerate()
+///     .map(|(i, &t)| {
+///         let a = 1.5 * t;
+///         [a.cos(), a.sin(), 0.01 * if i % 2 == 0 { 1.0 } else { -1.0 }]
+///     })
+///     .collect();
+/// let params = FitParams {
+///     control_points: ControlPoints::Count(6),
+///     smoothing: Smoothing::Fixed(0.0),
+///     ..FitParams::default()
+/// };
+/// let f = fit(&data, Some(&times), None, &params)?;
+/// assert!(f.report.rms_residual < 0.011);
+/// assert_eq!(f.report.effective_dof, 12.0); // 6 control points, 2 each
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 pub fn fit<P: AsRef<[f64]>>(
     points: &[P],
     times: Option<&[f64]>,
@@ -327,13 +359,17 @@ pub fn fit<P: AsRef<[f64]>>(
             KnotVector::new(u, degree, *m)?
         }
         ControlPoints::Knots(u) => {
-            let m = u.len().checked_sub(degree + 1).ok_or_else(|| {
-                Error::InvalidKnots(format!(
-                    "{} knots given; degree {degree} needs at least {}",
-                    u.len(),
-                    2 * degree + 2
-                ))
-            })?;
+            let m = u
+                .len()
+                .checked_sub(degree + 1)
+                .filter(|&m| m > degree)
+                .ok_or_else(|| {
+                    Error::InvalidKnots(format!(
+                        "{} knots given; degree {degree} needs at least {}",
+                        u.len(),
+                        2 * degree + 2
+                    ))
+                })?;
             let kv = KnotVector::new(u.clone(), degree, m)?;
             let (lo, hi) = kv.domain();
             for (i, &ti) in t.iter().enumerate() {
@@ -1509,7 +1545,7 @@ impl<D: Dim> GcvSearch<'_, D> {
         let Some((e_best, _, _)) = best else {
             return Err(Error::NoConvergence {
                 iterations: spent,
-                residual: f64::NAN,
+                residual: f64::INFINITY,
             }
             .at("fit: no smoothing weight on the GCV grid could be solved"));
         };

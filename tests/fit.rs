@@ -609,6 +609,17 @@ fn fit_bad_input_is_a_located_error() {
             && matches!(e.locations()[..], [Location::DataPoint { index: 36, .. }]),
         "{e}"
     );
+    // Too few knots for the degree.
+    let e = err(
+        &y,
+        Some(&t),
+        None,
+        &FitParams {
+            control_points: ControlPoints::Knots(vec![0.0, 0.0, 1.0, 1.0]),
+            ..p.clone()
+        },
+    );
+    assert!(matches!(e, Error::InvalidKnots(_)), "{e}");
     // Knobs.
     assert!(matches!(
         err(&y, Some(&t), None, &params(8, -1.0)),
