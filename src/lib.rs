@@ -39,6 +39,7 @@ internal!(
 
 mod arrays;
 pub(crate) mod dim;
+mod fit;
 mod location;
 mod many;
 mod settings;
@@ -63,6 +64,11 @@ pub use bspline::KnotVector;
 pub use curve::SphereBSpline;
 pub use engine::{evaluate_averages, evaluate_curves, Engine, ValidationReport};
 pub use error::{Error, Result};
+pub use fit::{
+    fit, roughness, ControlPoints, Fit, FitParams, FitReport, Smoothing, DEFAULT_CONTROL_POINTS,
+    DEFAULT_OBJECTIVE_TOLERANCE, DEFAULT_STEP_TOLERANCE, GCV_DECADES, GCV_LOG_TOLERANCE,
+    GCV_STEP_TOLERANCE,
+};
 pub use gpu::{DEFAULT_GPU_TOLERANCE, MAX_GPU_DEGREE};
 pub use hemisphere::{find_hemisphere, Hemisphere};
 pub use interpolate::{
