@@ -356,7 +356,9 @@ fn average_prepared<D: Dim>(
     }
     // The quick test (every point of non-zero weight on the positive side of
     // the Euclidean mean) settles nearly every input without Wolfe's algorithm.
-    let margin = MIN_MARGIN * norm(centre.as_ref());
+    // The rounding of `p . m` (a few ulps of the terms, `m` itself computed)
+    // is allowed for, so that a pass is conclusive even when `|m|` is tiny.
+    let margin = MIN_MARGIN * norm(centre.as_ref()) + (w.len() + n) as f64 * f64::EPSILON;
     let quick = points
         .chunks_exact(n)
         .zip(w)
