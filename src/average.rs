@@ -214,8 +214,9 @@ pub(crate) fn normalize_weights_into(weights: &[f64], out: &mut [f64]) -> Result
     if !(total > 0.0) {
         return Err(Error::ZeroTotalWeight);
     }
-    if !total.is_finite() {
-        // Finite weights whose sum overflows: rescale before summing.
+    if !(total.is_finite() && total >= f64::MIN_POSITIVE) {
+        // Finite weights whose sum overflows, or is subnormal (so that
+        // `1 / total` overflows): scale by the largest before summing.
         let big = weights.iter().fold(0.0f64, |m, &w| m.max(w));
         let total: f64 = weights.iter().map(|w| w / big).sum();
         out.iter_mut()
