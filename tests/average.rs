@@ -585,240 +585,7 @@ fn equal_weights_average_is_weighted_average_with_equal_weights() {
 // High-precision reference
 // ---------------------------------------------------------------------------
 
-mod reference {
-    //! The average in 192-bit arithmetic (`astro-float`): Newton's method on
-    //! `g(q) = sum_i w_i l_q(p_i) = 0`, falling back to the A1 step
-    //! `q <- exp_q(g)` whenever Newton fails to reduce `|g|`, until
-    //! `|g| < 1e-40`. Correctness rests only on the stopping test on `g`;
-    //! the Hessian just makes it fast (a wrong one would slow it down, not
-    //! change the answer).
-
-    use astro_float::{BigFloat, Consts, Radix, RoundingMode};
-
-    const P: usize = 192;
-    const RM: RoundingMode = RoundingMode::ToEven;
-
-    pub struct Reference {
-        cc: Consts,
-        pi: BigFloat,
-        half_pi: BigFloat,
-    }
-
-    fn num(x: f64) -> BigFloat {
-        BigFloat::from_f64(x, P)
-    }
-    fn add(a: &BigFloat, b: &BigFloat) -> BigFloat {
-        a.add(b, P, RM)
-    }
-    fn sub(a: &BigFloat, b: &BigFloat) -> BigFloat {
-        a.sub(b, P, RM)
-    }
-    fn mul(a: &BigFloat, b: &BigFloat) -> BigFloat {
-        a.mul(b, P, RM)
-    }
-    fn div(a: &BigFloat, b: &BigFloat) -> BigFloat {
-        a.div(b, P, RM)
-    }
-    fn dot(a: &[BigFloat], b: &[BigFloat]) -> BigFloat {
-        a.iter()
-            .zip(b)
-            .fold(num(0.0), |s, (x, y)| add(&s, &mul(x, y)))
-    }
-    fn norm(a: &[BigFloat]) -> BigFloat {
-        dot(a, a).sqrt(P, RM)
-    }
-    fn normalised(a: &[BigFloat]) -> Vec<BigFloat> {
-        let l = norm(a);
-        a.iter().map(|x| div(x, &l)).collect()
-    }
-    fn less(a: &BigFloat, b: &BigFloat) -> bool {
-        a.cmp(b).expect("comparison of non-NaN numbers") < 0
-    }
-
-    impl Reference {
-        pub fn new() -> Self {
-            let mut cc = Consts::new().expect("astro-float constants cache");
-            let pi = cc.pi(P, RM);
-            let half_pi = div(&pi, &num(2.0));
-            Reference { cc, pi, half_pi }
-        }
-
-        /// `atan2(y, x)` for `y >= 0`, in `[0, pi]`.
-        fn atan2(&mut self, y: &BigFloat, x: &BigFloat) -> BigFloat {
-            let ax = x.abs();
-            if !less(&ax, y) {
-                if x.is_zero() {
-                    return num(0.0);
-                }
-                let t = div(y, &ax).atan(P, RM, &mut self.cc);
-                if x.is_positive() {
-                    t
-                } else {
-                    sub(&self.pi, &t)
-                }
-            } else {
-                sub(&self.half_pi, &div(x, y).atan(P, RM, &mut self.cc))
-            }
-        }
-
-        /// Nearest `f64`, through a decimal string of ~58 digits.
-        fn round_to_f64(&mut self, x: &BigFloat) -> f64 {
-            let s = x.format(Radix::Dec, RM, &mut self.cc).expect("format");
-            s.parse::<f64>()
-                .unwrap_or_else(|e| panic!("cannot parse {s:?}: {e}"))
-        }
-
-        /// `exp_q(v)`, normalised.
-        fn exp(&mut self, q: &[BigFloat], v: &[BigFloat]) -> Vec<BigFloat> {
-            let a = norm(v);
-            if a.is_zero() {
-                return q.to_vec();
-            }
-            let c = a.cos(P, RM, &mut self.cc);
-            let s = div(&a.sin(P, RM, &mut self.cc), &a);
-            let out: Vec<BigFloat> = q
-                .iter()
-                .zip(v)
-                .map(|(qk, vk)| add(&mul(&c, qk), &mul(&s, vk)))
-                .collect();
-            normalised(&out)
-        }
-
-        /// `g(q)` and `H + q q^T` (row-major), with
-        /// `H = sum_i w_i [u_i u_i^T + theta_i cot theta_i (I - q q^T - u_i u_i^T)]`.
-        fn eval(
-            &mut self,
-            pts: &[Vec<BigFloat>],
-            ws: &[BigFloat],
-            q: &[BigFloat],
-        ) -> (Vec<BigFloat>, Vec<BigFloat>) {
-            let n = q.len();
-            let mut g = vec![num(0.0); n];
-            let mut h = vec![num(0.0); n * n];
-            let mut sum_tc = num(0.0);
-            for (p, w) in pts.iter().zip(ws) {
-                if w.is_zero() {
-                    continue;
-                }
-                let c = dot(p, q);
-                let r: Vec<BigFloat> = p
-                    .iter()
-                    .zip(q)
-                    .map(|(pk, qk)| sub(pk, &mul(&c, qk)))
-                    .collect();
-                let s2 = dot(&r, &r);
-                if s2.is_zero() {
-                    sum_tc = add(&sum_tc, w);
-                    continue;
-                }
-                let s = s2.sqrt(P, RM);
-                let theta = self.atan2(&s, &c);
-                let f = div(&theta, &s);
-                let wf = mul(w, &f);
-                for k in 0..n {
-                    g[k] = add(&g[k], &mul(&wf, &r[k]));
-                }
-                let tc = mul(&c, &f);
-                sum_tc = add(&sum_tc, &mul(w, &tc));
-                let a = div(&mul(w, &sub(&num(1.0), &tc)), &s2);
-                for i in 0..n {
-                    let ar = mul(&a, &r[i]);
-                    for j in 0..n {
-                        h[i * n + j] = add(&h[i * n + j], &mul(&ar, &r[j]));
-                    }
-                }
-            }
-            let one_minus = sub(&num(1.0), &sum_tc);
-            for i in 0..n {
-                for j in 0..n {
-                    h[i * n + j] = add(&h[i * n + j], &mul(&one_minus, &mul(&q[i], &q[j])));
-                }
-                h[i * n + i] = add(&h[i * n + i], &sum_tc);
-            }
-            (g, h)
-        }
-
-        /// Solves `h x = b` by Gaussian elimination with partial pivoting.
-        fn solve(h: &[BigFloat], b: &[BigFloat]) -> Option<Vec<BigFloat>> {
-            let n = b.len();
-            let mut m: Vec<Vec<BigFloat>> = (0..n)
-                .map(|i| {
-                    let mut row = h[i * n..(i + 1) * n].to_vec();
-                    row.push(b[i].clone());
-                    row
-                })
-                .collect();
-            for c in 0..n {
-                let p =
-                    (c..n).max_by(|&i, &j| m[i][c].abs().cmp(&m[j][c].abs()).unwrap().cmp(&0))?;
-                if m[p][c].is_zero() {
-                    return None;
-                }
-                m.swap(p, c);
-                let pivot = m[c].clone();
-                for (r, row) in m.iter_mut().enumerate() {
-                    if r != c {
-                        let f = div(&row[c], &pivot[c]);
-                        for (x, y) in row[c..].iter_mut().zip(&pivot[c..]) {
-                            *x = sub(x, &mul(&f, y));
-                        }
-                    }
-                }
-            }
-            Some((0..n).map(|i| div(&m[i][n], &m[i][i])).collect())
-        }
-
-        /// The spherical weighted average of the exact (normalised) inputs,
-        /// rounded to `f64`, and the number of iterations it took.
-        pub fn average(&mut self, points: &[Vec<f64>], weights: &[f64]) -> (Vec<f64>, usize) {
-            let pts: Vec<Vec<BigFloat>> = points
-                .iter()
-                .map(|p| normalised(&p.iter().map(|&x| num(x)).collect::<Vec<_>>()))
-                .collect();
-            let total = weights.iter().fold(num(0.0), |s, &w| add(&s, &num(w)));
-            let ws: Vec<BigFloat> = weights.iter().map(|&w| div(&num(w), &total)).collect();
-            let n = points[0].len();
-            let mut q = vec![num(0.0); n];
-            for (p, w) in pts.iter().zip(&ws) {
-                for k in 0..n {
-                    q[k] = add(&q[k], &mul(w, &p[k]));
-                }
-            }
-            q = normalised(&q);
-            let stop = num(1e-40);
-            let (mut g, mut h) = self.eval(&pts, &ws, &q);
-            let mut res = norm(&g);
-            for it in 0..500 {
-                if less(&res, &stop) {
-                    let out = q.iter().map(|x| self.round_to_f64(x)).collect();
-                    return (out, it);
-                }
-                let mut accepted = false;
-                if let Some(mut d) = Self::solve(&h, &g) {
-                    let off = dot(&d, &q);
-                    for k in 0..n {
-                        d[k] = sub(&d[k], &mul(&off, &q[k]));
-                    }
-                    let qn = self.exp(&q, &d);
-                    let (gn, hn) = self.eval(&pts, &ws, &qn);
-                    let rn = norm(&gn);
-                    if less(&rn, &res) {
-                        (q, g, h, res) = (qn, gn, hn, rn);
-                        accepted = true;
-                    }
-                }
-                if !accepted {
-                    q = self.exp(&q, &g);
-                    (g, h) = self.eval(&pts, &ws, &q);
-                    res = norm(&g);
-                }
-            }
-            panic!(
-                "high-precision reference did not converge: points {points:?} weights {weights:?}"
-            );
-        }
-    }
-}
+use support::reference;
 
 #[test]
 fn matches_high_precision_reference() {
@@ -1519,4 +1286,316 @@ fn a2_converges_quadratically() {
         "test construction: only {pairs} residual pairs checked"
     );
     println!("A2: {pairs} consecutive residual pairs, max r_(k+1) / r_k^2 = {worst:.3}");
+}
+
+// ---------------------------------------------------------------------------
+// Hard cases against the 192-bit reference: tight clusters, nearly
+// antipodal sets, sets just off a great circle, A1, extreme weights
+// ---------------------------------------------------------------------------
+
+#[test]
+fn clusters_of_1e_8_rad_match_the_reference_to_rounding() {
+    // Points within 1e-8 rad of a centre: the small-angle paths (theta /
+    // sin theta, the cot terms) carry the answer; it must be as accurate as
+    // the rounding of the inputs, a few ulps, with both algorithms.
+    let mut refc = reference::Reference::new();
+    let mut g = Gen::new(90);
+    let mut worst = [0.0f64; 2];
+    for &dim in &DIMS {
+        for radius in [1e-8, 1e-12] {
+            for _ in 0..12 {
+                let n = g.int(2, 12);
+                let (_, pts) = g.cap(dim, n, radius);
+                let w = g.weights(n);
+                let (r, _) = refc.average(&pts, &w);
+                for (slot, params) in [a2(), a1()].into_iter().enumerate() {
+                    let got = avg(&pts, &w, &params);
+                    let ctx = format!(
+                        "cluster of {radius:e} rad, dim {dim}, {:?}: {pts:?} {w:?}\n  reference {r:?}",
+                        params.algorithm
+                    );
+                    let err = assert_same_direction(&got.point, &r, 4.0 * EPS, &ctx);
+                    worst[slot] = worst[slot].max(err);
+                }
+            }
+        }
+    }
+    println!(
+        "clusters: max error A2 {:.3e}, A1 {:.3e} rad",
+        worst[0], worst[1]
+    );
+}
+
+/// A point of `S^(dim-1)` at angle `phi` on the great circle of the first
+/// two axes, rotated by `rot`.
+fn on_circle(rot: &[Vec<f64>], phi: f64) -> Vec<f64> {
+    let mut v = vec![0.0; rot.len()];
+    v[0] = phi.cos();
+    v[1] = phi.sin();
+    mat_vec(rot, &v)
+}
+
+#[test]
+fn nearly_antipodal_sets_are_well_posed_and_accurate() {
+    // Pairs pi - gap apart (gap down to 1e-8 rad), with and without points
+    // between them, on S^2 and S^3. The normalisation of the input alone
+    // (an ulp or so per coordinate) turns the plane of the pair by up to
+    // about eps / gap, so that is the accuracy the inputs allow: the
+    // tolerance is eps / gap (the largest error seen is about 0.4 of it).
+    let mut refc = reference::Reference::new();
+    let mut g = Gen::new(91);
+    let mut worst_ratio: f64 = 0.0;
+    for &dim in &[3usize, 4] {
+        for gap in [1e-4, 1e-6, 1e-8] {
+            for i in 0..6 {
+                let rot = g.rotation(dim);
+                let mut pts = vec![on_circle(&rot, 0.0), on_circle(&rot, PI - gap)];
+                let mut w = if i % 2 == 0 {
+                    vec![1.0, 1.0]
+                } else {
+                    vec![g.uniform(0.2, 1.0), g.uniform(0.2, 1.0)]
+                };
+                if i >= 4 {
+                    // Extra points on the same side, off the circle.
+                    for _ in 0..2 {
+                        let mid = on_circle(&rot, g.uniform(0.5, 2.5));
+                        pts.push(g.near(&mid, 0.3));
+                        w.push(g.uniform(0.1, 1.0));
+                    }
+                }
+                let (r, _) = refc.average(&pts, &w);
+                let tol = EPS / gap;
+                for params in [a2(), a1()] {
+                    let got = match weighted_average(&pts, &w, &params) {
+                        Ok(a) => a,
+                        Err(e) => panic!(
+                            "gap {gap:e}, dim {dim}, {:?}: {e} for {pts:?} {w:?}",
+                            params.algorithm
+                        ),
+                    };
+                    let ctx = format!(
+                        "gap {gap:e}, dim {dim}, {:?}, {pts:?} {w:?}\n  reference {r:?}",
+                        params.algorithm
+                    );
+                    let err = assert_same_direction(&got.point, &r, tol, &ctx);
+                    worst_ratio = worst_ratio.max(err / tol);
+                }
+            }
+        }
+    }
+    println!("nearly antipodal: max error/tolerance {worst_ratio:.3}");
+}
+
+/// The smallest eigenvalue of the Hessian of `f` on the tangent plane at
+/// `q`, `H = sum_i w_i [u_i u_i^T + theta_i cot theta_i (P - u_i u_i^T)]`
+/// (normalised weights), computed here: the matrix in ambient coordinates
+/// plus `q q^T` times a large shift (so the normal direction is not the
+/// smallest), then cyclic Jacobi rotations.
+fn hessian_lambda_min(points: &[Vec<f64>], weights: &[f64], q: &[f64]) -> f64 {
+    let n = q.len();
+    let total: f64 = weights.iter().sum();
+    let mut h = vec![vec![0.0; n]; n];
+    for (p, &w) in points.iter().zip(weights) {
+        let p = unit(p);
+        let c = dot(&p, q);
+        let r: Vec<f64> = p.iter().zip(q).map(|(pk, qk)| pk - c * qk).collect();
+        let s = norm(&r);
+        let theta = s.atan2(c);
+        let tc = if s == 0.0 { 1.0 } else { theta * c / s };
+        let u: Vec<f64> = if s == 0.0 {
+            vec![0.0; n]
+        } else {
+            r.iter().map(|x| x / s).collect()
+        };
+        for i in 0..n {
+            for j in 0..n {
+                let proj = if i == j { 1.0 } else { 0.0 } - q[i] * q[j];
+                h[i][j] += w / total * (u[i] * u[j] + tc * (proj - u[i] * u[j]));
+            }
+        }
+    }
+    for i in 0..n {
+        for j in 0..n {
+            h[i][j] += 10.0 * q[i] * q[j];
+        }
+    }
+    for _sweep in 0..50 {
+        for p in 0..n {
+            for r in p + 1..n {
+                if h[p][r].abs() < 1e-300 {
+                    continue;
+                }
+                let theta = (h[r][r] - h[p][p]) / (2.0 * h[p][r]);
+                let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+                let t = if theta == 0.0 { 1.0 } else { t };
+                let c = 1.0 / (t * t + 1.0).sqrt();
+                let s = t * c;
+                for row in h.iter_mut() {
+                    let (a, b) = (row[p], row[r]);
+                    row[p] = c * a - s * b;
+                    row[r] = s * a + c * b;
+                }
+                let (hp, hr) = (h[p].clone(), h[r].clone());
+                for k in 0..n {
+                    h[p][k] = c * hp[k] - s * hr[k];
+                    h[r][k] = s * hp[k] + c * hr[k];
+                }
+            }
+        }
+    }
+    (0..n).map(|i| h[i][i]).fold(f64::INFINITY, f64::min)
+}
+
+#[test]
+fn sets_just_off_a_great_sphere_are_well_posed_and_accurate() {
+    // Points 1e-10 rad (or 1e-8) to one side of a great sphere (a great
+    // circle on S^2), in directions along it that surround its centre,
+    // with roughly equal weights: the hull passes 1e-10 from the origin,
+    // the only hemisphere is the one on that side (the issue's "three
+    // points 1e-10 rad above a great circle"), and the average lies near
+    // its pole, where every point is about pi/2 away and the Hessian is
+    // about the weighted covariance of the directions: well posed and
+    // well conditioned. The tolerance uses the Hessian's smallest
+    // eigenvalue computed here (the kappa bound of the module notes is
+    // useless at pi/2).
+    let mut refc = reference::Reference::new();
+    let mut g = Gen::new(92);
+    let mut worst: f64 = 0.0;
+    for &dim in &[3usize, 4] {
+        for lift in [1e-8f64, 1e-10, -1e-10] {
+            for _ in 0..6 {
+                let rot = g.rotation(dim);
+                // Directions in the great sphere: perturbed regular
+                // polygon (S^2) or tetrahedron / octahedron (S^3).
+                let dirs: Vec<Vec<f64>> = if dim == 3 {
+                    let n = g.int(3, 5);
+                    (0..n)
+                        .map(|i| {
+                            let l = 2.0 * PI * i as f64 / n as f64 + g.uniform(-0.3, 0.3);
+                            vec![l.cos(), l.sin()]
+                        })
+                        .collect()
+                } else {
+                    let s = 1.0 / 3f64.sqrt();
+                    let base: Vec<Vec<f64>> = if g.uniform(0.0, 1.0) < 0.5 {
+                        vec![
+                            vec![s, s, s],
+                            vec![s, -s, -s],
+                            vec![-s, s, -s],
+                            vec![-s, -s, s],
+                        ]
+                    } else {
+                        (0..6)
+                            .map(|i| {
+                                let mut v = vec![0.0; 3];
+                                v[i / 2] = if i % 2 == 0 { 1.0 } else { -1.0 };
+                                v
+                            })
+                            .collect()
+                    };
+                    base.iter()
+                        .map(|b| {
+                            let j = g.gaussian(3);
+                            unit(
+                                &b.iter()
+                                    .zip(&j)
+                                    .map(|(x, e)| x + 0.1 * e)
+                                    .collect::<Vec<_>>(),
+                            )
+                        })
+                        .collect()
+                };
+                let n = dirs.len();
+                let w: Vec<f64> = (0..n).map(|_| g.uniform(0.8, 1.2)).collect();
+                let mut pole = vec![0.0; dim];
+                pole[dim - 1] = lift.signum();
+                let pole = mat_vec(&rot, &pole);
+                let pts: Vec<Vec<f64>> = dirs
+                    .iter()
+                    .map(|d| {
+                        let mut v: Vec<f64> = d.iter().map(|x| lift.cos() * x).collect();
+                        v.push(lift.sin());
+                        mat_vec(&rot, &v)
+                    })
+                    .collect();
+                let (r, _) = refc.average_from(&pts, &w, Some(&pole));
+                assert!(
+                    dot(&r, &pole) > 0.5,
+                    "test construction: reference far from the pole"
+                );
+                let lambda = hessian_lambda_min(&pts, &w, &r);
+                assert!(lambda > 0.05, "test construction: lambda_min {lambda}");
+                for params in [a2(), a1()] {
+                    let got = match weighted_average(&pts, &w, &params) {
+                        Ok(a) => a,
+                        Err(e) => panic!("lift {lift:e}, dim {dim}, {:?}: {e}", params.algorithm),
+                    };
+                    let tol = 2.0 * RESIDUAL_BUDGET / lambda.min(1.0);
+                    let ctx = format!(
+                        "lift {lift:e}, dim {dim}, {:?}, lambda_min {lambda:.3}, {pts:?} {w:?}\n  reference {r:?}",
+                        params.algorithm
+                    );
+                    worst = worst.max(assert_same_direction(&got.point, &r, tol, &ctx));
+                }
+            }
+        }
+    }
+    println!("just off a great sphere: max error {worst:.3e} rad");
+}
+
+#[test]
+fn a1_matches_high_precision_reference() {
+    // A1 stops at a residual of 1e-15; its linear rate leaves it up to
+    // kappa times that from the average.
+    let mut refc = reference::Reference::new();
+    let mut worst = by_dim();
+    for (i, c) in cases(93, 12).iter().enumerate() {
+        let (r, _) = refc.average(&c.points, &c.weights);
+        let got = avg(&c.points, &c.weights, &a1());
+        let k = kappa(&c.points, &c.weights, &r);
+        let tol = RESIDUAL_BUDGET * k.max(1.0);
+        let ctx = format!(
+            "A1 vs 192-bit reference (kappa {k:.3}, {} iterations), {}\n  reference {r:?}",
+            got.iterations,
+            c.label(i)
+        );
+        let err = assert_same_direction(&got.point, &r, tol, &ctx);
+        slot(&mut worst, c.dim).see(err, tol, k);
+    }
+    report("A1 vs 192-bit reference", &worst);
+}
+
+#[test]
+fn subnormal_and_huge_weights_work() {
+    // Weights are scaled by their largest before normalising, so weights of
+    // 1e-310 (subnormal, whose reciprocal sum overflows) and of 1e308
+    // (whose sum overflows) give the average of the weights' ratios,
+    // checked against the 192-bit reference of the same (exact) weights.
+    let mut refc = reference::Reference::new();
+    for (i, c) in cases(94, 3).iter().enumerate() {
+        for scale in [1e-310, 5e-324 * 1e6, 1e308] {
+            let w: Vec<f64> = c.weights.iter().map(|x| x * scale).collect();
+            assert!(w.iter().all(|x| *x > 0.0 && x.is_finite()));
+            let (r, _) = refc.average(&c.points, &w);
+            for params in [a2(), a1()] {
+                let got = match weighted_average(&c.points, &w, &params) {
+                    Ok(a) => a,
+                    Err(e) => panic!("weights x {scale:e}, {:?}: {e}", params.algorithm),
+                };
+                let k = kappa(&c.points, &w, &r);
+                let ctx = format!(
+                    "weights x {scale:e}, {:?}, {}",
+                    params.algorithm,
+                    c.label(i)
+                );
+                assert_same_direction(&got.point, &r, 2.0 * RESIDUAL_BUDGET * k.max(1.0), &ctx);
+            }
+        }
+    }
+    // The smallest weights there are: the answer is their ratio's.
+    let pts = [vec![1.0, 0.0, 0.0], vec![0.0, 1.0, 0.0]];
+    let tiny = 5e-324;
+    let q = avg(&pts, &[tiny, tiny], &a2()).point;
+    let h = std::f64::consts::FRAC_1_SQRT_2;
+    assert_same_direction(&q, &[h, h, 0.0], 4.0 * EPS, "weights 5e-324, 5e-324");
 }

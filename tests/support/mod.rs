@@ -2,10 +2,14 @@
 //! point sets on `S^d`, random weights and rotations, and assertions that
 //! print both sides, the tolerance and the difference when they fail.
 //!
+//! `reference` holds the 192-bit references (averages, curves, velocities).
+//!
 //! Nothing here calls into `sphspline`: the helpers are independent of the
 //! code under test, so that tests never compare the crate against itself.
 
 #![allow(dead_code)]
+
+pub mod reference;
 
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
