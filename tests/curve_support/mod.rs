@@ -256,3 +256,59 @@ pub fn safe_step(k: usize, max: f64) -> f64 {
     let half = k.div_ceil(2).max(1) as f64;
     max.min(85f64.to_radians() / half)
 }
+
+/// `N_(j,k)'(t) = k N_(j,k-1)(t) / (u_(j+k) - u_j) - k N_(j+1,k-1)(t) /
+/// (u_(j+k+1) - u_(j+1))` (terms with a zero denominator dropped), from
+/// [`cox_de_boor`]: the derivative of the span's polynomial piece.
+pub fn basis_derivative(knots: &[f64], j: usize, k: usize, t: f64) -> f64 {
+    if k == 0 {
+        return 0.0;
+    }
+    let kf = k as f64;
+    let mut v = 0.0;
+    let d1 = knots[j + k] - knots[j];
+    if d1 > 0.0 {
+        v += kf * cox_de_boor(knots, j, k - 1, k, t) / d1;
+    }
+    let d2 = knots[j + k + 1] - knots[j + 1];
+    if d2 > 0.0 {
+        v -= kf * cox_de_boor(knots, j + 1, k - 1, k, t) / d2;
+    }
+    v
+}
+
+/// Condition numbers of a curve's velocity `s' = H^(-1) sum_j N_j' l_s(p_j)`
+/// at `t` (span from [`span_of`]), from quantities computed here: `kappa =
+/// 1 / sum_j N_j min(1, theta_j cot theta_j)` (a bound on `|H^(-1)|`, see
+/// tests/average.rs) and `drive = sum_j |N_j'| theta_j`, the size of the
+/// right-hand side before cancellation. An `f64` evaluation errs by a few
+/// ulps of each term: about `eps kappa (drive + |s'|)` from the right-hand
+/// side and `H`, times `kappa` again through the position error.
+pub fn velocity_conditioning(
+    points: &[Vec<f64>],
+    knots: &[f64],
+    k: usize,
+    t: f64,
+    s: &[f64],
+) -> (f64, f64) {
+    let span = span_of(knots, k, t);
+    let mut lambda = 0.0;
+    let mut drive = 0.0;
+    for (j, p) in points.iter().enumerate().take(span + 1).skip(span - k) {
+        let theta = angle_between_units(p, s);
+        let tc = if theta == 0.0 {
+            1.0
+        } else {
+            theta / theta.tan()
+        };
+        lambda += cox_de_boor(knots, j, k, k, t) * tc.min(1.0);
+        drive += basis_derivative(knots, j, k, t).abs() * theta;
+    }
+    (1.0 / lambda, drive)
+}
+
+fn angle_between_units(a: &[f64], b: &[f64]) -> f64 {
+    let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| x - y).collect();
+    let s: Vec<f64> = a.iter().zip(b).map(|(x, y)| x + y).collect();
+    2.0 * norm(&d).atan2(norm(&s))
+}
