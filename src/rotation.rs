@@ -108,6 +108,15 @@ impl RotationSpline {
 mod tests {
     use super::*;
 
+    /// The angle of the rotation taking `b` to `a`:
+    /// `4 atan2(|a - b|, |a + b|)` with the signs aligned, accurate to
+    /// rounding at every angle (unlike `acos` of the dot product, whose
+    /// test `|a . b| > 1 - 1e-14` lets through 1.4e-7 rad).
+    fn rotation_distance(a: DQuat, b: DQuat) -> f64 {
+        let b = if a.dot(b) < 0.0 { -b } else { b };
+        4.0 * (a - b).length().atan2((a + b).length())
+    }
+
     #[test]
     fn rotation_two_keys_is_slerp() {
         let a = DQuat::from_axis_angle(DVec3::new(1.0, 2.0, 0.5).normalize(), 0.4);
@@ -115,13 +124,17 @@ mod tests {
         let s =
             RotationSpline::interpolate(&[a, b], None, &InterpolationParams::default()).unwrap();
         assert_eq!(s.curve().degree(), 1);
+        // Slerp in closed form, with the S^3 angle measured robustly.
+        let theta = 2.0 * (a - b).length().atan2((a + b).length());
         for i in 0..=10 {
             let t = i as f64 / 10.0;
-            let want = a.slerp(b, t);
+            let want =
+                (a * ((1.0 - t) * theta).sin() + b * (t * theta).sin()) * (1.0 / theta.sin());
             let got = s.eval(t).unwrap();
+            let d = rotation_distance(want, got);
             assert!(
-                want.dot(got).abs() > 1.0 - 1e-14,
-                "t={t}: {want:?} vs {got:?}"
+                d <= 16.0 * f64::EPSILON,
+                "t={t}: {want:?} vs {got:?}, {d:e} rad"
             );
         }
     }
@@ -133,28 +146,29 @@ mod tests {
         let s =
             RotationSpline::interpolate(&[a, b], None, &InterpolationParams::default()).unwrap();
         let mid = s.eval(0.5).unwrap();
-        // The short way: rotation by 0.3 about z, not the long way round.
-        assert!(mid.dot(DQuat::from_rotation_z(0.3)).abs() > 1.0 - 1e-14);
+        // The short way: rotation by 0.3 about z, not the long way round
+        // (which would be 0.3 + pi, a distance of pi).
+        let d = rotation_distance(mid, DQuat::from_rotation_z(0.3));
+        assert!(d <= 8.0 * f64::EPSILON, "{mid:?}: {d:e} rad");
     }
 
     #[test]
     fn rotation_angular_velocity_about_fixed_axis() {
         // Keys rotating about z at a constant rate 0.5 rad per unit time:
-        // the spline turns about z only; the speed matches finite differences.
+        // the spline is exactly that rotation (B-splines reproduce the
+        // linear angle), so its angular velocity is (0, 0, 0.5).
         let keys: Vec<DQuat> = (0..6)
             .map(|i| DQuat::from_rotation_z(0.5 * i as f64))
             .collect();
         let times: Vec<f64> = (0..6).map(|i| i as f64).collect();
         let s = RotationSpline::interpolate(&keys, Some(&times), &InterpolationParams::default())
             .unwrap();
-        for &t in &[0.5, 1.7, 2.5, 4.2] {
+        for &t in &[0.0, 0.5, 1.7, 2.5, 4.2, 5.0] {
             let w = s.angular_velocity(t).unwrap();
-            assert!(w.x.abs() < 1e-12 && w.y.abs() < 1e-12, "{w:?}");
-            let h = 1e-6;
-            let (q0, q1) = (s.eval(t - h).unwrap(), s.eval(t + h).unwrap());
-            let fd = (q1 * q0.conjugate()).to_axis_angle();
-            let rate = fd.1 * fd.0.z.signum() / (2.0 * h);
-            assert!((w.z - rate).abs() < 1e-7, "t={t}: {} vs {rate}", w.z);
+            assert!(
+                (w - DVec3::new(0.0, 0.0, 0.5)).length() <= 1e-14,
+                "t={t}: {w:?}"
+            );
         }
     }
 }
