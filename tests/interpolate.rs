@@ -770,3 +770,105 @@ fn newton_converges_where_the_collocation_step_stalls() {
         "Newton and the fixed point differ by {gap:e} rad"
     );
 }
+
+/// The largest miss after each of the first `iterations` solver iterations
+/// (1, 2, ...): the run is capped at `m` iterations with a tolerance no
+/// iterate reaches, and `Error::NoConvergence` reports the miss there.
+fn miss_history(points: &[Vec<f64>], solver: Solver, degree: usize, iterations: usize) -> Vec<f64> {
+    (1..=iterations)
+        .map(|m| {
+            let p = InterpolationParams {
+                degree,
+                solver,
+                tolerance: 1e-300,
+                max_iterations: m,
+                ..InterpolationParams::default()
+            };
+            match interpolate(points, &p) {
+                Err(Error::NoConvergence {
+                    iterations,
+                    residual,
+                }) => {
+                    assert_eq!(iterations, m);
+                    residual
+                }
+                other => panic!("capped at {m} iterations: {other:?}"),
+            }
+        })
+        .collect()
+}
+
+/// Whether `history` converges quadratically near the solution: every step
+/// from a miss at most `near` to one above the rounding floor `floor` has
+/// `e_(m+1) <= SQUARING * e_m^2` (radians), and the floor is reached. (A
+/// linear rate `e_(m+1) = rho e_m` breaks this once `e_m < rho / SQUARING`.)
+fn quadratic(history: &[f64], near: f64, floor: f64) -> Result<usize, String> {
+    const SQUARING: f64 = 10.0;
+    let mut steps = 0;
+    for w in history.windows(2) {
+        if w[0] <= near && w[1] > floor {
+            if w[1] > SQUARING * w[0] * w[0] {
+                return Err(format!(
+                    "{:e} -> {:e} (square {:e})",
+                    w[0],
+                    w[1],
+                    w[0] * w[0]
+                ));
+            }
+            steps += 1;
+        }
+    }
+    if !history.iter().any(|&e| e <= floor) {
+        return Err(format!("floor {floor:e} never reached"));
+    }
+    Ok(steps)
+}
+
+#[test]
+fn newton_solver_converges_quadratically() {
+    // Degrees 2 to 5, 30 to 200 points, on S^1, S^2 and S^3: near the
+    // solution (misses below 1e-3 rad) the largest miss squares from one
+    // iteration to the next, up to a factor of 10 (Newton's method with the
+    // exact Jacobian; the factor seen is at most about 3), until rounding. The
+    // same check fails for the collocation step (linear rate), so it can
+    // tell the two apart.
+    let mut g = Gen::new(95);
+    let floor = 1e-13;
+    let mut squared_steps = 0;
+    for &dim in &[2usize, 3, 4] {
+        for degree in 2..=5 {
+            for &count in &[30usize, 200] {
+                let points = if dim == 2 {
+                    // A walk on S^1 that keeps its direction (one that turns
+                    // back makes cusps, where high degrees overshoot).
+                    let mut phi = 0.0;
+                    (0..count)
+                        .map(|_| {
+                            phi += g.uniform(0.05, 0.4);
+                            vec![phi.cos(), phi.sin()]
+                        })
+                        .collect()
+                } else {
+                    cs::walk(&mut g, dim, count, 25f64.to_radians())
+                };
+                let history = miss_history(&points, Solver::Newton, degree, 6);
+                match quadratic(&history, 1e-3, floor) {
+                    Ok(steps) => squared_steps += steps,
+                    Err(e) => panic!(
+                        "dim {dim}, degree {degree}, {count} points: not quadratic: {e}\n  history {history:?}"
+                    ),
+                }
+                if dim > 2 && count == 30 {
+                    let lin = miss_history(&points, Solver::Collocation, degree, 6);
+                    assert!(
+                        quadratic(&lin, 1e-3, floor).is_err(),
+                        "dim {dim}, degree {degree}: the collocation step looks quadratic: {lin:?}"
+                    );
+                }
+            }
+        }
+    }
+    // On S^1 the problem is linear in the angle and one step lands on the
+    // floor; elsewhere there must be genuine squaring steps.
+    assert!(squared_steps >= 8, "only {squared_steps} steps checked");
+}
