@@ -1096,3 +1096,76 @@ fn bad_control_points_are_rejected() {
         );
     }
 }
+
+#[test]
+fn spans_nearly_antipodal_or_just_off_a_great_circle_are_curves() {
+    // Spans whose points are well posed only by a small margin are curves
+    // (they used to be refused with "distance 0"), evaluated as accurately
+    // as their conditioning allows; the same spans with no margin at all
+    // are still refused.
+    let mut refc = support::reference::Reference::new();
+    let mut g = Gen::new(96);
+    for &dim in &[3usize, 4] {
+        for gap in [1e-6, 1e-8] {
+            // Degree 1 through a pair pi - gap apart, then a third point.
+            let rot = g.rotation(dim);
+            let at = |phi: f64| {
+                let mut v = vec![0.0; dim];
+                v[0] = phi.cos();
+                v[1] = phi.sin();
+                mat_vec(&rot, &v)
+            };
+            let pts = vec![at(0.0), at(std::f64::consts::PI - gap), at(2.0)];
+            let knots = vec![0.0, 0.0, 0.5, 1.0, 1.0];
+            let curve = match SphereBSpline::new(&pts, 1, Some(knots.clone())) {
+                Ok(c) => c,
+                Err(e) => panic!("gap {gap:e}, dim {dim}: {e}"),
+            };
+            let ctrl: Vec<Vec<f64>> = curve.control_points().map(|p| p.to_vec()).collect();
+            for &t in &[0.1, 0.25, 0.4, 0.49] {
+                let want = refc.curve_point(&ctrl, &knots, 1, 1, t);
+                let e = angle(&curve.eval(t).unwrap(), &want);
+                // The pair's plane is fixed only to about eps / gap.
+                let tol = f64::EPSILON / gap;
+                assert!(
+                    e <= tol,
+                    "gap {gap:e}, dim {dim}, t {t}: {e:e} rad (tol {tol:e})"
+                );
+            }
+            // Exactly antipodal: refused, with the span named.
+            let bad = vec![at(0.0), at(0.0).iter().map(|x| -x).collect(), at(2.0)];
+            let e = SphereBSpline::new(&bad, 1, Some(knots.clone())).unwrap_err();
+            assert_ill_posed_span(&e, "antipodal pair");
+        }
+    }
+    for lift in [1e-10f64, 1e-8, 0.0] {
+        // A quadratic Bezier span on three points at latitude `lift`,
+        // around more than a half circle.
+        let pts: Vec<Vec<f64>> = [0.0f64, 2.1, 4.2]
+            .iter()
+            .map(|&l| vec![lift.cos() * l.cos(), lift.cos() * l.sin(), lift.sin()])
+            .collect();
+        match SphereBSpline::new(&pts, 2, None) {
+            Ok(curve) => {
+                assert!(lift > 0.0, "points on a great circle made a curve");
+                for &t in &[0.2, 0.5, 0.7] {
+                    let s = curve.eval(t).unwrap();
+                    let w: Vec<f64> = (0..3).map(|j| cs::bernstein(2, j, t)).collect();
+                    let r = cs::gradient_norm(&pts, &w, &s);
+                    assert!(
+                        r <= 1e-15 + 8.0 * f64::EPSILON,
+                        "lift {lift:e}, t {t}: residual {r:e}"
+                    );
+                    assert!(
+                        s[2] > 0.0,
+                        "lift {lift:e}, t {t}: left the hemisphere: {s:?}"
+                    );
+                }
+            }
+            Err(e) => {
+                assert_eq!(lift, 0.0, "lift {lift:e}: {e}");
+                assert_ill_posed_span(&e, "on a great circle");
+            }
+        }
+    }
+}

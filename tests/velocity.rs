@@ -15,8 +15,8 @@
 //!
 //! Tolerance: the error of an `f64` evaluation is bounded by
 //! `C eps kappa^2 (drive + |s'|)` (see `curve_support::velocity_conditioning`),
-//! with `C = 4`; on these curves that allows relative errors of about
-//! `1e-14` to `1e-12` (the largest seen is near `2e-15`).
+//! with `C = 4`; on these curves that allows relative errors of at most
+//! about `1.2e-14` (the largest seen is near `2e-15`).
 
 mod curve_support;
 mod support;
@@ -74,6 +74,8 @@ fn multiplicity(knots: &[f64], u: f64) -> usize {
 struct Check {
     worst_rel: f64,
     worst_ratio: f64,
+    /// Largest tolerance relative to `|s'|`.
+    loosest: f64,
     count: usize,
 }
 
@@ -82,6 +84,7 @@ impl Check {
         Check {
             worst_rel: 0.0,
             worst_ratio: 0.0,
+            loosest: 0.0,
             count: 0,
         }
     }
@@ -115,6 +118,7 @@ impl Check {
         self.count += 1;
         self.worst_rel = self.worst_rel.max(err / norm(&want));
         self.worst_ratio = self.worst_ratio.max(err / tol);
+        self.loosest = self.loosest.max(tol / norm(&want));
     }
 }
 
@@ -169,8 +173,9 @@ fn velocity_matches_192_bit_central_differences() {
         );
     }
     println!(
-        "velocity: {} checks, max relative error {:.3e}, max error/tolerance {:.3}",
-        check.count, check.worst_rel, check.worst_ratio
+        "velocity: {} checks, max relative error {:.3e}, max error/tolerance {:.3}, \
+         largest relative tolerance {:.3e}",
+        check.count, check.worst_rel, check.worst_ratio, check.loosest
     );
 }
 

@@ -296,6 +296,19 @@ impl Reference {
             .0
     }
 
+    /// `s(t)` on the piece of span `span`, rounded to `f64`.
+    pub fn curve_point(
+        &mut self,
+        ctrl: &[Vec<f64>],
+        knots: &[f64],
+        k: usize,
+        span: usize,
+        t: f64,
+    ) -> Vec<f64> {
+        let q = self.curve_piece(ctrl, knots, k, span, &num(t), None);
+        q.iter().map(|x| self.round_to_f64(x)).collect()
+    }
+
     /// `(s(t + h) - s(t - h)) / 2h` and `s(t +- h)` on the piece of span
     /// `span`, `h = 1e-20`.
     fn central(
