@@ -941,6 +941,8 @@ pub fn plot_jobs(
     let mut file = AtomicFile::create(path)?;
     std::io::Write::write_all(file.writer(), Figure::single(panel).to_svg().as_bytes())
         .map_err(|e| CliError::write(&path.display().to_string(), &e))?;
+    // Written out now, so that a failure shows before the result is committed.
+    file.flush()?;
     let drawn = on_s2.len().min(MAX_PLOTTED);
     let mut line = format!(
         "wrote picture {} ({drawn} curve{} on S^2)",

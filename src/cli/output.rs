@@ -142,6 +142,15 @@ impl AtomicFile {
         &mut self.file
     }
 
+    /// Writes out what is buffered, so that the data sits in the temporary
+    /// file and only the rename is left: a full disk or a file-size limit
+    /// shows here, before any output of the run is renamed into place.
+    pub fn flush(&mut self) -> CliResult {
+        self.file
+            .flush()
+            .map_err(|e| CliError::write(&self.path.display().to_string(), &e))
+    }
+
     /// Flushes and renames the file into place.
     pub fn commit(self) -> CliResult {
         let name = self.path.display().to_string();
@@ -159,7 +168,11 @@ impl AtomicFile {
 
 /// Commits several files together: all of them, or (if one fails) as few
 /// as possible — files already renamed are removed again.
-pub fn commit_all(files: Vec<AtomicFile>) -> CliResult {
+pub fn commit_all(mut files: Vec<AtomicFile>) -> CliResult {
+    // Everything written out first: a failed write then renames nothing.
+    for f in &mut files {
+        f.flush()?;
+    }
     let mut done: Vec<PathBuf> = Vec::new();
     for f in files {
         let p = f.path().to_path_buf();
