@@ -6,7 +6,8 @@
 //!
 //! The contract tests pin `SPHSPLINE_BACKEND=cpu` so that results are `f64`
 //! whatever the machine; the GPU tests at the end run when an adapter is
-//! found, print why they skip otherwise, and fail under `CI=true`.
+//! found, say they skip otherwise (`sphspline::gpu::skip_gpu_test`), and fail
+//! when `CI` is set to anything non-empty.
 
 use std::io::{Read, Write};
 use std::path::Path;
@@ -1116,16 +1117,12 @@ fn every_subcommand_help_shows_its_input_format_and_an_example() {
 
 // ------------------------------------------------------------- GPU
 
-/// Whether the binary finds a GPU adapter; panics under `CI=true` without one.
+/// Whether the binary finds a GPU adapter; fails the test under CI without one.
 fn gpu_available() -> bool {
     let r = run_in(cmd(true), &["info", "--format", "json"], "", None).ok();
     let n = r.json()["adapters"].as_array().map_or(0, |a| a.len());
     if n == 0 {
-        assert!(
-            std::env::var("CI").map_or(true, |v| v != "true"),
-            "CI=true but no GPU adapter: install mesa-vulkan-drivers (lavapipe)"
-        );
-        eprintln!("skipping: no GPU adapter (install mesa-vulkan-drivers for lavapipe)");
+        sphspline::gpu::skip_gpu_test("`sphspline info` lists none");
     }
     n > 0
 }

@@ -1,7 +1,8 @@
 //! The front door: batches from flat arrays against the per-item path,
 //! `interpolate_many` against per-curve `interpolate`, located failures from
 //! `BatchOutput::check`, and the engine's routing (lazy GPU, `from_device`).
-//! GPU tests skip locally without an adapter and fail under `CI=true`.
+//! GPU tests skip locally without an adapter (saying so) and fail when `CI` is
+//! set to anything non-empty.
 
 use sphspline::random::{points_around, rng, unit, weights};
 use sphspline::{
@@ -400,13 +401,7 @@ fn own_device() -> Option<(sphspline::wgpu::Device, sphspline::wgpu::Queue)> {
     let adapter = match adapter {
         Ok(a) => a,
         Err(e) => {
-            assert!(
-                !std::env::var("CI").is_ok_and(|v| v == "true"),
-                "CI=true but no GPU adapter is available ({e})"
-            );
-            eprintln!(
-                "skipping GPU test: no GPU adapter ({e}); set CI=true to make this a failure"
-            );
+            sphspline::gpu::skip_gpu_test(&e.to_string());
             return None;
         }
     };
@@ -484,8 +479,8 @@ fn auto_opens_the_gpu_lazily_for_big_work() {
         None => assert_eq!(out.backend(), UsedBackend::Gpu),
         Some(why) => {
             assert!(
-                !std::env::var("CI").is_ok_and(|v| v == "true"),
-                "CI=true but Auto fell back: {why}"
+                !sphspline::gpu::gpu_required_for_tests(),
+                "CI is set but Auto fell back: {why}"
             );
             assert_eq!(out.backend(), UsedBackend::Cpu);
         }

@@ -60,7 +60,10 @@
 //! `t - u_i` that the basis needs from `f32` pairs prepared in `f64` (see
 //! [`GpuKnot`]), accurate to the rounding of the difference itself, so the
 //! weights are accurate to a few ulp even on long knot vectors. Explicit
-//! pairs carry `t` as `f32`: the GPU answers for `t` rounded to `f32`.
+//! pairs carry `t` as an `f32` pair too (`t_hi + t_lo`, about 48 bits, see
+//! [`GpuSamplePair`]), so the GPU answers for `t` itself, not for `t`
+//! rounded to `f32` (on a domain near `t = 1000` that rounding alone would
+//! move samples by up to `1.5e-2` rad; tests/gpu.rs).
 //! Measured on lavapipe (tests/gpu.rs): at most `1.9e-7` rad from the CPU
 //! on 10^5 samples of random curves on `S^2` and `S^3` (degrees 1 to 5, 2 to
 //! 16 control points up to 90 degrees apart, random clamped and unclamped
@@ -269,21 +272,47 @@ pub struct GpuEngine {
     health: Arc<Health>,
 }
 
-/// The engine for a GPU test, or `None` (after printing why) when the machine
-/// has no adapter. With the environment variable `CI=true`, a missing adapter
-/// fails the test instead: CI installs lavapipe, so a skip there would hide a
-/// broken setup. Any other error creating the engine fails the test.
+/// Whether a GPU test must fail rather than skip without an adapter: the
+/// environment variable `CI` is set to anything non-empty (CI systems set
+/// `CI=true`, `CI=1`, `CI=yes`...; CI installs lavapipe, so a skip there
+/// would hide a broken setup).
+#[doc(hidden)]
+pub fn gpu_required_for_tests() -> bool {
+    std::env::var_os("CI").is_some_and(|v| !v.is_empty())
+}
+
+/// Reports that the running test skips for lack of a GPU adapter (`why`),
+/// or fails it when [`gpu_required_for_tests`]. The note goes straight to
+/// the process's standard error, past the test harness's capture, so that
+/// it shows in the output of a passing run, with the test's name.
+#[doc(hidden)]
+pub fn skip_gpu_test(why: &str) {
+    let test = std::thread::current()
+        .name()
+        .unwrap_or("a GPU test")
+        .to_string();
+    if gpu_required_for_tests() {
+        panic!(
+            "{test}: CI is set but no GPU adapter is available ({why}); install \
+             mesa-vulkan-drivers (lavapipe)"
+        );
+    }
+    use std::io::Write;
+    let _ = writeln!(
+        std::io::stderr().lock(),
+        "SKIPPED {test}: no GPU adapter ({why}); set CI to make this a failure"
+    );
+}
+
+/// The engine for a GPU test, or `None` (after [`skip_gpu_test`] said so)
+/// when the machine has no adapter; under CI a missing adapter fails the
+/// test instead. Any other error creating the engine fails the test.
 #[doc(hidden)]
 pub fn engine_for_tests() -> Option<GpuEngine> {
     match GpuEngine::new() {
         Ok(engine) => Some(engine),
         Err(Error::NoAdapter(why)) => {
-            if std::env::var("CI").is_ok_and(|v| v == "true") {
-                panic!("CI=true but no GPU adapter is available ({why}); install mesa-vulkan-drivers (lavapipe)");
-            }
-            eprintln!(
-                "skipping GPU test: no GPU adapter ({why}); set CI=true to make this a failure"
-            );
+            skip_gpu_test(&why);
             None
         }
         Err(e) => panic!("creating the GPU engine failed: {e}"),
