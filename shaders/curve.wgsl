@@ -61,11 +61,12 @@ fn support_point(a: u32) -> vec4<f32> {
 }
 
 // Where the sample sits: for an evenly spaced sample its index j on the
-// curve, for an explicit one its parameter t (rounded to f32).
+// curve, for an explicit one its parameter t = t + t_lo (split by the host).
 struct Where {
     even: bool,
     j: u32,
     t: f32,
+    t_lo: f32,
 }
 
 fn gradient(q: vec4<f32>, dim: u32) -> Eval {
@@ -106,12 +107,12 @@ fn knot_u(at: u32) -> vec2<f32> {
 // Whether knot u (at absolute index `at`) satisfies u <= t.
 fn knot_le(at: u32, w: Where) -> bool {
     // Evenly spaced: the threshold computed by the host with the CPU's own
-    // parameters. Explicit: the sign of t - u, exact: t - u_hi is exact when
-    // t and u_hi are within a factor 2 (Sterbenz), and otherwise
-    // |t - u_hi| dwarfs u_lo.
+    // parameters. Explicit: the sign of t - u, exact: t_hi - u_hi is exact
+    // when t_hi and u_hi are within a factor 2 (Sterbenz), and otherwise
+    // |t_hi - u_hi| dwarfs the low parts.
     let v = knots[4u * at + select(0u, 2u, w.even)];
     let u = bitcast<vec2<f32>>(v);
-    return select((w.t - u.x) - u.y >= 0.0, v.x <= w.j, w.even);
+    return select((w.t - u.x) + (w.t_lo - u.y) >= 0.0, v.x <= w.j, w.even);
 }
 
 // t - u for knot `at`, accurate to f32 rounding of the difference itself:
@@ -125,7 +126,7 @@ fn knot_diff(at: u32, w: Where) -> f32 {
     let jh = f32(w.j & 0xffffff00u);
     let jl = f32(w.j & 0xffu);
     let even = select(((jh - kn.x) + jl) - kn.y, (f32(w.j) - kn.x) - kn.y, w.j < 16777216u);
-    return select((w.t - kn.x) - kn.y, even, w.even);
+    return select((w.t - kn.x) + (w.t_lo - kn.y), even, w.even);
 }
 
 // The knot span s (k <= s <= n, u_s <= t < u_(s+1)), or at the end of the
@@ -241,11 +242,11 @@ fn curve_main(@builtin(global_invocation_id) gid: vec3<u32>) {
     if i < params.even_total {
         blk = blocks[i / EVEN_BLOCK];
         c = find_curve(i, blk.curve_lo, blk.curve_hi);
-        w = Where(true, i - curves[c].even_offset, 0.0);
+        w = Where(true, i - curves[c].even_offset, 0.0, 0.0);
     } else {
         let pair = pairs[i - params.even_total];
         c = pair.curve;
-        w = Where(false, 0u, pair.t);
+        w = Where(false, 0u, pair.t_hi, pair.t_lo);
     }
     let desc = curves[c];
     // The span bounds hold when the block lies on one curve.

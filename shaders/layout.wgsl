@@ -53,7 +53,9 @@ struct AverageDesc {
 // Rust twin: `sphspline::gpu::GpuSamplePair` (from `sphspline::batch::SamplePair`).
 struct SamplePair {
     curve: u32,
-    t: f32,
+    // t = t_hi + t_lo, as the host split it (like the knots' u_hi, u_lo).
+    t_hi: f32,
+    t_lo: f32,
 }
 
 // One knot, prepared by the host in f64 (see `GpuKnot` in src/gpu.rs):

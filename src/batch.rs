@@ -381,6 +381,12 @@ pub struct BatchOutput {
     pub status: Vec<Status>,
     /// Iterations each sample took.
     pub iterations: Vec<u32>,
+    /// Indices (in increasing order) of the samples a GPU run decided on
+    /// the CPU: those its kernel left undecided (the cheap hemisphere test
+    /// was inconclusive) or returned non-finite. Empty for CPU runs, where
+    /// nothing is handed over. Comparisons of the GPU with the CPU leave
+    /// these out (they would compare the CPU with itself).
+    pub cpu_decided: Vec<usize>,
     /// Coordinates per item (3 or 4); empty means 4 for every item.
     pub(crate) dims: Vec<u8>,
     /// `|sum_i w_i log_q(p_i)|` at each average (radians, in `f64`); empty

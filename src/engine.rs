@@ -517,10 +517,14 @@ pub fn evaluate_averages(batch: &AverageBatch, settings: &Settings) -> Result<Ba
 pub struct ValidationReport {
     /// The GPU adapter used.
     pub adapter: String,
-    /// Samples compared.
+    /// Samples in the batch.
     pub samples: usize,
+    /// Samples of the GPU run that the GPU left to the CPU
+    /// ([`BatchOutput::cpu_decided`]); they are left out of the errors
+    /// below, which compare what the GPU itself computed.
+    pub cpu_decided: usize,
     /// Largest angular difference (radians) over samples both engines
-    /// report as converged.
+    /// report as converged, the GPU's own answer (not decided on the CPU).
     pub max_error: f64,
     /// Mean angular difference (radians) over the same samples.
     pub mean_error: f64,
@@ -537,12 +541,14 @@ pub struct ValidationReport {
 /// Compares two outputs of the same batch sample by sample.
 pub(crate) fn compare(gpu: &BatchOutput, cpu: &BatchOutput) -> (f64, f64, Option<usize>, usize) {
     let (mut max, mut sum, mut count, mut worst, mut mismatches) = (0.0f64, 0.0, 0usize, None, 0);
+    let mut by_cpu = gpu.cpu_decided.iter().copied().peekable();
     for i in 0..gpu.len().min(cpu.len()) {
         if gpu.status[i] != cpu.status[i] {
             mismatches += 1;
             continue;
         }
-        if gpu.status[i] != Status::Converged {
+        while by_cpu.next_if(|&j| j < i).is_some() {}
+        if gpu.status[i] != Status::Converged || by_cpu.next_if_eq(&i).is_some() {
             continue;
         }
         let e = angle_between(&gpu.points[i], &cpu.points[i]);
@@ -574,6 +580,7 @@ fn report(
     ValidationReport {
         adapter: format!("{} ({:?})", info.name, info.backend),
         samples: cpu.len(),
+        cpu_decided: gpu.cpu_decided.len(),
         max_error,
         mean_error,
         worst_sample,

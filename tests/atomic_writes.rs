@@ -127,7 +127,7 @@ fn a_streamed_npy_output_failing_part_way_keeps_the_old_files() {
 
 #[test]
 fn a_json_or_csv_output_failing_part_way_keeps_the_old_file() {
-    // The text is written as a stream too (over 1 MiB here).
+    // The text (over 1 MiB) fails inside the write, after the temporary file exists.
     let dir = tempfile::tempdir().unwrap();
     let input = curves_input(20, 4000);
     std::fs::write(dir.path().join("in.json"), &input).unwrap();

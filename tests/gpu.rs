@@ -1,6 +1,12 @@
 //! The GPU engine against the CPU engine, on whatever adapter wgpu finds
-//! (lavapipe on CI). Without an adapter each test prints why and passes,
-//! except under `CI=true`, where it fails (`sphspline::gpu::engine_for_tests`).
+//! (lavapipe on CI). Without an adapter each test says it skips, on standard
+//! error past the harness's capture, and passes, unless `CI` is set to
+//! anything non-empty: then it fails (`sphspline::gpu::engine_for_tests`).
+//!
+//! Samples the GPU leaves to the CPU (`BatchOutput::cpu_decided`) are never
+//! compared (that would compare the CPU with itself); each test asserts how
+//! many there are: none on well-conditioned batches, a stated share on wide
+//! ones.
 //!
 //! Figures measured on lavapipe (llvmpipe, LLVM 15, 2 cores), debug build:
 //! see the comments at each assertion.
@@ -102,7 +108,8 @@ fn knots(rng: &mut StdRng, n: usize, k: usize) -> Vec<f64> {
 /// A random batch: `curves` curves on S^2 and S^3 with 2..=16 control points
 /// within 45 degrees of a centre (spread up to 90 degrees), degrees 1..=5,
 /// random knots, `samples` evenly spaced samples per curve on average, then
-/// `pairs` explicit samples at `f32`-representable parameters.
+/// `pairs` explicit samples at `f32`-representable parameters (parameters
+/// that `f32` cannot hold: `gpu_explicit_parameters_reach_the_gpu_at_full_precision`).
 fn random_batch(seed: u64, curves: usize, samples: usize, pairs: usize) -> CurveBatch {
     random_batch_spread(seed, curves, samples, pairs, std::f64::consts::FRAC_PI_4)
 }
@@ -143,12 +150,23 @@ struct Comparison {
     max_error: f64,
     worst: usize,
     mean_iterations: f64,
+    /// Samples the GPU left to the CPU, not compared.
+    cpu_decided: usize,
 }
 
 /// Compares GPU and CPU outputs: same length and statuses, zero points where
-/// ill-posed; returns the largest angular error over converged samples.
+/// ill-posed; returns the largest angular error over converged samples the
+/// GPU decided itself (those in `gpu.cpu_decided` are counted, not
+/// compared).
 fn compare(gpu: &BatchOutput, cpu: &BatchOutput) -> Comparison {
     assert_eq!(gpu.len(), cpu.len());
+    assert!(
+        gpu.cpu_decided.windows(2).all(|w| w[0] < w[1])
+            && gpu.cpu_decided.last().is_none_or(|&i| i < gpu.len()),
+        "cpu_decided is not an increasing list of sample indices"
+    );
+    assert!(cpu.cpu_decided.is_empty(), "a CPU run handed samples over");
+    let by_cpu: std::collections::HashSet<usize> = gpu.cpu_decided.iter().copied().collect();
     let (mut max_error, mut worst, mut iters) = (0.0f64, 0, 0u64);
     for i in 0..gpu.len() {
         assert_eq!(
@@ -159,6 +177,7 @@ fn compare(gpu: &BatchOutput, cpu: &BatchOutput) -> Comparison {
         iters += gpu.iterations[i] as u64;
         match gpu.status[i] {
             Status::IllPosed => assert_eq!(gpu.points[i], [0.0; 4], "sample {i}"),
+            _ if by_cpu.contains(&i) => {}
             _ => {
                 let e = angle(&gpu.points[i], &cpu.points[i]);
                 if e > max_error {
@@ -171,6 +190,7 @@ fn compare(gpu: &BatchOutput, cpu: &BatchOutput) -> Comparison {
         max_error,
         worst,
         mean_iterations: iters as f64 / gpu.len().max(1) as f64,
+        cpu_decided: by_cpu.len(),
     }
 }
 
@@ -191,6 +211,9 @@ fn gpu_curves_match_cpu_on_random_batches() {
         let out = gpu.evaluate_curves(&batch, &GpuParams::default()).unwrap();
         let gpu_time = start.elapsed();
         let c = compare(&out, &cpu);
+        // Points within 45 degrees of a centre: the cheap hemisphere test
+        // settles every sample on the GPU.
+        assert_eq!(c.cpu_decided, 0, "{algorithm:?}");
         println!(
             "{algorithm:?}: {} samples, max error {:.3e} rad at sample {} ({:?}), {:.2} iterations per sample, \
              GPU {gpu_time:?}, CPU {cpu_time:?}",
@@ -248,6 +271,7 @@ fn gpu_fixed_degree_pipelines_match_cpu() {
             gpu.set_algorithm(algorithm);
             let out = gpu.evaluate_curves(&b, &GpuParams::default()).unwrap();
             let c = compare(&out, &cpu);
+            assert_eq!(c.cpu_decided, 0, "degree {k}, {algorithm:?}");
             assert!(
                 c.max_error <= 1e-6,
                 "degree {k}, {algorithm:?}: max error {:e} at sample {} ({:?})",
@@ -273,10 +297,21 @@ fn gpu_curves_match_cpu_with_wide_spreads() {
         let out = gpu.evaluate_curves(&batch, &GpuParams::default()).unwrap();
         let c = compare(&out, &cpu);
         println!(
-            "wide {algorithm:?}: {} samples, max error {:.3e} rad, {:.2} iterations per sample",
+            "wide {algorithm:?}: {} samples, max error {:.3e} rad, {:.2} iterations per sample, \
+             {} decided on the CPU",
             batch.len(),
             c.max_error,
-            c.mean_iterations
+            c.mean_iterations,
+            c.cpu_decided
+        );
+        // Measured: 4542 of 19950 samples (23%) fail the cheap test and go
+        // to the CPU. Bound: at most 30%, so that at least 70% of the batch
+        // is the GPU's own answer compared here.
+        assert!(
+            c.cpu_decided * 10 <= batch.len() * 3,
+            "{algorithm:?}: {} of {} samples decided on the CPU",
+            c.cpu_decided,
+            batch.len()
         );
         // Measured on lavapipe (19950 samples): A1 5.9e-7 rad (its error is
         // about tolerance / lambda_min(H)), A2 2.3e-7 rad. Target: 1e-6 rad.
@@ -325,6 +360,7 @@ fn gpu_edge_curves_match_cpu() {
     let out = gpu.evaluate_curves(&b, &GpuParams::default()).unwrap();
     let cpu = cpu::evaluate_curves(&b, &CpuParams::default());
     let c = compare(&out, &cpu);
+    assert_eq!(c.cpu_decided, 0);
     assert!(
         c.max_error <= 1e-6,
         "max error {:e} at sample {} ({:?})",
@@ -338,45 +374,197 @@ fn gpu_edge_curves_match_cpu() {
 
 #[test]
 fn gpu_chunked_output_is_bit_identical() {
+    // Curves in at least three chunks, each dispatched in at least two rows
+    // (2-D dispatch), with A1 and A2: bit for bit the single-chunk output.
     let Some(mut gpu) = engine_for_tests() else {
         return;
     };
     let batch = random_batch(2, 600, 20, 1000);
     let params = GpuParams::default();
-    let one = gpu.evaluate_curves(&batch, &params).unwrap();
-    // At least three chunks, each dispatched in at least two rows.
+    let limits = gpu.chunk_limits();
+    for algorithm in [Algorithm::A1, Algorithm::A2] {
+        gpu.set_algorithm(algorithm);
+        gpu.set_chunk_limits(limits);
+        gpu.set_poison_output(false);
+        let one = gpu.evaluate_curves(&batch, &params).unwrap();
+        let per_chunk = batch.len() / 3 + 1;
+        let groups = per_chunk.div_ceil(sphspline::gpu::WORKGROUP_SIZE as usize);
+        gpu.set_chunk_limits(ChunkLimits {
+            max_chunk_samples: per_chunk as u64,
+            max_workgroups_per_dimension: (groups / 2) as u32,
+            ..limits
+        });
+        gpu.set_poison_output(true);
+        let mut seen = Vec::new();
+        let mut chunked = BatchOutput::default();
+        let timings = gpu
+            .evaluate_curves_streaming(&batch, &params, &mut |first, part| {
+                seen.push((first, part.len()));
+                chunked.points.extend_from_slice(&part.points);
+                chunked.status.extend_from_slice(&part.status);
+                chunked.iterations.extend_from_slice(&part.iterations);
+                chunked.cpu_decided.extend_from_slice(&part.cpu_decided);
+                Ok(())
+            })
+            .unwrap();
+        assert!(
+            timings.chunks >= 3 && seen.len() == timings.chunks,
+            "{algorithm:?}: {timings:?}"
+        );
+        let mut next = 0;
+        for &(first, len) in &seen {
+            assert_eq!(first, next);
+            next += len;
+        }
+        assert_eq!(next, batch.len());
+        assert_eq!(
+            chunked, one,
+            "{algorithm:?}: chunked output differs from the single-chunk output"
+        );
+        // And the single-chunk output is the GPU's own, close to the CPU's.
+        let c = compare(&one, &cpu::evaluate_curves(&batch, &CpuParams::default()));
+        assert_eq!(c.cpu_decided, 0, "{algorithm:?}");
+        assert!(c.max_error <= 1e-6, "{algorithm:?}: {:e}", c.max_error);
+    }
+}
+
+/// 5,000 random average sets on S^2 and S^3 within 45 degrees of a centre,
+/// 1 to 20 points each, some zero weights.
+fn random_average_batch(seed: u64, sets: usize) -> AverageBatch {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let mut batch = AverageBatch::new();
+    for _ in 0..sets {
+        let dim = if rng.random_bool(0.5) { 3 } else { 4 };
+        let n = rng.random_range(1..=20);
+        let pts = cap(&mut rng, dim, n, std::f64::consts::FRAC_PI_4);
+        let mut w: Vec<f64> = (0..n).map(|_| rng.random_range(0.0..1.0)).collect();
+        if n > 2 {
+            w[0] = 0.0;
+        }
+        batch.push(&pts, &w).unwrap();
+    }
+    batch
+}
+
+#[test]
+fn gpu_chunked_averages_are_bit_identical() {
+    // Averages in at least three chunks, each in at least two rows of
+    // workgroups (2-D dispatch), with A1 and A2: bit for bit the
+    // single-chunk output, which matches the CPU.
+    let Some(mut gpu) = engine_for_tests() else {
+        return;
+    };
+    let batch = random_average_batch(15, 5000);
+    let params = GpuParams::default();
+    let limits = gpu.chunk_limits();
     let per_chunk = batch.len() / 3 + 1;
     let groups = per_chunk.div_ceil(sphspline::gpu::WORKGROUP_SIZE as usize);
-    gpu.set_chunk_limits(ChunkLimits {
+    let small = ChunkLimits {
         max_chunk_samples: per_chunk as u64,
         max_workgroups_per_dimension: (groups / 2) as u32,
-        ..gpu.chunk_limits()
-    });
-    gpu.set_poison_output(true);
-    let mut seen = Vec::new();
-    let mut chunked = BatchOutput::default();
-    let timings = gpu
-        .evaluate_curves_streaming(&batch, &params, &mut |first, part| {
-            seen.push((first, part.len()));
-            chunked.points.extend_from_slice(&part.points);
-            chunked.status.extend_from_slice(&part.status);
-            chunked.iterations.extend_from_slice(&part.iterations);
-            Ok(())
-        })
-        .unwrap();
+        ..limits
+    };
+    // The plan the engine follows (the same function): 3 chunks or more,
+    // each wider than one row of workgroups.
+    let plan = sphspline::chunking::plan_chunks(batch.len(), &small).unwrap();
+    assert!(plan.len() >= 3, "{plan:?}");
     assert!(
-        timings.chunks >= 3 && seen.len() == timings.chunks,
-        "{timings:?}"
+        plan.iter()
+            .all(|c| (c.row_width(sphspline::gpu::WORKGROUP_SIZE) as usize) < c.count),
+        "{plan:?}"
     );
-    let mut next = 0;
-    for &(first, len) in &seen {
-        assert_eq!(first, next);
-        next += len;
+    let cpu = cpu::evaluate_averages(&batch, &CpuParams::default());
+    for algorithm in [Algorithm::A1, Algorithm::A2] {
+        gpu.set_algorithm(algorithm);
+        gpu.set_chunk_limits(limits);
+        gpu.set_poison_output(false);
+        let one = gpu.evaluate_averages(&batch, &params).unwrap();
+        gpu.set_chunk_limits(small);
+        gpu.set_poison_output(true);
+        let chunked = gpu.evaluate_averages(&batch, &params).unwrap();
+        assert_eq!(
+            chunked, one,
+            "{algorithm:?}: chunked averages differ from the single-chunk ones"
+        );
+        let c = compare(&one, &cpu);
+        assert_eq!(c.cpu_decided, 0, "{algorithm:?}");
+        assert!(c.max_error <= 1e-6, "{algorithm:?}: {:e}", c.max_error);
     }
-    assert_eq!(next, batch.len());
-    assert_eq!(
-        chunked, one,
-        "chunked output differs from the single-chunk output"
+}
+
+#[test]
+fn gpu_explicit_parameters_reach_the_gpu_at_full_precision() {
+    // Curves on domains near t = 1000, where an f32 parameter is off by up
+    // to 3e-5, sampled at f64 parameters that f32 cannot hold (random ones,
+    // and ones 1e-9 either side of knots, which f32 would put on the same
+    // side): the GPU must match the CPU to its usual 1e-6 rad. The same
+    // parameters rounded to f32 move the CPU's own samples by far more, so
+    // a GPU that rounded t would fail.
+    let Some(gpu) = engine_for_tests() else {
+        return;
+    };
+    let mut rng = StdRng::seed_from_u64(16);
+    let mut batch = CurveBatch::new();
+    while batch.curves.len() < 200 {
+        let dim = if rng.random_bool(0.5) { 3 } else { 4 };
+        let n = rng.random_range(4..=12);
+        let k = rng.random_range(1..=3.min(n - 1));
+        let pts = cap(&mut rng, dim, n, std::f64::consts::FRAC_PI_4);
+        let mut u = knots(&mut rng, n, k);
+        let lo = u[k];
+        let hi = u[n];
+        // Onto [1000, 1002], keeping the shape.
+        u.iter_mut()
+            .for_each(|x| *x = 1000.0 + 2.0 * (*x - lo) / (hi - lo));
+        let _ = batch.push_curve(&pts, k, Some(u), 0);
+    }
+    let mut rounded = batch.clone();
+    rounded.pairs.clear();
+    for c in 0..batch.curves.len() as u32 {
+        let (lo, hi) = batch.domain(&batch.curves[c as usize]);
+        let mut ts: Vec<f64> = (0..50).map(|_| rng.random_range(lo..hi)).collect();
+        let kn = batch.curve_knots(&batch.curves[c as usize]).to_vec();
+        for u in kn {
+            for t in [u - 1e-9, u + 1e-9] {
+                if t > lo && t < hi {
+                    ts.push(t);
+                }
+            }
+        }
+        for t in ts {
+            if (t as f32) as f64 == t {
+                continue;
+            }
+            batch.push_sample(c, t).unwrap();
+            let tr = ((t as f32) as f64).clamp(lo, hi);
+            rounded.push_sample(c, tr).unwrap();
+        }
+    }
+    assert!(batch.len() > 10_000, "{} samples", batch.len());
+    let out = gpu.evaluate_curves(&batch, &GpuParams::default()).unwrap();
+    let cpu = cpu::evaluate_curves(&batch, &CpuParams::default());
+    let c = compare(&out, &cpu);
+    let shifted = compare(&cpu::evaluate_curves(&rounded, &CpuParams::default()), &cpu);
+    println!(
+        "explicit t near 1000: {} samples, GPU max error {:.3e} rad, {} decided on the CPU; \
+         f32-rounded t would move samples by up to {:.3e} rad",
+        batch.len(),
+        c.max_error,
+        c.cpu_decided,
+        shifted.max_error
+    );
+    assert!(
+        shifted.max_error > 1e-5,
+        "test construction: rounding t to f32 moves samples by only {:e}",
+        shifted.max_error
+    );
+    assert_eq!(c.cpu_decided, 0);
+    assert!(
+        c.max_error <= 1e-6,
+        "max error {:e} at sample {} ({:?})",
+        c.max_error,
+        c.worst,
+        batch.sample(c.worst)
     );
 }
 
@@ -420,6 +608,18 @@ fn gpu_reports_ill_posed_and_not_converged() {
     let c = compare(&out, &cpu);
     assert!(c.max_error <= 1e-6, "{:e}", c.max_error);
     let st = &out.status;
+    // The GPU never decides a sample ill posed itself: it hands every one
+    // to the CPU, and those of the wide curve (20..25) that fail its cheap
+    // test; nothing else.
+    for (i, &status) in st.iter().enumerate() {
+        let by_cpu = out.cpu_decided.contains(&i);
+        if status == Status::IllPosed {
+            assert!(by_cpu, "ill-posed sample {i} not decided on the CPU");
+        } else if by_cpu {
+            assert!((20..25).contains(&i), "sample {i} decided on the CPU");
+        }
+    }
+    assert!(c.cpu_decided > 17, "{}", c.cpu_decided);
     assert_eq!(st[0], Status::Converged);
     assert!(st[1..10].iter().all(|&s| s == Status::IllPosed), "{st:?}");
     assert_eq!(st[10], Status::Converged);
@@ -517,6 +717,7 @@ fn gpu_explicit_pairs_match_cpu() {
     let out = gpu.evaluate_curves(&batch, &GpuParams::default()).unwrap();
     let cpu = cpu::evaluate_curves(&batch, &CpuParams::default());
     let c = compare(&out, &cpu);
+    assert_eq!(c.cpu_decided, 0);
     println!(
         "pairs: {} samples, max error {:.3e}",
         batch.len(),
@@ -577,6 +778,10 @@ fn gpu_averages_match_cpu() {
             .unwrap();
         let cpu = cpu::evaluate_averages(&batch, &CpuParams::default());
         let c = compare(&out, &cpu);
+        // Only the ill-posed pair, which the kernel leaves undecided, goes
+        // to the CPU; every other set is the GPU's own answer.
+        let n = batch.len();
+        assert_eq!(out.cpu_decided, vec![n - 3], "{algorithm:?}");
         println!(
             "averages {algorithm:?}: max error {:.3e}, {:.2} iterations",
             c.max_error, c.mean_iterations

@@ -302,6 +302,7 @@ fn validate(a: &ValidateArgs) -> CliResult {
         ReportFormat::Json => Out::Obj(vec![
             ("adapter", Out::Str(report.adapter.clone())),
             ("samples", Out::Int(report.samples as u64)),
+            ("cpu_decided", Out::Int(report.cpu_decided as u64)),
             ("max_error", Out::Num(report.max_error)),
             ("mean_error", Out::Num(report.mean_error)),
             (
@@ -337,6 +338,13 @@ fn report_text(r: &ValidationReport, worst: Option<&str>, allowed: f64, pass: bo
     let mut line = |k: &str, v: String| o.push_str(&format!("{k:<19} {v}\n"));
     line("adapter", r.adapter.clone());
     line("samples", r.samples.to_string());
+    line(
+        "cpu_decided",
+        format!(
+            "{} (left to the CPU by the GPU; not compared)",
+            r.cpu_decided
+        ),
+    );
     line(
         "max error",
         format!(

@@ -276,9 +276,10 @@ pub fn run(a: &DemoArgs) -> CliResult {
         line(
             "validation",
             format!(
-                "GPU against CPU over {} samples: max angular error {:.2e} rad, mean {:.2e} rad, \
-                 {} status mismatches: {}",
+                "GPU against CPU over {} samples ({} decided on the CPU, not compared): \
+                 max angular error {:.2e} rad, mean {:.2e} rad, {} status mismatches: {}",
                 thousands(report.samples),
+                thousands(report.cpu_decided),
                 report.max_error,
                 report.mean_error,
                 report.status_mismatches,

@@ -240,6 +240,7 @@ impl GpuEngine {
             out.status[j] = s;
             out.iterations[j] = n;
         }
+        out.cpu_decided = redo.into_iter().map(|j| first + j).collect();
         Ok(out)
     }
 
@@ -258,6 +259,7 @@ impl GpuEngine {
                 out.points.extend_from_slice(&chunk.points);
                 out.status.extend_from_slice(&chunk.status);
                 out.iterations.extend_from_slice(&chunk.iterations);
+                out.cpu_decided.extend_from_slice(&chunk.cpu_decided);
             }
             Ok(())
         })?;
@@ -304,9 +306,13 @@ impl GpuEngine {
             let pairs: Vec<GpuSamplePair> = batch
                 .pairs
                 .iter()
-                .map(|p| GpuSamplePair {
-                    curve: p.curve,
-                    t: p.t as f32,
+                .map(|p| {
+                    let (t_hi, t_lo) = prepare::split(p.t);
+                    GpuSamplePair {
+                        curve: p.curve,
+                        t_hi,
+                        t_lo,
+                    }
                 })
                 .collect();
             let blocks = even_blocks(&curves, &knots, batch.even_len());
@@ -422,6 +428,7 @@ impl GpuEngine {
             out.points.extend_from_slice(&part.points);
             out.status.extend_from_slice(&part.status);
             out.iterations.extend_from_slice(&part.iterations);
+            out.cpu_decided.extend_from_slice(&part.cpu_decided);
         }
         Ok(out)
     }

@@ -21,14 +21,18 @@ pub fn shader_struct_sizes() -> [(&'static str, usize); 7] {
 }
 
 /// An explicit sample as uploaded: [`crate::batch::SamplePair`] with `t`
-/// rounded to `f32`. WGSL twin: `SamplePair` in `shaders/layout.wgsl`.
+/// as a pair of `f32` like the knots (`t_hi + t_lo` carries about 48 bits),
+/// so that the differences `t - u` of the basis are as accurate as for
+/// evenly spaced samples. WGSL twin: `SamplePair` in `shaders/layout.wgsl`.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct GpuSamplePair {
     /// Index of the curve.
     pub curve: u32,
-    /// Parameter, rounded to `f32`.
-    pub t: f32,
+    /// Parameter, rounded to `f32`...
+    pub t_hi: f32,
+    /// ...and the rest, `t - t_hi` rounded to `f32`.
+    pub t_lo: f32,
 }
 
 /// One knot as uploaded, prepared in `f64` so that the kernel can form the
