@@ -767,6 +767,14 @@ fn newton_converges_where_the_collocation_step_stalls() {
             vec![la.cos() * lo.cos(), la.cos() * lo.sin(), la.sin()]
         })
         .collect();
+    // The collocation step does stall here: no convergence in the default
+    // 500 iterations, a miss still above 1e-3 rad.
+    match interpolate(&pts, &params(Solver::Collocation, Parametrization::Uniform)) {
+        Err(Error::NoConvergence { residual, .. }) => {
+            assert!(residual > 1e-3, "collocation miss {residual:e}")
+        }
+        other => panic!("the collocation step should stall: {other:?}"),
+    }
     let newton = interpolate(&pts, &params(Solver::Newton, Parametrization::Uniform)).unwrap();
     assert!(newton.iterations <= 10, "{} iterations", newton.iterations);
     let e = miss(&newton, &pts, &newton.params);

@@ -439,8 +439,9 @@ results are compared by angle.
 Output (text), on Mesa lavapipe (sphspline validate):
   adapter             llvmpipe (LLVM 15.0.6, 256 bits) (Vulkan)
   samples             50432
+  cpu_decided         88 (left to the CPU by the GPU; not compared)
   max error           1.232e-7 rad (sample 36307: curve 144, t = 0.8274509803921568)
-  mean error          2.292e-8 rad
+  mean error          2.296e-8 rad
   status mismatches   0
   time                GPU 43.3 ms, CPU 22.1 ms
   result              PASS: max error 1.232e-7 rad <= 1e-6 rad
