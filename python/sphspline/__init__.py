@@ -1,0 +1,423 @@
+"""Spherical weighted averages and spline curves on the sphere.
+
+After S. R. Buss and J. P. Fillmore, *Spherical averages and applications to
+spherical splines and interpolation* (ACM TOG 20(2), 2001). numpy arrays in
+and out; points are rows of ``d + 1`` coordinates (points on ``S^d``),
+normalised on input; quaternions are ``[x, y, z, w]`` as in scipy.
+
+Everything numerical runs in the Rust library ``sphspline``: averages in
+``f64`` to a few units of rounding (CPU), or large batches on the GPU
+(``f32``, about ``1e-7`` rad) when one is asked for and present. Heavy calls
+release the GIL. Bad input raises a ``ValueError`` subclass naming the item
+and the reason, a failed computation a ``RuntimeError`` subclass; no result
+ever holds a NaN.
+
+>>> import numpy as np, sphspline
+>>> sphspline.average([[1, 0, 0], [0, 1, 0]]).round(6).tolist()
+[0.707107, 0.707107, 0.0]
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from . import _sphspline as _native
+from ._errors import (
+    ComputeError,
+    DomainError,
+    GpuError,
+    IllPosedError,
+    InvalidInputError,
+    NoAdapterError,
+    NoConvergenceError,
+    SphsplineError,
+)
+from ._sphspline import (
+    AUTO_GPU_MIN_WORK,
+    DEFAULT_MAX_ITERATIONS,
+    DEFAULT_TOLERANCE,
+    SphereBSpline,
+    __version__,
+    _spline_from_state,
+)
+
+__all__ = [
+    "average",
+    "AverageInfo",
+    "SphereBSpline",
+    "interpolate",
+    "evaluate",
+    "RotationSpline",
+    "info",
+    "validate",
+    "SphsplineError",
+    "InvalidInputError",
+    "IllPosedError",
+    "DomainError",
+    "ComputeError",
+    "NoConvergenceError",
+    "GpuError",
+    "NoAdapterError",
+    "DEFAULT_TOLERANCE",
+    "DEFAULT_MAX_ITERATIONS",
+    "AUTO_GPU_MIN_WORK",
+    "__version__",
+]
+
+
+class AverageInfo(NamedTuple):
+    """What :func:`average` reports with ``return_info=True``.
+
+    ``iterations`` and ``residual`` (``|sum_i w_i log_q(p_i)|`` at the
+    average, radians, computed in ``f64``) have the batch's leading shape (or
+    are a plain int and float for one average); ``backend`` is ``"cpu"`` or
+    ``"gpu"``, the engine that ran.
+    """
+
+    iterations: Any
+    residual: Any
+    backend: str
+
+
+def _floats(x: Any, what: str) -> np.ndarray:
+    """``x`` as a float64 array: the array itself when it is one."""
+    try:
+        return np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise InvalidInputError(f"{what}: cannot be read as an array of float64 numbers ({e})") from None
+
+
+def _count(x: Any, what: str, least: int = 0) -> int:
+    if isinstance(x, bool) or not isinstance(x, (int, np.integer)) or x < least:
+        raise InvalidInputError(f"{what}: expected an integer >= {least}, got {x!r}")
+    return int(x)
+
+
+def average(
+    points: Any,
+    weights: Any = None,
+    *,
+    algorithm: str = "a2",
+    tol: float = DEFAULT_TOLERANCE,
+    max_iter: int = DEFAULT_MAX_ITERATIONS,
+    backend: str = "cpu",
+    return_info: bool = False,
+) -> Any:
+    """The spherical weighted average: the point ``q`` minimising
+    ``sum_i w_i theta(q, p_i)^2`` (``theta`` the angle).
+
+    ``points`` of shape ``(n, d+1)`` gives shape ``(d+1,)``; ``(..., n, d+1)``
+    gives ``(..., d+1)``, one average per leading index (a batch, computed in
+    one call, in parallel). ``weights`` (shape ``points.shape[:-1]``,
+    non-negative, normalised to sum 1 per average) default to equal weights.
+
+    ``algorithm``: ``"a2"`` (Newton, default) or ``"a1"`` (fixed point);
+    ``tol``: residual tolerance in radians; ``max_iter``: the iteration cap;
+    ``backend``: ``"cpu"`` (``f64``, default), ``"gpu"`` (``f32``; points on
+    ``S^2`` and ``S^3``) or ``"auto"`` (the GPU for batches of at least
+    ``AUTO_GPU_MIN_WORK`` averages when there is one). ``return_info=True``
+    returns ``(average, AverageInfo)``.
+
+    Raises ``IllPosedError`` when the points of non-zero weight lie in no
+    open hemisphere (the average is undefined; the message names the
+    average), ``InvalidInputError`` for other bad input,
+    ``NoConvergenceError`` when ``max_iter`` is reached.
+
+    >>> import sphspline
+    >>> sphspline.average([[1, 0, 0], [0, 1, 0], [0, 0, 1]], [1, 2, 3]).round(4).tolist()
+    [0.3119, 0.5577, 0.7692]
+    """
+    pts = _floats(points, "points")
+    if pts.ndim < 2:
+        raise InvalidInputError(f"points: expected shape (n, d+1) or (..., n, d+1), got {pts.shape}")
+    lead, (n, dim) = pts.shape[:-2], pts.shape[-2:]
+    m = math.prod(lead)
+    w3 = None
+    if weights is not None:
+        w = _floats(weights, "weights")
+        if w.shape != pts.shape[:-1]:
+            raise InvalidInputError(f"weights: shape {w.shape} does not match the points' {pts.shape[:-1]}")
+        w3 = w.reshape(m, n)
+    max_iter = _count(max_iter, "max_iter", 1)
+    avg, its, res, used = _native._average(
+        pts.reshape(m, n, dim), w3, str(algorithm), float(tol), max_iter, str(backend), bool(return_info), bool(lead)
+    )
+    avg = avg.reshape(lead + (dim,))
+    if not return_info:
+        return avg
+    if lead:
+        return avg, AverageInfo(its.reshape(lead), res.reshape(lead), used)
+    return avg, AverageInfo(int(its[0]), float(res[0]), used)
+
+
+def interpolate(points: Any, params: Any = None, degree: int = 3) -> Any:
+    """The B-spline curve on the sphere through ``points``.
+
+    ``points`` of shape ``(n, d+1)`` gives one :class:`SphereBSpline`;
+    ``(m, n, d+1)`` gives a list of ``m`` curves, solved in parallel.
+    ``params``: ``None`` or ``"chordal"`` (cumulative angle, default),
+    ``"uniform"``, ``"centripetal"``, or keyframe times (strictly
+    increasing; shape ``(n,)``, or ``(m, n)`` for a batch), which become the
+    curve's parameters: ``curve(params[i]) == points[i]`` to about
+    ``1e-14`` rad. ``degree`` is lowered to ``n - 1`` for fewer points.
+    The curve's ``params``, ``iterations`` and ``residual`` (largest miss,
+    radians) say how it was found.
+
+    Consecutive equal points raise ``InvalidInputError``, a span whose
+    control points lie in no open hemisphere ``IllPosedError``.
+
+    >>> import sphspline
+    >>> c = sphspline.interpolate([[1, 0, 0], [0, 1, 0], [0, 0, 1]], params=[0.0, 1.0, 3.0])
+    >>> c(1.0).round(12).tolist()
+    [0.0, 1.0, 0.0]
+    """
+    pts = _floats(points, "points")
+    if pts.ndim not in (2, 3):
+        raise InvalidInputError(f"points: expected shape (n, d+1) or (m, n, d+1), got {pts.shape}")
+    single = pts.ndim == 2
+    p3 = pts[None] if single else pts
+    m, n, _ = p3.shape
+    degree = _count(degree, "degree", 1)
+    times = None
+    rule = ""
+    if isinstance(params, str):
+        rule = params
+    elif params is not None:
+        t = _floats(params, "params")
+        if t.shape == (n,):
+            t = np.broadcast_to(t, (m, n))
+        elif t.shape != (m, n):
+            raise InvalidInputError(f"params: expected shape ({n},) or ({m}, {n}), got {t.shape}")
+        times = t
+    curves = _native._interpolate(p3, times, rule, degree)
+    return curves[0] if single else curves
+
+
+def evaluate(
+    control_points: Any,
+    samples: Any,
+    *,
+    degree: int = 3,
+    knots: Any = None,
+    backend: str = "auto",
+    algorithm: str = "a2",
+    tol: float = DEFAULT_TOLERANCE,
+    max_iter: int = DEFAULT_MAX_ITERATIONS,
+) -> np.ndarray:
+    """Samples of a batch of curves, in one call (the batch engine).
+
+    ``control_points`` of shape ``(m, n+1, d+1)`` (or ``(n+1, d+1)`` for one
+    curve), all of ``degree`` with ``knots`` of shape ``(m, n+degree+2)`` or
+    ``(n+degree+2,)`` for all (default clamped uniform on [0, 1]); or a
+    :class:`SphereBSpline` or a list of them (any lengths, degrees and knots;
+    one dimension). ``samples``: a count, evenly spaced over each domain with
+    both ends included, or parameters ``t`` of shape ``(m, k)`` (or ``(k,)``
+    for every curve). Returns shape ``(m, k, d+1)`` (``(k, d+1)`` for one
+    curve).
+
+    ``backend="auto"`` (default) uses the GPU (``f32``, about ``1e-7`` rad)
+    for batches of at least ``AUTO_GPU_MIN_WORK`` samples when there is one,
+    else the CPU (``f64``); ``"cpu"`` and ``"gpu"`` force one. The GPU holds
+    curves on ``S^2`` and ``S^3``.
+
+    >>> import numpy as np, sphspline
+    >>> cp = np.array([[[1, 0, 0], [0, 1, 0], [0, 0, 1]]], dtype=float)
+    >>> sphspline.evaluate(cp, 3, degree=2, backend="cpu")[0, 1].round(6).tolist()
+    [0.445067, 0.777065, 0.445067]
+    """
+    count: int | None = None
+    t = None
+    if isinstance(samples, (int, np.integer)) and not isinstance(samples, bool):
+        count = _count(samples, "samples")
+    else:
+        t = _floats(samples, "samples")
+    max_iter = _count(max_iter, "max_iter", 1)
+    args = (str(algorithm), float(tol), max_iter, str(backend))
+
+    if isinstance(control_points, SphereBSpline) or (
+        isinstance(control_points, (list, tuple)) and control_points and isinstance(control_points[0], SphereBSpline)
+    ):
+        single = isinstance(control_points, SphereBSpline)
+        curves = [control_points] if single else list(control_points)
+        if not all(isinstance(c, SphereBSpline) for c in curves):
+            raise InvalidInputError("control_points: a list must hold SphereBSpline objects only")
+        t2 = _sample_rows(t, len(curves))
+        out, _ = _native._evaluate_curves(curves, count, t2, *args)
+        return out[0] if single else out
+
+    cp = _floats(control_points, "control_points")
+    if cp.ndim not in (2, 3):
+        raise InvalidInputError(f"control_points: expected shape (n+1, d+1) or (m, n+1, d+1), got {cp.shape}")
+    single = cp.ndim == 2
+    c3 = cp[None] if single else cp
+    m, n, _ = c3.shape
+    degree = _count(degree, "degree", 1)
+    k3 = None
+    if knots is not None:
+        k = _floats(knots, "knots")
+        width = n + degree + 1
+        if k.shape == (width,):
+            k = np.broadcast_to(k, (m, width))
+        elif k.shape != (m, width):
+            raise InvalidInputError(
+                f"knots: expected shape ({width},) or ({m}, {width}) for {n} control points of degree {degree}, got {k.shape}"
+            )
+        k3 = k
+    out, _ = _native._evaluate_arrays(c3, degree, k3, count, _sample_rows(t, m), *args)
+    return out[0] if single else out
+
+
+def _sample_rows(t: np.ndarray | None, m: int) -> np.ndarray | None:
+    if t is None:
+        return None
+    if t.ndim == 1:
+        return np.broadcast_to(t, (m, t.shape[0]))
+    if t.ndim != 2 or t.shape[0] != m:
+        raise InvalidInputError(f"samples: expected a count, or parameters of shape (k,) or ({m}, k), got shape {t.shape}")
+    return t
+
+
+def _scipy_rotation() -> Any:
+    try:
+        from scipy.spatial.transform import Rotation
+    except ImportError:
+        return None
+    return Rotation
+
+
+class RotationSpline:
+    """An orientation spline through key rotations at key times: a B-spline
+    curve on ``S^3`` (unit quaternions, signs aligned between neighbours)
+    through the keys, cubic, with the times as its parameters.
+
+    ``rotations``: a scipy ``Rotation`` holding ``N >= 2`` rotations, or an
+    ``(N, 4)`` array of quaternions ``[x, y, z, w]`` (scipy's order;
+    ``scalar_first=True`` for ``[w, x, y, z]``); ``times`` strictly
+    increasing, shape ``(N,)``. Like scipy's ``RotationSpline``, the keys are
+    reproduced exactly (to about ``1e-14`` rad) and a rotation at a constant
+    rate about a fixed axis is reproduced at every time.
+
+    ``spline(t)`` gives a scipy ``Rotation`` when scipy is installed (else
+    quaternions, in the input's order), ``spline(t, 1)`` the angular rate in
+    radians per unit time, in the body frame as scipy's ``RotationSpline``
+    (``frame="world"`` for the space frame: ``R(t).apply(body_rate)``).
+
+    >>> import numpy as np, sphspline
+    >>> keys = np.array([[0, 0, np.sin(a / 2), np.cos(a / 2)] for a in (0.0, 0.5, 1.0, 1.5)])
+    >>> s = sphspline.RotationSpline([0.0, 1.0, 2.0, 3.0], keys)
+    >>> s([1.5], 1).round(12).tolist()
+    [[0.0, 0.0, 0.5]]
+    """
+
+    def __init__(self, times: Any, rotations: Any, *, scalar_first: bool = False) -> None:
+        rot = _scipy_rotation()
+        if rot is not None and isinstance(rotations, rot):
+            if rotations.single:
+                raise InvalidInputError("rotations: a sequence of rotations is needed, got a single one")
+            quats = np.asarray(rotations.as_quat(), dtype=np.float64)
+            scalar_first_in = False
+        else:
+            quats = _floats(rotations, "rotations")
+            scalar_first_in = bool(scalar_first)
+            if quats.ndim != 2 or quats.shape[1] != 4:
+                raise InvalidInputError(f"rotations: expected shape (N, 4), got {quats.shape}")
+            if scalar_first_in:
+                quats = quats[:, [1, 2, 3, 0]]
+        t = _floats(times, "times")
+        if t.ndim != 1 or t.shape[0] != quats.shape[0]:
+            raise InvalidInputError(f"times: expected shape ({quats.shape[0]},) to match the rotations, got {t.shape}")
+        self._keys = np.ascontiguousarray(quats)
+        self._scalar_first = bool(scalar_first)
+        self._native = _native._RotationSpline(t, self._keys)
+
+    @property
+    def times(self) -> np.ndarray:
+        """The key times."""
+        return self._native.times
+
+    @property
+    def domain(self) -> tuple[float, float]:
+        """The first and last key times."""
+        t = self._native.times
+        return float(t[0]), float(t[-1])
+
+    @property
+    def curve(self) -> SphereBSpline:
+        """The underlying curve on ``S^3`` (quaternions ``[x, y, z, w]``)."""
+        return self._native.curve
+
+    def __call__(self, times: Any, order: int = 0, *, frame: str = "body") -> Any:
+        """Orientations (``order=0``) or angular rates (``order=1``, rad per
+        unit time, ``frame="body"`` as scipy or ``"world"``) at ``times``
+        (a number or a 1-d array, inside the domain)."""
+        t = _floats(times, "times")
+        if t.ndim > 1:
+            raise InvalidInputError(f"times: expected a number or a 1-d array, got shape {t.shape}")
+        single = t.ndim == 0
+        t1 = np.ascontiguousarray(np.atleast_1d(t))
+        if order == 0:
+            q = self._native.quaternions(t1)
+            rot = _scipy_rotation()
+            if rot is not None:
+                r = rot.from_quat(q)
+                return r[0] if single else r
+            if self._scalar_first:
+                q = q[:, [3, 0, 1, 2]]
+            return q[0] if single else q
+        if order == 1:
+            if frame not in ("body", "world"):
+                raise InvalidInputError(f'frame: expected "body" or "world", got {frame!r}')
+            w = self._native.rates(t1, frame == "body")
+            return w[0] if single else w
+        if order == 2:
+            raise InvalidInputError(
+                "order=2 (angular acceleration) is not available yet: it comes with the "
+                "curve-features work; use order=0 or order=1"
+            )
+        raise InvalidInputError(f"order must be 0 or 1, got {order!r}")
+
+    def __reduce__(self) -> Any:
+        return (_rotation_spline_from_keys, (self.times, self._keys, self._scalar_first))
+
+    def __repr__(self) -> str:
+        lo, hi = self.domain
+        return f"RotationSpline({len(self._keys)} keys, times [{lo}, {hi}])"
+
+
+def _rotation_spline_from_keys(times: np.ndarray, keys: np.ndarray, scalar_first: bool) -> RotationSpline:
+    """Unpickles a RotationSpline: the same keys interpolated again (the
+    solver is deterministic, so the curve is the same to the bit)."""
+    s = RotationSpline(times, keys)
+    s._scalar_first = scalar_first
+    return s
+
+
+def info() -> dict[str, Any]:
+    """What this process would run on: version, CPU threads, GPU adapters,
+    the backend ``auto`` picks for a large batch, ``SPHSPLINE_BACKEND``, and
+    whether the GPU device has been created (it is created on the first
+    batch that uses it, never at import).
+
+    >>> import sphspline
+    >>> sorted(sphspline.info())[:3]
+    ['adapters', 'auto_gpu_min_work', 'backend_env']
+    """
+    return dict(_native._info())
+
+
+def validate(curves: int = 200, samples: int = 256, max_error: float = 1e-6) -> dict[str, Any]:
+    """Evaluates a seeded batch of random cubic curves on ``S^3`` on the GPU and
+    on the CPU and compares them sample by sample. Returns the report with
+    ``passed`` (max error at most ``max_error`` radians and no status
+    mismatch). Raises ``NoAdapterError`` without a GPU.
+
+    >>> import sphspline
+    >>> sphspline.validate(curves=4, samples=16)["passed"]  # doctest: +SKIP
+    True
+    """
+    r = dict(_native._validate(_count(curves, "curves", 1), _count(samples, "samples", 1)))
+    r["passed"] = bool(r["max_error"] <= max_error and r["status_mismatches"] == 0)
+    return r

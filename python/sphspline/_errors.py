@@ -1,0 +1,59 @@
+"""The exceptions of sphspline.
+
+Bad input raises a ``ValueError`` subclass, a computation that fails raises a
+``RuntimeError`` subclass; all of them derive from :class:`SphsplineError`.
+Each message is the library's, naming the item (``average 12``, ``curve 3,
+sample 7``) and the reason; ``index`` is the item's index in a batch call
+(``None`` otherwise).
+"""
+
+from __future__ import annotations
+
+
+class SphsplineError(Exception):
+    """Base class of every sphspline exception."""
+
+    index: int | None = None
+
+
+class InvalidInputError(SphsplineError, ValueError):
+    """Bad input: wrong shape, non-finite number, zero vector, negative weight,
+    bad knots or parameters. The message names the item and the reason."""
+
+
+class IllPosedError(InvalidInputError):
+    """The points (or the control points blended at some ``t``) do not lie in
+    an open hemisphere, so their spherical average is not defined."""
+
+
+class DomainError(InvalidInputError):
+    """A curve parameter ``t`` lies outside the curve's domain."""
+
+
+class ComputeError(SphsplineError, RuntimeError):
+    """A computation on valid input failed."""
+
+
+class NoConvergenceError(ComputeError):
+    """An iteration reached its cap (``max_iter``) before the tolerance."""
+
+
+class GpuError(ComputeError):
+    """The GPU failed: device lost, out of memory, a validation error, a batch
+    beyond the device's limits."""
+
+
+class NoAdapterError(GpuError):
+    """``backend="gpu"`` was asked for and no GPU adapter exists."""
+
+
+__all__ = [
+    "SphsplineError",
+    "InvalidInputError",
+    "IllPosedError",
+    "DomainError",
+    "ComputeError",
+    "NoConvergenceError",
+    "GpuError",
+    "NoAdapterError",
+]

@@ -1,0 +1,905 @@
+//! `sphspline._sphspline`: the native half of the Python package.
+//!
+//! It converts numpy arrays to flat `f64` slices (without a copy when the
+//! array is C-contiguous `float64`), releases the GIL, calls [`api`] (the one
+//! place that calls the library) and converts the results and the
+//! library's located errors back. The pure-Python half (`sphspline/`)
+//! checks shapes, handles scipy's `Rotation` and documents the API.
+
+use numpy::ndarray::{ArrayD, IxDyn};
+use numpy::{IntoPyArray, PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::{IntoPyDict, PyDict, PyList, PyTuple};
+
+use glam::{DQuat, DVec3};
+use sphspline::{Algorithm, Backend, Error, InterpolationParams, Parametrization};
+
+mod api;
+
+use api::{CurveRef, Failure, Knobs, Samples};
+
+// ----------------------------------------------------------------------------
+// Errors
+
+/// The exception class (defined in `sphspline/_errors.py`) for an error.
+fn class_name(e: &Error) -> &'static str {
+    match e.root() {
+        Error::IllPosed { .. } => "IllPosedError",
+        Error::NoConvergence { .. } => "NoConvergenceError",
+        Error::NoAdapter(_) => "NoAdapterError",
+        Error::Gpu(_) | Error::BatchTooLarge(_) => "GpuError",
+        Error::OutOfDomain { .. } => "DomainError",
+        _ => "InvalidInputError",
+    }
+}
+
+/// A Python exception of the package's class for `name`, with `message`
+/// and the batch index (or `None`) as the attribute `index`.
+fn raise(py: Python<'_>, name: &str, message: String, index: Option<usize>) -> PyErr {
+    let build = || -> PyResult<PyErr> {
+        let cls = py.import("sphspline._errors")?.getattr(name)?;
+        let exc = cls.call1((message.clone(),))?;
+        exc.setattr("index", index)?;
+        Ok(PyErr::from_value(exc))
+    };
+    build().unwrap_or_else(|e| e)
+}
+
+fn failure(py: Python<'_>, f: Failure) -> PyErr {
+    raise(py, class_name(&f.error), f.message(), f.index)
+}
+
+fn lib_err(py: Python<'_>, e: Error) -> PyErr {
+    failure(py, Failure::from(e))
+}
+
+fn invalid(py: Python<'_>, message: String) -> PyErr {
+    raise(py, "InvalidInputError", message, None)
+}
+
+// ----------------------------------------------------------------------------
+// Arrays
+
+/// `obj` as a C-contiguous `float64` array: the array itself when it already
+/// is one (no copy), else converted once by numpy.
+fn array<'py>(obj: &Bound<'py, PyAny>, what: &str) -> PyResult<PyReadonlyArrayDyn<'py, f64>> {
+    let py = obj.py();
+    if let Ok(a) = obj.cast::<PyArrayDyn<f64>>() {
+        if a.is_c_contiguous() {
+            return Ok(a.readonly());
+        }
+    }
+    let converted = py
+        .import("numpy")?
+        .call_method(
+            "asarray",
+            (obj,),
+            Some(&[("dtype", "float64"), ("order", "C")].into_py_dict(py)?),
+        )
+        .map_err(|e| {
+            invalid(
+                py,
+                format!("{what}: cannot be read as an array of float64 numbers ({e})"),
+            )
+        })?;
+    Ok(converted.cast_into::<PyArrayDyn<f64>>()?.readonly())
+}
+
+fn slice<'a>(
+    py: Python<'_>,
+    a: &'a PyReadonlyArrayDyn<'_, f64>,
+    what: &str,
+) -> PyResult<&'a [f64]> {
+    a.as_slice()
+        .map_err(|_| invalid(py, format!("{what}: not a contiguous array")))
+}
+
+/// A new numpy array of `shape` owning `data` (no copy).
+fn out<'py>(
+    py: Python<'py>,
+    data: Vec<f64>,
+    shape: &[usize],
+) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+    let a = ArrayD::from_shape_vec(IxDyn(shape), data)
+        .map_err(|e| PyValueError::new_err(format!("internal shape error: {e}")))?;
+    Ok(a.into_pyarray(py))
+}
+
+fn shape_of(a: &PyReadonlyArrayDyn<'_, f64>) -> Vec<usize> {
+    a.shape().to_vec()
+}
+
+// ----------------------------------------------------------------------------
+// Knobs
+
+fn knobs(
+    py: Python<'_>,
+    backend: &str,
+    algorithm: &str,
+    tol: f64,
+    max_iter: usize,
+) -> PyResult<Knobs> {
+    let backend: Backend = backend
+        .parse()
+        .map_err(|e: Error| invalid(py, format!("backend: {}", e.root())))?;
+    let algorithm = match algorithm.trim().to_ascii_lowercase().as_str() {
+        "a1" => Algorithm::A1,
+        "a2" => Algorithm::A2,
+        other => {
+            return Err(invalid(
+                py,
+                format!("algorithm: unknown algorithm {other:?}: expected \"a1\" or \"a2\""),
+            ))
+        }
+    };
+    Ok(Knobs {
+        backend,
+        algorithm,
+        tolerance: tol,
+        max_iterations: max_iter,
+    })
+}
+
+fn rule(py: Python<'_>, name: &str) -> PyResult<Parametrization> {
+    match name {
+        "uniform" => Ok(Parametrization::Uniform),
+        "chordal" => Ok(Parametrization::Chordal),
+        "centripetal" => Ok(Parametrization::Centripetal),
+        other => Err(invalid(
+            py,
+            format!(
+                "params: unknown parametrization {other:?}: expected \"uniform\", \"chordal\", \
+                 \"centripetal\" or an array of times"
+            ),
+        )),
+    }
+}
+
+// ----------------------------------------------------------------------------
+// Averages
+
+/// `_average(points, weights, algorithm, tol, max_iter, backend, residuals,
+/// batch)`: the averages of `points` of shape `(m, n, d+1)`.
+#[pyfunction]
+#[pyo3(signature = (points, weights, algorithm, tol, max_iter, backend, residuals, batch))]
+#[allow(clippy::too_many_arguments)]
+fn _average<'py>(
+    py: Python<'py>,
+    points: &Bound<'py, PyAny>,
+    weights: Option<&Bound<'py, PyAny>>,
+    algorithm: &str,
+    tol: f64,
+    max_iter: usize,
+    backend: &str,
+    residuals: bool,
+    batch: bool,
+) -> PyResult<Bound<'py, PyTuple>> {
+    let knobs = knobs(py, backend, algorithm, tol, max_iter)?;
+    let p = array(points, "points")?;
+    let shape = shape_of(&p);
+    let [m, n, dim] = shape[..] else {
+        return Err(invalid(
+            py,
+            format!("points: expected shape (m, n, d+1), got {shape:?}"),
+        ));
+    };
+    let w = weights.map(|w| array(w, "weights")).transpose()?;
+    if let Some(w) = &w {
+        if w.shape() != [m, n] {
+            return Err(invalid(
+                py,
+                format!(
+                    "weights: shape {:?} does not match the points' {:?}",
+                    w.shape(),
+                    &shape[..2]
+                ),
+            ));
+        }
+    }
+    let ps = slice(py, &p, "points")?;
+    let ws = match &w {
+        Some(w) => Some(slice(py, w, "weights")?),
+        None => None,
+    };
+    let r = py
+        .detach(|| api::averages(ps, ws, m, n, dim, &knobs, residuals, batch))
+        .map_err(|f| failure(py, f))?;
+    let iterations: Vec<i64> = r.iterations.iter().map(|&i| i64::from(i)).collect();
+    let res = match r.residuals {
+        Some(v) => out(py, v, &[m])?.into_any(),
+        None => py.None().into_bound(py),
+    };
+    PyTuple::new(
+        py,
+        [
+            out(py, r.points, &[m, dim])?.into_any(),
+            iterations.into_pyarray(py).into_any(),
+            res,
+            r.backend.into_pyobject(py)?.into_any(),
+        ],
+    )
+}
+
+// ----------------------------------------------------------------------------
+// Curves
+
+/// How a curve was found, when it came from interpolation.
+#[derive(Clone)]
+struct Fit {
+    params: Vec<f64>,
+    iterations: usize,
+    residual: f64,
+}
+
+/// A B-spline curve on the sphere: `s(t)` is the spherical weighted average
+/// of the control points, weighted by the B-spline basis functions.
+///
+/// SphereBSpline(control_points, degree=3, knots=None)
+///
+/// `control_points` of shape `(n+1, d+1)` (normalised on input), `knots` the
+/// full knot vector of `n + degree + 2` non-decreasing numbers (default:
+/// clamped uniform on [0, 1]). Every knot span's control points must lie in
+/// an open hemisphere (else `IllPosedError`, naming the span).
+///
+/// >>> import sphspline
+/// >>> c = sphspline.SphereBSpline([[1, 0, 0], [0, 1, 0], [0, 0, 1]], degree=2)
+/// >>> c(0.5).round(6).tolist()
+/// [0.445067, 0.777065, 0.445067]
+#[pyclass(module = "sphspline", name = "SphereBSpline", frozen)]
+struct PySpline {
+    curve: sphspline::SphereBSpline,
+    fit: Option<Fit>,
+}
+
+impl PySpline {
+    fn flat_points(&self) -> Vec<f64> {
+        self.curve.control_points().flatten().copied().collect()
+    }
+}
+
+#[pymethods]
+impl PySpline {
+    #[new]
+    #[pyo3(signature = (control_points, degree=3, knots=None))]
+    fn new(
+        py: Python<'_>,
+        control_points: &Bound<'_, PyAny>,
+        degree: usize,
+        knots: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
+        let p = array(control_points, "control_points")?;
+        let shape = shape_of(&p);
+        let [_, dim] = shape[..] else {
+            return Err(invalid(
+                py,
+                format!("control_points: expected shape (n+1, d+1), got {shape:?}"),
+            ));
+        };
+        let k = knots.map(|k| array(k, "knots")).transpose()?;
+        if let Some(k) = &k {
+            if k.ndim() != 1 {
+                return Err(invalid(
+                    py,
+                    format!("knots: expected a 1-d array, got shape {:?}", k.shape()),
+                ));
+            }
+        }
+        let ks = match &k {
+            Some(k) => Some(slice(py, k, "knots")?),
+            None => None,
+        };
+        let c = CurveRef {
+            points: slice(py, &p, "control_points")?,
+            dim,
+            degree,
+            knots: ks,
+        };
+        let curve = py.detach(|| api::spline(&c)).map_err(|e| lib_err(py, e))?;
+        Ok(PySpline { curve, fit: None })
+    }
+
+    /// `s(t)` (`nu=0`) or the velocity `s'(t)` (`nu=1`, a tangent vector at
+    /// `s(t)` in radians per unit of `t`). `t` a number gives shape `(d+1,)`,
+    /// an array of shape `(k,)` gives `(k, d+1)`.
+    #[pyo3(signature = (t, nu=0))]
+    fn __call__<'py>(
+        &self,
+        py: Python<'py>,
+        t: &Bound<'py, PyAny>,
+        nu: usize,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let ta = array(t, "t")?;
+        let scalar = ta.ndim() == 0;
+        if ta.ndim() > 1 {
+            return Err(invalid(
+                py,
+                format!(
+                    "t: expected a number or a 1-d array, got shape {:?}",
+                    ta.shape()
+                ),
+            ));
+        }
+        let ts = slice(py, &ta, "t")?;
+        let dim = self.curve.dim();
+        let curve = &self.curve;
+        let flat: Vec<f64> = match nu {
+            0 => py
+                .detach(|| curve.eval_many(ts, &sphspline::AverageParams::default()))
+                .map_err(|e| lib_err(py, e))?
+                .concat(),
+            1 => py
+                .detach(|| {
+                    use rayon::prelude::*;
+                    ts.par_iter()
+                        .enumerate()
+                        .map(|(i, &t)| curve.velocity(t).map_err(|e| e.at(format!("sample {i}"))))
+                        .collect::<sphspline::Result<Vec<_>>>()
+                })
+                .map_err(|e| lib_err(py, e))?
+                .concat(),
+            2 => {
+                return Err(invalid(
+                    py,
+                    "nu=2 (the second derivative) is not available yet: it comes with the \
+                     curve-features work; use nu=0 (position) or nu=1 (velocity)"
+                        .into(),
+                ))
+            }
+            other => return Err(invalid(py, format!("nu must be 0 or 1, got {other}"))),
+        };
+        let shape: Vec<usize> = if scalar {
+            vec![dim]
+        } else {
+            vec![ts.len(), dim]
+        };
+        Ok(out(py, flat, &shape)?.into_any())
+    }
+
+    /// `count` samples evenly spaced over the domain, both ends included:
+    /// returns `(t, points)` of shapes `(count,)` and `(count, d+1)`.
+    fn sample<'py>(&self, py: Python<'py>, count: usize) -> PyResult<Bound<'py, PyTuple>> {
+        let curve = &self.curve;
+        let ts = curve.even_params(count);
+        let pts = py
+            .detach(|| curve.eval_many(&ts, &sphspline::AverageParams::default()))
+            .map_err(|e| lib_err(py, e))?
+            .concat();
+        let n = ts.len();
+        PyTuple::new(py, [out(py, ts, &[n])?, out(py, pts, &[n, curve.dim()])?])
+    }
+
+    /// The control points (unit vectors), shape `(n+1, d+1)`.
+    #[getter]
+    fn control_points<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+        out(
+            py,
+            self.flat_points(),
+            &[self.curve.len(), self.curve.dim()],
+        )
+    }
+
+    /// The full knot vector, shape `(n + degree + 2,)`.
+    #[getter]
+    fn knots<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+        let k = self.curve.knots().knots().to_vec();
+        let n = k.len();
+        out(py, k, &[n])
+    }
+
+    /// The degree.
+    #[getter]
+    fn degree(&self) -> usize {
+        self.curve.degree()
+    }
+
+    /// Coordinates per point, `d + 1`.
+    #[getter]
+    fn dim(&self) -> usize {
+        self.curve.dim()
+    }
+
+    /// The parameter domain `(t_min, t_max)`.
+    #[getter]
+    fn domain(&self) -> (f64, f64) {
+        self.curve.domain()
+    }
+
+    /// For a curve from `interpolate`: the parameter of each interpolated
+    /// point, else `None`.
+    #[getter]
+    fn params<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyArrayDyn<f64>>>> {
+        self.fit
+            .as_ref()
+            .map(|f| out(py, f.params.clone(), &[f.params.len()]))
+            .transpose()
+    }
+
+    /// For a curve from `interpolate`: the largest miss at the interpolated
+    /// points (radians), else `None`.
+    #[getter]
+    fn residual(&self) -> Option<f64> {
+        self.fit.as_ref().map(|f| f.residual)
+    }
+
+    /// For a curve from `interpolate`: the solver's iterations, else `None`.
+    #[getter]
+    fn iterations(&self) -> Option<usize> {
+        self.fit.as_ref().map(|f| f.iterations)
+    }
+
+    fn __len__(&self) -> usize {
+        self.curve.len()
+    }
+
+    fn __eq__(&self, other: &Bound<'_, PyAny>) -> bool {
+        other
+            .cast::<PySpline>()
+            .map(|o| o.get().curve == self.curve)
+            .unwrap_or(false)
+    }
+
+    fn __repr__(&self) -> String {
+        let (lo, hi) = self.curve.domain();
+        format!(
+            "SphereBSpline(degree={}, control_points={} on S^{}, domain=({lo}, {hi}))",
+            self.curve.degree(),
+            self.curve.len(),
+            self.curve.dim() - 1
+        )
+    }
+
+    /// Pickles as the control points, degree and knots (and how an
+    /// interpolated curve was found).
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyTuple>> {
+        let py = slf.py();
+        let me = slf.get();
+        let args = (me.control_points(py)?, me.curve.degree(), me.knots(py)?);
+        let state = me
+            .fit
+            .as_ref()
+            .map(|f| (f.params.clone(), f.iterations, f.residual));
+        let cls = py.import("sphspline")?.getattr("_spline_from_state")?;
+        PyTuple::new(
+            py,
+            [
+                cls,
+                args.into_pyobject(py)?.into_any(),
+                state.into_pyobject(py)?.into_any(),
+            ],
+        )
+    }
+}
+
+/// Rebuilds a pickled curve exactly: the control points are stored as the
+/// unit vectors they are (no renormalisation).
+#[pyfunction]
+#[pyo3(signature = (control_points, degree, knots, fit=None))]
+fn _spline_from_state(
+    py: Python<'_>,
+    control_points: &Bound<'_, PyAny>,
+    degree: usize,
+    knots: &Bound<'_, PyAny>,
+    fit: Option<(Vec<f64>, usize, f64)>,
+) -> PyResult<PySpline> {
+    let mut s = PySpline::new(py, control_points, degree, Some(knots))?;
+    s.fit = fit.map(|(params, iterations, residual)| Fit {
+        params,
+        iterations,
+        residual,
+    });
+    Ok(s)
+}
+
+fn from_interpolant(i: sphspline::Interpolant) -> PySpline {
+    PySpline {
+        fit: Some(Fit {
+            params: i.params,
+            iterations: i.iterations,
+            residual: i.residual,
+        }),
+        curve: i.curve,
+    }
+}
+
+/// `_interpolate(points (m, n, d+1), times (m, n) | None, rule, degree)`:
+/// a list of `m` curves.
+#[pyfunction]
+#[pyo3(signature = (points, times, rule, degree))]
+fn _interpolate<'py>(
+    py: Python<'py>,
+    points: &Bound<'py, PyAny>,
+    times: Option<&Bound<'py, PyAny>>,
+    rule: &str,
+    degree: usize,
+) -> PyResult<Bound<'py, PyList>> {
+    let p = array(points, "points")?;
+    let shape = shape_of(&p);
+    let [m, n, dim] = shape[..] else {
+        return Err(invalid(
+            py,
+            format!("points: expected shape (m, n, d+1), got {shape:?}"),
+        ));
+    };
+    let t = times.map(|t| array(t, "params")).transpose()?;
+    let params = match &t {
+        Some(t) => {
+            if t.shape() != [m, n] {
+                return Err(invalid(
+                    py,
+                    format!(
+                        "params: {} times for {} points per curve (shape {:?})",
+                        t.shape().last().unwrap_or(&0),
+                        n,
+                        t.shape()
+                    ),
+                ));
+            }
+            api::Params::Times(slice(py, t, "params")?)
+        }
+        None => api::Params::Rule(rule_or_default(py, rule)?),
+    };
+    let ps = slice(py, &p, "points")?;
+    let curves = py
+        .detach(|| api::interpolate_many(ps, m, n, dim, &params, degree))
+        .map_err(|f| failure(py, f))?;
+    PyList::new(py, curves.into_iter().map(from_interpolant))
+}
+
+fn rule_or_default(py: Python<'_>, name: &str) -> PyResult<Parametrization> {
+    if name.is_empty() {
+        Ok(InterpolationParams::default().parametrization)
+    } else {
+        rule(py, name)
+    }
+}
+
+/// The samples wanted: `samples` evenly spaced, or explicit `t` of shape
+/// `(m, k)`.
+fn samples<'a>(
+    py: Python<'_>,
+    count: Option<usize>,
+    t: Option<&'a PyReadonlyArrayDyn<'_, f64>>,
+    m: usize,
+) -> PyResult<Samples<'a>> {
+    match (count, t) {
+        (Some(k), None) => Ok(Samples::Even(k)),
+        (None, Some(t)) => {
+            let shape = t.shape();
+            if shape.len() != 2 || shape[0] != m {
+                return Err(invalid(
+                    py,
+                    format!("t: expected shape ({m}, k), got {shape:?}"),
+                ));
+            }
+            Ok(Samples::At(slice(py, t, "t")?, shape[1]))
+        }
+        _ => Err(invalid(
+            py,
+            "give either a sample count or an array t of parameters".into(),
+        )),
+    }
+}
+
+fn sampled<'py>(
+    py: Python<'py>,
+    r: api::Sampled,
+    m: usize,
+    k: usize,
+    dim: usize,
+) -> PyResult<Bound<'py, PyTuple>> {
+    PyTuple::new(
+        py,
+        [
+            out(py, r.points, &[m, k, dim])?.into_any(),
+            r.backend.into_pyobject(py)?.into_any(),
+        ],
+    )
+}
+
+/// `_evaluate_arrays(control_points (m, n, d+1), degree, knots (m, n+degree+1) | None,
+/// samples | None, t (m, k) | None, algorithm, tol, max_iter, backend)`.
+#[pyfunction]
+#[pyo3(signature = (control_points, degree, knots, samples, t, algorithm, tol, max_iter, backend))]
+#[allow(clippy::too_many_arguments)]
+fn _evaluate_arrays<'py>(
+    py: Python<'py>,
+    control_points: &Bound<'py, PyAny>,
+    degree: usize,
+    knots: Option<&Bound<'py, PyAny>>,
+    samples: Option<usize>,
+    t: Option<&Bound<'py, PyAny>>,
+    algorithm: &str,
+    tol: f64,
+    max_iter: usize,
+    backend: &str,
+) -> PyResult<Bound<'py, PyTuple>> {
+    let knobs = knobs(py, backend, algorithm, tol, max_iter)?;
+    let p = array(control_points, "control_points")?;
+    let shape = shape_of(&p);
+    let [m, n, dim] = shape[..] else {
+        return Err(invalid(
+            py,
+            format!("control_points: expected shape (m, n+1, d+1), got {shape:?}"),
+        ));
+    };
+    let k = knots.map(|k| array(k, "knots")).transpose()?;
+    let ks = match &k {
+        Some(k) => {
+            if k.shape() != [m, n + degree + 1] {
+                return Err(invalid(
+                    py,
+                    format!(
+                        "knots: expected shape ({m}, {}) (n+1 control points + degree + 1 per curve), got {:?}",
+                        n + degree + 1,
+                        k.shape()
+                    ),
+                ));
+            }
+            Some(slice(py, k, "knots")?)
+        }
+        None => None,
+    };
+    let ps = slice(py, &p, "control_points")?;
+    let ta = t.map(|t| array(t, "t")).transpose()?;
+    let want = self::samples(py, samples, ta.as_ref(), m)?;
+    let kk = match &want {
+        Samples::Even(k) => *k,
+        Samples::At(_, k) => *k,
+    };
+    let curves: Vec<CurveRef<'_>> = (0..m)
+        .map(|i| CurveRef {
+            points: &ps[i * n * dim..(i + 1) * n * dim],
+            dim,
+            degree,
+            knots: ks.map(|ks| &ks[i * (n + degree + 1)..(i + 1) * (n + degree + 1)]),
+        })
+        .collect();
+    let r = py
+        .detach(|| api::evaluate(&curves, &want, &knobs))
+        .map_err(|f| failure(py, f))?;
+    sampled(py, r, m, kk, dim)
+}
+
+/// `_evaluate_curves(curves: list[SphereBSpline], samples | None, t | None,
+/// algorithm, tol, max_iter, backend)`.
+#[pyfunction]
+#[pyo3(signature = (curves, samples, t, algorithm, tol, max_iter, backend))]
+#[allow(clippy::too_many_arguments)]
+fn _evaluate_curves<'py>(
+    py: Python<'py>,
+    curves: Vec<Bound<'py, PySpline>>,
+    samples: Option<usize>,
+    t: Option<&Bound<'py, PyAny>>,
+    algorithm: &str,
+    tol: f64,
+    max_iter: usize,
+    backend: &str,
+) -> PyResult<Bound<'py, PyTuple>> {
+    let knobs = knobs(py, backend, algorithm, tol, max_iter)?;
+    let m = curves.len();
+    let dim = curves.first().map_or(3, |c| c.get().curve.dim());
+    if let Some(i) = curves.iter().position(|c| c.get().curve.dim() != dim) {
+        return Err(invalid(
+            py,
+            format!(
+                "curve {i}: on S^{}, but curve 0 is on S^{}",
+                curves[i].get().curve.dim() - 1,
+                dim - 1
+            ),
+        ));
+    }
+    let flat: Vec<Vec<f64>> = curves.iter().map(|c| c.get().flat_points()).collect();
+    let refs: Vec<CurveRef<'_>> = curves
+        .iter()
+        .zip(&flat)
+        .map(|(c, p)| CurveRef {
+            points: p,
+            dim,
+            degree: c.get().curve.degree(),
+            knots: Some(c.get().curve.knots().knots()),
+        })
+        .collect();
+    let ta = t.map(|t| array(t, "t")).transpose()?;
+    let want = self::samples(py, samples, ta.as_ref(), m)?;
+    let kk = match &want {
+        Samples::Even(k) => *k,
+        Samples::At(_, k) => *k,
+    };
+    let r = py
+        .detach(|| api::evaluate(&refs, &want, &knobs))
+        .map_err(|f| failure(py, f))?;
+    sampled(py, r, m, kk, dim)
+}
+
+// ----------------------------------------------------------------------------
+// Rotations
+
+/// The native orientation spline behind `sphspline.RotationSpline`: keys as
+/// `[x, y, z, w]` quaternions.
+#[pyclass(module = "sphspline._sphspline", name = "_RotationSpline", frozen)]
+struct PyRotationSpline {
+    spline: sphspline::RotationSpline,
+    times: Vec<f64>,
+}
+
+#[pymethods]
+impl PyRotationSpline {
+    #[new]
+    fn new(py: Python<'_>, times: &Bound<'_, PyAny>, quats: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let q = array(quats, "rotations")?;
+        let t = array(times, "times")?;
+        let qs = slice(py, &q, "rotations")?;
+        if q.ndim() != 2 || q.shape()[1] != 4 {
+            return Err(invalid(
+                py,
+                format!("rotations: expected shape (N, 4), got {:?}", q.shape()),
+            ));
+        }
+        if t.ndim() != 1 || t.shape()[0] != q.shape()[0] {
+            return Err(invalid(
+                py,
+                format!(
+                    "times: expected shape ({},) to match the rotations, got {:?}",
+                    q.shape()[0],
+                    t.shape()
+                ),
+            ));
+        }
+        let ts = slice(py, &t, "times")?.to_vec();
+        let keys: Vec<DQuat> = qs
+            .chunks_exact(4)
+            .map(|c| DQuat::from_xyzw(c[0], c[1], c[2], c[3]))
+            .collect();
+        let spline = py
+            .detach(|| {
+                sphspline::RotationSpline::interpolate(
+                    &keys,
+                    Some(&ts),
+                    &InterpolationParams::default(),
+                )
+            })
+            .map_err(|e| lib_err(py, e))?;
+        Ok(PyRotationSpline { spline, times: ts })
+    }
+
+    /// Orientations `[x, y, z, w]` at `t` (1-d), shape `(k, 4)`.
+    fn quaternions<'py>(
+        &self,
+        py: Python<'py>,
+        t: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+        let ta = array(t, "times")?;
+        let ts = slice(py, &ta, "times")?;
+        let c = self.spline.curve();
+        let pts = py
+            .detach(|| c.eval_many(ts, &sphspline::AverageParams::default()))
+            .map_err(|e| lib_err(py, e))?;
+        out(py, pts.concat(), &[ts.len(), 4])
+    }
+
+    /// Angular rates at `t` (1-d), shape `(k, 3)`, radians per unit time, in
+    /// the body frame (`frame="body"`, scipy's) or the world frame.
+    fn rates<'py>(
+        &self,
+        py: Python<'py>,
+        t: &Bound<'py, PyAny>,
+        body: bool,
+    ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+        let ta = array(t, "times")?;
+        let ts = slice(py, &ta, "times")?;
+        let s = &self.spline;
+        let v = py
+            .detach(|| {
+                use rayon::prelude::*;
+                ts.par_iter()
+                    .enumerate()
+                    .map(|(i, &t)| {
+                        let w: DVec3 = s.angular_velocity(t)?;
+                        // World-frame rate w = R(t) w_body.
+                        Ok(if body { s.eval(t)?.conjugate() * w } else { w })
+                            .map(|w: DVec3| [w.x, w.y, w.z])
+                            .map_err(|e: Error| e.at(format!("sample {i}")))
+                    })
+                    .collect::<sphspline::Result<Vec<[f64; 3]>>>()
+            })
+            .map_err(|e| lib_err(py, e))?;
+        out(py, v.concat(), &[ts.len(), 3])
+    }
+
+    /// The key times.
+    #[getter]
+    fn times<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+        out(py, self.times.clone(), &[self.times.len()])
+    }
+
+    /// The curve on `S^3` (quaternions `[x, y, z, w]`, signs aligned).
+    #[getter]
+    fn curve(&self) -> PySpline {
+        from_interpolant(self.spline.interpolant().clone())
+    }
+}
+
+// ----------------------------------------------------------------------------
+// Info, validation, benchmarks
+
+/// Adapters, the backend `auto` would use for a large batch, and whether
+/// this process has created its GPU device.
+#[pyfunction]
+fn _info<'py>(py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let adapters = py.detach(api::adapters);
+    d.set_item("version", env!("CARGO_PKG_VERSION"))?;
+    d.set_item("cpu_threads", rayon::current_num_threads())?;
+    d.set_item(
+        "backend_env",
+        std::env::var(sphspline::engine::BACKEND_ENV).ok(),
+    )?;
+    d.set_item("auto_gpu_min_work", api::AUTO_GPU_MIN_WORK)?;
+    d.set_item("would_use", if adapters.is_empty() { "cpu" } else { "gpu" })?;
+    d.set_item("adapters", adapters)?;
+    d.set_item("gpu_device_created", api::gpu_created())?;
+    Ok(d)
+}
+
+/// Runs a seeded batch on the GPU and on the CPU and compares them.
+#[pyfunction]
+#[pyo3(signature = (curves=200, samples=256))]
+fn _validate<'py>(py: Python<'py>, curves: usize, samples: usize) -> PyResult<Bound<'py, PyDict>> {
+    let r = py
+        .detach(|| api::validate(curves, samples))
+        .map_err(|f| failure(py, f))?;
+    let d = PyDict::new(py);
+    d.set_item("adapter", r.adapter)?;
+    d.set_item("samples", r.samples)?;
+    d.set_item("max_error", r.max_error)?;
+    d.set_item("mean_error", r.mean_error)?;
+    d.set_item("worst_sample", r.worst_sample)?;
+    d.set_item("status_mismatches", r.status_mismatches)?;
+    d.set_item("gpu_seconds", r.gpu_time.as_secs_f64())?;
+    d.set_item("cpu_seconds", r.cpu_time.as_secs_f64())?;
+    Ok(d)
+}
+
+/// Benchmarks only: `(build, evaluate)` median seconds of the Rust CPU
+/// engine on the averages of `points` (m, n, d+1) with equal weights.
+#[pyfunction]
+fn _bench_engine_averages(
+    py: Python<'_>,
+    points: &Bound<'_, PyAny>,
+    repeats: usize,
+) -> PyResult<(f64, f64)> {
+    let p = array(points, "points")?;
+    let shape = shape_of(&p);
+    let [m, n, dim] = shape[..] else {
+        return Err(invalid(
+            py,
+            format!("points: expected shape (m, n, d+1), got {shape:?}"),
+        ));
+    };
+    let ps = slice(py, &p, "points")?;
+    py.detach(|| api::bench_engine_averages(ps, m, n, dim, repeats))
+        .map_err(|f| failure(py, f))
+}
+
+#[pymodule]
+fn _sphspline(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PySpline>()?;
+    m.add_class::<PyRotationSpline>()?;
+    m.add_function(wrap_pyfunction!(_average, m)?)?;
+    m.add_function(wrap_pyfunction!(_interpolate, m)?)?;
+    m.add_function(wrap_pyfunction!(_evaluate_arrays, m)?)?;
+    m.add_function(wrap_pyfunction!(_evaluate_curves, m)?)?;
+    m.add_function(wrap_pyfunction!(_spline_from_state, m)?)?;
+    m.add_function(wrap_pyfunction!(_info, m)?)?;
+    m.add_function(wrap_pyfunction!(_validate, m)?)?;
+    m.add_function(wrap_pyfunction!(_bench_engine_averages, m)?)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("DEFAULT_TOLERANCE", sphspline::average::DEFAULT_TOLERANCE)?;
+    m.add(
+        "DEFAULT_MAX_ITERATIONS",
+        sphspline::average::DEFAULT_MAX_ITERATIONS,
+    )?;
+    m.add("AUTO_GPU_MIN_WORK", api::AUTO_GPU_MIN_WORK)?;
+    Ok(())
+}
