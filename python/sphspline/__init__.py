@@ -192,7 +192,7 @@ def interpolate(points: Any, params: Any = None, degree: int = 3) -> Any:
         elif t.shape != (m, n):
             raise InvalidInputError(f"params: expected shape ({n},) or ({m}, {n}), got {t.shape}")
         times = t
-    curves = _native._interpolate(p3, times, rule, degree)
+    curves = _native._interpolate(p3, times, rule, degree, not single)
     return curves[0] if single else curves
 
 
@@ -245,7 +245,7 @@ def evaluate(
         if not all(isinstance(c, SphereBSpline) for c in curves):
             raise InvalidInputError("control_points: a list must hold SphereBSpline objects only")
         t2 = _sample_rows(t, len(curves))
-        out, _ = _native._evaluate_curves(curves, count, t2, *args)
+        out, _ = _native._evaluate_curves(curves, count, t2, *args, not single)
         return out[0] if single else out
 
     cp = _floats(control_points, "control_points")
@@ -266,7 +266,7 @@ def evaluate(
                 f"knots: expected shape ({width},) or ({m}, {width}) for {n} control points of degree {degree}, got {k.shape}"
             )
         k3 = k
-    out, _ = _native._evaluate_arrays(c3, degree, k3, count, _sample_rows(t, m), *args)
+    out, _ = _native._evaluate_arrays(c3, degree, k3, count, _sample_rows(t, m), *args, not single)
     return out[0] if single else out
 
 

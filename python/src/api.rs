@@ -398,11 +398,16 @@ pub struct Sampled {
 }
 
 /// Evaluates `k` samples of each curve (all of one dimension).
-pub fn evaluate(curves: &[CurveRef<'_>], samples: &Samples<'_>, knobs: &Knobs) -> Outcome<Sampled> {
+/// `batch` says whether errors name the curve.
+pub fn evaluate(
+    curves: &[CurveRef<'_>],
+    samples: &Samples<'_>,
+    knobs: &Knobs,
+    batch: bool,
+) -> Outcome<Sampled> {
     knobs.check()?;
     let m = curves.len();
     let k = samples.per_curve();
-    let batch = m > 1;
     let fail = |i: usize, e: Error| Failure::item("curve", i, batch, e);
     let dim = curves.first().map_or(3, |c| c.dim);
     if dim != 3 && dim != 4 {
@@ -517,8 +522,8 @@ pub fn interpolate_many(
     dim: usize,
     params: &Params<'_>,
     degree: usize,
+    batch: bool,
 ) -> Outcome<Vec<Interpolant>> {
-    let batch = m > 1;
     let results: Vec<_> = (0..m)
         .into_par_iter()
         .map(|i| {

@@ -454,25 +454,23 @@ impl PySpline {
     fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyTuple>> {
         let py = slf.py();
         let me = slf.get();
-        let args = (me.control_points(py)?, me.curve.degree(), me.knots(py)?);
-        let state = me
+        let fit = me
             .fit
             .as_ref()
             .map(|f| (f.params.clone(), f.iterations, f.residual));
-        let cls = py.import("sphspline")?.getattr("_spline_from_state")?;
-        PyTuple::new(
-            py,
-            [
-                cls,
-                args.into_pyobject(py)?.into_any(),
-                state.into_pyobject(py)?.into_any(),
-            ],
-        )
+        let args = (
+            me.control_points(py)?,
+            me.curve.degree(),
+            me.knots(py)?,
+            fit,
+        );
+        let rebuild = py.import("sphspline")?.getattr("_spline_from_state")?;
+        PyTuple::new(py, [rebuild, args.into_pyobject(py)?.into_any()])
     }
 }
 
-/// Rebuilds a pickled curve exactly: the control points are stored as the
-/// unit vectors they are (no renormalisation).
+/// Rebuilds a pickled curve from its unit control points, degree and knots
+/// (and how it was found); the pickling test checks it is the same curve.
 #[pyfunction]
 #[pyo3(signature = (control_points, degree, knots, fit=None))]
 fn _spline_from_state(
@@ -505,13 +503,14 @@ fn from_interpolant(i: sphspline::Interpolant) -> PySpline {
 /// `_interpolate(points (m, n, d+1), times (m, n) | None, rule, degree)`:
 /// a list of `m` curves.
 #[pyfunction]
-#[pyo3(signature = (points, times, rule, degree))]
+#[pyo3(signature = (points, times, rule, degree, batch))]
 fn _interpolate<'py>(
     py: Python<'py>,
     points: &Bound<'py, PyAny>,
     times: Option<&Bound<'py, PyAny>>,
     rule: &str,
     degree: usize,
+    batch: bool,
 ) -> PyResult<Bound<'py, PyList>> {
     let p = array(points, "points")?;
     let shape = shape_of(&p);
@@ -541,7 +540,7 @@ fn _interpolate<'py>(
     };
     let ps = slice(py, &p, "points")?;
     let curves = py
-        .detach(|| api::interpolate_many(ps, m, n, dim, &params, degree))
+        .detach(|| api::interpolate_many(ps, m, n, dim, &params, degree, batch))
         .map_err(|f| failure(py, f))?;
     PyList::new(py, curves.into_iter().map(from_interpolant))
 }
@@ -600,7 +599,7 @@ fn sampled<'py>(
 /// `_evaluate_arrays(control_points (m, n, d+1), degree, knots (m, n+degree+1) | None,
 /// samples | None, t (m, k) | None, algorithm, tol, max_iter, backend)`.
 #[pyfunction]
-#[pyo3(signature = (control_points, degree, knots, samples, t, algorithm, tol, max_iter, backend))]
+#[pyo3(signature = (control_points, degree, knots, samples, t, algorithm, tol, max_iter, backend, batch))]
 #[allow(clippy::too_many_arguments)]
 fn _evaluate_arrays<'py>(
     py: Python<'py>,
@@ -613,6 +612,7 @@ fn _evaluate_arrays<'py>(
     tol: f64,
     max_iter: usize,
     backend: &str,
+    batch: bool,
 ) -> PyResult<Bound<'py, PyTuple>> {
     let knobs = knobs(py, backend, algorithm, tol, max_iter)?;
     let p = array(control_points, "control_points")?;
@@ -656,7 +656,7 @@ fn _evaluate_arrays<'py>(
         })
         .collect();
     let r = py
-        .detach(|| api::evaluate(&curves, &want, &knobs))
+        .detach(|| api::evaluate(&curves, &want, &knobs, batch))
         .map_err(|f| failure(py, f))?;
     sampled(py, r, m, kk, dim)
 }
@@ -664,7 +664,7 @@ fn _evaluate_arrays<'py>(
 /// `_evaluate_curves(curves: list[SphereBSpline], samples | None, t | None,
 /// algorithm, tol, max_iter, backend)`.
 #[pyfunction]
-#[pyo3(signature = (curves, samples, t, algorithm, tol, max_iter, backend))]
+#[pyo3(signature = (curves, samples, t, algorithm, tol, max_iter, backend, batch))]
 #[allow(clippy::too_many_arguments)]
 fn _evaluate_curves<'py>(
     py: Python<'py>,
@@ -675,6 +675,7 @@ fn _evaluate_curves<'py>(
     tol: f64,
     max_iter: usize,
     backend: &str,
+    batch: bool,
 ) -> PyResult<Bound<'py, PyTuple>> {
     let knobs = knobs(py, backend, algorithm, tol, max_iter)?;
     let m = curves.len();
@@ -707,7 +708,7 @@ fn _evaluate_curves<'py>(
         Samples::At(_, k) => *k,
     };
     let r = py
-        .detach(|| api::evaluate(&refs, &want, &knobs))
+        .detach(|| api::evaluate(&refs, &want, &knobs, batch))
         .map_err(|f| failure(py, f))?;
     sampled(py, r, m, kk, dim)
 }

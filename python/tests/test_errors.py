@@ -1,0 +1,139 @@
+"""Every exception class, with the library's located message: bad input is a
+ValueError subclass, failed computations a RuntimeError subclass; nothing
+crashes and no result holds a NaN."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import near, unit
+
+import sphspline
+from sphspline import (
+    ComputeError,
+    DomainError,
+    GpuError,
+    IllPosedError,
+    InvalidInputError,
+    NoAdapterError,
+    NoConvergenceError,
+    SphsplineError,
+)
+
+
+def test_hierarchy():
+    for cls in (InvalidInputError, IllPosedError, DomainError):
+        assert issubclass(cls, ValueError) and issubclass(cls, SphsplineError)
+    for cls in (ComputeError, NoConvergenceError, GpuError, NoAdapterError):
+        assert issubclass(cls, RuntimeError) and issubclass(cls, SphsplineError)
+    assert issubclass(IllPosedError, InvalidInputError)
+    assert issubclass(NoAdapterError, GpuError)
+
+
+def test_ill_posed_names_the_average(rng):
+    pts = near(rng, unit(np.array([1.0, 1, 1])), (4, 3), 0.3)
+    pts[2] = [[1, 0, 0], [-1, 0, 0], [0, 1, 0]]  # hull through the origin
+    with pytest.raises(IllPosedError, match=r"^average 2: points do not lie in an open hemisphere") as e:
+        sphspline.average(pts)
+    assert e.value.index == 2
+    with pytest.raises(IllPosedError) as e:
+        sphspline.average(pts[2])
+    assert e.value.index is None and not str(e.value).startswith("average")
+    # Zero weight on the offending point: well posed again.
+    w = np.ones((4, 3))
+    w[2, 1] = 0
+    assert np.isfinite(sphspline.average(pts, w)).all()
+
+
+def test_bad_numbers_and_shapes(rng):
+    pts = near(rng, unit(np.array([1.0, 1, 1])), (3, 4), 0.3)
+    bad = pts.copy()
+    bad[1, 2, 0] = np.nan
+    with pytest.raises(InvalidInputError, match=r"average 1: point 2: not a finite number") as e:
+        sphspline.average(bad)
+    assert e.value.index == 1
+    bad = pts.copy()
+    bad[0, 3] = 0
+    with pytest.raises(InvalidInputError, match="point 3: zero-length"):
+        sphspline.average(bad)
+    w = np.ones((3, 4))
+    w[2, 1] = -1
+    with pytest.raises(InvalidInputError, match="weight 1: negative"):
+        sphspline.average(pts, w)
+    with pytest.raises(InvalidInputError, match="weights: shape"):
+        sphspline.average(pts, np.ones((3, 5)))
+    with pytest.raises(InvalidInputError, match="points: expected shape"):
+        sphspline.average(np.ones(3))
+    with pytest.raises(InvalidInputError, match="cannot be read"):
+        sphspline.average([["a", "b", "c"]])
+    with pytest.raises(InvalidInputError, match="backend"):
+        sphspline.average(pts, backend="tpu")
+    with pytest.raises(InvalidInputError, match="algorithm"):
+        sphspline.average(pts, algorithm="a3")
+    with pytest.raises(InvalidInputError, match="tol"):
+        sphspline.average(pts, tol=-1.0)
+    with pytest.raises(InvalidInputError, match="max_iter"):
+        sphspline.average(pts, max_iter=0)
+
+
+def test_no_convergence(rng):
+    pts = near(rng, unit(np.array([1.0, 2, 3])), (8,), 1.2)
+    with pytest.raises(NoConvergenceError, match="no convergence after 1 iterations"):
+        sphspline.average(pts, algorithm="a1", max_iter=1)
+
+
+def test_curve_errors(rng):
+    with pytest.raises(IllPosedError, match="span"):
+        sphspline.SphereBSpline([[1, 0, 0], [-1, 0, 0], [0, 1, 0]], degree=1)
+    c = sphspline.SphereBSpline(near(rng, unit(np.ones(3)), (5,), 0.3))
+    with pytest.raises(DomainError, match="outside the curve's domain"):
+        c([0.5, 1.5])
+    with pytest.raises(InvalidInputError, match="knot"):
+        sphspline.SphereBSpline(near(rng, unit(np.ones(3)), (5,), 0.3), 3, [0, 1, 2])
+    with pytest.raises(InvalidInputError, match="coincide"):
+        sphspline.interpolate([[1, 0, 0], [1, 0, 0], [0, 1, 0]])
+    with pytest.raises(InvalidInputError, match="parameter 2"):
+        sphspline.interpolate([[1, 0, 0], [0, 1, 0], [0, 0, 1]], params=[0, 1, 1])
+    with pytest.raises(InvalidInputError, match="parametrization"):
+        sphspline.interpolate([[1, 0, 0], [0, 1, 0]], params="arc")
+    cp = near(rng, unit(np.ones(3)), (3, 4), 0.3)
+    cp[1, 2] = np.inf
+    with pytest.raises(InvalidInputError, match=r"^curve 1: point 2: not a finite number") as e:
+        sphspline.evaluate(cp, 5, backend="cpu")
+    assert e.value.index == 1
+    with pytest.raises(DomainError, match="curve 0: sample 1"):
+        sphspline.evaluate(cp[:1], [0.5, 2.0], backend="cpu")
+
+
+def _run(code: str, **env: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-c", code],
+        env={**os.environ, **env},
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+
+
+def test_gpu_without_adapter_is_a_runtime_error():
+    # No Vulkan driver at all: backend="gpu" raises NoAdapterError (a
+    # RuntimeError), "auto" falls back to the CPU, nothing crashes.
+    code = """
+import numpy as np, sphspline
+pts = np.array([[[1.0, 0, 0], [0, 1, 0]]] * 70000)
+try:
+    sphspline.average(pts[:1], backend="gpu")
+except sphspline.NoAdapterError as e:
+    assert isinstance(e, RuntimeError)
+    print("raised:", e)
+a, info = sphspline.average(pts, backend="auto", return_info=True)
+print("auto:", info.backend, np.isfinite(a).all())
+"""
+    r = _run(code, VK_ICD_FILENAMES="/nonexistent", VK_DRIVER_FILES="/nonexistent")
+    assert r.returncode == 0, r.stderr
+    assert "raised: no GPU adapter available" in r.stdout
+    assert "auto: cpu True" in r.stdout
