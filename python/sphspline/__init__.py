@@ -169,10 +169,10 @@ def interpolate(points: Any, params: Any = None, degree: int = 3) -> Any:
     Consecutive equal points raise ``InvalidInputError``, a span whose
     control points lie in no open hemisphere ``IllPosedError``.
 
-    >>> import sphspline
-    >>> c = sphspline.interpolate([[1, 0, 0], [0, 1, 0], [0, 0, 1]], params=[0.0, 1.0, 3.0])
-    >>> c(1.0).round(12).tolist()
-    [0.0, 1.0, 0.0]
+    >>> import numpy as np, sphspline
+    >>> c = sphspline.interpolate([[1, 0, 0], [0.6, 0.8, 0], [0, 0.8, 0.6]], params=[0.0, 1.0, 3.0])
+    >>> bool(np.allclose(c(1.0), [0.6, 0.8, 0.0], rtol=0, atol=1e-14)), c.domain
+    (True, (0.0, 3.0))
     """
     pts = _floats(points, "points")
     if pts.ndim not in (2, 3):

@@ -10,7 +10,7 @@ use numpy::ndarray::{ArrayD, IxDyn};
 use numpy::{IntoPyArray, PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::{IntoPyDict, PyDict, PyList, PyTuple};
+use pyo3::types::{PyDict, PyList, PyTuple};
 
 use glam::{DQuat, DVec3};
 use sphspline::{Algorithm, Backend, Error, InterpolationParams, Parametrization};
@@ -61,22 +61,21 @@ fn invalid(py: Python<'_>, message: String) -> PyErr {
 // ----------------------------------------------------------------------------
 // Arrays
 
-/// `obj` as a C-contiguous `float64` array: the array itself when it already
-/// is one (no copy), else converted once by numpy.
+/// `obj` as an aligned C-contiguous `float64` array: the array itself when
+/// it already is one (no copy), else converted once by numpy (other dtypes,
+/// strided views, Fortran order, lists, and the unaligned buffers that
+/// unpickled arrays can have).
 fn array<'py>(obj: &Bound<'py, PyAny>, what: &str) -> PyResult<PyReadonlyArrayDyn<'py, f64>> {
     let py = obj.py();
     if let Ok(a) = obj.cast::<PyArrayDyn<f64>>() {
-        if a.is_c_contiguous() {
-            return Ok(a.readonly());
+        let r = a.readonly();
+        if a.is_c_contiguous() && r.as_slice().is_ok() {
+            return Ok(r);
         }
     }
     let converted = py
         .import("numpy")?
-        .call_method(
-            "asarray",
-            (obj,),
-            Some(&[("dtype", "float64"), ("order", "C")].into_py_dict(py)?),
-        )
+        .call_method1("require", (obj, "float64", "CA"))
         .map_err(|e| {
             invalid(
                 py,
