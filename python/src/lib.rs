@@ -836,7 +836,15 @@ fn _info<'py>(py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         std::env::var(sphspline::engine::BACKEND_ENV).ok(),
     )?;
     d.set_item("auto_gpu_min_work", api::AUTO_GPU_MIN_WORK)?;
-    d.set_item("would_use", if adapters.is_empty() { "cpu" } else { "gpu" })?;
+    // What a large batch with backend="auto" runs on (SPHSPLINE_BACKEND wins).
+    let would_use = match Backend::Auto.with_env_override() {
+        Ok(Backend::Cpu) => "cpu".to_string(),
+        Ok(Backend::Gpu) => "gpu".to_string(),
+        Ok(Backend::Auto) if adapters.is_empty() => "cpu (no GPU adapter)".to_string(),
+        Ok(Backend::Auto) => "gpu".to_string(),
+        Err(e) => format!("error: {e}"),
+    };
+    d.set_item("would_use", would_use)?;
     d.set_item("adapters", adapters)?;
     d.set_item("gpu_device_created", api::gpu_created())?;
     Ok(d)
