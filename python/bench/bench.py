@@ -41,18 +41,7 @@ def median_time(f, repeats):
 
 def random_paths(rng, m, n, step):
     """m random quaternion paths of n keys, steps of about `step` rad on S^3."""
-    p = rng.normal(size=(m, 4))
-    p /= np.linalg.norm(p, axis=1, keepdims=True)
-    d = rng.normal(size=(m, 4))
-    out = np.empty((m, n, 4))
-    for i in range(n):
-        out[:, i] = p
-        d += 0.3 * rng.normal(size=(m, 4))
-        d -= np.sum(d * p, axis=1, keepdims=True) * p
-        d /= np.linalg.norm(d, axis=1, keepdims=True)
-        s = step * rng.uniform(0.5, 1.5, size=(m, 1))
-        p, d = np.cos(s) * p + np.sin(s) * d, -np.sin(s) * p + np.cos(s) * d
-    return out
+    return sphspline._random_paths(rng, m, n, 4, step)
 
 
 def main():

@@ -395,6 +395,23 @@ def _rotation_spline_from_keys(times: np.ndarray, keys: np.ndarray, scalar_first
     return s
 
 
+def _random_paths(rng: np.random.Generator, m: int, n: int, dim: int, step: float) -> np.ndarray:
+    """m seeded random paths of n unit vectors, steps of about `step` radians
+    in a slowly turning direction (inputs for `validate` and the benchmarks)."""
+    p = rng.normal(size=(m, dim))
+    p /= np.linalg.norm(p, axis=1, keepdims=True)
+    d = rng.normal(size=(m, dim))
+    out = np.empty((m, n, dim))
+    for i in range(n):
+        out[:, i] = p
+        d += 0.3 * rng.normal(size=(m, dim))
+        d -= np.sum(d * p, axis=1, keepdims=True) * p
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        s = step * rng.uniform(0.5, 1.5, size=(m, 1))
+        p, d = np.cos(s) * p + np.sin(s) * d, -np.sin(s) * p + np.cos(s) * d
+    return out
+
+
 def info() -> dict[str, Any]:
     """What this process would run on: version, CPU threads, GPU adapters,
     the backend ``auto`` picks for a large batch, ``SPHSPLINE_BACKEND``, and
@@ -409,7 +426,8 @@ def info() -> dict[str, Any]:
 
 
 def validate(curves: int = 200, samples: int = 256, max_error: float = 1e-6) -> dict[str, Any]:
-    """Evaluates a seeded batch of random cubic curves on ``S^3`` on the GPU and
+    """Evaluates a seeded batch of random cubic curves on ``S^3`` (12 control
+    points each along a random path) on the GPU and
     on the CPU and compares them sample by sample. Returns the report with
     ``passed`` (max error at most ``max_error`` radians and no status
     mismatch). Raises ``NoAdapterError`` without a GPU.
@@ -418,6 +436,8 @@ def validate(curves: int = 200, samples: int = 256, max_error: float = 1e-6) -> 
     >>> sphspline.validate(curves=4, samples=16)["passed"]  # doctest: +SKIP
     True
     """
-    r = dict(_native._validate(_count(curves, "curves", 1), _count(samples, "samples", 1)))
+    curves = _count(curves, "curves", 1)
+    samples = _count(samples, "samples", 1)
+    r = dict(_native._validate(_random_paths(np.random.default_rng(7), curves, 12, 4, 0.3), samples))
     r["passed"] = bool(r["max_error"] <= max_error and r["status_mismatches"] == 0)
     return r

@@ -186,10 +186,25 @@ pub fn adapters() -> Vec<String> {
         .collect()
 }
 
-/// The GPU-against-CPU comparison of a seeded batch of random cubic curves
-/// (`curves` curves on `S^3` with 12 control points, `samples` samples each).
-pub fn validate(curves: usize, samples: usize) -> Outcome<sphspline::ValidationReport> {
-    let batch = sphspline::random::curve_batch(7, 4, curves, 12, 3, samples)?;
+/// The GPU-against-CPU comparison of the curves `control_points` (`m`
+/// curves of `n` points in `dim` coordinates, cubic, clamped uniform knots),
+/// `samples` samples each.
+pub fn validate(
+    control_points: &[f64],
+    m: usize,
+    n: usize,
+    dim: usize,
+    samples: usize,
+) -> Outcome<sphspline::ValidationReport> {
+    let mut batch = CurveBatch::new();
+    for i in 0..m {
+        batch.push_curve(
+            &rows(&control_points[i * n * dim..(i + 1) * n * dim], dim),
+            3,
+            None,
+            samples,
+        )?;
+    }
     Ok(with_gpu(|g| {
         let g = g.map_err(|e| e.clone())?;
         sphspline::engine::validate_curves(g, &batch, &GpuParams::default(), &CpuParams::default())

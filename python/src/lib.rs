@@ -850,12 +850,25 @@ fn _info<'py>(py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
     Ok(d)
 }
 
-/// Runs a seeded batch on the GPU and on the CPU and compares them.
+/// Runs the cubic curves `control_points` (m, n, 3 or 4) on the GPU and on
+/// the CPU, `samples` samples each, and compares them.
 #[pyfunction]
-#[pyo3(signature = (curves=200, samples=256))]
-fn _validate<'py>(py: Python<'py>, curves: usize, samples: usize) -> PyResult<Bound<'py, PyDict>> {
+fn _validate<'py>(
+    py: Python<'py>,
+    control_points: &Bound<'py, PyAny>,
+    samples: usize,
+) -> PyResult<Bound<'py, PyDict>> {
+    let p = array(control_points, "control_points")?;
+    let shape = shape_of(&p);
+    let [m, n, dim] = shape[..] else {
+        return Err(invalid(
+            py,
+            format!("control_points: expected shape (m, n, d+1), got {shape:?}"),
+        ));
+    };
+    let ps = slice(py, &p, "control_points")?;
     let r = py
-        .detach(|| api::validate(curves, samples))
+        .detach(|| api::validate(ps, m, n, dim, samples))
         .map_err(|f| failure(py, f))?;
     let d = PyDict::new(py);
     d.set_item("adapter", r.adapter)?;
