@@ -91,8 +91,8 @@ def _floats(x: Any, what: str) -> np.ndarray:
 
 
 def _count(x: Any, what: str, least: int = 0) -> int:
-    if isinstance(x, bool) or not isinstance(x, (int, np.integer)) or x < least:
-        raise InvalidInputError(f"{what}: expected an integer >= {least}, got {x!r}")
+    if isinstance(x, bool) or not isinstance(x, (int, np.integer)) or not least <= x < 2**63:
+        raise InvalidInputError(f"{what}: expected an integer >= {least} (below 2**63), got {x!r}")
     return int(x)
 
 

@@ -211,9 +211,21 @@ pub fn validate(
     })?)
 }
 
-/// The points of one item as rows (slices into the caller's array).
+/// The points of one item as rows (slices into the caller's array); no rows
+/// for `dim = 0`, which the callers reject first (see [`check_dim`]).
 fn rows(flat: &[f64], dim: usize) -> Vec<&[f64]> {
+    if dim == 0 {
+        return Vec::new();
+    }
     flat.chunks_exact(dim).collect()
+}
+
+/// Points need at least 2 coordinates (`S^d`, `d >= 1`).
+fn check_dim(dim: usize) -> Outcome<()> {
+    if dim < 2 {
+        return Err(Error::DimensionTooSmall { found: dim }.into());
+    }
+    Ok(())
 }
 
 /// Evaluates `$body` with `$p` bound to the rows of `$flat` as a slice of
@@ -278,6 +290,7 @@ pub fn averages(
     batch: bool,
 ) -> Outcome<Averages> {
     knobs.check()?;
+    check_dim(dim)?;
     let ones = vec![1.0; n];
     let set_weights = |i: usize| weights.map_or(&ones[..], |w| &w[i * n..(i + 1) * n]);
     let set_points = |i: usize| &points[i * n * dim..(i + 1) * n * dim];
@@ -425,6 +438,7 @@ pub fn evaluate(
     let k = samples.per_curve();
     let fail = |i: usize, e: Error| Failure::item("curve", i, batch, e);
     let dim = curves.first().map_or(3, |c| c.dim);
+    check_dim(dim)?;
     if dim != 3 && dim != 4 {
         // Other spheres: curve by curve through the library's curve type.
         let params = knobs.average();
@@ -514,6 +528,9 @@ pub fn evaluate(
 
 /// The library's curve for a description.
 pub fn spline(c: &CurveRef<'_>) -> sphspline::Result<SphereBSpline> {
+    if c.dim < 2 {
+        return Err(Error::DimensionTooSmall { found: c.dim });
+    }
     SphereBSpline::new(
         &rows(c.points, c.dim),
         c.degree,
@@ -539,6 +556,7 @@ pub fn interpolate_many(
     degree: usize,
     batch: bool,
 ) -> Outcome<Vec<Interpolant>> {
+    check_dim(dim)?;
     let results: Vec<_> = (0..m)
         .into_par_iter()
         .map(|i| {

@@ -137,3 +137,28 @@ print("auto:", info.backend, np.isfinite(a).all())
     assert r.returncode == 0, r.stderr
     assert "raised: no GPU adapter available" in r.stdout
     assert "auto: cpu True" in r.stdout
+
+
+def test_degenerate_shapes_raise_or_return_empty():
+    # Empty batches give empty results; points without coordinates, sets
+    # without points and one-point interpolations are located errors; none
+    # of it panics.
+    assert sphspline.average(np.zeros((0, 3, 3))).shape == (0, 3)
+    assert sphspline.evaluate(np.zeros((0, 4, 3)), 5).shape == (0, 5, 3)
+    assert sphspline.evaluate(np.eye(3)[None], 0, degree=2).shape == (1, 0, 3)
+    for call in (
+        lambda: sphspline.average(np.zeros((2, 3, 0))),
+        lambda: sphspline.evaluate(np.zeros((2, 3, 0)), 4),
+        lambda: sphspline.interpolate(np.zeros((2, 3, 0))),
+        lambda: sphspline.SphereBSpline(np.zeros((3, 0))),
+    ):
+        with pytest.raises(InvalidInputError, match="0 coordinates"):
+            call()
+    with pytest.raises(InvalidInputError, match="no points"):
+        sphspline.average(np.zeros((2, 0, 3)))
+    with pytest.raises(InvalidInputError, match="at least 2 points"):
+        sphspline.interpolate(np.eye(3)[:1])
+    with pytest.raises(InvalidInputError, match="max_iter"):
+        sphspline.average(np.eye(3), max_iter=2**70)
+    with pytest.raises(InvalidInputError, match="degree 7 needs at least 8"):
+        sphspline.evaluate(np.eye(3)[None], 5, degree=7)
