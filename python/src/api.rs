@@ -1,32 +1,22 @@
 //! Every call into the `sphspline` library, in one place.
 //!
 //! The Python module only converts arrays and exceptions; what is computed,
-//! and on which engine, is decided here by the library's own types. Inputs
-//! are flat row-major `f64` slices (`m` items of `n` points of `dim`
-//! coordinates), outputs flat vectors, so that the module never loops over
-//! items in Python.
-//!
-//! This layer is written against today's library API (`AverageBatch::push`,
-//! `CurveBatch::push_curve`, per-curve `interpolate`); when the library's
-//! flat-array front door lands it shrinks to calls of that.
+//! and on which engine, is decided by the library's front door: flat arrays
+//! in ([`AverageBatch::from_arrays`], [`CurveBatch::from_arrays`],
+//! [`interpolate_many`]), an [`Engine`] built from [`Settings`], a
+//! [`BatchOutput`] out whose [`BatchOutput::check`] gives the located error.
 
-use std::sync::Mutex;
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 
 use rayon::prelude::*;
 
-use sphspline::cpu::{self, CpuParams};
-use sphspline::gpu::{GpuEngine, GpuParams, DEFAULT_GPU_TOLERANCE};
-use sphspline::sphere::{log_map, norm};
 use sphspline::{
-    interpolate, interpolate_at, weighted_average, Algorithm, AverageBatch, AverageParams, Backend,
-    BatchOutput, CurveBatch, Error, Interpolant, InterpolationParams, Parametrization,
-    SphereBSpline, Status,
+    interpolate_many, weighted_average, Algorithm, AverageBatch, AverageParams, Backend,
+    BatchOutput, CurveBatch, Engine, Error, Interpolant, InterpolationParams, Location, ParamSpec,
+    Parametrization, Samples, Settings, SphereBSpline, AUTO_GPU_MIN_WORK, DEFAULT_GPU_TOLERANCE,
 };
-
-/// With `backend="auto"`, batches of fewer samples (or averages) than this
-/// run on the CPU, where starting a GPU device costs more than it saves
-/// (the command line's rule).
-pub const AUTO_GPU_MIN_WORK: usize = 65_536;
 
 /// An error and, for batch calls, the index of the item it belongs to.
 #[derive(Debug)]
@@ -44,15 +34,32 @@ impl From<Error> for Failure {
 }
 
 impl Failure {
-    fn item(what: &str, index: usize, batch: bool, error: Error) -> Failure {
-        if batch {
-            Failure {
-                error: error.at(format!("{what} {index}")),
-                index: Some(index),
-            }
-        } else {
-            Failure { error, index: None }
+    /// `error` as the library located it. For a call on one item the
+    /// library's `average 0` / `curve 0` is dropped; for a batch it is the
+    /// index Python reports.
+    fn located(error: Error, batch: bool) -> Failure {
+        let index = error.locations().first().and_then(|l| match l {
+            Location::Average { index } | Location::Curve { index } => Some(*index),
+            _ => None,
+        });
+        match (batch, error) {
+            (
+                false,
+                Error::At {
+                    location: Location::Average { .. } | Location::Curve { .. },
+                    source,
+                },
+            ) => Failure {
+                error: *source,
+                index: None,
+            },
+            (false, error) => Failure { error, index: None },
+            (true, error) => Failure { error, index },
         }
+    }
+
+    fn item(what: fn(usize) -> Location, index: usize, batch: bool, error: Error) -> Failure {
+        Failure::located(error.at(what(index)), batch)
     }
 
     /// The message Python shows: the located error.
@@ -61,36 +68,39 @@ impl Failure {
     }
 }
 
+fn average_at(index: usize) -> Location {
+    Location::Average { index }
+}
+
+fn curve_at(index: usize) -> Location {
+    Location::Curve { index }
+}
+
 /// Result of this layer.
 pub type Outcome<T> = std::result::Result<T, Failure>;
 
 /// The knobs of one call.
 #[derive(Debug, Clone)]
 pub struct Knobs {
-    /// `cpu`, `gpu` or `auto` (after the `SPHSPLINE_BACKEND` override).
+    /// `cpu`, `gpu` or `auto` (`SPHSPLINE_BACKEND` overrides it).
     pub backend: Backend,
     /// A1 or A2.
     pub algorithm: Algorithm,
-    /// Residual tolerance of each average (radians); the GPU, in `f32`, is
-    /// asked for no less than its own default.
+    /// Residual tolerance of each average (radians).
     pub tolerance: f64,
     /// Iteration cap of each average.
     pub max_iterations: usize,
 }
 
 impl Knobs {
-    fn cpu(&self) -> CpuParams {
-        CpuParams {
+    fn settings(&self, backend: Backend) -> Settings {
+        Settings {
+            backend,
             algorithm: self.algorithm,
             tolerance: self.tolerance,
             max_iterations: self.max_iterations,
-        }
-    }
-
-    fn gpu(&self) -> GpuParams {
-        GpuParams {
-            max_iterations: u32::try_from(self.max_iterations).unwrap_or(u32::MAX),
-            tolerance: (self.tolerance as f32).max(DEFAULT_GPU_TOLERANCE),
+            // Routing is decided in `engine` below, by the same rule.
+            auto_gpu_min_work: 0,
         }
     }
 
@@ -104,80 +114,82 @@ impl Knobs {
     }
 
     fn check(&self) -> Outcome<()> {
-        if !(self.tolerance.is_finite() && self.tolerance > 0.0) {
-            return Err(Error::InvalidParameter(format!(
-                "tol must be a positive finite number, got {}",
-                self.tolerance
-            ))
-            .into());
-        }
-        if self.max_iterations == 0 {
-            return Err(Error::InvalidParameter("max_iter must be at least 1".into()).into());
-        }
-        Ok(())
+        self.settings(Backend::Cpu).check().map_err(|e| {
+            Failure::from(match e {
+                Error::InvalidParameter(m) => Error::InvalidParameter(
+                    m.replace("tolerance", "tol")
+                        .replace("max_iterations", "max_iter"),
+                ),
+                e => e,
+            })
+        })
     }
 }
 
-/// The process's one GPU engine: created on the first batch that wants the
-/// GPU, never at import; `Err` remembers why there is none.
-static GPU: Mutex<Option<std::result::Result<GpuEngine, Error>>> = Mutex::new(None);
+/// The engines that hold a GPU device, by what the GPU kernels are given
+/// (algorithm, `f32` tolerance, iteration cap): in practice one, so one
+/// device per process, opened on the first batch that wants the GPU, never
+/// at import.
+type GpuKey = (Algorithm, u32, usize);
+static GPU_ENGINES: Mutex<Option<HashMap<GpuKey, Arc<Engine>>>> = Mutex::new(None);
+static GPU_OPENED: AtomicBool = AtomicBool::new(false);
 
-/// Whether the GPU device of this process has been created.
+/// Whether this process has opened a GPU device.
 pub fn gpu_created() -> bool {
-    matches!(*GPU.lock().unwrap_or_else(|e| e.into_inner()), Some(Ok(_)))
+    GPU_OPENED.load(Ordering::Relaxed)
 }
 
-/// Which engine runs a batch of `work` items.
-enum Route {
-    Cpu,
-    Gpu,
-}
-
-fn route(knobs: &Knobs, work: usize) -> Outcome<Route> {
+/// The engine for a batch of `work` items: the CPU engine with exactly the
+/// call's settings, or the process's GPU engine for them (`None` reason when
+/// `auto` finds no adapter and falls back).
+fn engine(knobs: &Knobs, work: usize) -> Outcome<Arc<Engine>> {
     let backend = knobs.backend.with_env_override()?;
-    Ok(match backend {
-        Backend::Cpu => Route::Cpu,
-        Backend::Auto if work < AUTO_GPU_MIN_WORK => Route::Cpu,
-        Backend::Auto => {
-            if with_gpu(|g| Ok(g.is_ok()))? {
-                Route::Gpu
-            } else {
-                Route::Cpu
+    let cpu =
+        || -> Outcome<Arc<Engine>> { Ok(Arc::new(Engine::new(knobs.settings(Backend::Cpu))?)) };
+    if backend == Backend::Cpu || (backend == Backend::Auto && work < AUTO_GPU_MIN_WORK) {
+        return cpu();
+    }
+    let key = (
+        knobs.algorithm,
+        (knobs.tolerance as f32)
+            .max(DEFAULT_GPU_TOLERANCE)
+            .to_bits(),
+        knobs.max_iterations,
+    );
+    let gpu = {
+        let mut slot = GPU_ENGINES.lock().unwrap_or_else(|e| e.into_inner());
+        let map = slot.get_or_insert_with(HashMap::new);
+        match map.get(&key) {
+            Some(e) => e.clone(),
+            None => {
+                let e = Arc::new(Engine::new(knobs.settings(Backend::Auto))?);
+                map.insert(key, e.clone());
+                e
             }
         }
+    };
+    // Opens the device the first time (lazily, inside the engine).
+    if gpu.gpu_adapter_info().is_some() {
+        GPU_OPENED.store(true, Ordering::Relaxed);
+        return Ok(gpu);
+    }
+    match backend {
         Backend::Gpu => {
-            with_gpu(|g| g.map(|_| ()).map_err(|e| e.clone()))?;
-            Route::Gpu
+            Err(Error::NoAdapter(gpu.fallback_reason().unwrap_or("no adapter").to_string()).into())
         }
-    })
+        _ => cpu(),
+    }
 }
 
-/// Runs `f` on the GPU engine (created now if this is the first use).
-fn with_gpu<T>(
-    f: impl FnOnce(std::result::Result<&mut GpuEngine, &Error>) -> std::result::Result<T, Error>,
-) -> std::result::Result<T, Error> {
-    let mut slot = GPU.lock().unwrap_or_else(|e| e.into_inner());
-    let engine = slot.get_or_insert_with(GpuEngine::new);
-    f(engine.as_mut().map_err(|e| &*e))
-}
-
-fn run_gpu<T>(
-    algorithm: Algorithm,
-    f: impl FnOnce(&GpuEngine) -> sphspline::Result<T>,
-) -> Outcome<T> {
-    Ok(with_gpu(|g| {
-        let g = g.map_err(|e| e.clone())?;
-        g.set_algorithm(algorithm);
-        f(g)
-    })?)
-}
-
-/// One line on what would run a large batch, without creating a device
-/// unless the GPU was already used.
+/// One line per GPU adapter wgpu can see (no device is opened).
 pub fn adapters() -> Vec<String> {
-    sphspline::gpu::enumerate_adapters()
-        .into_iter()
-        .map(|i| {
+    let instance = sphspline::wgpu::Instance::new(
+        sphspline::wgpu::InstanceDescriptor::new_without_display_handle_from_env(),
+    );
+    pollster::block_on(instance.enumerate_adapters(sphspline::wgpu::Backends::all()))
+        .iter()
+        .map(|a| {
+            let i = a.get_info();
             format!(
                 "{} ({:?}, {:?}, {})",
                 i.name, i.backend, i.device_type, i.driver
@@ -196,19 +208,15 @@ pub fn validate(
     dim: usize,
     samples: usize,
 ) -> Outcome<sphspline::ValidationReport> {
-    let mut batch = CurveBatch::new();
-    for i in 0..m {
-        batch.push_curve(
-            &rows(&control_points[i * n * dim..(i + 1) * n * dim], dim),
-            3,
-            None,
-            samples,
-        )?;
-    }
-    Ok(with_gpu(|g| {
-        let g = g.map_err(|e| e.clone())?;
-        sphspline::engine::validate_curves(g, &batch, &GpuParams::default(), &CpuParams::default())
-    })?)
+    let batch =
+        CurveBatch::from_arrays(control_points, m, n, dim, 3, None, Samples::Even(samples))?;
+    let knobs = Knobs {
+        backend: Backend::Gpu,
+        algorithm: Algorithm::A2,
+        tolerance: sphspline::DEFAULT_TOLERANCE,
+        max_iterations: sphspline::DEFAULT_MAX_ITERATIONS,
+    };
+    Ok(engine(&knobs, usize::MAX)?.validate_curves(&batch)?)
 }
 
 /// The points of one item as rows (slices into the caller's array); no rows
@@ -228,52 +236,16 @@ fn check_dim(dim: usize) -> Outcome<()> {
     Ok(())
 }
 
-/// Evaluates `$body` with `$p` bound to the rows of `$flat` as a slice of
-/// points: on `S^2` and `S^3` the array reinterpreted as fixed-size rows
-/// (no allocation per item), else a list of row slices.
-macro_rules! with_rows {
-    ($flat:expr, $dim:expr, |$p:ident| $body:expr) => {
-        match $dim {
-            3 => {
-                let $p: &[[f64; 3]] = bytemuck::cast_slice($flat);
-                $body
-            }
-            4 => {
-                let $p: &[[f64; 4]] = bytemuck::cast_slice($flat);
-                $body
-            }
-            d => {
-                let v = rows($flat, d);
-                let $p = &v[..];
-                $body
-            }
-        }
-    };
-}
-
 /// Spherical weighted averages of `m` sets of `n` points.
 pub struct Averages {
     /// `m * dim` coordinates.
     pub points: Vec<f64>,
     /// Iterations of each average.
     pub iterations: Vec<u32>,
-    /// `|sum_i w_i log_q(p_i)|` at each average (radians), when asked for.
-    pub residuals: Option<Vec<f64>>,
+    /// `|sum_i w_i log_q(p_i)|` at each average (radians).
+    pub residuals: Vec<f64>,
     /// `"cpu"` or `"gpu"`.
     pub backend: &'static str,
-}
-
-/// `|sum_i w_i log_q(p_i)|` for unit points and weights summing to 1.
-fn residual<'a>(points: impl Iterator<Item = &'a [f64]>, weights: &[f64], q: &[f64]) -> f64 {
-    let mut g = vec![0.0; q.len()];
-    let mut l = vec![0.0; q.len()];
-    for (p, &w) in points.zip(weights) {
-        if w != 0.0 {
-            log_map(q, p, &mut l);
-            g.iter_mut().zip(&l).for_each(|(gk, lk)| *gk += w * lk);
-        }
-    }
-    norm(&g)
 }
 
 /// The averages of `m` sets of `n` points of `dim` coordinates (row-major),
@@ -286,135 +258,78 @@ pub fn averages(
     n: usize,
     dim: usize,
     knobs: &Knobs,
-    want_residuals: bool,
     batch: bool,
 ) -> Outcome<Averages> {
     knobs.check()?;
     check_dim(dim)?;
-    let ones = vec![1.0; n];
-    let set_weights = |i: usize| weights.map_or(&ones[..], |w| &w[i * n..(i + 1) * n]);
-    let set_points = |i: usize| &points[i * n * dim..(i + 1) * n * dim];
-    let fail = |i: usize, e: Error| Failure::item("average", i, batch, e);
+    if dim == 3 || dim == 4 {
+        let b = AverageBatch::from_arrays(points, weights, m, n, dim)
+            .map_err(|e| Failure::located(e, batch))?;
+        let out: BatchOutput = engine(knobs, m)?.evaluate_averages(&b)?;
+        out.check().map_err(|e| Failure::located(e, batch))?;
+        return Ok(Averages {
+            points: out.coords(),
+            iterations: out.iterations().to_vec(),
+            residuals: out.residuals().map_or_else(Vec::new, <[f64]>::to_vec),
+            backend: out.backend().name(),
+        });
+    }
+    // The batch engines hold S^2 and S^3; other spheres go set by set
+    // through the library's general average, in parallel.
     if n == 0 {
-        return Err(fail(0, Error::Empty));
+        return Err(Failure::item(average_at, 0, batch, Error::Empty));
     }
-    if dim != 3 && dim != 4 {
-        // The batch engines hold S^2 and S^3; other spheres go point set by
-        // point set through the library's general average, in parallel.
-        let params = knobs.average();
-        let results: Vec<_> = (0..m)
-            .into_par_iter()
-            .map(|i| weighted_average(&rows(set_points(i), dim), set_weights(i), &params))
-            .collect();
-        let mut out = Averages {
-            points: Vec::with_capacity(m * dim),
-            iterations: Vec::with_capacity(m),
-            residuals: want_residuals.then(|| Vec::with_capacity(m)),
-            backend: "cpu",
-        };
-        for (i, r) in results.into_iter().enumerate() {
-            let a = r.map_err(|e| fail(i, e))?;
-            out.points.extend_from_slice(&a.point);
-            out.iterations
-                .push(u32::try_from(a.iterations).unwrap_or(u32::MAX));
-            if let Some(r) = out.residuals.as_mut() {
-                r.push(a.residual);
-            }
-        }
-        return Ok(out);
-    }
-    let mut b = AverageBatch::new();
-    for i in 0..m {
-        let w = set_weights(i);
-        with_rows!(set_points(i), dim, |p| b.push(p, w)).map_err(|e| fail(i, strip_location(e)))?;
-    }
-    let (res, backend) = match route(knobs, m)? {
-        Route::Cpu => (cpu::evaluate_averages(&b, &knobs.cpu()), "cpu"),
-        Route::Gpu => (
-            run_gpu(knobs.algorithm, |g| g.evaluate_averages(&b, &knobs.gpu()))?,
-            "gpu",
-        ),
+    let ones = vec![1.0; n];
+    let params = knobs.average();
+    let results: Vec<_> = (0..m)
+        .into_par_iter()
+        .map(|i| {
+            let w = weights.map_or(&ones[..], |w| &w[i * n..(i + 1) * n]);
+            weighted_average(
+                &rows(&points[i * n * dim..(i + 1) * n * dim], dim),
+                w,
+                &params,
+            )
+        })
+        .collect();
+    let mut out = Averages {
+        points: Vec::with_capacity(m * dim),
+        iterations: Vec::with_capacity(m),
+        residuals: Vec::with_capacity(m),
+        backend: "cpu",
     };
-    // The first set that failed, with the library's exact reason.
-    if let Some(i) = res.status.iter().position(|s| *s != Status::Converged) {
-        let e = match res.status[i] {
-            Status::IllPosed => {
-                weighted_average(&rows(set_points(i), dim), set_weights(i), &knobs.average())
-                    .err()
-                    .unwrap_or(Error::IllPosed { margin: 0.0 })
-            }
-            _ => Error::NoConvergence {
-                iterations: res.iterations[i] as usize,
-                residual: batch_residual(&b, &res, i),
-            },
-        };
-        return Err(fail(i, e));
+    for (i, r) in results.into_iter().enumerate() {
+        let a = r.map_err(|e| Failure::item(average_at, i, batch, e))?;
+        out.points.extend_from_slice(&a.point);
+        out.iterations
+            .push(u32::try_from(a.iterations).unwrap_or(u32::MAX));
+        out.residuals.push(a.residual);
     }
-    let mut flat = Vec::with_capacity(m * dim);
-    for p in &res.points {
-        flat.extend_from_slice(&p[..dim]);
-    }
-    let residuals = want_residuals.then(|| {
-        (0..m)
-            .into_par_iter()
-            .map(|i| batch_residual(&b, &res, i))
-            .collect()
-    });
-    Ok(Averages {
-        points: flat,
-        iterations: res.iterations,
-        residuals,
-        backend,
-    })
-}
-
-fn batch_residual(b: &AverageBatch, res: &BatchOutput, i: usize) -> f64 {
-    let d = &b.sets[i];
-    let dim = d.dim as usize;
-    let r = d.point_offset as usize..(d.point_offset + d.point_count) as usize;
-    residual(
-        b.points[r.clone()].iter().map(|p| &p[..dim]),
-        &b.weights[r],
-        &res.points[i][..dim],
-    )
-}
-
-/// Drops the batch's own `average i` / `curve i` location (the caller adds
-/// its own, with the caller's index).
-fn strip_location(e: Error) -> Error {
-    match e {
-        Error::At { source, .. } => *source,
-        e => e,
-    }
+    Ok(out)
 }
 
 /// Which samples of each curve are wanted.
-pub enum Samples<'a> {
+pub enum Want<'a> {
     /// A count per curve, evenly spaced over its domain, both ends included.
     Even(usize),
     /// `k` explicit parameters per curve, `m * k` in all (row `i` for curve `i`).
     At(&'a [f64], usize),
 }
 
-impl Samples<'_> {
-    fn per_curve(&self) -> usize {
+impl Want<'_> {
+    /// Samples per curve.
+    pub fn per_curve(&self) -> usize {
         match self {
-            Samples::Even(k) => *k,
-            Samples::At(_, k) => *k,
+            Want::Even(k) | Want::At(_, k) => *k,
         }
     }
-}
 
-/// One curve to evaluate: its control points (flat), degree and knots.
-pub struct CurveRef<'a> {
-    /// `n * dim` coordinates.
-    pub points: &'a [f64],
-    /// Coordinates per point.
-    pub dim: usize,
-    /// Degree.
-    pub degree: usize,
-    /// The full knot vector, or `None` for clamped uniform knots on `[0, 1]`.
-    pub knots: Option<&'a [f64]>,
+    fn samples(&self) -> Samples<'_> {
+        match self {
+            Want::Even(k) => Samples::Even(*k),
+            Want::At(t, _) => Samples::At(t),
+        }
+    }
 }
 
 /// Samples of a batch of curves: `m * k * dim` coordinates.
@@ -425,117 +340,117 @@ pub struct Sampled {
     pub backend: &'static str,
 }
 
-/// Evaluates `k` samples of each curve (all of one dimension).
-/// `batch` says whether errors name the curve.
-pub fn evaluate(
-    curves: &[CurveRef<'_>],
-    samples: &Samples<'_>,
+fn run_curves(b: &CurveBatch, knobs: &Knobs, batch: bool) -> Outcome<Sampled> {
+    let out = engine(knobs, b.len())?.evaluate_curves(b)?;
+    out.check().map_err(|e| Failure::located(e, batch))?;
+    Ok(Sampled {
+        points: out.coords(),
+        backend: out.backend().name(),
+    })
+}
+
+/// `m` curves of `n` control points in `dim` coordinates, one degree, knots
+/// `m * (n + degree + 1)` (or clamped uniform).
+#[allow(clippy::too_many_arguments)]
+pub fn evaluate_arrays(
+    control_points: &[f64],
+    m: usize,
+    n: usize,
+    dim: usize,
+    degree: usize,
+    knots: Option<&[f64]>,
+    want: &Want<'_>,
     knobs: &Knobs,
     batch: bool,
 ) -> Outcome<Sampled> {
     knobs.check()?;
-    let m = curves.len();
-    let k = samples.per_curve();
-    let fail = |i: usize, e: Error| Failure::item("curve", i, batch, e);
-    let dim = curves.first().map_or(3, |c| c.dim);
     check_dim(dim)?;
-    if dim != 3 && dim != 4 {
-        // Other spheres: curve by curve through the library's curve type.
-        let params = knobs.average();
-        let results: Vec<_> = (0..m)
-            .into_par_iter()
-            .map(|i| {
-                let c = spline(&curves[i])?;
-                let ts = match samples {
-                    Samples::Even(k) => c.even_params(*k),
-                    Samples::At(t, k) => t[i * k..(i + 1) * k].to_vec(),
-                };
-                c.eval_many(&ts, &params)
-            })
-            .collect();
-        let mut flat = Vec::with_capacity(m * k * dim);
-        for (i, r) in results.into_iter().enumerate() {
-            for p in r.map_err(|e| fail(i, e))? {
-                flat.extend_from_slice(&p);
-            }
-        }
-        return Ok(Sampled {
-            points: flat,
-            backend: "cpu",
-        });
+    if dim == 3 || dim == 4 {
+        let b = CurveBatch::from_arrays(control_points, m, n, dim, degree, knots, want.samples())
+            .map_err(|e| Failure::located(e, batch))?;
+        return run_curves(&b, knobs, batch);
     }
-    let mut b = CurveBatch::new();
-    let even = match samples {
-        Samples::Even(k) => *k,
-        Samples::At(..) => 0,
-    };
-    for (i, c) in curves.iter().enumerate() {
-        let knots = || c.knots.map(<[f64]>::to_vec);
-        with_rows!(c.points, c.dim, |p| b.push_curve(
-            p,
-            c.degree,
-            knots(),
-            even
-        ))
-        .map_err(|e| fail(i, strip_location(e)))?;
-    }
-    if let Samples::At(t, k) = samples {
-        for i in 0..m {
-            for (j, &tj) in t[i * k..(i + 1) * k].iter().enumerate() {
-                b.push_sample(i as u32, tj)
-                    .map_err(|e| fail(i, strip_location(e).at(format!("sample {j}"))))?;
-            }
-        }
-    }
-    let (res, backend) = match route(knobs, b.len())? {
-        Route::Cpu => (cpu::evaluate_curves(&b, &knobs.cpu()), "cpu"),
-        Route::Gpu => (
-            run_gpu(knobs.algorithm, |g| g.evaluate_curves(&b, &knobs.gpu()))?,
-            "gpu",
-        ),
-    };
-    if let Some(s) = res.status.iter().position(|s| *s != Status::Converged) {
-        let (i, j) = (s / k.max(1), s % k.max(1));
-        let (_, t) = b.sample(s);
-        let e = match res.status[s] {
-            // The curve's own check names the span and the margin.
-            Status::IllPosed => spline(&curves[i])
-                .err()
-                .unwrap_or(Error::IllPosed { margin: 0.0 })
-                .at(format!("sample {j} (t = {t})")),
-            // The CPU in f64 says whether the sample converges there; if it
-            // does, the failure is the GPU's.
-            _ => match spline(&curves[i]).and_then(|c| c.eval_with(t, None, &knobs.average())) {
-                Err(e) => e,
-                Ok(_) => Error::Gpu(format!(
-                    "sample {j} (t = {t}): no convergence after {} iterations in f32 \
-                     (the CPU converges: use backend=\"cpu\")",
-                    res.iterations[s]
-                )),
-            },
+    let per = n + degree + 1;
+    let curves = (0..m)
+        .map(|i| {
+            SphereBSpline::new(
+                &rows(&control_points[i * n * dim..(i + 1) * n * dim], dim),
+                degree,
+                knots.map(|k| k[i * per..(i + 1) * per].to_vec()),
+            )
+            .map_err(|e| Failure::item(curve_at, i, batch, e))
+        })
+        .collect::<Outcome<Vec<_>>>()?;
+    let refs: Vec<&SphereBSpline> = curves.iter().collect();
+    evaluate_splines(&refs, want, knobs, batch)
+}
+
+/// Samples of library curves (any lengths, degrees and knots; one dimension).
+pub fn evaluate_splines(
+    curves: &[&SphereBSpline],
+    want: &Want<'_>,
+    knobs: &Knobs,
+    batch: bool,
+) -> Outcome<Sampled> {
+    knobs.check()?;
+    let dim = curves.first().map_or(3, |c| c.dim());
+    let k = want.per_curve();
+    if dim == 3 || dim == 4 {
+        let mut b = CurveBatch::new();
+        let even = match want {
+            Want::Even(k) => *k,
+            Want::At(..) => 0,
         };
-        return Err(fail(i, e));
+        for (i, c) in curves.iter().enumerate() {
+            b.push_spline(c, even)
+                .map_err(|e| Failure::item(curve_at, i, batch, e))?;
+        }
+        if let Want::At(t, k) = want {
+            for i in 0..curves.len() {
+                for &tj in &t[i * k..(i + 1) * k] {
+                    b.push_sample(i as u32, tj)
+                        .map_err(|e| Failure::item(curve_at, i, batch, e))?;
+                }
+            }
+        }
+        return run_curves(&b, knobs, batch);
     }
-    let mut flat = Vec::with_capacity(res.len() * dim);
-    for p in &res.points {
-        flat.extend_from_slice(&p[..dim]);
+    // Other spheres: curve by curve through the library's curve type.
+    let params = knobs.average();
+    let results: Vec<_> = curves
+        .par_iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let ts = match want {
+                Want::Even(k) => c.even_params(*k),
+                Want::At(t, k) => t[i * k..(i + 1) * k].to_vec(),
+            };
+            c.eval_many(&ts, &params)
+        })
+        .collect();
+    let mut flat = Vec::with_capacity(curves.len() * k * dim);
+    for (i, r) in results.into_iter().enumerate() {
+        for p in r.map_err(|e| Failure::item(curve_at, i, batch, e))? {
+            flat.extend_from_slice(&p);
+        }
     }
     Ok(Sampled {
         points: flat,
-        backend,
+        backend: "cpu",
     })
 }
 
-/// The library's curve for a description.
-pub fn spline(c: &CurveRef<'_>) -> sphspline::Result<SphereBSpline> {
-    if c.dim < 2 {
-        return Err(Error::DimensionTooSmall { found: c.dim });
+/// The library's curve for control points (flat), degree and knots.
+pub fn spline(
+    points: &[f64],
+    dim: usize,
+    degree: usize,
+    knots: Option<&[f64]>,
+) -> sphspline::Result<SphereBSpline> {
+    if dim < 2 {
+        return Err(Error::DimensionTooSmall { found: dim });
     }
-    SphereBSpline::new(
-        &rows(c.points, c.dim),
-        c.degree,
-        c.knots.map(<[f64]>::to_vec),
-    )
+    SphereBSpline::new(&rows(points, dim), degree, knots.map(<[f64]>::to_vec))
 }
 
 /// How interpolation parameters are chosen.
@@ -547,7 +462,7 @@ pub enum Params<'a> {
 }
 
 /// Interpolating curves through `m` rows of `n` points, in parallel.
-pub fn interpolate_many(
+pub fn interpolate(
     points: &[f64],
     m: usize,
     n: usize,
@@ -556,41 +471,24 @@ pub fn interpolate_many(
     degree: usize,
     batch: bool,
 ) -> Outcome<Vec<Interpolant>> {
-    check_dim(dim)?;
-    let results: Vec<_> = (0..m)
-        .into_par_iter()
-        .map(|i| {
-            let pts = rows(&points[i * n * dim..(i + 1) * n * dim], dim);
-            match params {
-                Params::Rule(rule) => interpolate(
-                    &pts,
-                    &InterpolationParams {
-                        degree,
-                        parametrization: *rule,
-                        ..InterpolationParams::default()
-                    },
-                ),
-                Params::Times(t) => interpolate_at(
-                    &pts,
-                    &t[i * n..(i + 1) * n],
-                    &InterpolationParams {
-                        degree,
-                        ..InterpolationParams::default()
-                    },
-                ),
-            }
-        })
-        .collect();
-    results
+    let spec = match params {
+        Params::Rule(r) => ParamSpec::Rule(*r),
+        Params::Times(t) => ParamSpec::Times(t),
+    };
+    let opts = InterpolationParams {
+        degree,
+        ..InterpolationParams::default()
+    };
+    interpolate_many(points, m, n, dim, spec, &opts)
         .into_iter()
-        .enumerate()
-        .map(|(i, r)| r.map_err(|e| Failure::item("curve", i, batch, e)))
+        .map(|r| r.map_err(|e| Failure::located(e, batch)))
         .collect()
 }
 
-/// The median wall time (seconds) of the CPU engine alone on the averages of
-/// `m` sets of `n` points, the batch built once beforehand: the yardstick
-/// the Python call is measured against (benchmarks only).
+/// The median wall times (seconds) of building the batch from the arrays
+/// and of the CPU engine alone on it, for the averages of `m` sets of `n`
+/// points with equal weights: the yardstick the Python call is measured
+/// against (benchmarks only).
 pub fn bench_engine_averages(
     points: &[f64],
     m: usize,
@@ -598,30 +496,21 @@ pub fn bench_engine_averages(
     dim: usize,
     repeats: usize,
 ) -> Outcome<(f64, f64)> {
-    let ones = vec![1.0; n];
-    let build = || -> Outcome<AverageBatch> {
-        let mut b = AverageBatch::new();
-        for i in 0..m {
-            with_rows!(&points[i * n * dim..(i + 1) * n * dim], dim, |p| b
-                .push(p, &ones))?;
-        }
-        Ok(b)
-    };
+    let engine = Engine::new(Settings::with_backend(Backend::Cpu))?;
     let median = |mut v: Vec<f64>| {
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]
     };
-    let mut build_times = Vec::new();
-    let mut eval_times = Vec::new();
+    let (mut build, mut eval) = (Vec::new(), Vec::new());
     for _ in 0..repeats.max(1) {
         let t0 = std::time::Instant::now();
-        let b = build()?;
+        let b = AverageBatch::from_arrays(points, None, m, n, dim)?;
         let t1 = std::time::Instant::now();
-        let out = cpu::evaluate_averages(&b, &CpuParams::default());
+        let out = engine.evaluate_averages(&b)?;
         let t2 = std::time::Instant::now();
         std::hint::black_box(out);
-        build_times.push((t1 - t0).as_secs_f64());
-        eval_times.push((t2 - t1).as_secs_f64());
+        build.push((t1 - t0).as_secs_f64());
+        eval.push((t2 - t1).as_secs_f64());
     }
-    Ok((median(build_times), median(eval_times)))
+    Ok((median(build), median(eval)))
 }

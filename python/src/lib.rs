@@ -17,7 +17,7 @@ use sphspline::{Algorithm, Backend, Error, InterpolationParams, Parametrization}
 
 mod api;
 
-use api::{CurveRef, Failure, Knobs, Samples};
+use api::{Failure, Knobs, Want};
 
 // ----------------------------------------------------------------------------
 // Errors
@@ -202,12 +202,13 @@ fn _average<'py>(
         None => None,
     };
     let r = py
-        .detach(|| api::averages(ps, ws, m, n, dim, &knobs, residuals, batch))
+        .detach(|| api::averages(ps, ws, m, n, dim, &knobs, batch))
         .map_err(|f| failure(py, f))?;
     let iterations: Vec<i64> = r.iterations.iter().map(|&i| i64::from(i)).collect();
-    let res = match r.residuals {
-        Some(v) => out(py, v, &[m])?.into_any(),
-        None => py.None().into_bound(py),
+    let res = if residuals {
+        out(py, r.residuals, &[m])?.into_any()
+    } else {
+        py.None().into_bound(py)
     };
     PyTuple::new(
         py,
@@ -288,13 +289,10 @@ impl PySpline {
             Some(k) => Some(slice(py, k, "knots")?),
             None => None,
         };
-        let c = CurveRef {
-            points: slice(py, &p, "control_points")?,
-            dim,
-            degree,
-            knots: ks,
-        };
-        let curve = py.detach(|| api::spline(&c)).map_err(|e| lib_err(py, e))?;
+        let ps = slice(py, &p, "control_points")?;
+        let curve = py
+            .detach(|| api::spline(ps, dim, degree, ks))
+            .map_err(|e| lib_err(py, e))?;
         Ok(PySpline { curve, fit: None })
     }
 
@@ -539,7 +537,7 @@ fn _interpolate<'py>(
     };
     let ps = slice(py, &p, "points")?;
     let curves = py
-        .detach(|| api::interpolate_many(ps, m, n, dim, &params, degree, batch))
+        .detach(|| api::interpolate(ps, m, n, dim, &params, degree, batch))
         .map_err(|f| failure(py, f))?;
     PyList::new(py, curves.into_iter().map(from_interpolant))
 }
@@ -559,9 +557,9 @@ fn samples<'a>(
     count: Option<usize>,
     t: Option<&'a PyReadonlyArrayDyn<'_, f64>>,
     m: usize,
-) -> PyResult<Samples<'a>> {
+) -> PyResult<Want<'a>> {
     match (count, t) {
-        (Some(k), None) => Ok(Samples::Even(k)),
+        (Some(k), None) => Ok(Want::Even(k)),
         (None, Some(t)) => {
             let shape = t.shape();
             if shape.len() != 2 || shape[0] != m {
@@ -570,7 +568,7 @@ fn samples<'a>(
                     format!("t: expected shape ({m}, k), got {shape:?}"),
                 ));
             }
-            Ok(Samples::At(slice(py, t, "t")?, shape[1]))
+            Ok(Want::At(slice(py, t, "t")?, shape[1]))
         }
         _ => Err(invalid(
             py,
@@ -642,20 +640,9 @@ fn _evaluate_arrays<'py>(
     let ps = slice(py, &p, "control_points")?;
     let ta = t.map(|t| array(t, "t")).transpose()?;
     let want = self::samples(py, samples, ta.as_ref(), m)?;
-    let kk = match &want {
-        Samples::Even(k) => *k,
-        Samples::At(_, k) => *k,
-    };
-    let curves: Vec<CurveRef<'_>> = (0..m)
-        .map(|i| CurveRef {
-            points: &ps[i * n * dim..(i + 1) * n * dim],
-            dim,
-            degree,
-            knots: ks.map(|ks| &ks[i * (n + degree + 1)..(i + 1) * (n + degree + 1)]),
-        })
-        .collect();
+    let kk = want.per_curve();
     let r = py
-        .detach(|| api::evaluate(&curves, &want, &knobs, batch))
+        .detach(|| api::evaluate_arrays(ps, m, n, dim, degree, ks, &want, &knobs, batch))
         .map_err(|f| failure(py, f))?;
     sampled(py, r, m, kk, dim)
 }
@@ -689,25 +676,12 @@ fn _evaluate_curves<'py>(
             ),
         ));
     }
-    let flat: Vec<Vec<f64>> = curves.iter().map(|c| c.get().flat_points()).collect();
-    let refs: Vec<CurveRef<'_>> = curves
-        .iter()
-        .zip(&flat)
-        .map(|(c, p)| CurveRef {
-            points: p,
-            dim,
-            degree: c.get().curve.degree(),
-            knots: Some(c.get().curve.knots().knots()),
-        })
-        .collect();
+    let refs: Vec<&sphspline::SphereBSpline> = curves.iter().map(|c| &c.get().curve).collect();
     let ta = t.map(|t| array(t, "t")).transpose()?;
     let want = self::samples(py, samples, ta.as_ref(), m)?;
-    let kk = match &want {
-        Samples::Even(k) => *k,
-        Samples::At(_, k) => *k,
-    };
+    let kk = want.per_curve();
     let r = py
-        .detach(|| api::evaluate(&refs, &want, &knobs, batch))
+        .detach(|| api::evaluate_splines(&refs, &want, &knobs, batch))
         .map_err(|f| failure(py, f))?;
     sampled(py, r, m, kk, dim)
 }
@@ -831,11 +805,8 @@ fn _info<'py>(py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
     let adapters = py.detach(api::adapters);
     d.set_item("version", env!("CARGO_PKG_VERSION"))?;
     d.set_item("cpu_threads", rayon::current_num_threads())?;
-    d.set_item(
-        "backend_env",
-        std::env::var(sphspline::engine::BACKEND_ENV).ok(),
-    )?;
-    d.set_item("auto_gpu_min_work", api::AUTO_GPU_MIN_WORK)?;
+    d.set_item("backend_env", std::env::var(sphspline::BACKEND_ENV).ok())?;
+    d.set_item("auto_gpu_min_work", sphspline::AUTO_GPU_MIN_WORK)?;
     // What a large batch with backend="auto" runs on (SPHSPLINE_BACKEND wins).
     let would_use = match Backend::Auto.with_env_override() {
         Ok(Backend::Cpu) => "cpu".to_string(),
@@ -916,11 +887,8 @@ fn _sphspline(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(_validate, m)?)?;
     m.add_function(wrap_pyfunction!(_bench_engine_averages, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
-    m.add("DEFAULT_TOLERANCE", sphspline::average::DEFAULT_TOLERANCE)?;
-    m.add(
-        "DEFAULT_MAX_ITERATIONS",
-        sphspline::average::DEFAULT_MAX_ITERATIONS,
-    )?;
-    m.add("AUTO_GPU_MIN_WORK", api::AUTO_GPU_MIN_WORK)?;
+    m.add("DEFAULT_TOLERANCE", sphspline::DEFAULT_TOLERANCE)?;
+    m.add("DEFAULT_MAX_ITERATIONS", sphspline::DEFAULT_MAX_ITERATIONS)?;
+    m.add("AUTO_GPU_MIN_WORK", sphspline::AUTO_GPU_MIN_WORK)?;
     Ok(())
 }
