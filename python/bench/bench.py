@@ -10,6 +10,9 @@ measured in one process, one run; medians of several repeats.
    backend="auto" (the GPU when there is one), against scipy's
    RotationSpline (build and evaluate) in a loop.
 
+The contenders run interleaved (one of each per round) so that the load of a
+shared machine falls on all of them alike; the load average is recorded.
+
 Run: python python/bench/bench.py [--quick] [--json FILE]
 """
 
@@ -56,6 +59,7 @@ def main():
         "numpy": np.__version__,
         "sphspline": sphspline.__version__,
         "adapters": sphspline.info()["adapters"],
+        "load_average_before": os.getloadavg()[0],
     }
 
     # 1. Averages.
@@ -63,9 +67,17 @@ def main():
     c = rng.normal(size=(m, 1, 4))
     pts = c + 0.3 * rng.normal(size=(m, 4, 4))
     pts /= np.linalg.norm(pts, axis=2, keepdims=True)
-    reps = 7
-    py_avg = median_time(lambda: sphspline.average(pts, backend="cpu"), reps)
-    build, engine = native._bench_engine_averages(pts, reps)
+    # Interleaved, one of each per round, so that the load of this shared
+    # machine falls on both alike.
+    py_t, build_t, engine_t = [], [], []
+    for _ in range(7):
+        py_t.append(median_time(lambda: sphspline.average(pts, backend="cpu"), 1))
+        b, e = native._bench_engine_averages(pts, 1)
+        build_t.append(b)
+        engine_t.append(e)
+    py_avg = statistics.median(py_t)
+    build = statistics.median(build_t)
+    engine = statistics.median(engine_t)
     res["average"] = {
         "shape": list(pts.shape),
         "python_s": py_avg,
@@ -93,9 +105,12 @@ def main():
 
         return run
 
-    t_scipy = median_time(scipy_run, 3)
-    t_cpu = median_time(ours("cpu"), 5)
-    t_auto = median_time(ours("auto"), 5)
+    sc, cpu, auto = [], [], []
+    for _ in range(3):
+        sc.append(median_time(scipy_run, 1))
+        cpu.append(median_time(ours("cpu"), 1))
+        auto.append(median_time(ours("auto"), 1))
+    t_scipy, t_cpu, t_auto = (statistics.median(x) for x in (sc, cpu, auto))
     # The same numbers? (keys reproduced by both, curves close to each other)
     ours_q = ours("cpu")()
     i = 0
@@ -112,6 +127,7 @@ def main():
         "speedup_auto": t_scipy / t_auto,
         "max_angle_vs_scipy_curve0_rad": float(diff),
     }
+    res["load_average_after"] = os.getloadavg()[0]
     print(json.dumps(res, indent=2))
     if a.json:
         with open(a.json, "w") as f:
