@@ -231,8 +231,9 @@ pub(crate) fn normalize_weights_into(weights: &[f64], out: &mut [f64]) -> Result
     if !(total > 0.0) {
         return Err(Error::ZeroTotalWeight);
     }
-    if !total.is_finite() {
-        // Finite weights whose sum overflows: rescale before summing.
+    if !(total.is_finite() && total >= f64::MIN_POSITIVE) {
+        // Finite weights whose sum overflows, or is subnormal (so that
+        // `1 / total` overflows): scale by the largest before summing.
         let big = weights.iter().fold(0.0f64, |m, &w| m.max(w));
         let total: f64 = weights.iter().map(|w| w / big).sum();
         out.iter_mut()
@@ -373,7 +374,9 @@ fn average_prepared<D: Dim>(
     }
     // The quick test (every point of non-zero weight on the positive side of
     // the Euclidean mean) settles nearly every input without Wolfe's algorithm.
-    let margin = MIN_MARGIN * norm(centre.as_ref());
+    // The rounding of `p . m` (a few ulps of the terms, `m` itself computed)
+    // is allowed for, so that a pass is conclusive even when `|m|` is tiny.
+    let margin = MIN_MARGIN * norm(centre.as_ref()) + (w.len() + n) as f64 * f64::EPSILON;
     let quick = points
         .chunks_exact(n)
         .zip(w)

@@ -562,10 +562,14 @@ pub fn evaluate_averages(batch: &AverageBatch, settings: &Settings) -> Result<Ba
 pub struct ValidationReport {
     /// The GPU adapter used.
     pub adapter: String,
-    /// Samples compared.
+    /// Samples in the batch.
     pub samples: usize,
+    /// Samples of the GPU run that the GPU left to the CPU
+    /// ([`BatchOutput::cpu_decided`]); they are left out of the errors
+    /// below, which compare what the GPU itself computed.
+    pub cpu_decided: usize,
     /// Largest angular difference (radians) over samples both engines
-    /// report as converged.
+    /// report as converged, the GPU's own answer (not decided on the CPU).
     pub max_error: f64,
     /// Mean angular difference (radians) over the same samples.
     pub mean_error: f64,
@@ -595,6 +599,10 @@ pub struct Comparison {
     pub status_mismatches: usize,
     /// The first sample whose status differs.
     pub first_mismatch: Option<usize>,
+    /// Samples of `a` that the GPU left to the CPU
+    /// ([`BatchOutput::cpu_decided`]): statuses compared, points not (they
+    /// would compare the CPU with itself).
+    pub cpu_decided: usize,
     /// Samples that are ill-posed in both outputs but whose points differ
     /// (ill-posed samples carry the zero point by contract).
     pub ill_posed_point_mismatches: usize,
@@ -603,7 +611,8 @@ pub struct Comparison {
 /// Compares output `a` with output `b` of the same batch sample by sample:
 /// statuses, and the angle between the points of samples both report as
 /// converged ([`Status::NotConverged`] samples are compared for status
-/// only, since their points are whatever the last iterate was).
+/// only, since their points are whatever the last iterate was), leaving out
+/// the points of samples `a` handed to the CPU (`a.cpu_decided`).
 pub fn compare(a: &BatchOutput, b: &BatchOutput) -> Comparison {
     let mut c = Comparison {
         max_error: 0.0,
@@ -611,8 +620,10 @@ pub fn compare(a: &BatchOutput, b: &BatchOutput) -> Comparison {
         worst: None,
         status_mismatches: 0,
         first_mismatch: None,
+        cpu_decided: a.cpu_decided.len(),
         ill_posed_point_mismatches: 0,
     };
+    let mut by_cpu = a.cpu_decided.iter().copied().peekable();
     let (mut sum, mut count) = (0.0, 0usize);
     for i in 0..a.len().min(b.len()) {
         if a.status[i] != b.status[i] {
@@ -620,7 +631,10 @@ pub fn compare(a: &BatchOutput, b: &BatchOutput) -> Comparison {
             c.first_mismatch.get_or_insert(i);
             continue;
         }
+        while by_cpu.next_if(|&j| j < i).is_some() {}
+        let decided_by_cpu = by_cpu.next_if_eq(&i).is_some();
         match a.status[i] {
+            Status::Converged if decided_by_cpu => {}
             Status::Converged => {
                 let e = angle_between(&a.points[i], &b.points[i]);
                 sum += e;
@@ -653,6 +667,7 @@ fn report(
     ValidationReport {
         adapter: format!("{} ({:?})", info.name, info.backend),
         samples: cpu.len(),
+        cpu_decided: c.cpu_decided,
         max_error: c.max_error,
         mean_error: c.mean_error,
         worst_sample: c.worst,

@@ -74,6 +74,13 @@ pub enum Location {
     /// The interpolating curve as a whole (its construction from the solved
     /// control points).
     InterpolatingCurve,
+    /// Data point `index` of a fit, at time `t`.
+    DataPoint {
+        /// Index of the data point.
+        index: usize,
+        /// Its time.
+        t: f64,
+    },
     /// Any other place, described in words.
     Other(String),
 }
@@ -106,6 +113,7 @@ impl fmt::Display for Location {
                 "interpolation point {index} (t = {t}), solver iteration {iteration}"
             ),
             Location::InterpolatingCurve => f.write_str("interpolating curve"),
+            Location::DataPoint { index, t } => write!(f, "data point {index} (t = {t})"),
             Location::Other(s) => f.write_str(s),
         }
     }

@@ -12,16 +12,12 @@ use super::*;
 /// carries 48 bits), or that leave the `f32` range, fail.
 pub const KNOT_RESOLUTION: f64 = 1.0 / (1u64 << 24) as f64;
 
-/// The same bound for an explicit sample's parameter, which is uploaded as
-/// one `f32` (the kernel answers for `t` rounded to `f32`): the rounding
-/// may move `t` by at most `PAIR_RESOLUTION` times the length of the knot
-/// span holding it, else the answer would be for a visibly different
-/// parameter (for `t` near 1, spans shorter than about `2^-12`).
-pub const PAIR_RESOLUTION: f64 = 1.0 / (1u64 << 12) as f64;
-
-/// Whether the `f32` kernels can represent `batch` (knots and explicit
-/// parameters within the `f32` range and resolved finely enough; control
-/// points are unit vectors, always representable).
+/// Whether the `f32` kernels can represent `batch`: knots and explicit
+/// parameters (both uploaded as `(hi, lo)` pairs of `f32`) within the `f32`
+/// range and resolved to [`KNOT_RESOLUTION`] of the curve's shortest knot
+/// interval (parameters: of their own span). Control points are unit
+/// vectors, always representable; weights below the `f32` range round to 0,
+/// which changes the answer by less than the weight itself.
 ///
 /// # Errors
 /// [`Error::InvalidParameter`] naming the curve and the knot or the sample
@@ -64,10 +60,12 @@ pub fn check_representable(batch: &CurveBatch) -> Result<()> {
         let (k, n) = (desc.degree as usize, desc.point_count as usize);
         let s = crate::bspline::find_span(knots, k, n, p.t);
         let span = knots[s + 1] - knots[s];
-        let t32 = p.t as f32;
-        let why = if !t32.is_finite() {
+        // Uploaded as a (hi, lo) pair like the knots: the same rule,
+        // against the span holding t.
+        let (t_hi, t_lo) = split(p.t);
+        let why = if !t_hi.is_finite() {
             Some("beyond the f32 range")
-        } else if !((p.t - t32 as f64).abs() <= PAIR_RESOLUTION * span) {
+        } else if !((p.t - (t_hi as f64 + t_lo as f64)).abs() <= KNOT_RESOLUTION * span) {
             Some("not resolved in f32 against its knot span")
         } else {
             None

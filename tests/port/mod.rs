@@ -500,6 +500,7 @@ struct Where {
     even: bool,
     j: u32,
     t: f32,
+    t_lo: f32,
 }
 
 fn find_curve(curves: &[CurveDesc], i: u32, c_lo: u32, c_hi: u32) -> u32 {
@@ -525,7 +526,7 @@ fn knot_le(knots: &[GpuKnot], at: u32, w: Where) -> bool {
     if w.even {
         k.first_even <= w.j
     } else {
-        (w.t - k.u_hi) - k.u_lo >= 0.0
+        (w.t - k.u_hi) + (w.t_lo - k.u_lo) >= 0.0
     }
 }
 
@@ -542,7 +543,7 @@ fn knot_diff(knots: &[GpuKnot], at: u32, w: Where) -> f32 {
             ((jh - xh) + jl) - xl
         }
     } else {
-        (w.t - k.u_hi) - k.u_lo
+        (w.t - k.u_hi) + (w.t_lo - k.u_lo)
     }
 }
 
@@ -620,14 +621,18 @@ pub fn curve_kernel(
                     even: true,
                     j: i - curves[c as usize].even_offset,
                     t: 0.0,
+                    t_lo: 0.0,
                 };
                 (w, c, blk)
             } else {
                 let pair = batch.pairs[(i - even_total) as usize];
+                // The host's split of t (`split` in src/gpu/prepare.rs).
+                let t_hi = pair.t as f32;
                 let w = Where {
                     even: false,
                     j: 0,
-                    t: pair.t as f32,
+                    t: t_hi,
+                    t_lo: (pair.t - t_hi as f64) as f32,
                 };
                 (w, pair.curve, bytemuck::Zeroable::zeroed())
             };
