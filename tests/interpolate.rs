@@ -808,6 +808,10 @@ fn miss_history(points: &[Vec<f64>], solver: Solver, degree: usize, iterations: 
                     assert_eq!(iterations, m);
                     residual
                 }
+                // Converged even to the unreachable tolerance: the miss is
+                // exactly zero (on S^1 one Newton step is exact and the
+                // sample solves start from the targets), below any floor.
+                Ok(it) if it.iterations <= m && it.residual <= 1e-300 => it.residual,
                 other => panic!("capped at {m} iterations: {other:?}"),
             }
         })
