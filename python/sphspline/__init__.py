@@ -104,6 +104,7 @@ def average(
     tol: float = DEFAULT_TOLERANCE,
     max_iter: int = DEFAULT_MAX_ITERATIONS,
     backend: str = "cpu",
+    precision: str = "f32",
     return_info: bool = False,
 ) -> Any:
     """The spherical weighted average: the point ``q`` minimising
@@ -118,8 +119,13 @@ def average(
     ``tol``: residual tolerance in radians; ``max_iter``: the iteration cap;
     ``backend``: ``"cpu"`` (``f64``, default), ``"gpu"`` (``f32``; points on
     ``S^2`` and ``S^3``) or ``"auto"`` (the GPU for batches of at least
-    ``AUTO_GPU_MIN_WORK`` averages when there is one). ``return_info=True``
-    returns ``(average, AverageInfo)``.
+    ``AUTO_GPU_MIN_WORK`` averages when there is one). ``precision``: the
+    GPU's arithmetic, ``"f32"`` (default, about ``1e-7`` rad) or ``"f64"``
+    (``f32`` iterations polished by ``f64`` Newton steps on the GPU, to
+    within ``1e-15`` rad of the CPU; needs an adapter with ``SHADER_F64``,
+    else ``"gpu"`` raises ``GpuError``-family errors and ``"auto"`` uses the
+    CPU); the CPU always computes in ``f64``. ``return_info=True`` returns
+    ``(average, AverageInfo)``.
 
     Raises ``IllPosedError`` when the points of non-zero weight lie in no
     open hemisphere (the average is undefined; the message names the
@@ -143,7 +149,7 @@ def average(
         w3 = w.reshape(m, n)
     max_iter = _count(max_iter, "max_iter", 1)
     avg, its, res, used = _native._average(
-        pts.reshape(m, n, dim), w3, str(algorithm), float(tol), max_iter, str(backend), bool(return_info), bool(lead)
+        pts.reshape(m, n, dim), w3, str(algorithm), float(tol), max_iter, str(backend), bool(return_info), bool(lead), str(precision)
     )
     avg = avg.reshape(lead + (dim,))
     if not return_info:
@@ -206,6 +212,7 @@ def evaluate(
     algorithm: str = "a2",
     tol: float = DEFAULT_TOLERANCE,
     max_iter: int = DEFAULT_MAX_ITERATIONS,
+    precision: str = "f32",
 ) -> np.ndarray:
     """Samples of a batch of curves, in one call (the batch engine).
 
@@ -221,7 +228,9 @@ def evaluate(
     ``backend="auto"`` (default) uses the GPU (``f32``, about ``1e-7`` rad)
     for batches of at least ``AUTO_GPU_MIN_WORK`` samples when there is one,
     else the CPU (``f64``); ``"cpu"`` and ``"gpu"`` force one. The GPU holds
-    curves on ``S^2`` and ``S^3``.
+    curves on ``S^2`` and ``S^3``. ``precision="f64"`` has the GPU polish
+    its ``f32`` answers with ``f64`` Newton steps (to within ``1e-15`` rad of
+    the CPU; adapters with ``SHADER_F64`` only).
 
     >>> import numpy as np, sphspline
     >>> cp = np.array([[[1, 0, 0], [0, 1, 0], [0, 0, 1]]], dtype=float)
@@ -245,7 +254,7 @@ def evaluate(
         if not all(isinstance(c, SphereBSpline) for c in curves):
             raise InvalidInputError("control_points: a list must hold SphereBSpline objects only")
         t2 = _sample_rows(t, len(curves))
-        out, _ = _native._evaluate_curves(curves, count, t2, *args, not single)
+        out, _ = _native._evaluate_curves(curves, count, t2, *args, not single, str(precision))
         return out[0] if single else out
 
     cp = _floats(control_points, "control_points")
@@ -266,7 +275,7 @@ def evaluate(
                 f"knots: expected shape ({width},) or ({m}, {width}) for {n} control points of degree {degree}, got {k.shape}"
             )
         k3 = k
-    out, _ = _native._evaluate_arrays(c3, degree, k3, count, _sample_rows(t, m), *args, not single)
+    out, _ = _native._evaluate_arrays(c3, degree, k3, count, _sample_rows(t, m), *args, not single, str(precision))
     return out[0] if single else out
 
 
@@ -425,12 +434,15 @@ def info() -> dict[str, Any]:
     return dict(_native._info())
 
 
-def validate(curves: int = 200, samples: int = 256, max_error: float = 1e-6) -> dict[str, Any]:
+def validate(
+    curves: int = 200, samples: int = 256, max_error: float = 1e-6, *, precision: str = "f32"
+) -> dict[str, Any]:
     """Evaluates a seeded batch of random cubic curves on ``S^3`` (12 control
     points each along a random path) on the GPU and
     on the CPU and compares them sample by sample. Returns the report with
     ``passed`` (max error at most ``max_error`` radians and no status
-    mismatch). Raises ``NoAdapterError`` without a GPU.
+    mismatch). ``precision="f64"`` checks the GPU's ``f64`` polish (use
+    ``max_error=1e-15``). Raises ``NoAdapterError`` without a GPU.
 
     >>> import sphspline
     >>> sphspline.validate(curves=4, samples=16)["passed"]  # doctest: +SKIP
@@ -438,6 +450,6 @@ def validate(curves: int = 200, samples: int = 256, max_error: float = 1e-6) -> 
     """
     curves = _count(curves, "curves", 1)
     samples = _count(samples, "samples", 1)
-    r = dict(_native._validate(_random_paths(np.random.default_rng(7), curves, 12, 4, 0.3), samples))
+    r = dict(_native._validate(_random_paths(np.random.default_rng(7), curves, 12, 4, 0.3), samples, str(precision)))
     r["passed"] = bool(r["max_error"] <= max_error and r["status_mismatches"] == 0)
     return r

@@ -26,6 +26,7 @@ ArrayLike = npt.ArrayLike
 Array = npt.NDArray[np.float64]
 Backend = Literal["cpu", "gpu", "auto"]
 Algorithm = Literal["a1", "a2"]
+Precision = Literal["f32", "f64"]
 
 class AverageInfo(NamedTuple):
     iterations: Any
@@ -41,6 +42,7 @@ def average(
     tol: float = ...,
     max_iter: int = ...,
     backend: Backend = "cpu",
+    precision: Precision = "f32",
     return_info: Literal[False] = False,
 ) -> Array: ...
 @overload
@@ -52,6 +54,7 @@ def average(
     tol: float = ...,
     max_iter: int = ...,
     backend: Backend = "cpu",
+    precision: Precision = "f32",
     return_info: Literal[True],
 ) -> tuple[Array, AverageInfo]: ...
 
@@ -93,6 +96,7 @@ def evaluate(
     algorithm: Algorithm = "a2",
     tol: float = ...,
     max_iter: int = ...,
+    precision: Precision = "f32",
 ) -> Array: ...
 
 class RotationSpline:
@@ -108,4 +112,6 @@ class RotationSpline:
     def curve(self) -> SphereBSpline: ...
 
 def info() -> dict[str, Any]: ...
-def validate(curves: int = 200, samples: int = 256, max_error: float = 1e-6) -> dict[str, Any]: ...
+def validate(
+    curves: int = 200, samples: int = 256, max_error: float = 1e-6, *, precision: Precision = "f32"
+) -> dict[str, Any]: ...

@@ -15,7 +15,8 @@ DEFAULT_MAX_ITERATIONS: int
 AUTO_GPU_MIN_WORK: int
 
 def _average(
-    points: Any, weights: Any, algorithm: str, tol: float, max_iter: int, backend: str, residuals: bool, batch: bool
+    points: Any, weights: Any, algorithm: str, tol: float, max_iter: int, backend: str, residuals: bool, batch: bool,
+    precision: str = "f32",
 ) -> tuple[Array, npt.NDArray[np.int64], Array | None, str]: ...
 def _interpolate(points: Any, times: Any, rule: str, degree: int, batch: bool) -> list[SphereBSpline]: ...
 def _evaluate_arrays(
@@ -29,6 +30,7 @@ def _evaluate_arrays(
     max_iter: int,
     backend: str,
     batch: bool,
+    precision: str = "f32",
 ) -> tuple[Array, str]: ...
 def _evaluate_curves(
     curves: list[SphereBSpline],
@@ -39,10 +41,11 @@ def _evaluate_curves(
     max_iter: int,
     backend: str,
     batch: bool,
+    precision: str = "f32",
 ) -> tuple[Array, str]: ...
 def _spline_from_state(control_points: Any, degree: int, knots: Any, fit: Any = None) -> SphereBSpline: ...
 def _info() -> dict[str, Any]: ...
-def _validate(control_points: Any, samples: int) -> dict[str, Any]: ...
+def _validate(control_points: Any, samples: int, precision: str = "f32") -> dict[str, Any]: ...
 def _bench_engine_averages(points: Any, repeats: int) -> tuple[float, float]: ...
 
 class _RotationSpline:

@@ -15,7 +15,8 @@ use rayon::prelude::*;
 use sphspline::{
     interpolate_many, weighted_average, Algorithm, AverageBatch, AverageParams, Backend,
     BatchOutput, CurveBatch, Engine, Error, Interpolant, InterpolationParams, Location, ParamSpec,
-    Parametrization, Samples, Settings, SphereBSpline, AUTO_GPU_MIN_WORK, DEFAULT_GPU_TOLERANCE,
+    Parametrization, Precision, Samples, Settings, SphereBSpline, AUTO_GPU_MIN_WORK,
+    DEFAULT_GPU_TOLERANCE,
 };
 
 /// An error and, for batch calls, the index of the item it belongs to.
@@ -90,6 +91,8 @@ pub struct Knobs {
     pub tolerance: f64,
     /// Iteration cap of each average.
     pub max_iterations: usize,
+    /// The GPU's arithmetic (`f32`, or `f32` polished in `f64`).
+    pub precision: Precision,
 }
 
 impl Knobs {
@@ -101,6 +104,7 @@ impl Knobs {
             max_iterations: self.max_iterations,
             // Routing is decided in `engine` below, by the same rule.
             auto_gpu_min_work: 0,
+            precision: self.precision,
         }
     }
 
@@ -130,7 +134,7 @@ impl Knobs {
 /// (algorithm, `f32` tolerance, iteration cap): in practice one, so one
 /// device per process, opened on the first batch that wants the GPU, never
 /// at import.
-type GpuKey = (Algorithm, u32, usize);
+type GpuKey = (Algorithm, u32, usize, Precision);
 static GPU_ENGINES: Mutex<Option<HashMap<GpuKey, Arc<Engine>>>> = Mutex::new(None);
 static GPU_OPENED: AtomicBool = AtomicBool::new(false);
 
@@ -155,6 +159,7 @@ fn engine(knobs: &Knobs, work: usize) -> Outcome<Arc<Engine>> {
             .max(DEFAULT_GPU_TOLERANCE)
             .to_bits(),
         knobs.max_iterations,
+        knobs.precision,
     );
     let gpu = {
         let mut slot = GPU_ENGINES.lock().unwrap_or_else(|e| e.into_inner());
@@ -207,6 +212,7 @@ pub fn validate(
     n: usize,
     dim: usize,
     samples: usize,
+    precision: Precision,
 ) -> Outcome<sphspline::ValidationReport> {
     let batch =
         CurveBatch::from_arrays(control_points, m, n, dim, 3, None, Samples::Even(samples))?;
@@ -215,6 +221,7 @@ pub fn validate(
         algorithm: Algorithm::A2,
         tolerance: sphspline::DEFAULT_TOLERANCE,
         max_iterations: sphspline::DEFAULT_MAX_ITERATIONS,
+        precision,
     };
     Ok(engine(&knobs, usize::MAX)?.validate_curves(&batch)?)
 }

@@ -13,7 +13,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
 
 use glam::{DQuat, DVec3};
-use sphspline::{Algorithm, Backend, Error, InterpolationParams, Parametrization};
+use sphspline::{Algorithm, Backend, Error, InterpolationParams, Parametrization, Precision};
 
 mod api;
 
@@ -118,7 +118,11 @@ fn knobs(
     algorithm: &str,
     tol: f64,
     max_iter: usize,
+    precision: &str,
 ) -> PyResult<Knobs> {
+    let precision: Precision = precision
+        .parse()
+        .map_err(|e: Error| invalid(py, format!("precision: {}", e.root())))?;
     let backend: Backend = backend
         .parse()
         .map_err(|e: Error| invalid(py, format!("backend: {}", e.root())))?;
@@ -137,6 +141,7 @@ fn knobs(
         algorithm,
         tolerance: tol,
         max_iterations: max_iter,
+        precision,
     })
 }
 
@@ -161,7 +166,7 @@ fn rule(py: Python<'_>, name: &str) -> PyResult<Parametrization> {
 /// `_average(points, weights, algorithm, tol, max_iter, backend, residuals,
 /// batch)`: the averages of `points` of shape `(m, n, d+1)`.
 #[pyfunction]
-#[pyo3(signature = (points, weights, algorithm, tol, max_iter, backend, residuals, batch))]
+#[pyo3(signature = (points, weights, algorithm, tol, max_iter, backend, residuals, batch, precision="f32"))]
 #[allow(clippy::too_many_arguments)]
 fn _average<'py>(
     py: Python<'py>,
@@ -173,8 +178,9 @@ fn _average<'py>(
     backend: &str,
     residuals: bool,
     batch: bool,
+    precision: &str,
 ) -> PyResult<Bound<'py, PyTuple>> {
-    let knobs = knobs(py, backend, algorithm, tol, max_iter)?;
+    let knobs = knobs(py, backend, algorithm, tol, max_iter, precision)?;
     let p = array(points, "points")?;
     let shape = shape_of(&p);
     let [m, n, dim] = shape[..] else {
@@ -596,7 +602,7 @@ fn sampled<'py>(
 /// `_evaluate_arrays(control_points (m, n, d+1), degree, knots (m, n+degree+1) | None,
 /// samples | None, t (m, k) | None, algorithm, tol, max_iter, backend)`.
 #[pyfunction]
-#[pyo3(signature = (control_points, degree, knots, samples, t, algorithm, tol, max_iter, backend, batch))]
+#[pyo3(signature = (control_points, degree, knots, samples, t, algorithm, tol, max_iter, backend, batch, precision="f32"))]
 #[allow(clippy::too_many_arguments)]
 fn _evaluate_arrays<'py>(
     py: Python<'py>,
@@ -610,8 +616,9 @@ fn _evaluate_arrays<'py>(
     max_iter: usize,
     backend: &str,
     batch: bool,
+    precision: &str,
 ) -> PyResult<Bound<'py, PyTuple>> {
-    let knobs = knobs(py, backend, algorithm, tol, max_iter)?;
+    let knobs = knobs(py, backend, algorithm, tol, max_iter, precision)?;
     let p = array(control_points, "control_points")?;
     let shape = shape_of(&p);
     let [m, n, dim] = shape[..] else {
@@ -650,7 +657,7 @@ fn _evaluate_arrays<'py>(
 /// `_evaluate_curves(curves: list[SphereBSpline], samples | None, t | None,
 /// algorithm, tol, max_iter, backend)`.
 #[pyfunction]
-#[pyo3(signature = (curves, samples, t, algorithm, tol, max_iter, backend, batch))]
+#[pyo3(signature = (curves, samples, t, algorithm, tol, max_iter, backend, batch, precision="f32"))]
 #[allow(clippy::too_many_arguments)]
 fn _evaluate_curves<'py>(
     py: Python<'py>,
@@ -662,8 +669,9 @@ fn _evaluate_curves<'py>(
     max_iter: usize,
     backend: &str,
     batch: bool,
+    precision: &str,
 ) -> PyResult<Bound<'py, PyTuple>> {
-    let knobs = knobs(py, backend, algorithm, tol, max_iter)?;
+    let knobs = knobs(py, backend, algorithm, tol, max_iter, precision)?;
     let m = curves.len();
     let dim = curves.first().map_or(3, |c| c.get().curve.dim());
     if let Some(i) = curves.iter().position(|c| c.get().curve.dim() != dim) {
@@ -824,11 +832,16 @@ fn _info<'py>(py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
 /// Runs the cubic curves `control_points` (m, n, 3 or 4) on the GPU and on
 /// the CPU, `samples` samples each, and compares them.
 #[pyfunction]
+#[pyo3(signature = (control_points, samples, precision="f32"))]
 fn _validate<'py>(
     py: Python<'py>,
     control_points: &Bound<'py, PyAny>,
     samples: usize,
+    precision: &str,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let precision: Precision = precision
+        .parse()
+        .map_err(|e: Error| invalid(py, format!("precision: {}", e.root())))?;
     let p = array(control_points, "control_points")?;
     let shape = shape_of(&p);
     let [m, n, dim] = shape[..] else {
@@ -839,11 +852,13 @@ fn _validate<'py>(
     };
     let ps = slice(py, &p, "control_points")?;
     let r = py
-        .detach(|| api::validate(ps, m, n, dim, samples))
+        .detach(|| api::validate(ps, m, n, dim, samples, precision))
         .map_err(|f| failure(py, f))?;
     let d = PyDict::new(py);
     d.set_item("adapter", r.adapter)?;
     d.set_item("samples", r.samples)?;
+    d.set_item("cpu_decided", r.cpu_decided)?;
+    d.set_item("precision", precision.name())?;
     d.set_item("max_error", r.max_error)?;
     d.set_item("mean_error", r.mean_error)?;
     d.set_item("worst_sample", r.worst_sample)?;

@@ -8,6 +8,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 from conftest import angle, need_gpu, path
 
 import sphspline
@@ -46,3 +47,29 @@ def test_validate():
     r = sphspline.validate(curves=50, samples=64)
     assert r["passed"], r
     assert r["samples"] == 50 * 64 and r["max_error"] < 1e-6
+
+
+def test_f64_precision_matches_the_cpu_to_1e15(rng):
+    """``precision="f64"``: the GPU's f32 answers polished by f64 Newton
+    steps, against the CPU's f64 (an independent engine): within 1e-15 rad,
+    where f32 alone is about 1e-7 rad off."""
+    need_gpu()
+    pts = path(rng, 4, (40, 12), 0.4)
+    curves = sphspline.interpolate(pts)
+    cpu = sphspline.evaluate(curves, 64, backend="cpu")
+    f32 = sphspline.evaluate(curves, 64, backend="gpu")
+    f64 = sphspline.evaluate(curves, 64, backend="gpu", precision="f64")
+    assert np.isfinite(f64).all()
+    assert angle(f32, cpu).max() > 1e-12  # f32 alone is not this close
+    assert angle(f64, cpu).max() <= 1e-15
+    sets = path(rng, 3, (500, 4), 0.5)
+    a_cpu = sphspline.average(sets, backend="cpu")
+    a_f64 = sphspline.average(sets, backend="gpu", precision="f64")
+    assert angle(a_f64, a_cpu).max() <= 1e-15
+    r = sphspline.validate(curves=20, samples=32, max_error=1e-15, precision="f64")
+    assert r["passed"] and r["precision"] == "f64", r
+
+
+def test_precision_is_checked():
+    with pytest.raises(sphspline.InvalidInputError, match="precision"):
+        sphspline.average(np.array([[1.0, 0, 0], [0, 1, 0]]), precision="f16")
