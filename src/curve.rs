@@ -270,6 +270,101 @@ impl SphereBSpline {
         Ok(out)
     }
 
+    /// The acceleration `s''(t)` in `R^(d+1)`, radians per unit of `t`
+    /// squared: the tangential part [`CurveDerivatives::tangential_acceleration`]
+    /// plus the normal part `-|s'(t)|^2 s(t)` that keeps the curve on the
+    /// sphere. See [`SphereBSpline::derivatives`] for the maths.
+    pub fn acceleration(&self, t: f64) -> Result<Vec<f64>> {
+        Ok(self.derivatives(t)?.acceleration)
+    }
+
+    /// `s(t)`, `s'(t)` and `s''(t)` at once (one average, one Hessian).
+    ///
+    /// The average `s(t)` is the zero of `F(q, t) = sum_j N_j(t) l_q(p_j)`.
+    /// Along the curve `F(s(t), t) = 0` for every `t`; differentiating once
+    /// gives the velocity, `H s' = P sum_j N_j' l_s(p_j)` (`H` the Hessian of
+    /// the averaged squared distance, `P` the projection onto the tangent
+    /// plane at `s`). Differentiating twice (the implicit function theorem
+    /// again) gives the covariant acceleration `a = P s''`:
+    ///
+    /// ```text
+    /// H a = P sum_j ( N_j'' g_j + 2 N_j' g_j' + N_j g_j''|_(a = 0) ),
+    /// ```
+    ///
+    /// with `g_j = phi(c_j) (p_j - c_j s)`, `c_j = s . p_j`,
+    /// `phi(c) = theta / sin(theta)` (`theta = acos c`), `g_j'` its
+    /// derivative along `s'` and `g_j''|_(a = 0)` its second derivative with
+    /// `s'' = -|s'|^2 s` (the rest of `g_j''`, linear in `a`, is `-H a` after
+    /// projection). Then `s'' = a - |s'|^2 s`. Near `theta = 0` the
+    /// derivatives of `phi` come from its series in `1 - c`.
+    ///
+    /// At a knot of multiplicity `k - 1` or more (where `s''` may jump) the
+    /// one-sided values from the right are returned (from the left at the
+    /// end of the domain), as for [`SphereBSpline::velocity`].
+    pub fn derivatives(&self, t: f64) -> Result<CurveDerivatives> {
+        let q = self.eval(t)?;
+        let span = self.knots.span(t)?;
+        let k = self.degree();
+        let ders = self.knots.basis_derivatives(span, t, 2);
+        let n = self.dim;
+        let total: f64 = ders[0].iter().sum();
+        let weights: Vec<f64> = ders[0].iter().map(|w| w / total).collect();
+        let pts = &self.points[(span - k) * n..(span + 1) * n];
+        let solve = |rhs: &mut Vec<f64>, at: Location| -> Result<Vec<f64>> {
+            project(rhs, &q);
+            let mut out = vec![0.0; n];
+            let ok = dispatch_dim!(n, |d| crate::average::hessian_solve(
+                d, pts, &weights, &q, rhs, &mut out
+            ));
+            if !ok || out.iter().any(|x| !x.is_finite()) {
+                return Err(Error::SingularHessian.at(at));
+            }
+            project(&mut out, &q);
+            Ok(out)
+        };
+        // Per control point: c, phi, phi', phi'' and g = phi (p - c q).
+        let terms: Vec<(f64, [f64; 3], Vec<f64>)> = pts
+            .chunks_exact(n)
+            .map(|p| {
+                let c = dot(&q, p);
+                let u: Vec<f64> = p.iter().zip(&q).map(|(pk, qk)| pk - c * qk).collect();
+                let s = dot(&u, &u).sqrt();
+                let phis = phi_derivatives(s.atan2(c), s, c);
+                let g = u.iter().map(|x| phis[0] * x).collect();
+                (c, phis, g)
+            })
+            .collect();
+        let mut rhs = vec![0.0; n];
+        for ((_, _, g), dw) in terms.iter().zip(&ders[1]) {
+            rhs.iter_mut().zip(g).for_each(|(r, gk)| *r += dw * gk);
+        }
+        let v = solve(&mut rhs, Location::Velocity { t })?;
+        let v2 = dot(&v, &v);
+        let mut rhs = vec![0.0; n];
+        for (j, (p, (c, [phi, dphi, ddphi], g))) in pts.chunks_exact(n).zip(&terms).enumerate() {
+            let (w, dw, ddw) = (weights[j], ders[1][j], ders[2][j]);
+            let dc = dot(&v, p);
+            // c'' with s'' = -|v|^2 s.
+            let ddc = -v2 * c;
+            for i in 0..n {
+                let u = p[i] - c * q[i];
+                let dg = dphi * dc * u - phi * (dc * q[i] + c * v[i]);
+                let ddg = ddphi * dc * dc * u + dphi * ddc * u
+                    - 2.0 * dphi * dc * (dc * q[i] + c * v[i])
+                    - phi * (ddc * q[i] + 2.0 * dc * v[i] - c * v2 * q[i]);
+                rhs[i] += ddw * g[i] + 2.0 * dw * dg + w * ddg;
+            }
+        }
+        let a = solve(&mut rhs, Location::Acceleration { t })?;
+        let acceleration = a.iter().zip(&q).map(|(ak, qk)| ak - v2 * qk).collect();
+        Ok(CurveDerivatives {
+            point: q,
+            velocity: v,
+            acceleration,
+            tangential_acceleration: a,
+        })
+    }
+
     /// `count` samples evenly spaced over the domain, both ends included:
     /// `(t_j, s(t_j))`.
     pub fn sample(&self, count: usize, params: &AverageParams) -> Result<Vec<(f64, Vec<f64>)>> {
@@ -286,6 +381,72 @@ impl SphereBSpline {
             .map(|j| crate::batch::even_param(self.domain(), j, count32))
             .collect()
     }
+}
+
+/// A curve's point and derivatives at one parameter, from
+/// [`SphereBSpline::derivatives`]. Units: radians per unit of `t` (and per
+/// unit of `t` squared).
+#[derive(Debug, Clone, PartialEq)]
+pub struct CurveDerivatives {
+    /// `s(t)`, a unit vector.
+    pub point: Vec<f64>,
+    /// `s'(t)`, tangent at `s(t)`.
+    pub velocity: Vec<f64>,
+    /// `s''(t)` in `R^(d+1)`: `tangential_acceleration - |s'|^2 s`.
+    pub acceleration: Vec<f64>,
+    /// The tangential part `P s''(t)` (the covariant acceleration), tangent
+    /// at `s(t)`; zero exactly when the curve runs along a great circle at
+    /// constant speed.
+    pub tangential_acceleration: Vec<f64>,
+}
+
+/// Removes from `v` its component along the unit vector `q`.
+fn project(v: &mut [f64], q: &[f64]) {
+    let off = dot(v, q);
+    v.iter_mut().zip(q).for_each(|(x, qk)| *x -= off * qk);
+}
+
+/// `phi(c) = theta / sin(theta)` and its first two derivatives in
+/// `c = cos(theta)`, given `theta`, `s = sin(theta)` and `c`. The closed
+/// forms `phi' = (theta c - s) / s^3` and `phi'' = (phi + 3 c phi') / s^2`
+/// cancel near `theta = 0`; there (`x = 1 - c < 0.05`) the series
+/// `phi = sum_m a_m x^m` is used, its truncation error below `1e-15`.
+fn phi_derivatives(theta: f64, s: f64, c: f64) -> [f64; 3] {
+    // a_m of acos(1 - x) / sqrt(x (2 - x)).
+    const A: [f64; 13] = [
+        1.0,
+        1.0 / 3.0,
+        2.0 / 15.0,
+        2.0 / 35.0,
+        8.0 / 315.0,
+        8.0 / 693.0,
+        16.0 / 3003.0,
+        16.0 / 6435.0,
+        128.0 / 109395.0,
+        128.0 / 230945.0,
+        256.0 / 969969.0,
+        256.0 / 2028117.0,
+        1024.0 / 16900975.0,
+    ];
+    let half = (0.5 * theta).sin();
+    let x = 2.0 * half * half;
+    if x < 0.05 {
+        let (mut f, mut df, mut ddf) = (0.0, 0.0, 0.0);
+        for m in (0..A.len()).rev() {
+            f = f * x + A[m];
+            if m >= 1 {
+                df = df * x + m as f64 * A[m];
+            }
+            if m >= 2 {
+                ddf = ddf * x + (m * (m - 1)) as f64 * A[m];
+            }
+        }
+        // d/dc = -d/dx.
+        return [f, -df, ddf];
+    }
+    let f = theta / s;
+    let df = (theta * c - s) / (s * s * s);
+    [f, df, (f + 3.0 * c * df) / (s * s)]
 }
 
 /// Whether consecutive parameters step by the same amount (to rounding), so

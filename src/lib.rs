@@ -60,7 +60,7 @@ pub use batch::{
     AverageBatch, AverageDesc, BatchOutput, CurveBatch, CurveDesc, SamplePair, Status,
 };
 pub use bspline::KnotVector;
-pub use curve::SphereBSpline;
+pub use curve::{CurveDerivatives, SphereBSpline};
 pub use engine::{evaluate_averages, evaluate_curves, Engine, ValidationReport};
 pub use error::{Error, Result};
 pub use gpu::{DEFAULT_GPU_TOLERANCE, MAX_GPU_DEGREE};
@@ -71,7 +71,7 @@ pub use interpolate::{
 };
 pub use location::Location;
 pub use many::{interpolate_many, ParamSpec};
-pub use rotation::{align_signs, point_to_quat, quat_to_point, RotationSpline};
+pub use rotation::{align_signs, point_to_quat, quat_to_point, Frame, RotationSpline};
 pub use settings::{Backend, Settings, UsedBackend, ADAPTER_ENV, AUTO_GPU_MIN_WORK, BACKEND_ENV};
 /// The `wgpu` this crate is built on, for [`Engine::from_device`].
 pub use wgpu;

@@ -61,6 +61,11 @@ pub enum Location {
         /// The parameter.
         t: f64,
     },
+    /// The acceleration (second derivative) of a curve at `t`.
+    Acceleration {
+        /// The parameter.
+        t: f64,
+    },
     /// Interpolation point `index` at parameter `t`, during iteration
     /// `iteration` of the interpolation solver.
     InterpolationPoint {
@@ -97,6 +102,7 @@ impl fmt::Display for Location {
                 "span {index} (t in [{lo}, {hi}], control points {first_control_point}..={index})"
             ),
             Location::Velocity { t } => write!(f, "velocity at t = {t}"),
+            Location::Acceleration { t } => write!(f, "acceleration at t = {t}"),
             Location::InterpolationPoint {
                 index,
                 t,

@@ -50,6 +50,22 @@ pub fn align_signs(points: &mut [[f64; 4]]) {
     }
 }
 
+/// The frame a rotation rate is expressed in.
+///
+/// For the orientation `q(t)` (body to world), the space-frame rate is
+/// `w_s = vec(2 q' conj(q))` and the body-frame rate `w_b = vec(2 conj(q) q')
+/// = conj(q) w_s q`. scipy's `RotationSpline(t, 1)` and `(t, 2)` are in the
+/// body frame. Since `d/dt (q w_b conj(q)) = q w_b' conj(q) + w_s x w_s`,
+/// the accelerations are related by the same rotation: `a_s = q a_b conj(q)`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
+pub enum Frame {
+    /// The world (space, fixed) frame.
+    #[default]
+    Space,
+    /// The moving body's own frame (scipy's `RotationSpline`).
+    Body,
+}
+
 /// An orientation spline: a B-spline curve on `S^3` through key rotations.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RotationSpline {
@@ -101,6 +117,41 @@ impl RotationSpline {
         let dq = point_to_quat(&self.interp.curve.velocity(t)?)?;
         let w = (dq * q.conjugate()) * 2.0;
         Ok(DVec3::new(w.x, w.y, w.z))
+    }
+
+    /// The angular acceleration at `t` in the space (world) frame, radians
+    /// per unit of `t` squared: the derivative of
+    /// [`RotationSpline::angular_velocity`], `w' = vec(2 q'' conj(q))` (the
+    /// other term, `2 q' conj(q')`, is the real number `2 |q'|^2`). The frame
+    /// and units of scipy's `RotationSpline(times, rotations)(t, 2)`.
+    pub fn angular_acceleration(&self, t: f64) -> Result<DVec3> {
+        self.angular_acceleration_in(t, Frame::Space)
+    }
+
+    /// The angular velocity at `t` in the given frame, radians per unit of
+    /// `t`. [`Frame::Body`] gives scipy's `RotationSpline(t, 1)`.
+    pub fn angular_velocity_in(&self, t: f64, frame: Frame) -> Result<DVec3> {
+        let w = self.angular_velocity(t)?;
+        Ok(match frame {
+            Frame::Space => w,
+            Frame::Body => self.eval(t)?.conjugate() * w,
+        })
+    }
+
+    /// The angular acceleration at `t` in the given frame, radians per unit
+    /// of `t` squared: the derivative of [`RotationSpline::angular_velocity_in`]
+    /// in the same frame. [`Frame::Body`] gives scipy's
+    /// `RotationSpline(t, 2)`.
+    pub fn angular_acceleration_in(&self, t: f64, frame: Frame) -> Result<DVec3> {
+        let d = self.interp.curve.derivatives(t)?;
+        let q = point_to_quat(&d.point)?;
+        let ddq = point_to_quat(&d.acceleration)?;
+        let a = (ddq * q.conjugate()) * 2.0;
+        let a = DVec3::new(a.x, a.y, a.z);
+        Ok(match frame {
+            Frame::Space => a,
+            Frame::Body => q.conjugate() * a,
+        })
     }
 }
 
