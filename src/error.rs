@@ -99,6 +99,36 @@ pub enum Error {
         residual: f64,
     },
 
+    /// No interpolating curve of this degree with well-defined averages was
+    /// found for these points because, as far as the solver can tell, none
+    /// exists: its control points left the region where the averages are
+    /// defined (`left`), or it stalled with the control points of some span
+    /// at the edge of every open hemisphere (margin below
+    /// `EDGE_MARGIN`). Data that double back on themselves at uniform
+    /// parameters, or far-apart neighbours, do this to a cubic. Not the
+    /// solver's fault: [`Error::NoConvergence`] is kept for that.
+    #[error(
+        "interpolation point {point} (t = {t}): no interpolating curve of degree {degree} with \
+         well-defined averages exists for these points: the solver's control points {}; \
+         try centripetal parameters, a lower degree, more points between far-apart ones, \
+         or a fitted curve (`sphspline fit`)",
+        if *left { "left every open hemisphere near here".to_string() }
+        else { format!("stalled at the edge of an open hemisphere near here (margin {margin:.1e})") }
+    )]
+    Infeasible {
+        /// Degree of the curve.
+        degree: usize,
+        /// The interpolation point nearest the span where it happens.
+        point: usize,
+        /// Its parameter.
+        t: f64,
+        /// Distance from the origin to the convex hull of that span's
+        /// control points (0 when they left every open hemisphere).
+        margin: f64,
+        /// Whether the iterates left the region (else they stalled at its edge).
+        left: bool,
+    },
+
     /// A parameter (tolerance, iteration cap, sample count, degree...) is invalid.
     #[error("invalid parameter: {0}")]
     InvalidParameter(String),

@@ -242,8 +242,10 @@ fn interpolate_impl<P: AsRef<[f64]>>(
     };
     let degree = params.degree.min(count - 1);
     let knots = KnotVector::new(averaged_knots(&t, degree), degree, count)?;
-    let (ctrl, iterations, residual) =
-        dispatch_dim!(dim, |d| solve_control_points(d, &flat, &t, &knots, params))?;
+    let mut ctrl = Vec::new();
+    let (iterations, residual) =
+        dispatch_dim!(dim, |d| solve_control_points(d, &flat, &t, &knots, params, &mut ctrl))
+            .map_err(|e| infeasible_or(e, &ctrl, dim, &t, &knots))?;
     // The solver only evaluates the curve at the t_i; a span in between can
     // still blend points with no open hemisphere (two antipodal points, for
     // example, interpolated at t = 0 and 1 by weights 1 and 0).
@@ -257,6 +259,62 @@ fn interpolate_impl<P: AsRef<[f64]>>(
         iterations,
         residual,
     })
+}
+
+/// Control points whose blended sets come closer than this (the distance
+/// from the origin to their convex hull, as a fraction of the unit sphere's
+/// radius) to leaving every open hemisphere are "at the edge": averages
+/// there are ill-conditioned (the Hessian's smallest eigenvalue is of the
+/// order of the margin), and a solver stalled or stopped there has run into
+/// the boundary of the region where the curve is defined.
+pub const EDGE_MARGIN: f64 = 1e-2;
+
+/// A solver failure, named [`Error::Infeasible`] when the iterates left the
+/// region where averages are defined or stopped at its edge (some span's
+/// control points within [`EDGE_MARGIN`] of leaving every open hemisphere);
+/// for the solver's own iteration cap, within `EDGE_MARGIN / 100`);
+/// otherwise `e` as it was (a genuine [`Error::NoConvergence`], say).
+fn infeasible_or(e: Error, ctrl: &[f64], dim: usize, t: &[f64], knots: &KnotVector) -> Error {
+    let left = match e.root() {
+        Error::IllPosed { .. } => true,
+        Error::NoConvergence { .. } | Error::SingularHessian => false,
+        _ => return e,
+    };
+    // An average that fails inside the solver (located at an interpolation
+    // point) fails because its control points are near-degenerate; the
+    // solver itself running out of iterations is a stall only much closer
+    // to the edge (converged curves come within a few 1e-4 of it).
+    let inner = matches!(e, Error::At { .. });
+    let edge = if inner { EDGE_MARGIN } else { EDGE_MARGIN / 100.0 };
+    let k = knots.degree();
+    let u = knots.knots();
+    let mut worst: Option<(f64, usize)> = None;
+    for s in knots.spans() {
+        let pts = &ctrl[(s - k) * dim..(s + 1) * dim];
+        let margin = match crate::hemisphere::find_hemisphere(pts, dim, |_| true, None) {
+            crate::hemisphere::Hemisphere::Open { margin, .. } => margin,
+            crate::hemisphere::Hemisphere::None { margin } => margin.min(0.0),
+        };
+        if worst.is_none_or(|(m, _)| margin < m) {
+            worst = Some((margin, s));
+        }
+    }
+    let Some((margin, s)) = worst else { return e };
+    if !left && margin >= edge {
+        return e;
+    }
+    // The interpolation point nearest the middle of that span.
+    let mid = 0.5 * (u[s] + u[s + 1]);
+    let point = (0..t.len())
+        .min_by(|&a, &b| (t[a] - mid).abs().total_cmp(&(t[b] - mid).abs()))
+        .unwrap_or(0);
+    Error::Infeasible {
+        degree: k,
+        point,
+        t: t[point],
+        margin: margin.max(0.0),
+        left,
+    }
 }
 
 /// The collocation matrix `A_ij = N_j(t_i)` in band storage, LU-factored
@@ -347,22 +405,24 @@ impl BandedLu {
     }
 }
 
-/// The solver loop; returns the control points (flat), iterations and the
-/// largest miss.
+/// The solver loop; leaves the control points (flat) in `ctrl` (the last
+/// iterate when it fails) and returns the iterations and the largest miss.
 fn solve_control_points<D: Dim>(
     d: D,
     targets: &[f64],
     t: &[f64],
     knots: &KnotVector,
     params: &InterpolationParams,
-) -> Result<(Vec<f64>, usize, f64)> {
+    ctrl: &mut Vec<f64>,
+) -> Result<(usize, f64)> {
     let n = d.n();
     let count = t.len();
     let lu = match params.solver {
         Solver::Collocation | Solver::Newton => Some(BandedLu::new(t, knots)?),
         Solver::FixedPoint => None,
     };
-    let mut ctrl = targets.to_vec();
+    ctrl.clear();
+    ctrl.extend_from_slice(targets);
     if let Some(lu) = &lu {
         // Start from the Euclidean interpolant, pushed onto the sphere.
         let mut flat_fit = targets.to_vec();
@@ -441,7 +501,7 @@ fn solve_control_points<D: Dim>(
                     b.alpha *= 0.5;
                     ctrl.copy_from_slice(&b.ctrl);
                     on_curve.copy_from_slice(&b.on_curve);
-                    apply_step(&mut ctrl, &b.step, b.alpha, n);
+                    apply_step(ctrl, &b.step, b.alpha, n);
                     continue;
                 }
                 if b.alpha == 0.0 && !from_targets {
@@ -462,7 +522,7 @@ fn solve_control_points<D: Dim>(
         }
         let miss = evaluated?;
         if miss <= params.tolerance {
-            return Ok((ctrl, iteration, miss));
+            return Ok((iteration, miss));
         }
         if iteration == params.max_iterations {
             return Err(Error::NoConvergence {
@@ -473,19 +533,19 @@ fn solve_control_points<D: Dim>(
         iteration += 1;
         if let Some(lu) = &lu {
             let newton = params.solver == Solver::Newton
-                && newton_step(d, lu, &ctrl, &on_curve, &mut resid, &mut work);
+                && newton_step(d, lu, ctrl, &on_curve, &mut resid, &mut work);
             if !newton {
                 lu.solve(&mut resid, n);
             }
         }
         if let Some(b) = base.as_mut() {
-            b.ctrl.copy_from_slice(&ctrl);
+            b.ctrl.copy_from_slice(ctrl);
             b.step.copy_from_slice(&resid);
             b.on_curve.copy_from_slice(&on_curve);
             b.miss = miss;
             b.alpha = 1.0;
         }
-        apply_step(&mut ctrl, &resid, 1.0, n);
+        apply_step(ctrl, &resid, 1.0, n);
     }
 }
 

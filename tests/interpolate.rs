@@ -592,7 +592,16 @@ fn antipodal_neighbours_are_ill_posed() {
                 for solver in SOLVERS {
                     let ctx = format!("S^{} {} points {kind:?} {solver:?}", dim - 1, pts.len());
                     match interpolate(&pts, &params(solver, kind)) {
-                        Err(e) => assert!(matches!(e.root(), Error::IllPosed { .. }), "{ctx}: {e:?}"),
+                        // The solver's iterates leave every open hemisphere
+                        // (named Infeasible), or the curve built from them
+                        // has a span without one.
+                        Err(e) => assert!(
+                            matches!(
+                                e.root(),
+                                Error::IllPosed { .. } | Error::Infeasible { left: true, .. }
+                            ),
+                            "{ctx}: {e:?}"
+                        ),
                         Ok(r) => panic!(
                             "{ctx}: an interpolant through antipodal neighbours was returned; eval(mid) = {:?}",
                             r.curve.eval(0.5 * (r.params[0] + r.params[1]))

@@ -4,7 +4,7 @@
 //! | --- | --- |
 //! | 0 | success (also when standard output is closed early: a broken pipe) |
 //! | 1 | runtime failure: GPU or I/O error, no convergence, validation above tolerance, no GPU for `validate` |
-//! | 2 | invalid input or usage: nothing was written to the output |
+//! | 2 | invalid input or usage (including interpolation points no curve of the degree can pass through: "no interpolating curve ... exists"): nothing was written to the output |
 
 use std::fmt;
 use std::process::ExitCode;
