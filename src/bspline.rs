@@ -89,6 +89,56 @@ impl KnotVector {
         Self::clamped_uniform(control_points, control_points - 1)
     }
 
+    /// Periodic (unclamped) knots for a closed curve of degree `degree`
+    /// through `breaks.len() - 1` distinct control points: `breaks` are the
+    /// knots of one period `tau_0 <= ... <= tau_n` (`T = tau_n - tau_0 > 0`),
+    /// extended by `k` knots on each side with period `T`
+    /// (`u_(k+i) = tau_i`, `u_(k-j) = tau_(n-j) - T`, `u_(n+k+j) = tau_j + T`).
+    ///
+    /// The knot vector is that of an ordinary B-spline with `n + k` control
+    /// points, the first `k` repeated at the end ([`SphereBSpline::closed`]):
+    /// its domain `[tau_0, tau_n]` is one period and the curve is `C^(k-1)`
+    /// across the seam at `tau_0 = tau_n` wherever it is at a simple knot.
+    ///
+    /// [`SphereBSpline::closed`]: crate::SphereBSpline::closed
+    pub fn periodic(breaks: &[f64], degree: usize) -> Result<Self> {
+        if breaks.len() < 2 {
+            return Err(Error::InvalidKnots(format!(
+                "a closed curve needs the knots of one period (at least 2), got {}",
+                breaks.len()
+            )));
+        }
+        let n = breaks.len() - 1;
+        let period = breaks[n] - breaks[0];
+        if !(period.is_finite() && period > 0.0) {
+            return Err(Error::InvalidKnots(format!(
+                "the period's knots must span a positive, finite period, got [{}, {}]",
+                breaks[0], breaks[n]
+            )));
+        }
+        if degree > n {
+            return Err(Error::InvalidParameter(format!(
+                "a closed curve of degree {degree} needs at least {degree} control points, got {n}"
+            )));
+        }
+        let mut knots = Vec::with_capacity(n + 2 * degree + 1);
+        knots.extend((0..degree).map(|j| breaks[n - degree + j] - period));
+        knots.extend_from_slice(breaks);
+        knots.extend((1..=degree).map(|j| breaks[j] + period));
+        KnotVector::new(knots, degree, n + degree)
+    }
+
+    /// Uniform periodic knots on `[0, 1]` for `control_points` distinct
+    /// control points (see [`KnotVector::periodic`]).
+    pub fn periodic_uniform(control_points: usize, degree: usize) -> Result<Self> {
+        if control_points == 0 {
+            return Err(Error::Empty);
+        }
+        let n = control_points;
+        let breaks: Vec<f64> = (0..=n).map(|i| i as f64 / n as f64).collect();
+        Self::periodic(&breaks, degree)
+    }
+
     /// The knots `u_0..u_(n+k+1)`.
     pub fn knots(&self) -> &[f64] {
         &self.knots

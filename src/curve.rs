@@ -30,6 +30,7 @@ pub struct SphereBSpline {
     dim: usize,
     points: Vec<f64>,
     knots: KnotVector,
+    closed: bool,
 }
 
 impl SphereBSpline {
@@ -47,6 +48,45 @@ impl SphereBSpline {
         Self::with_knots(control_points, kv)
     }
 
+    /// A closed curve (a periodic B-spline) of degree `degree` through the
+    /// `n` control points (normalised on input), in a loop: `knots` are the
+    /// `n + 1` knots of one period (non-decreasing, [`KnotVector::periodic`])
+    /// or, if `None`, uniform on `[0, 1]`. The curve is `C^(k-1)` everywhere
+    /// across simple knots, the seam `t = tau_0 = tau_n` included, and
+    /// `s(tau_0) = s(tau_n)`.
+    ///
+    /// It is stored as an ordinary B-spline with the first `k` control
+    /// points repeated at the end and the periodic knots, so the batch
+    /// layout and both engines take it unchanged. [`SphereBSpline::len`]
+    /// counts the stored `n + k`; [`SphereBSpline::is_closed`] tells.
+    pub fn closed<P: AsRef<[f64]>>(
+        control_points: &[P],
+        degree: usize,
+        knots: Option<Vec<f64>>,
+    ) -> Result<Self> {
+        let n = control_points.len();
+        let kv = match knots {
+            Some(k) if k.len() != n + 1 => {
+                return Err(Error::InvalidKnots(format!(
+                    "{} knots given; a closed curve with {n} control points needs the {} knots of one period",
+                    k.len(),
+                    n + 1
+                )))
+            }
+            Some(k) => KnotVector::periodic(&k, degree)?,
+            None => KnotVector::periodic_uniform(n, degree)?,
+        };
+        let (dim, mut points) = prepare_points(control_points)?;
+        points.extend_from_within(..degree * dim);
+        Ok(Self::from_parts(dim, points, kv)?.into_closed())
+    }
+
+    /// Whether the curve is closed (built by [`SphereBSpline::closed`]):
+    /// its last `k` stored control points repeat its first `k`.
+    pub fn is_closed(&self) -> bool {
+        self.closed
+    }
+
     /// A curve with a validated knot vector (which fixes the degree and the
     /// number of control points).
     pub fn with_knots<P: AsRef<[f64]>>(control_points: &[P], knots: KnotVector) -> Result<Self> {
@@ -58,7 +98,12 @@ impl SphereBSpline {
                 points.len() / dim
             )));
         }
-        let curve = SphereBSpline { dim, points, knots };
+        let curve = SphereBSpline {
+            dim,
+            points,
+            knots,
+            closed: false,
+        };
         curve.check_spans()?;
         Ok(curve)
     }
@@ -74,9 +119,20 @@ impl SphereBSpline {
     /// the spans are still checked for open hemispheres, as in
     /// [`SphereBSpline::with_knots`].
     pub(crate) fn from_parts(dim: usize, points: Vec<f64>, knots: KnotVector) -> Result<Self> {
-        let curve = SphereBSpline { dim, points, knots };
+        let curve = SphereBSpline {
+            dim,
+            points,
+            knots,
+            closed: false,
+        };
         curve.check_spans()?;
         Ok(curve)
+    }
+
+    /// The same curve marked closed (its stored points already wrap).
+    pub(crate) fn into_closed(mut self) -> Self {
+        self.closed = true;
+        self
     }
 
     fn check_spans(&self) -> Result<()> {

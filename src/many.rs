@@ -14,7 +14,8 @@ pub enum ParamSpec<'a> {
     /// One rule for every curve (uniform, chordal, centripetal).
     Rule(Parametrization),
     /// Keyframe times: `m * n` numbers, row `i` the times of curve `i`'s
-    /// points (finite, strictly increasing).
+    /// points (finite, strictly increasing); `m * (n + 1)` for closed curves
+    /// (each row ending with the time the loop is back at its first point).
     Times(&'a [f64]),
 }
 
@@ -60,8 +61,15 @@ pub fn interpolate_many(
     };
     let want = m.checked_mul(n).and_then(|mn| mn.checked_mul(dim));
     let mut bad = shape_error("points (m * n * dim)", points.len(), want);
+    // A closed curve's times include the return to its first point.
+    let per_curve = n + usize::from(opts.closed);
     if let (None, ParamSpec::Times(ts)) = (&bad, params) {
-        bad = shape_error("times (m * n)", ts.len(), m.checked_mul(n));
+        let what = if opts.closed {
+            "times (m * (n + 1), closed)"
+        } else {
+            "times (m * n)"
+        };
+        bad = shape_error(what, ts.len(), m.checked_mul(per_curve));
     }
     if dim == 0 && bad.is_none() {
         bad = Some(Error::DimensionTooSmall { found: 0 });
@@ -86,7 +94,9 @@ pub fn interpolate_many(
                 .collect();
             match params {
                 ParamSpec::Rule(_) => interpolate(&rows, &opts),
-                ParamSpec::Times(ts) => interpolate_at(&rows, &ts[i * n..(i + 1) * n], &opts),
+                ParamSpec::Times(ts) => {
+                    interpolate_at(&rows, &ts[i * per_curve..(i + 1) * per_curve], &opts)
+                }
             }
             .map_err(|e| e.at(Location::Curve { index: i }))
         })

@@ -76,6 +76,13 @@ impl RotationSpline {
     /// The spline through `keys` (signs aligned first), at the given `times`
     /// (strictly increasing, for example keyframe times in seconds) or at
     /// parameters from `params.parametrization` when `times` is `None`.
+    ///
+    /// With `params.closed` the spline is a loop (a periodic B-spline on
+    /// `S^3`, `C^(k-1)` across the seam) and `times` has one more entry
+    /// than `keys`: the time at which the loop is back at the first key
+    /// (so the period is `times[n] - times[0]`). The loop must close on
+    /// `S^3`, not only on `SO(3)`: a motion of an odd number of full turns
+    /// (`q -> -q`) is refused.
     pub fn interpolate(
         keys: &[DQuat],
         times: Option<&[f64]>,
@@ -83,6 +90,20 @@ impl RotationSpline {
     ) -> Result<Self> {
         let mut pts: Vec<[f64; 4]> = keys.iter().map(|&q| quat_to_point(q)).collect();
         align_signs(&mut pts);
+        if params.closed && pts.len() >= 2 {
+            let (a, b) = (pts[0], pts[pts.len() - 1]);
+            if (0..4).map(|k| a[k] * b[k]).sum::<f64>() < 0.0 {
+                // The loop would close on SO(3) but not on S^3 (q -> -q,
+                // an odd number of turns): the closed spline's seam would
+                // take the long way round.
+                return Err(Error::InvalidParameter(format!(
+                    "a closed orientation loop must return to its first key on S^3: with signs \
+                     aligned, key {} is -q of key 0's side (an odd number of full turns); add \
+                     the turn's other half as keys, or use an open spline",
+                    pts.len() - 1
+                )));
+            }
+        }
         let interp = match times {
             Some(t) => interpolate_at(&pts, t, params)?,
             None => interpolate(&pts, params)?,
