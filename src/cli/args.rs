@@ -209,6 +209,21 @@ pub struct CurveArgs {
     /// Draw the curves on S^2 to an SVG picture.
     #[arg(long, value_name = "FILE.svg")]
     pub plot: Option<PathBuf>,
+    /// Closed curves (loops: periodic B-splines, C^(k-1) across the seam)
+    /// where the input does not say ("closed" in JSON). For eval the knots
+    /// are then the n+1 knots of one period; for interpolate the params
+    /// number n+1, the last when the loop is back at the first point.
+    #[arg(long)]
+    pub closed: bool,
+    /// Derivatives written with each sample, as comma-separated orders:
+    /// 0 the point (always written), 1 the velocity s'(t), 2 the
+    /// acceleration s''(t), both in R^(d+1) (radians per unit of t, and
+    /// per unit of t squared), computed on the CPU in f64. JSON: fields
+    /// "velocity" and "acceleration"; CSV: columns v_x.. and a_x..; NPY:
+    /// columns after the point's, in that order [default: 0].
+    #[arg(long, value_name = "ORDERS", value_delimiter = ',',
+          value_parser = clap::value_parser!(u8).range(0..=2))]
+    pub derivatives: Vec<u8>,
 }
 
 /// `sphspline eval`.

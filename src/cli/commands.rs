@@ -83,6 +83,11 @@ fn settings(
         samples: c.samples,
         degree: c.degree,
         latlon: c.latlon,
+        closed: c.closed,
+        derivs: curves::Derivs {
+            velocity: c.derivatives.contains(&1),
+            acceleration: c.derivatives.contains(&2),
+        },
         parametrization: parametrization(par),
         interpolation,
         average: if interpolating {
@@ -150,7 +155,7 @@ fn finish_curves(
     let picture = plot
         .map(|p| curves::plot_jobs(jobs, p, title))
         .transpose()?;
-    curves::write_jobs(jobs, &runner, &s.average, target, s.latlon)?;
+    curves::write_jobs(jobs, &runner, &s.average, target, s.latlon, s.derivs)?;
     if let Some((file, line)) = picture {
         if let Some(f) = file {
             f.commit()?;
@@ -216,6 +221,8 @@ fn validate(a: &ValidateArgs) -> CliResult {
         degree: a.degree,
         latlon: a.latlon,
         plot: None,
+        closed: false,
+        derivatives: Vec::new(),
     };
     let engine_args = EngineArgs {
         backend: BackendArg::Gpu,

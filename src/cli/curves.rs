@@ -11,8 +11,8 @@ use rayon::prelude::*;
 use serde_json::Value;
 
 use sphspline::{
-    interpolate, interpolate_at, AverageParams, BatchOutput, CurveBatch, Engine, Error,
-    InterpolationParams, Location, Parametrization, SphereBSpline, Status,
+    interpolate, interpolate_at, AverageParams, BatchOutput, CurveBatch, CurveDerivatives, Engine,
+    Error, InterpolationParams, Location, Parametrization, SphereBSpline, Status,
 };
 
 use super::backend::Runner;
@@ -102,6 +102,25 @@ pub struct Settings {
     pub interpolation: InterpolationParams,
     /// Parameters of averages computed on the CPU outside the batch.
     pub average: AverageParams,
+    /// `--closed`: curves that do not say are closed.
+    pub closed: bool,
+    /// `--derivatives`.
+    pub derivs: Derivs,
+}
+
+/// Which derivatives are written with each sample (`--derivatives`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Derivs {
+    /// `s'(t)`.
+    pub velocity: bool,
+    /// `s''(t)`.
+    pub acceleration: bool,
+}
+
+impl Derivs {
+    fn any(self) -> bool {
+        self.velocity || self.acceleration
+    }
 }
 
 /// A curve as read, before it is built.
@@ -112,6 +131,7 @@ enum Spec {
         explicit_degree: bool,
         knots: Option<Vec<f64>>,
         samples: Samples,
+        closed: bool,
     },
     Interpolate {
         points: Vec<Vec<f64>>,
@@ -120,7 +140,22 @@ enum Spec {
         parametrization: Parametrization,
         times: Option<Vec<f64>>,
         samples: Samples,
+        closed: bool,
     },
+}
+
+/// A curve's `"closed"` (a boolean), else `default` (`--closed`).
+fn closed_of(
+    doc: &Doc,
+    m: &serde_json::Map<String, Value>,
+    at: &str,
+    default: bool,
+) -> CliResult<bool> {
+    match m.get("closed") {
+        None => Ok(default),
+        Some(Value::Bool(b)) => Ok(*b),
+        Some(v) => Err(doc.err(at, format!("\"closed\" must be true or false, found {v}"))),
+    }
 }
 
 /// Fields of an output curve, accepted and ignored on input so that the
@@ -223,6 +258,7 @@ pub fn parse_eval(doc: &Doc, s: &Settings) -> CliResult<Vec<Job>> {
                 "knots",
                 "samples",
                 "sample_params",
+                "closed",
             ],
             OUTPUT_CURVE_FIELDS,
         )?;
@@ -241,6 +277,7 @@ pub fn parse_eval(doc: &Doc, s: &Settings) -> CliResult<Vec<Job>> {
             degree: degree.or(s.degree),
             knots,
             samples: parse_samples(doc, m, top, &at, s.samples)?,
+            closed: closed_of(doc, m, &at, s.closed)?,
         });
     }
     build(&doc.name, specs, s)
@@ -263,6 +300,7 @@ pub fn parse_interpolate(doc: &Doc, s: &Settings) -> CliResult<Vec<Job>> {
                 "degree",
                 "samples",
                 "sample_params",
+                "closed",
             ],
             &[],
         )?;
@@ -299,6 +337,7 @@ pub fn parse_interpolate(doc: &Doc, s: &Settings) -> CliResult<Vec<Job>> {
             parametrization,
             times,
             samples: parse_samples(doc, m, top, &at, s.samples)?,
+            closed: closed_of(doc, m, &at, s.closed)?,
         });
     }
     build(&doc.name, specs, s)
@@ -388,6 +427,7 @@ pub fn eval_from_npy(
             explicit_degree: s.degree.is_some(),
             knots: knots.as_ref().map(|k| k[i].clone()),
             samples: Samples::Even(s.samples.unwrap_or(DEFAULT_SAMPLES)),
+            closed: s.closed,
         })
         .collect();
     build(&name, specs, s)
@@ -413,7 +453,7 @@ pub fn interpolate_from_npy(
             &npy::read(t)?,
             &t.display().to_string(),
             sets.len(),
-            Some(n),
+            Some(n + usize::from(s.closed)),
             "parameters",
         )?),
         None => None,
@@ -428,6 +468,7 @@ pub fn interpolate_from_npy(
             parametrization: s.parametrization,
             times: times.as_ref().map(|t| t[i].clone()),
             samples: Samples::Even(s.samples.unwrap_or(DEFAULT_SAMPLES)),
+            closed: s.closed,
         })
         .collect();
     build(&name, specs, s)
@@ -453,8 +494,27 @@ fn build_one(name: &str, i: usize, spec: Spec, s: &Settings) -> CliResult<Job> {
             explicit_degree,
             knots,
             samples,
+            closed,
         } => {
             let n = points.len();
+            if closed {
+                // A period's knots (n + 1 of them) say nothing of the degree.
+                let degree = degree.unwrap_or(3);
+                let degree = if explicit_degree {
+                    degree
+                } else {
+                    degree.min(n)
+                };
+                return check_samples(
+                    name,
+                    i,
+                    Job {
+                        curve: SphereBSpline::closed(&points, degree, knots).map_err(lib)?,
+                        samples,
+                        interp: None,
+                    },
+                );
+            }
             let mut implied = None;
             let degree = match (degree, &knots) {
                 (Some(k), _) if explicit_degree => k,
@@ -494,10 +554,12 @@ fn build_one(name: &str, i: usize, spec: Spec, s: &Settings) -> CliResult<Job> {
             parametrization,
             times,
             samples,
+            closed,
         } => {
             let params = InterpolationParams {
                 degree,
                 parametrization,
+                closed,
                 ..s.interpolation.clone()
             };
             let r = match &times {
@@ -518,6 +580,11 @@ fn build_one(name: &str, i: usize, spec: Spec, s: &Settings) -> CliResult<Job> {
             }
         }
     };
+    check_samples(name, i, job)
+}
+
+/// Checks that `job`'s explicit sample parameters lie in its domain.
+fn check_samples(name: &str, i: usize, job: Job) -> CliResult<Job> {
     if let Samples::At(ts) = &job.samples {
         let (lo, hi) = job.curve.domain();
         for (j, &t) in ts.iter().enumerate() {
@@ -752,7 +819,13 @@ pub fn write_jobs(
     average: &AverageParams,
     target: &Target,
     latlon: bool,
+    derivs: Derivs,
 ) -> CliResult {
+    if latlon && derivs.any() {
+        return Err(CliError::input(
+            "--derivatives 1 or 2 writes vectors in R^(d+1): use it without --latlon",
+        ));
+    }
     if latlon {
         if let Some((i, j)) = jobs.iter().enumerate().find(|(_, j)| j.curve.dim() != 3) {
             return Err(CliError::input(format!(
@@ -764,16 +837,30 @@ pub fn write_jobs(
     match target.format {
         Format::Json => {
             let (backend, samples) = evaluate_all(jobs, runner, average)?;
-            target.write_text(&to_json(jobs, backend, &samples, latlon).to_text())
+            let d = derivatives_of(jobs, &samples, derivs)?;
+            target.write_text(
+                &to_json(jobs, backend, &samples, latlon, d.as_deref(), derivs).to_text(),
+            )
         }
         Format::Csv => {
             let dim = common_dim(jobs, "CSV")?;
             let (_, samples) = evaluate_all(jobs, runner, average)?;
+            let d = derivatives_of(jobs, &samples, derivs)?;
             let mut o = String::from("curve,t,");
-            o.push_str(&coord_names(dim, latlon).join(","));
+            let names = coord_names(dim, latlon);
+            o.push_str(&names.join(","));
+            for (on, prefix) in [(derivs.velocity, "v_"), (derivs.acceleration, "a_")] {
+                if on {
+                    for n in &names {
+                        o.push(',');
+                        o.push_str(prefix);
+                        o.push_str(n);
+                    }
+                }
+            }
             o.push('\n');
             for (c, rows) in samples.iter().enumerate() {
-                for (t, p) in rows {
+                for (k, (t, p)) in rows.iter().enumerate() {
                     o.push_str(&format!("{c},{}", super::json::fmt_f64(*t)));
                     let xs: Vec<f64> = if latlon {
                         xyz_to_latlon(p).to_vec()
@@ -784,6 +871,12 @@ pub fn write_jobs(
                         o.push(',');
                         o.push_str(&super::json::fmt_f64(x));
                     }
+                    if let Some(d) = &d {
+                        for x in derivative_columns(&d[c][k], derivs) {
+                            o.push(',');
+                            o.push_str(&super::json::fmt_f64(x));
+                        }
+                    }
                     o.push('\n');
                 }
             }
@@ -792,7 +885,7 @@ pub fn write_jobs(
         Format::Npy => {
             let dim = common_dim(jobs, "NPY")?;
             let path = target.path.as_ref().expect("NPY output has a path");
-            write_npy(jobs, runner, average, path, dim, latlon)
+            write_npy(jobs, runner, average, path, dim, latlon, derivs)
         }
     }
 }
@@ -807,9 +900,11 @@ fn write_npy(
     path: &std::path::Path,
     dim: usize,
     latlon: bool,
+    derivs: Derivs,
 ) -> CliResult {
     let total = total_samples(jobs);
-    let cols = if latlon { 2 } else { dim };
+    let per = 1 + usize::from(derivs.velocity) + usize::from(derivs.acceleration);
+    let cols = if latlon { 2 } else { dim * per };
     let side = npy::companion_path(path);
     let mut points_file = AtomicFile::create(path)?;
     let mut params_file = AtomicFile::create(&side)?;
@@ -826,6 +921,14 @@ fn write_npy(
                 pw.extend(p.iter().copied())
             };
             r.map_err(|e| CliError::write(&pname, &e))?;
+            if derivs.any() {
+                let d = jobs[c]
+                    .curve
+                    .derivatives(t)
+                    .map_err(|e| CliError::from_lib("", &e.at(Location::Curve { index: c })))?;
+                pw.extend(derivative_columns(&d, derivs))
+                    .map_err(|e| CliError::write(&pname, &e))?;
+            }
             sw.extend([t, c as f64])
                 .map_err(|e| CliError::write(&sname, &e))
         })?;
@@ -835,35 +938,117 @@ fn write_npy(
     output::commit_all(vec![points_file, params_file])
 }
 
-/// The JSON output of `eval` and `interpolate`.
-pub fn to_json(jobs: &[Job], backend: &str, samples: &[CurveSamples], latlon: bool) -> Out {
+/// The derivatives of every sample (computed on the CPU in `f64`, in
+/// parallel), when any are wanted.
+fn derivatives_of(
+    jobs: &[Job],
+    samples: &[CurveSamples],
+    derivs: Derivs,
+) -> CliResult<Option<Vec<Vec<CurveDerivatives>>>> {
+    if !derivs.any() {
+        return Ok(None);
+    }
+    let all: CliResult<Vec<Vec<CurveDerivatives>>> = jobs
+        .par_iter()
+        .zip(samples)
+        .enumerate()
+        .map(|(c, (j, rows))| {
+            rows.iter()
+                .enumerate()
+                .map(|(k, (t, _))| {
+                    j.curve.derivatives(*t).map_err(|e| {
+                        CliError::from_lib(
+                            "",
+                            &e.at(Location::Sample {
+                                index: k,
+                                t: Some(*t),
+                            })
+                            .at(Location::Curve { index: c }),
+                        )
+                    })
+                })
+                .collect()
+        })
+        .collect();
+    all.map(Some)
+}
+
+/// The velocity and/or acceleration coordinates, in that order.
+fn derivative_columns(d: &CurveDerivatives, derivs: Derivs) -> Vec<f64> {
+    let mut out = Vec::new();
+    if derivs.velocity {
+        out.extend_from_slice(&d.velocity);
+    }
+    if derivs.acceleration {
+        out.extend_from_slice(&d.acceleration);
+    }
+    out
+}
+
+/// The JSON output of `eval` and `interpolate` (`derivs`, when given, the
+/// derivatives of each sample).
+pub fn to_json(
+    jobs: &[Job],
+    backend: &str,
+    samples: &[CurveSamples],
+    latlon: bool,
+    derivatives: Option<&[Vec<CurveDerivatives>]>,
+    derivs: Derivs,
+) -> Out {
     let curves = jobs
         .iter()
         .zip(samples)
-        .map(|(j, rows)| {
-            let mut fields = vec![
-                ("degree", Out::Int(j.curve.degree() as u64)),
-                ("knots", Out::nums(j.curve.knots().knots())),
+        .enumerate()
+        .map(|(c, (j, rows))| {
+            let k = j.curve.degree();
+            // A closed curve is written as it is read: its n distinct
+            // control points and the n + 1 knots of one period.
+            let (knots, cps): (&[f64], Vec<Out>) = if j.curve.is_closed() {
+                let n = j.curve.len() - k;
                 (
-                    "control_points",
-                    Out::Arr(
-                        j.curve
-                            .control_points()
-                            .map(|p| out_point(p, latlon))
-                            .collect(),
-                    ),
-                ),
+                    &j.curve.knots().knots()[k..=n + k],
+                    j.curve
+                        .control_points()
+                        .take(n)
+                        .map(|p| out_point(p, latlon))
+                        .collect(),
+                )
+            } else {
                 (
-                    "samples",
-                    Out::Arr(
-                        rows.iter()
-                            .map(|(t, p)| {
-                                Out::Obj(vec![("t", Out::Num(*t)), ("point", out_point(p, latlon))])
-                            })
-                            .collect(),
-                    ),
+                    j.curve.knots().knots(),
+                    j.curve
+                        .control_points()
+                        .map(|p| out_point(p, latlon))
+                        .collect(),
+                )
+            };
+            let mut fields = vec![("degree", Out::Int(k as u64))];
+            if j.curve.is_closed() {
+                fields.push(("closed", Out::Bool(true)));
+            }
+            fields.push(("knots", Out::nums(knots)));
+            fields.push(("control_points", Out::Arr(cps)));
+            fields.push((
+                "samples",
+                Out::Arr(
+                    rows.iter()
+                        .enumerate()
+                        .map(|(s, (t, p))| {
+                            let mut o = vec![("t", Out::Num(*t)), ("point", out_point(p, latlon))];
+                            if let Some(d) = derivatives {
+                                let d = &d[c][s];
+                                if derivs.velocity {
+                                    o.push(("velocity", Out::nums(&d.velocity)));
+                                }
+                                if derivs.acceleration {
+                                    o.push(("acceleration", Out::nums(&d.acceleration)));
+                                }
+                            }
+                            Out::Obj(o)
+                        })
+                        .collect(),
                 ),
-            ];
+            ));
             if let Some(ip) = &j.interp {
                 fields.push((
                     "interpolated",

@@ -316,6 +316,8 @@ pub enum Out {
     Int(u64),
     /// A string.
     Str(String),
+    /// `true` or `false`.
+    Bool(bool),
     /// An array.
     Arr(Vec<Out>),
     /// An object, fields in order.
@@ -333,6 +335,7 @@ impl Out {
         match self {
             Out::Num(x) => o.push_str(&fmt_f64(*x)),
             Out::Int(n) => o.push_str(&n.to_string()),
+            Out::Bool(b) => o.push_str(if *b { "true" } else { "false" }),
             Out::Str(s) => o.push_str(&serde_json::to_string(s).expect("strings serialise")),
             Out::Arr(xs) => {
                 o.push('[');
@@ -365,6 +368,7 @@ impl Out {
         let len = match self {
             Out::Num(x) => fmt_f64(*x).len(),
             Out::Int(n) => n.to_string().len(),
+            Out::Bool(b) => 4 + usize::from(!*b),
             Out::Str(s) => s.len() + 2,
             Out::Arr(xs) => {
                 let mut n = 2 + 2 * xs.len().saturating_sub(1);
