@@ -1,0 +1,339 @@
+//! The command line's closed curves, derivatives and infeasible
+//! interpolation (issue 11): the binary spawned on the CPU backend, its
+//! outputs checked against the library.
+
+use std::io::Write;
+use std::process::{Command, Stdio};
+
+use rand::Rng;
+use serde_json::Value;
+use sphspline::random::{points_around, rng, unit};
+use sphspline::{interpolate, Error, InterpolationParams, Parametrization, SphereBSpline};
+
+const BIN: &str = env!("CARGO_BIN_EXE_sphspline");
+
+struct Run {
+    code: i32,
+    stdout: String,
+    stderr: String,
+}
+
+fn run(args: &[&str], stdin: &str) -> Run {
+    let mut child = Command::new(BIN)
+        .args(args)
+        .env("SPHSPLINE_BACKEND", "cpu")
+        .env_remove("SPHSPLINE_ADAPTER")
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn sphspline");
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(stdin.as_bytes())
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    Run {
+        code: out.status.code().unwrap_or(-1),
+        stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
+        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
+    }
+}
+
+fn json(r: &Run) -> Value {
+    assert_eq!(r.code, 0, "stderr: {}", r.stderr);
+    serde_json::from_str(&r.stdout).unwrap()
+}
+
+fn vecf(v: &Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
+}
+
+fn dist(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y) * (x - y))
+        .sum::<f64>()
+        .sqrt()
+}
+
+const LOOP: &str = r#"{"curves": [{"control_points": [[1,0,0],[0.6,0.8,0],[0,1,0.2],[0.3,0.5,0.8],[0.7,0.1,0.7]], "closed": true}]}"#;
+
+#[test]
+fn eval_closed_json_is_the_librarys_closed_curve_and_reads_back() {
+    let out = json(&run(&["eval", "-", "--samples", "9"], LOOP));
+    let c = &out["curves"][0];
+    assert_eq!(c["closed"], Value::Bool(true));
+    assert_eq!(c["knots"].as_array().unwrap().len(), 6);
+    let cps: Vec<Vec<f64>> = c["control_points"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(vecf)
+        .collect();
+    assert_eq!(cps.len(), 5);
+    let lib = SphereBSpline::closed(&cps, 3, None).unwrap();
+    let samples = c["samples"].as_array().unwrap();
+    for s in samples {
+        let t = s["t"].as_f64().unwrap();
+        assert!(
+            dist(&vecf(&s["point"]), &lib.eval(t).unwrap()) < 1e-14,
+            "t={t}"
+        );
+    }
+    // The loop closes.
+    assert!(dist(&vecf(&samples[0]["point"]), &vecf(&samples[8]["point"])) < 1e-14);
+    // The output is valid input, and gives the same samples.
+    let again = json(&run(&["eval", "-", "--samples", "9"], &out.to_string()));
+    // (Control points written are normalised again on reading: the last bit may move.)
+    let close = |a: &Value, b: &Value| {
+        let (a, b) = (a.as_array().unwrap(), b.as_array().unwrap());
+        a.len() == b.len()
+            && a.iter().zip(b).all(|(x, y)| {
+                x["t"] == y["t"] && dist(&vecf(&x["point"]), &vecf(&y["point"])) < 1e-15
+            })
+    };
+    assert!(close(&again["curves"][0]["samples"], &c["samples"]));
+    // --closed for curves that do not say.
+    let open_text = LOOP.replace(r#", "closed": true"#, "");
+    let flagged = json(&run(
+        &["eval", "-", "--samples", "9", "--closed"],
+        &open_text,
+    ));
+    assert_eq!(flagged["curves"][0]["samples"], c["samples"]);
+    let open = json(&run(&["eval", "-", "--samples", "9"], &open_text));
+    assert!(open["curves"][0].get("closed").is_none());
+    assert_ne!(open["curves"][0]["samples"], c["samples"]);
+}
+
+#[test]
+fn interpolate_closed_passes_through_its_points_and_loops() {
+    let text = r#"{"curves": [{"points": [[1,0,0],[0.6,0.8,0],[0,1,0.2],[0.3,0.5,0.8],[0.7,0.1,0.7]], "closed": true}]}"#;
+    let out = json(&run(&["interpolate", "-", "--samples", "5"], text));
+    let c = &out["curves"][0];
+    assert_eq!(c["closed"], Value::Bool(true));
+    for ip in c["interpolated"].as_array().unwrap() {
+        let t = ip["t"].as_f64().unwrap();
+        let want = vecf(&ip["point"]);
+        let lib = SphereBSpline::closed(
+            &c["control_points"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(vecf)
+                .collect::<Vec<_>>(),
+            3,
+            Some(vecf(&c["knots"])),
+        )
+        .unwrap();
+        assert!(dist(&lib.eval(t).unwrap(), &want) < 1e-13);
+    }
+    // Keyframe times of a loop number n + 1.
+    let timed = r#"{"curves": [{"points": [[1,0,0],[0.6,0.8,0],[0,1,0.2]], "params": [0, 1, 2, 3], "closed": true}]}"#;
+    let out = json(&run(&["interpolate", "-", "--samples", "3"], timed));
+    // Degree 2 (lowered for 3 points): knots half-way between the times,
+    // one period of 3.
+    let knots = vecf(&out["curves"][0]["knots"]);
+    assert_eq!(out["curves"][0]["degree"], 2);
+    assert_eq!(knots, vec![-0.5, 0.5, 1.5, 2.5]);
+    let short = r#"{"curves": [{"points": [[1,0,0],[0.6,0.8,0],[0,1,0.2]], "params": [0, 1, 2], "closed": true}]}"#;
+    let r = run(&["interpolate", "-"], short);
+    assert_eq!(r.code, 2, "{}", r.stderr);
+    assert!(
+        r.stderr.contains("3 points but 3 times") || r.stderr.contains("times"),
+        "{}",
+        r.stderr
+    );
+}
+
+#[test]
+fn eval_derivatives_are_the_librarys_in_every_format() {
+    let text = r#"{"curves": [{"control_points": [[1,0,0],[0.6,0.8,0],[0,1,0.2],[0.3,0.5,0.8],[0.7,0.1,0.7]]}]}"#;
+    let lib = SphereBSpline::new(
+        &[
+            [1.0, 0.0, 0.0],
+            [0.6, 0.8, 0.0],
+            [0.0, 1.0, 0.2],
+            [0.3, 0.5, 0.8],
+            [0.7, 0.1, 0.7],
+        ],
+        3,
+        None,
+    )
+    .unwrap();
+    let out = json(&run(
+        &["eval", "-", "--samples", "7", "--derivatives", "0,1,2"],
+        text,
+    ));
+    for s in out["curves"][0]["samples"].as_array().unwrap() {
+        let t = s["t"].as_f64().unwrap();
+        let d = lib.derivatives(t).unwrap();
+        assert_eq!(vecf(&s["velocity"]), d.velocity);
+        assert_eq!(vecf(&s["acceleration"]), d.acceleration);
+    }
+    // Without the flag: no extra fields (unchanged output).
+    let plain = json(&run(&["eval", "-", "--samples", "7"], text));
+    assert!(plain["curves"][0]["samples"][0].get("velocity").is_none());
+    let only_v = json(&run(
+        &["eval", "-", "--samples", "7", "--derivatives", "1"],
+        text,
+    ));
+    assert!(only_v["curves"][0]["samples"][0]
+        .get("acceleration")
+        .is_none());
+    assert!(only_v["curves"][0]["samples"][0].get("velocity").is_some());
+
+    let csv = run(
+        &[
+            "eval",
+            "-",
+            "--samples",
+            "7",
+            "--derivatives",
+            "0,1,2",
+            "--format",
+            "csv",
+        ],
+        text,
+    );
+    assert_eq!(csv.code, 0, "{}", csv.stderr);
+    let mut lines = csv.stdout.lines();
+    assert_eq!(lines.next(), Some("curve,t,x,y,z,v_x,v_y,v_z,a_x,a_y,a_z"));
+    for l in lines {
+        let v: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+        let d = lib.derivatives(v[1]).unwrap();
+        assert!(
+            dist(&v[5..8], &d.velocity)
+                < 1e-12 * (1.0 + v[5..8].iter().map(|x| x.abs()).sum::<f64>())
+        );
+        assert!(
+            dist(&v[8..11], &d.acceleration)
+                < 1e-11 * (1.0 + v[8..11].iter().map(|x| x.abs()).sum::<f64>())
+        );
+    }
+
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("S.npy");
+    let r = run(
+        &[
+            "eval",
+            "-",
+            "--samples",
+            "7",
+            "--derivatives",
+            "0,1,2",
+            "--output",
+            path.to_str().unwrap(),
+        ],
+        text,
+    );
+    assert_eq!(r.code, 0, "{}", r.stderr);
+    let bytes = std::fs::read(&path).unwrap();
+    let npy = npyz::NpyFile::new(&bytes[..]).unwrap();
+    assert_eq!(npy.shape(), &[7, 9]);
+    let data: Vec<f64> = npy.into_vec().unwrap();
+    for (k, t) in lib.even_params(7).into_iter().enumerate() {
+        let d = lib.derivatives(t).unwrap();
+        assert!(
+            dist(&data[k * 9 + 3..k * 9 + 6], &d.velocity)
+                < 1e-12 * (1.0 + d.velocity.iter().map(|x| x.abs()).sum::<f64>())
+        );
+        assert!(
+            dist(&data[k * 9 + 6..k * 9 + 9], &d.acceleration)
+                < 1e-11 * (1.0 + d.acceleration.iter().map(|x| x.abs()).sum::<f64>())
+        );
+    }
+
+    let r = run(
+        &["eval", "-", "--derivatives", "1", "--latlon"],
+        r#"{"curves": [{"control_points": [[0,0],[10,20],[0,40]]}]}"#,
+    );
+    assert_eq!(r.code, 2, "{}", r.stderr);
+    assert!(r.stderr.contains("--latlon"), "{}", r.stderr);
+    let r = run(&["eval", "-", "--derivatives", "3"], text);
+    assert_eq!(r.code, 2);
+}
+
+/// The issue's rough loops (as in tests/interpolate_infeasible.rs).
+fn rough_loop(r: &mut impl Rng) -> Vec<Vec<f64>> {
+    let c = unit(r, 4);
+    let mut pts: Vec<(f64, Vec<f64>)> = points_around(r, &c, 12, 60f64.to_radians())
+        .into_iter()
+        .map(|p| {
+            let d: f64 = p.iter().zip(&c).map(|(a, b)| a * b).sum();
+            let tang: Vec<f64> = p.iter().zip(&c).map(|(a, b)| a - d * b).collect();
+            (tang[0].atan2(tang[1]), p)
+        })
+        .collect();
+    pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+    pts.into_iter().map(|x| x.1).collect()
+}
+
+fn curve_json(pts: &[Vec<f64>]) -> String {
+    serde_json::json!({"curves": [{"points": pts}]}).to_string()
+}
+
+#[test]
+fn interpolate_infeasible_exits_2_and_unconverged_exits_1() {
+    let mut r = rng(5);
+    let opts = InterpolationParams {
+        parametrization: Parametrization::Uniform,
+        max_iterations: 2000,
+        ..Default::default()
+    };
+    let (mut bad, mut good) = (None, None);
+    while bad.is_none() || good.is_none() {
+        let pts = rough_loop(&mut r);
+        match interpolate(&pts, &opts) {
+            Err(e) if matches!(e.root(), Error::Infeasible { .. }) => bad = bad.or(Some(pts)),
+            Ok(_) => good = good.or(Some(pts)),
+            _ => {}
+        }
+    }
+    let args = [
+        "interpolate",
+        "-",
+        "--parametrization",
+        "uniform",
+        "--max-iterations",
+        "2000",
+    ];
+    let r = run(&args, &curve_json(bad.as_ref().unwrap()));
+    assert_eq!(r.code, 2, "{}", r.stderr);
+    for w in [
+        "curve 0",
+        "interpolation point",
+        "no interpolating curve of degree 3",
+        "centripetal",
+        "lower degree",
+        "sphspline fit",
+    ] {
+        assert!(r.stderr.contains(w), "missing {w:?}: {}", r.stderr);
+    }
+    assert!(r.stdout.is_empty());
+    // Its advice works: degree 1 goes through.
+    let mut lower = args.to_vec();
+    lower.extend(["--degree", "1"]);
+    assert_eq!(run(&lower, &curve_json(bad.as_ref().unwrap())).code, 0);
+    // A feasible input stopped by the cap: "no convergence", exit 1.
+    let r = run(
+        &[
+            "interpolate",
+            "-",
+            "--parametrization",
+            "uniform",
+            "--max-iterations",
+            "1",
+        ],
+        &curve_json(good.as_ref().unwrap()),
+    );
+    assert_eq!(r.code, 1, "{}", r.stderr);
+    assert!(r.stderr.contains("no convergence"), "{}", r.stderr);
+    assert!(!r.stderr.contains("no interpolating curve"), "{}", r.stderr);
+}
