@@ -194,3 +194,46 @@ fn closed_rotation_loop_of_one_turn_is_refused() {
     let e = RotationSpline::interpolate(&keys, Some(&times), &opts).unwrap_err();
     assert!(e.to_string().contains("odd number of full turns"), "{e}");
 }
+
+/// Closed curves go through the ordinary batch layout (stored control
+/// points and knots): the CPU engine and the GPU engine (f32; skipped with a
+/// reason without an adapter, except under CI) give the library's samples.
+#[test]
+fn closed_curves_run_on_both_engines_unchanged() {
+    use sphspline::{evaluate_curves, Backend, CurveBatch, Settings};
+    let mut r = rng(29);
+    let mut batch = CurveBatch::new();
+    let mut curves = Vec::new();
+    for (dim, degree) in [(3, 3), (4, 3), (3, 2), (4, 4)] {
+        let pts = path_around(&mut r, dim, 7, 60f64.to_radians());
+        let c = SphereBSpline::closed(&pts, degree, None).unwrap();
+        let cps: Vec<&[f64]> = c.control_points().collect();
+        batch
+            .push_curve(&cps, degree, Some(c.knots().knots().to_vec()), 33)
+            .unwrap();
+        curves.push(c);
+    }
+    let settings = Settings {
+        backend: Backend::Cpu,
+        ..Default::default()
+    };
+    let out = evaluate_curves(&batch, &settings).unwrap();
+    out.check().unwrap();
+    let mut k = 0;
+    for c in &curves {
+        for t in c.even_params(33) {
+            assert!(dist(out.point(k), &c.eval(t).unwrap()) < 1e-14, "t={t}");
+            k += 1;
+        }
+    }
+    let Some(gpu) = sphspline::gpu::engine_for_tests() else {
+        return;
+    };
+    let g = gpu
+        .evaluate_curves(&batch, &sphspline::gpu::GpuParams::default())
+        .unwrap();
+    for i in 0..out.len() {
+        let d = dist(&g.point(i).to_vec(), out.point(i));
+        assert!(d < 2e-6, "sample {i}: GPU differs from the CPU by {d:e}");
+    }
+}
