@@ -233,7 +233,7 @@ fn closed_curves_run_on_both_engines_unchanged() {
         .evaluate_curves(&batch, &sphspline::gpu::GpuParams::default())
         .unwrap();
     for i in 0..out.len() {
-        let d = dist(&g.point(i).to_vec(), out.point(i));
+        let d = dist(g.point(i), out.point(i));
         assert!(d < 2e-6, "sample {i}: GPU differs from the CPU by {d:e}");
     }
 }
