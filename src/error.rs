@@ -168,7 +168,7 @@ pub enum Error {
     /// The Hessian of the averaging energy `sum_i w_i d(q, p_i)^2 / 2` is
     /// singular at the average, so quantities defined through it (the
     /// velocity by the implicit function theorem) do not exist there.
-    #[error("the Hessian of the averaging energy is singular there, so the velocity is not defined")]
+    #[error("the Hessian of the averaging energy is singular there, so the velocity (and acceleration) is not defined")]
     SingularHessian,
 
     /// Interpolation parameters are not finite and strictly increasing.
