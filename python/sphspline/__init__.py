@@ -359,9 +359,12 @@ class RotationSpline:
         return self._native.curve
 
     def __call__(self, times: Any, order: int = 0, *, frame: str = "body") -> Any:
-        """Orientations (``order=0``) or angular rates (``order=1``, rad per
-        unit time, ``frame="body"`` as scipy or ``"world"``) at ``times``
-        (a number or a 1-d array, inside the domain)."""
+        """Orientations (``order=0``), angular rates (``order=1``, rad per
+        unit time) or angular accelerations (``order=2``, rad per unit time
+        squared) at ``times`` (a number or a 1-d array, inside the domain).
+        ``frame="body"`` (default) is the frame scipy's ``RotationSpline``
+        uses; ``"world"`` the fixed frame (body = R(t)^T world, for both
+        orders)."""
         t = _floats(times, "times")
         if t.ndim > 1:
             raise InvalidInputError(f"times: expected a number or a 1-d array, got shape {t.shape}")
@@ -376,17 +379,12 @@ class RotationSpline:
             if self._scalar_first:
                 q = q[:, [3, 0, 1, 2]]
             return q[0] if single else q
-        if order == 1:
+        if order in (1, 2):
             if frame not in ("body", "world"):
                 raise InvalidInputError(f'frame: expected "body" or "world", got {frame!r}')
-            w = self._native.rates(t1, frame == "body")
+            w = (self._native.rates if order == 1 else self._native.accelerations)(t1, frame == "body")
             return w[0] if single else w
-        if order == 2:
-            raise InvalidInputError(
-                "order=2 (angular acceleration) is not available yet: it comes with the "
-                "curve-features work; use order=0 or order=1"
-            )
-        raise InvalidInputError(f"order must be 0 or 1, got {order!r}")
+        raise InvalidInputError(f"order must be 0, 1 or 2, got {order!r}")
 
     def __reduce__(self) -> Any:
         return (_rotation_spline_from_keys, (self.times, self._keys, self._scalar_first))

@@ -13,7 +13,9 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
 
 use glam::{DQuat, DVec3};
-use sphspline::{Algorithm, Backend, Error, InterpolationParams, Parametrization, Precision};
+use sphspline::{
+    Algorithm, Backend, Error, Frame, InterpolationParams, Parametrization, Precision,
+};
 
 mod api;
 
@@ -302,8 +304,10 @@ impl PySpline {
         Ok(PySpline { curve, fit: None })
     }
 
-    /// `s(t)` (`nu=0`) or the velocity `s'(t)` (`nu=1`, a tangent vector at
-    /// `s(t)` in radians per unit of `t`). `t` a number gives shape `(d+1,)`,
+    /// `s(t)` (`nu=0`), the velocity `s'(t)` (`nu=1`, a tangent vector at
+    /// `s(t)` in radians per unit of `t`) or the acceleration `s''(t)`
+    /// (`nu=2`, in `R^(d+1)`: the second derivative of the curve as a path in
+    /// space, its normal part included). `t` a number gives shape `(d+1,)`,
     /// an array of shape `(k,)` gives `(k, d+1)`.
     #[pyo3(signature = (t, nu=0))]
     fn __call__<'py>(
@@ -341,15 +345,21 @@ impl PySpline {
                 })
                 .map_err(|e| lib_err(py, e))?
                 .concat(),
-            2 => {
-                return Err(invalid(
-                    py,
-                    "nu=2 (the second derivative) is not available yet: it comes with the \
-                     curve-features work; use nu=0 (position) or nu=1 (velocity)"
-                        .into(),
-                ))
-            }
-            other => return Err(invalid(py, format!("nu must be 0 or 1, got {other}"))),
+            2 => py
+                .detach(|| {
+                    use rayon::prelude::*;
+                    ts.par_iter()
+                        .enumerate()
+                        .map(|(i, &t)| {
+                            curve
+                                .acceleration(t)
+                                .map_err(|e| e.at(format!("sample {i}")))
+                        })
+                        .collect::<sphspline::Result<Vec<_>>>()
+                })
+                .map_err(|e| lib_err(py, e))?
+                .concat(),
+            other => return Err(invalid(py, format!("nu must be 0, 1 or 2, got {other}"))),
         };
         let shape: Vec<usize> = if scalar {
             vec![dim]
@@ -781,6 +791,34 @@ impl PyRotationSpline {
                         // World-frame rate w = R(t) w_body.
                         Ok(if body { s.eval(t)?.conjugate() * w } else { w })
                             .map(|w: DVec3| [w.x, w.y, w.z])
+                            .map_err(|e: Error| e.at(format!("sample {i}")))
+                    })
+                    .collect::<sphspline::Result<Vec<[f64; 3]>>>()
+            })
+            .map_err(|e| lib_err(py, e))?;
+        out(py, v.concat(), &[ts.len(), 3])
+    }
+
+    /// Angular accelerations at `t` (1-d), shape `(k, 3)`, radians per unit
+    /// time squared, in the body frame (scipy's) or the world frame.
+    fn accelerations<'py>(
+        &self,
+        py: Python<'py>,
+        t: &Bound<'py, PyAny>,
+        body: bool,
+    ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+        let ta = array(t, "times")?;
+        let ts = slice(py, &ta, "times")?;
+        let s = &self.spline;
+        let frame = if body { Frame::Body } else { Frame::Space };
+        let v = py
+            .detach(|| {
+                use rayon::prelude::*;
+                ts.par_iter()
+                    .enumerate()
+                    .map(|(i, &t)| {
+                        s.angular_acceleration_in(t, frame)
+                            .map(|a: DVec3| [a.x, a.y, a.z])
                             .map_err(|e: Error| e.at(format!("sample {i}")))
                     })
                     .collect::<sphspline::Result<Vec<[f64; 3]>>>()

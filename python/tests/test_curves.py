@@ -89,10 +89,28 @@ def test_properties_and_sample(rng):
     assert c.params is None and c.residual is None
 
 
-def test_nu2_is_not_yet_available(rng):
-    c = sphspline.SphereBSpline(near(rng, unit(np.ones(3)), (4,), 0.3))
-    with pytest.raises(ValueError, match="nu=2"):
-        c(0.5, 2)
+def test_acceleration_matches_richardson_differences_of_the_velocity(rng):
+    """nu=2 against central differences of nu=1 (Richardson on h), on S^2
+    and S^3: an independent check of the second implicit-function-theorem
+    derivative."""
+    for dim in (3, 4):
+        c = sphspline.interpolate(path(rng, dim, (7,), 0.4))
+        lo, hi = c.domain
+        t = np.linspace(lo + 0.05 * (hi - lo), hi - 0.05 * (hi - lo), 11)
+        h = 1e-3 * (hi - lo)
+        d1 = (c(t + h, 1) - c(t - h, 1)) / (2 * h)
+        d2 = (c(t + h / 2, 1) - c(t - h / 2, 1)) / h
+        ref = (4 * d2 - d1) / 3
+        a = c(t, 2)
+        assert a.shape == (len(t), dim) and c(float(t[0]), 2).shape == (dim,)
+        scale = np.abs(ref).max()
+        # Knots lie inside some intervals: keep the samples away from them.
+        knots = np.unique(c.knots)
+        clear = np.array([np.abs(knots - x).min() > 2 * h for x in t])
+        assert clear.sum() >= 5
+        np.testing.assert_allclose(a[clear], ref[clear], rtol=0, atol=1e-6 * scale)
+    with pytest.raises(ValueError, match="nu must be"):
+        c(0.5, 3)
 
 
 def test_pickle_round_trip(rng):

@@ -86,10 +86,33 @@ def test_pickle_round_trip(rng):
     np.testing.assert_array_equal(u(t, 1), s(t, 1))
 
 
-def test_order_two_and_bad_input(rng):
+def test_angular_acceleration(rng):
+    """order=2: zero for a constant-rate rotation (as scipy's), and on
+    general keys equal to Richardson differences of order=1 in both frames
+    (body = R^T world for the acceleration: the cross term w x w vanishes)."""
+    r0, w, times, exact = constant_rate(rng)
+    ours = sphspline.RotationSpline(times, exact(times))
+    t = np.linspace(times[0], times[-1], 101)
+    np.testing.assert_allclose(ours(t, 2), 0, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(ScipySpline(times, exact(times))(t, 2), 0, rtol=0, atol=1e-9)
+    keys = Rotation.from_quat(path(rng, 4, (7,)))
+    times = np.cumsum(rng.uniform(0.3, 1.0, size=7))
+    s = sphspline.RotationSpline(times, keys)
+    h = 1e-4
+    ts = np.linspace(times[0] + 0.05, times[-1] - 0.05, 13)
+    ts = ts[[np.abs(times - x).min() > 3 * h for x in ts]]
+    for frame in ("body", "world"):
+        d1 = (s(ts + h, 1, frame=frame) - s(ts - h, 1, frame=frame)) / (2 * h)
+        d2 = (s(ts + h / 2, 1, frame=frame) - s(ts - h / 2, 1, frame=frame)) / h
+        ref = (4 * d2 - d1) / 3
+        np.testing.assert_allclose(s(ts, 2, frame=frame), ref, rtol=0, atol=1e-6 * np.abs(ref).max())
+    np.testing.assert_allclose(s(ts, 2), s(ts).inv().apply(s(ts, 2, frame="world")), rtol=0, atol=1e-12)
+
+
+def test_order_three_and_bad_input(rng):
     s = sphspline.RotationSpline([0, 1, 2], Rotation.random(3, random_state=1))
-    with pytest.raises(ValueError, match="order=2"):
-        s(0.5, 2)
+    with pytest.raises(ValueError, match="order must be"):
+        s(0.5, 3)
     with pytest.raises(sphspline.DomainError):
         s(2.5)
     with pytest.raises(sphspline.InvalidInputError, match="times"):
