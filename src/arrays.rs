@@ -92,7 +92,7 @@ impl AverageBatch {
         let len = shape("points", &[m, n, dim])?;
         check_len("points", points.len(), len, "m * n * dim")?;
         if let Some(w) = weights {
-            check_len("weights", w.len(), m * n, "m * n")?;
+            check_len("weights", w.len(), len / dim, "m * n")?;
         }
         if n == 0 && m > 0 {
             return Err(Error::Empty.at(Location::Average { index: 0 }));
@@ -163,7 +163,14 @@ impl CurveBatch {
         check_dim(dim)?;
         let len = shape("control points", &[m, n, dim])?;
         check_len("control points", control_points.len(), len, "m * n * dim")?;
-        let per_curve = n + degree + 1;
+        let per_curve = n
+            .checked_add(degree)
+            .and_then(|x| x.checked_add(1))
+            .ok_or_else(|| {
+                Error::InvalidParameter(format!(
+                    "knots: n + degree + 1 = {n} + {degree} + 1 overflows"
+                ))
+            })?;
         if let Some(k) = knots {
             let want = shape("knots", &[m, per_curve])?;
             check_len("knots", k.len(), want, "m * (n + degree + 1)")?;
@@ -185,7 +192,10 @@ impl CurveBatch {
         let mut batch = CurveBatch::new();
         batch.curves.reserve(m);
         batch.points.reserve(m * n);
-        batch.knots.reserve(m * per_curve);
+        // A degree of n or more fails in push_curve; reserve only for a valid one.
+        if degree < n {
+            batch.knots.reserve(m.saturating_mul(per_curve));
+        }
         let mut rows: Vec<&[f64]> = Vec::with_capacity(n);
         for i in 0..m {
             rows.clear();

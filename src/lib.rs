@@ -51,6 +51,14 @@ pub mod sphere;
 #[path = "cli/random.rs"]
 pub mod random;
 
+/// The command line's modules (formats, parsers, writers), compiled into
+/// the library only for the fuzz targets in `tests/fuzz/`. Not an API.
+#[cfg(feature = "fuzzing")]
+#[doc(hidden)]
+#[allow(missing_docs, dead_code)]
+#[path = "cli/mod.rs"]
+pub mod cli;
+
 pub use arrays::Samples;
 pub use average::{
     average, weighted_average, Algorithm, Average, AverageParams, DEFAULT_MAX_ITERATIONS,

@@ -240,11 +240,17 @@ pub fn flat_from_npy(
         )));
     }
     let (points, dim) = if latlon {
-        let xyz: Vec<f64> = a
-            .data
-            .chunks_exact(2)
-            .flat_map(|x| super::json::latlon_to_xyz(x[0], x[1]))
-            .collect();
+        let mut xyz: Vec<f64> = Vec::with_capacity(a.data.len() / 2 * 3);
+        for (k, x) in a.data.chunks_exact(2).enumerate() {
+            let p = super::json::checked_latlon(x[0], x[1]).map_err(|e| {
+                CliError::input(format!(
+                    "{pname}: average {}, point {}: {e}",
+                    k / n.max(1),
+                    k % n.max(1)
+                ))
+            })?;
+            xyz.extend(p);
+        }
         (xyz, 3)
     } else {
         (a.data, d)

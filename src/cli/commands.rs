@@ -19,6 +19,7 @@ use super::curves::{self, Job, Settings};
 use super::demo;
 use super::error::{CliError, CliResult};
 use super::json::{Doc, Out};
+use super::limits;
 use super::output::{self, Target};
 
 /// Runs the command line.
@@ -67,7 +68,7 @@ fn settings(
     e: &EngineArgs,
     par: ParametrizationArg,
     interpolating: bool,
-) -> Settings {
+) -> CliResult<Settings> {
     let avg = average_params(e);
     let mut interpolation = InterpolationParams::default();
     interpolation.average.algorithm = avg.algorithm;
@@ -79,9 +80,15 @@ fn settings(
             interpolation.max_iterations = usize::try_from(m).unwrap_or(usize::MAX);
         }
     }
-    Settings {
-        samples: c.samples,
-        degree: c.degree,
+    Ok(Settings {
+        samples: c
+            .samples
+            .map(|n| limits::samples("--samples", n as u64))
+            .transpose()?,
+        degree: c
+            .degree
+            .map(|k| limits::degree("--degree", k as u64))
+            .transpose()?,
         latlon: c.latlon,
         parametrization: parametrization(par),
         interpolation,
@@ -93,11 +100,18 @@ fn settings(
         } else {
             avg
         },
-    }
+    })
 }
 
 fn average(a: &AverageArgs) -> CliResult {
     let target = Target::resolve(&a.out)?;
+    output::check_outputs(&target.path.iter().map(|p| p.as_path()).collect::<Vec<_>>())?;
+    ignored_flag(
+        "--weights W.npy",
+        a.weights.is_some(),
+        "--points P.npy",
+        a.points.is_some(),
+    )?;
     if let Some(p) = &a.points {
         // Large inputs: the NPY arrays go straight into one flat batch.
         if let Some(input) = averages::flat_from_npy(p, a.weights.as_deref(), a.latlon)? {
@@ -144,7 +158,8 @@ fn finish_curves(
     plot: Option<&Path>,
     title: &str,
 ) -> CliResult {
-    let runner = Runner::new(engine.backend, &knobs(engine), curves::total_samples(jobs))?;
+    let total = curves::check_total_samples(jobs)?;
+    let runner = Runner::new(engine.backend, &knobs(engine), total)?;
     // The picture first, into a temporary file: a bad --plot path fails the
     // run before any output is written.
     let picture = plot
@@ -160,9 +175,42 @@ fn finish_curves(
     Ok(())
 }
 
+/// A flag that only goes with an NPY input, given beside a JSON input,
+/// would be ignored: a usage error.
+fn ignored_flag(flag: &str, given: bool, needs: &str, has: bool) -> CliResult {
+    if given && !has {
+        return Err(CliError::input(format!(
+            "{flag} goes with {needs}; beside a JSON input it would be ignored \
+             (put the values in the JSON, or give the input as {needs})"
+        )));
+    }
+    Ok(())
+}
+
+/// Checks the outputs of `eval` and `interpolate` (the samples, their NPY
+/// companion, the picture) before anything is read or computed.
+fn check_curve_outputs(target: &Target, plot: Option<&Path>) -> CliResult {
+    let mut paths: Vec<std::path::PathBuf> = Vec::new();
+    if let Some(p) = &target.path {
+        paths.push(p.clone());
+        if target.format == output::Format::Npy {
+            paths.push(super::npy::companion_path(p));
+        }
+    }
+    paths.extend(plot.map(Path::to_path_buf));
+    output::check_outputs(&paths.iter().map(|p| p.as_path()).collect::<Vec<_>>())
+}
+
 fn eval(a: &EvalArgs) -> CliResult {
     let target = Target::resolve(&a.out)?;
-    let s = settings(&a.curve, &a.engine, ParametrizationArg::Chordal, false);
+    check_curve_outputs(&target, a.curve.plot.as_deref())?;
+    ignored_flag(
+        "--knots K.npy",
+        a.knots.is_some(),
+        "--control-points C.npy",
+        a.control_points.is_some(),
+    )?;
+    let s = settings(&a.curve, &a.engine, ParametrizationArg::Chordal, false)?;
     let jobs = match &a.control_points {
         Some(c) => curves::eval_from_npy(c, a.knots.as_deref(), &s)?,
         None => {
@@ -182,7 +230,14 @@ fn eval(a: &EvalArgs) -> CliResult {
 
 fn interpolate_cmd(a: &InterpolateArgs) -> CliResult {
     let target = Target::resolve(&a.out)?;
-    let s = settings(&a.curve, &a.engine, a.parametrization, true);
+    check_curve_outputs(&target, a.curve.plot.as_deref())?;
+    ignored_flag(
+        "--params T.npy",
+        a.params.is_some(),
+        "--points P.npy",
+        a.points.is_some(),
+    )?;
+    let s = settings(&a.curve, &a.engine, a.parametrization, true)?;
     let jobs = match &a.points {
         Some(p) => curves::interpolate_from_npy(p, a.params.as_deref(), &s)?,
         None => {
@@ -236,10 +291,10 @@ fn validate(a: &ValidateArgs) -> CliResult {
             let jobs = if doc.root.get("curves").is_none() {
                 None
             } else if first_curve.is_some_and(|c| c.get("points").is_some()) {
-                let s = settings(&curve_args, &engine_args, a.parametrization, true);
+                let s = settings(&curve_args, &engine_args, a.parametrization, true)?;
                 Some(curves::parse_interpolate(&doc, &s)?)
             } else {
-                let s = settings(&curve_args, &engine_args, a.parametrization, false);
+                let s = settings(&curve_args, &engine_args, a.parametrization, false)?;
                 Some(curves::parse_eval(&doc, &s)?)
             };
             match jobs {
@@ -255,6 +310,7 @@ fn validate(a: &ValidateArgs) -> CliResult {
                             j.curve.dim()
                         )));
                     }
+                    curves::check_total_samples(&jobs)?;
                     let refs: Vec<&Job> = jobs.iter().collect();
                     Work::Curves(curves::make_batch(&refs)?)
                 }

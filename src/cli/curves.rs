@@ -18,6 +18,7 @@ use sphspline::{
 use super::backend::Runner;
 use super::error::{CliError, CliResult};
 use super::json::{join, xyz_to_latlon, Doc, Out};
+use super::limits;
 use super::npy::{self, Array};
 use super::output::{self, AtomicFile, Format, Target};
 use super::plot::{Figure, Panel, PlotCurve, DEFAULT_PLOT_SAMPLES};
@@ -162,7 +163,14 @@ fn parse_samples(
     let count_of = |m: &serde_json::Map<String, Value>, at: &str| -> CliResult<Option<usize>> {
         match m.get("samples") {
             None | Some(Value::Array(_)) => Ok(None),
-            Some(v) => Ok(Some(doc.count(v, &join(at, "\"samples\""))?)),
+            Some(v) => {
+                let here = join(at, "\"samples\"");
+                let n = doc.count(v, &here)?;
+                Ok(Some(limits::samples(
+                    &format!("{}: {here}", doc.name),
+                    n as u64,
+                )?))
+            }
         }
     };
     for (m, here) in [(curve, at), (top, "")] {
@@ -203,7 +211,11 @@ fn top_and_curves(doc: &Doc) -> CliResult<(&serde_json::Map<String, Value>, &Vec
 
 fn degree_of(doc: &Doc, m: &serde_json::Map<String, Value>, at: &str) -> CliResult<Option<usize>> {
     m.get("degree")
-        .map(|v| doc.count(v, &join(at, "\"degree\"")))
+        .map(|v| {
+            let here = join(at, "\"degree\"");
+            let k = doc.count(v, &here)?;
+            limits::degree(&format!("{}: {here}", doc.name), k as u64)
+        })
         .transpose()
 }
 
@@ -324,7 +336,9 @@ pub fn npy_point_sets(a: &Array, name: &str, latlon: bool) -> CliResult<Vec<Vec<
         for p in 0..n {
             let x = &a.data[(s * n + p) * d..(s * n + p + 1) * d];
             set.push(if latlon {
-                super::json::latlon_to_xyz(x[0], x[1]).to_vec()
+                super::json::checked_latlon(x[0], x[1])
+                    .map_err(|e| CliError::input(format!("{name}: set {s}, point {p}: {e}")))?
+                    .to_vec()
             } else {
                 x.to_vec()
             });
@@ -536,9 +550,15 @@ fn build_one(name: &str, i: usize, spec: Spec, s: &Settings) -> CliResult<Job> {
     Ok(job)
 }
 
-/// Total samples of `jobs`.
+/// Total samples of `jobs` (no more than [`limits::MAX_SAMPLES`]).
 pub fn total_samples(jobs: &[Job]) -> usize {
     jobs.iter().map(|j| j.samples.len()).sum()
+}
+
+/// Total samples of `jobs`, or an input error when they are more than
+/// [`limits::MAX_SAMPLES`].
+pub fn check_total_samples(jobs: &[Job]) -> CliResult<usize> {
+    limits::total_samples(jobs.iter().map(|j| j.samples.len()))
 }
 
 /// Whether `job` goes through the batch engine.

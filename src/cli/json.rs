@@ -108,6 +108,16 @@ impl Doc {
                 strip_position(&e.to_string())
             ))
         })?;
+        // serde_json keeps the last of repeated keys; a second pass over
+        // the text refuses them instead.
+        serde_json::from_str::<NoDuplicates>(&text).map_err(|e| {
+            CliError::input(format!(
+                "{name}: invalid JSON at line {} column {}: {} (each key may appear once in an object)",
+                e.line(),
+                e.column(),
+                strip_position(&e.to_string())
+            ))
+        })?;
         Ok(Doc {
             name: name.to_string(),
             root,
@@ -240,13 +250,78 @@ impl Doc {
                         ),
                     ));
                 }
-                out.push(latlon_to_xyz(coords[0], coords[1]).to_vec());
+                let p = checked_latlon(coords[0], coords[1]).map_err(|m| self.err(&here, m))?;
+                out.push(p.to_vec());
             } else {
                 out.push(coords);
             }
         }
         Ok(out)
     }
+}
+
+/// A JSON value walked only to find an object with a key twice.
+struct NoDuplicates;
+
+impl<'de> serde::Deserialize<'de> for NoDuplicates {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        d.deserialize_any(NoDuplicatesVisitor)
+    }
+}
+
+struct NoDuplicatesVisitor;
+
+impl<'de> serde::de::Visitor<'de> for NoDuplicatesVisitor {
+    type Value = NoDuplicates;
+
+    fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str("a JSON value")
+    }
+
+    fn visit_bool<E>(self, _: bool) -> Result<NoDuplicates, E> {
+        Ok(NoDuplicates)
+    }
+    fn visit_i64<E>(self, _: i64) -> Result<NoDuplicates, E> {
+        Ok(NoDuplicates)
+    }
+    fn visit_u64<E>(self, _: u64) -> Result<NoDuplicates, E> {
+        Ok(NoDuplicates)
+    }
+    fn visit_f64<E>(self, _: f64) -> Result<NoDuplicates, E> {
+        Ok(NoDuplicates)
+    }
+    fn visit_str<E>(self, _: &str) -> Result<NoDuplicates, E> {
+        Ok(NoDuplicates)
+    }
+    fn visit_unit<E>(self) -> Result<NoDuplicates, E> {
+        Ok(NoDuplicates)
+    }
+    fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut a: A) -> Result<NoDuplicates, A::Error> {
+        while a.next_element::<NoDuplicates>()?.is_some() {}
+        Ok(NoDuplicates)
+    }
+    fn visit_map<A: serde::de::MapAccess<'de>>(self, mut m: A) -> Result<NoDuplicates, A::Error> {
+        let mut keys = std::collections::HashSet::new();
+        while let Some(k) = m.next_key::<String>()? {
+            if !keys.insert(k.clone()) {
+                return Err(serde::de::Error::custom(format!("duplicate key \"{k}\"")));
+            }
+            m.next_value::<NoDuplicates>()?;
+        }
+        Ok(NoDuplicates)
+    }
+}
+
+/// The unit vector of `[lat, lon]` in degrees, or why it is not a place:
+/// a latitude outside `[-90, 90]` or a non-finite longitude.
+pub fn checked_latlon(lat: f64, lon: f64) -> Result<[f64; 3], String> {
+    if !(lat >= -90.0 && lat <= 90.0) {
+        return Err(format!("latitude {lat} lies outside [-90, 90] degrees"));
+    }
+    if !lon.is_finite() {
+        return Err(format!("longitude {lon} is not a finite number"));
+    }
+    Ok(latlon_to_xyz(lat, lon))
 }
 
 /// `a, b`, or `b` when `a` is empty.

@@ -23,6 +23,7 @@ pub mod curves;
 pub mod demo;
 pub mod error;
 pub mod json;
+pub mod limits;
 pub mod npy;
 pub mod output;
 pub mod plot;

@@ -27,20 +27,62 @@ macro_rules! conv {
     };
 }
 
+/// Most values an NPY input may hold (2^31, 16 GiB of `f64`): larger
+/// inputs are refused before anything is allocated.
+pub const MAX_NPY_VALUES: u64 = 1 << 31;
+
 /// Reads the array in `path`. Errors are input errors naming the file.
 pub fn read(path: &Path) -> CliResult<Array> {
     let name = path.display().to_string();
+    let file = std::fs::File::open(path)
+        .map_err(|e| CliError::input(format!("{name}: cannot open: {e}")))?;
+    let len = file
+        .metadata()
+        .map_err(|e| CliError::input(format!("{name}: cannot open: {e}")))?
+        .len();
+    read_from(&name, BufReader::new(file), len)
+}
+
+/// Reads an NPY array of `len` bytes from `r`, `name` naming it in
+/// messages. The shape the header claims is checked (its product with
+/// checked arithmetic, against [`MAX_NPY_VALUES`] and against `len`) before
+/// anything is allocated.
+pub fn read_from<R: io::Read>(name: &str, r: R, len: u64) -> CliResult<Array> {
     let bad = |m: String| CliError::input(format!("{name}: {m}"));
-    let file = std::fs::File::open(path).map_err(|e| bad(format!("cannot open: {e}")))?;
-    let npy = NpyFile::new(BufReader::new(file))
-        .map_err(|e| bad(format!("not a readable NPY file: {e}")))?;
-    let shape: Vec<usize> = npy.shape().iter().map(|&s| s as usize).collect();
+    let npy = NpyFile::new(r).map_err(|e| bad(format!("not a readable NPY file: {e}")))?;
     let order = npy.order();
     let DType::Plain(ts) = npy.dtype() else {
         return Err(bad(
             "structured NPY arrays are not supported: expected plain floats".into(),
         ));
     };
+    let claimed = npy.shape().to_vec();
+    // Axes of length 0 are counted as 1 here, so that `(2^40, 2^40, 0)`,
+    // which holds nothing but would make 2^80 empty rows, is refused too.
+    let values = claimed
+        .iter()
+        .try_fold(1u64, |acc, &s| acc.checked_mul(s.max(1)))
+        .ok_or_else(|| {
+            bad(format!(
+                "the header claims shape {claimed:?}, whose number of values overflows 64 bits"
+            ))
+        })?;
+    if values > MAX_NPY_VALUES {
+        return Err(bad(format!(
+            "the header claims shape {claimed:?}, {values} values: more than the limit of \
+             {MAX_NPY_VALUES} values per input (split the array)"
+        )));
+    }
+    let item = ts.size_field() as u64;
+    let stored: u64 = claimed.iter().product();
+    let bytes = stored.saturating_mul(item);
+    if bytes > len {
+        return Err(bad(format!(
+            "the header claims shape {claimed:?} ({stored} values of {item} bytes, {bytes} bytes), \
+             but the file holds only {len} bytes: truncated or corrupt"
+        )));
+    }
+    let shape: Vec<usize> = claimed.iter().map(|&s| s as usize).collect();
     let read_err = |e: io::Error| bad(format!("cannot read the data: {e}"));
     let data: Vec<f64> = match (ts.type_char(), ts.size_field()) {
         (TypeChar::Float, 8) => npy.into_vec::<f64>().map_err(read_err)?,

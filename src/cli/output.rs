@@ -7,7 +7,7 @@ use std::io::{self, BufWriter, IsTerminal, Write};
 use std::path::{Path, PathBuf};
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use tempfile::NamedTempFile;
+use std::sync::Mutex;
 
 use super::args::{FormatArg, OutputArgs};
 use super::error::{CliError, CliResult};
@@ -92,25 +92,192 @@ pub fn write_stdout(bytes: &[u8]) -> CliResult {
         .map_err(|e| CliError::write("standard output", &e))
 }
 
-/// A file being written: a temporary file in the destination's folder,
-/// renamed over the destination by [`AtomicFile::commit`] and deleted if
-/// dropped before.
+/// How an output path is written, decided before anything is computed.
+#[derive(Debug, Clone, PartialEq, Eq)]
+enum Dest {
+    /// A regular file, existing or new: written to a temporary file beside
+    /// `target` (a symlink's target, when the path is one) and renamed over
+    /// it when complete.
+    Replace { target: PathBuf },
+    /// A FIFO or a character device (`/dev/stdout`, `/dev/null`): written
+    /// in place; it is never replaced.
+    InPlace,
+}
+
+/// Links followed at most when resolving an output path.
+const MAX_LINKS: usize = 40;
+
+/// Where `path` leads, and a name for it that two spellings of one file
+/// share (for the same-path check).
+fn plan(path: &Path) -> CliResult<(Dest, PathBuf)> {
+    let shown = path.display().to_string();
+    let mut p = path.to_path_buf();
+    for _ in 0..MAX_LINKS {
+        match std::fs::metadata(&p) {
+            Ok(m) => {
+                let ft = m.file_type();
+                let canon = std::fs::canonicalize(&p).unwrap_or_else(|_| p.clone());
+                if ft.is_file() {
+                    return Ok((
+                        Dest::Replace {
+                            target: canon.clone(),
+                        },
+                        canon,
+                    ));
+                }
+                if ft.is_dir() {
+                    return Err(CliError::input(format!(
+                        "{shown}: is a directory, not a file: give a file name for the output"
+                    )));
+                }
+                #[cfg(unix)]
+                {
+                    use std::os::unix::fs::FileTypeExt;
+                    if ft.is_fifo() || ft.is_char_device() {
+                        return Ok((Dest::InPlace, canon));
+                    }
+                }
+                return Err(CliError::input(format!(
+                    "{shown}: is neither a regular file, a FIFO nor a character device \
+                     (a block device or a socket, say): refused as an output"
+                )));
+            }
+            Err(e) if e.kind() == io::ErrorKind::NotFound => {
+                // A dangling symlink: the file is created at its target.
+                if let Ok(link) = std::fs::read_link(&p) {
+                    p = match p.parent() {
+                        Some(d) if link.is_relative() => d.join(link),
+                        _ => link,
+                    };
+                    continue;
+                }
+                let name = p
+                    .file_name()
+                    .ok_or_else(|| CliError::input(format!("{shown}: not a file name")))?;
+                let dir = match p.parent() {
+                    Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+                    _ => PathBuf::from("."),
+                };
+                let dir = std::fs::canonicalize(&dir).map_err(|e| {
+                    CliError::runtime(format!(
+                        "{shown}: cannot create the output file: the folder {}: {e}",
+                        dir.display()
+                    ))
+                })?;
+                let target = dir.join(name);
+                return Ok((
+                    Dest::Replace {
+                        target: target.clone(),
+                    },
+                    target,
+                ));
+            }
+            Err(e) => {
+                return Err(CliError::runtime(format!(
+                    "{shown}: cannot create the output file: {e}"
+                )))
+            }
+        }
+    }
+    Err(CliError::input(format!(
+        "{shown}: more than {MAX_LINKS} symbolic links to follow"
+    )))
+}
+
+/// Checks every output path of a run before anything is computed: each
+/// must be a regular file (or a new one in an existing folder), a FIFO or
+/// a character device, and no file may be named twice (two spellings of
+/// one file, or a symlink and its target, count as the same).
+pub fn check_outputs(paths: &[&Path]) -> CliResult {
+    let mut seen: Vec<(PathBuf, &Path)> = Vec::new();
+    for &p in paths {
+        let (_, id) = plan(p)?;
+        if let Some((_, first)) = seen.iter().find(|(q, _)| *q == id) {
+            return Err(CliError::input(format!(
+                "{} and {} are the same file: give each output its own path",
+                first.display(),
+                p.display()
+            )));
+        }
+        seen.push((id, p));
+    }
+    Ok(())
+}
+
+/// Temporary files not yet renamed into place, removed by the signal
+/// handler on SIGINT and SIGTERM (tempfile removes them on drop, which a
+/// signal skips).
+static PENDING: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+
+fn pending() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
+    PENDING.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Installs (once) the handler that removes [`PENDING`] files on SIGINT and
+/// SIGTERM and exits with 128 + the signal's number, as a shell reports it.
+fn install_signal_cleanup() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        #[cfg(unix)]
+        {
+            use signal_hook::consts::{SIGINT, SIGTERM};
+            if let Ok(mut signals) = signal_hook::iterator::Signals::new([SIGINT, SIGTERM]) {
+                std::thread::spawn(move || {
+                    if let Some(sig) = signals.forever().next() {
+                        for p in pending().drain(..) {
+                            let _ = std::fs::remove_file(p);
+                        }
+                        std::process::exit(128 + sig);
+                    }
+                });
+            }
+        }
+    });
+}
+
+/// A file being written: a regular file goes to a temporary file in the
+/// destination's folder, renamed over the destination by
+/// [`AtomicFile::commit`] and deleted if dropped before (or on SIGINT or
+/// SIGTERM); a FIFO or a character device is written in place.
 pub struct AtomicFile {
     path: PathBuf,
-    file: BufWriter<NamedTempFile>,
+    file: BufWriter<std::fs::File>,
+    /// The temporary file and the file it will replace; `None` in place.
+    tmp: Option<(tempfile::TempPath, PathBuf)>,
 }
 
 impl AtomicFile {
-    /// Starts writing `path`.
+    /// Starts writing `path` (see [`check_outputs`] for what it may be).
     pub fn create(path: &Path) -> CliResult<AtomicFile> {
-        let dir = match path.parent() {
-            Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-            _ => PathBuf::from("."),
+        let (dest, _) = plan(path)?;
+        let cannot = |e: io::Error| {
+            CliError::runtime(format!(
+                "{}: cannot create the output file: {e}",
+                path.display()
+            ))
         };
-        let name = path
+        let target = match dest {
+            Dest::InPlace => {
+                let f = std::fs::OpenOptions::new()
+                    .write(true)
+                    .open(path)
+                    .map_err(cannot)?;
+                return Ok(AtomicFile {
+                    path: path.to_path_buf(),
+                    file: BufWriter::with_capacity(1 << 20, f),
+                    tmp: None,
+                });
+            }
+            Dest::Replace { target } => target,
+        };
+        install_signal_cleanup();
+        let dir = target
+            .parent()
+            .map_or_else(|| PathBuf::from("."), Path::to_path_buf);
+        let name = target
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
-            .ok_or_else(|| CliError::input(format!("{}: not a file name", path.display())))?;
+            .unwrap_or_default();
         let prefix = format!(".{name}.");
         let mut b = tempfile::Builder::new();
         b.prefix(&prefix).suffix(".tmp");
@@ -120,40 +287,55 @@ impl AtomicFile {
             // As for a file created the usual way: 0666 less the umask.
             b.permissions(std::fs::Permissions::from_mode(0o666));
         }
-        let tmp = b.tempfile_in(&dir).map_err(|e| {
-            CliError::runtime(format!(
-                "{}: cannot create the output file: {e}",
-                path.display()
-            ))
-        })?;
+        // Registered before the file exists, so that a signal between the
+        // two removes it too (removing a missing file is harmless).
+        let tmp = {
+            let mut list = pending();
+            let t = b.tempfile_in(&dir).map_err(cannot)?;
+            list.push(t.path().to_path_buf());
+            t
+        };
+        let (file, tmp_path) = tmp.into_parts();
         Ok(AtomicFile {
             path: path.to_path_buf(),
-            file: BufWriter::with_capacity(1 << 20, tmp),
+            file: BufWriter::with_capacity(1 << 20, file),
+            tmp: Some((tmp_path, target)),
         })
     }
 
-    /// The destination path.
-    pub fn path(&self) -> &Path {
-        &self.path
-    }
-
     /// The buffered writer.
-    pub fn writer(&mut self) -> &mut BufWriter<NamedTempFile> {
+    pub fn writer(&mut self) -> &mut BufWriter<std::fs::File> {
         &mut self.file
     }
 
     /// Flushes and renames the file into place.
-    pub fn commit(self) -> CliResult {
+    pub fn commit(mut self) -> CliResult {
         let name = self.path.display().to_string();
-        let tmp = self
-            .file
-            .into_inner()
-            .map_err(|e| CliError::write(&name, e.error()))?;
+        self.file.flush().map_err(|e| CliError::write(&name, &e))?;
+        let Some((tmp, target)) = self.tmp.take() else {
+            return Ok(());
+        };
+        let tmp_name = tmp.to_path_buf();
         // No fsync: the rename makes the file appear whole or not at all to
         // every reader; durability across a power cut is not promised.
-        tmp.persist(&self.path)
-            .map_err(|e| CliError::write(&name, &e.error))?;
+        let r = tmp.persist(&target);
+        forget_pending(&tmp_name);
+        r.map_err(|e| CliError::write(&name, &e.error))?;
         Ok(())
+    }
+}
+
+fn forget_pending(p: &Path) {
+    pending().retain(|q| q != p);
+}
+
+impl Drop for AtomicFile {
+    fn drop(&mut self) {
+        if let Some((tmp, _)) = self.tmp.take() {
+            let p = tmp.to_path_buf();
+            drop(tmp);
+            forget_pending(&p);
+        }
     }
 }
 
@@ -162,14 +344,14 @@ impl AtomicFile {
 pub fn commit_all(files: Vec<AtomicFile>) -> CliResult {
     let mut done: Vec<PathBuf> = Vec::new();
     for f in files {
-        let p = f.path().to_path_buf();
+        let target = f.tmp.as_ref().map(|(_, t)| t.clone());
         if let Err(e) = f.commit() {
             for d in &done {
                 let _ = std::fs::remove_file(d);
             }
             return Err(e);
         }
-        done.push(p);
+        done.extend(target);
     }
     Ok(())
 }

@@ -1,0 +1,19 @@
+//! The NPY reader: any bytes are read as an NPY file and split into point
+//! sets and rows as the commands do. Errors are fine; a panic, an abort or
+//! an allocation beyond the input's size is a finding.
+#![no_main]
+
+use libfuzzer_sys::fuzz_target;
+use sphspline::cli::{curves, npy};
+
+fuzz_target!(|data: &[u8]| {
+    let Ok(a) = npy::read_from("fuzz.npy", data, data.len() as u64) else {
+        return;
+    };
+    let _ = curves::npy_point_sets(&a, "fuzz.npy", false);
+    let _ = curves::npy_point_sets(&a, "fuzz.npy", true);
+    if let Some(&m) = a.shape.first() {
+        let _ = curves::npy_rows(&a, "fuzz.npy", m, None, "knots");
+        let _ = curves::npy_rows(&a, "fuzz.npy", m, Some(3), "parameters");
+    }
+});
