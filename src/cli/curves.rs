@@ -621,6 +621,16 @@ fn sample_failure(e: &Error) -> CliError {
     }
 }
 
+/// The backend reported for `jobs`: the runner's, or `"cpu"` when no
+/// curve goes through the batch.
+fn backend_name(jobs: &[Job], runner: &Runner) -> &'static str {
+    if jobs.iter().any(|j| batchable(j, runner)) {
+        runner.name()
+    } else {
+        "cpu"
+    }
+}
+
 /// Samples every job, calling `sink(job, t, point)` in job order, sample
 /// order. Returns the name of the backend that ran the batch (`"cpu"` when
 /// no curve went through it).
@@ -635,11 +645,7 @@ pub fn evaluate_stream(
     let in_batch: Vec<usize> = (0..jobs.len())
         .filter(|&i| batchable(&jobs[i], runner))
         .collect();
-    let backend = if in_batch.is_empty() {
-        "cpu"
-    } else {
-        runner.name()
-    };
+    let backend = backend_name(jobs, runner);
     if in_batch.len() == jobs.len() {
         let refs: Vec<&Job> = jobs.iter().collect();
         run_batch(&refs, runner, &bar, &mut |c, t, p| sink(c, t, p))?;
@@ -782,32 +788,40 @@ pub fn write_jobs(
         }
     }
     match target.format {
+        Format::Json if total_samples(jobs) > STREAM_MIN => {
+            stream_json(jobs, runner, average, target, latlon)
+        }
         Format::Json => {
             let (backend, samples) = evaluate_all(jobs, runner, average)?;
             target.write_text(&to_json(jobs, backend, &samples, latlon).to_text())
         }
         Format::Csv => {
             let dim = common_dim(jobs, "CSV")?;
-            let (_, samples) = evaluate_all(jobs, runner, average)?;
-            let mut o = String::from("curve,t,");
-            o.push_str(&coord_names(dim, latlon).join(","));
-            o.push('\n');
-            for (c, rows) in samples.iter().enumerate() {
-                for (t, p) in rows {
-                    o.push_str(&format!("{c},{}", super::json::fmt_f64(*t)));
-                    let xs: Vec<f64> = if latlon {
-                        xyz_to_latlon(p).to_vec()
-                    } else {
-                        p.clone()
-                    };
-                    for x in xs {
-                        o.push(',');
-                        o.push_str(&super::json::fmt_f64(x));
-                    }
-                    o.push('\n');
+            let mut out = target.open()?;
+            let name = out.name();
+            let werr = |e: std::io::Error| CliError::write(&name, &e);
+            writeln!(
+                out.writer(),
+                "curve,t,{}",
+                coord_names(dim, latlon).join(",")
+            )
+            .map_err(werr)?;
+            evaluate_stream(jobs, runner, average, &mut |c, t, p| {
+                let w = out.writer();
+                write!(w, "{c},{}", super::json::fmt_f64(t)).map_err(werr)?;
+                let ll;
+                let xs: &[f64] = if latlon {
+                    ll = xyz_to_latlon(p);
+                    &ll
+                } else {
+                    p
+                };
+                for &x in xs {
+                    write!(w, ",{}", super::json::fmt_f64(x)).map_err(werr)?;
                 }
-            }
-            target.write_text(&o)
+                w.write_all(b"\n").map_err(werr)
+            })?;
+            out.finish()
         }
         Format::Npy => {
             let dim = common_dim(jobs, "NPY")?;
@@ -855,62 +869,213 @@ fn write_npy(
     output::commit_all(vec![points_file, params_file])
 }
 
+/// The fields of an output curve before its samples.
+fn curve_head(j: &Job, latlon: bool) -> Vec<(&'static str, Out)> {
+    vec![
+        ("degree", Out::Int(j.curve.degree() as u64)),
+        ("knots", Out::nums(j.curve.knots().knots())),
+        (
+            "control_points",
+            Out::Arr(
+                j.curve
+                    .control_points()
+                    .map(|p| out_point(p, latlon))
+                    .collect(),
+            ),
+        ),
+    ]
+}
+
+/// One output sample.
+fn sample_out(t: f64, p: &[f64], latlon: bool) -> Out {
+    Out::Obj(vec![("t", Out::Num(t)), ("point", out_point(p, latlon))])
+}
+
+/// The fields of an output curve after its samples (interpolated curves).
+fn curve_tail(j: &Job, latlon: bool) -> Vec<(&'static str, Out)> {
+    let mut fields = Vec::new();
+    if let Some(ip) = &j.interp {
+        fields.push((
+            "interpolated",
+            Out::Arr(
+                ip.params
+                    .iter()
+                    .enumerate()
+                    .map(|(k, t)| {
+                        let point = match &ip.given {
+                            Some(g) if latlon => Out::nums(&g[k]),
+                            _ => out_point(&ip.points[k], latlon),
+                        };
+                        Out::Obj(vec![("t", Out::Num(*t)), ("point", point)])
+                    })
+                    .collect(),
+            ),
+        ));
+        fields.push(("iterations", Out::Int(ip.iterations as u64)));
+        fields.push(("residual", Out::Num(ip.residual)));
+    }
+    fields
+}
+
+/// One output curve with its samples.
+fn curve_out(j: &Job, rows: &[(f64, Vec<f64>)], latlon: bool) -> Out {
+    let mut fields = curve_head(j, latlon);
+    fields.push((
+        "samples",
+        Out::Arr(
+            rows.iter()
+                .map(|(t, p)| sample_out(*t, p, latlon))
+                .collect(),
+        ),
+    ));
+    fields.extend(curve_tail(j, latlon));
+    Out::Obj(fields)
+}
+
 /// The JSON output of `eval` and `interpolate`.
 pub fn to_json(jobs: &[Job], backend: &str, samples: &[CurveSamples], latlon: bool) -> Out {
     let curves = jobs
         .iter()
         .zip(samples)
-        .map(|(j, rows)| {
-            let mut fields = vec![
-                ("degree", Out::Int(j.curve.degree() as u64)),
-                ("knots", Out::nums(j.curve.knots().knots())),
-                (
-                    "control_points",
-                    Out::Arr(
-                        j.curve
-                            .control_points()
-                            .map(|p| out_point(p, latlon))
-                            .collect(),
-                    ),
-                ),
-                (
-                    "samples",
-                    Out::Arr(
-                        rows.iter()
-                            .map(|(t, p)| {
-                                Out::Obj(vec![("t", Out::Num(*t)), ("point", out_point(p, latlon))])
-                            })
-                            .collect(),
-                    ),
-                ),
-            ];
-            if let Some(ip) = &j.interp {
-                fields.push((
-                    "interpolated",
-                    Out::Arr(
-                        ip.params
-                            .iter()
-                            .enumerate()
-                            .map(|(k, t)| {
-                                let point = match &ip.given {
-                                    Some(g) if latlon => Out::nums(&g[k]),
-                                    _ => out_point(&ip.points[k], latlon),
-                                };
-                                Out::Obj(vec![("t", Out::Num(*t)), ("point", point)])
-                            })
-                            .collect(),
-                    ),
-                ));
-                fields.push(("iterations", Out::Int(ip.iterations as u64)));
-                fields.push(("residual", Out::Num(ip.residual)));
-            }
-            Out::Obj(fields)
-        })
+        .map(|(j, rows)| curve_out(j, rows, latlon))
         .collect();
     Out::Obj(vec![
         ("backend", Out::Str(backend.to_string())),
         ("curves", Out::Arr(curves)),
     ])
+}
+
+/// Runs up to this many samples in all are written from memory; longer
+/// ones are streamed (the same text, laid out piece by piece).
+const STREAM_MIN: usize = 4096;
+
+/// A curve with up to this many samples is laid out whole, as
+/// [`to_json`] would; a longer one sample by sample.
+const CURVE_IN_MEMORY: usize = 1024;
+
+/// Writes the JSON of [`to_json`] as the samples arrive, holding at most
+/// [`CURVE_IN_MEMORY`] samples: curves are elements of an array at
+/// indent 4, samples of a long curve elements at indent 8, exactly where
+/// [`Out::to_text`] puts them.
+struct JsonStream<'a> {
+    jobs: &'a [Job],
+    latlon: bool,
+    open: Option<usize>,
+    next: usize,
+    k: usize,
+    buf: CurveSamples,
+}
+
+impl JsonStream<'_> {
+    fn begin(&mut self, c: usize, w: &mut dyn std::io::Write) -> std::io::Result<()> {
+        self.k = 0;
+        self.buf.clear();
+        let j = &self.jobs[c];
+        if j.samples.len() <= CURVE_IN_MEMORY {
+            return Ok(());
+        }
+        w.write_all(b"    {\n")?;
+        for (k, v) in curve_head(j, self.latlon) {
+            write!(w, "      \"{k}\": {},\n", v.pretty_at(6, 6 + k.len() + 4))?;
+        }
+        w.write_all(b"      \"samples\": [\n")
+    }
+
+    fn sample(
+        &mut self,
+        c: usize,
+        t: f64,
+        p: &[f64],
+        w: &mut dyn std::io::Write,
+    ) -> std::io::Result<()> {
+        while self.open != Some(c) {
+            if let Some(o) = self.open.take() {
+                self.end(o, w)?;
+            }
+            let q = self.next;
+            self.begin(q, w)?;
+            self.open = Some(q);
+            self.next = q + 1;
+        }
+        let n = self.jobs[c].samples.len();
+        if n <= CURVE_IN_MEMORY {
+            self.buf.push((t, p.to_vec()));
+        } else {
+            let sep = if self.k + 1 < n { ",\n" } else { "\n" };
+            write!(
+                w,
+                "        {}{sep}",
+                sample_out(t, p, self.latlon).pretty_at(8, 8)
+            )?;
+        }
+        self.k += 1;
+        Ok(())
+    }
+
+    fn end(&mut self, c: usize, w: &mut dyn std::io::Write) -> std::io::Result<()> {
+        let j = &self.jobs[c];
+        if j.samples.len() <= CURVE_IN_MEMORY {
+            let text = curve_out(j, &self.buf, self.latlon).pretty_at(4, 4);
+            write!(w, "    {text}")?;
+        } else {
+            w.write_all(b"      ]")?;
+            for (k, v) in curve_tail(j, self.latlon) {
+                write!(w, ",\n      \"{k}\": {}", v.pretty_at(6, 6 + k.len() + 4))?;
+            }
+            w.write_all(b"\n    }")?;
+        }
+        w.write_all(if c + 1 < self.jobs.len() {
+            b",\n"
+        } else {
+            b"\n"
+        })
+    }
+
+    fn finish(&mut self, w: &mut dyn std::io::Write) -> std::io::Result<()> {
+        if let Some(o) = self.open.take() {
+            self.end(o, w)?;
+        }
+        while self.next < self.jobs.len() {
+            let q = self.next;
+            self.begin(q, w)?;
+            self.end(q, w)?;
+            self.next = q + 1;
+        }
+        w.write_all(b"  ]\n}\n")
+    }
+}
+
+/// Streams the JSON of a long run to `target`.
+fn stream_json(
+    jobs: &[Job],
+    runner: &Runner,
+    average: &AverageParams,
+    target: &Target,
+    latlon: bool,
+) -> CliResult {
+    let mut out = target.open()?;
+    let name = out.name();
+    let werr = |e: std::io::Error| CliError::write(&name, &e);
+    let backend = backend_name(jobs, runner);
+    write!(
+        out.writer(),
+        "{{\n  \"backend\": {},\n  \"curves\": [\n",
+        Out::Str(backend.into()).pretty_at(2, 13)
+    )
+    .map_err(werr)?;
+    let mut s = JsonStream {
+        jobs,
+        latlon,
+        open: None,
+        next: 0,
+        k: 0,
+        buf: Vec::new(),
+    };
+    evaluate_stream(jobs, runner, average, &mut |c, t, p| {
+        s.sample(c, t, p, out.writer()).map_err(werr)
+    })?;
+    s.finish(out.writer()).map_err(werr)?;
+    out.finish()
 }
 
 /// Draws the curves on `S^2` of `jobs` into a temporary file for `path`,
@@ -971,4 +1136,86 @@ pub fn plot_jobs(
         line.push_str(&format!("; {}", notes.join("; ")));
     }
     Ok((Some(file), line))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cli::args::BackendArg;
+    use crate::cli::backend::EngineKnobs;
+    use std::io::Write;
+
+    fn settings() -> Settings {
+        Settings {
+            samples: None,
+            degree: None,
+            latlon: false,
+            parametrization: Parametrization::Chordal,
+            interpolation: InterpolationParams::default(),
+            average: AverageParams::default(),
+        }
+    }
+
+    /// The streamed JSON is the text `to_json` lays out, for curves short
+    /// enough to be laid out whole, long ones laid out sample by sample,
+    /// curves without samples, and interpolated curves (fields after the
+    /// samples).
+    #[test]
+    fn json_stream_matches_the_document() {
+        let runner = Runner::new(BackendArg::Cpu, &EngineKnobs::default(), 1).unwrap();
+        let eval = r#"{"curves": [
+            {"control_points": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "samples": 3000},
+            {"control_points": [[1, 0, 0], [0, 1, 0]], "samples": 0},
+            {"control_points": [[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1]], "samples": 7},
+            {"control_points": [[1, 0, 0], [0, 1, 1], [0, 0, 1]], "samples": 1025}]}"#;
+        let interp = r#"{"curves": [
+            {"points": [[1, 0, 0], [0.6, 0.8, 0], [0, 0.8, 0.6]], "samples": 2000},
+            {"points": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "samples": 4}]}"#;
+        for (text, interpolating) in [(eval, false), (interp, true)] {
+            let doc = Doc::parse("t.json", text.to_string()).unwrap();
+            let jobs = if interpolating {
+                parse_interpolate(&doc, &settings()).unwrap()
+            } else {
+                parse_eval(&doc, &settings()).unwrap()
+            };
+            let avg = AverageParams::default();
+            let (backend, samples) = evaluate_all(&jobs, &runner, &avg).unwrap();
+            let whole = to_json(&jobs, backend, &samples, false).to_text();
+            let mut out: Vec<u8> = Vec::new();
+            write!(
+                out,
+                "{{\n  \"backend\": {},\n  \"curves\": [\n",
+                Out::Str(backend.into()).pretty_at(2, 13)
+            )
+            .unwrap();
+            let mut s = JsonStream {
+                jobs: &jobs,
+                latlon: false,
+                open: None,
+                next: 0,
+                k: 0,
+                buf: Vec::new(),
+            };
+            evaluate_stream(&jobs, &runner, &avg, &mut |c, t, p| {
+                s.sample(c, t, p, &mut out).unwrap();
+                Ok(())
+            })
+            .unwrap();
+            s.finish(&mut out).unwrap();
+            let streamed = String::from_utf8(out).unwrap();
+            assert!(whole.len() > 100_000, "long enough to stream");
+            if streamed != whole {
+                let at = streamed
+                    .bytes()
+                    .zip(whole.bytes())
+                    .position(|(a, b)| a != b)
+                    .unwrap_or(0);
+                panic!(
+                    "streamed JSON differs at byte {at}: {:?} vs {:?}",
+                    &streamed[at.saturating_sub(80)..(at + 80).min(streamed.len())],
+                    &whole[at.saturating_sub(80)..(at + 80).min(whole.len())]
+                );
+            }
+        }
+    }
 }

@@ -496,6 +496,15 @@ impl Out {
         }
     }
 
+    /// `self` as [`Out::to_text`] lays it out when it starts at column
+    /// `used` of a line indented by `indent` (no final newline): for writers
+    /// that stream a document piece by piece.
+    pub fn pretty_at(&self, indent: usize, used: usize) -> String {
+        let mut o = String::new();
+        self.pretty(&mut o, indent, used);
+        o
+    }
+
     /// The document as text, ending in a newline.
     pub fn to_text(&self) -> String {
         let mut o = String::new();

@@ -69,6 +69,14 @@ impl Target {
         })
     }
 
+    /// Opens the file or standard output for text written as a stream.
+    pub fn open(&self) -> CliResult<TextOut> {
+        Ok(match &self.path {
+            Some(p) => TextOut::File(AtomicFile::create(p)?, p.display().to_string()),
+            None => TextOut::Stdout(BufWriter::with_capacity(1 << 16, io::stdout().lock())),
+        })
+    }
+
     /// Writes text output (JSON or CSV) to the file or standard output.
     pub fn write_text(&self, text: &str) -> CliResult {
         match &self.path {
@@ -80,6 +88,42 @@ impl Target {
                 f.commit()
             }
             None => write_stdout(text.as_bytes()),
+        }
+    }
+}
+
+/// An open text output: a file being written, or standard output.
+pub enum TextOut {
+    /// A file (see [`AtomicFile`]).
+    File(AtomicFile, String),
+    /// Standard output, buffered.
+    Stdout(BufWriter<io::StdoutLock<'static>>),
+}
+
+impl TextOut {
+    /// The name used in messages.
+    pub fn name(&self) -> String {
+        match self {
+            TextOut::File(_, n) => n.clone(),
+            TextOut::Stdout(_) => "standard output".into(),
+        }
+    }
+
+    /// The writer.
+    pub fn writer(&mut self) -> &mut dyn Write {
+        match self {
+            TextOut::File(f, _) => f.writer(),
+            TextOut::Stdout(w) => w,
+        }
+    }
+
+    /// Flushes, and renames a file into place.
+    pub fn finish(self) -> CliResult {
+        match self {
+            TextOut::File(f, _) => f.commit(),
+            TextOut::Stdout(mut w) => w
+                .flush()
+                .map_err(|e| CliError::write("standard output", &e)),
         }
     }
 }

@@ -148,7 +148,7 @@ fuzz_target!(|case: Case| {
             ) {
                 if let Ok(out) = evaluate_curves(&b, &cpu) {
                     if out.check().is_ok() {
-                        finite(out.coords());
+                        finite(&out.coords());
                     }
                 }
             }
