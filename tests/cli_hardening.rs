@@ -426,3 +426,65 @@ fn streamed_json_memory_is_bounded() {
     assert!(out.status.success(), "{err}");
     assert!(kb < 512 * 1024, "peak RSS {kb} kB");
 }
+
+#[test]
+fn errors_in_the_knots_and_parameters_files_name_those_files() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    let f8 = |name: &str, shape: &str, xs: &[f64]| {
+        npy(&dir.join(name), shape, 0);
+        let mut b = std::fs::read(dir.join(name)).unwrap();
+        b.extend(xs.iter().flat_map(|x| x.to_le_bytes()));
+        std::fs::write(dir.join(name), b).unwrap();
+    };
+    f8("C.npy", "(1, 3, 3)", &[1., 0., 0., 0., 1., 0., 0., 0., 1.]);
+    f8("K.npy", "(1, 7)", &[0., 0., 0., 0.5, 0.2, 1., 1.]);
+    f8("T.npy", "(1, 3)", &[0., 2., 1.]);
+    // Was: "C.npy: curve 0: invalid knot vector ...".
+    fails_in(
+        &["eval", "--control-points", "C.npy", "--knots", "K.npy", "--degree", "2"],
+        "",
+        dir,
+        2,
+        "K.npy: curve 0: invalid knot vector",
+    );
+    fails_in(
+        &["interpolate", "--points", "C.npy", "--params", "T.npy"],
+        "",
+        dir,
+        2,
+        "T.npy: curve 0, parameter 2: parameters must be finite and strictly increasing",
+    );
+}
+
+#[test]
+fn validate_refuses_inputs_without_an_answer() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    std::fs::write(
+        dir.join("anti.json"),
+        r#"{"points": [[1, 0, 0], [-1, 0, 0]]}"#,
+    )
+    .unwrap();
+    let mut c = Command::new(BIN);
+    let out = c
+        .env_remove("SPHSPLINE_BACKEND")
+        .args(["validate", "anti.json"])
+        .current_dir(dir)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    let code = out.status.code().unwrap();
+    if code == 1 && err.contains("validate needs a GPU") {
+        assert!(
+            std::env::var("CI").map_or(true, |v| v.is_empty()),
+            "CI is set and there is no GPU adapter: {err}"
+        );
+        eprintln!("skipped: no GPU adapter ({err})");
+        return;
+    }
+    // Was: PASS (both engines agree that there is no average).
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("do not lie in an open hemisphere"), "{err}");
+    assert!(!String::from_utf8_lossy(&out.stdout).contains("PASS"));
+}

@@ -58,7 +58,11 @@ impl EngineKnobs {
 /// A ready engine, and the engine the command's work goes to.
 pub struct Runner {
     engine: Engine,
-    used: UsedBackend,
+    used: std::cell::Cell<UsedBackend>,
+    /// `--backend auto` (after the environment override): a batch beyond
+    /// the GPU's limits goes to the CPU instead of failing.
+    auto: bool,
+    knobs: EngineKnobs,
 }
 
 impl std::fmt::Debug for Runner {
@@ -88,17 +92,37 @@ impl Runner {
         let engine = Engine::new(knobs.settings(backend(choice)).for_work(work))
             .map_err(|e| CliError::from_lib("", &e))?;
         let used = engine.backend_for(work);
-        Ok(Runner { engine, used })
+        Ok(Runner {
+            auto: engine.settings().backend == Backend::Auto,
+            engine,
+            used: std::cell::Cell::new(used),
+            knobs: knobs.clone(),
+        })
+    }
+
+    /// Whether `--backend auto` should hand `e` to the CPU: the batch is
+    /// beyond the GPU's limits. Says so on standard error.
+    fn falls_back(&self, e: &sphspline::Error) -> bool {
+        if !(self.auto && matches!(e.root(), sphspline::Error::BatchTooLarge(_))) {
+            return false;
+        }
+        eprintln!("note: {e}; --backend auto computes it on the CPU instead");
+        self.used.set(UsedBackend::Cpu);
+        true
+    }
+
+    fn cpu_engine(&self) -> Result<Engine> {
+        Engine::new(self.knobs.settings(Backend::Cpu))
     }
 
     /// `"gpu"` or `"cpu"`.
     pub fn name(&self) -> &'static str {
-        self.used.name()
+        self.used.get().name()
     }
 
     /// Whether the GPU runs the batches.
     pub fn is_gpu(&self) -> bool {
-        self.used == UsedBackend::Gpu
+        self.used.get() == UsedBackend::Gpu
     }
 
     /// What runs the batches, in one line.
@@ -131,12 +155,27 @@ impl Runner {
         piece: usize,
         sink: &mut dyn FnMut(usize, &BatchOutput) -> Result<()>,
     ) -> Result<UsedBackend> {
-        self.engine.evaluate_curves_streaming(batch, piece, sink)
+        let mut started = false;
+        let r = self
+            .engine
+            .evaluate_curves_streaming(batch, piece, &mut |first, out| {
+                started = true;
+                sink(first, out)
+            });
+        match r {
+            Err(e) if !started && self.falls_back(&e) => self
+                .cpu_engine()?
+                .evaluate_curves_streaming(batch, piece, sink),
+            r => r,
+        }
     }
 
     /// Evaluates every average of `batch`.
     pub fn evaluate_averages(&self, batch: &AverageBatch) -> Result<BatchOutput> {
-        self.engine.evaluate_averages(batch)
+        match self.engine.evaluate_averages(batch) {
+            Err(e) if self.falls_back(&e) => self.cpu_engine()?.evaluate_averages(batch),
+            r => r,
+        }
     }
 
     /// Runs `batch` on the GPU and on the CPU and compares them; `None`

@@ -339,6 +339,26 @@ fn validate(a: &ValidateArgs) -> CliResult {
             Runner::env_override().unwrap_or_default()
         )));
     }
+    // Items without an answer (points not in an open hemisphere, say)
+    // compare equal on both engines and would pass: refuse them first.
+    let oracle = Engine::new(EngineSettings::with_backend(sphspline::Backend::Cpu))
+        .map_err(|e| CliError::from_lib("", &e))?;
+    let undefined = match &work {
+        Work::Curves(b) => oracle.evaluate_curves(b).and_then(|o| o.check()),
+        Work::Averages(b) => oracle.evaluate_averages(b).and_then(|o| o.check()),
+    };
+    if let Err(e) = undefined {
+        let mut e = CliError::from_lib(
+            a.input
+                .as_ref()
+                .map_or(String::new(), |p| p.display().to_string())
+                .as_str(),
+            &e,
+        );
+        e.message
+            .push_str(": validate compares answers, and this input has none there");
+        return Err(e);
+    }
     let report = match &work {
         Work::Curves(b) => runner.validate_curves(b),
         Work::Averages(b) => runner.validate_averages(b),

@@ -255,7 +255,7 @@ pub fn parse_eval(doc: &Doc, s: &Settings) -> CliResult<Vec<Job>> {
             samples: parse_samples(doc, m, top, &at, s.samples)?,
         });
     }
-    build(&doc.name, specs, s)
+    build(&doc.name, None, specs, s)
 }
 
 /// Reads `interpolate` input.
@@ -313,7 +313,7 @@ pub fn parse_interpolate(doc: &Doc, s: &Settings) -> CliResult<Vec<Job>> {
             samples: parse_samples(doc, m, top, &at, s.samples)?,
         });
     }
-    build(&doc.name, specs, s)
+    build(&doc.name, None, specs, s)
 }
 
 /// Splits an NPY array of shape `[m, n, d]` into `m` lists of `n` points
@@ -404,7 +404,8 @@ pub fn eval_from_npy(
             samples: Samples::Even(s.samples.unwrap_or(DEFAULT_SAMPLES)),
         })
         .collect();
-    build(&name, specs, s)
+    let kname = knots_path.map(|k| k.display().to_string());
+    build(&name, kname.as_deref(), specs, s)
 }
 
 /// `interpolate --points P.npy [--params T.npy]`.
@@ -444,22 +445,31 @@ pub fn interpolate_from_npy(
             samples: Samples::Even(s.samples.unwrap_or(DEFAULT_SAMPLES)),
         })
         .collect();
-    build(&name, specs, s)
+    let tname = params_path.map(|t| t.display().to_string());
+    build(&name, tname.as_deref(), specs, s)
 }
 
 /// Builds and checks every curve, in parallel; the error reported is that of
 /// the first bad curve.
-fn build(name: &str, specs: Vec<Spec>, s: &Settings) -> CliResult<Vec<Job>> {
+///
+/// `aux` names the file of the knots (`eval`) or the parameters
+/// (`interpolate`) when they came from one, for the errors about them.
+fn build(name: &str, aux: Option<&str>, specs: Vec<Spec>, s: &Settings) -> CliResult<Vec<Job>> {
     let results: Vec<CliResult<Job>> = specs
         .into_par_iter()
         .enumerate()
-        .map(|(i, spec)| build_one(name, i, spec, s))
+        .map(|(i, spec)| build_one(name, aux, i, spec, s))
         .collect();
     results.into_iter().collect()
 }
 
-fn build_one(name: &str, i: usize, spec: Spec, s: &Settings) -> CliResult<Job> {
-    let lib = |e: Error| CliError::from_lib(name, &e.at(format!("curve {i}")));
+fn build_one(name: &str, aux: Option<&str>, i: usize, spec: Spec, s: &Settings) -> CliResult<Job> {
+    // Errors about the knots or the parameters name their own file.
+    let file = |e: &Error| match (aux, e.root()) {
+        (Some(a), Error::InvalidKnots(_) | Error::InvalidParams { .. }) => a,
+        _ => name,
+    };
+    let lib = |e: Error| CliError::from_lib(file(&e), &e.at(format!("curve {i}")));
     let job = match spec {
         Spec::Eval {
             points,
@@ -488,7 +498,7 @@ fn build_one(name: &str, i: usize, spec: Spec, s: &Settings) -> CliResult<Job> {
             };
             let curve = SphereBSpline::new(&points, degree, knots).map_err(|e| match implied {
                 Some(k) => CliError::from_lib(
-                    name,
+                    file(&e),
                     &e.at(format!(
                         "curve {i} (degree {degree}, implied by {k} knots for {n} control points)"
                     )),
@@ -645,12 +655,12 @@ pub fn evaluate_stream(
     let in_batch: Vec<usize> = (0..jobs.len())
         .filter(|&i| batchable(&jobs[i], runner))
         .collect();
-    let backend = backend_name(jobs, runner);
     if in_batch.len() == jobs.len() {
         let refs: Vec<&Job> = jobs.iter().collect();
         run_batch(&refs, runner, &bar, &mut |c, t, p| sink(c, t, p))?;
         bar.finish_and_clear();
-        return Ok(backend);
+        // After the run: `--backend auto` may have handed it to the CPU.
+        return Ok(backend_name(jobs, runner));
     }
     // Mixed: the batch in memory, the rest on the CPU, then everything in order.
     let mut is_batched = vec![false; jobs.len()];
@@ -684,7 +694,7 @@ pub fn evaluate_stream(
         }
     }
     bar.finish_and_clear();
-    Ok(backend)
+    Ok(backend_name(jobs, runner))
 }
 
 fn run_batch(
@@ -1056,13 +1066,16 @@ fn stream_json(
     let mut out = target.open()?;
     let name = out.name();
     let werr = |e: std::io::Error| CliError::write(&name, &e);
-    let backend = backend_name(jobs, runner);
-    write!(
-        out.writer(),
-        "{{\n  \"backend\": {},\n  \"curves\": [\n",
-        Out::Str(backend.into()).pretty_at(2, 13)
-    )
-    .map_err(werr)?;
+    // The header waits for the first sample: by then the engine that runs
+    // the batch is known (`--backend auto` may hand it to the CPU).
+    let header = |w: &mut dyn std::io::Write| {
+        write!(
+            w,
+            "{{\n  \"backend\": {},\n  \"curves\": [\n",
+            Out::Str(backend_name(jobs, runner).into()).pretty_at(2, 13)
+        )
+    };
+    let mut started = false;
     let mut s = JsonStream {
         jobs,
         latlon,
@@ -1072,8 +1085,15 @@ fn stream_json(
         buf: Vec::new(),
     };
     evaluate_stream(jobs, runner, average, &mut |c, t, p| {
+        if !started {
+            header(out.writer()).map_err(werr)?;
+            started = true;
+        }
         s.sample(c, t, p, out.writer()).map_err(werr)
     })?;
+    if !started {
+        header(out.writer()).map_err(werr)?;
+    }
     s.finish(out.writer()).map_err(werr)?;
     out.finish()
 }

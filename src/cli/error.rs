@@ -64,10 +64,12 @@ impl CliError {
             | Error::Io { .. } => Kind::Runtime,
             _ => Kind::Input,
         };
-        CliError {
-            kind,
-            message: prefix(context, &describe(e)),
+        let mut message = prefix(context, &describe(e));
+        if matches!(e.root(), Error::BatchTooLarge(_)) {
+            // Only `--backend gpu` gets here: `auto` hands the batch to the CPU.
+            message.push_str(" (or give --backend auto or cpu to compute it on the CPU)");
         }
+        CliError { kind, message }
     }
 
     /// An I/O error while writing `what` (standard output: a broken pipe
