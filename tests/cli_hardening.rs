@@ -442,7 +442,15 @@ fn errors_in_the_knots_and_parameters_files_name_those_files() {
     f8("T.npy", "(1, 3)", &[0., 2., 1.]);
     // Was: "C.npy: curve 0: invalid knot vector ...".
     fails_in(
-        &["eval", "--control-points", "C.npy", "--knots", "K.npy", "--degree", "2"],
+        &[
+            "eval",
+            "--control-points",
+            "C.npy",
+            "--knots",
+            "K.npy",
+            "--degree",
+            "2",
+        ],
         "",
         dir,
         2,
@@ -487,4 +495,26 @@ fn validate_refuses_inputs_without_an_answer() {
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("do not lie in an open hemisphere"), "{err}");
     assert!(!String::from_utf8_lossy(&out.stdout).contains("PASS"));
+}
+
+/// Found by the `npy_input` fuzz target: a 202-byte header of nested
+/// brackets took npyz's parser 28 seconds (a hang on a hostile file).
+#[test]
+fn fuzz_regression_npy_header_nesting_is_refused_at_once() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    std::fs::write(
+        dir.join("h.npy"),
+        include_bytes!("fuzz/regressions/npy_input-timeout-nested-header.npy"),
+    )
+    .unwrap();
+    let start = std::time::Instant::now();
+    fails_in(
+        &["eval", "--control-points", "h.npy"],
+        "",
+        dir,
+        2,
+        "h.npy: the NPY header nests brackets more than 4 deep",
+    );
+    assert!(start.elapsed().as_secs() < 5, "{:?}", start.elapsed());
 }

@@ -4,7 +4,7 @@
 //! Fortran order, converted to `f64` in C order. Written: `<f8` (f64,
 //! little-endian), C order, readable by `numpy.load` without options.
 
-use std::io::{self, BufReader, Write};
+use std::io::{self, BufReader, Read as _, Write};
 use std::path::Path;
 
 use npyz::{DType, NpyFile, Order, TypeChar, WriterBuilder};
@@ -47,9 +47,11 @@ pub fn read(path: &Path) -> CliResult<Array> {
 /// messages. The shape the header claims is checked (its product with
 /// checked arithmetic, against [`MAX_NPY_VALUES`] and against `len`) before
 /// anything is allocated.
-pub fn read_from<R: io::Read>(name: &str, r: R, len: u64) -> CliResult<Array> {
+pub fn read_from<R: io::Read>(name: &str, mut r: R, len: u64) -> CliResult<Array> {
     let bad = |m: String| CliError::input(format!("{name}: {m}"));
-    let npy = NpyFile::new(r).map_err(|e| bad(format!("not a readable NPY file: {e}")))?;
+    let head = check_header(&mut r, len).map_err(|m| bad(m))?;
+    let npy = NpyFile::new(io::Read::chain(io::Cursor::new(head), r))
+        .map_err(|e| bad(format!("not a readable NPY file: {e}")))?;
     let order = npy.order();
     let DType::Plain(ts) = npy.dtype() else {
         return Err(bad(
@@ -111,6 +113,71 @@ pub fn read_from<R: io::Read>(name: &str, r: R, len: u64) -> CliResult<Array> {
         Order::Fortran => fortran_to_c(&data, &shape),
     };
     Ok(Array { shape, data })
+}
+
+/// Longest NPY header accepted (real ones are under 200 bytes).
+const MAX_HEADER: u64 = 1 << 16;
+
+/// Deepest bracket nesting accepted in an NPY header: a plain array's
+/// header is `{'descr': '<f8', 'fortran_order': False, 'shape': (2, 3), }`,
+/// two deep. npyz's header parser takes time exponential in the nesting
+/// (fuzzing found a 128-byte header that took half a minute).
+const MAX_HEADER_NESTING: usize = 4;
+
+/// Reads the magic, the version and the header of an NPY file from `r`
+/// and checks the header's length and nesting before npyz parses it.
+/// Returns the bytes read, to be read again by npyz. A file that is not
+/// NPY at all is left to npyz to describe.
+fn check_header<R: io::Read>(r: &mut R, len: u64) -> Result<Vec<u8>, String> {
+    let mut head = Vec::new();
+    (&mut *r)
+        .take(10)
+        .read_to_end(&mut head)
+        .map_err(|e| format!("cannot read: {e}"))?;
+    if head.len() < 10 || !head.starts_with(b"\x93NUMPY") {
+        return Ok(head);
+    }
+    let (size, start) = match head[6] {
+        1 => (u64::from(u16::from_le_bytes([head[8], head[9]])), 10),
+        2 | 3 => {
+            let mut more = [0u8; 2];
+            r.read_exact(&mut more)
+                .map_err(|_| "truncated NPY header".to_string())?;
+            head.extend(more);
+            (
+                u64::from(u32::from_le_bytes([head[8], head[9], head[10], head[11]])),
+                12,
+            )
+        }
+        _ => return Ok(head),
+    };
+    if size > MAX_HEADER || start as u64 + size > len {
+        return Err(format!(
+            "the NPY header claims {size} bytes, more than the limit of {MAX_HEADER} bytes \
+             or the file's size ({len} bytes)"
+        ));
+    }
+    (&mut *r)
+        .take(size)
+        .read_to_end(&mut head)
+        .map_err(|e| format!("cannot read: {e}"))?;
+    let mut depth = 0usize;
+    for &b in &head[start..] {
+        match b {
+            b'{' | b'[' | b'(' => {
+                depth += 1;
+                if depth > MAX_HEADER_NESTING {
+                    return Err(format!(
+                        "the NPY header nests brackets more than {MAX_HEADER_NESTING} deep: not a \
+                         header numpy writes for a plain array"
+                    ));
+                }
+            }
+            b'}' | b']' | b')' => depth = depth.saturating_sub(1),
+            _ => {}
+        }
+    }
+    Ok(head)
 }
 
 /// Reorders Fortran-order data (first index fastest) into C order.

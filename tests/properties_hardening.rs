@@ -1,0 +1,102 @@
+//! Property tests of the classes of issue 14 (seeded, in `cargo test`):
+//! NPY headers with any shape, JSON counts of any size, and the library's
+//! flat-array constructors with any shapes never panic, and refuse what
+//! they cannot hold. The command line's readers are reached through the
+//! `fuzzing` feature (`sphspline::cli`), as the fuzz targets reach them.
+
+use proptest::prelude::*;
+use sphspline::cli::{curves, json::Doc, limits, npy};
+use sphspline::{AverageBatch, AverageParams, CurveBatch, InterpolationParams, Parametrization};
+
+/// An NPY v1 `<f8` file claiming `shape`, holding `data` bytes after the header.
+fn npy_bytes(shape: &[u64], data: usize) -> Vec<u8> {
+    let dims: Vec<String> = shape.iter().map(u64::to_string).collect();
+    let shape = match dims.len() {
+        1 => format!("({},)", dims[0]),
+        _ => format!("({})", dims.join(", ")),
+    };
+    let mut h = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {shape}, }}");
+    while (10 + h.len() + 1) % 64 != 0 {
+        h.push(' ');
+    }
+    h.push('\n');
+    let mut b = b"\x93NUMPY\x01\x00".to_vec();
+    b.extend((h.len() as u16).to_le_bytes());
+    b.extend(h.as_bytes());
+    b.extend(std::iter::repeat_n(0u8, data));
+    b
+}
+
+fn settings() -> curves::Settings {
+    curves::Settings {
+        samples: None,
+        degree: None,
+        latlon: false,
+        parametrization: Parametrization::Chordal,
+        interpolation: InterpolationParams::default(),
+        average: AverageParams::default(),
+    }
+}
+
+fn axis() -> impl Strategy<Value = u64> {
+    prop_oneof![0u64..6, any::<u64>(), (0u32..64).prop_map(|k| 1u64 << k)]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(256))]
+
+    /// Any claimed shape: read, or refused, never a panic or an allocation
+    /// beyond what the file holds.
+    #[test]
+    fn npy_any_shape(shape in prop::collection::vec(axis(), 1..4), extra in 0usize..64) {
+        let b = npy_bytes(&shape, extra);
+        match npy::read_from("p.npy", &b[..], b.len() as u64) {
+            Ok(a) => {
+                let n: u64 = shape.iter().product();
+                prop_assert_eq!(a.data.len() as u64, n);
+                prop_assert!(n * 8 <= b.len() as u64);
+                let _ = curves::npy_point_sets(&a, "p.npy", false);
+            }
+            Err(e) => prop_assert!(e.message.starts_with("p.npy: "), "{}", e.message),
+        }
+    }
+
+    /// Any "samples" and "degree" in the JSON: within the limits they are
+    /// taken, beyond them refused naming the limit.
+    #[test]
+    fn json_counts_any_size(samples in any::<u64>(), degree in any::<u64>()) {
+        let text = format!(
+            r#"{{"curves": [{{"control_points": [[1, 0, 0], [0, 1, 0], [0, 0, 1]],
+                "samples": {samples}, "degree": {degree}}}]}}"#
+        );
+        let doc = Doc::parse("c.json", text).unwrap();
+        let r = curves::parse_eval(&doc, &settings());
+        if degree > limits::MAX_DEGREE {
+            let e = r.unwrap_err();
+            prop_assert!(e.message.contains("more than the limit of degree"), "{}", e.message);
+        } else if samples > limits::MAX_SAMPLES {
+            let e = r.unwrap_err();
+            prop_assert!(e.message.contains("more than the limit of"), "{}", e.message);
+        } else if let Ok(jobs) = r {
+            prop_assert_eq!(curves::check_total_samples(&jobs).unwrap() as u64, samples);
+        }
+    }
+
+    /// Any shapes and degree against short arrays: an error, never a panic.
+    #[test]
+    fn curve_batch_any_shape(
+        m in axis(), n in axis(), dim in 0usize..6, degree in axis(),
+        len in 0usize..40, knots in prop::option::of(0usize..40), even in 0usize..5,
+    ) {
+        let (m, n, degree) = (m as usize, n as usize, degree as usize);
+        let values: Vec<f64> = (0..len).map(|i| (i as f64 * 0.7).sin()).collect();
+        let kv: Option<Vec<f64>> = knots.map(|k| (0..k).map(|i| i as f64).collect());
+        let r = CurveBatch::from_arrays(
+            &values, m, n, dim, degree, kv.as_deref(), sphspline::Samples::Even(even),
+        );
+        if let Ok(b) = r {
+            prop_assert_eq!(b.len(), m * even);
+        }
+        let _ = AverageBatch::from_arrays(&values, None, m, n, dim);
+    }
+}
