@@ -9,7 +9,7 @@ use sphspline::{
 };
 
 use super::args::{
-    AverageArgs, BackendArg, Cli, Command, CurveArgs, EngineArgs, EvalArgs, InfoArgs,
+    AverageArgs, BackendArg, Cli, Command, CurveArgs, EngineArgs, EvalArgs, FitArgs, InfoArgs,
     InterpolateArgs, ParametrizationArg, ReportFormat, ValidateArgs,
 };
 use super::averages;
@@ -18,6 +18,7 @@ use super::bench;
 use super::curves::{self, Job, Settings};
 use super::demo;
 use super::error::{CliError, CliResult};
+use super::fit as fitting;
 use super::json::{Doc, Out};
 use super::limits;
 use super::output::{self, Target};
@@ -29,6 +30,7 @@ pub fn run(cli: Cli) -> CliResult {
         Command::Average(a) => average(&a),
         Command::Eval(a) => eval(&a),
         Command::Interpolate(a) => interpolate_cmd(&a),
+        Command::Fit(a) => fit_cmd(&a),
         Command::Validate(a) => validate(&a),
         Command::Info(a) => info(&a),
         Command::Bench(a) => bench::run(&a),
@@ -259,6 +261,62 @@ fn interpolate_cmd(a: &InterpolateArgs) -> CliResult {
     )
 }
 
+fn fit_cmd(a: &FitArgs) -> CliResult {
+    let target = Target::resolve(&a.out)?;
+    check_curve_outputs(&target, a.curve.plot.as_deref())?;
+    let s = settings(&a.curve, &a.engine, a.parametrization, false)?;
+    let mut params = sphspline::FitParams {
+        parametrization: parametrization(a.parametrization),
+        ..Default::default()
+    };
+    params.average.algorithm = s.average.algorithm;
+    if let Some(t) = a.engine.tolerance {
+        params.step_tolerance = t;
+    }
+    if let Some(m) = a.engine.max_iterations {
+        params.max_iterations = usize::try_from(m).unwrap_or(usize::MAX);
+    }
+    let f = fitting::FitSettings {
+        control_points: a
+            .control_points
+            .map(|n| usize::try_from(n).unwrap_or(usize::MAX)),
+        smoothing: a.smoothing,
+        params,
+    };
+    let jobs = match &a.points {
+        Some(p) => fitting::from_npy(p, a.times.as_deref(), a.weights.as_deref(), &s, &f)?,
+        None => {
+            let (name, text) = output::read_input(a.input.as_deref())?;
+            fitting::parse_json(&Doc::parse(&name, text)?, &s, &f)?
+        }
+    };
+    // The tolerance and cap are the fit's, not the samples'.
+    let mut engine = a.engine.clone();
+    engine.tolerance = None;
+    engine.max_iterations = None;
+    let s = Settings {
+        average: AverageParams {
+            algorithm: s.average.algorithm,
+            ..AverageParams::default()
+        },
+        ..s
+    };
+    finish_curves(
+        &jobs,
+        &s,
+        &engine,
+        &target,
+        a.curve.plot.as_deref(),
+        "sphspline fit",
+    )?;
+    for (i, j) in jobs.iter().enumerate() {
+        if let Some(f) = &j.fit {
+            eprintln!("{}", f.summary(i));
+        }
+    }
+    Ok(())
+}
+
 /// What `validate` compares.
 enum Work {
     Curves(sphspline::CurveBatch),
@@ -378,6 +436,7 @@ fn validate(a: &ValidateArgs) -> CliResult {
         ReportFormat::Json => Out::Obj(vec![
             ("adapter", Out::Str(report.adapter.clone())),
             ("samples", Out::Int(report.samples as u64)),
+            ("cpu_decided", Out::Int(report.cpu_decided as u64)),
             ("max_error", Out::Num(report.max_error)),
             ("mean_error", Out::Num(report.mean_error)),
             (
@@ -413,6 +472,13 @@ fn report_text(r: &ValidationReport, worst: Option<&str>, allowed: f64, pass: bo
     let mut line = |k: &str, v: String| o.push_str(&format!("{k:<19} {v}\n"));
     line("adapter", r.adapter.clone());
     line("samples", r.samples.to_string());
+    line(
+        "cpu_decided",
+        format!(
+            "{} (left to the CPU by the GPU; not compared)",
+            r.cpu_decided
+        ),
+    );
     line(
         "max error",
         format!(

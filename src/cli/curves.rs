@@ -86,6 +86,8 @@ pub struct Job {
     pub samples: Samples,
     /// For interpolated curves, how they were found.
     pub interp: Option<Interp>,
+    /// For fitted curves, the data and how well the curve fits it.
+    pub fit: Option<super::fit::FitInfo>,
 }
 
 /// The flags that shape curves, resolved.
@@ -126,9 +128,9 @@ enum Spec {
 
 /// Fields of an output curve, accepted and ignored on input so that the
 /// output of `eval`/`interpolate` can be fed back to `eval`.
-const OUTPUT_CURVE_FIELDS: &[&str] = &["interpolated", "iterations", "residual"];
+const OUTPUT_CURVE_FIELDS: &[&str] = &["interpolated", "iterations", "residual", "data", "fit"];
 
-fn parse_parametrization(doc: &Doc, v: &Value, at: &str) -> CliResult<Parametrization> {
+pub fn parse_parametrization(doc: &Doc, v: &Value, at: &str) -> CliResult<Parametrization> {
     match v.as_str() {
         Some("uniform") => Ok(Parametrization::Uniform),
         Some("chordal") | Some("chord") | Some("chord_length") => Ok(Parametrization::Chordal),
@@ -146,7 +148,7 @@ fn parse_parametrization(doc: &Doc, v: &Value, at: &str) -> CliResult<Parametriz
 /// help of `eval`): per-curve `sample_params`, per-curve `samples` (a count,
 /// which `--samples` overrides), top-level `sample_params`, then
 /// `--samples`, top-level `samples`, or [`DEFAULT_SAMPLES`].
-fn parse_samples(
+pub fn parse_samples(
     doc: &Doc,
     curve: &serde_json::Map<String, Value>,
     top: &serde_json::Map<String, Value>,
@@ -195,7 +197,7 @@ fn parse_samples(
     ))
 }
 
-fn top_and_curves(doc: &Doc) -> CliResult<(&serde_json::Map<String, Value>, &Vec<Value>)> {
+pub fn top_and_curves(doc: &Doc) -> CliResult<(&serde_json::Map<String, Value>, &Vec<Value>)> {
     let top = doc.object(&doc.root, "")?;
     doc.check_fields(
         top,
@@ -209,7 +211,11 @@ fn top_and_curves(doc: &Doc) -> CliResult<(&serde_json::Map<String, Value>, &Vec
     Ok((top, doc.array(curves, "\"curves\"")?))
 }
 
-fn degree_of(doc: &Doc, m: &serde_json::Map<String, Value>, at: &str) -> CliResult<Option<usize>> {
+pub fn degree_of(
+    doc: &Doc,
+    m: &serde_json::Map<String, Value>,
+    at: &str,
+) -> CliResult<Option<usize>> {
     m.get("degree")
         .map(|v| {
             let here = join(at, "\"degree\"");
@@ -464,6 +470,17 @@ fn build(name: &str, aux: Option<&str>, specs: Vec<Spec>, s: &Settings) -> CliRe
 }
 
 fn build_one(name: &str, aux: Option<&str>, i: usize, spec: Spec, s: &Settings) -> CliResult<Job> {
+    let job = build_curve(name, aux, i, spec, s)?;
+    check_samples(name, i, job)
+}
+
+fn build_curve(
+    name: &str,
+    aux: Option<&str>,
+    i: usize,
+    spec: Spec,
+    s: &Settings,
+) -> CliResult<Job> {
     // Errors about the knots or the parameters name their own file.
     let file = |e: &Error| match (aux, e.root()) {
         (Some(a), Error::InvalidKnots(_) | Error::InvalidParams { .. }) => a,
@@ -509,6 +526,7 @@ fn build_one(name: &str, aux: Option<&str>, i: usize, spec: Spec, s: &Settings) 
                 curve,
                 samples,
                 interp: None,
+                fit: None,
             }
         }
         Spec::Interpolate {
@@ -539,9 +557,15 @@ fn build_one(name: &str, aux: Option<&str>, i: usize, spec: Spec, s: &Settings) 
                     iterations: r.iterations,
                     residual: r.residual,
                 }),
+                fit: None,
             }
         }
     };
+    Ok(job)
+}
+
+/// Checks explicit sample parameters against the curve's domain.
+pub fn check_samples(name: &str, i: usize, job: Job) -> CliResult<Job> {
     if let Samples::At(ts) = &job.samples {
         let (lo, hi) = job.curve.domain();
         for (j, &t) in ts.iter().enumerate() {
@@ -750,7 +774,7 @@ pub fn evaluate_all(
 }
 
 /// A point as written: `[lat, lon]` with `latlon`, else as is.
-fn out_point(p: &[f64], latlon: bool) -> Out {
+pub fn out_point(p: &[f64], latlon: bool) -> Out {
     if latlon && p.len() == 3 {
         Out::nums(&xyz_to_latlon(p))
     } else {
@@ -923,6 +947,9 @@ fn curve_tail(j: &Job, latlon: bool) -> Vec<(&'static str, Out)> {
         ));
         fields.push(("iterations", Out::Int(ip.iterations as u64)));
         fields.push(("residual", Out::Num(ip.residual)));
+    }
+    if let Some(f) = &j.fit {
+        fields.extend(f.json_fields(latlon));
     }
     fields
 }
@@ -1140,12 +1167,17 @@ pub fn plot_jobs(
         if let Some(ip) = &j.interp {
             c.interpolated = ip.points.iter().map(|p| [p[0], p[1], p[2]]).collect();
         }
+        if let Some(f) = &j.fit {
+            c.interpolated = f.plotted_points();
+        }
         panel.curves.push(c);
     }
     panel.auto_view();
     let mut file = AtomicFile::create(path)?;
     std::io::Write::write_all(file.writer(), Figure::single(panel).to_svg().as_bytes())
         .map_err(|e| CliError::write(&path.display().to_string(), &e))?;
+    // Written out now, so that a failure shows before the result is committed.
+    file.flush()?;
     let drawn = on_s2.len().min(MAX_PLOTTED);
     let mut line = format!(
         "wrote picture {} ({drawn} curve{} on S^2)",
