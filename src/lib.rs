@@ -56,7 +56,14 @@ pub mod random;
 /// the library only for the fuzz targets in `tests/fuzz/`. Not an API.
 #[cfg(feature = "fuzzing")]
 #[doc(hidden)]
-#[allow(missing_docs, dead_code)]
+// `cli/random.rs` is also `random` above (test-support); the CLI items
+// made public here are the binary's, whose lints are checked there.
+#[allow(
+    missing_docs,
+    dead_code,
+    clippy::duplicate_mod,
+    clippy::len_without_is_empty
+)]
 #[path = "cli/mod.rs"]
 pub mod cli;
 

@@ -1013,7 +1013,7 @@ impl JsonStream<'_> {
         }
         w.write_all(b"    {\n")?;
         for (k, v) in curve_head(j, self.latlon) {
-            write!(w, "      \"{k}\": {},\n", v.pretty_at(6, 6 + k.len() + 4))?;
+            writeln!(w, "      \"{k}\": {},", v.pretty_at(6, 6 + k.len() + 4))?;
         }
         w.write_all(b"      \"samples\": [\n")
     }

@@ -315,7 +315,8 @@ impl<'de> serde::de::Visitor<'de> for NoDuplicatesVisitor {
 /// The unit vector of `[lat, lon]` in degrees, or why it is not a place:
 /// a latitude outside `[-90, 90]` or a non-finite longitude.
 pub fn checked_latlon(lat: f64, lon: f64) -> Result<[f64; 3], String> {
-    if !(lat >= -90.0 && lat <= 90.0) {
+    // Also refuses NaN.
+    if !(-90.0..=90.0).contains(&lat) {
         return Err(format!("latitude {lat} lies outside [-90, 90] degrees"));
     }
     if !lon.is_finite() {

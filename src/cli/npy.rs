@@ -49,7 +49,7 @@ pub fn read(path: &Path) -> CliResult<Array> {
 /// anything is allocated.
 pub fn read_from<R: io::Read>(name: &str, mut r: R, len: u64) -> CliResult<Array> {
     let bad = |m: String| CliError::input(format!("{name}: {m}"));
-    let head = check_header(&mut r, len).map_err(|m| bad(m))?;
+    let head = check_header(&mut r, len).map_err(bad)?;
     let npy = NpyFile::new(io::Read::chain(io::Cursor::new(head), r))
         .map_err(|e| bad(format!("not a readable NPY file: {e}")))?;
     let order = npy.order();
@@ -75,7 +75,7 @@ pub fn read_from<R: io::Read>(name: &str, mut r: R, len: u64) -> CliResult<Array
              {MAX_NPY_VALUES} values per input (split the array)"
         )));
     }
-    let item = ts.size_field() as u64;
+    let item = ts.size_field();
     let stored: u64 = claimed.iter().product();
     let bytes = stored.saturating_mul(item);
     if bytes > len {
