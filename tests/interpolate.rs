@@ -592,7 +592,16 @@ fn antipodal_neighbours_are_ill_posed() {
                 for solver in SOLVERS {
                     let ctx = format!("S^{} {} points {kind:?} {solver:?}", dim - 1, pts.len());
                     match interpolate(&pts, &params(solver, kind)) {
-                        Err(e) => assert!(matches!(e.root(), Error::IllPosed { .. }), "{ctx}: {e:?}"),
+                        // The solver's iterates leave every open hemisphere
+                        // (named Infeasible), or the curve built from them
+                        // has a span without one.
+                        Err(e) => assert!(
+                            matches!(
+                                e.root(),
+                                Error::IllPosed { .. } | Error::Infeasible { left: true, .. }
+                            ),
+                            "{ctx}: {e:?}"
+                        ),
                         Ok(r) => panic!(
                             "{ctx}: an interpolant through antipodal neighbours was returned; eval(mid) = {:?}",
                             r.curve.eval(0.5 * (r.params[0] + r.params[1]))
@@ -808,6 +817,10 @@ fn miss_history(points: &[Vec<f64>], solver: Solver, degree: usize, iterations: 
                     assert_eq!(iterations, m);
                     residual
                 }
+                // Converged even to the unreachable tolerance: the miss is
+                // exactly zero (on S^1 one Newton step is exact and the
+                // sample solves start from the targets), below any floor.
+                Ok(it) if it.iterations <= m && it.residual <= 1e-300 => it.residual,
                 other => panic!("capped at {m} iterations: {other:?}"),
             }
         })

@@ -35,6 +35,8 @@ fn settings() -> curves::Settings {
         parametrization: Parametrization::Chordal,
         interpolation: InterpolationParams::default(),
         average: AverageParams::default(),
+        closed: false,
+        derivs: curves::Derivs::default(),
     }
 }
 

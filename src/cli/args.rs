@@ -87,6 +87,16 @@ pub enum AlgorithmArg {
     A2,
 }
 
+/// `--precision`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum PrecisionArg {
+    /// The GPU answers in f32 (about 2e-7 rad).
+    F32,
+    /// The GPU polishes its f32 answers in f64 (within 1e-15 rad of the
+    /// CPU); needs SHADER_F64 (else --backend gpu fails, auto uses the CPU).
+    F64,
+}
+
 /// `--parametrization`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum ParametrizationArg {
@@ -139,6 +149,10 @@ pub struct EngineArgs {
     /// solver).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     pub max_iterations: Option<u64>,
+    /// Arithmetic of the GPU's answers [default: f32]; the CPU always
+    /// computes in f64.
+    #[arg(long, value_enum)]
+    pub precision: Option<PrecisionArg>,
 }
 
 /// Where and how results are written.
@@ -213,6 +227,21 @@ pub struct CurveArgs {
     /// Draw the curves on S^2 to an SVG picture.
     #[arg(long, value_name = "FILE.svg")]
     pub plot: Option<PathBuf>,
+    /// Closed curves (loops: periodic B-splines, C^(k-1) across the seam)
+    /// where the input does not say ("closed" in JSON). For eval the knots
+    /// are then the n+1 knots of one period; for interpolate the params
+    /// number n+1, the last when the loop is back at the first point.
+    #[arg(long)]
+    pub closed: bool,
+    /// Derivatives written with each sample, as comma-separated orders:
+    /// 0 the point (always written), 1 the velocity s'(t), 2 the
+    /// acceleration s''(t), both in R^(d+1) (radians per unit of t, and
+    /// per unit of t squared), computed on the CPU in f64. JSON: fields
+    /// "velocity" and "acceleration"; CSV: columns v_x.. and a_x..; NPY:
+    /// columns after the point's, in that order [default: 0].
+    #[arg(long, value_name = "ORDERS", value_delimiter = ',',
+          value_parser = clap::value_parser!(u8).range(0..=2))]
+    pub derivatives: Vec<u8>,
 }
 
 /// `sphspline eval`.
@@ -333,6 +362,10 @@ pub struct ValidateArgs {
     /// offers a choice).
     #[arg(long, value_enum)]
     pub algorithm: Option<AlgorithmArg>,
+    /// Arithmetic of the GPU's answers [default: f32]; with f64, compare
+    /// with --max-error down to 1e-15.
+    #[arg(long, value_enum)]
+    pub precision: Option<PrecisionArg>,
     /// Report format.
     #[arg(long, value_enum, default_value_t = ReportFormat::Text)]
     pub format: ReportFormat,

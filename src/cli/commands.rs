@@ -38,7 +38,7 @@ pub fn run(cli: Cli) -> CliResult {
 }
 
 fn knobs(e: &EngineArgs) -> EngineKnobs {
-    EngineKnobs::new(e.algorithm, e.tolerance, e.max_iterations)
+    EngineKnobs::new(e.algorithm, e.tolerance, e.max_iterations).with_precision(e.precision)
 }
 
 fn average_params(e: &EngineArgs) -> AverageParams {
@@ -92,6 +92,11 @@ fn settings(
             .map(|k| limits::degree("--degree", k as u64))
             .transpose()?,
         latlon: c.latlon,
+        closed: c.closed,
+        derivs: curves::Derivs {
+            velocity: c.derivatives.contains(&1),
+            acceleration: c.derivatives.contains(&2),
+        },
         parametrization: parametrization(par),
         interpolation,
         average: if interpolating {
@@ -167,7 +172,7 @@ fn finish_curves(
     let picture = plot
         .map(|p| curves::plot_jobs(jobs, p, title))
         .transpose()?;
-    curves::write_jobs(jobs, &runner, &s.average, target, s.latlon)?;
+    curves::write_jobs(jobs, &runner, &s.average, target, s.latlon, s.derivs)?;
     if let Some((file, line)) = picture {
         if let Some(f) = file {
             f.commit()?;
@@ -329,12 +334,15 @@ fn validate(a: &ValidateArgs) -> CliResult {
         degree: a.degree,
         latlon: a.latlon,
         plot: None,
+        closed: false,
+        derivatives: Vec::new(),
     };
     let engine_args = EngineArgs {
         backend: BackendArg::Gpu,
         algorithm: a.algorithm,
         tolerance: None,
         max_iterations: None,
+        precision: a.precision,
     };
     let work = match &a.input {
         None => Work::Curves(demo::validation_batch()?),
@@ -387,7 +395,7 @@ fn validate(a: &ValidateArgs) -> CliResult {
     };
     let runner = Runner::new(
         BackendArg::Gpu,
-        &EngineKnobs::new(a.algorithm, None, None),
+        &EngineKnobs::new(a.algorithm, None, None).with_precision(a.precision),
         usize::MAX,
     )
     .map_err(|e| CliError::runtime(format!("validate needs a GPU, and there is none: {e}")))?;
@@ -512,8 +520,7 @@ fn report_text(r: &ValidationReport, worst: Option<&str>, allowed: f64, pass: bo
 }
 
 fn info(a: &InfoArgs) -> CliResult {
-    let instance =
-        wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+    let instance = sphspline::compute_instance();
     let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
     let engine = Engine::new(EngineSettings::default());
     let used = engine.as_ref().ok().and_then(|e| e.gpu_adapter_info());

@@ -11,8 +11,8 @@ use rayon::prelude::*;
 use serde_json::Value;
 
 use sphspline::{
-    interpolate, interpolate_at, AverageParams, BatchOutput, CurveBatch, Engine, Error,
-    InterpolationParams, Location, Parametrization, SphereBSpline, Status,
+    interpolate, interpolate_at, AverageParams, BatchOutput, CurveBatch, CurveDerivatives, Engine,
+    Error, InterpolationParams, Location, Parametrization, SphereBSpline, Status,
 };
 
 use super::backend::Runner;
@@ -105,6 +105,25 @@ pub struct Settings {
     pub interpolation: InterpolationParams,
     /// Parameters of averages computed on the CPU outside the batch.
     pub average: AverageParams,
+    /// `--closed`: curves that do not say are closed.
+    pub closed: bool,
+    /// `--derivatives`.
+    pub derivs: Derivs,
+}
+
+/// Which derivatives are written with each sample (`--derivatives`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Derivs {
+    /// `s'(t)`.
+    pub velocity: bool,
+    /// `s''(t)`.
+    pub acceleration: bool,
+}
+
+impl Derivs {
+    fn any(self) -> bool {
+        self.velocity || self.acceleration
+    }
 }
 
 /// A curve as read, before it is built.
@@ -115,6 +134,7 @@ enum Spec {
         explicit_degree: bool,
         knots: Option<Vec<f64>>,
         samples: Samples,
+        closed: bool,
     },
     Interpolate {
         points: Vec<Vec<f64>>,
@@ -123,7 +143,22 @@ enum Spec {
         parametrization: Parametrization,
         times: Option<Vec<f64>>,
         samples: Samples,
+        closed: bool,
     },
+}
+
+/// A curve's `"closed"` (a boolean), else `default` (`--closed`).
+fn closed_of(
+    doc: &Doc,
+    m: &serde_json::Map<String, Value>,
+    at: &str,
+    default: bool,
+) -> CliResult<bool> {
+    match m.get("closed") {
+        None => Ok(default),
+        Some(Value::Bool(b)) => Ok(*b),
+        Some(v) => Err(doc.err(at, format!("\"closed\" must be true or false, found {v}"))),
+    }
 }
 
 /// Fields of an output curve, accepted and ignored on input so that the
@@ -241,6 +276,7 @@ pub fn parse_eval(doc: &Doc, s: &Settings) -> CliResult<Vec<Job>> {
                 "knots",
                 "samples",
                 "sample_params",
+                "closed",
             ],
             OUTPUT_CURVE_FIELDS,
         )?;
@@ -259,6 +295,7 @@ pub fn parse_eval(doc: &Doc, s: &Settings) -> CliResult<Vec<Job>> {
             degree: degree.or(s.degree),
             knots,
             samples: parse_samples(doc, m, top, &at, s.samples)?,
+            closed: closed_of(doc, m, &at, s.closed)?,
         });
     }
     build(&doc.name, None, specs, s)
@@ -281,6 +318,7 @@ pub fn parse_interpolate(doc: &Doc, s: &Settings) -> CliResult<Vec<Job>> {
                 "degree",
                 "samples",
                 "sample_params",
+                "closed",
             ],
             &[],
         )?;
@@ -317,6 +355,7 @@ pub fn parse_interpolate(doc: &Doc, s: &Settings) -> CliResult<Vec<Job>> {
             parametrization,
             times,
             samples: parse_samples(doc, m, top, &at, s.samples)?,
+            closed: closed_of(doc, m, &at, s.closed)?,
         });
     }
     build(&doc.name, None, specs, s)
@@ -408,6 +447,7 @@ pub fn eval_from_npy(
             explicit_degree: s.degree.is_some(),
             knots: knots.as_ref().map(|k| k[i].clone()),
             samples: Samples::Even(s.samples.unwrap_or(DEFAULT_SAMPLES)),
+            closed: s.closed,
         })
         .collect();
     let kname = knots_path.map(|k| k.display().to_string());
@@ -434,7 +474,7 @@ pub fn interpolate_from_npy(
             &npy::read(t)?,
             &t.display().to_string(),
             sets.len(),
-            Some(n),
+            Some(n + usize::from(s.closed)),
             "parameters",
         )?),
         None => None,
@@ -449,6 +489,7 @@ pub fn interpolate_from_npy(
             parametrization: s.parametrization,
             times: times.as_ref().map(|t| t[i].clone()),
             samples: Samples::Even(s.samples.unwrap_or(DEFAULT_SAMPLES)),
+            closed: s.closed,
         })
         .collect();
     let tname = params_path.map(|t| t.display().to_string());
@@ -494,8 +535,24 @@ fn build_curve(
             explicit_degree,
             knots,
             samples,
+            closed,
         } => {
             let n = points.len();
+            if closed {
+                // A period's knots (n + 1 of them) say nothing of the degree.
+                let degree = degree.unwrap_or(3);
+                let degree = if explicit_degree {
+                    degree
+                } else {
+                    degree.min(n)
+                };
+                return Ok(Job {
+                    curve: SphereBSpline::closed(&points, degree, knots).map_err(lib)?,
+                    samples,
+                    interp: None,
+                    fit: None,
+                });
+            }
             let mut implied = None;
             let degree = match (degree, &knots) {
                 (Some(k), _) if explicit_degree => k,
@@ -536,10 +593,12 @@ fn build_curve(
             parametrization,
             times,
             samples,
+            closed,
         } => {
             let params = InterpolationParams {
                 degree,
                 parametrization,
+                closed,
                 ..s.interpolation.clone()
             };
             let r = match &times {
@@ -812,7 +871,13 @@ pub fn write_jobs(
     average: &AverageParams,
     target: &Target,
     latlon: bool,
+    derivs: Derivs,
 ) -> CliResult {
+    if latlon && derivs.any() {
+        return Err(CliError::input(
+            "--derivatives 1 or 2 writes vectors in R^(d+1): use it without --latlon",
+        ));
+    }
     if latlon {
         if let Some((i, j)) = jobs.iter().enumerate().find(|(_, j)| j.curve.dim() != 3) {
             return Err(CliError::input(format!(
@@ -823,23 +888,32 @@ pub fn write_jobs(
     }
     match target.format {
         Format::Json if total_samples(jobs) > STREAM_MIN => {
-            stream_json(jobs, runner, average, target, latlon)
+            stream_json(jobs, runner, average, target, latlon, derivs)
         }
         Format::Json => {
             let (backend, samples) = evaluate_all(jobs, runner, average)?;
-            target.write_text(&to_json(jobs, backend, &samples, latlon).to_text())
+            let d = derivatives_of(jobs, &samples, derivs)?;
+            target.write_text(
+                &to_json(jobs, backend, &samples, latlon, d.as_deref(), derivs).to_text(),
+            )
         }
         Format::Csv => {
             let dim = common_dim(jobs, "CSV")?;
             let mut out = target.open()?;
             let name = out.name();
             let werr = |e: std::io::Error| CliError::write(&name, &e);
-            writeln!(
-                out.writer(),
-                "curve,t,{}",
-                coord_names(dim, latlon).join(",")
-            )
-            .map_err(werr)?;
+            let names = coord_names(dim, latlon);
+            let mut header = format!("curve,t,{}", names.join(","));
+            for (on, prefix) in [(derivs.velocity, "v_"), (derivs.acceleration, "a_")] {
+                if on {
+                    for n in &names {
+                        header.push(',');
+                        header.push_str(prefix);
+                        header.push_str(n);
+                    }
+                }
+            }
+            writeln!(out.writer(), "{header}").map_err(werr)?;
             evaluate_stream(jobs, runner, average, &mut |c, t, p| {
                 let w = out.writer();
                 write!(w, "{c},{}", super::json::fmt_f64(t)).map_err(werr)?;
@@ -853,6 +927,12 @@ pub fn write_jobs(
                 for &x in xs {
                     write!(w, ",{}", super::json::fmt_f64(x)).map_err(werr)?;
                 }
+                if derivs.any() {
+                    let d = sample_derivatives(jobs, c, t)?;
+                    for x in derivative_columns(&d, derivs) {
+                        write!(w, ",{}", super::json::fmt_f64(x)).map_err(werr)?;
+                    }
+                }
                 w.write_all(b"\n").map_err(werr)
             })?;
             out.finish()
@@ -860,7 +940,7 @@ pub fn write_jobs(
         Format::Npy => {
             let dim = common_dim(jobs, "NPY")?;
             let path = target.path.as_ref().expect("NPY output has a path");
-            write_npy(jobs, runner, average, path, dim, latlon)
+            write_npy(jobs, runner, average, path, dim, latlon, derivs)
         }
     }
 }
@@ -875,9 +955,11 @@ fn write_npy(
     path: &std::path::Path,
     dim: usize,
     latlon: bool,
+    derivs: Derivs,
 ) -> CliResult {
     let total = total_samples(jobs);
-    let cols = if latlon { 2 } else { dim };
+    let per = 1 + usize::from(derivs.velocity) + usize::from(derivs.acceleration);
+    let cols = if latlon { 2 } else { dim * per };
     let side = npy::companion_path(path);
     let mut points_file = AtomicFile::create(path)?;
     let mut params_file = AtomicFile::create(&side)?;
@@ -894,6 +976,14 @@ fn write_npy(
                 pw.extend(p.iter().copied())
             };
             r.map_err(|e| CliError::write(&pname, &e))?;
+            if derivs.any() {
+                let d = jobs[c]
+                    .curve
+                    .derivatives(t)
+                    .map_err(|e| CliError::from_lib("", &e.at(Location::Curve { index: c })))?;
+                pw.extend(derivative_columns(&d, derivs))
+                    .map_err(|e| CliError::write(&pname, &e))?;
+            }
             sw.extend([t, c as f64])
                 .map_err(|e| CliError::write(&sname, &e))
         })?;
@@ -903,29 +993,116 @@ fn write_npy(
     output::commit_all(vec![points_file, params_file])
 }
 
-/// The fields of an output curve before its samples.
+/// The derivatives of every sample (computed on the CPU in `f64`, in
+/// parallel), when any are wanted.
+fn derivatives_of(
+    jobs: &[Job],
+    samples: &[CurveSamples],
+    derivs: Derivs,
+) -> CliResult<Option<Vec<Vec<CurveDerivatives>>>> {
+    if !derivs.any() {
+        return Ok(None);
+    }
+    let all: CliResult<Vec<Vec<CurveDerivatives>>> = jobs
+        .par_iter()
+        .zip(samples)
+        .enumerate()
+        .map(|(c, (j, rows))| {
+            rows.iter()
+                .enumerate()
+                .map(|(k, (t, _))| {
+                    j.curve.derivatives(*t).map_err(|e| {
+                        CliError::from_lib(
+                            "",
+                            &e.at(Location::Sample {
+                                index: k,
+                                t: Some(*t),
+                            })
+                            .at(Location::Curve { index: c }),
+                        )
+                    })
+                })
+                .collect()
+        })
+        .collect();
+    all.map(Some)
+}
+
+/// The velocity and/or acceleration coordinates, in that order.
+fn derivative_columns(d: &CurveDerivatives, derivs: Derivs) -> Vec<f64> {
+    let mut out = Vec::new();
+    if derivs.velocity {
+        out.extend_from_slice(&d.velocity);
+    }
+    if derivs.acceleration {
+        out.extend_from_slice(&d.acceleration);
+    }
+    out
+}
+
+/// The derivatives of sample `t` of curve `c` (CPU, `f64`).
+fn sample_derivatives(jobs: &[Job], c: usize, t: f64) -> CliResult<CurveDerivatives> {
+    jobs[c]
+        .curve
+        .derivatives(t)
+        .map_err(|e| CliError::from_lib("", &e.at(Location::Curve { index: c })))
+}
+
+/// The fields of an output curve before its samples. A closed curve is
+/// written as it is read: its n distinct control points and the n + 1
+/// knots of one period.
 fn curve_head(j: &Job, latlon: bool) -> Vec<(&'static str, Out)> {
-    vec![
-        ("degree", Out::Int(j.curve.degree() as u64)),
-        ("knots", Out::nums(j.curve.knots().knots())),
+    let k = j.curve.degree();
+    let (knots, cps): (&[f64], Vec<Out>) = if j.curve.is_closed() {
+        let n = j.curve.len() - k;
         (
-            "control_points",
-            Out::Arr(
-                j.curve
-                    .control_points()
-                    .map(|p| out_point(p, latlon))
-                    .collect(),
-            ),
-        ),
-    ]
+            &j.curve.knots().knots()[k..=n + k],
+            j.curve
+                .control_points()
+                .take(n)
+                .map(|p| out_point(p, latlon))
+                .collect(),
+        )
+    } else {
+        (
+            j.curve.knots().knots(),
+            j.curve
+                .control_points()
+                .map(|p| out_point(p, latlon))
+                .collect(),
+        )
+    };
+    let mut fields = vec![("degree", Out::Int(k as u64))];
+    if j.curve.is_closed() {
+        fields.push(("closed", Out::Bool(true)));
+    }
+    fields.push(("knots", Out::nums(knots)));
+    fields.push(("control_points", Out::Arr(cps)));
+    fields
 }
 
-/// One output sample.
-fn sample_out(t: f64, p: &[f64], latlon: bool) -> Out {
-    Out::Obj(vec![("t", Out::Num(t)), ("point", out_point(p, latlon))])
+/// One output sample, with its derivatives when wanted.
+fn sample_out(
+    t: f64,
+    p: &[f64],
+    latlon: bool,
+    d: Option<&CurveDerivatives>,
+    derivs: Derivs,
+) -> Out {
+    let mut o = vec![("t", Out::Num(t)), ("point", out_point(p, latlon))];
+    if let Some(d) = d {
+        if derivs.velocity {
+            o.push(("velocity", Out::nums(&d.velocity)));
+        }
+        if derivs.acceleration {
+            o.push(("acceleration", Out::nums(&d.acceleration)));
+        }
+    }
+    Out::Obj(o)
 }
 
-/// The fields of an output curve after its samples (interpolated curves).
+/// The fields of an output curve after its samples (interpolated and
+/// fitted curves).
 fn curve_tail(j: &Job, latlon: bool) -> Vec<(&'static str, Out)> {
     let mut fields = Vec::new();
     if let Some(ip) = &j.interp {
@@ -954,14 +1131,21 @@ fn curve_tail(j: &Job, latlon: bool) -> Vec<(&'static str, Out)> {
     fields
 }
 
-/// One output curve with its samples.
-fn curve_out(j: &Job, rows: &[(f64, Vec<f64>)], latlon: bool) -> Out {
+/// One output curve with its samples (and their derivatives, `ds`).
+fn curve_out(
+    j: &Job,
+    rows: &[(f64, Vec<f64>)],
+    latlon: bool,
+    ds: Option<&[CurveDerivatives]>,
+    derivs: Derivs,
+) -> Out {
     let mut fields = curve_head(j, latlon);
     fields.push((
         "samples",
         Out::Arr(
             rows.iter()
-                .map(|(t, p)| sample_out(*t, p, latlon))
+                .enumerate()
+                .map(|(s, (t, p))| sample_out(*t, p, latlon, ds.map(|d| &d[s]), derivs))
                 .collect(),
         ),
     ));
@@ -969,12 +1153,21 @@ fn curve_out(j: &Job, rows: &[(f64, Vec<f64>)], latlon: bool) -> Out {
     Out::Obj(fields)
 }
 
-/// The JSON output of `eval` and `interpolate`.
-pub fn to_json(jobs: &[Job], backend: &str, samples: &[CurveSamples], latlon: bool) -> Out {
+/// The JSON output of `eval` and `interpolate` (`derivatives`, when given,
+/// the derivatives of each sample).
+pub fn to_json(
+    jobs: &[Job],
+    backend: &str,
+    samples: &[CurveSamples],
+    latlon: bool,
+    derivatives: Option<&[Vec<CurveDerivatives>]>,
+    derivs: Derivs,
+) -> Out {
     let curves = jobs
         .iter()
         .zip(samples)
-        .map(|(j, rows)| curve_out(j, rows, latlon))
+        .enumerate()
+        .map(|(c, (j, rows))| curve_out(j, rows, latlon, derivatives.map(|d| &d[c][..]), derivs))
         .collect();
     Out::Obj(vec![
         ("backend", Out::Str(backend.to_string())),
@@ -1001,12 +1194,15 @@ struct JsonStream<'a> {
     next: usize,
     k: usize,
     buf: CurveSamples,
+    derivs: Derivs,
+    dbuf: Vec<CurveDerivatives>,
 }
 
 impl JsonStream<'_> {
     fn begin(&mut self, c: usize, w: &mut dyn std::io::Write) -> std::io::Result<()> {
         self.k = 0;
         self.buf.clear();
+        self.dbuf.clear();
         let j = &self.jobs[c];
         if j.samples.len() <= CURVE_IN_MEMORY {
             return Ok(());
@@ -1023,6 +1219,7 @@ impl JsonStream<'_> {
         c: usize,
         t: f64,
         p: &[f64],
+        d: Option<CurveDerivatives>,
         w: &mut dyn std::io::Write,
     ) -> std::io::Result<()> {
         while self.open != Some(c) {
@@ -1037,12 +1234,13 @@ impl JsonStream<'_> {
         let n = self.jobs[c].samples.len();
         if n <= CURVE_IN_MEMORY {
             self.buf.push((t, p.to_vec()));
+            self.dbuf.extend(d);
         } else {
             let sep = if self.k + 1 < n { ",\n" } else { "\n" };
             write!(
                 w,
                 "        {}{sep}",
-                sample_out(t, p, self.latlon).pretty_at(8, 8)
+                sample_out(t, p, self.latlon, d.as_ref(), self.derivs).pretty_at(8, 8)
             )?;
         }
         self.k += 1;
@@ -1052,7 +1250,8 @@ impl JsonStream<'_> {
     fn end(&mut self, c: usize, w: &mut dyn std::io::Write) -> std::io::Result<()> {
         let j = &self.jobs[c];
         if j.samples.len() <= CURVE_IN_MEMORY {
-            let text = curve_out(j, &self.buf, self.latlon).pretty_at(4, 4);
+            let ds = self.derivs.any().then_some(&self.dbuf[..]);
+            let text = curve_out(j, &self.buf, self.latlon, ds, self.derivs).pretty_at(4, 4);
             write!(w, "    {text}")?;
         } else {
             w.write_all(b"      ]")?;
@@ -1089,6 +1288,7 @@ fn stream_json(
     average: &AverageParams,
     target: &Target,
     latlon: bool,
+    derivs: Derivs,
 ) -> CliResult {
     let mut out = target.open()?;
     let name = out.name();
@@ -1110,13 +1310,20 @@ fn stream_json(
         next: 0,
         k: 0,
         buf: Vec::new(),
+        derivs,
+        dbuf: Vec::new(),
     };
     evaluate_stream(jobs, runner, average, &mut |c, t, p| {
         if !started {
             header(out.writer()).map_err(werr)?;
             started = true;
         }
-        s.sample(c, t, p, out.writer()).map_err(werr)
+        let d = if derivs.any() {
+            Some(sample_derivatives(jobs, c, t)?)
+        } else {
+            None
+        };
+        s.sample(c, t, p, d, out.writer()).map_err(werr)
     })?;
     if !started {
         header(out.writer()).map_err(werr)?;
@@ -1205,6 +1412,8 @@ mod tests {
             parametrization: Parametrization::Chordal,
             interpolation: InterpolationParams::default(),
             average: AverageParams::default(),
+            closed: false,
+            derivs: Derivs::default(),
         }
     }
 
@@ -1232,7 +1441,12 @@ mod tests {
             };
             let avg = AverageParams::default();
             let (backend, samples) = evaluate_all(&jobs, &runner, &avg).unwrap();
-            let whole = to_json(&jobs, backend, &samples, false).to_text();
+            let derivs = Derivs {
+                velocity: true,
+                acceleration: false,
+            };
+            let ds = derivatives_of(&jobs, &samples, derivs).unwrap();
+            let whole = to_json(&jobs, backend, &samples, false, ds.as_deref(), derivs).to_text();
             let mut out: Vec<u8> = Vec::new();
             write!(
                 out,
@@ -1247,9 +1461,12 @@ mod tests {
                 next: 0,
                 k: 0,
                 buf: Vec::new(),
+                derivs,
+                dbuf: Vec::new(),
             };
             evaluate_stream(&jobs, &runner, &avg, &mut |c, t, p| {
-                s.sample(c, t, p, &mut out).unwrap();
+                let d = sample_derivatives(&jobs, c, t).ok();
+                s.sample(c, t, p, d, &mut out).unwrap();
                 Ok(())
             })
             .unwrap();

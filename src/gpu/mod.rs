@@ -34,7 +34,13 @@
 //!   [`GpuEvenBlock`] per [`EVEN_BLOCK`] samples, so a step or none; explicit
 //!   pairs: binary search), the parameter (from the sample index, never
 //!   uploaded), the `degree + 1` Cox-de Boor weights, then the average;
-//! - `average.wgsl`: per point set, the average.
+//! - `average.wgsl`: per point set, the average;
+//! - `math64.wgsl`, `polish.wgsl` ([`Precision::F64`]): the crate's own
+//!   `f64` `atan2`, `sin`, `cos`, and a second pass in the same submission
+//!   that takes each converged `f32` answer through `f64` Newton steps over
+//!   the sample's support (basis weights computed on the host with the CPU's
+//!   `find_span`/`basis_funs`), to the CPU's stopping rule; what it cannot
+//!   finish goes to the CPU. Needs `SHADER_F64`.
 //!
 //! # Pipelines
 //! Each kernel is compiled per pipeline-overridable constants: `NEWTON`
@@ -69,7 +75,16 @@
 //! 16 control points up to 90 degrees apart, random clamped and unclamped
 //! knots), and with control points up to 160 degrees apart `2.3e-7` rad with
 //! A2 (`5.9e-7` with A1, whose error is about `tolerance / lambda_min(H)`);
-//! the floor is the rounding of the inputs to `f32`.
+//! the floor is the rounding of the inputs to `f32`. With
+//! [`Precision::F64`], at most `5.0e-16` rad from the CPU on curves and
+//! averages with spreads to 90 degrees and clusters down to `1e-8` rad
+//! (tests/gpu.rs, `gpu_f64_precision_matches_cpu_to_1e_15`).
+//!
+//! Inputs the `f32` kernels cannot represent (knots beyond the `f32` range
+//! or not resolved by their `(hi, lo)` pairs, explicit parameters likewise
+//! against their span) are refused
+//! ([`check_representable`]); [`Backend::Auto`](crate::Backend::Auto) hands
+//! such batches to the CPU.
 
 use std::sync::{mpsc, Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -84,6 +99,7 @@ use crate::batch::{
 use crate::chunking::{check_input, plan_chunks, Chunk, ChunkLimits};
 use crate::cpu::{self, CpuParams};
 use crate::error::{Error, Result};
+use crate::settings::Precision;
 
 mod device;
 mod dispatch;
@@ -93,11 +109,17 @@ mod prepare;
 
 // Used by the tests and `test-support`; unused in the library itself.
 #[allow(unused_imports)]
-pub use device::enumerate_adapters;
+pub use device::{compute_instance, enumerate_adapters};
 #[allow(unused_imports)]
-pub use kernels::{shader_sources, AVERAGE_SHADER, CURVE_SHADER, MATH_SHADER};
+pub use kernels::{
+    f64_shader_sources, kernel_bindings, BindingKind, shader_sources, AVERAGE_SHADER, CURVE_SHADER, MATH64_SHADER, MATH_SHADER,
+    POLISH_SHADER,
+};
 pub use layout::*;
-pub use prepare::{even_blocks, prepare_curves};
+#[allow(unused_imports)]
+pub use prepare::{
+    check_representable, even_blocks, prepare_curves, KNOT_RESOLUTION,
+};
 #[allow(unused_imports)]
 use device::*;
 #[allow(unused_imports)]
@@ -139,6 +161,29 @@ pub const FLAG_NEWTON: u32 = 1;
 /// `3e-8` buy nothing measurable.
 pub const DEFAULT_GPU_TOLERANCE: f32 = 1e-7;
 
+/// Smallest Cholesky pivot the `f32` kernels accept before falling back to
+/// an A1 step (the CPU's `f64` solver uses `1e-12`; see `MIN_PIVOT` in
+/// `shaders/sphere.wgsl` for why they differ). WGSL twin: `MIN_PIVOT`.
+pub const MIN_PIVOT_F32: f32 = 1e-6;
+
+/// Cheap hemisphere test margin of the kernels (`q0 . p > margin` for every
+/// point of non-zero weight decides the sample on the GPU). WGSL twin:
+/// `HEMISPHERE_MARGIN` in `shaders/sphere.wgsl`.
+pub const HEMISPHERE_MARGIN: f32 = 1e-3;
+
+/// The `f32` rounding floor of the residual below which a stalled step
+/// counts as converged. WGSL twin: `F32_RESIDUAL_FLOOR`.
+pub const F32_RESIDUAL_FLOOR: f32 = 1e-6;
+
+/// Most `f64` Newton steps the polish takes (Precision::F64) before
+/// handing the sample to the CPU. WGSL twin: `POLISH_MAX_STEPS` in
+/// `shaders/polish.wgsl`.
+pub const POLISH_MAX_STEPS: u32 = 4;
+
+/// Longest `f64` polish step (radians); a longer one hands the sample to the
+/// CPU. WGSL twin: `POLISH_MAX_STEP`.
+pub const POLISH_MAX_STEP: f64 = 1e-3;
+
 /// Default iteration cap of the GPU kernels.
 pub const DEFAULT_GPU_MAX_ITERATIONS: u32 = 256;
 
@@ -157,6 +202,11 @@ pub struct GpuParams {
     pub max_iterations: u32,
     /// Stop when `|sum_i w_i log_q(p_i)| <= tolerance` (radians, positive).
     pub tolerance: f32,
+    /// [`Precision::F64`]: polish every converged answer in `f64`
+    /// (`shaders/polish.wgsl`; needs `SHADER_F64`).
+    pub precision: Precision,
+    /// The polish's tolerance (the CPU's, radians, positive).
+    pub tolerance_f64: f64,
 }
 
 impl Default for GpuParams {
@@ -164,6 +214,8 @@ impl Default for GpuParams {
         GpuParams {
             max_iterations: DEFAULT_GPU_MAX_ITERATIONS,
             tolerance: DEFAULT_GPU_TOLERANCE,
+            precision: Precision::F32,
+            tolerance_f64: crate::average::DEFAULT_TOLERANCE,
         }
     }
 }
@@ -181,6 +233,12 @@ impl GpuParams {
                 "GPU max_iterations must be at least 1".into(),
             ));
         }
+        if !(self.tolerance_f64.is_finite() && self.tolerance_f64 > 0.0) {
+            return Err(Error::InvalidParameter(format!(
+                "GPU f64 tolerance must be a positive finite number, got {}",
+                self.tolerance_f64
+            )));
+        }
         Ok(())
     }
 
@@ -189,6 +247,7 @@ impl GpuParams {
     fn cpu(&self) -> CpuParams {
         CpuParams {
             max_iterations: self.max_iterations as usize,
+            tolerance: self.tolerance_f64,
             ..CpuParams::default()
         }
     }
@@ -208,6 +267,11 @@ pub struct GpuTimings {
     pub readback: Duration,
     /// Number of chunks.
     pub chunks: usize,
+    /// The compute passes as the device's own clock measured them
+    /// (timestamp queries around each pass, the f64 polish included),
+    /// summed over chunks: compute alone, without submission, waiting or
+    /// transfers. `None` where the adapter lacks `TIMESTAMP_QUERY`.
+    pub device_compute: Option<Duration>,
 }
 
 /// What the device's callbacks have reported (they may run on any thread).
@@ -252,6 +316,10 @@ struct Io {
     output: wgpu::Buffer,
     staging: wgpu::Buffer,
     params: wgpu::Buffer,
+    /// Where the device has `TIMESTAMP_QUERY`: four timestamps (begin and
+    /// end of the f32 pass and of the polish pass), their resolve buffer and
+    /// its staging buffer.
+    timestamps: Option<(wgpu::QuerySet, wgpu::Buffer, wgpu::Buffer)>,
 }
 
 /// The GPU batch engine. See the module docs.
@@ -265,6 +333,8 @@ pub struct GpuEngine {
     queue: wgpu::Queue,
     curve: Kernel,
     average: Kernel,
+    /// The `f64` polish, when the device has `SHADER_F64`.
+    polish: Option<Kernel>,
     chunk_limits: ChunkLimits,
     algorithm: Algorithm,
     poison: bool,
@@ -376,21 +446,72 @@ mod tests {
         ));
     }
 
+    /// Issue 14 item 6: what the f32 kernels cannot represent is refused
+    /// with the curve, the knot (or pair) and the reason.
+    #[test]
+    fn check_representable_refuses_what_f32_cannot_hold() {
+        let pts: Vec<[f64; 3]> = (0..4).map(|i| [1.0, i as f64 * 0.3, 0.1]).collect();
+        let batch = |knots: &[f64], pairs: &[f64]| {
+            let mut b = CurveBatch::new();
+            b.push_curve(&pts, 2, Some(knots.to_vec()), 9).unwrap();
+            for &t in pairs {
+                b.push_sample(0, t).unwrap();
+            }
+            b
+        };
+        // Ordinary knots, also scaled: fine.
+        for s in [1.0, 1e-20, 1e6, 1e30] {
+            let k: Vec<f64> = [0.0, 0.0, 0.0, 0.5, 1.0, 1.0, 1.0].iter().map(|u| u * s).collect();
+            assert!(check_representable(&batch(&k, &[0.3 * s])).is_ok(), "scale {s}");
+        }
+        // Beyond the f32 range (the issue's 1e39: samples 0.14 rad off).
+        let k = [1e39, 1e39, 1e39, 1.5e39, 2e39, 2e39, 2e39];
+        let e = check_representable(&batch(&k, &[])).unwrap_err().to_string();
+        assert!(e.contains("curve 0, knot 0") && e.contains("f32 range"), "{e}");
+        // In range but not resolved: spans of 0.1 at 1e12 (the (hi, lo)
+        // pair carries about 48 bits: 1e12 * 2^-48 = 3.6e-3, a few percent
+        // of a span).
+        let k = [1e12, 1e12, 1e12, 1e12 + 0.1, 1e12 + 0.2, 1e12 + 0.2, 1e12 + 0.2];
+        let e = check_representable(&batch(&k, &[])).unwrap_err().to_string();
+        assert!(e.contains("not resolved"), "{e}");
+        // ...while 1e3 + spans of 1 is (2^-48 * 1e3 << 2^-24).
+        let k = [1e3, 1e3, 1e3, 1e3 + 1.0, 1e3 + 2.0, 1e3 + 2.0, 1e3 + 2.0];
+        assert!(check_representable(&batch(&k, &[1e3 + 0.5])).is_ok());
+        // Pairs are (hi, lo) pairs too: 1e6 + 0.005 on spans of 0.01 is
+        // resolved; 1e12 + 0.3 on integer knots (exact as pairs) is not.
+        let k = [1e6, 1e6, 1e6, 1e6 + 0.01, 1e6 + 0.02, 1e6 + 0.02, 1e6 + 0.02];
+        assert!(check_representable(&batch(&k, &[1e6 + 0.005])).is_ok());
+        let k = [1e12, 1e12, 1e12, 1e12 + 1.0, 1e12 + 2.0, 1e12 + 2.0, 1e12 + 2.0];
+        assert!(check_representable(&batch(&k, &[])).is_ok());
+        let e = check_representable(&batch(&k, &[1e12 + 0.3]))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("sample pair 0") && e.contains("not resolved"), "{e}");
+        // prepare_curves, which every GPU evaluation runs, refuses alike.
+        let k = [1e39, 1e39, 1e39, 1.5e39, 2e39, 2e39, 2e39];
+        assert!(prepare_curves(&batch(&k, &[])).is_err());
+    }
+
     #[test]
     fn gpu_params_check() {
         assert!(GpuParams::default().check().is_ok());
+        let d = GpuParams::default();
         for p in [
             GpuParams {
                 max_iterations: 0,
-                tolerance: 1e-7,
+                ..d
             },
             GpuParams {
-                max_iterations: 5,
                 tolerance: 0.0,
+                ..d
             },
             GpuParams {
-                max_iterations: 5,
                 tolerance: f32::NAN,
+                ..d
+            },
+            GpuParams {
+                tolerance_f64: -1.0,
+                ..d
             },
         ] {
             assert!(matches!(p.check(), Err(Error::InvalidParameter(_))));

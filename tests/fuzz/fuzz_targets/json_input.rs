@@ -28,6 +28,11 @@ fuzz_target!(|data: &[u8]| {
         parametrization: Parametrization::Chordal,
         interpolation,
         average: AverageParams::default(),
+        closed: flags & 8 != 0,
+        derivs: curves::Derivs {
+            velocity: flags & 16 != 0,
+            acceleration: false,
+        },
     };
     let _ = averages::parse_json(&doc, latlon);
     if let Ok(jobs) = curves::parse_eval(&doc, &s) {
