@@ -52,6 +52,21 @@ pub mod sphere;
 #[path = "cli/random.rs"]
 pub mod random;
 
+/// The command line's modules (formats, parsers, writers), compiled into
+/// the library only for the fuzz targets in `tests/fuzz/`. Not an API.
+#[cfg(feature = "fuzzing")]
+#[doc(hidden)]
+// `cli/random.rs` is also `random` above (test-support); the CLI items
+// made public here are the binary's, whose lints are checked there.
+#[allow(
+    missing_docs,
+    dead_code,
+    clippy::duplicate_mod,
+    clippy::len_without_is_empty
+)]
+#[path = "cli/mod.rs"]
+pub mod cli;
+
 pub use arrays::Samples;
 pub use average::{
     average, weighted_average, Algorithm, Average, AverageParams, DEFAULT_MAX_ITERATIONS,

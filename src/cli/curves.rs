@@ -18,6 +18,7 @@ use sphspline::{
 use super::backend::Runner;
 use super::error::{CliError, CliResult};
 use super::json::{join, xyz_to_latlon, Doc, Out};
+use super::limits;
 use super::npy::{self, Array};
 use super::output::{self, AtomicFile, Format, Target};
 use super::plot::{Figure, Panel, PlotCurve, DEFAULT_PLOT_SAMPLES};
@@ -199,7 +200,14 @@ pub fn parse_samples(
     let count_of = |m: &serde_json::Map<String, Value>, at: &str| -> CliResult<Option<usize>> {
         match m.get("samples") {
             None | Some(Value::Array(_)) => Ok(None),
-            Some(v) => Ok(Some(doc.count(v, &join(at, "\"samples\""))?)),
+            Some(v) => {
+                let here = join(at, "\"samples\"");
+                let n = doc.count(v, &here)?;
+                Ok(Some(limits::samples(
+                    &format!("{}: {here}", doc.name),
+                    n as u64,
+                )?))
+            }
         }
     };
     for (m, here) in [(curve, at), (top, "")] {
@@ -244,7 +252,11 @@ pub fn degree_of(
     at: &str,
 ) -> CliResult<Option<usize>> {
     m.get("degree")
-        .map(|v| doc.count(v, &join(at, "\"degree\"")))
+        .map(|v| {
+            let here = join(at, "\"degree\"");
+            let k = doc.count(v, &here)?;
+            limits::degree(&format!("{}: {here}", doc.name), k as u64)
+        })
         .transpose()
 }
 
@@ -286,7 +298,7 @@ pub fn parse_eval(doc: &Doc, s: &Settings) -> CliResult<Vec<Job>> {
             closed: closed_of(doc, m, &at, s.closed)?,
         });
     }
-    build(&doc.name, specs, s)
+    build(&doc.name, None, specs, s)
 }
 
 /// Reads `interpolate` input.
@@ -346,7 +358,7 @@ pub fn parse_interpolate(doc: &Doc, s: &Settings) -> CliResult<Vec<Job>> {
             closed: closed_of(doc, m, &at, s.closed)?,
         });
     }
-    build(&doc.name, specs, s)
+    build(&doc.name, None, specs, s)
 }
 
 /// Splits an NPY array of shape `[m, n, d]` into `m` lists of `n` points
@@ -369,7 +381,9 @@ pub fn npy_point_sets(a: &Array, name: &str, latlon: bool) -> CliResult<Vec<Vec<
         for p in 0..n {
             let x = &a.data[(s * n + p) * d..(s * n + p + 1) * d];
             set.push(if latlon {
-                super::json::latlon_to_xyz(x[0], x[1]).to_vec()
+                super::json::checked_latlon(x[0], x[1])
+                    .map_err(|e| CliError::input(format!("{name}: set {s}, point {p}: {e}")))?
+                    .to_vec()
             } else {
                 x.to_vec()
             });
@@ -436,7 +450,8 @@ pub fn eval_from_npy(
             closed: s.closed,
         })
         .collect();
-    build(&name, specs, s)
+    let kname = knots_path.map(|k| k.display().to_string());
+    build(&name, kname.as_deref(), specs, s)
 }
 
 /// `interpolate --points P.npy [--params T.npy]`.
@@ -477,27 +492,42 @@ pub fn interpolate_from_npy(
             closed: s.closed,
         })
         .collect();
-    build(&name, specs, s)
+    let tname = params_path.map(|t| t.display().to_string());
+    build(&name, tname.as_deref(), specs, s)
 }
 
 /// Builds and checks every curve, in parallel; the error reported is that of
 /// the first bad curve.
-fn build(name: &str, specs: Vec<Spec>, s: &Settings) -> CliResult<Vec<Job>> {
+///
+/// `aux` names the file of the knots (`eval`) or the parameters
+/// (`interpolate`) when they came from one, for the errors about them.
+fn build(name: &str, aux: Option<&str>, specs: Vec<Spec>, s: &Settings) -> CliResult<Vec<Job>> {
     let results: Vec<CliResult<Job>> = specs
         .into_par_iter()
         .enumerate()
-        .map(|(i, spec)| build_one(name, i, spec, s))
+        .map(|(i, spec)| build_one(name, aux, i, spec, s))
         .collect();
     results.into_iter().collect()
 }
 
-fn build_one(name: &str, i: usize, spec: Spec, s: &Settings) -> CliResult<Job> {
-    let job = build_curve(name, i, spec, s)?;
+fn build_one(name: &str, aux: Option<&str>, i: usize, spec: Spec, s: &Settings) -> CliResult<Job> {
+    let job = build_curve(name, aux, i, spec, s)?;
     check_samples(name, i, job)
 }
 
-fn build_curve(name: &str, i: usize, spec: Spec, s: &Settings) -> CliResult<Job> {
-    let lib = |e: Error| CliError::from_lib(name, &e.at(format!("curve {i}")));
+fn build_curve(
+    name: &str,
+    aux: Option<&str>,
+    i: usize,
+    spec: Spec,
+    s: &Settings,
+) -> CliResult<Job> {
+    // Errors about the knots or the parameters name their own file.
+    let file = |e: &Error| match (aux, e.root()) {
+        (Some(a), Error::InvalidKnots(_) | Error::InvalidParams { .. }) => a,
+        _ => name,
+    };
+    let lib = |e: Error| CliError::from_lib(file(&e), &e.at(format!("curve {i}")));
     let job = match spec {
         Spec::Eval {
             points,
@@ -542,7 +572,7 @@ fn build_curve(name: &str, i: usize, spec: Spec, s: &Settings) -> CliResult<Job>
             };
             let curve = SphereBSpline::new(&points, degree, knots).map_err(|e| match implied {
                 Some(k) => CliError::from_lib(
-                    name,
+                    file(&e),
                     &e.at(format!(
                         "curve {i} (degree {degree}, implied by {k} knots for {n} control points)"
                     )),
@@ -613,9 +643,15 @@ pub fn check_samples(name: &str, i: usize, job: Job) -> CliResult<Job> {
     Ok(job)
 }
 
-/// Total samples of `jobs`.
+/// Total samples of `jobs` (no more than [`limits::MAX_SAMPLES`]).
 pub fn total_samples(jobs: &[Job]) -> usize {
     jobs.iter().map(|j| j.samples.len()).sum()
+}
+
+/// Total samples of `jobs`, or an input error when they are more than
+/// [`limits::MAX_SAMPLES`].
+pub fn check_total_samples(jobs: &[Job]) -> CliResult<usize> {
+    limits::total_samples(jobs.iter().map(|j| j.samples.len()))
 }
 
 /// Whether `job` goes through the batch engine.
@@ -678,6 +714,16 @@ fn sample_failure(e: &Error) -> CliError {
     }
 }
 
+/// The backend reported for `jobs`: the runner's, or `"cpu"` when no
+/// curve goes through the batch.
+fn backend_name(jobs: &[Job], runner: &Runner) -> &'static str {
+    if jobs.iter().any(|j| batchable(j, runner)) {
+        runner.name()
+    } else {
+        "cpu"
+    }
+}
+
 /// Samples every job, calling `sink(job, t, point)` in job order, sample
 /// order. Returns the name of the backend that ran the batch (`"cpu"` when
 /// no curve went through it).
@@ -692,16 +738,12 @@ pub fn evaluate_stream(
     let in_batch: Vec<usize> = (0..jobs.len())
         .filter(|&i| batchable(&jobs[i], runner))
         .collect();
-    let backend = if in_batch.is_empty() {
-        "cpu"
-    } else {
-        runner.name()
-    };
     if in_batch.len() == jobs.len() {
         let refs: Vec<&Job> = jobs.iter().collect();
         run_batch(&refs, runner, &bar, &mut |c, t, p| sink(c, t, p))?;
         bar.finish_and_clear();
-        return Ok(backend);
+        // After the run: `--backend auto` may have handed it to the CPU.
+        return Ok(backend_name(jobs, runner));
     }
     // Mixed: the batch in memory, the rest on the CPU, then everything in order.
     let mut is_batched = vec![false; jobs.len()];
@@ -735,7 +777,7 @@ pub fn evaluate_stream(
         }
     }
     bar.finish_and_clear();
-    Ok(backend)
+    Ok(backend_name(jobs, runner))
 }
 
 fn run_batch(
@@ -845,6 +887,9 @@ pub fn write_jobs(
         }
     }
     match target.format {
+        Format::Json if total_samples(jobs) > STREAM_MIN => {
+            stream_json(jobs, runner, average, target, latlon, derivs)
+        }
         Format::Json => {
             let (backend, samples) = evaluate_all(jobs, runner, average)?;
             let d = derivatives_of(jobs, &samples, derivs)?;
@@ -854,43 +899,43 @@ pub fn write_jobs(
         }
         Format::Csv => {
             let dim = common_dim(jobs, "CSV")?;
-            let (_, samples) = evaluate_all(jobs, runner, average)?;
-            let d = derivatives_of(jobs, &samples, derivs)?;
-            let mut o = String::from("curve,t,");
+            let mut out = target.open()?;
+            let name = out.name();
+            let werr = |e: std::io::Error| CliError::write(&name, &e);
             let names = coord_names(dim, latlon);
-            o.push_str(&names.join(","));
+            let mut header = format!("curve,t,{}", names.join(","));
             for (on, prefix) in [(derivs.velocity, "v_"), (derivs.acceleration, "a_")] {
                 if on {
                     for n in &names {
-                        o.push(',');
-                        o.push_str(prefix);
-                        o.push_str(n);
+                        header.push(',');
+                        header.push_str(prefix);
+                        header.push_str(n);
                     }
                 }
             }
-            o.push('\n');
-            for (c, rows) in samples.iter().enumerate() {
-                for (k, (t, p)) in rows.iter().enumerate() {
-                    o.push_str(&format!("{c},{}", super::json::fmt_f64(*t)));
-                    let xs: Vec<f64> = if latlon {
-                        xyz_to_latlon(p).to_vec()
-                    } else {
-                        p.clone()
-                    };
-                    for x in xs {
-                        o.push(',');
-                        o.push_str(&super::json::fmt_f64(x));
-                    }
-                    if let Some(d) = &d {
-                        for x in derivative_columns(&d[c][k], derivs) {
-                            o.push(',');
-                            o.push_str(&super::json::fmt_f64(x));
-                        }
-                    }
-                    o.push('\n');
+            writeln!(out.writer(), "{header}").map_err(werr)?;
+            evaluate_stream(jobs, runner, average, &mut |c, t, p| {
+                let w = out.writer();
+                write!(w, "{c},{}", super::json::fmt_f64(t)).map_err(werr)?;
+                let ll;
+                let xs: &[f64] = if latlon {
+                    ll = xyz_to_latlon(p);
+                    &ll
+                } else {
+                    p
+                };
+                for &x in xs {
+                    write!(w, ",{}", super::json::fmt_f64(x)).map_err(werr)?;
                 }
-            }
-            target.write_text(&o)
+                if derivs.any() {
+                    let d = sample_derivatives(jobs, c, t)?;
+                    for x in derivative_columns(&d, derivs) {
+                        write!(w, ",{}", super::json::fmt_f64(x)).map_err(werr)?;
+                    }
+                }
+                w.write_all(b"\n").map_err(werr)
+            })?;
+            out.finish()
         }
         Format::Npy => {
             let dim = common_dim(jobs, "NPY")?;
@@ -995,8 +1040,121 @@ fn derivative_columns(d: &CurveDerivatives, derivs: Derivs) -> Vec<f64> {
     out
 }
 
-/// The JSON output of `eval` and `interpolate` (`derivs`, when given, the
-/// derivatives of each sample).
+/// The derivatives of sample `t` of curve `c` (CPU, `f64`).
+fn sample_derivatives(jobs: &[Job], c: usize, t: f64) -> CliResult<CurveDerivatives> {
+    jobs[c]
+        .curve
+        .derivatives(t)
+        .map_err(|e| CliError::from_lib("", &e.at(Location::Curve { index: c })))
+}
+
+/// The fields of an output curve before its samples. A closed curve is
+/// written as it is read: its n distinct control points and the n + 1
+/// knots of one period.
+fn curve_head(j: &Job, latlon: bool) -> Vec<(&'static str, Out)> {
+    let k = j.curve.degree();
+    let (knots, cps): (&[f64], Vec<Out>) = if j.curve.is_closed() {
+        let n = j.curve.len() - k;
+        (
+            &j.curve.knots().knots()[k..=n + k],
+            j.curve
+                .control_points()
+                .take(n)
+                .map(|p| out_point(p, latlon))
+                .collect(),
+        )
+    } else {
+        (
+            j.curve.knots().knots(),
+            j.curve
+                .control_points()
+                .map(|p| out_point(p, latlon))
+                .collect(),
+        )
+    };
+    let mut fields = vec![("degree", Out::Int(k as u64))];
+    if j.curve.is_closed() {
+        fields.push(("closed", Out::Bool(true)));
+    }
+    fields.push(("knots", Out::nums(knots)));
+    fields.push(("control_points", Out::Arr(cps)));
+    fields
+}
+
+/// One output sample, with its derivatives when wanted.
+fn sample_out(
+    t: f64,
+    p: &[f64],
+    latlon: bool,
+    d: Option<&CurveDerivatives>,
+    derivs: Derivs,
+) -> Out {
+    let mut o = vec![("t", Out::Num(t)), ("point", out_point(p, latlon))];
+    if let Some(d) = d {
+        if derivs.velocity {
+            o.push(("velocity", Out::nums(&d.velocity)));
+        }
+        if derivs.acceleration {
+            o.push(("acceleration", Out::nums(&d.acceleration)));
+        }
+    }
+    Out::Obj(o)
+}
+
+/// The fields of an output curve after its samples (interpolated and
+/// fitted curves).
+fn curve_tail(j: &Job, latlon: bool) -> Vec<(&'static str, Out)> {
+    let mut fields = Vec::new();
+    if let Some(ip) = &j.interp {
+        fields.push((
+            "interpolated",
+            Out::Arr(
+                ip.params
+                    .iter()
+                    .enumerate()
+                    .map(|(k, t)| {
+                        let point = match &ip.given {
+                            Some(g) if latlon => Out::nums(&g[k]),
+                            _ => out_point(&ip.points[k], latlon),
+                        };
+                        Out::Obj(vec![("t", Out::Num(*t)), ("point", point)])
+                    })
+                    .collect(),
+            ),
+        ));
+        fields.push(("iterations", Out::Int(ip.iterations as u64)));
+        fields.push(("residual", Out::Num(ip.residual)));
+    }
+    if let Some(f) = &j.fit {
+        fields.extend(f.json_fields(latlon));
+    }
+    fields
+}
+
+/// One output curve with its samples (and their derivatives, `ds`).
+fn curve_out(
+    j: &Job,
+    rows: &[(f64, Vec<f64>)],
+    latlon: bool,
+    ds: Option<&[CurveDerivatives]>,
+    derivs: Derivs,
+) -> Out {
+    let mut fields = curve_head(j, latlon);
+    fields.push((
+        "samples",
+        Out::Arr(
+            rows.iter()
+                .enumerate()
+                .map(|(s, (t, p))| sample_out(*t, p, latlon, ds.map(|d| &d[s]), derivs))
+                .collect(),
+        ),
+    ));
+    fields.extend(curve_tail(j, latlon));
+    Out::Obj(fields)
+}
+
+/// The JSON output of `eval` and `interpolate` (`derivatives`, when given,
+/// the derivatives of each sample).
 pub fn to_json(
     jobs: &[Job],
     backend: &str,
@@ -1009,86 +1167,169 @@ pub fn to_json(
         .iter()
         .zip(samples)
         .enumerate()
-        .map(|(c, (j, rows))| {
-            let k = j.curve.degree();
-            // A closed curve is written as it is read: its n distinct
-            // control points and the n + 1 knots of one period.
-            let (knots, cps): (&[f64], Vec<Out>) = if j.curve.is_closed() {
-                let n = j.curve.len() - k;
-                (
-                    &j.curve.knots().knots()[k..=n + k],
-                    j.curve
-                        .control_points()
-                        .take(n)
-                        .map(|p| out_point(p, latlon))
-                        .collect(),
-                )
-            } else {
-                (
-                    j.curve.knots().knots(),
-                    j.curve
-                        .control_points()
-                        .map(|p| out_point(p, latlon))
-                        .collect(),
-                )
-            };
-            let mut fields = vec![("degree", Out::Int(k as u64))];
-            if j.curve.is_closed() {
-                fields.push(("closed", Out::Bool(true)));
-            }
-            fields.push(("knots", Out::nums(knots)));
-            fields.push(("control_points", Out::Arr(cps)));
-            fields.push((
-                "samples",
-                Out::Arr(
-                    rows.iter()
-                        .enumerate()
-                        .map(|(s, (t, p))| {
-                            let mut o = vec![("t", Out::Num(*t)), ("point", out_point(p, latlon))];
-                            if let Some(d) = derivatives {
-                                let d = &d[c][s];
-                                if derivs.velocity {
-                                    o.push(("velocity", Out::nums(&d.velocity)));
-                                }
-                                if derivs.acceleration {
-                                    o.push(("acceleration", Out::nums(&d.acceleration)));
-                                }
-                            }
-                            Out::Obj(o)
-                        })
-                        .collect(),
-                ),
-            ));
-            if let Some(ip) = &j.interp {
-                fields.push((
-                    "interpolated",
-                    Out::Arr(
-                        ip.params
-                            .iter()
-                            .enumerate()
-                            .map(|(k, t)| {
-                                let point = match &ip.given {
-                                    Some(g) if latlon => Out::nums(&g[k]),
-                                    _ => out_point(&ip.points[k], latlon),
-                                };
-                                Out::Obj(vec![("t", Out::Num(*t)), ("point", point)])
-                            })
-                            .collect(),
-                    ),
-                ));
-                fields.push(("iterations", Out::Int(ip.iterations as u64)));
-                fields.push(("residual", Out::Num(ip.residual)));
-            }
-            if let Some(f) = &j.fit {
-                fields.extend(f.json_fields(latlon));
-            }
-            Out::Obj(fields)
-        })
+        .map(|(c, (j, rows))| curve_out(j, rows, latlon, derivatives.map(|d| &d[c][..]), derivs))
         .collect();
     Out::Obj(vec![
         ("backend", Out::Str(backend.to_string())),
         ("curves", Out::Arr(curves)),
     ])
+}
+
+/// Runs up to this many samples in all are written from memory; longer
+/// ones are streamed (the same text, laid out piece by piece).
+const STREAM_MIN: usize = 4096;
+
+/// A curve with up to this many samples is laid out whole, as
+/// [`to_json`] would; a longer one sample by sample.
+const CURVE_IN_MEMORY: usize = 1024;
+
+/// Writes the JSON of [`to_json`] as the samples arrive, holding at most
+/// [`CURVE_IN_MEMORY`] samples: curves are elements of an array at
+/// indent 4, samples of a long curve elements at indent 8, exactly where
+/// [`Out::to_text`] puts them.
+struct JsonStream<'a> {
+    jobs: &'a [Job],
+    latlon: bool,
+    open: Option<usize>,
+    next: usize,
+    k: usize,
+    buf: CurveSamples,
+    derivs: Derivs,
+    dbuf: Vec<CurveDerivatives>,
+}
+
+impl JsonStream<'_> {
+    fn begin(&mut self, c: usize, w: &mut dyn std::io::Write) -> std::io::Result<()> {
+        self.k = 0;
+        self.buf.clear();
+        self.dbuf.clear();
+        let j = &self.jobs[c];
+        if j.samples.len() <= CURVE_IN_MEMORY {
+            return Ok(());
+        }
+        w.write_all(b"    {\n")?;
+        for (k, v) in curve_head(j, self.latlon) {
+            writeln!(w, "      \"{k}\": {},", v.pretty_at(6, 6 + k.len() + 4))?;
+        }
+        w.write_all(b"      \"samples\": [\n")
+    }
+
+    fn sample(
+        &mut self,
+        c: usize,
+        t: f64,
+        p: &[f64],
+        d: Option<CurveDerivatives>,
+        w: &mut dyn std::io::Write,
+    ) -> std::io::Result<()> {
+        while self.open != Some(c) {
+            if let Some(o) = self.open.take() {
+                self.end(o, w)?;
+            }
+            let q = self.next;
+            self.begin(q, w)?;
+            self.open = Some(q);
+            self.next = q + 1;
+        }
+        let n = self.jobs[c].samples.len();
+        if n <= CURVE_IN_MEMORY {
+            self.buf.push((t, p.to_vec()));
+            self.dbuf.extend(d);
+        } else {
+            let sep = if self.k + 1 < n { ",\n" } else { "\n" };
+            write!(
+                w,
+                "        {}{sep}",
+                sample_out(t, p, self.latlon, d.as_ref(), self.derivs).pretty_at(8, 8)
+            )?;
+        }
+        self.k += 1;
+        Ok(())
+    }
+
+    fn end(&mut self, c: usize, w: &mut dyn std::io::Write) -> std::io::Result<()> {
+        let j = &self.jobs[c];
+        if j.samples.len() <= CURVE_IN_MEMORY {
+            let ds = self.derivs.any().then_some(&self.dbuf[..]);
+            let text = curve_out(j, &self.buf, self.latlon, ds, self.derivs).pretty_at(4, 4);
+            write!(w, "    {text}")?;
+        } else {
+            w.write_all(b"      ]")?;
+            for (k, v) in curve_tail(j, self.latlon) {
+                write!(w, ",\n      \"{k}\": {}", v.pretty_at(6, 6 + k.len() + 4))?;
+            }
+            w.write_all(b"\n    }")?;
+        }
+        w.write_all(if c + 1 < self.jobs.len() {
+            b",\n"
+        } else {
+            b"\n"
+        })
+    }
+
+    fn finish(&mut self, w: &mut dyn std::io::Write) -> std::io::Result<()> {
+        if let Some(o) = self.open.take() {
+            self.end(o, w)?;
+        }
+        while self.next < self.jobs.len() {
+            let q = self.next;
+            self.begin(q, w)?;
+            self.end(q, w)?;
+            self.next = q + 1;
+        }
+        w.write_all(b"  ]\n}\n")
+    }
+}
+
+/// Streams the JSON of a long run to `target`.
+fn stream_json(
+    jobs: &[Job],
+    runner: &Runner,
+    average: &AverageParams,
+    target: &Target,
+    latlon: bool,
+    derivs: Derivs,
+) -> CliResult {
+    let mut out = target.open()?;
+    let name = out.name();
+    let werr = |e: std::io::Error| CliError::write(&name, &e);
+    // The header waits for the first sample: by then the engine that runs
+    // the batch is known (`--backend auto` may hand it to the CPU).
+    let header = |w: &mut dyn std::io::Write| {
+        write!(
+            w,
+            "{{\n  \"backend\": {},\n  \"curves\": [\n",
+            Out::Str(backend_name(jobs, runner).into()).pretty_at(2, 13)
+        )
+    };
+    let mut started = false;
+    let mut s = JsonStream {
+        jobs,
+        latlon,
+        open: None,
+        next: 0,
+        k: 0,
+        buf: Vec::new(),
+        derivs,
+        dbuf: Vec::new(),
+    };
+    evaluate_stream(jobs, runner, average, &mut |c, t, p| {
+        if !started {
+            header(out.writer()).map_err(werr)?;
+            started = true;
+        }
+        let d = if derivs.any() {
+            Some(sample_derivatives(jobs, c, t)?)
+        } else {
+            None
+        };
+        s.sample(c, t, p, d, out.writer()).map_err(werr)
+    })?;
+    if !started {
+        header(out.writer()).map_err(werr)?;
+    }
+    s.finish(out.writer()).map_err(werr)?;
+    out.finish()
 }
 
 /// Draws the curves on `S^2` of `jobs` into a temporary file for `path`,
@@ -1154,4 +1395,96 @@ pub fn plot_jobs(
         line.push_str(&format!("; {}", notes.join("; ")));
     }
     Ok((Some(file), line))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cli::args::BackendArg;
+    use crate::cli::backend::EngineKnobs;
+    use std::io::Write;
+
+    fn settings() -> Settings {
+        Settings {
+            samples: None,
+            degree: None,
+            latlon: false,
+            parametrization: Parametrization::Chordal,
+            interpolation: InterpolationParams::default(),
+            average: AverageParams::default(),
+            closed: false,
+            derivs: Derivs::default(),
+        }
+    }
+
+    /// The streamed JSON is the text `to_json` lays out, for curves short
+    /// enough to be laid out whole, long ones laid out sample by sample,
+    /// curves without samples, and interpolated curves (fields after the
+    /// samples).
+    #[test]
+    fn json_stream_matches_the_document() {
+        let runner = Runner::new(BackendArg::Cpu, &EngineKnobs::default(), 1).unwrap();
+        let eval = r#"{"curves": [
+            {"control_points": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "samples": 3000},
+            {"control_points": [[1, 0, 0], [0, 1, 0]], "samples": 0},
+            {"control_points": [[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1]], "samples": 7},
+            {"control_points": [[1, 0, 0], [0, 1, 1], [0, 0, 1]], "samples": 1025}]}"#;
+        let interp = r#"{"curves": [
+            {"points": [[1, 0, 0], [0.6, 0.8, 0], [0, 0.8, 0.6]], "samples": 2000},
+            {"points": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "samples": 4}]}"#;
+        for (text, interpolating) in [(eval, false), (interp, true)] {
+            let doc = Doc::parse("t.json", text.to_string()).unwrap();
+            let jobs = if interpolating {
+                parse_interpolate(&doc, &settings()).unwrap()
+            } else {
+                parse_eval(&doc, &settings()).unwrap()
+            };
+            let avg = AverageParams::default();
+            let (backend, samples) = evaluate_all(&jobs, &runner, &avg).unwrap();
+            let derivs = Derivs {
+                velocity: true,
+                acceleration: false,
+            };
+            let ds = derivatives_of(&jobs, &samples, derivs).unwrap();
+            let whole = to_json(&jobs, backend, &samples, false, ds.as_deref(), derivs).to_text();
+            let mut out: Vec<u8> = Vec::new();
+            write!(
+                out,
+                "{{\n  \"backend\": {},\n  \"curves\": [\n",
+                Out::Str(backend.into()).pretty_at(2, 13)
+            )
+            .unwrap();
+            let mut s = JsonStream {
+                jobs: &jobs,
+                latlon: false,
+                open: None,
+                next: 0,
+                k: 0,
+                buf: Vec::new(),
+                derivs,
+                dbuf: Vec::new(),
+            };
+            evaluate_stream(&jobs, &runner, &avg, &mut |c, t, p| {
+                let d = sample_derivatives(&jobs, c, t).ok();
+                s.sample(c, t, p, d, &mut out).unwrap();
+                Ok(())
+            })
+            .unwrap();
+            s.finish(&mut out).unwrap();
+            let streamed = String::from_utf8(out).unwrap();
+            assert!(whole.len() > 100_000, "long enough to stream");
+            if streamed != whole {
+                let at = streamed
+                    .bytes()
+                    .zip(whole.bytes())
+                    .position(|(a, b)| a != b)
+                    .unwrap_or(0);
+                panic!(
+                    "streamed JSON differs at byte {at}: {:?} vs {:?}",
+                    &streamed[at.saturating_sub(80)..(at + 80).min(streamed.len())],
+                    &whole[at.saturating_sub(80)..(at + 80).min(whole.len())]
+                );
+            }
+        }
+    }
 }

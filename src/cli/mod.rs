@@ -25,6 +25,7 @@ pub mod demo;
 pub mod error;
 pub mod fit;
 pub mod json;
+pub mod limits;
 pub mod npy;
 pub mod output;
 pub mod plot;
