@@ -715,6 +715,37 @@ struct PyRotationSpline {
     times: Vec<f64>,
 }
 
+impl PyRotationSpline {
+    /// `f(spline, t, frame)` at each `t` (1-d), in parallel without the GIL,
+    /// as a `(k, 3)` array; errors name the sample.
+    fn per_time<'py>(
+        &self,
+        py: Python<'py>,
+        t: &Bound<'py, PyAny>,
+        body: bool,
+        f: fn(&sphspline::RotationSpline, f64, Frame) -> sphspline::Result<DVec3>,
+    ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+        let ta = array(t, "times")?;
+        let ts = slice(py, &ta, "times")?;
+        let s = &self.spline;
+        let frame = if body { Frame::Body } else { Frame::Space };
+        let v = py
+            .detach(|| {
+                use rayon::prelude::*;
+                ts.par_iter()
+                    .enumerate()
+                    .map(|(i, &t)| {
+                        f(s, t, frame)
+                            .map(|w| [w.x, w.y, w.z])
+                            .map_err(|e| e.at(format!("sample {i}")))
+                    })
+                    .collect::<sphspline::Result<Vec<[f64; 3]>>>()
+            })
+            .map_err(|e| lib_err(py, e))?;
+        out(py, v.concat(), &[ts.len(), 3])
+    }
+}
+
 #[pymethods]
 impl PyRotationSpline {
     #[new]
@@ -778,25 +809,7 @@ impl PyRotationSpline {
         t: &Bound<'py, PyAny>,
         body: bool,
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
-        let ta = array(t, "times")?;
-        let ts = slice(py, &ta, "times")?;
-        let s = &self.spline;
-        let v = py
-            .detach(|| {
-                use rayon::prelude::*;
-                ts.par_iter()
-                    .enumerate()
-                    .map(|(i, &t)| {
-                        let w: DVec3 = s.angular_velocity(t)?;
-                        // World-frame rate w = R(t) w_body.
-                        Ok(if body { s.eval(t)?.conjugate() * w } else { w })
-                            .map(|w: DVec3| [w.x, w.y, w.z])
-                            .map_err(|e: Error| e.at(format!("sample {i}")))
-                    })
-                    .collect::<sphspline::Result<Vec<[f64; 3]>>>()
-            })
-            .map_err(|e| lib_err(py, e))?;
-        out(py, v.concat(), &[ts.len(), 3])
+        self.per_time(py, t, body, sphspline::RotationSpline::angular_velocity_in)
     }
 
     /// Angular accelerations at `t` (1-d), shape `(k, 3)`, radians per unit
@@ -807,24 +820,12 @@ impl PyRotationSpline {
         t: &Bound<'py, PyAny>,
         body: bool,
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
-        let ta = array(t, "times")?;
-        let ts = slice(py, &ta, "times")?;
-        let s = &self.spline;
-        let frame = if body { Frame::Body } else { Frame::Space };
-        let v = py
-            .detach(|| {
-                use rayon::prelude::*;
-                ts.par_iter()
-                    .enumerate()
-                    .map(|(i, &t)| {
-                        s.angular_acceleration_in(t, frame)
-                            .map(|a: DVec3| [a.x, a.y, a.z])
-                            .map_err(|e: Error| e.at(format!("sample {i}")))
-                    })
-                    .collect::<sphspline::Result<Vec<[f64; 3]>>>()
-            })
-            .map_err(|e| lib_err(py, e))?;
-        out(py, v.concat(), &[ts.len(), 3])
+        self.per_time(
+            py,
+            t,
+            body,
+            sphspline::RotationSpline::angular_acceleration_in,
+        )
     }
 
     /// The key times.
