@@ -188,9 +188,10 @@ fn engine(knobs: &Knobs, work: usize) -> Outcome<Arc<Engine>> {
 
 /// One line per GPU adapter wgpu can see (no device is opened).
 pub fn adapters() -> Vec<String> {
-    let instance = sphspline::wgpu::Instance::new(
-        sphspline::wgpu::InstanceDescriptor::new_without_display_handle_from_env(),
-    );
+    // The library's compute-only instance: no window-system extensions, so
+    // Mesa's device-select layer does not look for a Wayland display (and
+    // print `XDG_RUNTIME_DIR is invalid` on standard error).
+    let instance = sphspline::compute_instance();
     pollster::block_on(instance.enumerate_adapters(sphspline::wgpu::Backends::all()))
         .iter()
         .map(|a| {

@@ -73,3 +73,19 @@ def test_f64_precision_matches_the_cpu_to_1e15(rng):
 def test_precision_is_checked():
     with pytest.raises(sphspline.InvalidInputError, match="precision"):
         sphspline.average(np.array([[1.0, 0, 0], [0, 1, 0]]), precision="f16")
+
+
+def test_no_driver_noise_on_stderr():
+    """Listing adapters and computing on the GPU print nothing on standard
+    error (Mesa's WSI layer complains about XDG_RUNTIME_DIR when an instance
+    enables window-system extensions; the package's instances do not)."""
+    need_gpu()
+    code = """
+import numpy as np, sphspline
+sphspline.info()
+sphspline.average(np.array([[1.0, 0, 0], [0, 1, 0]]), backend="gpu")
+"""
+    env = {k: v for k, v in os.environ.items() if k != "XDG_RUNTIME_DIR"}
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env)
+    assert r.returncode == 0, r.stderr
+    assert r.stderr == "", r.stderr
