@@ -159,7 +159,7 @@ pub struct Average {
     pub iterations: usize,
     /// `|sum_i w_i l_q(p_i)|` at the returned point (radians). Where A2
     /// accepted its last Newton step on the quadratic-convergence bound
-    /// without evaluating at its end (see [`NEWTON_STEP_FACTOR`]), this is
+    /// without evaluating at its end (see `NEWTON_STEP_FACTOR` in this module), this is
     /// that bound plus one ulp, an upper estimate of the residual.
     pub residual: f64,
 }

@@ -21,7 +21,7 @@ const WINDOW_SYSTEM_EXTENSIONS: [&std::ffi::CStr; 3] = [
 ];
 
 /// A wgpu instance for computing, as the engine opens its own: on Linux and the BSDs a Vulkan instance
-/// without the window-system extensions ([`WINDOW_SYSTEM_EXTENSIONS`]: no
+/// without the window-system extensions (`WINDOW_SYSTEM_EXTENSIONS`: no
 /// display server is contacted, nothing is printed), elsewhere wgpu's
 /// default instance (options from the `WGPU_*` environment variables).
 pub fn compute_instance() -> wgpu::Instance {
