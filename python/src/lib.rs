@@ -114,6 +114,31 @@ fn shape_of(a: &PyReadonlyArrayDyn<'_, f64>) -> Vec<usize> {
 // ----------------------------------------------------------------------------
 // Knobs
 
+/// The three axes `(m, n, d+1)` of a batch array, or an error naming the
+/// argument and the shape it should have.
+fn shape3(
+    py: Python<'_>,
+    a: &PyReadonlyArrayDyn<'_, f64>,
+    what: &str,
+    expected: &str,
+) -> PyResult<[usize; 3]> {
+    let shape = shape_of(a);
+    match shape[..] {
+        [m, n, dim] => Ok([m, n, dim]),
+        _ => Err(invalid(
+            py,
+            format!("{what}: expected shape {expected}, got {shape:?}"),
+        )),
+    }
+}
+
+/// `"f32"` or `"f64"`, as the library reads them.
+fn parse_precision(py: Python<'_>, precision: &str) -> PyResult<Precision> {
+    precision
+        .parse()
+        .map_err(|e: Error| invalid(py, format!("precision: {}", e.root())))
+}
+
 fn knobs(
     py: Python<'_>,
     backend: &str,
@@ -122,9 +147,7 @@ fn knobs(
     max_iter: usize,
     precision: &str,
 ) -> PyResult<Knobs> {
-    let precision: Precision = precision
-        .parse()
-        .map_err(|e: Error| invalid(py, format!("precision: {}", e.root())))?;
+    let precision = parse_precision(py, precision)?;
     let backend: Backend = backend
         .parse()
         .map_err(|e: Error| invalid(py, format!("backend: {}", e.root())))?;
@@ -184,13 +207,7 @@ fn _average<'py>(
 ) -> PyResult<Bound<'py, PyTuple>> {
     let knobs = knobs(py, backend, algorithm, tol, max_iter, precision)?;
     let p = array(points, "points")?;
-    let shape = shape_of(&p);
-    let [m, n, dim] = shape[..] else {
-        return Err(invalid(
-            py,
-            format!("points: expected shape (m, n, d+1), got {shape:?}"),
-        ));
-    };
+    let [m, n, dim] = shape3(py, &p, "points", "(m, n, d+1)")?;
     let w = weights.map(|w| array(w, "weights")).transpose()?;
     if let Some(w) = &w {
         if w.shape() != [m, n] {
@@ -199,7 +216,7 @@ fn _average<'py>(
                 format!(
                     "weights: shape {:?} does not match the points' {:?}",
                     w.shape(),
-                    &shape[..2]
+                    [m, n]
                 ),
             ));
         }
@@ -526,13 +543,7 @@ fn _interpolate<'py>(
     batch: bool,
 ) -> PyResult<Bound<'py, PyList>> {
     let p = array(points, "points")?;
-    let shape = shape_of(&p);
-    let [m, n, dim] = shape[..] else {
-        return Err(invalid(
-            py,
-            format!("points: expected shape (m, n, d+1), got {shape:?}"),
-        ));
-    };
+    let [m, n, dim] = shape3(py, &p, "points", "(m, n, d+1)")?;
     let t = times.map(|t| array(t, "params")).transpose()?;
     let params = match &t {
         Some(t) => {
@@ -630,13 +641,7 @@ fn _evaluate_arrays<'py>(
 ) -> PyResult<Bound<'py, PyTuple>> {
     let knobs = knobs(py, backend, algorithm, tol, max_iter, precision)?;
     let p = array(control_points, "control_points")?;
-    let shape = shape_of(&p);
-    let [m, n, dim] = shape[..] else {
-        return Err(invalid(
-            py,
-            format!("control_points: expected shape (m, n+1, d+1), got {shape:?}"),
-        ));
-    };
+    let [m, n, dim] = shape3(py, &p, "control_points", "(m, n+1, d+1)")?;
     let k = knots.map(|k| array(k, "knots")).transpose()?;
     let ks = match &k {
         Some(k) => {
@@ -878,17 +883,9 @@ fn _validate<'py>(
     samples: usize,
     precision: &str,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let precision: Precision = precision
-        .parse()
-        .map_err(|e: Error| invalid(py, format!("precision: {}", e.root())))?;
+    let precision = parse_precision(py, precision)?;
     let p = array(control_points, "control_points")?;
-    let shape = shape_of(&p);
-    let [m, n, dim] = shape[..] else {
-        return Err(invalid(
-            py,
-            format!("control_points: expected shape (m, n, d+1), got {shape:?}"),
-        ));
-    };
+    let [m, n, dim] = shape3(py, &p, "control_points", "(m, n, d+1)")?;
     let ps = slice(py, &p, "control_points")?;
     let r = py
         .detach(|| api::validate(ps, m, n, dim, samples, precision))
@@ -916,13 +913,7 @@ fn _bench_engine_averages(
     repeats: usize,
 ) -> PyResult<(f64, f64)> {
     let p = array(points, "points")?;
-    let shape = shape_of(&p);
-    let [m, n, dim] = shape[..] else {
-        return Err(invalid(
-            py,
-            format!("points: expected shape (m, n, d+1), got {shape:?}"),
-        ));
-    };
+    let [m, n, dim] = shape3(py, &p, "points", "(m, n, d+1)")?;
     let ps = slice(py, &p, "points")?;
     py.detach(|| api::bench_engine_averages(ps, m, n, dim, repeats))
         .map_err(|f| failure(py, f))
