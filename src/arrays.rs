@@ -189,6 +189,11 @@ impl CurveBatch {
                 (0, Some(ts))
             }
         };
+        // With n = 0 the shape check holds for any m: fail before reserving
+        // for m curves (the first one is empty, as push_curve would say).
+        if n == 0 && m > 0 {
+            return Err(Error::Empty.at(Location::Curve { index: 0 }));
+        }
         let mut batch = CurveBatch::new();
         batch.curves.reserve(m);
         batch.points.reserve(m * n);

@@ -102,3 +102,15 @@ proptest! {
         let _ = AverageBatch::from_arrays(&values, None, m, n, dim);
     }
 }
+
+/// Regression (found by `curve_batch_any_shape` in a CI run): with `n = 0`
+/// the shape `m * n * dim = 0` matches an empty array for any `m`, and the
+/// batch reserved room for `m` curves (2^33 of them: an abort) before the
+/// first empty curve was refused.
+#[test]
+fn curve_batch_with_no_control_points_and_huge_m_is_an_error() {
+    let r = CurveBatch::from_arrays(&[], 1 << 33, 0, 3, 3, None, sphspline::Samples::Even(2));
+    let e = r.expect_err("an empty curve must be refused");
+    assert!(e.to_string().contains("curve 0"), "{e}");
+    assert!(matches!(e.root(), sphspline::Error::Empty), "{e:?}");
+}
