@@ -8,14 +8,16 @@
 use rayon::prelude::*;
 use serde_json::Value;
 
-use sphspline::{weighted_average, AverageBatch, AverageParams, BatchOutput, Error, Location};
+use sphspline::{
+    weighted_average, AverageBatch, AverageParams, BatchOutput, Error, Location, Status,
+};
 
 use super::backend::Runner;
 use super::curves::npy_point_sets;
 use super::error::{CliError, CliResult};
 use super::json::{fmt_f64, xyz_to_latlon, Doc, Out};
 use super::npy;
-use super::output::{Format, Target};
+use super::output::{self, AtomicFile, Format, Target};
 
 /// One point set as read.
 #[derive(Debug, Clone)]
@@ -124,16 +126,80 @@ fn failure(e: &Error, index: impl Fn(usize) -> usize, name: &str, single: bool) 
     }
 }
 
+/// One average's outcome: the average, or why it has none (with
+/// `--keep-going`; without it the first failure stops the run).
+pub type Item = CliResult<Avg>;
+
+/// Item `k` of a batch's output that did not converge or has no average,
+/// as a located error (`average k`), as the engine's first failure reads:
+/// [`Error::NoConvergence`], or for an ill-posed set the CPU's own reason
+/// (with its distance to the hemisphere).
+fn batch_item_error(
+    batch: &AverageBatch,
+    out: &BatchOutput,
+    k: usize,
+    params: &AverageParams,
+) -> Error {
+    let e = match out.status()[k] {
+        Status::NotConverged => Error::NoConvergence {
+            iterations: out.iterations()[k] as usize,
+            residual: out.residuals().map_or(f64::NAN, |r| r[k]),
+        },
+        _ => {
+            let d = &batch.sets[k];
+            let range = d.point_offset as usize..(d.point_offset + d.point_count) as usize;
+            let dim = d.dim as usize;
+            let pts: Vec<&[f64]> = batch.points[range.clone()]
+                .iter()
+                .map(|p| &p[..dim])
+                .collect();
+            weighted_average(&pts, &batch.weights[range], params)
+                .err()
+                .map(|e| e.root().clone())
+                .unwrap_or(Error::IllPosed { margin: 0.0 })
+        }
+    };
+    e.at(Location::Average { index: k })
+}
+
+/// The error of each item of `out` (`None` where it converged), mapped to
+/// the input's indices by `index` as [`failure`] does.
+fn item_errors(
+    batch: &AverageBatch,
+    out: &BatchOutput,
+    params: &AverageParams,
+    index: impl Fn(usize) -> usize,
+    name: &str,
+    single: bool,
+) -> Vec<Option<CliError>> {
+    (0..out.len())
+        .map(|k| {
+            (out.status()[k] != Status::Converged).then(|| {
+                failure(
+                    &batch_item_error(batch, out, k, params),
+                    &index,
+                    name,
+                    single,
+                )
+            })
+        })
+        .collect()
+}
+
 /// Computes every average. `single` drops the `average 0` location from
 /// messages. Returns the backend name (`"cpu"` when no set went through the
-/// batch) and the averages in order.
+/// batch) and each average in order. Without `keep_going` the first
+/// failure is the error and every item is `Ok`; with it each set that has
+/// no average (or does not converge) is its own `Err`, and only a failure
+/// of the whole run (the GPU, say) is the error.
 pub fn compute(
     sets: &[Set],
     runner: &Runner,
     params: &AverageParams,
     name: &str,
     single: bool,
-) -> CliResult<(&'static str, Vec<Avg>)> {
+    keep_going: bool,
+) -> CliResult<(&'static str, Vec<Item>)> {
     let lib = |i: usize, e: Error| {
         let e = if single {
             e
@@ -150,35 +216,46 @@ pub fn compute(
         }
         e => e,
     };
-    let in_batch: Vec<usize> = (0..sets.len())
-        .filter(|&i| matches!(sets[i].points.first().map(|p| p.len()), Some(3 | 4)))
-        .collect();
-    let mut out: Vec<Option<Avg>> = vec![None; sets.len()];
-    if !in_batch.is_empty() {
-        let mut batch = AverageBatch::new();
-        for &i in &in_batch {
-            let s = &sets[i];
+    let mut out: Vec<Option<Item>> = vec![None; sets.len()];
+    let mut in_batch: Vec<usize> = Vec::new();
+    let mut batch = AverageBatch::new();
+    for i in 0..sets.len() {
+        let s = &sets[i];
+        if !matches!(s.points.first().map(|p| p.len()), Some(3 | 4)) {
+            continue;
+        }
+        if let Err(e) = batch.push(&s.points, &s.weights) {
             // Index the batch by the input's index, so messages name it.
-            let r = batch.push(&s.points, &s.weights);
-            if let Err(e) = r {
-                let e = match e {
-                    Error::At { source, .. } => *source,
-                    e => e,
-                };
+            let e = match e {
+                Error::At { source, .. } => *source,
+                e => e,
+            };
+            if !keep_going {
                 return Err(lib(i, e));
             }
+            out[i] = Some(Err(lib(i, e)));
+            continue;
         }
+        in_batch.push(i);
+    }
+    if !in_batch.is_empty() {
         let res = runner
             .evaluate_averages(&batch)
             .map_err(|e| CliError::from_lib(name, &unwrap_single(e)))?;
-        res.check()
-            .map_err(|e| failure(&e, |k| in_batch[k], name, single))?;
+        if !keep_going {
+            res.check()
+                .map_err(|e| failure(&e, |k| in_batch[k], name, single))?;
+        }
+        let errors = item_errors(&batch, &res, params, |k| in_batch[k], name, single);
         let residuals = res.residuals().unwrap_or_default();
-        for (k, &i) in in_batch.iter().enumerate() {
-            out[i] = Some(Avg {
-                point: res.point(k).to_vec(),
-                iterations: res.iterations()[k] as usize,
-                residual: residuals[k],
+        for ((k, &i), e) in in_batch.iter().enumerate().zip(errors) {
+            out[i] = Some(match e {
+                Some(e) => Err(e),
+                None => Ok(Avg {
+                    point: res.point(k).to_vec(),
+                    iterations: res.iterations()[k] as usize,
+                    residual: residuals[k],
+                }),
             });
         }
     }
@@ -196,7 +273,11 @@ pub fn compute(
         })
         .collect();
     for (i, r) in rest {
-        out[i] = Some(r.map_err(|e| lib(i, e))?);
+        let r = r.map_err(|e| lib(i, e));
+        if !keep_going {
+            r.clone()?;
+        }
+        out[i] = Some(r);
     }
     let backend = if in_batch.is_empty() {
         "cpu"
@@ -220,11 +301,15 @@ pub struct FlatInput {
 }
 
 /// Reads `--points P.npy [--weights W.npy]` into a batch when the points
-/// have 3 or 4 coordinates (after `--latlon`); `Ok(None)` otherwise.
+/// have 3 or 4 coordinates (after `--latlon`); `Ok(None)` otherwise. With
+/// `keep_going` a set the batch refuses (a zero point, negative weights)
+/// gives `Ok(None)` too, so that [`from_npy`] and [`compute`] mark that set
+/// alone.
 pub fn flat_from_npy(
     p: &std::path::Path,
     w: Option<&std::path::Path>,
     latlon: bool,
+    keep_going: bool,
 ) -> CliResult<Option<FlatInput>> {
     let pname = p.display().to_string();
     let a = npy::read(p)?;
@@ -272,63 +357,140 @@ pub fn flat_from_npy(
         }
         None => None,
     };
-    let batch = AverageBatch::from_arrays(&points, weights.as_deref(), m, n, dim)
-        .map_err(|e| CliError::from_lib(&pname, &e))?;
-    Ok(Some(FlatInput { batch }))
+    match AverageBatch::from_arrays(&points, weights.as_deref(), m, n, dim) {
+        Ok(batch) => Ok(Some(FlatInput { batch })),
+        Err(e) if keep_going && matches!(e.locations().first(), Some(Location::Average { .. })) => {
+            Ok(None)
+        }
+        Err(e) => Err(CliError::from_lib(&pname, &e)),
+    }
 }
 
-/// Computes the averages of a flat batch; returns the backend name and the
-/// output (every average converged).
+/// Computes the averages of a flat batch; returns the backend name, the
+/// output and the error of each average (`None` where it converged).
+/// Without `keep_going` the first failure is the error.
 pub fn compute_flat(
     input: &FlatInput,
     runner: &Runner,
+    params: &AverageParams,
     name: &str,
-) -> CliResult<(&'static str, BatchOutput)> {
+    keep_going: bool,
+) -> CliResult<(&'static str, BatchOutput, Vec<Option<CliError>>)> {
     let res = runner
         .evaluate_averages(&input.batch)
         .map_err(|e| CliError::from_lib(name, &e))?;
-    res.check().map_err(|e| failure(&e, |k| k, name, false))?;
-    Ok((res.backend().name(), res))
+    if !keep_going {
+        res.check().map_err(|e| failure(&e, |k| k, name, false))?;
+    }
+    let errors = item_errors(&input.batch, &res, params, |k| k, name, false);
+    Ok((res.backend().name(), res, errors))
 }
 
-/// The averages of a flat output, for the JSON and CSV writers.
-pub fn avgs_of(out: &BatchOutput) -> Vec<Avg> {
+/// The averages of a flat output, for the JSON and CSV writers: `errors`
+/// in place of the failed ones.
+pub fn avgs_of(out: &BatchOutput, errors: Vec<Option<CliError>>) -> Vec<Item> {
     let residuals = out.residuals().unwrap_or_default();
-    (0..out.len())
-        .map(|k| Avg {
-            point: out.point(k).to_vec(),
-            iterations: out.iterations()[k] as usize,
-            residual: residuals.get(k).copied().unwrap_or(0.0),
+    errors
+        .into_iter()
+        .enumerate()
+        .map(|(k, e)| match e {
+            Some(e) => Err(e),
+            None => Ok(Avg {
+                point: out.point(k).to_vec(),
+                iterations: out.iterations()[k] as usize,
+                residual: residuals.get(k).copied().unwrap_or(0.0),
+            }),
         })
         .collect()
 }
 
+/// Reports each failed item on standard error, in order, and returns the
+/// status code of every item (for the status file) and how many failed.
+pub fn report(errors: &[Option<&CliError>]) -> (Vec<i32>, usize) {
+    let mut failed = 0;
+    let codes = errors
+        .iter()
+        .map(|e| {
+            if let Some(e) = e {
+                output::report_failure(e);
+                failed += 1;
+            }
+            output::status_code(*e)
+        })
+        .collect();
+    (codes, failed)
+}
+
+/// The status file of a `--keep-going` run, when it has one (see
+/// [`output::status_output`]), ready to be committed with the result.
+fn status_file(status: Option<&std::path::Path>, codes: &[i32]) -> CliResult<Option<AtomicFile>> {
+    status.map(|p| output::status_file(p, codes)).transpose()
+}
+
+/// Commits `f` and the status file together.
+fn commit(f: AtomicFile, status: Option<AtomicFile>) -> CliResult {
+    output::commit_all(std::iter::once(f).chain(status).collect())
+}
+
 /// Writes a flat output as NPY (`[m, dim]`, or `[m, 2]` with `latlon`)
-/// without a vector per average.
-pub fn write_flat_npy(out: &BatchOutput, target: &Target, latlon: bool) -> CliResult {
+/// without a vector per average; the rows of failed items (`errors`) are
+/// all zeros. `status`: the status file to write beside it.
+pub fn write_flat_npy(
+    out: &BatchOutput,
+    errors: &[Option<CliError>],
+    target: &Target,
+    latlon: bool,
+    status: Option<&std::path::Path>,
+) -> CliResult {
     let path = target.path.as_ref().expect("NPY output has a path");
     let dim = if out.is_empty() { 3 } else { out.dim(0) };
-    let mut f = super::output::AtomicFile::create(path)?;
+    let failed = |k: usize| errors.get(k).is_some_and(|e| e.is_some());
+    let (codes, _) = report(&errors.iter().map(|e| e.as_ref()).collect::<Vec<_>>());
+    let mut f = AtomicFile::create(path)?;
     let werr = |e: std::io::Error| CliError::write(&path.display().to_string(), &e);
+    let zeros = [0.0; 4];
     if latlon && dim == 3 {
         let data: Vec<f64> = (0..out.len())
-            .flat_map(|k| xyz_to_latlon(out.point(k)))
+            .flat_map(|k| {
+                if failed(k) {
+                    [0.0, 0.0]
+                } else {
+                    xyz_to_latlon(out.point(k))
+                }
+            })
             .collect();
         npy::write_all(f.writer(), &[out.len(), 2], &data).map_err(werr)?;
     } else {
-        npy::write_all(f.writer(), &[out.len(), dim], &out.coords()).map_err(werr)?;
+        let mut npy_out = npy::writer(f.writer(), &[out.len(), dim]).map_err(werr)?;
+        for k in 0..out.len() {
+            let row = if failed(k) {
+                &zeros[..dim]
+            } else {
+                out.point(k)
+            };
+            npy_out.extend(row.iter().copied()).map_err(werr)?;
+        }
+        npy_out.finish().map_err(werr)?;
     }
-    f.commit()
+    let status = status_file(status, &codes)?;
+    commit(f, status)
 }
 
-/// Writes the averages to `target`.
+/// Writes the averages to `target`: `dims[i]` is the number of
+/// coordinates of set `i` (for the rows of a failed item), `status` the
+/// status file to write beside it. Failed items (with `--keep-going`) are
+/// reported on standard error: in JSON an `"error"` object takes the place
+/// of their result, in CSV they have no rows, in NPY their rows are zeros.
+#[allow(clippy::too_many_arguments)]
 pub fn write(
-    avgs: &[Avg],
+    avgs: &[Item],
+    dims: &[usize],
     batch: bool,
     backend: &str,
     algorithm: &str,
     target: &Target,
     latlon: bool,
+    status: Option<&std::path::Path>,
 ) -> CliResult {
     let point = |p: &[f64]| -> Vec<f64> {
         if latlon && p.len() == 3 {
@@ -337,25 +499,30 @@ pub fn write(
             p.to_vec()
         }
     };
-    let one = |a: &Avg| {
-        vec![
+    let one = |a: &Item| match a {
+        Ok(a) => vec![
             ("average", Out::nums(&point(&a.point))),
             ("iterations", Out::Int(a.iterations as u64)),
             ("residual", Out::Num(a.residual)),
             ("algorithm", Out::Str(algorithm.to_string())),
-        ]
+        ],
+        Err(e) => vec![
+            ("error", output::error_object(e)),
+            ("algorithm", Out::Str(algorithm.to_string())),
+        ],
     };
-    let dims = || -> CliResult<usize> {
-        let d = avgs.first().map_or(3, |a| a.point.len());
-        match avgs.iter().position(|a| a.point.len() != d) {
+    let dims_check = || -> CliResult<usize> {
+        let d = dims.first().copied().unwrap_or(3);
+        match dims.iter().position(|&x| x != d) {
             Some(i) => Err(CliError::input(format!(
                 "CSV and NPY output need every average in one dimension: average 0 has {d} \
                  coordinates, average {i} has {} (use JSON)",
-                avgs[i].point.len()
+                dims[i]
             ))),
             None => Ok(if latlon { 2 } else { d }),
         }
     };
+    let errors: Vec<Option<&CliError>> = avgs.iter().map(|a| a.as_ref().err()).collect();
     match target.format {
         Format::Json => {
             let doc = if batch {
@@ -371,10 +538,11 @@ pub fn write(
                 f.push(("backend", Out::Str(backend.to_string())));
                 Out::Obj(f)
             };
+            report(&errors);
             target.write_text(&doc.to_text())
         }
         Format::Csv => {
-            let d = dims()?;
+            let d = dims_check()?;
             let names: Vec<String> = match (d, latlon) {
                 (2, true) => vec!["lat".into(), "lon".into()],
                 (3, _) => ["x", "y", "z"].map(String::from).to_vec(),
@@ -383,6 +551,7 @@ pub fn write(
             };
             let mut o = format!("average,{},iterations,residual\n", names.join(","));
             for (i, a) in avgs.iter().enumerate() {
+                let Ok(a) = a else { continue };
                 o.push_str(&i.to_string());
                 for x in point(&a.point) {
                     o.push(',');
@@ -390,16 +559,32 @@ pub fn write(
                 }
                 o.push_str(&format!(",{},{}\n", a.iterations, fmt_f64(a.residual)));
             }
-            target.write_text(&o)
+            let (codes, _) = report(&errors);
+            let Some(path) = &target.path else {
+                return output::write_stdout(o.as_bytes());
+            };
+            let mut f = AtomicFile::create(path)?;
+            std::io::Write::write_all(f.writer(), o.as_bytes())
+                .map_err(|e| CliError::write(&path.display().to_string(), &e))?;
+            let status = status_file(status, &codes)?;
+            commit(f, status)
         }
         Format::Npy => {
-            let d = dims()?;
+            let d = dims_check()?;
             let path = target.path.as_ref().expect("NPY output has a path");
-            let data: Vec<f64> = avgs.iter().flat_map(|a| point(&a.point)).collect();
-            let mut f = super::output::AtomicFile::create(path)?;
+            let data: Vec<f64> = avgs
+                .iter()
+                .flat_map(|a| match a {
+                    Ok(a) => point(&a.point),
+                    Err(_) => vec![0.0; d],
+                })
+                .collect();
+            let (codes, _) = report(&errors);
+            let mut f = AtomicFile::create(path)?;
             npy::write_all(f.writer(), &[avgs.len(), d], &data)
                 .map_err(|e| CliError::write(&path.display().to_string(), &e))?;
-            f.commit()
+            let status = status_file(status, &codes)?;
+            commit(f, status)
         }
     }
 }

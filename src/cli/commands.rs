@@ -112,25 +112,46 @@ fn settings(
 
 fn average(a: &AverageArgs) -> CliResult {
     let target = Target::resolve(&a.out)?;
-    output::check_outputs(&target.path.iter().map(|p| p.as_path()).collect::<Vec<_>>())?;
+    let status = output::status_output(&target, a.keep_going);
+    let paths: Vec<&Path> = target
+        .path
+        .iter()
+        .chain(&status)
+        .map(|p| p.as_path())
+        .collect();
+    output::check_outputs(&paths)?;
     ignored_flag(
         "--weights W.npy",
         a.weights.is_some(),
         "--points P.npy",
         a.points.is_some(),
     )?;
+    let params = average_params(&a.engine);
+    let status = status.as_deref();
+    let outcome = |failed: usize, total: usize| {
+        let what = if total == 1 { "average" } else { "averages" };
+        output::keep_going_outcome(failed, total, what)
+    };
     if let Some(p) = &a.points {
         // Large inputs: the NPY arrays go straight into one flat batch.
-        if let Some(input) = averages::flat_from_npy(p, a.weights.as_deref(), a.latlon)? {
+        let flat = averages::flat_from_npy(p, a.weights.as_deref(), a.latlon, a.keep_going)?;
+        if let Some(input) = flat {
             let name = p.display().to_string();
             let runner = Runner::new(a.engine.backend, &knobs(&a.engine), input.batch.len())?;
-            let (backend, out) = averages::compute_flat(&input, &runner, &name)?;
+            let (backend, out, errors) =
+                averages::compute_flat(&input, &runner, &params, &name, a.keep_going)?;
+            let failed = errors.iter().filter(|e| e.is_some()).count();
             if target.format == output::Format::Npy {
-                return averages::write_flat_npy(&out, &target, a.latlon);
+                averages::write_flat_npy(&out, &errors, &target, a.latlon, status)?;
+                return outcome(failed, out.len());
             }
             let algorithm = runner.algorithm().name();
-            let avgs = averages::avgs_of(&out);
-            return averages::write(&avgs, true, backend, algorithm, &target, a.latlon);
+            let dims: Vec<usize> = (0..out.len()).map(|k| out.dim(k)).collect();
+            let avgs = averages::avgs_of(&out, errors);
+            averages::write(
+                &avgs, &dims, true, backend, algorithm, &target, a.latlon, status,
+            )?;
+            return outcome(failed, avgs.len());
         }
     }
     let (name, batch, sets) = match &a.points {
@@ -147,14 +168,27 @@ fn average(a: &AverageArgs) -> CliResult {
         }
     };
     let runner = Runner::new(a.engine.backend, &knobs(&a.engine), sets.len())?;
-    let params = average_params(&a.engine);
-    let (backend, avgs) = averages::compute(&sets, &runner, &params, &name, !batch)?;
+    let (backend, avgs) = averages::compute(&sets, &runner, &params, &name, !batch, a.keep_going)?;
     let algorithm = if backend == "gpu" {
         runner.algorithm()
     } else {
         params.algorithm
     };
-    averages::write(&avgs, batch, backend, algorithm.name(), &target, a.latlon)
+    let dims: Vec<usize> = sets
+        .iter()
+        .map(|s| s.points.first().map_or(3, |p| p.len()))
+        .collect();
+    averages::write(
+        &avgs,
+        &dims,
+        batch,
+        backend,
+        algorithm.name(),
+        &target,
+        a.latlon,
+        status,
+    )?;
+    outcome(avgs.iter().filter(|a| a.is_err()).count(), avgs.len())
 }
 
 fn finish_curves(

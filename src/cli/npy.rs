@@ -227,7 +227,6 @@ pub fn write_all<W: Write>(w: W, shape: &[usize], data: &[f64]) -> io::Result<()
 /// Writes the per-item status file of a `--keep-going` run: `codes` (see
 /// [`super::output::STATUS_OK`] and its neighbours) as a one-dimensional
 /// `<i4` array (int32, little-endian), shape `[codes.len()]`.
-#[allow(dead_code)] // until the commands use --keep-going
 pub fn write_status<W: Write>(w: W, codes: &[i32]) -> io::Result<()> {
     let dtype = DType::Plain("<i4".parse().expect("<i4 is a valid type string"));
     let mut npy = npyz::WriteOptions::<i32>::new()
@@ -240,7 +239,6 @@ pub fn write_status<W: Write>(w: W, codes: &[i32]) -> io::Result<()> {
 }
 
 /// The name of `path` without a `.npy` or `.csv` extension (any case).
-#[allow(dead_code)] // until the commands use --keep-going
 fn output_stem(path: &Path) -> String {
     let name = path
         .file_name()
@@ -257,7 +255,6 @@ fn output_stem(path: &Path) -> String {
 
 /// The status file of a `--keep-going` run written to `path` (NPY or CSV):
 /// `S.npy` and `S.csv` give `S.status.npy`, beside them.
-#[allow(dead_code)] // until the commands use --keep-going
 pub fn status_path(path: &Path) -> std::path::PathBuf {
     path.with_file_name(format!("{}.status.npy", output_stem(path)))
 }

@@ -427,19 +427,15 @@ pub fn write_file(path: &Path, text: &str) -> CliResult {
 
 /// Status code of an item that succeeded, in a `--keep-going` status file
 /// (`STEM.status.npy`, int32, one code per item).
-#[allow(dead_code)] // until the commands use --keep-going
 pub const STATUS_OK: i32 = 0;
 /// Status code of an item that failed at run time (no convergence).
-#[allow(dead_code)] // until the commands use --keep-going
 pub const STATUS_RUNTIME: i32 = 1;
 /// Status code of an item whose input has no answer (no average defined,
 /// an infeasible interpolation, a bad curve).
-#[allow(dead_code)] // until the commands use --keep-going
 pub const STATUS_INPUT: i32 = 2;
 
 /// The status code of an item: [`STATUS_OK`] without an error, else
 /// [`STATUS_INPUT`] or [`STATUS_RUNTIME`] by the error's kind.
-#[allow(dead_code)] // until the commands use --keep-going
 pub fn status_code(e: Option<&CliError>) -> i32 {
     match e.map(|e| e.kind) {
         None => STATUS_OK,
@@ -451,7 +447,6 @@ pub fn status_code(e: Option<&CliError>) -> i32 {
 /// The `"error"` value of a failed item in JSON output:
 /// `{"kind": "input" | "runtime", "message": "..."}`, the message the
 /// command prints for it on standard error.
-#[allow(dead_code)] // until the commands use --keep-going
 pub fn error_object(e: &CliError) -> Out {
     let kind = match e.kind {
         Kind::Input => "input",
@@ -465,14 +460,13 @@ pub fn error_object(e: &CliError) -> Out {
 
 /// [`error_object`] of a library error, classified and prefixed with
 /// `context` as [`CliError::from_lib`] does.
-#[allow(dead_code)] // until the commands use --keep-going
+#[allow(dead_code)] // for eval and interpolate (helper curves)
 pub fn lib_error_object(context: &str, e: &sphspline::Error) -> Out {
     error_object(&CliError::from_lib(context, e))
 }
 
 /// Reports a failed item of a `--keep-going` run on standard error, one
 /// line, as the command would report it without the flag.
-#[allow(dead_code)] // until the commands use --keep-going
 pub fn report_failure(e: &CliError) {
     eprintln!("error: {}", e.message);
 }
@@ -480,7 +474,6 @@ pub fn report_failure(e: &CliError) {
 /// The status file to write beside `target` in a `--keep-going` run: for
 /// CSV and NPY files; `None` without the flag, for JSON (which marks
 /// failures itself) and on standard output (stderr carries the failures).
-#[allow(dead_code)] // until the commands use --keep-going
 pub fn status_output(target: &Target, keep_going: bool) -> Option<PathBuf> {
     match (&target.path, target.format) {
         (Some(p), Format::Csv | Format::Npy) if keep_going => Some(super::npy::status_path(p)),
@@ -490,7 +483,6 @@ pub fn status_output(target: &Target, keep_going: bool) -> Option<PathBuf> {
 
 /// The status file of a `--keep-going` run, written but not yet renamed
 /// into place: give it to [`commit_all`] with the other outputs.
-#[allow(dead_code)] // until the commands use --keep-going
 pub fn status_file(path: &Path, codes: &[i32]) -> CliResult<AtomicFile> {
     let mut f = AtomicFile::create(path)?;
     super::npy::write_status(f.writer(), codes)
@@ -501,7 +493,6 @@ pub fn status_file(path: &Path, codes: &[i32]) -> CliResult<AtomicFile> {
 /// How a `--keep-going` run ends once everything that succeeded is
 /// written: `Ok` when no item failed, else a runtime error (exit 1)
 /// counting the failures, which were reported one by one before.
-#[allow(dead_code)] // until the commands use --keep-going
 pub fn keep_going_outcome(failed: usize, total: usize, items: &str) -> CliResult {
     if failed == 0 {
         return Ok(());
