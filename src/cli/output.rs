@@ -269,6 +269,9 @@ fn install_signal_cleanup() {
             if let Ok(mut signals) = signal_hook::iterator::Signals::new([SIGINT, SIGTERM]) {
                 std::thread::spawn(move || {
                     if let Some(sig) = signals.forever().next() {
+                        // Held to the exit: a commit in progress stops here.
+                        let mut commit = committing();
+                        undo_all(&mut commit, None);
                         for p in pending().drain(..) {
                             let _ = std::fs::remove_file(p);
                         }
@@ -393,23 +396,158 @@ impl Drop for AtomicFile {
     }
 }
 
-/// Commits several files together: all of them, or (if one fails) as few
-/// as possible — files already renamed are removed again.
+/// One file of a [`commit_all`] in progress: its destination, the old
+/// file kept under `backup` (a hard link, or a copy where the file system
+/// has no hard links) until every rename is done, and whether the new file
+/// has been renamed into place.
+struct Undo {
+    /// Which [`commit_all`] call it belongs to.
+    commit: u64,
+    target: PathBuf,
+    backup: Option<PathBuf>,
+    placed: bool,
+}
+
+/// The files of the [`commit_all`] in progress, undone by the signal
+/// handler on SIGINT and SIGTERM (so that an interrupted commit leaves the
+/// old files, not a mixture). Held while a rename and its bookkeeping are
+/// done, so the handler sees them consistent.
+static COMMITTING: Mutex<Vec<Undo>> = Mutex::new(Vec::new());
+
+fn committing() -> std::sync::MutexGuard<'static, Vec<Undo>> {
+    COMMITTING.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Puts every old file of commit `commit` (of every commit: `None`) back
+/// and removes the new files that had none.
+fn undo_all(list: &mut Vec<Undo>, commit: Option<u64>) {
+    let (mine, others): (Vec<Undo>, Vec<Undo>) = std::mem::take(list)
+        .into_iter()
+        .partition(|u| commit.is_none_or(|c| u.commit == c));
+    *list = others;
+    for u in mine.into_iter().rev() {
+        match (&u.backup, u.placed) {
+            (Some(b), _) => {
+                // Not yet placed: `b` is a hard link to the target itself
+                // (the rename does nothing) or a copy of it.
+                let _ = std::fs::rename(b, &u.target);
+                let _ = std::fs::remove_file(b);
+            }
+            (None, true) => {
+                let _ = std::fs::remove_file(&u.target);
+            }
+            (None, false) => {}
+        }
+    }
+}
+
+/// Keeps the file at `target`, if there is one, under a new name beside it
+/// (a hard link: nothing is copied; a copy where links fail). `None`
+/// where there is no old file.
+fn keep_old(target: &Path) -> CliResult<Option<PathBuf>> {
+    match std::fs::symlink_metadata(target) {
+        Ok(m) if m.is_file() => {}
+        _ => return Ok(None),
+    }
+    let cannot = |e: io::Error| {
+        CliError::runtime(format!(
+            "{}: cannot keep the old file while the new one is put in place: {e}",
+            target.display()
+        ))
+    };
+    let dir = target
+        .parent()
+        .map_or_else(|| PathBuf::from("."), Path::to_path_buf);
+    let name = target
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    // A fresh unique name, then the link made under it.
+    let backup = tempfile::Builder::new()
+        .prefix(&format!(".{name}."))
+        .suffix(".old")
+        .tempfile_in(&dir)
+        .map_err(cannot)?
+        .into_temp_path()
+        .keep()
+        .map_err(|e| cannot(e.error))?;
+    let _ = std::fs::remove_file(&backup);
+    if std::fs::hard_link(target, &backup).is_err() {
+        if let Err(e) = std::fs::copy(target, &backup) {
+            let _ = std::fs::remove_file(&backup);
+            return Err(cannot(e));
+        }
+    }
+    Ok(Some(backup))
+}
+
+/// Commits several files together: all of them appear, or (if one fails)
+/// none does and every file that was there before is as it was. The old
+/// files are kept under a second name until every rename has succeeded,
+/// then dropped; a failed rename (or SIGINT, SIGTERM) puts them back and
+/// removes the new files that replaced nothing. FIFOs and devices, written
+/// in place, cannot be taken back.
 pub fn commit_all(mut files: Vec<AtomicFile>) -> CliResult {
     // Everything written out first: a failed write then renames nothing.
     for f in &mut files {
         f.flush()?;
     }
-    let mut done: Vec<PathBuf> = Vec::new();
-    for f in files {
-        let target = f.tmp.as_ref().map(|(_, t)| t.clone());
-        if let Err(e) = f.commit() {
-            for d in &done {
-                let _ = std::fs::remove_file(d);
-            }
-            return Err(e);
+    install_signal_cleanup();
+    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let id = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let fail = |e: CliError| {
+        undo_all(&mut committing(), Some(id));
+        Err(e)
+    };
+    for f in &files {
+        if let Some((_, target)) = &f.tmp {
+            let backup = match keep_old(target) {
+                Ok(b) => b,
+                Err(e) => return fail(e),
+            };
+            committing().push(Undo {
+                commit: id,
+                target: target.clone(),
+                backup,
+                placed: false,
+            });
         }
-        done.extend(target);
+    }
+    for mut f in files {
+        let name = f.path.display().to_string();
+        let Some((tmp, target)) = f.tmp.take() else {
+            continue;
+        };
+        let tmp_name = tmp.to_path_buf();
+        let mut list = committing();
+        let r = tmp.persist(&target);
+        forget_pending(&tmp_name);
+        match r {
+            Ok(()) => {
+                if let Some(u) = list
+                    .iter_mut()
+                    .find(|u| u.commit == id && u.target == target && !u.placed)
+                {
+                    u.placed = true;
+                }
+            }
+            Err(e) => {
+                drop(e.path); // removes the temporary file
+                undo_all(&mut list, Some(id));
+                return Err(CliError::write(&name, &e.error));
+            }
+        }
+    }
+    let mut list = committing();
+    let (mine, others): (Vec<Undo>, Vec<Undo>) = std::mem::take(&mut *list)
+        .into_iter()
+        .partition(|u| u.commit == id);
+    *list = others;
+    drop(list);
+    for u in mine {
+        if let Some(b) = u.backup {
+            let _ = std::fs::remove_file(b);
+        }
     }
     Ok(())
 }
@@ -497,8 +635,13 @@ pub fn keep_going_outcome(failed: usize, total: usize, items: &str) -> CliResult
     if failed == 0 {
         return Ok(());
     }
+    let rest = if failed < total {
+        "; the others were written"
+    } else {
+        ""
+    };
     Err(CliError::runtime(format!(
-        "{failed} of {total} {items} failed (listed above); the others were written"
+        "{failed} of {total} {items} failed (listed above){rest}"
     )))
 }
 
@@ -626,6 +769,78 @@ mod tests {
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 2);
     }
 
+    /// The names in `dir`, sorted.
+    fn names(dir: &Path) -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    }
+
+    fn written(path: &Path, text: &str) -> AtomicFile {
+        let mut f = AtomicFile::create(path).unwrap();
+        f.writer().write_all(text.as_bytes()).unwrap();
+        f
+    }
+
+    #[test]
+    fn a_failed_rename_leaves_every_old_file_as_it_was() {
+        // The second (or first) rename fails: its destination became a
+        // directory after the outputs were checked and opened.
+        for failing_first in [false, true] {
+            let dir = tempfile::tempdir().unwrap();
+            let d = dir.path();
+            let (old, new, bad) = (d.join("old.json"), d.join("new.npy"), d.join("bad.csv"));
+            std::fs::write(&old, "the old file").unwrap();
+            let mut files = vec![
+                written(&old, "replacement"),
+                written(&new, "a new file"),
+                written(&bad, "never placed"),
+            ];
+            if failing_first {
+                files.rotate_right(1);
+            }
+            std::fs::create_dir(&bad).unwrap();
+            std::fs::write(bad.join("inside"), "kept").unwrap();
+            let e = commit_all(files).unwrap_err();
+            assert_eq!(e.kind, Kind::Runtime);
+            assert!(e.message.contains("bad.csv"), "{}", e.message);
+            assert_eq!(std::fs::read_to_string(&old).unwrap(), "the old file");
+            assert!(!new.exists(), "a file that replaced nothing is removed");
+            assert_eq!(std::fs::read_to_string(bad.join("inside")).unwrap(), "kept");
+            // No temporary file, no kept copy left behind.
+            assert_eq!(names(d), ["bad.csv", "old.json"], "first {failing_first}");
+        }
+    }
+
+    #[test]
+    fn a_commit_replaces_old_files_and_keeps_no_copy() {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path();
+        let (a, b) = (d.join("a.npy"), d.join("a.params.npy"));
+        std::fs::write(&a, "old a").unwrap();
+        #[cfg(unix)]
+        {
+            // Through a symlink the target is replaced, the link kept.
+            std::os::unix::fs::symlink(&a, d.join("link.npy")).unwrap();
+        }
+        let files = vec![written(&a, "new a"), written(&b, "new b")];
+        commit_all(files).unwrap();
+        assert_eq!(std::fs::read_to_string(&a).unwrap(), "new a");
+        assert_eq!(std::fs::read_to_string(&b).unwrap(), "new b");
+        let mut want = vec!["a.npy", "a.params.npy"];
+        if cfg!(unix) {
+            want.push("link.npy");
+            assert_eq!(
+                std::fs::read_to_string(d.join("link.npy")).unwrap(),
+                "new a"
+            );
+        }
+        assert_eq!(names(d), want);
+    }
+
     #[test]
     fn keep_going_outcome_counts_failures() {
         assert_eq!(keep_going_outcome(0, 5, "averages"), Ok(()));
@@ -635,5 +850,7 @@ mod tests {
             e.message,
             "2 of 5 averages failed (listed above); the others were written"
         );
+        let e = keep_going_outcome(1, 1, "average").unwrap_err();
+        assert_eq!(e.message, "1 of 1 average failed (listed above)");
     }
 }
