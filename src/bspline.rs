@@ -23,7 +23,7 @@ impl KnotVector {
     /// `u_k < u_(n+1)`.
     pub fn new(knots: Vec<f64>, degree: usize, control_points: usize) -> Result<Self> {
         check_degree(degree, control_points)?;
-        let want = control_points + degree + 1;
+        let want = knot_count(control_points, degree)?;
         if knots.len() != want {
             return Err(Error::InvalidKnots(format!(
                 "{} knots given; degree {degree} with {control_points} control points needs {want}",
@@ -184,6 +184,10 @@ impl KnotVector {
     /// Basis values and derivatives up to `order` at `t` in span `s`:
     /// `ders[r][j]` is the `r`-th derivative of `N_(s-k+j)` at `t`
     /// (Piegl & Tiller algorithm A2.3). Derivatives above the degree are zero.
+    ///
+    /// # Panics
+    /// If `order` is `usize::MAX` (`order + 1` rows cannot exist), or `span`
+    /// is not a span of [`KnotVector::spans`].
     pub fn basis_derivatives(&self, span: usize, t: f64, order: usize) -> Vec<Vec<f64>> {
         ders_basis_funs(&self.knots, self.degree, span, t, order)
     }
@@ -194,17 +198,35 @@ impl KnotVector {
     }
 }
 
+/// Checks that `control_points` (at least 1) suffice for `degree`: at
+/// least `degree + 1` of them (compared without computing `degree + 1`,
+/// which overflows for `usize::MAX`).
 fn check_degree(degree: usize, control_points: usize) -> Result<()> {
     if control_points == 0 {
         return Err(Error::Empty);
     }
-    if control_points < degree + 1 {
+    if degree >= control_points {
         return Err(Error::InvalidParameter(format!(
             "degree {degree} needs at least {} control points, got {control_points}",
-            degree + 1
+            degree as u128 + 1
         )));
     }
     Ok(())
+}
+
+/// The number of knots `n + k + 2` of `control_points = n + 1` control
+/// points of degree `k`, or an error when it overflows `usize`.
+fn knot_count(control_points: usize, degree: usize) -> Result<usize> {
+    control_points
+        .checked_add(degree)
+        .and_then(|x| x.checked_add(1))
+        .ok_or_else(|| {
+            Error::InvalidParameter(format!(
+                "{control_points} control points of degree {degree} need \
+                 {control_points} + {degree} + 1 = {} knots, more than a vector can hold",
+                control_points as u128 + degree as u128 + 1
+            ))
+        })
 }
 
 /// Span search on raw knots (`count` = `n + 1` control points), `t` already
@@ -260,7 +282,8 @@ fn ders_basis_funs(knots: &[f64], p: usize, span: usize, t: f64, order: usize) -
         }
         ndu[j][j] = saved;
     }
-    let mut ders = vec![vec![0.0; p + 1]; order + 1];
+    let rows = order.checked_add(1).expect("derivative order below usize::MAX");
+    let mut ders = vec![vec![0.0; p + 1]; rows];
     for j in 0..=p {
         ders[0][j] = ndu[j][p];
     }

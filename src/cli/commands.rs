@@ -303,6 +303,20 @@ fn interpolate_cmd(a: &InterpolateArgs) -> CliResult {
 fn fit_cmd(a: &FitArgs) -> CliResult {
     let target = Target::resolve(&a.out)?;
     check_curve_outputs(&target, a.curve.plot.as_deref())?;
+    // clap's `requires = "points"` does not fire beside INPUT (which
+    // conflicts with --points), so these would be silently ignored.
+    ignored_flag(
+        "--times T.npy",
+        a.times.is_some(),
+        "--points Y.npy",
+        a.points.is_some(),
+    )?;
+    ignored_flag(
+        "--weights W.npy",
+        a.weights.is_some(),
+        "--points Y.npy",
+        a.points.is_some(),
+    )?;
     let s = settings(&a.curve, &a.engine, a.parametrization, false)?;
     let mut params = sphspline::FitParams {
         parametrization: parametrization(a.parametrization),
