@@ -148,6 +148,13 @@ impl Runner {
         self.engine.fallback_reason()
     }
 
+    /// Why `auto` handed a batch large enough for the GPU to the CPU (what
+    /// the GPU's `f32` cannot represent, or `f64` precision without
+    /// `SHADER_F64`), if it did.
+    pub fn cpu_handoff_reason(&self) -> Option<String> {
+        self.engine.cpu_handoff_reason()
+    }
+
     /// Whether `SPHSPLINE_BACKEND` chose the backend.
     pub fn env_override() -> Option<String> {
         std::env::var(BACKEND_ENV)

@@ -15,7 +15,7 @@ use super::args::{
 use super::averages;
 use super::backend::{EngineKnobs, Runner};
 use super::bench;
-use super::curves::{self, Job, Settings};
+use super::curves::{self, CurveChunks, Job, Settings};
 use super::demo;
 use super::error::{CliError, CliResult};
 use super::fit as fitting;
@@ -158,21 +158,25 @@ fn average(a: &AverageArgs) -> CliResult {
 }
 
 fn finish_curves(
-    jobs: &[Job],
+    chunks: &mut CurveChunks,
     s: &Settings,
     engine: &EngineArgs,
     target: &Target,
     plot: Option<&Path>,
     title: &str,
 ) -> CliResult {
-    let total = curves::check_total_samples(jobs)?;
+    let total = chunks.total_samples()?;
     let runner = Runner::new(engine.backend, &knobs(engine), total)?;
     // The picture first, into a temporary file: a bad --plot path fails the
     // run before any output is written.
+    let more = chunks.count() - chunks.first.len();
     let picture = plot
-        .map(|p| curves::plot_jobs(jobs, p, title))
+        .map(|p| curves::plot_jobs(&chunks.first, more, p, title))
         .transpose()?;
-    curves::write_jobs(jobs, &runner, &s.average, target, s.latlon, s.derivs)?;
+    curves::write_jobs(chunks, &runner, &s.average, target, s.latlon, s.derivs)?;
+    if let Some(why) = runner.cpu_handoff_reason() {
+        eprintln!("note: {why}; --backend auto computes it on the CPU instead");
+    }
     if let Some((file, line)) = picture {
         if let Some(f) = file {
             f.commit()?;
@@ -218,15 +222,15 @@ fn eval(a: &EvalArgs) -> CliResult {
         a.control_points.is_some(),
     )?;
     let s = settings(&a.curve, &a.engine, ParametrizationArg::Chordal, false)?;
-    let jobs = match &a.control_points {
+    let mut chunks = match &a.control_points {
         Some(c) => curves::eval_from_npy(c, a.knots.as_deref(), &s)?,
         None => {
             let (name, text) = output::read_input(a.input.as_deref())?;
-            curves::parse_eval(&Doc::parse(&name, text)?, &s)?
+            CurveChunks::whole(curves::parse_eval(&Doc::parse(&name, text)?, &s)?)
         }
     };
     finish_curves(
-        &jobs,
+        &mut chunks,
         &s,
         &a.engine,
         &target,
@@ -245,11 +249,11 @@ fn interpolate_cmd(a: &InterpolateArgs) -> CliResult {
         a.points.is_some(),
     )?;
     let s = settings(&a.curve, &a.engine, a.parametrization, true)?;
-    let jobs = match &a.points {
+    let mut chunks = match &a.points {
         Some(p) => curves::interpolate_from_npy(p, a.params.as_deref(), &s)?,
         None => {
             let (name, text) = output::read_input(a.input.as_deref())?;
-            curves::parse_interpolate(&Doc::parse(&name, text)?, &s)?
+            CurveChunks::whole(curves::parse_interpolate(&Doc::parse(&name, text)?, &s)?)
         }
     };
     // The interpolation tolerance and cap are the solver's, not the samples'.
@@ -257,7 +261,7 @@ fn interpolate_cmd(a: &InterpolateArgs) -> CliResult {
     engine.tolerance = None;
     engine.max_iterations = None;
     finish_curves(
-        &jobs,
+        &mut chunks,
         &s,
         &engine,
         &target,
@@ -306,15 +310,16 @@ fn fit_cmd(a: &FitArgs) -> CliResult {
         },
         ..s
     };
+    let mut chunks = CurveChunks::whole(jobs);
     finish_curves(
-        &jobs,
+        &mut chunks,
         &s,
         &engine,
         &target,
         a.curve.plot.as_deref(),
         "sphspline fit",
     )?;
-    for (i, j) in jobs.iter().enumerate() {
+    for (i, j) in chunks.first.iter().enumerate() {
         if let Some(f) = &j.fit {
             eprintln!("{}", f.summary(i));
         }

@@ -11,8 +11,9 @@ use rayon::prelude::*;
 use serde_json::Value;
 
 use sphspline::{
-    interpolate, interpolate_at, AverageParams, BatchOutput, CurveBatch, CurveDerivatives, Engine,
-    Error, InterpolationParams, Location, Parametrization, SphereBSpline, Status,
+    interpolate, interpolate_at, interpolate_many, AverageParams, BatchOutput, CurveBatch,
+    CurveDerivatives, Engine, Error, InterpolationParams, Location, ParamSpec, Parametrization,
+    SphereBSpline, Status,
 };
 
 use super::backend::Runner;
@@ -298,7 +299,7 @@ pub fn parse_eval(doc: &Doc, s: &Settings) -> CliResult<Vec<Job>> {
             closed: closed_of(doc, m, &at, s.closed)?,
         });
     }
-    build(&doc.name, None, specs, s)
+    build(&doc.name, None, 0, specs, s)
 }
 
 /// Reads `interpolate` input.
@@ -358,16 +359,22 @@ pub fn parse_interpolate(doc: &Doc, s: &Settings) -> CliResult<Vec<Job>> {
             closed: closed_of(doc, m, &at, s.closed)?,
         });
     }
-    build(&doc.name, None, specs, s)
+    build(&doc.name, None, 0, specs, s)
 }
 
 /// Splits an NPY array of shape `[m, n, d]` into `m` lists of `n` points
 /// (with `latlon`, `d` must be 2 and the pairs are converted).
 pub fn npy_point_sets(a: &Array, name: &str, latlon: bool) -> CliResult<Vec<Vec<Vec<f64>>>> {
-    let [m, n, d] = a.shape[..] else {
+    let (m, n, d) = point_shape(&a.shape, name, latlon)?;
+    split_sets(&a.data, m, n, d, name, latlon, 0)
+}
+
+/// The `[m, n, d]` of an NPY array of point sets, checked (with `latlon`,
+/// `d` must be 2).
+fn point_shape(shape: &[usize], name: &str, latlon: bool) -> CliResult<(usize, usize, usize)> {
+    let [m, n, d] = shape[..] else {
         return Err(CliError::input(format!(
-            "{name}: expected an array of shape [m, n, d+1] (m sets of n points), got shape {:?}",
-            a.shape
+            "{name}: expected an array of shape [m, n, d+1] (m sets of n points), got shape {shape:?}"
         )));
     };
     if latlon && d != 2 {
@@ -375,22 +382,58 @@ pub fn npy_point_sets(a: &Array, name: &str, latlon: bool) -> CliResult<Vec<Vec<
             "{name}: with --latlon the last axis holds [latitude, longitude], so it must have length 2, got {d}"
         )));
     }
+    Ok((m, n, d))
+}
+
+/// Point `p` of set `s` as a unit-sphere input: as is, or converted from
+/// `[lat, lon]`.
+fn npy_point(x: &[f64], name: &str, latlon: bool, s: usize, p: usize) -> CliResult<Vec<f64>> {
+    if latlon {
+        Ok(super::json::checked_latlon(x[0], x[1])
+            .map_err(|e| CliError::input(format!("{name}: set {s}, point {p}: {e}")))?
+            .to_vec())
+    } else {
+        Ok(x.to_vec())
+    }
+}
+
+/// Splits `data` (`m` sets of `n` points of `d` values, the first of them
+/// set `first`) into lists of points.
+fn split_sets(
+    data: &[f64],
+    m: usize,
+    n: usize,
+    d: usize,
+    name: &str,
+    latlon: bool,
+    first: usize,
+) -> CliResult<Vec<Vec<Vec<f64>>>> {
     let mut out = Vec::with_capacity(m);
     for s in 0..m {
         let mut set = Vec::with_capacity(n);
         for p in 0..n {
-            let x = &a.data[(s * n + p) * d..(s * n + p + 1) * d];
-            set.push(if latlon {
-                super::json::checked_latlon(x[0], x[1])
-                    .map_err(|e| CliError::input(format!("{name}: set {s}, point {p}: {e}")))?
-                    .to_vec()
-            } else {
-                x.to_vec()
-            });
+            let x = &data[(s * n + p) * d..(s * n + p + 1) * d];
+            set.push(npy_point(x, name, latlon, first + s, p)?);
         }
         out.push(set);
     }
     Ok(out)
+}
+
+/// Checks that an NPY array of `shape` is 2-D with `m` rows and (when
+/// given) `cols` columns.
+fn check_rows(shape: &[usize], name: &str, m: usize, cols: Option<usize>, what: &str) -> CliResult {
+    let ok = shape.len() == 2 && shape[0] == m && cols.is_none_or(|c| shape[1] == c);
+    if !ok {
+        let want = match cols {
+            Some(c) => format!("[{m}, {c}]"),
+            None => format!("[{m}, _]"),
+        };
+        return Err(CliError::input(format!(
+            "{name}: expected {what} of shape {want}, got shape {shape:?}"
+        )));
+    }
+    Ok(())
 }
 
 /// Rows of a 2-D NPY array of shape `[m, cols]`; `cols = None` accepts any.
@@ -401,111 +444,326 @@ pub fn npy_rows(
     cols: Option<usize>,
     what: &str,
 ) -> CliResult<Vec<Vec<f64>>> {
-    let ok = a.shape.len() == 2 && a.shape[0] == m && cols.is_none_or(|c| a.shape[1] == c);
-    if !ok {
-        let want = match cols {
-            Some(c) => format!("[{m}, {c}]"),
-            None => format!("[{m}, _]"),
-        };
-        return Err(CliError::input(format!(
-            "{name}: expected {what} of shape {want}, got shape {:?}",
-            a.shape
-        )));
-    }
-    let c = a.shape[1];
-    Ok(a.data
-        .chunks_exact(c.max(1))
-        .take(m)
-        .map(|r| r.to_vec())
-        .collect())
+    check_rows(&a.shape, name, m, cols, what)?;
+    Ok(split_rows(&a.data, a.shape[1], m))
 }
 
-/// `eval --control-points C.npy [--knots K.npy]`.
+/// `m` rows of `c` values each.
+fn split_rows(data: &[f64], c: usize, m: usize) -> Vec<Vec<f64>> {
+    if c == 0 {
+        return vec![Vec::new(); m];
+    }
+    data.chunks_exact(c).take(m).map(|r| r.to_vec()).collect()
+}
+
+/// Curves per chunk of an NPY input: each chunk is read, built, sampled
+/// and written before the next is read, so that memory stays bounded
+/// however many curves the input holds (issue 14). The environment variable
+/// `SPHSPLINE_CHUNK_CURVES` sets it, for tests of the chunk boundaries.
+const CHUNK_CURVES: usize = 1 << 16;
+
+fn chunk_curves() -> usize {
+    std::env::var("SPHSPLINE_CHUNK_CURVES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .filter(|&k| k > 0)
+        .unwrap_or(CHUNK_CURVES)
+}
+
+/// The curves of a run: all in memory (a JSON input, or an NPY input that
+/// fits in one chunk), or an NPY input read chunk by chunk
+/// ([`CurveChunks::for_each`]).
+pub struct CurveChunks {
+    /// The first chunk: every curve when there is one chunk.
+    pub first: Vec<Job>,
+    /// Curves in all.
+    count: usize,
+    /// The rest of an NPY input, with its samples per curve.
+    rest: Option<(Chunker, usize)>,
+}
+
+impl CurveChunks {
+    /// Curves all in memory.
+    pub fn whole(jobs: Vec<Job>) -> Self {
+        CurveChunks {
+            count: jobs.len(),
+            first: jobs,
+            rest: None,
+        }
+    }
+
+    /// Whether every curve is in [`CurveChunks::first`].
+    pub fn is_whole(&self) -> bool {
+        self.rest.is_none()
+    }
+
+    /// Curves in all.
+    pub fn count(&self) -> usize {
+        self.count
+    }
+
+    /// Samples in all, or an input error above [`limits::MAX_SAMPLES`].
+    pub fn total_samples(&self) -> CliResult<usize> {
+        match &self.rest {
+            None => check_total_samples(&self.first),
+            Some((_, per)) => limits::total_samples(std::iter::repeat_n(*per, self.count)),
+        }
+    }
+
+    /// Calls `f(first_curve, jobs)` on every chunk in order, reading and
+    /// building each after the previous one is done.
+    fn for_each(&mut self, f: &mut dyn FnMut(usize, &[Job]) -> CliResult) -> CliResult {
+        f(0, &self.first)?;
+        if let Some((chunker, _)) = &mut self.rest {
+            // Written: its memory goes back before the next chunk is read.
+            self.first = Vec::new();
+            while let Some((start, jobs)) = chunker.next()? {
+                f(start, &jobs)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn from_chunker(mut chunker: Chunker) -> CliResult<Self> {
+        let count = chunker.main.count();
+        let (_, first) = chunker.next()?.unwrap_or_default();
+        let per = chunker.s.samples.unwrap_or(DEFAULT_SAMPLES);
+        let rest = (chunker.start < count).then_some((chunker, per));
+        Ok(CurveChunks { first, count, rest })
+    }
+}
+
+/// What a chunk of an NPY input becomes.
+#[derive(Clone, Copy)]
+enum ChunkKind {
+    /// `eval`: control points, and knots in `aux`.
+    Eval,
+    /// `interpolate`: points, and parameters in `aux`.
+    Interpolate,
+}
+
+/// Reads an NPY input of `[m, n, d]` point sets (and its knots or
+/// parameters file, one row per set) a chunk of curves at a time.
+struct Chunker {
+    kind: ChunkKind,
+    main: npy::Rows<'static>,
+    name: String,
+    aux: Option<(npy::Rows<'static>, String)>,
+    n: usize,
+    d: usize,
+    s: Settings,
+    size: usize,
+    /// The first curve of the next chunk.
+    start: usize,
+}
+
+impl Chunker {
+    /// The next chunk, as its first curve's index and its curves; `None`
+    /// after the last (an input of no curves has one, empty).
+    fn next(&mut self) -> CliResult<Option<(usize, Vec<Job>)>> {
+        let m = self.main.count();
+        if self.start >= m && (m > 0 || self.start > 0) {
+            return Ok(None);
+        }
+        let start = self.start;
+        let k = self.size.min(m - start);
+        let data = self.main.next_rows(k)?;
+        let aux = match &mut self.aux {
+            Some((r, _)) => Some(split_rows(&r.next_rows(k)?, r.row_len(), k)),
+            None => None,
+        };
+        // An empty input still makes one (empty) chunk.
+        self.start = start + k.max(1);
+        let jobs = match self.kind {
+            ChunkKind::Eval => self.eval_chunk(start, k, &data, aux)?,
+            ChunkKind::Interpolate => self.interpolate_chunk(start, k, data, aux)?,
+        };
+        Ok(Some((start, jobs)))
+    }
+
+    fn aux_name(&self) -> Option<&str> {
+        self.aux.as_ref().map(|(_, n)| n.as_str())
+    }
+
+    fn eval_chunk(
+        &self,
+        start: usize,
+        k: usize,
+        data: &[f64],
+        knots: Option<Vec<Vec<f64>>>,
+    ) -> CliResult<Vec<Job>> {
+        let s = &self.s;
+        let sets = split_sets(data, k, self.n, self.d, &self.name, s.latlon, start)?;
+        let mut knots = knots.map(|k| k.into_iter());
+        let specs = sets
+            .into_iter()
+            .map(|points| Spec::Eval {
+                points,
+                degree: s.degree,
+                explicit_degree: s.degree.is_some(),
+                knots: knots.as_mut().and_then(|k| k.next()),
+                samples: Samples::Even(s.samples.unwrap_or(DEFAULT_SAMPLES)),
+                closed: s.closed,
+            })
+            .collect();
+        build(&self.name, self.aux_name(), start, specs, s)
+    }
+
+    /// Interpolates the curves of a chunk with the library's
+    /// [`interpolate_many`] (one flat array, in parallel, a `Result` per
+    /// curve); the error reported is that of the first bad curve.
+    fn interpolate_chunk(
+        &self,
+        start: usize,
+        k: usize,
+        data: Vec<f64>,
+        times: Option<Vec<Vec<f64>>>,
+    ) -> CliResult<Vec<Job>> {
+        let s = &self.s;
+        let (n, d) = (self.n, self.d);
+        // With --latlon the pairs become unit vectors, and are echoed as given.
+        let (flat, dim, given) = if s.latlon {
+            let mut flat = Vec::with_capacity(k * n * 3);
+            for (j, x) in data.chunks_exact(2).enumerate() {
+                flat.extend(npy_point(x, &self.name, true, start + j / n, j % n)?);
+            }
+            (
+                flat,
+                3,
+                Some(split_sets(&data, k, n, d, &self.name, false, start)?),
+            )
+        } else {
+            (data, d, None)
+        };
+        let params = InterpolationParams {
+            degree: s.degree.unwrap_or(3),
+            parametrization: s.parametrization,
+            closed: s.closed,
+            ..s.interpolation.clone()
+        };
+        let flat_times: Option<Vec<f64>> = times.map(|t| t.concat());
+        let spec = match &flat_times {
+            Some(ts) => ParamSpec::Times(ts),
+            None => ParamSpec::Rule(s.parametrization),
+        };
+        let results = interpolate_many(&flat, k, n, dim, spec, &params);
+        let mut given = given.map(|g| g.into_iter());
+        let mut jobs = Vec::with_capacity(results.len());
+        for (i, r) in results.into_iter().enumerate() {
+            let r = r.map_err(|e| located(&self.name, self.aux_name(), start + i, unlocate(e)))?;
+            jobs.push(Job {
+                curve: r.curve,
+                samples: Samples::Even(s.samples.unwrap_or(DEFAULT_SAMPLES)),
+                interp: Some(Interp {
+                    params: r.params,
+                    points: r.points,
+                    given: given.as_mut().and_then(|g| g.next()),
+                    iterations: r.iterations,
+                    residual: r.residual,
+                }),
+                fit: None,
+            });
+        }
+        Ok(jobs)
+    }
+}
+
+/// `e` without its outermost curve location (the library's index within a
+/// chunk), to be located again at the curve's index in the input.
+fn unlocate(e: Error) -> Error {
+    match e {
+        Error::At {
+            location: Location::Curve { .. },
+            source,
+        } => *source,
+        e => e,
+    }
+}
+
+/// `eval --control-points C.npy [--knots K.npy]`, read chunk by chunk.
 pub fn eval_from_npy(
     cp_path: &std::path::Path,
     knots_path: Option<&std::path::Path>,
     s: &Settings,
-) -> CliResult<Vec<Job>> {
-    let name = cp_path.display().to_string();
-    let sets = npy_point_sets(&npy::read(cp_path)?, &name, s.latlon)?;
-    let knots = match knots_path {
-        Some(k) => Some(npy_rows(
-            &npy::read(k)?,
-            &k.display().to_string(),
-            sets.len(),
-            None,
-            "knots",
-        )?),
-        None => None,
-    };
-    let specs = sets
-        .into_iter()
-        .enumerate()
-        .map(|(i, points)| Spec::Eval {
-            points,
-            degree: s.degree,
-            explicit_degree: s.degree.is_some(),
-            knots: knots.as_ref().map(|k| k[i].clone()),
-            samples: Samples::Even(s.samples.unwrap_or(DEFAULT_SAMPLES)),
-            closed: s.closed,
-        })
-        .collect();
-    let kname = knots_path.map(|k| k.display().to_string());
-    build(&name, kname.as_deref(), specs, s)
+) -> CliResult<CurveChunks> {
+    chunked(ChunkKind::Eval, cp_path, knots_path, s)
 }
 
-/// `interpolate --points P.npy [--params T.npy]`.
+/// `interpolate --points P.npy [--params T.npy]`, read chunk by chunk.
 pub fn interpolate_from_npy(
     p_path: &std::path::Path,
     params_path: Option<&std::path::Path>,
     s: &Settings,
-) -> CliResult<Vec<Job>> {
-    let name = p_path.display().to_string();
-    let array = npy::read(p_path)?;
-    let sets = npy_point_sets(&array, &name, s.latlon)?;
-    let given = if s.latlon {
-        Some(npy_point_sets(&array, &name, false)?)
-    } else {
-        None
-    };
-    let n = sets.first().map_or(0, |p| p.len());
-    let times = match params_path {
-        Some(t) => Some(npy_rows(
-            &npy::read(t)?,
-            &t.display().to_string(),
-            sets.len(),
-            Some(n + usize::from(s.closed)),
-            "parameters",
-        )?),
+) -> CliResult<CurveChunks> {
+    chunked(ChunkKind::Interpolate, p_path, params_path, s)
+}
+
+fn chunked(
+    kind: ChunkKind,
+    path: &std::path::Path,
+    aux_path: Option<&std::path::Path>,
+    s: &Settings,
+) -> CliResult<CurveChunks> {
+    let name = path.display().to_string();
+    let main = npy::open_rows(path)?;
+    let (m, n, d) = point_shape(&main.shape, &name, s.latlon)?;
+    let aux = match aux_path {
+        Some(p) => {
+            let r = npy::open_rows(p)?;
+            let aname = p.display().to_string();
+            match kind {
+                ChunkKind::Eval => check_rows(&r.shape, &aname, m, None, "knots")?,
+                ChunkKind::Interpolate => check_rows(
+                    &r.shape,
+                    &aname,
+                    m,
+                    Some(n + usize::from(s.closed)),
+                    "parameters",
+                )?,
+            }
+            Some((r, aname))
+        }
         None => None,
     };
-    let specs = sets
-        .into_iter()
-        .enumerate()
-        .map(|(i, points)| Spec::Interpolate {
-            points,
-            given: given.as_ref().map(|g| g[i].clone()),
-            degree: s.degree.unwrap_or(3),
-            parametrization: s.parametrization,
-            times: times.as_ref().map(|t| t[i].clone()),
-            samples: Samples::Even(s.samples.unwrap_or(DEFAULT_SAMPLES)),
-            closed: s.closed,
-        })
-        .collect();
-    let tname = params_path.map(|t| t.display().to_string());
-    build(&name, tname.as_deref(), specs, s)
+    CurveChunks::from_chunker(Chunker {
+        kind,
+        main,
+        name,
+        aux,
+        n,
+        d,
+        s: s.clone(),
+        size: chunk_curves(),
+        start: 0,
+    })
+}
+
+/// A library error about curve `i` as the command line reports it: in the
+/// file of the knots or parameters (`aux`) when about them, else in `name`.
+fn located(name: &str, aux: Option<&str>, i: usize, e: Error) -> CliError {
+    let file = match (aux, e.root()) {
+        (Some(a), Error::InvalidKnots(_) | Error::InvalidParams { .. }) => a,
+        _ => name,
+    };
+    CliError::from_lib(file, &e.at(format!("curve {i}")))
 }
 
 /// Builds and checks every curve, in parallel; the error reported is that of
-/// the first bad curve.
+/// the first bad curve. The curves are numbered from `first`.
 ///
 /// `aux` names the file of the knots (`eval`) or the parameters
 /// (`interpolate`) when they came from one, for the errors about them.
-fn build(name: &str, aux: Option<&str>, specs: Vec<Spec>, s: &Settings) -> CliResult<Vec<Job>> {
+fn build(
+    name: &str,
+    aux: Option<&str>,
+    first: usize,
+    specs: Vec<Spec>,
+    s: &Settings,
+) -> CliResult<Vec<Job>> {
     let results: Vec<CliResult<Job>> = specs
         .into_par_iter()
         .enumerate()
-        .map(|(i, spec)| build_one(name, aux, i, spec, s))
+        .map(|(i, spec)| build_one(name, aux, first + i, spec, s))
         .collect();
     results.into_iter().collect()
 }
@@ -693,13 +951,14 @@ pub fn make_batch(jobs: &[&Job]) -> CliResult<CurveBatch> {
 }
 
 /// A failed sample (the library's located error from
-/// [`BatchOutput::check`]) as the command line reports it.
-fn sample_failure(e: &Error) -> CliError {
+/// [`BatchOutput::check`]) as the command line reports it, batch curve `c`
+/// numbered `number(c)`.
+fn sample_failure(e: &Error, number: &dyn Fn(usize) -> usize) -> CliError {
     let (curve, sample, t) = match e.locations()[..] {
         [Location::Curve { index: c }, Location::Sample {
             index: k,
             t: Some(t),
-        }] => (c, k, t),
+        }] => (number(*c), k, t),
         _ => return CliError::from_lib("", e),
     };
     match e.root() {
@@ -725,23 +984,25 @@ fn backend_name(jobs: &[Job], runner: &Runner) -> &'static str {
 }
 
 /// Samples every job, calling `sink(job, t, point)` in job order, sample
-/// order. Returns the name of the backend that ran the batch (`"cpu"` when
-/// no curve went through it).
+/// order (`job` indexes `jobs`; errors number the curves from `base`).
+/// Returns the name of the backend that ran the batch (`"cpu"` when no
+/// curve went through it).
 pub fn evaluate_stream(
     jobs: &[Job],
+    base: usize,
     runner: &Runner,
     average: &AverageParams,
+    bar: &indicatif::ProgressBar,
     sink: &mut dyn FnMut(usize, f64, &[f64]) -> CliResult,
 ) -> CliResult<&'static str> {
-    let total = total_samples(jobs);
-    let bar = output::progress(total, runner.name());
     let in_batch: Vec<usize> = (0..jobs.len())
         .filter(|&i| batchable(&jobs[i], runner))
         .collect();
     if in_batch.len() == jobs.len() {
         let refs: Vec<&Job> = jobs.iter().collect();
-        run_batch(&refs, runner, &bar, &mut |c, t, p| sink(c, t, p))?;
-        bar.finish_and_clear();
+        run_batch(&refs, &|c| base + c, runner, bar, &mut |c, t, p| {
+            sink(c, t, p)
+        })?;
         // After the run: `--backend auto` may have handed it to the CPU.
         return Ok(backend_name(jobs, runner));
     }
@@ -750,10 +1011,17 @@ pub fn evaluate_stream(
     in_batch.iter().for_each(|&i| is_batched[i] = true);
     let mut results: Vec<CurveSamples> = vec![Vec::new(); jobs.len()];
     let refs: Vec<&Job> = in_batch.iter().map(|&i| &jobs[i]).collect();
-    run_batch(&refs, runner, &bar, &mut |c, t, p| {
-        results[in_batch[c]].push((t, p.to_vec()));
-        Ok(())
-    })?;
+    // The batch's curve c is job in_batch[c]: its errors are numbered so.
+    run_batch(
+        &refs,
+        &|c| base + in_batch[c],
+        runner,
+        bar,
+        &mut |c, t, p| {
+            results[in_batch[c]].push((t, p.to_vec()));
+            Ok(())
+        },
+    )?;
     let cpu: Vec<(usize, CliResult<CurveSamples>)> = (0..jobs.len())
         .into_par_iter()
         .filter(|&i| !is_batched[i])
@@ -764,7 +1032,7 @@ pub fn evaluate_stream(
                 .curve
                 .eval_many(&ts, average)
                 .map(|pts| ts.into_iter().zip(pts).collect())
-                .map_err(|e| CliError::from_lib("", &e.at(format!("curve {i}"))));
+                .map_err(|e| CliError::from_lib("", &e.at(format!("curve {}", base + i))));
             (i, r)
         })
         .collect();
@@ -776,12 +1044,14 @@ pub fn evaluate_stream(
             sink(i, *t, p)?;
         }
     }
-    bar.finish_and_clear();
     Ok(backend_name(jobs, runner))
 }
 
+/// Samples `jobs` as one batch; `number(c)` is the number its curve `c`
+/// has in messages.
 fn run_batch(
     jobs: &[&Job],
+    number: &dyn Fn(usize) -> usize,
     runner: &Runner,
     bar: &indicatif::ProgressBar,
     sink: &mut dyn FnMut(usize, f64, &[f64]) -> CliResult,
@@ -798,7 +1068,7 @@ fn run_batch(
             let i = first + k;
             let (c, t) = batch.sample(i);
             let res = match (&failed, out.status()[k]) {
-                (Some(e), s) if s != Status::Converged => Err(sample_failure(e)),
+                (Some(e), s) if s != Status::Converged => Err(sample_failure(e, number)),
                 _ => sink(c as usize, t, out.point(k)),
             };
             if let Err(e) = res {
@@ -825,10 +1095,12 @@ pub fn evaluate_all(
         .iter()
         .map(|j| Vec::with_capacity(j.samples.len()))
         .collect();
-    let backend = evaluate_stream(jobs, runner, average, &mut |c, t, p| {
+    let bar = output::progress(total_samples(jobs), runner.name());
+    let backend = evaluate_stream(jobs, 0, runner, average, &bar, &mut |c, t, p| {
         results[c].push((t, p.to_vec()));
         Ok(())
     })?;
+    bar.finish_and_clear();
     Ok((backend, results))
 }
 
@@ -851,7 +1123,8 @@ fn coord_names(dim: usize, latlon: bool) -> Vec<String> {
     }
 }
 
-/// The one dimension of all jobs, for CSV and NPY output.
+/// The one dimension of all jobs (the first ones of an NPY input, whose
+/// curves all have its last axis), for CSV and NPY output.
 fn common_dim(jobs: &[Job], format: &str) -> CliResult<usize> {
     let dim = jobs.first().map_or(3, |j| j.curve.dim());
     if let Some((i, j)) = jobs.iter().enumerate().find(|(_, j)| j.curve.dim() != dim) {
@@ -864,9 +1137,10 @@ fn common_dim(jobs: &[Job], format: &str) -> CliResult<usize> {
     Ok(dim)
 }
 
-/// Samples `jobs` and writes them to `target`.
+/// Samples the curves of `chunks`, chunk by chunk, and writes them to
+/// `target`.
 pub fn write_jobs(
-    jobs: &[Job],
+    chunks: &mut CurveChunks,
     runner: &Runner,
     average: &AverageParams,
     target: &Target,
@@ -879,26 +1153,32 @@ pub fn write_jobs(
         ));
     }
     if latlon {
-        if let Some((i, j)) = jobs.iter().enumerate().find(|(_, j)| j.curve.dim() != 3) {
+        if let Some((i, j)) = chunks
+            .first
+            .iter()
+            .enumerate()
+            .find(|(_, j)| j.curve.dim() != 3)
+        {
             return Err(CliError::input(format!(
                 "--latlon is for points on S^2, but curve {i} has {} coordinates",
                 j.curve.dim()
             )));
         }
     }
-    match target.format {
-        Format::Json if total_samples(jobs) > STREAM_MIN => {
-            stream_json(jobs, runner, average, target, latlon, derivs)
-        }
-        Format::Json => {
+    let total = chunks.total_samples()?;
+    let bar = output::progress(total, runner.name());
+    let r = match target.format {
+        Format::Json if chunks.is_whole() && total <= STREAM_MIN => {
+            let jobs = &chunks.first;
             let (backend, samples) = evaluate_all(jobs, runner, average)?;
             let d = derivatives_of(jobs, &samples, derivs)?;
             target.write_text(
                 &to_json(jobs, backend, &samples, latlon, d.as_deref(), derivs).to_text(),
             )
         }
+        Format::Json => stream_json(chunks, runner, average, target, latlon, derivs, &bar),
         Format::Csv => {
-            let dim = common_dim(jobs, "CSV")?;
+            let dim = common_dim(&chunks.first, "CSV")?;
             let mut out = target.open()?;
             let name = out.name();
             let werr = |e: std::io::Error| CliError::write(&name, &e);
@@ -914,50 +1194,57 @@ pub fn write_jobs(
                 }
             }
             writeln!(out.writer(), "{header}").map_err(werr)?;
-            evaluate_stream(jobs, runner, average, &mut |c, t, p| {
-                let w = out.writer();
-                write!(w, "{c},{}", super::json::fmt_f64(t)).map_err(werr)?;
-                let ll;
-                let xs: &[f64] = if latlon {
-                    ll = xyz_to_latlon(p);
-                    &ll
-                } else {
-                    p
-                };
-                for &x in xs {
-                    write!(w, ",{}", super::json::fmt_f64(x)).map_err(werr)?;
-                }
-                if derivs.any() {
-                    let d = sample_derivatives(jobs, c, t)?;
-                    for x in derivative_columns(&d, derivs) {
+            chunks.for_each(&mut |base, jobs| {
+                evaluate_stream(jobs, base, runner, average, &bar, &mut |c, t, p| {
+                    let w = out.writer();
+                    write!(w, "{},{}", base + c, super::json::fmt_f64(t)).map_err(werr)?;
+                    let ll;
+                    let xs: &[f64] = if latlon {
+                        ll = xyz_to_latlon(p);
+                        &ll
+                    } else {
+                        p
+                    };
+                    for &x in xs {
                         write!(w, ",{}", super::json::fmt_f64(x)).map_err(werr)?;
                     }
-                }
-                w.write_all(b"\n").map_err(werr)
+                    if derivs.any() {
+                        let d = sample_derivatives(jobs, base, c, t)?;
+                        for x in derivative_columns(&d, derivs) {
+                            write!(w, ",{}", super::json::fmt_f64(x)).map_err(werr)?;
+                        }
+                    }
+                    w.write_all(b"\n").map_err(werr)
+                })
+                .map(|_| ())
             })?;
             out.finish()
         }
         Format::Npy => {
-            let dim = common_dim(jobs, "NPY")?;
+            let dim = common_dim(&chunks.first, "NPY")?;
             let path = target.path.as_ref().expect("NPY output has a path");
-            write_npy(jobs, runner, average, path, dim, latlon, derivs)
+            write_npy(chunks, runner, average, path, dim, latlon, derivs, &bar)
         }
-    }
+    };
+    bar.finish_and_clear();
+    r
 }
 
 /// Streams the samples to `path` (`[total, d+1]`, or `[total, 2]` with
 /// `latlon`) and their parameters and curve indices to the companion file
 /// (`[total, 2]`).
+#[allow(clippy::too_many_arguments)]
 fn write_npy(
-    jobs: &[Job],
+    chunks: &mut CurveChunks,
     runner: &Runner,
     average: &AverageParams,
     path: &std::path::Path,
     dim: usize,
     latlon: bool,
     derivs: Derivs,
+    bar: &indicatif::ProgressBar,
 ) -> CliResult {
-    let total = total_samples(jobs);
+    let total = chunks.total_samples()?;
     let per = 1 + usize::from(derivs.velocity) + usize::from(derivs.acceleration);
     let cols = if latlon { 2 } else { dim * per };
     let side = npy::companion_path(path);
@@ -969,23 +1256,23 @@ fn write_npy(
             .map_err(|e| CliError::write(&pname, &e))?;
         let mut sw = npy::writer(params_file.writer(), &[total, 2])
             .map_err(|e| CliError::write(&sname, &e))?;
-        evaluate_stream(jobs, runner, average, &mut |c, t, p| {
-            let r = if latlon {
-                pw.extend(xyz_to_latlon(p))
-            } else {
-                pw.extend(p.iter().copied())
-            };
-            r.map_err(|e| CliError::write(&pname, &e))?;
-            if derivs.any() {
-                let d = jobs[c]
-                    .curve
-                    .derivatives(t)
-                    .map_err(|e| CliError::from_lib("", &e.at(Location::Curve { index: c })))?;
-                pw.extend(derivative_columns(&d, derivs))
-                    .map_err(|e| CliError::write(&pname, &e))?;
-            }
-            sw.extend([t, c as f64])
-                .map_err(|e| CliError::write(&sname, &e))
+        chunks.for_each(&mut |base, jobs| {
+            evaluate_stream(jobs, base, runner, average, bar, &mut |c, t, p| {
+                let r = if latlon {
+                    pw.extend(xyz_to_latlon(p))
+                } else {
+                    pw.extend(p.iter().copied())
+                };
+                r.map_err(|e| CliError::write(&pname, &e))?;
+                if derivs.any() {
+                    let d = sample_derivatives(jobs, base, c, t)?;
+                    pw.extend(derivative_columns(&d, derivs))
+                        .map_err(|e| CliError::write(&pname, &e))?;
+                }
+                sw.extend([t, (base + c) as f64])
+                    .map_err(|e| CliError::write(&sname, &e))
+            })
+            .map(|_| ())
         })?;
         pw.finish().map_err(|e| CliError::write(&pname, &e))?;
         sw.finish().map_err(|e| CliError::write(&sname, &e))?;
@@ -1040,12 +1327,13 @@ fn derivative_columns(d: &CurveDerivatives, derivs: Derivs) -> Vec<f64> {
     out
 }
 
-/// The derivatives of sample `t` of curve `c` (CPU, `f64`).
-fn sample_derivatives(jobs: &[Job], c: usize, t: f64) -> CliResult<CurveDerivatives> {
+/// The derivatives of sample `t` of curve `c` of `jobs` (CPU, `f64`), the
+/// curves numbered from `base`.
+fn sample_derivatives(jobs: &[Job], base: usize, c: usize, t: f64) -> CliResult<CurveDerivatives> {
     jobs[c]
         .curve
         .derivatives(t)
-        .map_err(|e| CliError::from_lib("", &e.at(Location::Curve { index: c })))
+        .map_err(|e| CliError::from_lib("", &e.at(Location::Curve { index: base + c })))
 }
 
 /// The fields of an output curve before its samples. A closed curve is
@@ -1186,10 +1474,12 @@ const CURVE_IN_MEMORY: usize = 1024;
 /// Writes the JSON of [`to_json`] as the samples arrive, holding at most
 /// [`CURVE_IN_MEMORY`] samples: curves are elements of an array at
 /// indent 4, samples of a long curve elements at indent 8, exactly where
-/// [`Out::to_text`] puts them.
-struct JsonStream<'a> {
-    jobs: &'a [Job],
+/// [`Out::to_text`] puts them. The curves come chunk by chunk: `jobs` are
+/// the chunk's, the first of them curve `base`.
+struct JsonStream {
     latlon: bool,
+    /// Curves in all.
+    count: usize,
     open: Option<usize>,
     next: usize,
     k: usize,
@@ -1198,12 +1488,24 @@ struct JsonStream<'a> {
     dbuf: Vec<CurveDerivatives>,
 }
 
-impl JsonStream<'_> {
-    fn begin(&mut self, c: usize, w: &mut dyn std::io::Write) -> std::io::Result<()> {
+impl JsonStream {
+    fn new(count: usize, latlon: bool, derivs: Derivs) -> Self {
+        JsonStream {
+            latlon,
+            count,
+            open: None,
+            next: 0,
+            k: 0,
+            buf: Vec::new(),
+            derivs,
+            dbuf: Vec::new(),
+        }
+    }
+
+    fn begin(&mut self, j: &Job, w: &mut dyn std::io::Write) -> std::io::Result<()> {
         self.k = 0;
         self.buf.clear();
         self.dbuf.clear();
-        let j = &self.jobs[c];
         if j.samples.len() <= CURVE_IN_MEMORY {
             return Ok(());
         }
@@ -1214,24 +1516,27 @@ impl JsonStream<'_> {
         w.write_all(b"      \"samples\": [\n")
     }
 
+    #[allow(clippy::too_many_arguments)]
     fn sample(
         &mut self,
+        jobs: &[Job],
+        base: usize,
         c: usize,
         t: f64,
         p: &[f64],
         d: Option<CurveDerivatives>,
         w: &mut dyn std::io::Write,
     ) -> std::io::Result<()> {
-        while self.open != Some(c) {
+        while self.open != Some(base + c) {
             if let Some(o) = self.open.take() {
-                self.end(o, w)?;
+                self.end(&jobs[o - base], o, w)?;
             }
             let q = self.next;
-            self.begin(q, w)?;
+            self.begin(&jobs[q - base], w)?;
             self.open = Some(q);
             self.next = q + 1;
         }
-        let n = self.jobs[c].samples.len();
+        let n = jobs[c].samples.len();
         if n <= CURVE_IN_MEMORY {
             self.buf.push((t, p.to_vec()));
             self.dbuf.extend(d);
@@ -1247,8 +1552,8 @@ impl JsonStream<'_> {
         Ok(())
     }
 
-    fn end(&mut self, c: usize, w: &mut dyn std::io::Write) -> std::io::Result<()> {
-        let j = &self.jobs[c];
+    /// Ends curve `c` (the job `j`).
+    fn end(&mut self, j: &Job, c: usize, w: &mut dyn std::io::Write) -> std::io::Result<()> {
         if j.samples.len() <= CURVE_IN_MEMORY {
             let ds = self.derivs.any().then_some(&self.dbuf[..]);
             let text = curve_out(j, &self.buf, self.latlon, ds, self.derivs).pretty_at(4, 4);
@@ -1260,73 +1565,82 @@ impl JsonStream<'_> {
             }
             w.write_all(b"\n    }")?;
         }
-        w.write_all(if c + 1 < self.jobs.len() {
-            b",\n"
-        } else {
-            b"\n"
-        })
+        w.write_all(if c + 1 < self.count { b",\n" } else { b"\n" })
+    }
+
+    /// Ends the chunk `jobs` (from curve `base`): the open curve and any
+    /// after it without samples.
+    fn end_chunk(
+        &mut self,
+        jobs: &[Job],
+        base: usize,
+        w: &mut dyn std::io::Write,
+    ) -> std::io::Result<()> {
+        if let Some(o) = self.open.take() {
+            self.end(&jobs[o - base], o, w)?;
+        }
+        while self.next < base + jobs.len() {
+            let q = self.next;
+            self.begin(&jobs[q - base], w)?;
+            self.end(&jobs[q - base], q, w)?;
+            self.next = q + 1;
+        }
+        Ok(())
     }
 
     fn finish(&mut self, w: &mut dyn std::io::Write) -> std::io::Result<()> {
-        if let Some(o) = self.open.take() {
-            self.end(o, w)?;
-        }
-        while self.next < self.jobs.len() {
-            let q = self.next;
-            self.begin(q, w)?;
-            self.end(q, w)?;
-            self.next = q + 1;
-        }
         w.write_all(b"  ]\n}\n")
     }
 }
 
-/// Streams the JSON of a long run to `target`.
+/// The JSON text before the first curve.
+fn json_header(backend: &str, w: &mut dyn std::io::Write) -> std::io::Result<()> {
+    write!(
+        w,
+        "{{\n  \"backend\": {},\n  \"curves\": [\n",
+        Out::Str(backend.into()).pretty_at(2, 13)
+    )
+}
+
+/// Streams the JSON of a long run to `target`, chunk by chunk.
 fn stream_json(
-    jobs: &[Job],
+    chunks: &mut CurveChunks,
     runner: &Runner,
     average: &AverageParams,
     target: &Target,
     latlon: bool,
     derivs: Derivs,
+    bar: &indicatif::ProgressBar,
 ) -> CliResult {
     let mut out = target.open()?;
     let name = out.name();
     let werr = |e: std::io::Error| CliError::write(&name, &e);
     // The header waits for the first sample: by then the engine that runs
     // the batch is known (`--backend auto` may hand it to the CPU).
-    let header = |w: &mut dyn std::io::Write| {
-        write!(
-            w,
-            "{{\n  \"backend\": {},\n  \"curves\": [\n",
-            Out::Str(backend_name(jobs, runner).into()).pretty_at(2, 13)
-        )
-    };
     let mut started = false;
-    let mut s = JsonStream {
-        jobs,
-        latlon,
-        open: None,
-        next: 0,
-        k: 0,
-        buf: Vec::new(),
-        derivs,
-        dbuf: Vec::new(),
-    };
-    evaluate_stream(jobs, runner, average, &mut |c, t, p| {
+    let mut s = JsonStream::new(chunks.count(), latlon, derivs);
+    let mut backend = "cpu";
+    chunks.for_each(&mut |base, jobs| {
+        backend = evaluate_stream(jobs, base, runner, average, bar, &mut |c, t, p| {
+            if !started {
+                json_header(backend_name(jobs, runner), out.writer()).map_err(werr)?;
+                started = true;
+            }
+            let d = if derivs.any() {
+                Some(sample_derivatives(jobs, base, c, t)?)
+            } else {
+                None
+            };
+            s.sample(jobs, base, c, t, p, d, out.writer()).map_err(werr)
+        })?;
         if !started {
-            header(out.writer()).map_err(werr)?;
+            json_header(backend, out.writer()).map_err(werr)?;
             started = true;
         }
-        let d = if derivs.any() {
-            Some(sample_derivatives(jobs, c, t)?)
-        } else {
-            None
-        };
-        s.sample(c, t, p, d, out.writer()).map_err(werr)
+        s.end_chunk(jobs, base, out.writer()).map_err(werr)
     })?;
     if !started {
-        header(out.writer()).map_err(werr)?;
+        json_header(backend, out.writer()).map_err(werr)?;
     }
     s.finish(out.writer()).map_err(werr)?;
     out.finish()
@@ -1335,14 +1649,22 @@ fn stream_json(
 /// Draws the curves on `S^2` of `jobs` into a temporary file for `path`,
 /// to be committed once the main output is written; returns it (`None` when
 /// there is nothing to draw) and a line for the user (what was drawn, and
-/// what was not).
+/// what was not). `more` curves follow `jobs` (the rest of an NPY input
+/// read chunk by chunk, all in the dimension of the first).
 pub fn plot_jobs(
     jobs: &[Job],
+    more: usize,
     path: &std::path::Path,
     title: &str,
 ) -> CliResult<(Option<AtomicFile>, String)> {
     let on_s2: Vec<&Job> = jobs.iter().filter(|j| j.curve.dim() == 3).collect();
-    let skipped = jobs.len() - on_s2.len();
+    let more_on_s2 = if jobs.first().is_some_and(|j| j.curve.dim() == 3) {
+        more
+    } else {
+        0
+    };
+    let skipped = jobs.len() + more - on_s2.len() - more_on_s2;
+    let on_s2_count = on_s2.len() + more_on_s2;
     let mut notes = Vec::new();
     if skipped > 0 {
         notes.push(format!(
@@ -1361,10 +1683,9 @@ pub fn plot_jobs(
             ),
         ));
     }
-    if on_s2.len() > MAX_PLOTTED {
+    if on_s2_count > MAX_PLOTTED {
         notes.push(format!(
-            "the first {MAX_PLOTTED} of {} curves on S^2 are drawn",
-            on_s2.len()
+            "the first {MAX_PLOTTED} of {on_s2_count} curves on S^2 are drawn"
         ));
     }
     let mut panel = Panel::new(title);
@@ -1402,7 +1723,6 @@ mod tests {
     use super::*;
     use crate::cli::args::BackendArg;
     use crate::cli::backend::EngineKnobs;
-    use std::io::Write;
 
     fn settings() -> Settings {
         Settings {
@@ -1420,7 +1740,7 @@ mod tests {
     /// The streamed JSON is the text `to_json` lays out, for curves short
     /// enough to be laid out whole, long ones laid out sample by sample,
     /// curves without samples, and interpolated curves (fields after the
-    /// samples).
+    /// samples), whether the curves come whole or in chunks.
     #[test]
     fn json_stream_matches_the_document() {
         let runner = Runner::new(BackendArg::Cpu, &EngineKnobs::default(), 1).unwrap();
@@ -1447,43 +1767,37 @@ mod tests {
             };
             let ds = derivatives_of(&jobs, &samples, derivs).unwrap();
             let whole = to_json(&jobs, backend, &samples, false, ds.as_deref(), derivs).to_text();
-            let mut out: Vec<u8> = Vec::new();
-            write!(
-                out,
-                "{{\n  \"backend\": {},\n  \"curves\": [\n",
-                Out::Str(backend.into()).pretty_at(2, 13)
-            )
-            .unwrap();
-            let mut s = JsonStream {
-                jobs: &jobs,
-                latlon: false,
-                open: None,
-                next: 0,
-                k: 0,
-                buf: Vec::new(),
-                derivs,
-                dbuf: Vec::new(),
-            };
-            evaluate_stream(&jobs, &runner, &avg, &mut |c, t, p| {
-                let d = sample_derivatives(&jobs, c, t).ok();
-                s.sample(c, t, p, d, &mut out).unwrap();
-                Ok(())
-            })
-            .unwrap();
-            s.finish(&mut out).unwrap();
-            let streamed = String::from_utf8(out).unwrap();
             assert!(whole.len() > 100_000, "long enough to stream");
-            if streamed != whole {
-                let at = streamed
-                    .bytes()
-                    .zip(whole.bytes())
-                    .position(|(a, b)| a != b)
-                    .unwrap_or(0);
-                panic!(
-                    "streamed JSON differs at byte {at}: {:?} vs {:?}",
-                    &streamed[at.saturating_sub(80)..(at + 80).min(streamed.len())],
-                    &whole[at.saturating_sub(80)..(at + 80).min(whole.len())]
-                );
+            // Whole, and in chunks of 1 and 3 curves.
+            for size in [jobs.len(), 1, 3] {
+                let mut out: Vec<u8> = Vec::new();
+                json_header(backend, &mut out).unwrap();
+                let mut s = JsonStream::new(jobs.len(), false, derivs);
+                let bar = indicatif::ProgressBar::hidden();
+                for (ci, chunk) in jobs.chunks(size).enumerate() {
+                    let base = ci * size;
+                    evaluate_stream(chunk, base, &runner, &avg, &bar, &mut |c, t, p| {
+                        let d = sample_derivatives(chunk, base, c, t).ok();
+                        s.sample(chunk, base, c, t, p, d, &mut out).unwrap();
+                        Ok(())
+                    })
+                    .unwrap();
+                    s.end_chunk(chunk, base, &mut out).unwrap();
+                }
+                s.finish(&mut out).unwrap();
+                let streamed = String::from_utf8(out).unwrap();
+                if streamed != whole {
+                    let at = streamed
+                        .bytes()
+                        .zip(whole.bytes())
+                        .position(|(a, b)| a != b)
+                        .unwrap_or(0);
+                    panic!(
+                        "streamed JSON (chunks of {size}) differs at byte {at}: {:?} vs {:?}",
+                        &streamed[at.saturating_sub(80)..(at + 80).min(streamed.len())],
+                        &whole[at.saturating_sub(80)..(at + 80).min(whole.len())]
+                    );
+                }
             }
         }
     }

@@ -20,13 +20,6 @@ pub struct Array {
     pub data: Vec<f64>,
 }
 
-/// Integers to floats (64-bit integers round to the nearest `f64`).
-macro_rules! conv {
-    ($v:expr) => {
-        $v.into_iter().map(|x| x as f64).collect()
-    };
-}
-
 /// Most values an NPY input may hold (2^31, 16 GiB of `f64`): larger
 /// inputs are refused before anything is allocated.
 pub const MAX_NPY_VALUES: u64 = 1 << 31;
@@ -47,7 +40,97 @@ pub fn read(path: &Path) -> CliResult<Array> {
 /// messages. The shape the header claims is checked (its product with
 /// checked arithmetic, against [`MAX_NPY_VALUES`] and against `len`) before
 /// anything is allocated.
-pub fn read_from<R: io::Read>(name: &str, mut r: R, len: u64) -> CliResult<Array> {
+pub fn read_from<R: io::Read>(name: &str, r: R, len: u64) -> CliResult<Array> {
+    let mut rows = rows_from(name, r, len)?;
+    let m = rows.count();
+    let data = rows.next_rows(m)?;
+    Ok(Array {
+        shape: rows.shape,
+        data,
+    })
+}
+
+/// An NPY array read along its first axis, a few rows at a time, so that a
+/// large input is never held whole: [`Rows::next_rows`] converts the next
+/// rows to `f64` in C order. (A Fortran-order array, whose rows are not
+/// contiguous in the file, is read whole and reordered first.)
+pub struct Rows<'r> {
+    /// The shape.
+    pub shape: Vec<usize>,
+    /// Values per row: the product of the shape after its first axis.
+    row_len: usize,
+    /// Rows handed out so far.
+    done: usize,
+    name: String,
+    source: Source<'r>,
+}
+
+/// Appends the next `k` values of the file, converted to `f64`.
+type Pull<'r> = Box<dyn FnMut(usize, &mut Vec<f64>) -> io::Result<()> + 'r>;
+
+enum Source<'r> {
+    Stream(Pull<'r>),
+    Whole(Vec<f64>),
+}
+
+impl Rows<'_> {
+    /// Rows in all (the first axis; 1 for a 0-dimensional array).
+    pub fn count(&self) -> usize {
+        self.shape.first().copied().unwrap_or(1)
+    }
+
+    /// Values per row.
+    pub fn row_len(&self) -> usize {
+        self.row_len
+    }
+
+    /// The next `k` rows (fewer at the end), `k * row_len` values in C order.
+    pub fn next_rows(&mut self, k: usize) -> CliResult<Vec<f64>> {
+        let k = k.min(self.count() - self.done);
+        let values = k * self.row_len;
+        let first = self.done * self.row_len;
+        self.done += k;
+        match &mut self.source {
+            Source::Stream(pull) => {
+                let mut out = Vec::with_capacity(values);
+                pull(values, &mut out).map_err(|e| {
+                    CliError::input(format!("{}: cannot read the data: {e}", self.name))
+                })?;
+                Ok(out)
+            }
+            Source::Whole(data) => Ok(data[first..first + values].to_vec()),
+        }
+    }
+}
+
+/// The values of `npy` as a pull of `f64`s, converted by `conv`.
+fn pull<'r, T, R>(npy: NpyFile<R>, conv: fn(T) -> f64) -> io::Result<Pull<'r>>
+where
+    T: npyz::Deserialize + 'r,
+    R: io::Read + 'r,
+{
+    let mut data = npy
+        .data::<T>()
+        .map_err(|e| io::Error::new(io::ErrorKind::InvalidData, e.to_string()))?;
+    Ok(Box::new(move |k, out: &mut Vec<f64>| {
+        for _ in 0..k {
+            match data.next() {
+                Some(v) => out.push(conv(v?)),
+                None => {
+                    return Err(io::Error::new(
+                        io::ErrorKind::UnexpectedEof,
+                        "the file ends before the data does",
+                    ))
+                }
+            }
+        }
+        Ok(())
+    }))
+}
+
+/// Opens an NPY array of `len` bytes from `r` for reading row by row, after
+/// the checks of [`read_from`] (nothing is allocated for the data here).
+pub fn rows_from<'r, R: io::Read + 'r>(name: &str, mut r: R, len: u64) -> CliResult<Rows<'r>> {
     let bad = |m: String| CliError::input(format!("{name}: {m}"));
     let head = check_header(&mut r, len).map_err(bad)?;
     let npy = NpyFile::new(io::Read::chain(io::Cursor::new(head), r))
@@ -86,33 +169,52 @@ pub fn read_from<R: io::Read>(name: &str, mut r: R, len: u64) -> CliResult<Array
     }
     let shape: Vec<usize> = claimed.iter().map(|&s| s as usize).collect();
     let read_err = |e: io::Error| bad(format!("cannot read the data: {e}"));
-    let data: Vec<f64> = match (ts.type_char(), ts.size_field()) {
-        (TypeChar::Float, 8) => npy.into_vec::<f64>().map_err(read_err)?,
-        (TypeChar::Float, 4) => npy
-            .into_vec::<f32>()
-            .map_err(read_err)?
-            .into_iter()
-            .map(f64::from)
-            .collect(),
-        (TypeChar::Int, 8) => conv!(npy.into_vec::<i64>().map_err(read_err)?),
-        (TypeChar::Int, 4) => conv!(npy.into_vec::<i32>().map_err(read_err)?),
-        (TypeChar::Int, 2) => conv!(npy.into_vec::<i16>().map_err(read_err)?),
-        (TypeChar::Int, 1) => conv!(npy.into_vec::<i8>().map_err(read_err)?),
-        (TypeChar::Uint, 8) => conv!(npy.into_vec::<u64>().map_err(read_err)?),
-        (TypeChar::Uint, 4) => conv!(npy.into_vec::<u32>().map_err(read_err)?),
-        (TypeChar::Uint, 2) => conv!(npy.into_vec::<u16>().map_err(read_err)?),
-        (TypeChar::Uint, 1) => conv!(npy.into_vec::<u8>().map_err(read_err)?),
+    let mut source: Pull<'r> = match (ts.type_char(), ts.size_field()) {
+        (TypeChar::Float, 8) => pull::<f64, _>(npy, |x| x),
+        (TypeChar::Float, 4) => pull::<f32, _>(npy, f64::from),
+        (TypeChar::Int, 8) => pull::<i64, _>(npy, |x| x as f64),
+        (TypeChar::Int, 4) => pull::<i32, _>(npy, f64::from),
+        (TypeChar::Int, 2) => pull::<i16, _>(npy, f64::from),
+        (TypeChar::Int, 1) => pull::<i8, _>(npy, f64::from),
+        (TypeChar::Uint, 8) => pull::<u64, _>(npy, |x| x as f64),
+        (TypeChar::Uint, 4) => pull::<u32, _>(npy, f64::from),
+        (TypeChar::Uint, 2) => pull::<u16, _>(npy, f64::from),
+        (TypeChar::Uint, 1) => pull::<u8, _>(npy, f64::from),
         _ => {
             return Err(bad(format!(
                 "dtype {ts} is not supported: expected floats (f8 or f4) or integers"
             )))
         }
+    }
+    .map_err(read_err)?;
+    let row_len = shape.iter().skip(1).product();
+    let source = match order {
+        Order::C => Source::Stream(source),
+        Order::Fortran => {
+            let mut data = Vec::with_capacity(stored as usize);
+            source(stored as usize, &mut data).map_err(read_err)?;
+            Source::Whole(fortran_to_c(&data, &shape))
+        }
     };
-    let data = match order {
-        Order::C => data,
-        Order::Fortran => fortran_to_c(&data, &shape),
-    };
-    Ok(Array { shape, data })
+    Ok(Rows {
+        shape,
+        row_len,
+        done: 0,
+        name: name.to_string(),
+        source,
+    })
+}
+
+/// Opens the array in `path` for reading row by row ([`rows_from`]).
+pub fn open_rows(path: &Path) -> CliResult<Rows<'static>> {
+    let name = path.display().to_string();
+    let file = std::fs::File::open(path)
+        .map_err(|e| CliError::input(format!("{name}: cannot open: {e}")))?;
+    let len = file
+        .metadata()
+        .map_err(|e| CliError::input(format!("{name}: cannot open: {e}")))?
+        .len();
+    rows_from(&name, BufReader::new(file), len)
 }
 
 /// Longest NPY header accepted (real ones are under 200 bytes).
