@@ -129,3 +129,118 @@ proptest! {
         }
     }
 }
+
+/// The limit of one storage buffer binding of the adapter `--backend auto`
+/// would use, from `sphspline info --format json`; `None` (after saying
+/// so, or failing under CI) without an adapter.
+fn binding_limit() -> Option<u64> {
+    let out = Command::new(BIN)
+        .args(["info", "--format", "json"])
+        .env_remove("SPHSPLINE_BACKEND")
+        .output()
+        .unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let used = v["adapters"]
+        .as_array()
+        .and_then(|a| a.iter().find(|ad| ad["used"] == "yes"));
+    match used {
+        Some(ad) => ad["limits"]["max_storage_buffer_binding_size"].as_u64(),
+        None => {
+            sphspline::gpu::skip_gpu_test("`sphspline info` lists no adapter in use");
+            None
+        }
+    }
+}
+
+/// Issue 14 item 3: a batch whose points array is beyond the GPU's limit
+/// for one storage buffer binding (128 MiB on lavapipe: 65,536 sets of 129
+/// points, 16 bytes each on the GPU). `--backend auto` computes it on the
+/// CPU, says why on standard error, and writes exactly what `--backend cpu`
+/// writes; `--backend gpu` fails with exit 1, naming the limit and what to
+/// do.
+#[test]
+fn auto_hands_a_batch_beyond_the_gpu_binding_limit_to_the_cpu() {
+    let Some(limit) = binding_limit() else {
+        return;
+    };
+    let m = 65_536u64; // --backend auto's threshold for the GPU
+    let n = limit / (m * 16) + 1;
+    let bytes = m * n * 3 * 4;
+    if bytes > 512 << 20 {
+        eprintln!(
+            "SKIPPED: this adapter's binding limit ({limit} bytes) needs a {bytes}-byte input"
+        );
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // P.npy: f4, [m, n, 3], each set within 0.1 rad of its own centre.
+    let mut h = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': ({m}, {n}, 3), }}");
+    while (10 + h.len() + 1) % 64 != 0 {
+        h.push(' ');
+    }
+    h.push('\n');
+    let mut b = b"\x93NUMPY\x01\x00".to_vec();
+    b.extend((h.len() as u16).to_le_bytes());
+    b.extend(h.as_bytes());
+    b.reserve(bytes as usize);
+    for i in 0..m {
+        let (ci, si) = ((i as f64 * 1e-4).cos(), (i as f64 * 1e-4).sin());
+        for j in 0..n {
+            let a = 0.1 * ((j * 7 % 13) as f64 / 13.0);
+            let phi = j as f64 * 2.4;
+            let p = [a.sin() * phi.cos(), a.sin() * phi.sin(), a.cos()];
+            // Rotated about the y axis by i * 1e-4 rad.
+            let q = [ci * p[0] + si * p[2], p[1], -si * p[0] + ci * p[2]];
+            for x in q {
+                b.extend((x as f32).to_le_bytes());
+            }
+        }
+    }
+    std::fs::write(d.join("P.npy"), b).unwrap();
+    let run = |backend: &str, out: &str| {
+        let r = Command::new(BIN)
+            .env_remove("SPHSPLINE_BACKEND")
+            .args([
+                "average",
+                "--points",
+                "P.npy",
+                "-o",
+                out,
+                "--backend",
+                backend,
+            ])
+            .current_dir(d)
+            .output()
+            .unwrap();
+        let code = r.status.code().expect("exited normally");
+        (code, String::from_utf8_lossy(&r.stderr).into_owned())
+    };
+    let (code, err) = run("auto", "auto.npy");
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        err.contains("note: ")
+            && err.contains("points")
+            && err.contains(&format!("limit of {limit} bytes"))
+            && err.contains("--backend auto computes it on the CPU instead"),
+        "{err}"
+    );
+    let (code, err) = run("cpu", "cpu.npy");
+    assert_eq!(code, 0, "{err}");
+    assert!(err.is_empty(), "{err}");
+    let auto = std::fs::read(d.join("auto.npy")).unwrap();
+    assert!(auto.len() as u64 > m * 3 * 8);
+    assert!(
+        auto == std::fs::read(d.join("cpu.npy")).unwrap(),
+        "auto = cpu"
+    );
+    let (code, err) = run("gpu", "gpu.npy");
+    assert_eq!(code, 1, "{err}");
+    assert!(
+        err.contains(&format!("limit of {limit} bytes"))
+            && err.contains("split the batch")
+            && err.contains("give --backend auto or cpu"),
+        "{err}"
+    );
+    assert!(!d.join("gpu.npy").exists());
+}
