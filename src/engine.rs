@@ -193,6 +193,19 @@ impl Engine {
         }
     }
 
+    /// Whether [`Backend::Auto`] computes on the CPU a batch the GPU
+    /// refused with `e`: one beyond the GPU's limits
+    /// ([`Error::BatchTooLarge`], an input array larger than one storage
+    /// binding), saying why in [`Engine::cpu_handoff_reason`]. Only
+    /// [`Backend::Gpu`] fails for the GPU's limits.
+    fn hands_over(&self, e: &Error) -> bool {
+        if self.settings.backend != Backend::Auto || !matches!(e.root(), Error::BatchTooLarge(_)) {
+            return false;
+        }
+        self.hand_off(e.to_string());
+        true
+    }
+
     fn hand_off(&self, why: String) {
         if let Ok(mut h) = self.handoff.lock() {
             *h = Some(why);
@@ -273,14 +286,23 @@ impl Engine {
     /// ```
     ///
     /// # Errors
-    /// GPU failures ([`Error::Gpu`], [`Error::BatchTooLarge`]) and, on the
-    /// GPU, curves above its maximum degree. Items that do not converge are
+    /// GPU failures ([`Error::Gpu`]; [`Error::BatchTooLarge`] with
+    /// [`Backend::Gpu`], where [`Backend::Auto`] computes such a batch on the
+    /// CPU and says why in [`Engine::cpu_handoff_reason`]) and, on the GPU,
+    /// curves above its maximum degree. Items that do not converge are
     /// not errors here: see [`BatchOutput::check`].
     pub fn evaluate_curves(&self, batch: &CurveBatch) -> Result<BatchOutput> {
-        let used = self.curve_backend(batch);
+        let mut used = self.curve_backend(batch);
         // `used` is Gpu only when the GPU engine opened.
-        let mut out = match self.gpu_if(used) {
-            Some(g) => g.evaluate_curves(batch, &self.gpu_params())?,
+        let gpu = self
+            .gpu_if(used)
+            .map(|g| g.evaluate_curves(batch, &self.gpu_params()));
+        let mut out = match gpu {
+            Some(Err(e)) if self.hands_over(&e) => {
+                used = UsedBackend::Cpu;
+                cpu::evaluate_curves(batch, &self.cpu_params())
+            }
+            Some(r) => r?,
             None => cpu::evaluate_curves(batch, &self.cpu_params()),
         };
         self.finish_curves(batch, 0, &mut out, used);
@@ -297,27 +319,34 @@ impl Engine {
         piece: usize,
         sink: &mut dyn FnMut(usize, &BatchOutput) -> Result<()>,
     ) -> Result<UsedBackend> {
-        let used = self.curve_backend(batch);
-        match self.gpu_if(used) {
-            Some(g) => {
-                g.evaluate_curves_streaming(batch, &self.gpu_params(), &mut |first, out| {
-                    let mut out = out.clone();
-                    self.finish_curves(batch, first, &mut out, used);
-                    sink(first, &out)
-                })?;
+        let mut used = self.curve_backend(batch);
+        let gpu = self.gpu_if(used).map(|g| {
+            let mut started = false;
+            let r = g.evaluate_curves_streaming(batch, &self.gpu_params(), &mut |first, out| {
+                started = true;
+                let mut out = out.clone();
+                self.finish_curves(batch, first, &mut out, used);
+                sink(first, &out)
+            });
+            (r, started)
+        });
+        match gpu {
+            Some((Err(e), false)) if self.hands_over(&e) => used = UsedBackend::Cpu,
+            Some((r, _)) => {
+                r?;
+                return Ok(used);
             }
-            None => {
-                let piece = piece.max(1);
-                let params = self.cpu_params();
-                let mut start = 0;
-                while start < batch.len() {
-                    let end = (start + piece).min(batch.len());
-                    let mut out = cpu::evaluate_curve_range(batch, start..end, &params);
-                    self.finish_curves(batch, start, &mut out, used);
-                    sink(start, &out)?;
-                    start = end;
-                }
-            }
+            None => {}
+        }
+        let piece = piece.max(1);
+        let params = self.cpu_params();
+        let mut start = 0;
+        while start < batch.len() {
+            let end = (start + piece).min(batch.len());
+            let mut out = cpu::evaluate_curve_range(batch, start..end, &params);
+            self.finish_curves(batch, start, &mut out, used);
+            sink(start, &out)?;
+            start = end;
         }
         Ok(used)
     }
@@ -328,9 +357,16 @@ impl Engine {
     /// GPU failures. Averages that do not converge or do not exist are not
     /// errors here: see [`BatchOutput::check`].
     pub fn evaluate_averages(&self, batch: &AverageBatch) -> Result<BatchOutput> {
-        let used = self.backend_for(batch.len());
-        let mut out = match self.gpu_if(used) {
-            Some(g) => g.evaluate_averages(batch, &self.gpu_params())?,
+        let mut used = self.backend_for(batch.len());
+        let gpu = self
+            .gpu_if(used)
+            .map(|g| g.evaluate_averages(batch, &self.gpu_params()));
+        let mut out = match gpu {
+            Some(Err(e)) if self.hands_over(&e) => {
+                used = UsedBackend::Cpu;
+                cpu::evaluate_averages(batch, &self.cpu_params())
+            }
+            Some(r) => r?,
             None => cpu::evaluate_averages(batch, &self.cpu_params()),
         };
         out.backend = used;

@@ -244,3 +244,53 @@ fn auto_hands_a_batch_beyond_the_gpu_binding_limit_to_the_cpu() {
     );
     assert!(!d.join("gpu.npy").exists());
 }
+
+/// The same at the library level: an [`sphspline::Engine`] with
+/// `Backend::Auto` computes on the CPU an average batch whose points array
+/// is beyond one storage binding, exactly as `Backend::Cpu` does, and says
+/// why in `cpu_handoff_reason`; `Backend::Gpu` fails with
+/// `Error::BatchTooLarge` naming the limit.
+#[test]
+fn library_auto_computes_a_batch_beyond_the_gpu_limits_on_the_cpu() {
+    use sphspline::{AverageBatch, Backend, Engine, Settings, UsedBackend};
+    let Some(gpu) = sphspline::gpu::engine_for_tests() else {
+        return;
+    };
+    let l = gpu.limits();
+    let limit = l.max_storage_buffer_binding_size.min(l.max_buffer_size);
+    drop(gpu);
+    let (m, n) = (2usize, (limit / 16 / 2 + 1) as usize);
+    if m * n * 32 > 1 << 30 {
+        eprintln!("SKIPPED: this adapter's binding limit ({limit} bytes) needs too large a batch");
+        return;
+    }
+    let mut points = Vec::with_capacity(m * n * 3);
+    for i in 0..m {
+        for j in 0..n {
+            let a = 0.2 * ((j * 7 % 13) as f64 / 13.0) + 0.01 * i as f64;
+            let phi = j as f64 * 2.4;
+            points.extend([a.sin() * phi.cos(), a.sin() * phi.sin(), a.cos()]);
+        }
+    }
+    let batch = AverageBatch::from_arrays(&points, None, m, n, 3).unwrap();
+    drop(points);
+    let auto = Engine::new(Settings {
+        auto_gpu_min_work: 0,
+        ..Settings::default()
+    })
+    .unwrap();
+    assert_eq!(auto.backend_for(m), UsedBackend::Gpu, "meant for the GPU");
+    let out = auto.evaluate_averages(&batch).unwrap();
+    out.check().unwrap();
+    assert_eq!(out.backend(), UsedBackend::Cpu);
+    let why = auto.cpu_handoff_reason().expect("a reason");
+    assert!(why.contains(&format!("limit of {limit} bytes")), "{why}");
+    let cpu = Engine::new(Settings::with_backend(Backend::Cpu)).unwrap();
+    let want = cpu.evaluate_averages(&batch).unwrap();
+    assert_eq!(out.points, want.points);
+    assert_eq!(out.iterations, want.iterations);
+    let gpu = Engine::new(Settings::with_backend(Backend::Gpu)).unwrap();
+    let e = gpu.evaluate_averages(&batch).unwrap_err();
+    assert!(matches!(e.root(), Error::BatchTooLarge(_)), "{e}");
+    assert!(e.to_string().contains(&format!("limit of {limit} bytes")), "{e}");
+}

@@ -72,10 +72,10 @@ impl EngineKnobs {
 pub struct Runner {
     engine: Engine,
     used: std::cell::Cell<UsedBackend>,
-    /// `--backend auto` (after the environment override): a batch beyond
-    /// the GPU's limits goes to the CPU instead of failing.
+    /// `--backend auto` (after the environment override): the library
+    /// computes a batch beyond the GPU's limits on the CPU instead of
+    /// failing, and the command says why.
     auto: bool,
-    knobs: EngineKnobs,
 }
 
 impl std::fmt::Debug for Runner {
@@ -109,23 +109,20 @@ impl Runner {
             auto: engine.settings().backend == Backend::Auto,
             engine,
             used: std::cell::Cell::new(used),
-            knobs: knobs.clone(),
         })
     }
 
-    /// Whether `--backend auto` should hand `e` to the CPU: the batch is
-    /// beyond the GPU's limits. Says so on standard error.
-    fn falls_back(&self, e: &sphspline::Error) -> bool {
-        if !(self.auto && matches!(e.root(), sphspline::Error::BatchTooLarge(_))) {
-            return false;
+    /// After a batch meant for the GPU ran on the CPU (`used`): says on
+    /// standard error why `--backend auto` handed it over (beyond the
+    /// GPU's limits, or values `f32` cannot represent), once.
+    fn note_handoff(&self, used: UsedBackend) {
+        if !self.auto || used != UsedBackend::Cpu || self.used.get() != UsedBackend::Gpu {
+            return;
         }
-        eprintln!("note: {e}; --backend auto computes it on the CPU instead");
-        self.used.set(UsedBackend::Cpu);
-        true
-    }
-
-    fn cpu_engine(&self) -> Result<Engine> {
-        Engine::new(self.knobs.settings(Backend::Cpu))
+        if let Some(why) = self.engine.cpu_handoff_reason() {
+            eprintln!("note: {why}; --backend auto computes it on the CPU instead");
+            self.used.set(UsedBackend::Cpu);
+        }
     }
 
     /// `"gpu"` or `"cpu"`.
@@ -175,27 +172,20 @@ impl Runner {
         piece: usize,
         sink: &mut dyn FnMut(usize, &BatchOutput) -> Result<()>,
     ) -> Result<UsedBackend> {
-        let mut started = false;
-        let r = self
-            .engine
-            .evaluate_curves_streaming(batch, piece, &mut |first, out| {
-                started = true;
-                sink(first, out)
-            });
-        match r {
-            Err(e) if !started && self.falls_back(&e) => self
-                .cpu_engine()?
-                .evaluate_curves_streaming(batch, piece, sink),
-            r => r,
+        let r = self.engine.evaluate_curves_streaming(batch, piece, sink);
+        if let Ok(used) = &r {
+            self.note_handoff(*used);
         }
+        r
     }
 
     /// Evaluates every average of `batch`.
     pub fn evaluate_averages(&self, batch: &AverageBatch) -> Result<BatchOutput> {
-        match self.engine.evaluate_averages(batch) {
-            Err(e) if self.falls_back(&e) => self.cpu_engine()?.evaluate_averages(batch),
-            r => r,
+        let r = self.engine.evaluate_averages(batch);
+        if let Ok(out) = &r {
+            self.note_handoff(out.backend());
         }
+        r
     }
 
     /// Runs `batch` on the GPU and on the CPU and compares them; `None`
