@@ -203,6 +203,9 @@ pub struct AverageArgs {
     /// Points are [latitude, longitude] in degrees (on S^2), in and out.
     #[arg(long)]
     pub latlon: bool,
+    /// Go on past items that fail (the help text says how they are marked).
+    #[arg(long, help = KEEP_GOING_SHORT, long_help = KEEP_GOING_LONG)]
+    pub keep_going: bool,
     #[command(flatten)]
     #[allow(missing_docs)]
     pub engine: EngineArgs,
@@ -260,6 +263,9 @@ pub struct EvalArgs {
     #[command(flatten)]
     #[allow(missing_docs)]
     pub curve: CurveArgs,
+    /// Go on past items that fail (the help text says how they are marked).
+    #[arg(long, help = KEEP_GOING_SHORT, long_help = KEEP_GOING_LONG)]
+    pub keep_going: bool,
     #[command(flatten)]
     #[allow(missing_docs)]
     pub engine: EngineArgs,
@@ -287,6 +293,9 @@ pub struct InterpolateArgs {
     #[command(flatten)]
     #[allow(missing_docs)]
     pub curve: CurveArgs,
+    /// Go on past items that fail (the help text says how they are marked).
+    #[arg(long, help = KEEP_GOING_SHORT, long_help = KEEP_GOING_LONG)]
+    pub keep_going: bool,
     #[command(flatten)]
     #[allow(missing_docs)]
     pub engine: EngineArgs,
@@ -428,6 +437,24 @@ small curves to sphspline-demo.svg (--plot to change, --no-plot to skip).
 
 Example:
   sphspline demo --quick --plot /tmp/demo.svg";
+
+const KEEP_GOING_SHORT: &str =
+    "Go on past items that fail: write every item that succeeds, report \
+each failure on standard error, mark it in the output, exit 1 if any failed";
+
+const KEEP_GOING_LONG: &str = "\
+Go on past items (averages, curves) that fail. Without it the first failure
+stops the command and nothing is written. With it every item that succeeds is
+written; each failed item gets one line on standard error (its location and
+reason, as without the flag) and is marked in the output: in JSON its object
+has \"error\": {\"kind\": \"input\" | \"runtime\", \"message\": \"...\"} in place of
+its result; in NPY its rows are all zeros (never NaN) and in CSV it has no
+rows, and beside a CSV or NPY file S.csv or S.npy a status file S.status.npy
+(int32, one code per item: 0 ok, 1 runtime failure such as no convergence,
+2 input failure such as no average defined) is written with the outputs, all
+of them together. On standard output there is no status file. Exit status 1
+if any item failed, 0 if none. Input that cannot be read at all (a malformed
+file, a bad flag) still stops the command with exit 2.";
 
 const SHORT_HELP: &str = "--help shows the input and output formats, with examples.";
 

@@ -326,6 +326,44 @@ pub fn write_all<W: Write>(w: W, shape: &[usize], data: &[f64]) -> io::Result<()
     npy.finish()
 }
 
+/// Writes the per-item status file of a `--keep-going` run: `codes` (see
+/// [`super::output::STATUS_OK`] and its neighbours) as a one-dimensional
+/// `<i4` array (int32, little-endian), shape `[codes.len()]`.
+#[allow(dead_code)] // until the commands use --keep-going
+pub fn write_status<W: Write>(w: W, codes: &[i32]) -> io::Result<()> {
+    let dtype = DType::Plain("<i4".parse().expect("<i4 is a valid type string"));
+    let mut npy = npyz::WriteOptions::<i32>::new()
+        .dtype(dtype)
+        .shape(&[codes.len() as u64])
+        .writer(w)
+        .begin_nd()?;
+    npy.extend(codes.iter().copied())?;
+    npy.finish()
+}
+
+/// The name of `path` without a `.npy` or `.csv` extension (any case).
+#[allow(dead_code)] // until the commands use --keep-going
+fn output_stem(path: &Path) -> String {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let lower = name.to_ascii_lowercase();
+    for ext in [".npy", ".csv"] {
+        if lower.ends_with(ext) && name.len() > ext.len() {
+            return name[..name.len() - ext.len()].to_string();
+        }
+    }
+    name
+}
+
+/// The status file of a `--keep-going` run written to `path` (NPY or CSV):
+/// `S.npy` and `S.csv` give `S.status.npy`, beside them.
+#[allow(dead_code)] // until the commands use --keep-going
+pub fn status_path(path: &Path) -> std::path::PathBuf {
+    path.with_file_name(format!("{}.status.npy", output_stem(path)))
+}
+
 /// The companion file of an NPY sample output: `S.npy` gives
 /// `S.params.npy` (t and curve index of each sample row).
 pub fn companion_path(path: &Path) -> std::path::PathBuf {
@@ -363,6 +401,51 @@ mod tests {
         let a = read(&p).unwrap();
         assert_eq!(a.shape, vec![2, 3, 2]);
         assert_eq!(a.data, data);
+    }
+
+    #[test]
+    fn status_files_are_int32_vectors_numpy_reads() {
+        let mut bytes = Vec::new();
+        write_status(&mut bytes, &[0, 2, 1, 0]).unwrap();
+        // The header numpy reads as int32, little-endian, C order, (4,).
+        assert!(bytes.starts_with(b"\x93NUMPY\x01\x00"));
+        let head = String::from_utf8_lossy(&bytes[10..]).into_owned();
+        assert!(
+            head.starts_with("{'descr': '<i4', 'fortran_order': False, 'shape': (4, ), }"),
+            "{head}"
+        );
+        // Header padded to a multiple of 64 bytes, then 4 bytes per item.
+        assert_eq!((bytes.len() - 16) % 64, 0);
+        let data = &bytes[bytes.len() - 16..];
+        assert_eq!(data, [0, 0, 0, 0, 2, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0]);
+        let a = read_from("s.npy", io::Cursor::new(&bytes), bytes.len() as u64).unwrap();
+        assert_eq!(a.shape, vec![4]);
+        assert_eq!(a.data, vec![0.0, 2.0, 1.0, 0.0]);
+        let mut empty = Vec::new();
+        write_status(&mut empty, &[]).unwrap();
+        let a = read_from("e.npy", io::Cursor::new(&empty), empty.len() as u64).unwrap();
+        assert_eq!(a.shape, vec![0]);
+    }
+
+    #[test]
+    fn status_names() {
+        for (out, status) in [
+            ("out/S.npy", "out/S.status.npy"),
+            ("out/S.csv", "out/S.status.npy"),
+            ("S.NPY", "S.status.npy"),
+            ("S.CSV", "S.status.npy"),
+            ("a.b.csv", "a.b.status.npy"),
+            ("S", "S.status.npy"),
+            (".npy", ".npy.status.npy"),
+        ] {
+            assert_eq!(status_path(Path::new(out)), Path::new(status), "{out}");
+        }
+        // Never the output itself, nor its NPY companion.
+        for out in ["S.npy", "S.csv", "S.status.npy"] {
+            let p = Path::new(out);
+            assert_ne!(status_path(p), p);
+            assert_ne!(status_path(p), companion_path(p));
+        }
     }
 
     #[test]

@@ -10,7 +10,8 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::sync::Mutex;
 
 use super::args::{FormatArg, OutputArgs};
-use super::error::{CliError, CliResult};
+use super::error::{CliError, CliResult, Kind};
+use super::json::Out;
 
 /// The resolved output format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -422,6 +423,94 @@ pub fn write_file(path: &Path, text: &str) -> CliResult {
     f.commit()
 }
 
+// ---- `--keep-going` (issue 11): the pieces every batch command shares. ----
+
+/// Status code of an item that succeeded, in a `--keep-going` status file
+/// (`STEM.status.npy`, int32, one code per item).
+#[allow(dead_code)] // until the commands use --keep-going
+pub const STATUS_OK: i32 = 0;
+/// Status code of an item that failed at run time (no convergence).
+#[allow(dead_code)] // until the commands use --keep-going
+pub const STATUS_RUNTIME: i32 = 1;
+/// Status code of an item whose input has no answer (no average defined,
+/// an infeasible interpolation, a bad curve).
+#[allow(dead_code)] // until the commands use --keep-going
+pub const STATUS_INPUT: i32 = 2;
+
+/// The status code of an item: [`STATUS_OK`] without an error, else
+/// [`STATUS_INPUT`] or [`STATUS_RUNTIME`] by the error's kind.
+#[allow(dead_code)] // until the commands use --keep-going
+pub fn status_code(e: Option<&CliError>) -> i32 {
+    match e.map(|e| e.kind) {
+        None => STATUS_OK,
+        Some(Kind::Input) => STATUS_INPUT,
+        Some(Kind::Runtime | Kind::BrokenPipe) => STATUS_RUNTIME,
+    }
+}
+
+/// The `"error"` value of a failed item in JSON output:
+/// `{"kind": "input" | "runtime", "message": "..."}`, the message the
+/// command prints for it on standard error.
+#[allow(dead_code)] // until the commands use --keep-going
+pub fn error_object(e: &CliError) -> Out {
+    let kind = match e.kind {
+        Kind::Input => "input",
+        Kind::Runtime | Kind::BrokenPipe => "runtime",
+    };
+    Out::Obj(vec![
+        ("kind", Out::Str(kind.into())),
+        ("message", Out::Str(e.message.clone())),
+    ])
+}
+
+/// [`error_object`] of a library error, classified and prefixed with
+/// `context` as [`CliError::from_lib`] does.
+#[allow(dead_code)] // until the commands use --keep-going
+pub fn lib_error_object(context: &str, e: &sphspline::Error) -> Out {
+    error_object(&CliError::from_lib(context, e))
+}
+
+/// Reports a failed item of a `--keep-going` run on standard error, one
+/// line, as the command would report it without the flag.
+#[allow(dead_code)] // until the commands use --keep-going
+pub fn report_failure(e: &CliError) {
+    eprintln!("error: {}", e.message);
+}
+
+/// The status file to write beside `target` in a `--keep-going` run: for
+/// CSV and NPY files; `None` without the flag, for JSON (which marks
+/// failures itself) and on standard output (stderr carries the failures).
+#[allow(dead_code)] // until the commands use --keep-going
+pub fn status_output(target: &Target, keep_going: bool) -> Option<PathBuf> {
+    match (&target.path, target.format) {
+        (Some(p), Format::Csv | Format::Npy) if keep_going => Some(super::npy::status_path(p)),
+        _ => None,
+    }
+}
+
+/// The status file of a `--keep-going` run, written but not yet renamed
+/// into place: give it to [`commit_all`] with the other outputs.
+#[allow(dead_code)] // until the commands use --keep-going
+pub fn status_file(path: &Path, codes: &[i32]) -> CliResult<AtomicFile> {
+    let mut f = AtomicFile::create(path)?;
+    super::npy::write_status(f.writer(), codes)
+        .map_err(|e| CliError::write(&path.display().to_string(), &e))?;
+    Ok(f)
+}
+
+/// How a `--keep-going` run ends once everything that succeeded is
+/// written: `Ok` when no item failed, else a runtime error (exit 1)
+/// counting the failures, which were reported one by one before.
+#[allow(dead_code)] // until the commands use --keep-going
+pub fn keep_going_outcome(failed: usize, total: usize, items: &str) -> CliResult {
+    if failed == 0 {
+        return Ok(());
+    }
+    Err(CliError::runtime(format!(
+        "{failed} of {total} {items} failed (listed above); the others were written"
+    )))
+}
+
 /// Runs below this many samples finish too fast for a progress bar.
 pub const PROGRESS_MIN: usize = 200_000;
 
@@ -471,4 +560,89 @@ pub fn read_input(path: Option<&Path>) -> CliResult<(String, String)> {
     let text = String::from_utf8(bytes)
         .map_err(|e| CliError::input(format!("{name}: not UTF-8 text: {e}")))?;
     Ok((name, text))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn status_codes_follow_the_error_kind() {
+        assert_eq!(status_code(None), 0);
+        assert_eq!(status_code(Some(&CliError::runtime("r"))), 1);
+        assert_eq!(status_code(Some(&CliError::input("i"))), 2);
+        assert_eq!((STATUS_OK, STATUS_RUNTIME, STATUS_INPUT), (0, 1, 2));
+    }
+
+    #[test]
+    fn error_objects_carry_kind_and_message() {
+        let e = CliError::input("in.json: average 3: not in an open hemisphere");
+        assert_eq!(
+            error_object(&e).to_text().trim_end(),
+            r#"{"kind": "input", "message": "in.json: average 3: not in an open hemisphere"}"#
+        );
+        let lib = sphspline::Error::NoConvergence {
+            iterations: 7,
+            residual: 1e-3,
+        }
+        .at(sphspline::Location::Average { index: 2 });
+        let v: serde_json::Value =
+            serde_json::from_str(&lib_error_object("P.npy", &lib).to_text()).expect("valid JSON");
+        assert_eq!(v["kind"], "runtime");
+        let m = v["message"].as_str().unwrap();
+        assert!(m.starts_with("P.npy: average 2"), "{m}");
+        assert_eq!(m, CliError::from_lib("P.npy", &lib).message);
+        let bad = sphspline::Error::NonFinitePoint { index: 1 };
+        let v: serde_json::Value =
+            serde_json::from_str(&lib_error_object("", &bad).to_text()).unwrap();
+        assert_eq!(v["kind"], "input");
+    }
+
+    #[test]
+    fn status_files_only_beside_csv_and_npy_files_with_the_flag() {
+        let t = |p: Option<&str>, format| Target {
+            path: p.map(PathBuf::from),
+            format,
+        };
+        let npy = t(Some("d/S.npy"), Format::Npy);
+        assert_eq!(
+            status_output(&npy, true),
+            Some(PathBuf::from("d/S.status.npy"))
+        );
+        assert_eq!(status_output(&npy, false), None);
+        assert_eq!(
+            status_output(&t(Some("S.csv"), Format::Csv), true),
+            Some(PathBuf::from("S.status.npy"))
+        );
+        assert_eq!(status_output(&t(Some("S.json"), Format::Json), true), None);
+        assert_eq!(status_output(&t(None, Format::Csv), true), None);
+        assert_eq!(status_output(&t(None, Format::Json), true), None);
+    }
+
+    #[test]
+    fn status_file_is_committed_with_the_others() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("S.npy");
+        let status = super::super::npy::status_path(&out);
+        let mut a = AtomicFile::create(&out).unwrap();
+        a.writer().write_all(b"x").unwrap();
+        let s = status_file(&status, &[0, 1, 2]).unwrap();
+        assert!(!status.exists(), "nothing appears before the commit");
+        commit_all(vec![a, s]).unwrap();
+        let arr = super::super::npy::read(&status).unwrap();
+        assert_eq!(arr.shape, vec![3]);
+        assert_eq!(arr.data, vec![0.0, 1.0, 2.0]);
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 2);
+    }
+
+    #[test]
+    fn keep_going_outcome_counts_failures() {
+        assert_eq!(keep_going_outcome(0, 5, "averages"), Ok(()));
+        let e = keep_going_outcome(2, 5, "averages").unwrap_err();
+        assert_eq!(e.kind, Kind::Runtime);
+        assert_eq!(
+            e.message,
+            "2 of 5 averages failed (listed above); the others were written"
+        );
+    }
 }
