@@ -98,6 +98,7 @@ fn settings(
             acceleration: c.derivatives.contains(&2),
         },
         parametrization: parametrization(par),
+        keep_going: false,
         interpolation,
         average: if interpolating {
             AverageParams {
@@ -173,7 +174,12 @@ fn finish_curves(
     let picture = plot
         .map(|p| curves::plot_jobs(&chunks.first, more, p, title))
         .transpose()?;
-    curves::write_jobs(chunks, &runner, &s.average, target, s.latlon, s.derivs)?;
+    let failed = if s.keep_going {
+        curves::write_keep_going(chunks, &runner, &s.average, target, s.latlon, s.derivs)?
+    } else {
+        curves::write_jobs(chunks, &runner, &s.average, target, s.latlon, s.derivs)?;
+        0
+    };
     if let Some(why) = runner.cpu_handoff_reason() {
         eprintln!("note: {why}; --backend auto computes it on the CPU instead");
     }
@@ -183,7 +189,7 @@ fn finish_curves(
         }
         eprintln!("{line}");
     }
-    Ok(())
+    output::keep_going_outcome(failed, chunks.count(), "curves")
 }
 
 /// A flag that only goes with an NPY input, given beside a JSON input,
@@ -199,8 +205,9 @@ fn ignored_flag(flag: &str, given: bool, needs: &str, has: bool) -> CliResult {
 }
 
 /// Checks the outputs of `eval` and `interpolate` (the samples, their NPY
-/// companion, the picture) before anything is read or computed.
-fn check_curve_outputs(target: &Target, plot: Option<&Path>) -> CliResult {
+/// companion, the status file of `--keep-going`, the picture) before
+/// anything is read or computed.
+fn check_curve_outputs(target: &Target, plot: Option<&Path>, keep_going: bool) -> CliResult {
     let mut paths: Vec<std::path::PathBuf> = Vec::new();
     if let Some(p) = &target.path {
         paths.push(p.clone());
@@ -208,25 +215,29 @@ fn check_curve_outputs(target: &Target, plot: Option<&Path>) -> CliResult {
             paths.push(super::npy::companion_path(p));
         }
     }
+    paths.extend(output::status_output(target, keep_going));
     paths.extend(plot.map(Path::to_path_buf));
     output::check_outputs(&paths.iter().map(|p| p.as_path()).collect::<Vec<_>>())
 }
 
 fn eval(a: &EvalArgs) -> CliResult {
     let target = Target::resolve(&a.out)?;
-    check_curve_outputs(&target, a.curve.plot.as_deref())?;
+    check_curve_outputs(&target, a.curve.plot.as_deref(), a.keep_going)?;
     ignored_flag(
         "--knots K.npy",
         a.knots.is_some(),
         "--control-points C.npy",
         a.control_points.is_some(),
     )?;
-    let s = settings(&a.curve, &a.engine, ParametrizationArg::Chordal, false)?;
+    let s = Settings {
+        keep_going: a.keep_going,
+        ..settings(&a.curve, &a.engine, ParametrizationArg::Chordal, false)?
+    };
     let mut chunks = match &a.control_points {
         Some(c) => curves::eval_from_npy(c, a.knots.as_deref(), &s)?,
         None => {
             let (name, text) = output::read_input(a.input.as_deref())?;
-            CurveChunks::whole(curves::parse_eval(&Doc::parse(&name, text)?, &s)?)
+            curves::parse_eval_all(&Doc::parse(&name, text)?, &s)?
         }
     };
     finish_curves(
@@ -241,19 +252,22 @@ fn eval(a: &EvalArgs) -> CliResult {
 
 fn interpolate_cmd(a: &InterpolateArgs) -> CliResult {
     let target = Target::resolve(&a.out)?;
-    check_curve_outputs(&target, a.curve.plot.as_deref())?;
+    check_curve_outputs(&target, a.curve.plot.as_deref(), a.keep_going)?;
     ignored_flag(
         "--params T.npy",
         a.params.is_some(),
         "--points P.npy",
         a.points.is_some(),
     )?;
-    let s = settings(&a.curve, &a.engine, a.parametrization, true)?;
+    let s = Settings {
+        keep_going: a.keep_going,
+        ..settings(&a.curve, &a.engine, a.parametrization, true)?
+    };
     let mut chunks = match &a.points {
         Some(p) => curves::interpolate_from_npy(p, a.params.as_deref(), &s)?,
         None => {
             let (name, text) = output::read_input(a.input.as_deref())?;
-            CurveChunks::whole(curves::parse_interpolate(&Doc::parse(&name, text)?, &s)?)
+            curves::parse_interpolate_all(&Doc::parse(&name, text)?, &s)?
         }
     };
     // The interpolation tolerance and cap are the solver's, not the samples'.
@@ -272,7 +286,7 @@ fn interpolate_cmd(a: &InterpolateArgs) -> CliResult {
 
 fn fit_cmd(a: &FitArgs) -> CliResult {
     let target = Target::resolve(&a.out)?;
-    check_curve_outputs(&target, a.curve.plot.as_deref())?;
+    check_curve_outputs(&target, a.curve.plot.as_deref(), false)?;
     let s = settings(&a.curve, &a.engine, a.parametrization, false)?;
     let mut params = sphspline::FitParams {
         parametrization: parametrization(a.parametrization),

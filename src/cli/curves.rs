@@ -110,6 +110,22 @@ pub struct Settings {
     pub closed: bool,
     /// `--derivatives`.
     pub derivs: Derivs,
+    /// `--keep-going`: a curve that fails is reported and marked, the
+    /// others are written.
+    pub keep_going: bool,
+}
+
+/// A curve that failed in a `--keep-going` run: which, why (as the command
+/// reports it), and how many samples it asked for (its rows of zeros in NPY
+/// output).
+#[derive(Debug, Clone)]
+pub struct Failed {
+    /// Its index in the input.
+    pub index: usize,
+    /// Why.
+    pub error: CliError,
+    /// The samples it asked for.
+    pub samples: usize,
 }
 
 /// Which derivatives are written with each sample (`--derivatives`).
@@ -146,6 +162,14 @@ enum Spec {
         samples: Samples,
         closed: bool,
     },
+}
+
+impl Spec {
+    fn samples(&self) -> &Samples {
+        match self {
+            Spec::Eval { samples, .. } | Spec::Interpolate { samples, .. } => samples,
+        }
+    }
 }
 
 /// A curve's `"closed"` (a boolean), else `default` (`--closed`).
@@ -261,8 +285,42 @@ pub fn degree_of(
         .transpose()
 }
 
-/// Reads `eval` input.
+/// Reads `eval` input: every curve, or with `--keep-going` the curves that
+/// build and the ones that fail.
+pub fn parse_eval_all(doc: &Doc, s: &Settings) -> CliResult<CurveChunks> {
+    let specs = eval_specs(doc, s)?;
+    let (jobs, failed) = build(&doc.name, None, 0, specs, s)?;
+    Ok(CurveChunks::with_failed(jobs, failed))
+}
+
+/// Reads `interpolate` input as [`parse_eval_all`] does.
+pub fn parse_interpolate_all(doc: &Doc, s: &Settings) -> CliResult<CurveChunks> {
+    let specs = interpolate_specs(doc, s)?;
+    let (jobs, failed) = build(&doc.name, None, 0, specs, s)?;
+    Ok(CurveChunks::with_failed(jobs, failed))
+}
+
+/// Reads `eval` input (all curves or the first error).
 pub fn parse_eval(doc: &Doc, s: &Settings) -> CliResult<Vec<Job>> {
+    let specs = eval_specs(doc, s)?;
+    let s = Settings {
+        keep_going: false,
+        ..s.clone()
+    };
+    Ok(build(&doc.name, None, 0, specs, &s)?.0)
+}
+
+/// Reads `interpolate` input (all curves or the first error).
+pub fn parse_interpolate(doc: &Doc, s: &Settings) -> CliResult<Vec<Job>> {
+    let specs = interpolate_specs(doc, s)?;
+    let s = Settings {
+        keep_going: false,
+        ..s.clone()
+    };
+    Ok(build(&doc.name, None, 0, specs, &s)?.0)
+}
+
+fn eval_specs(doc: &Doc, s: &Settings) -> CliResult<Vec<Spec>> {
     let (top, curves) = top_and_curves(doc)?;
     let mut specs = Vec::with_capacity(curves.len());
     for (i, c) in curves.iter().enumerate() {
@@ -299,11 +357,10 @@ pub fn parse_eval(doc: &Doc, s: &Settings) -> CliResult<Vec<Job>> {
             closed: closed_of(doc, m, &at, s.closed)?,
         });
     }
-    build(&doc.name, None, 0, specs, s)
+    Ok(specs)
 }
 
-/// Reads `interpolate` input.
-pub fn parse_interpolate(doc: &Doc, s: &Settings) -> CliResult<Vec<Job>> {
+fn interpolate_specs(doc: &Doc, s: &Settings) -> CliResult<Vec<Spec>> {
     let (top, curves) = top_and_curves(doc)?;
     let mut specs = Vec::with_capacity(curves.len());
     for (i, c) in curves.iter().enumerate() {
@@ -359,7 +416,7 @@ pub fn parse_interpolate(doc: &Doc, s: &Settings) -> CliResult<Vec<Job>> {
             closed: closed_of(doc, m, &at, s.closed)?,
         });
     }
-    build(&doc.name, None, 0, specs, s)
+    Ok(specs)
 }
 
 /// Splits an NPY array of shape `[m, n, d]` into `m` lists of `n` points
@@ -462,6 +519,10 @@ fn split_rows(data: &[f64], c: usize, m: usize) -> Vec<Vec<f64>> {
 /// `SPHSPLINE_CHUNK_CURVES` sets it, for tests of the chunk boundaries.
 const CHUNK_CURVES: usize = 1 << 16;
 
+/// Samples per chunk of an NPY input with `--keep-going`, which holds a
+/// chunk's samples until its curves are known good.
+const KEEP_GOING_SAMPLES: usize = 1 << 20;
+
 fn chunk_curves() -> usize {
     std::env::var("SPHSPLINE_CHUNK_CURVES")
         .ok()
@@ -476,6 +537,8 @@ fn chunk_curves() -> usize {
 pub struct CurveChunks {
     /// The first chunk: every curve when there is one chunk.
     pub first: Vec<Job>,
+    /// The curves of the first chunk that failed (`--keep-going`).
+    first_failed: Vec<Failed>,
     /// Curves in all.
     count: usize,
     /// The rest of an NPY input, with its samples per curve.
@@ -485,9 +548,15 @@ pub struct CurveChunks {
 impl CurveChunks {
     /// Curves all in memory.
     pub fn whole(jobs: Vec<Job>) -> Self {
+        Self::with_failed(jobs, Vec::new())
+    }
+
+    /// Curves all in memory, with those that failed (`--keep-going`).
+    pub fn with_failed(jobs: Vec<Job>, failed: Vec<Failed>) -> Self {
         CurveChunks {
-            count: jobs.len(),
+            count: jobs.len() + failed.len(),
             first: jobs,
+            first_failed: failed,
             rest: None,
         }
     }
@@ -505,20 +574,32 @@ impl CurveChunks {
     /// Samples in all, or an input error above [`limits::MAX_SAMPLES`].
     pub fn total_samples(&self) -> CliResult<usize> {
         match &self.rest {
-            None => check_total_samples(&self.first),
+            // Failed curves keep their rows in NPY output.
+            None => limits::total_samples(
+                self.first
+                    .iter()
+                    .map(|j| j.samples.len())
+                    .chain(self.first_failed.iter().map(|f| f.samples)),
+            ),
             Some((_, per)) => limits::total_samples(std::iter::repeat_n(*per, self.count)),
         }
     }
 
-    /// Calls `f(first_curve, jobs)` on every chunk in order, reading and
-    /// building each after the previous one is done.
-    fn for_each(&mut self, f: &mut dyn FnMut(usize, &[Job]) -> CliResult) -> CliResult {
-        f(0, &self.first)?;
+    /// Calls `f(first_curve, jobs, failed)` on every chunk in order, reading
+    /// and building each after the previous one is done; `failed` (empty
+    /// without `--keep-going`) are the chunk's curves that failed, and
+    /// `jobs` the others, in input order.
+    fn for_each(
+        &mut self,
+        f: &mut dyn FnMut(usize, &[Job], &[Failed]) -> CliResult,
+    ) -> CliResult {
+        f(0, &self.first, &self.first_failed)?;
         if let Some((chunker, _)) = &mut self.rest {
             // Written: its memory goes back before the next chunk is read.
             self.first = Vec::new();
-            while let Some((start, jobs)) = chunker.next()? {
-                f(start, &jobs)?;
+            self.first_failed = Vec::new();
+            while let Some((start, jobs, failed)) = chunker.next()? {
+                f(start, &jobs, &failed)?;
             }
         }
         Ok(())
@@ -526,10 +607,18 @@ impl CurveChunks {
 
     fn from_chunker(mut chunker: Chunker) -> CliResult<Self> {
         let count = chunker.main.count();
-        let (_, first) = chunker.next()?.unwrap_or_default();
+        let (first, first_failed) = match chunker.next()? {
+            Some((_, jobs, failed)) => (jobs, failed),
+            None => Default::default(),
+        };
         let per = chunker.s.samples.unwrap_or(DEFAULT_SAMPLES);
         let rest = (chunker.start < count).then_some((chunker, per));
-        Ok(CurveChunks { first, count, rest })
+        Ok(CurveChunks {
+            first,
+            first_failed,
+            count,
+            rest,
+        })
     }
 }
 
@@ -558,15 +647,24 @@ struct Chunker {
 }
 
 impl Chunker {
-    /// The next chunk, as its first curve's index and its curves; `None`
-    /// after the last (an input of no curves has one, empty).
-    fn next(&mut self) -> CliResult<Option<(usize, Vec<Job>)>> {
+    /// The next chunk, as its first curve's index, its curves and those of
+    /// them that failed (`--keep-going`); `None` after the last (an input of
+    /// no curves has one, empty).
+    fn next(&mut self) -> CliResult<Option<(usize, Vec<Job>, Vec<Failed>)>> {
         let m = self.main.count();
         if self.start >= m && (m > 0 || self.start > 0) {
             return Ok(None);
         }
         let start = self.start;
-        let k = self.size.min(m - start);
+        // With --keep-going a chunk's samples are held until its curves are
+        // known good: chunks of about 2^20 samples.
+        let size = if self.s.keep_going {
+            let per = self.s.samples.unwrap_or(DEFAULT_SAMPLES).max(1);
+            self.size.min((KEEP_GOING_SAMPLES / per).max(1))
+        } else {
+            self.size
+        };
+        let k = size.min(m - start);
         let data = self.main.next_rows(k)?;
         let aux = match &mut self.aux {
             Some((r, _)) => Some(split_rows(&r.next_rows(k)?, r.row_len(), k)),
@@ -574,11 +672,11 @@ impl Chunker {
         };
         // An empty input still makes one (empty) chunk.
         self.start = start + k.max(1);
-        let jobs = match self.kind {
+        let (jobs, failed) = match self.kind {
             ChunkKind::Eval => self.eval_chunk(start, k, &data, aux)?,
             ChunkKind::Interpolate => self.interpolate_chunk(start, k, data, aux)?,
         };
-        Ok(Some((start, jobs)))
+        Ok(Some((start, jobs, failed)))
     }
 
     fn aux_name(&self) -> Option<&str> {
@@ -591,7 +689,7 @@ impl Chunker {
         k: usize,
         data: &[f64],
         knots: Option<Vec<Vec<f64>>>,
-    ) -> CliResult<Vec<Job>> {
+    ) -> CliResult<(Vec<Job>, Vec<Failed>)> {
         let s = &self.s;
         let sets = split_sets(data, k, self.n, self.d, &self.name, s.latlon, start)?;
         let mut knots = knots.map(|k| k.into_iter());
@@ -618,7 +716,7 @@ impl Chunker {
         k: usize,
         data: Vec<f64>,
         times: Option<Vec<Vec<f64>>>,
-    ) -> CliResult<Vec<Job>> {
+    ) -> CliResult<(Vec<Job>, Vec<Failed>)> {
         let s = &self.s;
         let (n, d) = (self.n, self.d);
         // With --latlon the pairs become unit vectors, and are echoed as given.
@@ -649,22 +747,39 @@ impl Chunker {
         let results = interpolate_many(&flat, k, n, dim, spec, &params);
         let mut given = given.map(|g| g.into_iter());
         let mut jobs = Vec::with_capacity(results.len());
+        let mut failed = Vec::new();
+        let per = s.samples.unwrap_or(DEFAULT_SAMPLES);
         for (i, r) in results.into_iter().enumerate() {
-            let r = r.map_err(|e| located(&self.name, self.aux_name(), start + i, unlocate(e)))?;
+            let given = given.as_mut().and_then(|g| g.next());
+            let r = match r {
+                Ok(r) => r,
+                Err(e) => {
+                    let error = located(&self.name, self.aux_name(), start + i, unlocate(e));
+                    if !s.keep_going {
+                        return Err(error);
+                    }
+                    failed.push(Failed {
+                        index: start + i,
+                        error,
+                        samples: per,
+                    });
+                    continue;
+                }
+            };
             jobs.push(Job {
                 curve: r.curve,
                 samples: Samples::Even(s.samples.unwrap_or(DEFAULT_SAMPLES)),
                 interp: Some(Interp {
                     params: r.params,
                     points: r.points,
-                    given: given.as_mut().and_then(|g| g.next()),
+                    given,
                     iterations: r.iterations,
                     residual: r.residual,
                 }),
                 fit: None,
             });
         }
-        Ok(jobs)
+        Ok((jobs, failed))
     }
 }
 
@@ -759,13 +874,26 @@ fn build(
     first: usize,
     specs: Vec<Spec>,
     s: &Settings,
-) -> CliResult<Vec<Job>> {
-    let results: Vec<CliResult<Job>> = specs
+) -> CliResult<(Vec<Job>, Vec<Failed>)> {
+    let results: Vec<(usize, CliResult<Job>)> = specs
         .into_par_iter()
         .enumerate()
-        .map(|(i, spec)| build_one(name, aux, first + i, spec, s))
+        .map(|(i, spec)| (spec.samples().len(), build_one(name, aux, first + i, spec, s)))
         .collect();
-    results.into_iter().collect()
+    let mut jobs = Vec::with_capacity(results.len());
+    let mut failed = Vec::new();
+    for (i, (samples, r)) in results.into_iter().enumerate() {
+        match r {
+            Ok(j) => jobs.push(j),
+            Err(error) if s.keep_going => failed.push(Failed {
+                index: first + i,
+                error,
+                samples,
+            }),
+            Err(e) => return Err(e),
+        }
+    }
+    Ok((jobs, failed))
 }
 
 fn build_one(name: &str, aux: Option<&str>, i: usize, spec: Spec, s: &Settings) -> CliResult<Job> {
@@ -1194,7 +1322,7 @@ pub fn write_jobs(
                 }
             }
             writeln!(out.writer(), "{header}").map_err(werr)?;
-            chunks.for_each(&mut |base, jobs| {
+            chunks.for_each(&mut |base, jobs, _| {
                 evaluate_stream(jobs, base, runner, average, &bar, &mut |c, t, p| {
                     let w = out.writer();
                     write!(w, "{},{}", base + c, super::json::fmt_f64(t)).map_err(werr)?;
@@ -1256,7 +1384,7 @@ fn write_npy(
             .map_err(|e| CliError::write(&pname, &e))?;
         let mut sw = npy::writer(params_file.writer(), &[total, 2])
             .map_err(|e| CliError::write(&sname, &e))?;
-        chunks.for_each(&mut |base, jobs| {
+        chunks.for_each(&mut |base, jobs, _| {
             evaluate_stream(jobs, base, runner, average, bar, &mut |c, t, p| {
                 let r = if latlon {
                     pw.extend(xyz_to_latlon(p))
@@ -1278,6 +1406,385 @@ fn write_npy(
         sw.finish().map_err(|e| CliError::write(&sname, &e))?;
     }
     output::commit_all(vec![points_file, params_file])
+}
+
+// ---- `--keep-going` (issue 11): every curve its own result. ----
+
+/// A failed sample as [`sample_failure`] words it, from its status.
+fn status_failure(curve: usize, sample: usize, t: f64, status: Status, iterations: u32) -> CliError {
+    let e = match status {
+        Status::NotConverged => Error::NoConvergence {
+            iterations: iterations as usize,
+            residual: 0.0,
+        },
+        _ => Error::IllPosed { margin: 0.0 },
+    };
+    let e = e
+        .at(Location::Sample {
+            index: sample,
+            t: Some(t),
+        })
+        .at(Location::Curve { index: 0 });
+    sample_failure(&e, &|_| curve)
+}
+
+/// Samples `jobs` as one batch, handing every sample to `sink` as its point
+/// or, for a sample that failed, the error the command reports for it.
+fn run_batch_each(
+    jobs: &[&Job],
+    number: &dyn Fn(usize) -> usize,
+    runner: &Runner,
+    bar: &indicatif::ProgressBar,
+    sink: &mut dyn FnMut(usize, f64, Result<&[f64], CliError>),
+) -> CliResult {
+    if jobs.is_empty() {
+        return Ok(());
+    }
+    let batch = make_batch(jobs)?;
+    // Samples arrive in curve order: the count so far is a sample's index
+    // within its curve.
+    let mut seen = vec![0usize; jobs.len()];
+    runner
+        .evaluate_curves_streaming(&batch, CPU_PIECE, &mut |first, out: &BatchOutput| {
+            for k in 0..out.len() {
+                let (c, t) = batch.sample(first + k);
+                let c = c as usize;
+                let within = seen[c];
+                seen[c] += 1;
+                match out.status()[k] {
+                    Status::Converged => sink(c, t, Ok(out.point(k))),
+                    s => sink(
+                        c,
+                        t,
+                        Err(status_failure(number(c), within, t, s, out.iterations()[k])),
+                    ),
+                }
+            }
+            bar.inc(out.len() as u64);
+            Ok(())
+        })
+        .map(|_| ())
+        .map_err(|e| CliError::from_lib("", &e))
+}
+
+/// The samples of every job, each curve its own result (`--keep-going`): a
+/// failed sample fails its curve, and the others go on. `number(c)` is job
+/// `c`'s index in the input. Returns the backend's name too.
+fn evaluate_each(
+    jobs: &[Job],
+    number: &(dyn Fn(usize) -> usize + Sync),
+    runner: &Runner,
+    average: &AverageParams,
+    bar: &indicatif::ProgressBar,
+) -> CliResult<(&'static str, Vec<CliResult<CurveSamples>>)> {
+    let mut results: Vec<CliResult<CurveSamples>> = jobs
+        .iter()
+        .map(|j| Ok(Vec::with_capacity(j.samples.len())))
+        .collect();
+    let in_batch: Vec<usize> = (0..jobs.len())
+        .filter(|&i| batchable(&jobs[i], runner))
+        .collect();
+    let refs: Vec<&Job> = in_batch.iter().map(|&i| &jobs[i]).collect();
+    run_batch_each(&refs, &|c| number(in_batch[c]), runner, bar, &mut |c, t, p| {
+        let slot = &mut results[in_batch[c]];
+        match p {
+            Ok(p) => {
+                if let Ok(rows) = slot {
+                    rows.push((t, p.to_vec()));
+                }
+            }
+            Err(e) => {
+                if slot.is_ok() {
+                    *slot = Err(e);
+                }
+            }
+        }
+    })?;
+    let mut is_batched = vec![false; jobs.len()];
+    in_batch.iter().for_each(|&i| is_batched[i] = true);
+    let cpu: Vec<(usize, CliResult<CurveSamples>)> = (0..jobs.len())
+        .into_par_iter()
+        .filter(|&i| !is_batched[i])
+        .map(|i| {
+            let j = &jobs[i];
+            let ts = j.samples.params(&j.curve);
+            let r = j
+                .curve
+                .eval_many(&ts, average)
+                .map(|pts| ts.into_iter().zip(pts).collect())
+                .map_err(|e| CliError::from_lib("", &e.at(format!("curve {}", number(i)))));
+            (i, r)
+        })
+        .collect();
+    for (i, r) in cpu {
+        results[i] = r;
+    }
+    Ok((backend_name(jobs, runner), results))
+}
+
+/// One curve of a `--keep-going` chunk, in input order.
+enum Item<'a> {
+    /// Built and sampled: its samples and their derivatives, or why it failed.
+    Done(&'a Job, CliResult<(CurveSamples, Option<Vec<CurveDerivatives>>)>),
+    /// Failed before it could be sampled.
+    Failed(&'a Failed),
+}
+
+/// The curves of a chunk (`jobs` and `failed`, from curve `base`) in input
+/// order, sampled.
+#[allow(clippy::too_many_arguments)]
+fn sample_chunk<'a>(
+    base: usize,
+    jobs: &'a [Job],
+    failed: &'a [Failed],
+    runner: &Runner,
+    average: &AverageParams,
+    derivs: Derivs,
+    bar: &indicatif::ProgressBar,
+) -> CliResult<(&'static str, Vec<(usize, Item<'a>)>)> {
+    // The input index of each job: the chunk's indices without the failed.
+    let mut numbers = Vec::with_capacity(jobs.len());
+    let mut f = failed.iter().map(|f| f.index).peekable();
+    let mut i = base;
+    while numbers.len() < jobs.len() {
+        if f.next_if_eq(&i).is_none() {
+            numbers.push(i);
+        }
+        i += 1;
+    }
+    let (backend, results) = evaluate_each(jobs, &|c| numbers[c], runner, average, bar)?;
+    let mut items: Vec<(usize, Item)> = Vec::with_capacity(jobs.len() + failed.len());
+    items.extend(failed.iter().map(|f| (f.index, Item::Failed(f))));
+    for (c, (j, r)) in jobs.iter().zip(results).enumerate() {
+        let r = r.and_then(|rows| {
+            if !derivs.any() {
+                return Ok((rows, None));
+            }
+            let ds = rows
+                .iter()
+                .map(|(t, _)| sample_derivatives(std::slice::from_ref(j), numbers[c], 0, *t))
+                .collect::<CliResult<Vec<_>>>()?;
+            Ok((rows, Some(ds)))
+        });
+        items.push((numbers[c], Item::Done(j, r)));
+    }
+    items.sort_by_key(|(i, _)| *i);
+    Ok((backend, items))
+}
+
+/// The outcome of one curve for the output and the status file.
+fn item_error<'a>(item: &'a Item) -> Option<&'a CliError> {
+    match item {
+        Item::Done(_, Ok(_)) => None,
+        Item::Done(_, Err(e)) => Some(e),
+        Item::Failed(f) => Some(&f.error),
+    }
+}
+
+/// The JSON object of a failed curve: its fields when it was built, with
+/// `"error"` in place of `"samples"`; only `"error"` when it was not.
+fn failed_out(j: Option<&Job>, e: &CliError, latlon: bool) -> Out {
+    let mut fields = j.map(|j| curve_head(j, latlon)).unwrap_or_default();
+    fields.push(("error", output::error_object(e)));
+    if let Some(j) = j {
+        fields.extend(curve_tail(j, latlon));
+    }
+    Out::Obj(fields)
+}
+
+/// Samples and writes the curves of `chunks` with `--keep-going`: every
+/// curve that succeeds is written as without the flag, each failure is
+/// reported on standard error and marked (see [`output::status_output`]).
+/// Returns how many curves failed.
+pub fn write_keep_going(
+    chunks: &mut CurveChunks,
+    runner: &Runner,
+    average: &AverageParams,
+    target: &Target,
+    latlon: bool,
+    derivs: Derivs,
+) -> CliResult<usize> {
+    if latlon && derivs.any() {
+        return Err(CliError::input(
+            "--derivatives 1 or 2 writes vectors in R^(d+1): use it without --latlon",
+        ));
+    }
+    if latlon {
+        if let Some((i, j)) = chunks
+            .first
+            .iter()
+            .enumerate()
+            .find(|(_, j)| j.curve.dim() != 3)
+        {
+            return Err(CliError::input(format!(
+                "--latlon is for points on S^2, but curve {i} has {} coordinates",
+                j.curve.dim()
+            )));
+        }
+    }
+    let total = chunks.total_samples()?;
+    let count = chunks.count();
+    let bar = output::progress(total, runner.name());
+    let mut codes: Vec<i32> = Vec::with_capacity(count);
+    let mut note = |item: &Item| {
+        let e = item_error(item);
+        if let Some(e) = e {
+            output::report_failure(e);
+        }
+        codes.push(output::status_code(e));
+    };
+    let status = output::status_output(target, true);
+    let r = match target.format {
+        Format::Json => {
+            let mut out = target.open()?;
+            let name = out.name();
+            let werr = |e: std::io::Error| CliError::write(&name, &e);
+            let mut started = false;
+            chunks.for_each(&mut |base, jobs, failed| {
+                let (backend, items) =
+                    sample_chunk(base, jobs, failed, runner, average, derivs, &bar)?;
+                if !started {
+                    json_header(backend, out.writer()).map_err(werr)?;
+                    started = true;
+                }
+                for (i, item) in &items {
+                    note(item);
+                    let text = match item {
+                        Item::Done(j, Ok((rows, ds))) => {
+                            curve_out(j, rows, latlon, ds.as_deref(), derivs)
+                        }
+                        Item::Done(j, Err(e)) => failed_out(Some(j), e, latlon),
+                        Item::Failed(f) => failed_out(None, &f.error, latlon),
+                    }
+                    .pretty_at(4, 4);
+                    let sep = if i + 1 < count { ",\n" } else { "\n" };
+                    write!(out.writer(), "    {text}{sep}").map_err(werr)?;
+                }
+                Ok(())
+            })?;
+            if !started {
+                json_header("cpu", out.writer()).map_err(werr)?;
+            }
+            out.writer().write_all(b"  ]\n}\n").map_err(werr)?;
+            out.finish()
+        }
+        Format::Csv => {
+            let dim = common_dim(&chunks.first, "CSV")?;
+            let mut out = target.open()?;
+            let name = out.name();
+            let werr = |e: std::io::Error| CliError::write(&name, &e);
+            let names = coord_names(dim, latlon);
+            let mut header = format!("curve,t,{}", names.join(","));
+            for (on, prefix) in [(derivs.velocity, "v_"), (derivs.acceleration, "a_")] {
+                if on {
+                    for n in &names {
+                        header.push(',');
+                        header.push_str(prefix);
+                        header.push_str(n);
+                    }
+                }
+            }
+            writeln!(out.writer(), "{header}").map_err(werr)?;
+            chunks.for_each(&mut |base, jobs, failed| {
+                let (_, items) = sample_chunk(base, jobs, failed, runner, average, derivs, &bar)?;
+                for (i, item) in &items {
+                    note(item);
+                    let Item::Done(_, Ok((rows, ds))) = item else {
+                        continue;
+                    };
+                    for (s, (t, p)) in rows.iter().enumerate() {
+                        let w = out.writer();
+                        write!(w, "{i},{}", super::json::fmt_f64(*t)).map_err(werr)?;
+                        let ll;
+                        let xs: &[f64] = if latlon {
+                            ll = xyz_to_latlon(p);
+                            &ll
+                        } else {
+                            p
+                        };
+                        for &x in xs {
+                            write!(w, ",{}", super::json::fmt_f64(x)).map_err(werr)?;
+                        }
+                        if let Some(ds) = ds {
+                            for x in derivative_columns(&ds[s], derivs) {
+                                write!(w, ",{}", super::json::fmt_f64(x)).map_err(werr)?;
+                            }
+                        }
+                        w.write_all(b"\n").map_err(werr)?;
+                    }
+                }
+                Ok(())
+            })?;
+            match (out, &status) {
+                (output::TextOut::File(f, _), Some(sp)) => {
+                    output::commit_all(vec![f, output::status_file(sp, &codes)?])
+                }
+                (out, _) => out.finish(),
+            }
+        }
+        Format::Npy => {
+            let dim = common_dim(&chunks.first, "NPY")?;
+            let path = target.path.as_ref().expect("NPY output has a path");
+            let per = 1 + usize::from(derivs.velocity) + usize::from(derivs.acceleration);
+            let cols = if latlon { 2 } else { dim * per };
+            let side = npy::companion_path(path);
+            let mut points_file = AtomicFile::create(path)?;
+            let mut params_file = AtomicFile::create(&side)?;
+            let (pname, sname) = (path.display().to_string(), side.display().to_string());
+            {
+                let mut pw = npy::writer(points_file.writer(), &[total, cols])
+                    .map_err(|e| CliError::write(&pname, &e))?;
+                let mut sw = npy::writer(params_file.writer(), &[total, 2])
+                    .map_err(|e| CliError::write(&sname, &e))?;
+                chunks.for_each(&mut |base, jobs, failed| {
+                    let (_, items) =
+                        sample_chunk(base, jobs, failed, runner, average, derivs, &bar)?;
+                    for (i, item) in &items {
+                        note(item);
+                        let pe = |e: std::io::Error| CliError::write(&pname, &e);
+                        let se = |e: std::io::Error| CliError::write(&sname, &e);
+                        match item {
+                            Item::Done(_, Ok((rows, ds))) => {
+                                for (s, (t, p)) in rows.iter().enumerate() {
+                                    if latlon {
+                                        pw.extend(xyz_to_latlon(p)).map_err(pe)?;
+                                    } else {
+                                        pw.extend(p.iter().copied()).map_err(pe)?;
+                                    }
+                                    if let Some(ds) = ds {
+                                        pw.extend(derivative_columns(&ds[s], derivs))
+                                            .map_err(pe)?;
+                                    }
+                                    sw.extend([*t, *i as f64]).map_err(se)?;
+                                }
+                            }
+                            // A failed curve keeps its rows, all zeros.
+                            _ => {
+                                let rows = match item {
+                                    Item::Done(j, _) => j.samples.len(),
+                                    Item::Failed(f) => f.samples,
+                                };
+                                pw.extend(std::iter::repeat_n(0.0, rows * cols))
+                                    .map_err(pe)?;
+                                sw.extend(std::iter::repeat_n(0.0, rows * 2)).map_err(se)?;
+                            }
+                        }
+                    }
+                    Ok(())
+                })?;
+                pw.finish().map_err(|e| CliError::write(&pname, &e))?;
+                sw.finish().map_err(|e| CliError::write(&sname, &e))?;
+            }
+            let mut files = vec![points_file, params_file];
+            if let Some(sp) = &status {
+                files.push(output::status_file(sp, &codes)?);
+            }
+            output::commit_all(files)
+        }
+    };
+    bar.finish_and_clear();
+    r?;
+    Ok(codes.iter().filter(|&&c| c != output::STATUS_OK).count())
 }
 
 /// The derivatives of every sample (computed on the CPU in `f64`, in
@@ -1620,7 +2127,7 @@ fn stream_json(
     let mut started = false;
     let mut s = JsonStream::new(chunks.count(), latlon, derivs);
     let mut backend = "cpu";
-    chunks.for_each(&mut |base, jobs| {
+    chunks.for_each(&mut |base, jobs, _| {
         backend = evaluate_stream(jobs, base, runner, average, bar, &mut |c, t, p| {
             if !started {
                 json_header(backend_name(jobs, runner), out.writer()).map_err(werr)?;
@@ -1734,6 +2241,7 @@ mod tests {
             average: AverageParams::default(),
             closed: false,
             derivs: Derivs::default(),
+            keep_going: false,
         }
     }
 
