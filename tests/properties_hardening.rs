@@ -37,6 +37,7 @@ fn settings() -> curves::Settings {
         average: AverageParams::default(),
         closed: false,
         derivs: curves::Derivs::default(),
+        keep_going: false,
     }
 }
 

@@ -589,10 +589,7 @@ impl CurveChunks {
     /// and building each after the previous one is done; `failed` (empty
     /// without `--keep-going`) are the chunk's curves that failed, and
     /// `jobs` the others, in input order.
-    fn for_each(
-        &mut self,
-        f: &mut dyn FnMut(usize, &[Job], &[Failed]) -> CliResult,
-    ) -> CliResult {
+    fn for_each(&mut self, f: &mut ChunkFn) -> CliResult {
         f(0, &self.first, &self.first_failed)?;
         if let Some((chunker, _)) = &mut self.rest {
             // Written: its memory goes back before the next chunk is read.
@@ -622,6 +619,17 @@ impl CurveChunks {
     }
 }
 
+/// A chunk: its first curve's index, its curves, and those of them that
+/// failed (`--keep-going`).
+type Chunk = (usize, Vec<Job>, Vec<Failed>);
+
+/// What [`CurveChunks::for_each`] calls on every chunk.
+type ChunkFn<'a> = dyn FnMut(usize, &[Job], &[Failed]) -> CliResult + 'a;
+
+/// Where [`run_batch_each`] hands each sample: curve, parameter, and the
+/// point or why it failed.
+type SampleFn<'a> = dyn FnMut(usize, f64, Result<&[f64], CliError>) + 'a;
+
 /// What a chunk of an NPY input becomes.
 #[derive(Clone, Copy)]
 enum ChunkKind {
@@ -650,7 +658,7 @@ impl Chunker {
     /// The next chunk, as its first curve's index, its curves and those of
     /// them that failed (`--keep-going`); `None` after the last (an input of
     /// no curves has one, empty).
-    fn next(&mut self) -> CliResult<Option<(usize, Vec<Job>, Vec<Failed>)>> {
+    fn next(&mut self) -> CliResult<Option<Chunk>> {
         let m = self.main.count();
         if self.start >= m && (m > 0 || self.start > 0) {
             return Ok(None);
@@ -878,7 +886,12 @@ fn build(
     let results: Vec<(usize, CliResult<Job>)> = specs
         .into_par_iter()
         .enumerate()
-        .map(|(i, spec)| (spec.samples().len(), build_one(name, aux, first + i, spec, s)))
+        .map(|(i, spec)| {
+            (
+                spec.samples().len(),
+                build_one(name, aux, first + i, spec, s),
+            )
+        })
         .collect();
     let mut jobs = Vec::with_capacity(results.len());
     let mut failed = Vec::new();
@@ -1411,7 +1424,13 @@ fn write_npy(
 // ---- `--keep-going` (issue 11): every curve its own result. ----
 
 /// A failed sample as [`sample_failure`] words it, from its status.
-fn status_failure(curve: usize, sample: usize, t: f64, status: Status, iterations: u32) -> CliError {
+fn status_failure(
+    curve: usize,
+    sample: usize,
+    t: f64,
+    status: Status,
+    iterations: u32,
+) -> CliError {
     let e = match status {
         Status::NotConverged => Error::NoConvergence {
             iterations: iterations as usize,
@@ -1435,7 +1454,7 @@ fn run_batch_each(
     number: &dyn Fn(usize) -> usize,
     runner: &Runner,
     bar: &indicatif::ProgressBar,
-    sink: &mut dyn FnMut(usize, f64, Result<&[f64], CliError>),
+    sink: &mut SampleFn,
 ) -> CliResult {
     if jobs.is_empty() {
         return Ok(());
@@ -1485,21 +1504,27 @@ fn evaluate_each(
         .filter(|&i| batchable(&jobs[i], runner))
         .collect();
     let refs: Vec<&Job> = in_batch.iter().map(|&i| &jobs[i]).collect();
-    run_batch_each(&refs, &|c| number(in_batch[c]), runner, bar, &mut |c, t, p| {
-        let slot = &mut results[in_batch[c]];
-        match p {
-            Ok(p) => {
-                if let Ok(rows) = slot {
-                    rows.push((t, p.to_vec()));
+    run_batch_each(
+        &refs,
+        &|c| number(in_batch[c]),
+        runner,
+        bar,
+        &mut |c, t, p| {
+            let slot = &mut results[in_batch[c]];
+            match p {
+                Ok(p) => {
+                    if let Ok(rows) = slot {
+                        rows.push((t, p.to_vec()));
+                    }
+                }
+                Err(e) => {
+                    if slot.is_ok() {
+                        *slot = Err(e);
+                    }
                 }
             }
-            Err(e) => {
-                if slot.is_ok() {
-                    *slot = Err(e);
-                }
-            }
-        }
-    })?;
+        },
+    )?;
     let mut is_batched = vec![false; jobs.len()];
     in_batch.iter().for_each(|&i| is_batched[i] = true);
     let cpu: Vec<(usize, CliResult<CurveSamples>)> = (0..jobs.len())
@@ -1525,7 +1550,10 @@ fn evaluate_each(
 /// One curve of a `--keep-going` chunk, in input order.
 enum Item<'a> {
     /// Built and sampled: its samples and their derivatives, or why it failed.
-    Done(&'a Job, CliResult<(CurveSamples, Option<Vec<CurveDerivatives>>)>),
+    Done(
+        &'a Job,
+        CliResult<(CurveSamples, Option<Vec<CurveDerivatives>>)>,
+    ),
     /// Failed before it could be sampled.
     Failed(&'a Failed),
 }

@@ -33,6 +33,7 @@ fuzz_target!(|data: &[u8]| {
             velocity: flags & 16 != 0,
             acceleration: false,
         },
+        keep_going: false,
     };
     let _ = averages::parse_json(&doc, latlon);
     if let Ok(jobs) = curves::parse_eval(&doc, &s) {
