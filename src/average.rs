@@ -26,7 +26,9 @@
 //! normalised to sum 1 internally, so `[1, 3]` and `[0.25, 0.75]` give the
 //! same average.
 
-use crate::dim::{dispatch_dim, Dim, Dyn};
+use std::any::TypeId;
+
+use crate::dim::{dispatch_dim, Const, Dim, Dyn};
 use crate::error::{Error, Result};
 use crate::hemisphere::{find_hemisphere, Hemisphere, MIN_MARGIN};
 use crate::sphere::{cos_sinc, dot, norm};
@@ -853,6 +855,126 @@ fn evaluate<D: Dim>(
     angles: &mut [Angle],
     prev: Option<&[Angle]>,
 ) -> Evaluated {
+    if let Some(h) = hess {
+        // `S^1`, `S^2`, `S^3` with the Hessian (every A2 evaluation): the
+        // fixed-size kernel, same arithmetic in the same order.
+        macro_rules! fixed {
+            ($n:literal) => {
+                if TypeId::of::<D>() == TypeId::of::<Const<$n>>() {
+                    let g: &mut [f64; $n] = g.try_into().expect("gradient of the dimension");
+                    return evaluate_fixed::<$n>(points, weights, q, g, D::flat(h), angles, prev);
+                }
+            };
+        }
+        fixed!(2);
+        fixed!(3);
+        fixed!(4);
+        return evaluate_general(d, points, weights, q, g, Some(h), angles, prev);
+    }
+    evaluate_general(d, points, weights, q, g, None, angles, prev)
+}
+
+/// [`evaluate`] for `S^(N-1)` with the Hessian, on fixed-size arrays: every
+/// loop has a constant trip count and the sums stay in registers. The
+/// arithmetic is that of [`evaluate_general`], operation for operation, so
+/// both give the same bits (`tests/kernels.rs` compares the fast paths with
+/// the general one).
+#[inline(always)]
+fn evaluate_fixed<const N: usize>(
+    points: &[f64],
+    weights: &[f64],
+    q: &[f64],
+    g_out: &mut [f64; N],
+    h_out: &mut [f64],
+    angles: &mut [Angle],
+    prev: Option<&[Angle]>,
+) -> Evaluated {
+    let q: &[f64; N] = q.try_into().expect("iterate of the dimension");
+    let h_out = &mut h_out[..N * N];
+    let count = weights.len();
+    let points = &points[..count * N];
+    let angles = &mut angles[..count];
+    let prev = prev.map(|p| &p[..count]);
+    let mut g = [0.0; N];
+    let mut h = [[0.0; N]; N];
+    let mut sum_cot = 0.0;
+    let mut widest = Angle::default();
+    for i in 0..count {
+        let w = weights[i];
+        if w == 0.0 {
+            angles[i].theta = f64::NAN;
+            continue;
+        }
+        let p: &[f64; N] = points[i * N..i * N + N].try_into().expect("N coordinates");
+        let c = dot(p, q);
+        let mut r = [0.0; N];
+        for k in 0..N {
+            r[k] = p[k] - c * q[k];
+        }
+        let s2 = dot(&r, &r);
+        let s = s2.sqrt();
+        let theta = match prev {
+            Some(prev) if !prev[i].theta.is_nan() => prev[i].theta + angle_change(&prev[i], s, c),
+            _ => s.atan2(c),
+        };
+        let angle = Angle { theta, s, c };
+        angles[i] = angle;
+        if theta > widest.theta {
+            widest = angle;
+        }
+        let f = if s > 0.0 {
+            theta / s
+        } else if c > 0.0 {
+            1.0
+        } else {
+            0.0
+        };
+        for k in 0..N {
+            g[k] += w * f * r[k];
+        }
+        let tc = c * f;
+        sum_cot += w * tc;
+        if s2 > 0.0 {
+            let a = w * (1.0 - tc) / s2;
+            for a_i in 0..N {
+                let ar = a * r[a_i];
+                for j in 0..=a_i {
+                    h[a_i][j] += ar * r[j];
+                }
+            }
+        }
+    }
+    for i in 0..N {
+        let bq = (1.0 - sum_cot) * q[i];
+        for j in 0..=i {
+            h[i][j] += bq * q[j];
+        }
+        h[i][i] += sum_cot;
+    }
+    for i in 0..N {
+        h_out[i * N..i * N + N].copy_from_slice(&h[i]);
+    }
+    *g_out = g;
+    Evaluated {
+        residual: norm(&g),
+        curvature_floor: sum_cot,
+        widest,
+    }
+}
+
+/// [`evaluate`] for any dimension (and without the Hessian, for A1).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn evaluate_general<D: Dim>(
+    d: D,
+    points: &[f64],
+    weights: &[f64],
+    q: &[f64],
+    g: &mut [f64],
+    hess: Option<&mut D::Matrix>,
+    angles: &mut [Angle],
+    prev: Option<&[Angle]>,
+) -> Evaluated {
     let n = d.n();
     g.iter_mut().for_each(|x| *x = 0.0);
     let mut r = d.vector();
@@ -1034,7 +1156,6 @@ fn newton_step<D: Dim>(d: D, h: &mut D::Matrix, q: &[f64], g: &[f64], step: &mut
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dim::Const;
 
     #[test]
     fn angle_change_matches_atan2_over_the_incremental_range() {
