@@ -31,7 +31,7 @@ use std::any::TypeId;
 use crate::dim::{dispatch_dim, Const, Dim, Dyn};
 use crate::error::{Error, Result};
 use crate::hemisphere::{find_hemisphere, Hemisphere, MIN_MARGIN};
-use crate::sphere::{cos_sinc, dot, norm};
+use crate::sphere::{atan2_nonneg, cos_sinc, dot, norm};
 
 /// The iteration used to find the average.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
@@ -287,8 +287,8 @@ fn average_in<D: Dim, P: AsRef<[f64]>>(
     params: &AverageParams,
 ) -> Result<Average> {
     let n = d.n();
-    for (i, (p, out)) in points.iter().zip(flat.chunks_exact_mut(n)).enumerate() {
-        normalize_point_into(p.as_ref(), n, i, out)?;
+    for (i, p) in points.iter().enumerate() {
+        normalize_point_into(p.as_ref(), n, i, &mut flat[i * n..][..n])?;
     }
     normalize_weights_into(weights, w)?;
     average_prepared(d, flat, w, params)
@@ -369,7 +369,8 @@ fn average_prepared<D: Dim>(
 ) -> Result<Average> {
     let n = d.n();
     let mut centre = d.vector();
-    for (p, &wi) in points.chunks_exact(n).zip(w) {
+    for (i, &wi) in w.iter().enumerate() {
+        let p = point_at(points, n, i);
         for (m, pk) in centre.as_mut().iter_mut().zip(p) {
             *m += wi * pk;
         }
@@ -379,10 +380,10 @@ fn average_prepared<D: Dim>(
     // The rounding of `p . m` (a few ulps of the terms, `m` itself computed)
     // is allowed for, so that a pass is conclusive even when `|m|` is tiny.
     let margin = MIN_MARGIN * norm(centre.as_ref()) + (w.len() + n) as f64 * f64::EPSILON;
-    let quick = points
-        .chunks_exact(n)
-        .zip(w)
-        .all(|(p, &wi)| wi == 0.0 || dot(p, centre.as_ref()) > margin);
+    let quick = w
+        .iter()
+        .enumerate()
+        .all(|(i, &wi)| wi == 0.0 || dot(point_at(points, n, i), centre.as_ref()) > margin);
     if quick {
         let len = norm(centre.as_ref());
         centre.as_mut().iter_mut().for_each(|x| *x /= len);
@@ -444,7 +445,8 @@ fn third_order_start<D: Dim>(d: D, points: &[f64], w: &[f64], m: &D::Vector) -> 
     let mut q = d.vector();
     q.as_mut().copy_from_slice(m);
     let mut r = d.vector();
-    for (p, &wi) in points.chunks_exact(n).zip(w) {
+    for (i, &wi) in w.iter().enumerate() {
+        let p = point_at(points, n, i);
         let c = dot(p, m);
         let r = r.as_mut();
         for k in 0..n {
@@ -458,6 +460,14 @@ fn third_order_start<D: Dim>(d: D, points: &[f64], w: &[f64], m: &D::Vector) -> 
     let len = norm(q.as_ref());
     q.as_mut().iter_mut().for_each(|x| *x /= len);
     q
+}
+
+/// Point `i` of flat `points` of `n` coordinates each: a slice whose length
+/// the compiler knows where `n` is a constant, so that loops over it unroll
+/// (`chunks_exact(n)` leaves the length to run time).
+#[inline(always)]
+fn point_at(points: &[f64], n: usize, i: usize) -> &[f64] {
+    &points[i * n..][..n]
 }
 
 /// Result of the kernel, in the kernel's own vector type.
@@ -650,10 +660,11 @@ pub(crate) fn solve<D: Dim>(
         ev = ev_new;
     }
     if let Some(c) = carry {
-        c.point.clear();
-        c.point.extend_from_slice(q.as_ref());
-        c.angles.clear();
-        c.angles.extend_from_slice(angles);
+        // Sized once per sweep; the copies then have known lengths.
+        c.point.resize(n, 0.0);
+        c.point.copy_from_slice(q.as_ref());
+        c.angles.resize(m, Angle::default());
+        c.angles.copy_from_slice(angles);
         c.valid = true;
         c.hops = hops;
     }
@@ -915,7 +926,7 @@ fn evaluate_fixed<const N: usize>(
         let s = s2.sqrt();
         let theta = match prev {
             Some(prev) if !prev[i].theta.is_nan() => prev[i].theta + angle_change(&prev[i], s, c),
-            _ => s.atan2(c),
+            _ => atan2_nonneg(s, c),
         };
         let angle = Angle { theta, s, c };
         angles[i] = angle;
@@ -951,8 +962,10 @@ fn evaluate_fixed<const N: usize>(
         }
         h[i][i] += sum_cot;
     }
+    // Only the lower triangle: the Cholesky factor and `hessian_apply` read
+    // no more.
     for i in 0..N {
-        h_out[i * N..i * N + N].copy_from_slice(&h[i]);
+        h_out[i * N..i * N + i + 1].copy_from_slice(&h[i][..=i]);
     }
     *g_out = g;
     Evaluated {
@@ -986,7 +999,8 @@ fn evaluate_general<D: Dim>(
     });
     let mut sum_cot = 0.0;
     let mut widest = Angle::default();
-    for (i, (p, &w)) in points.chunks_exact(n).zip(weights).enumerate() {
+    for (i, &w) in weights.iter().enumerate() {
+        let p = point_at(points, n, i);
         if w == 0.0 {
             // Not needed now, but it may be carried to a solve where the
             // weight is not zero: mark it unknown.
@@ -1001,7 +1015,7 @@ fn evaluate_general<D: Dim>(
         let s = s2.sqrt();
         let theta = match prev {
             Some(prev) if !prev[i].theta.is_nan() => prev[i].theta + angle_change(&prev[i], s, c),
-            _ => s.atan2(c),
+            _ => atan2_nonneg(s, c),
         };
         angles[i] = Angle { theta, s, c };
         if theta > widest.theta {
