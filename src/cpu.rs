@@ -80,9 +80,10 @@ pub fn evaluate_curve_range(
             let first = start + c * CHUNK;
             let mut scratch = SampleScratch::default();
             let mut history = History::default();
+            let mut sweep = Sweep::default();
             for j in 0..pts.len() {
                 let i = first + j;
-                let (curve, t) = batch.sample(i);
+                let (curve, t) = sweep.sample(batch, i);
                 let even = i < batch.even_len();
                 let warm = history.predict(curve, even);
                 let (p, s, n) = sample_with(batch, (curve, t), warm.as_ref(), params, &mut scratch);
@@ -93,6 +94,34 @@ pub fn evaluate_curve_range(
             }
         });
     out
+}
+
+/// [`CurveBatch::sample`] for consecutive output indices: the evenly spaced
+/// samples of the curve found last are computed from its range directly,
+/// without the binary search over the curves (the same `(curve, t)`).
+#[derive(Debug, Default)]
+struct Sweep {
+    /// The curve, its first and one-past-last even sample, its domain.
+    current: Option<(u32, usize, usize, (f64, f64))>,
+}
+
+impl Sweep {
+    #[inline]
+    fn sample(&mut self, batch: &CurveBatch, i: usize) -> (u32, f64) {
+        if let Some((c, lo, hi, domain)) = self.current {
+            if (lo..hi).contains(&i) {
+                let count = batch.curves[c as usize].even_count;
+                return (c, crate::batch::even_param(domain, i - lo, count));
+            }
+        }
+        let (c, t) = batch.sample(i);
+        self.current = (i < batch.even_len()).then(|| {
+            let desc = &batch.curves[c as usize];
+            let lo = desc.even_offset as usize;
+            (c, lo, lo + desc.even_count as usize, batch.domain(desc))
+        });
+        (c, t)
+    }
 }
 
 /// The last converged samples of the curve being swept, for warm starts.

@@ -543,7 +543,6 @@ pub(crate) struct SampleScratch {
     weights: Vec<f64>,
     points: Vec<f64>,
     carry: AngleCarry,
-    carry_points: Vec<f64>,
 }
 
 /// One curve sample, the computation shared by [`SphereBSpline`], the
@@ -596,7 +595,13 @@ impl<D: Dim> SampleKernel<D> {
         let n = self.d.n();
         let span = find_span(knots, degree, count, t);
         scratch.weights.resize(degree + 1, 0.0);
-        basis_funs(knots, degree, span, t, &mut scratch.weights);
+        if degree == 3 {
+            // Cubic (the common case): the same algorithm with its loops
+            // unrolled at compile time.
+            basis_funs(knots, 3, span, t, &mut scratch.weights[..4]);
+        } else {
+            basis_funs(knots, degree, span, t, &mut scratch.weights);
+        }
         // The basis sums to 1 up to rounding; make it exact so that the
         // average sees weights of the documented kind.
         let total: f64 = scratch.weights.iter().sum();
@@ -604,19 +609,29 @@ impl<D: Dim> SampleKernel<D> {
             .weights
             .iter_mut()
             .for_each(|w| *w = w.max(0.0) / total);
-        scratch.points.clear();
-        for j in span - degree..=span {
-            scratch.points.extend_from_slice(point(j));
+        // Gather the blended points, noting whether they are those of the
+        // previous sample: the angles carried from it are valid only for the
+        // same points (the same knot span of the same curve). One pass, no
+        // second copy to compare against.
+        let m = degree + 1;
+        let mut same = scratch.points.len() == m * n;
+        scratch.points.resize(m * n, 0.0);
+        for (j, dst) in (span - degree..=span).zip(scratch.points.chunks_exact_mut(n)) {
+            let src = &point(j)[..n];
+            for k in 0..n {
+                same &= dst[k] == src[k];
+                dst[k] = src[k];
+            }
         }
-        // Angles carried from the previous sample are valid only for the
-        // same blended points (the same knot span of the same curve).
-        if scratch.points != scratch.carry_points {
+        if !same {
             scratch.carry.invalidate();
-            scratch.carry_points.clone_from(&scratch.points);
         }
+        let pts = &scratch.points[..m * n];
+        let ws = &scratch.weights[..m];
         let mut q = self.d.vector();
         let qm = q.as_mut();
-        for (p, &w) in scratch.points.chunks_exact(n).zip(&scratch.weights) {
+        for (i, &w) in ws.iter().enumerate() {
+            let p = &pts[i * n..][..n];
             for k in 0..n {
                 qm[k] += w * p[k];
             }
@@ -624,14 +639,11 @@ impl<D: Dim> SampleKernel<D> {
         // A warm start needs the centre of an open hemisphere holding the
         // blended points, to vet the answer it leads to (see below).
         if check_hemisphere || warm.is_some() {
-            let quick = scratch
-                .points
-                .chunks_exact(n)
-                .zip(&scratch.weights)
-                .all(|(p, &w)| w == 0.0 || dot(p, qm) > crate::hemisphere::MIN_MARGIN);
+            let quick = ws.iter().enumerate().all(|(i, &w)| {
+                w == 0.0 || dot(&pts[i * n..][..n], qm) > crate::hemisphere::MIN_MARGIN
+            });
             if !quick {
-                let w = &scratch.weights;
-                match find_hemisphere(&scratch.points, n, |i| w[i] > 0.0, None) {
+                match find_hemisphere(pts, n, |i| ws[i] > 0.0, None) {
                     Hemisphere::None { margin } => return Err(Error::IllPosed { margin }),
                     Hemisphere::Open { centre, .. } => qm.copy_from_slice(&centre),
                 }

@@ -212,3 +212,50 @@ fn warm_started_sweeps_match_cold_evaluations() {
     }
     println!("warm-started sweeps vs cold evaluations: largest difference {worst:e} rad");
 }
+
+#[test]
+fn carried_angles_are_dropped_when_the_blended_points_change() {
+    // Explicit samples alternating between a curve and a copy of it with
+    // one control point moved by 0.5 rad, at the same parameters: where
+    // that point's weight is small, each sample's start is within the
+    // carry's reach of the previous answer, but the previous angles belong
+    // to other points, one of them 0.5 rad away, beyond the range where the
+    // incremental update is exact (`INCREMENTAL_STEP`, 0.1 rad). The CPU
+    // engine must notice (it compares the blended points as it gathers
+    // them) and agree with cold evaluations.
+    let mut g = Gen::new(1004);
+    let mut worst: f64 = 0.0;
+    for dim in [3, 4] {
+        for spread in [0.2, 1.0] {
+            let a = curves(&mut g, dim, spread, 1).remove(0);
+            let mut b = a.clone();
+            let v = g.tangent(&b[5]);
+            let e = 0.5f64;
+            b[5] = b[5]
+                .iter()
+                .zip(&v)
+                .map(|(pk, vk)| e.cos() * pk + e.sin() * vk)
+                .collect();
+            let mut batch = CurveBatch::new();
+            batch.push_curve(&a, 3, None, 0).unwrap();
+            batch.push_curve(&b, 3, None, 0).unwrap();
+            let ts: Vec<f64> = (0..200).map(|j| 0.3 + 0.2 * j as f64 / 199.0).collect();
+            for &t in &ts {
+                batch.push_sample(0, t).unwrap();
+                batch.push_sample(1, t).unwrap();
+            }
+            let out = cpu::evaluate_curves(&batch, &CpuParams::default());
+            let ca = SphereBSpline::new(&a, 3, None).unwrap();
+            let cb = SphereBSpline::new(&b, 3, None).unwrap();
+            for (j, &t) in ts.iter().enumerate() {
+                for (k, curve) in [&ca, &cb].into_iter().enumerate() {
+                    let cold = curve.eval(t).unwrap();
+                    let got = &out.points[2 * j + k][..dim];
+                    let ctx = format!("dim {dim}, spread {spread}, curve {k}, t = {t}");
+                    worst = worst.max(assert_same_direction(got, &cold, 4.0 * EPS, &ctx));
+                }
+            }
+        }
+    }
+    println!("alternating curves vs cold evaluations: largest difference {worst:e} rad");
+}
