@@ -7,7 +7,9 @@
 //! Workloads: `avg-s2-4`, `avg-s3-4`, `avg-s3-12` (A2, points within 60
 //! degrees), `interp-s3-12`, `interp-s2-12` (default solver, chordal),
 //! `interp-uniform-s3-12`, `interp-uniform-s2-12` (uniform parameters,
-//! points within 55 degrees: the authors' workload), `samples-s3`,
+//! points within 55 degrees: the authors' workload), `misses-s3-12`,
+//! `misses-uniform-s3-12` (the largest miss after 1 to 4 iterations, N
+//! inputs, printed), `samples-s3`,
 //! `samples-s2` (N cubic curves of 12 control points, 1000 samples each,
 //! CPU engine).
 
@@ -102,6 +104,36 @@ fn workload(work: &str, n: usize) {
         }
         eprintln!("mean iterations {}", its as f64 / n.max(1) as f64);
     };
+    // The largest miss after 1, 2, 3 solver iterations (from the
+    // NoConvergence error at that cap), for the first N inputs.
+    let misses = |dim: usize, m: usize, uniform: bool| {
+        let mut rng = support::rng(11 + (dim * 100 + m) as u64);
+        let angle = if uniform { 55.0 } else { 60.0 };
+        for _ in 0..n {
+            let p = support::path_around(&mut rng, dim, m, f64::to_radians(angle));
+            let row: Vec<String> = (1..=4)
+                .map(|cap| {
+                    let params = InterpolationParams {
+                        parametrization: if uniform {
+                            Parametrization::Uniform
+                        } else {
+                            Parametrization::Chordal
+                        },
+                        max_iterations: cap,
+                        ..Default::default()
+                    };
+                    match interpolate(&p, &params) {
+                        Ok(it) => format!("done {:.1e}", it.residual),
+                        Err(sphspline::Error::NoConvergence { residual, .. }) => {
+                            format!("{residual:.1e}")
+                        }
+                        Err(e) => format!("error {e}"),
+                    }
+                })
+                .collect();
+            eprintln!("misses after 1..4 iterations: {}", row.join(", "));
+        }
+    };
     let samples = |dim: usize| {
         let batch = support::curve_batch(2024 + dim as u64, dim, n.max(1), 12, 3, 1000).unwrap();
         if n > 0 {
@@ -118,6 +150,8 @@ fn workload(work: &str, n: usize) {
         "interp-s2-12" => interp(3, 12, false),
         "interp-uniform-s3-12" => interp(4, 12, true),
         "interp-uniform-s2-12" => interp(3, 12, true),
+        "misses-uniform-s3-12" => misses(4, 12, true),
+        "misses-s3-12" => misses(4, 12, false),
         "samples-s3" => samples(4),
         "samples-s2" => samples(3),
         other => eprintln!("unknown workload {other}"),

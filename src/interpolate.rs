@@ -18,10 +18,13 @@
 //!     solved by banded LU (`A_ij = N_j(t_i)`): exact in the flat limit, a
 //!     linear rate set by the curvature elsewhere;
 //!   - [`Solver::Newton`] (default), Newton's method with the exact Jacobian
-//!     of the averages (see `newton_step`): quadratic convergence, about 3
-//!     iterations where the collocation step takes 13 to 22 and the fixed
+//!     of the averages (see `newton_step`), block banded and solved by block
+//!     LU on fixed-size `(d+1) x (d+1)` blocks: quadratic convergence, about
+//!     3 iterations where the collocation step takes 13 to 22 and the fixed
 //!     point about 130, and the fastest of the three (measured in
-//!     `benches/interpolation.rs`; `BENCHMARKS.md`).
+//!     `benches/interpolation.rs`; `BENCHMARKS.md`). When the last two
+//!     misses multiply to far below the tolerance, the next step reuses the
+//!     last factored Jacobian (a chord step, `chord_step`).
 //!
 //!   The collocation and Newton iterations start from the normalised
 //!   Euclidean interpolant `A^(-1) c` (or from the points themselves where
@@ -803,10 +806,12 @@ fn solve_control_points<D: Dim>(
         alpha: 0.0,
     });
     let mut from_targets = lu.is_none();
-    let mut work = NewtonWork::default();
+    let mut work = BlockWork::default();
     let mut iteration = 0;
     // Whether ctrl is the result of a full (undamped) Newton step.
     let mut full_newton = false;
+    // Whether that step factored a new Jacobian (work holds it).
+    let mut fresh_jacobian = false;
     loop {
         let evaluated = (|| -> Result<f64> {
             let mut miss = 0.0f64;
@@ -827,7 +832,17 @@ fn solve_control_points<D: Dim>(
                         Some(warm.as_ref()),
                         true,
                     )
-                    .and_then(|s| s.into_average())
+                    .and_then(|s| {
+                        // into_average's check, without its copy of the point.
+                        if s.converged {
+                            Ok(s.point)
+                        } else {
+                            Err(Error::NoConvergence {
+                                iterations: s.iterations,
+                                residual: s.residual,
+                            })
+                        }
+                    })
                     .map_err(|e| {
                         e.at(Location::InterpolationPoint {
                             index: i,
@@ -835,9 +850,10 @@ fn solve_control_points<D: Dim>(
                             iteration,
                         })
                     })?;
-                on_curve[i * n..(i + 1) * n].copy_from_slice(&sol.point);
+                let sol = sol.as_ref();
+                on_curve[i * n..(i + 1) * n].copy_from_slice(sol);
                 let e = &mut resid[i * n..(i + 1) * n];
-                log_map(&sol.point, &targets[i * n..(i + 1) * n], e);
+                log_map(sol, &targets[i * n..(i + 1) * n], e);
                 miss = miss.max(norm(e));
             }
             Ok(miss)
@@ -856,6 +872,7 @@ fn solve_control_points<D: Dim>(
                     iteration += 1;
                     b.alpha *= 0.5;
                     full_newton = false;
+                    fresh_jacobian = false;
                     ctrl.copy_from_slice(&b.ctrl);
                     on_curve.copy_from_slice(&b.on_curve);
                     apply_step(ctrl, &b.step, b.alpha, n);
@@ -866,6 +883,7 @@ fn solve_control_points<D: Dim>(
                     iteration += 1;
                     from_targets = true;
                     full_newton = false;
+                    fresh_jacobian = false;
                     ctrl.copy_from_slice(targets);
                     on_curve.copy_from_slice(targets);
                     continue;
@@ -889,10 +907,25 @@ fn solve_control_points<D: Dim>(
             });
         }
         iteration += 1;
+        // A chord step (the last Newton step's factored Jacobian, the
+        // right-hand side at the current curve points) lands within about
+        // (previous miss) x (this miss) x (a modest constant) of the
+        // solution: when that product is far below the tolerance it does
+        // the Newton step's work without rebuilding the Jacobian.
+        let chord = fresh_jacobian
+            && base
+                .as_ref()
+                .is_some_and(|b| b.alpha == 1.0 && miss * b.miss <= CHORD_PRODUCT);
         full_newton = false;
+        fresh_jacobian = false;
         if let Some(lu) = &lu {
             let newton = params.solver == Solver::Newton
-                && newton_step(d, lu, ctrl, &on_curve, &mut resid, &mut work);
+                && if chord {
+                    chord_step(d, lu, ctrl, &on_curve, &mut resid, &mut work)
+                } else {
+                    fresh_jacobian = newton_step(d, lu, ctrl, &on_curve, &mut resid, &mut work);
+                    fresh_jacobian
+                };
             if !newton {
                 lu.solve(&mut resid, n);
             }
@@ -924,11 +957,430 @@ fn solve_control_points<D: Dim>(
 ///
 /// in ambient coordinates; the `s_i (p_i . x_i)` term, normal to the rest of
 /// row `i`, makes `x_i` tangent at `p_i`. The matrix is block banded (blocks
+/// of `d + 1`, block bandwidth `k`), stored block by block over its block
+/// profile (block row `i` from its first non-zero block column to the last
+/// column any earlier row reaches; LU without pivoting fills in only inside
+/// it), and solved by block LU without pivoting: the same arithmetic as
+/// scalar banded elimination (`newton_step_band`, kept as the tests'
+/// reference), on fixed-size `n x n` blocks. For points at the knots of
+/// uniform knots the profile is block tridiagonal in the interior.
+/// Returns `false` (leaving `resid` as it was) when a pivot vanishes or
+/// `H_i` is not positive definite; the caller then takes the collocation
+/// step.
+fn newton_step<D: Dim>(
+    d: D,
+    lu: &BandedLu,
+    ctrl: &[f64],
+    on_curve: &[f64],
+    resid: &mut [f64],
+    work: &mut BlockWork,
+) -> bool {
+    let n = d.n();
+    let nn = n * n;
+    let count = lu.n;
+    let k = lu.k;
+    let BlockWork {
+        blocks,
+        rhs,
+        pts,
+        ws,
+        angles,
+        lo,
+        first_row,
+        hi,
+        off,
+        row_end,
+        diag,
+        lblk,
+    } = work;
+    // The profile. lo[i]: the first non-zero block column of row i (or i);
+    // first_row[j]: the first row reaching column j (or j); hi[i]: the
+    // last column whose first row is at or before i (at least i,
+    // non-decreasing in i).
+    lo.clear();
+    first_row.clear();
+    hi.clear();
+    for i in 0..count {
+        let first = (i.saturating_sub(k)..=i)
+            .find(|&j| lu.entry(i, j) != 0.0)
+            .unwrap_or(i);
+        lo.push(first);
+        let first = (i.saturating_sub(k)..=i)
+            .find(|&r| lu.entry(r, i) != 0.0)
+            .unwrap_or(i);
+        first_row.push(first);
+    }
+    for i in 0..count {
+        let last = (i..(i + k + 1).min(count))
+            .rev()
+            .find(|&j| first_row[j] <= i)
+            .unwrap_or(i);
+        hi.push(last.max(hi.last().copied().unwrap_or(0)));
+    }
+    off.clear();
+    let mut total = 0;
+    for i in 0..count {
+        off.push(total);
+        total += hi[i] + 1 - lo[i];
+    }
+    // row_end[r]: the last row whose profile starts at or before r.
+    row_end.clear();
+    row_end.resize(count, 0);
+    for (i, &l) in lo.iter().enumerate() {
+        for r in l..=i {
+            row_end[r] = row_end[r].max(i);
+        }
+    }
+    blocks.clear();
+    blocks.resize(total * nn, 0.0);
+    rhs.clear();
+    rhs.resize(count * n, 0.0);
+    diag.resize(nn, 0.0);
+    lblk.resize(nn, 0.0);
+    angles.resize(2 * k + 1, Angle::default());
+    let at = |i: usize, j: usize| (off[i] + j - lo[i]) * nn;
+    for i in 0..count {
+        let s_i = &on_curve[i * n..(i + 1) * n];
+        let (from, to) = (lo[i], (i + k).min(count - 1));
+        pts.clear();
+        ws.clear();
+        for j in from..=to {
+            let w = lu.entry(i, j);
+            if w != 0.0 {
+                pts.extend_from_slice(&ctrl[j * n..(j + 1) * n]);
+                ws.push(w);
+            }
+        }
+        let sum: f64 = ws.iter().sum();
+        ws.iter_mut().for_each(|w| *w /= sum);
+        let angles = &mut angles[..ws.len()];
+        if !crate::average::hessian_apply(
+            d,
+            pts,
+            ws,
+            s_i,
+            &resid[i * n..(i + 1) * n],
+            &mut rhs[i * n..(i + 1) * n],
+            angles,
+        ) {
+            return false;
+        }
+        let mut used = 0;
+        for j in from..=to {
+            if lu.entry(i, j) == 0.0 {
+                continue;
+            }
+            let b = at(i, j);
+            log_derivative_add(
+                d,
+                s_i,
+                &ctrl[j * n..(j + 1) * n],
+                &angles[used],
+                ws[used],
+                &mut blocks[b..b + nn],
+            );
+            used += 1;
+        }
+        let p_i = &ctrl[i * n..(i + 1) * n];
+        let b = at(i, i);
+        let blk = &mut blocks[b..b + nn];
+        for a in 0..n {
+            for c in 0..n {
+                blk[a * n + c] += s_i[a] * p_i[c];
+            }
+        }
+    }
+    let diag = &mut diag[..nn];
+    let lblk = &mut lblk[..nn];
+    for r in 0..count {
+        // A_rr = L_rr U_rr (unit lower L), in place; its copy in diag.
+        let b = at(r, r);
+        {
+            let u = &mut blocks[b..b + nn];
+            for c in 0..n {
+                let piv = u[c * n + c];
+                if !(piv.abs() > 1e-12) {
+                    return false;
+                }
+                for a in c + 1..n {
+                    let f = u[a * n + c] / piv;
+                    u[a * n + c] = f;
+                    for e in c + 1..n {
+                        u[a * n + e] -= f * u[c * n + e];
+                    }
+                }
+            }
+            diag.copy_from_slice(u);
+        }
+        // U_rj = L_rr^(-1) A_rj.
+        for j in r + 1..=hi[r] {
+            let b = at(r, j);
+            let u = &mut blocks[b..b + nn];
+            for c in 0..n {
+                for a in c + 1..n {
+                    let f = diag[a * n + c];
+                    for e in 0..n {
+                        u[a * n + e] -= f * u[c * n + e];
+                    }
+                }
+            }
+        }
+        let row_r = off[r] * nn;
+        for i in r + 1..=row_end[r] {
+            if lo[i] > r {
+                continue;
+            }
+            // L_ir = A_ir U_rr^(-1), in place of A_ir and in lblk.
+            let b = at(i, r);
+            lblk.copy_from_slice(&blocks[b..b + nn]);
+            for a in 0..n {
+                for c in 0..n {
+                    let mut v = lblk[a * n + c];
+                    for e in 0..c {
+                        v -= lblk[a * n + e] * diag[e * n + c];
+                    }
+                    lblk[a * n + c] = v / diag[c * n + c];
+                }
+            }
+            blocks[b..b + nn].copy_from_slice(lblk);
+            // A_ij -= L_ir U_rj.
+            let (head, tail) = blocks.split_at_mut(off[i] * nn);
+            for j in r + 1..=hi[r] {
+                let ur = row_r + (j - lo[r]) * nn;
+                let ur = &head[ur..ur + nn];
+                let t = (j - lo[i]) * nn;
+                let aij = &mut tail[t..t + nn];
+                for a in 0..n {
+                    for c in 0..n {
+                        let f = lblk[a * n + c];
+                        for e in 0..n {
+                            aij[a * n + e] -= f * ur[c * n + e];
+                        }
+                    }
+                }
+            }
+        }
+    }
+    if !block_solve(d, work) {
+        return false;
+    }
+    resid.copy_from_slice(&work.rhs);
+    true
+}
+
+/// Solves with the factored blocks of [`newton_step`] in `work` for the
+/// right-hand side in `work.rhs` (overwritten by the solution): forward
+/// substitution with `L`, back substitution with `U`. `false` when the
+/// solution is not finite.
+fn block_solve<D: Dim>(d: D, work: &mut BlockWork) -> bool {
+    let n = d.n();
+    let nn = n * n;
+    let BlockWork {
+        blocks,
+        rhs,
+        lo,
+        hi,
+        off,
+        row_end,
+        ..
+    } = work;
+    let count = lo.len();
+    let at = |i: usize, j: usize| (off[i] + j - lo[i]) * nn;
+    for r in 0..count {
+        let (head, tail) = rhs.split_at_mut((r + 1) * n);
+        let y = &mut head[r * n..];
+        // y_r = L_rr^(-1) b_r.
+        let b = at(r, r);
+        let l = &blocks[b..b + nn];
+        for c in 0..n {
+            for a in c + 1..n {
+                y[a] -= l[a * n + c] * y[c];
+            }
+        }
+        // b_i -= L_ir y_r.
+        for i in r + 1..=row_end[r] {
+            if lo[i] > r {
+                continue;
+            }
+            let b = at(i, r);
+            let l = &blocks[b..b + nn];
+            let bi = &mut tail[(i - r - 1) * n..(i - r) * n];
+            for a in 0..n {
+                let mut v = bi[a];
+                for c in 0..n {
+                    v -= l[a * n + c] * y[c];
+                }
+                bi[a] = v;
+            }
+        }
+    }
+    // Back substitution: x_r = U_rr^(-1) (y_r - sum_j U_rj x_j).
+    for r in (0..count).rev() {
+        let (head, tail) = rhs.split_at_mut((r + 1) * n);
+        let x = &mut head[r * n..];
+        for j in r + 1..=hi[r] {
+            let b = at(r, j);
+            let u = &blocks[b..b + nn];
+            let xj = &tail[(j - r - 1) * n..(j - r) * n];
+            for a in 0..n {
+                let mut v = x[a];
+                for e in 0..n {
+                    v -= u[a * n + e] * xj[e];
+                }
+                x[a] = v;
+            }
+        }
+        let b = at(r, r);
+        let u = &blocks[b..b + nn];
+        for a in (0..n).rev() {
+            let mut v = x[a];
+            for e in a + 1..n {
+                v -= u[a * n + e] * x[e];
+            }
+            x[a] = v / u[a * n + a];
+        }
+    }
+    rhs.iter().all(|x| x.is_finite())
+}
+
+/// A chord step: [`newton_step`]'s system with the Jacobian factored by the
+/// last call (at the previous control points) and the right-hand side
+/// `H_i e_i` at the current curve points. Replaces `resid` by the step and
+/// returns `true`, or returns `false` (leaving `resid` alone) like
+/// [`newton_step`].
+fn chord_step<D: Dim>(
+    d: D,
+    lu: &BandedLu,
+    ctrl: &[f64],
+    on_curve: &[f64],
+    resid: &mut [f64],
+    work: &mut BlockWork,
+) -> bool {
+    let n = d.n();
+    let count = lu.n;
+    let k = lu.k;
+    let BlockWork {
+        rhs,
+        pts,
+        ws,
+        angles,
+        lo,
+        ..
+    } = work;
+    for i in 0..count {
+        pts.clear();
+        ws.clear();
+        for j in lo[i]..=(i + k).min(count - 1) {
+            let w = lu.entry(i, j);
+            if w != 0.0 {
+                pts.extend_from_slice(&ctrl[j * n..(j + 1) * n]);
+                ws.push(w);
+            }
+        }
+        let sum: f64 = ws.iter().sum();
+        ws.iter_mut().for_each(|w| *w /= sum);
+        if !crate::average::hessian_apply(
+            d,
+            pts,
+            ws,
+            &on_curve[i * n..(i + 1) * n],
+            &resid[i * n..(i + 1) * n],
+            &mut rhs[i * n..(i + 1) * n],
+            &mut angles[..ws.len()],
+        ) {
+            return false;
+        }
+    }
+    if !block_solve(d, work) {
+        return false;
+    }
+    resid.copy_from_slice(&work.rhs);
+    true
+}
+
+/// A chord step is taken when the previous miss times the current one is at
+/// most this (radians squared): it then lands within a small multiple of
+/// that product of the solution, far below the default tolerance.
+const CHORD_PRODUCT: f64 = 1e-17;
+
+/// Buffers of [`newton_step`], kept across iterations.
+#[derive(Debug, Default)]
+struct BlockWork {
+    /// The profile's `n x n` blocks, row by row.
+    blocks: Vec<f64>,
+    rhs: Vec<f64>,
+    pts: Vec<f64>,
+    ws: Vec<f64>,
+    angles: Vec<Angle>,
+    /// First and last stored block column of each block row.
+    lo: Vec<usize>,
+    hi: Vec<usize>,
+    /// First block row reaching each block column.
+    first_row: Vec<usize>,
+    /// Index of each block row's first block.
+    off: Vec<usize>,
+    /// The last block row that column `r`'s elimination reaches.
+    row_end: Vec<usize>,
+    /// The factored diagonal block and one block of `L`.
+    diag: Vec<f64>,
+    lblk: Vec<f64>,
+}
+
+/// `out += w D`, with `D` the derivative of `l_s(p)` (see
+/// [`log_derivative`]), written for fixed-size blocks.
+#[inline(always)]
+fn log_derivative_add<D: Dim>(d: D, s: &[f64], p: &[f64], angle: &Angle, w: f64, out: &mut [f64]) {
+    let n = d.n();
+    let out = &mut out[..n * n];
+    let (s, p) = (&s[..n], &p[..n]);
+    let (theta, sn, c) = (angle.theta, angle.s, angle.c);
+    let gain = if sn > 0.0 { theta / sn } else { 1.0 };
+    let wg = w * gain;
+    for a in 0..n {
+        for b in 0..n {
+            out[a * n + b] += wg * ((a == b) as u8 as f64 - p[a] * p[b]);
+        }
+    }
+    if sn > 1e-300 {
+        let mut u = d.vector();
+        let u = &mut u.as_mut()[..n];
+        let mut up = d.vector();
+        let up = &mut up.as_mut()[..n];
+        let inv = 1.0 / sn;
+        for a in 0..n {
+            u[a] = (p[a] - c * s[a]) * inv;
+            up[a] = c * u[a] - sn * s[a];
+        }
+        for a in 0..n {
+            let (wu, wgu) = (w * u[a], wg * up[a]);
+            for b in 0..n {
+                out[a * n + b] += wu * up[b] - wgu * up[b];
+            }
+        }
+    }
+}
+
+/// Replaces the residuals `e_i = l_(s_i)(c_i)` in `resid` by the Newton
+/// step for the control points. Linearising `s_i = avg(p, N(t_i))` by the
+/// implicit function theorem, `ds_i = H_i^(-1) sum_j N_j(t_i) D_ij dp_j`, where
+/// `H_i` is the Hessian of the averaged squared distance at `s_i` and `D_ij`
+/// the derivative of `l_(s_i)(p)` with respect to `p` at `p_j`: `1` along the
+/// geodesic from `s_i` (carrying `p_j`'s outward direction to `s_i`'s) and
+/// `theta / sin(theta)` across it. Near the solution `d l_s(c_i) / ds = -I`,
+/// so the step solves
+///
+/// ```text
+/// sum_j N_j(t_i) D_ij x_j + s_i (p_i . x_i) = H_i e_i      (i = 0..n)
+/// ```
+///
+/// in ambient coordinates; the `s_i (p_i . x_i)` term, normal to the rest of
+/// row `i`, makes `x_i` tangent at `p_i`. The matrix is block banded (blocks
 /// of `d + 1`, block bandwidth `k`) and is solved by banded elimination
 /// without pivoting. Returns `false` (leaving `resid` as it was) when a pivot
 /// vanishes or `H_i` is not positive definite; the caller then takes the
 /// collocation step.
-fn newton_step<D: Dim>(
+#[cfg(test)]
+fn newton_step_band<D: Dim>(
     d: D,
     lu: &BandedLu,
     ctrl: &[f64],
@@ -1081,7 +1533,8 @@ fn newton_step<D: Dim>(
     true
 }
 
-/// Buffers of [`newton_step`], kept across iterations.
+/// Buffers of [`newton_step_band`], kept across iterations.
+#[cfg(test)]
 #[derive(Debug, Default)]
 struct NewtonWork {
     m: Vec<f64>,
@@ -1160,5 +1613,152 @@ fn apply_step(ctrl: &mut [f64], step: &[f64], alpha: f64, n: usize) {
             .for_each(|(pk, ek)| *pk = c * *pk + s * ek);
         let l = norm(p);
         p.iter_mut().for_each(|x| *x /= l);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+    use rand::{Rng, SeedableRng};
+
+    /// `count` unit points in order along a wavy path of `spread` radians
+    /// around a random centre in `R^dim`.
+    fn path(seed: u64, dim: usize, count: usize, spread: f64) -> Vec<f64> {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+        let gauss = |rng: &mut rand::rngs::StdRng| -> Vec<f64> {
+            (0..dim).map(|_| rng.random_range(-1.0..1.0)).collect()
+        };
+        let c = gauss(&mut rng);
+        let (u, v) = (gauss(&mut rng), gauss(&mut rng));
+        (0..count)
+            .flat_map(|i| {
+                let f = (i as f64 + rng.random_range(-0.3..0.3)) / (count - 1) as f64 - 0.5;
+                let side = rng.random_range(-0.3..0.3);
+                let mut p: Vec<f64> = (0..dim)
+                    .map(|k| c[k] / norm(&c) + spread * (f * u[k] + side * f * v[k]))
+                    .collect();
+                let l = norm(&p);
+                p.iter_mut().for_each(|x| *x /= l);
+                p
+            })
+            .collect()
+    }
+
+    /// Both Newton steps from the same state: the Euclidean start, the
+    /// curve points there (averages of the blended control points) and the
+    /// residuals to the targets. `None` when that state has no average.
+    fn both_steps<D: Dim>(
+        d: D,
+        targets: &[f64],
+        degree: usize,
+        kind: Parametrization,
+    ) -> Option<(bool, Vec<f64>, bool, Vec<f64>)> {
+        let n = d.n();
+        let t = parameters(targets, n, kind).ok()?;
+        let count = t.len();
+        let degree = degree.min(count - 1);
+        let knots = KnotVector::new(averaged_knots(&t, degree), degree, count).ok()?;
+        let lu = BandedLu::new(&t, &knots).ok()?;
+        let mut ctrl = targets.to_vec();
+        lu.solve(&mut ctrl, n);
+        for p in ctrl.chunks_exact_mut(n) {
+            let l = norm(p);
+            p.iter_mut().for_each(|x| *x /= l);
+        }
+        let mut on_curve = vec![0.0; count * n];
+        let mut resid = vec![0.0; count * n];
+        for i in 0..count {
+            let (pts, ws): (Vec<&[f64]>, Vec<f64>) = (0..count)
+                .filter(|&j| lu.entry(i, j) != 0.0)
+                .map(|j| (&ctrl[j * n..(j + 1) * n], lu.entry(i, j)))
+                .unzip();
+            let avg = crate::weighted_average(&pts, &ws, &AverageParams::default()).ok()?;
+            on_curve[i * n..(i + 1) * n].copy_from_slice(&avg.point);
+            log_map(
+                &avg.point,
+                &targets[i * n..(i + 1) * n],
+                &mut resid[i * n..(i + 1) * n],
+            );
+        }
+        let (mut block, mut band) = (resid.clone(), resid.clone());
+        let ok_block = newton_step(
+            d,
+            &lu,
+            &ctrl,
+            &on_curve,
+            &mut block,
+            &mut BlockWork::default(),
+        );
+        let ok_band = newton_step_band(
+            d,
+            &lu,
+            &ctrl,
+            &on_curve,
+            &mut band,
+            &mut NewtonWork::default(),
+        );
+        Some((ok_block, block, ok_band, band))
+    }
+
+    /// Whether both steps were taken (and agree; a disagreement panics).
+    fn compare(targets: &[f64], dim: usize, degree: usize, kind: Parametrization) -> bool {
+        let got = dispatch_dim!(dim, |d| both_steps(d, targets, degree, kind));
+        let Some((ok_block, block, ok_band, band)) = got else {
+            return false;
+        };
+        assert_eq!(ok_block, ok_band, "one solver failed, the other did not");
+        if !ok_block {
+            return false;
+        }
+        let scale = band.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        let diff = block
+            .iter()
+            .zip(&band)
+            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        // The same elimination without pivoting in another order: rounding
+        // differences only, a few ulps times the (modest) condition number.
+        assert!(
+            diff <= 1e-12 * scale.max(1e-300),
+            "block and band Newton steps differ by {diff:e} (scale {scale:e})"
+        );
+        true
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(300))]
+        #[test]
+        fn block_newton_step_equals_the_band_step(
+            seed in any::<u64>(),
+            dim in 2usize..=5,
+            count in 2usize..=16,
+            degree in 1usize..=5,
+            spread in 0.01f64..1.6,
+            kind in 0usize..3,
+        ) {
+            let kind = [
+                Parametrization::Uniform,
+                Parametrization::Chordal,
+                Parametrization::Centripetal,
+            ][kind];
+            compare(&path(seed, dim, count, spread), dim, degree, kind);
+        }
+    }
+
+    #[test]
+    fn block_newton_step_equals_the_band_step_on_the_authors_workload() {
+        // Uniform cubic, 12 points (block tridiagonal inside the profile),
+        // every degree on 12 chordal points, and a Dyn dimension (6): every
+        // case must reach the comparison.
+        for seed in 0..20 {
+            for dim in [3, 4] {
+                let p = path(seed, dim, 12, 0.9);
+                assert!(compare(&p, dim, 3, Parametrization::Uniform));
+                for degree in 1..=5 {
+                    assert!(compare(&p, dim, degree, Parametrization::Chordal));
+                }
+            }
+            assert!(compare(&path(seed, 6, 9, 0.8), 6, 3, Parametrization::Chordal));
+        }
     }
 }
