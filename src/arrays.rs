@@ -13,6 +13,7 @@ use crate::batch::{AverageBatch, AverageDesc, CurveBatch};
 use crate::curve::SphereBSpline;
 use crate::error::{Error, Result};
 use crate::location::Location;
+use rayon::prelude::*;
 
 /// The largest index any array of a batch may reach (kernels index with `u32`).
 const MAX_INDEX: usize = u32::MAX as usize - 1;
@@ -102,29 +103,82 @@ impl AverageBatch {
                 "batch too large: the point count exceeds {MAX_INDEX} entries"
             )));
         }
+        // Zeroed buffers come from the allocator untouched (calloc), so
+        // their pages are first written, in parallel, by the chunks below.
         let mut batch = AverageBatch {
-            sets: Vec::with_capacity(m),
+            sets: Vec::new(),
             points: vec![[0.0; 4]; m * n],
             weights: vec![0.0; m * n],
         };
-        let equal = vec![1.0; n];
-        for i in 0..m {
-            let at = |e: Error| e.at(Location::Average { index: i });
-            for j in 0..n {
-                let p = &points[(i * n + j) * dim..][..dim];
-                normalize_point_into(p, dim, j, &mut batch.points[i * n + j][..dim]).map_err(at)?;
-            }
-            let w = weights.map_or(&equal[..], |w| &w[i * n..(i + 1) * n]);
-            normalize_weights_into(w, &mut batch.weights[i * n..(i + 1) * n]).map_err(at)?;
-            batch.sets.push(AverageDesc {
+        if m == 0 {
+            return Ok(batch);
+        }
+        // Sets in chunks of about SETS_CHUNK_POINTS points, checked and
+        // normalised in parallel, each chunk in order up to its first bad
+        // set; the first failing chunk's error is then the lowest-index
+        // one, as in a sequential pass.
+        let per = (SETS_CHUNK_POINTS / n).max(1);
+        let failures: Vec<Option<Error>> = batch
+            .points
+            .par_chunks_mut(per * n)
+            .zip(batch.weights.par_chunks_mut(per * n))
+            .enumerate()
+            .map(|(c, (pts, wts))| fill_sets(points, weights, c * per, n, dim, pts, wts).err())
+            .collect();
+        if let Some(e) = failures.into_iter().flatten().next() {
+            return Err(e);
+        }
+        batch.sets = (0..m)
+            .map(|i| AverageDesc {
                 point_offset: (i * n) as u32,
                 point_count: n as u32,
                 dim: dim as u32,
                 _pad: 0,
-            });
-        }
+            })
+            .collect();
         Ok(batch)
     }
+}
+
+/// Points per parallel chunk of [`AverageBatch::from_arrays`]: large enough
+/// that a chunk's work (about 20 ns a point) dwarfs handing it to a thread.
+const SETS_CHUNK_POINTS: usize = 8192;
+
+/// Checks and normalises the sets from `first` on whose points fill `pts`
+/// (`n` each, padded to 4 coordinates) and weights fill `wts`; stops at the
+/// first bad set, its error located there.
+fn fill_sets(
+    points: &[f64],
+    weights: Option<&[f64]>,
+    first: usize,
+    n: usize,
+    dim: usize,
+    pts: &mut [[f64; 4]],
+    wts: &mut [f64],
+) -> Result<()> {
+    let equal = [1.0; 64];
+    let mut equal_long = Vec::new();
+    let equal: &[f64] = if n <= equal.len() {
+        &equal[..n]
+    } else {
+        equal_long.resize(n, 1.0);
+        &equal_long
+    };
+    for (s, (ps, ws)) in pts
+        .chunks_exact_mut(n)
+        .zip(wts.chunks_exact_mut(n))
+        .enumerate()
+    {
+        let i = first + s;
+        let at = |e: Error| e.at(Location::Average { index: i });
+        for (j, p) in ps.iter_mut().enumerate() {
+            let from = &points[(i * n + j) * dim..][..dim];
+            normalize_point_into(from, dim, j, &mut p[..dim]).map_err(at)?;
+        }
+        let w = weights.map_or(equal, |w| &w[i * n..(i + 1) * n]);
+        normalize_weights_into(w, ws).map_err(at)?;
+    }
+    Ok(())
 }
 
 impl CurveBatch {
