@@ -292,5 +292,8 @@ fn library_auto_computes_a_batch_beyond_the_gpu_limits_on_the_cpu() {
     let gpu = Engine::new(Settings::with_backend(Backend::Gpu)).unwrap();
     let e = gpu.evaluate_averages(&batch).unwrap_err();
     assert!(matches!(e.root(), Error::BatchTooLarge(_)), "{e}");
-    assert!(e.to_string().contains(&format!("limit of {limit} bytes")), "{e}");
+    assert!(
+        e.to_string().contains(&format!("limit of {limit} bytes")),
+        "{e}"
+    );
 }

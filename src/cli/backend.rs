@@ -112,15 +112,12 @@ impl Runner {
         })
     }
 
-    /// After a batch meant for the GPU ran on the CPU (`used`): says on
-    /// standard error why `--backend auto` handed it over (beyond the
-    /// GPU's limits, or values `f32` cannot represent), once.
+    /// After a batch meant for the GPU ran on the CPU (`used`) because
+    /// `--backend auto` handed it over (beyond the GPU's limits, or values
+    /// `f32` cannot represent: [`Runner::cpu_handoff_reason`], which the
+    /// commands print), the CPU is what ran.
     fn note_handoff(&self, used: UsedBackend) {
-        if !self.auto || used != UsedBackend::Cpu || self.used.get() != UsedBackend::Gpu {
-            return;
-        }
-        if let Some(why) = self.engine.cpu_handoff_reason() {
-            eprintln!("note: {why}; --backend auto computes it on the CPU instead");
+        if self.auto && used == UsedBackend::Cpu && self.engine.cpu_handoff_reason().is_some() {
             self.used.set(UsedBackend::Cpu);
         }
     }

@@ -111,6 +111,14 @@ fn settings(
     })
 }
 
+/// Says on standard error why `--backend auto` computed work meant for the
+/// GPU on the CPU, if it did.
+fn handoff_note(runner: &Runner) {
+    if let Some(why) = runner.cpu_handoff_reason() {
+        eprintln!("note: {why}; --backend auto computes it on the CPU instead");
+    }
+}
+
 fn average(a: &AverageArgs) -> CliResult {
     let target = Target::resolve(&a.out)?;
     let status = output::status_output(&target, a.keep_going);
@@ -141,6 +149,7 @@ fn average(a: &AverageArgs) -> CliResult {
             let runner = Runner::new(a.engine.backend, &knobs(&a.engine), input.batch.len())?;
             let (backend, out, errors) =
                 averages::compute_flat(&input, &runner, &params, &name, a.keep_going)?;
+            handoff_note(&runner);
             let failed = errors.iter().filter(|e| e.is_some()).count();
             if target.format == output::Format::Npy {
                 averages::write_flat_npy(&out, &errors, &target, a.latlon, status)?;
@@ -170,6 +179,7 @@ fn average(a: &AverageArgs) -> CliResult {
     };
     let runner = Runner::new(a.engine.backend, &knobs(&a.engine), sets.len())?;
     let (backend, avgs) = averages::compute(&sets, &runner, &params, &name, !batch, a.keep_going)?;
+    handoff_note(&runner);
     let algorithm = if backend == "gpu" {
         runner.algorithm()
     } else {
