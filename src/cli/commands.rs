@@ -170,7 +170,7 @@ fn finish_curves(
     let runner = Runner::new(engine.backend, &knobs(engine), total)?;
     // The picture first, into a temporary file: a bad --plot path fails the
     // run before any output is written.
-    let more = chunks.count() - chunks.first.len();
+    let more = chunks.unread();
     let picture = plot
         .map(|p| curves::plot_jobs(&chunks.first, more, p, title))
         .transpose()?;

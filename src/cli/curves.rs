@@ -571,6 +571,11 @@ impl CurveChunks {
         self.count
     }
 
+    /// Curves after the first chunk (not read yet).
+    pub fn unread(&self) -> usize {
+        self.count - self.first.len() - self.first_failed.len()
+    }
+
     /// Samples in all, or an input error above [`limits::MAX_SAMPLES`].
     pub fn total_samples(&self) -> CliResult<usize> {
         match &self.rest {
