@@ -26,10 +26,12 @@
 //! normalised to sum 1 internally, so `[1, 3]` and `[0.25, 0.75]` give the
 //! same average.
 
-use crate::dim::{dispatch_dim, Dim, Dyn};
+use std::any::TypeId;
+
+use crate::dim::{dispatch_dim, Const, Dim, Dyn};
 use crate::error::{Error, Result};
 use crate::hemisphere::{find_hemisphere, Hemisphere, MIN_MARGIN};
-use crate::sphere::{cos_sinc, dot, norm};
+use crate::sphere::{atan2_nonneg, cos_sinc, dot, norm};
 
 /// The iteration used to find the average.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
@@ -285,8 +287,8 @@ fn average_in<D: Dim, P: AsRef<[f64]>>(
     params: &AverageParams,
 ) -> Result<Average> {
     let n = d.n();
-    for (i, (p, out)) in points.iter().zip(flat.chunks_exact_mut(n)).enumerate() {
-        normalize_point_into(p.as_ref(), n, i, out)?;
+    for (i, p) in points.iter().enumerate() {
+        normalize_point_into(p.as_ref(), n, i, &mut flat[i * n..][..n])?;
     }
     normalize_weights_into(weights, w)?;
     average_prepared(d, flat, w, params)
@@ -367,7 +369,8 @@ fn average_prepared<D: Dim>(
 ) -> Result<Average> {
     let n = d.n();
     let mut centre = d.vector();
-    for (p, &wi) in points.chunks_exact(n).zip(w) {
+    for (i, &wi) in w.iter().enumerate() {
+        let p = point_at(points, n, i);
         for (m, pk) in centre.as_mut().iter_mut().zip(p) {
             *m += wi * pk;
         }
@@ -377,10 +380,10 @@ fn average_prepared<D: Dim>(
     // The rounding of `p . m` (a few ulps of the terms, `m` itself computed)
     // is allowed for, so that a pass is conclusive even when `|m|` is tiny.
     let margin = MIN_MARGIN * norm(centre.as_ref()) + (w.len() + n) as f64 * f64::EPSILON;
-    let quick = points
-        .chunks_exact(n)
-        .zip(w)
-        .all(|(p, &wi)| wi == 0.0 || dot(p, centre.as_ref()) > margin);
+    let quick = w
+        .iter()
+        .enumerate()
+        .all(|(i, &wi)| wi == 0.0 || dot(point_at(points, n, i), centre.as_ref()) > margin);
     if quick {
         let len = norm(centre.as_ref());
         centre.as_mut().iter_mut().for_each(|x| *x /= len);
@@ -442,7 +445,8 @@ fn third_order_start<D: Dim>(d: D, points: &[f64], w: &[f64], m: &D::Vector) -> 
     let mut q = d.vector();
     q.as_mut().copy_from_slice(m);
     let mut r = d.vector();
-    for (p, &wi) in points.chunks_exact(n).zip(w) {
+    for (i, &wi) in w.iter().enumerate() {
+        let p = point_at(points, n, i);
         let c = dot(p, m);
         let r = r.as_mut();
         for k in 0..n {
@@ -456,6 +460,14 @@ fn third_order_start<D: Dim>(d: D, points: &[f64], w: &[f64], m: &D::Vector) -> 
     let len = norm(q.as_ref());
     q.as_mut().iter_mut().for_each(|x| *x /= len);
     q
+}
+
+/// Point `i` of flat `points` of `n` coordinates each: a slice whose length
+/// the compiler knows where `n` is a constant, so that loops over it unroll
+/// (`chunks_exact(n)` leaves the length to run time).
+#[inline(always)]
+fn point_at(points: &[f64], n: usize, i: usize) -> &[f64] {
+    &points[i * n..][..n]
 }
 
 /// Result of the kernel, in the kernel's own vector type.
@@ -648,10 +660,11 @@ pub(crate) fn solve<D: Dim>(
         ev = ev_new;
     }
     if let Some(c) = carry {
-        c.point.clear();
-        c.point.extend_from_slice(q.as_ref());
-        c.angles.clear();
-        c.angles.extend_from_slice(angles);
+        // Sized once per sweep; the copies then have known lengths.
+        c.point.resize(n, 0.0);
+        c.point.copy_from_slice(q.as_ref());
+        c.angles.resize(m, Angle::default());
+        c.angles.copy_from_slice(angles);
         c.valid = true;
         c.hops = hops;
     }
@@ -853,6 +866,128 @@ fn evaluate<D: Dim>(
     angles: &mut [Angle],
     prev: Option<&[Angle]>,
 ) -> Evaluated {
+    if let Some(h) = hess {
+        // `S^1`, `S^2`, `S^3` with the Hessian (every A2 evaluation): the
+        // fixed-size kernel, same arithmetic in the same order.
+        macro_rules! fixed {
+            ($n:literal) => {
+                if TypeId::of::<D>() == TypeId::of::<Const<$n>>() {
+                    let g: &mut [f64; $n] = g.try_into().expect("gradient of the dimension");
+                    return evaluate_fixed::<$n>(points, weights, q, g, D::flat(h), angles, prev);
+                }
+            };
+        }
+        fixed!(2);
+        fixed!(3);
+        fixed!(4);
+        return evaluate_general(d, points, weights, q, g, Some(h), angles, prev);
+    }
+    evaluate_general(d, points, weights, q, g, None, angles, prev)
+}
+
+/// [`evaluate`] for `S^(N-1)` with the Hessian, on fixed-size arrays: every
+/// loop has a constant trip count and the sums stay in registers. The
+/// arithmetic is that of [`evaluate_general`], operation for operation, so
+/// both give the same bits (`tests/kernels.rs` compares the fast paths with
+/// the general one).
+#[inline(always)]
+fn evaluate_fixed<const N: usize>(
+    points: &[f64],
+    weights: &[f64],
+    q: &[f64],
+    g_out: &mut [f64; N],
+    h_out: &mut [f64],
+    angles: &mut [Angle],
+    prev: Option<&[Angle]>,
+) -> Evaluated {
+    let q: &[f64; N] = q.try_into().expect("iterate of the dimension");
+    let h_out = &mut h_out[..N * N];
+    let count = weights.len();
+    let points = &points[..count * N];
+    let angles = &mut angles[..count];
+    let prev = prev.map(|p| &p[..count]);
+    let mut g = [0.0; N];
+    let mut h = [[0.0; N]; N];
+    let mut sum_cot = 0.0;
+    let mut widest = Angle::default();
+    for i in 0..count {
+        let w = weights[i];
+        if w == 0.0 {
+            angles[i].theta = f64::NAN;
+            continue;
+        }
+        let p: &[f64; N] = points[i * N..i * N + N].try_into().expect("N coordinates");
+        let c = dot(p, q);
+        let mut r = [0.0; N];
+        for k in 0..N {
+            r[k] = p[k] - c * q[k];
+        }
+        let s2 = dot(&r, &r);
+        let s = s2.sqrt();
+        let theta = match prev {
+            Some(prev) if !prev[i].theta.is_nan() => prev[i].theta + angle_change(&prev[i], s, c),
+            _ => atan2_nonneg(s, c),
+        };
+        let angle = Angle { theta, s, c };
+        angles[i] = angle;
+        if theta > widest.theta {
+            widest = angle;
+        }
+        let f = if s > 0.0 {
+            theta / s
+        } else if c > 0.0 {
+            1.0
+        } else {
+            0.0
+        };
+        for k in 0..N {
+            g[k] += w * f * r[k];
+        }
+        let tc = c * f;
+        sum_cot += w * tc;
+        if s2 > 0.0 {
+            let a = w * (1.0 - tc) / s2;
+            for a_i in 0..N {
+                let ar = a * r[a_i];
+                for j in 0..=a_i {
+                    h[a_i][j] += ar * r[j];
+                }
+            }
+        }
+    }
+    for i in 0..N {
+        let bq = (1.0 - sum_cot) * q[i];
+        for j in 0..=i {
+            h[i][j] += bq * q[j];
+        }
+        h[i][i] += sum_cot;
+    }
+    // Only the lower triangle: the Cholesky factor and `hessian_apply` read
+    // no more.
+    for i in 0..N {
+        h_out[i * N..i * N + i + 1].copy_from_slice(&h[i][..=i]);
+    }
+    *g_out = g;
+    Evaluated {
+        residual: norm(&g),
+        curvature_floor: sum_cot,
+        widest,
+    }
+}
+
+/// [`evaluate`] for any dimension (and without the Hessian, for A1).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn evaluate_general<D: Dim>(
+    d: D,
+    points: &[f64],
+    weights: &[f64],
+    q: &[f64],
+    g: &mut [f64],
+    hess: Option<&mut D::Matrix>,
+    angles: &mut [Angle],
+    prev: Option<&[Angle]>,
+) -> Evaluated {
     let n = d.n();
     g.iter_mut().for_each(|x| *x = 0.0);
     let mut r = d.vector();
@@ -864,7 +999,8 @@ fn evaluate<D: Dim>(
     });
     let mut sum_cot = 0.0;
     let mut widest = Angle::default();
-    for (i, (p, &w)) in points.chunks_exact(n).zip(weights).enumerate() {
+    for (i, &w) in weights.iter().enumerate() {
+        let p = point_at(points, n, i);
         if w == 0.0 {
             // Not needed now, but it may be carried to a solve where the
             // weight is not zero: mark it unknown.
@@ -879,7 +1015,7 @@ fn evaluate<D: Dim>(
         let s = s2.sqrt();
         let theta = match prev {
             Some(prev) if !prev[i].theta.is_nan() => prev[i].theta + angle_change(&prev[i], s, c),
-            _ => s.atan2(c),
+            _ => atan2_nonneg(s, c),
         };
         angles[i] = Angle { theta, s, c };
         if theta > widest.theta {
@@ -1034,7 +1170,6 @@ fn newton_step<D: Dim>(d: D, h: &mut D::Matrix, q: &[f64], g: &[f64], step: &mut
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dim::Const;
 
     #[test]
     fn angle_change_matches_atan2_over_the_incremental_range() {
