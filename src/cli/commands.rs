@@ -98,6 +98,7 @@ fn settings(
             acceleration: c.derivatives.contains(&2),
         },
         parametrization: parametrization(par),
+        keep_going: false,
         interpolation,
         average: if interpolating {
             AverageParams {
@@ -112,25 +113,46 @@ fn settings(
 
 fn average(a: &AverageArgs) -> CliResult {
     let target = Target::resolve(&a.out)?;
-    output::check_outputs(&target.path.iter().map(|p| p.as_path()).collect::<Vec<_>>())?;
+    let status = output::status_output(&target, a.keep_going);
+    let paths: Vec<&Path> = target
+        .path
+        .iter()
+        .chain(&status)
+        .map(|p| p.as_path())
+        .collect();
+    output::check_outputs(&paths)?;
     ignored_flag(
         "--weights W.npy",
         a.weights.is_some(),
         "--points P.npy",
         a.points.is_some(),
     )?;
+    let params = average_params(&a.engine);
+    let status = status.as_deref();
+    let outcome = |failed: usize, total: usize| {
+        let what = if total == 1 { "average" } else { "averages" };
+        output::keep_going_outcome(failed, total, what)
+    };
     if let Some(p) = &a.points {
         // Large inputs: the NPY arrays go straight into one flat batch.
-        if let Some(input) = averages::flat_from_npy(p, a.weights.as_deref(), a.latlon)? {
+        let flat = averages::flat_from_npy(p, a.weights.as_deref(), a.latlon, a.keep_going)?;
+        if let Some(input) = flat {
             let name = p.display().to_string();
             let runner = Runner::new(a.engine.backend, &knobs(&a.engine), input.batch.len())?;
-            let (backend, out) = averages::compute_flat(&input, &runner, &name)?;
+            let (backend, out, errors) =
+                averages::compute_flat(&input, &runner, &params, &name, a.keep_going)?;
+            let failed = errors.iter().filter(|e| e.is_some()).count();
             if target.format == output::Format::Npy {
-                return averages::write_flat_npy(&out, &target, a.latlon);
+                averages::write_flat_npy(&out, &errors, &target, a.latlon, status)?;
+                return outcome(failed, out.len());
             }
             let algorithm = runner.algorithm().name();
-            let avgs = averages::avgs_of(&out);
-            return averages::write(&avgs, true, backend, algorithm, &target, a.latlon);
+            let dims: Vec<usize> = (0..out.len()).map(|k| out.dim(k)).collect();
+            let avgs = averages::avgs_of(&out, errors);
+            averages::write(
+                &avgs, &dims, true, backend, algorithm, &target, a.latlon, status,
+            )?;
+            return outcome(failed, avgs.len());
         }
     }
     let (name, batch, sets) = match &a.points {
@@ -147,14 +169,27 @@ fn average(a: &AverageArgs) -> CliResult {
         }
     };
     let runner = Runner::new(a.engine.backend, &knobs(&a.engine), sets.len())?;
-    let params = average_params(&a.engine);
-    let (backend, avgs) = averages::compute(&sets, &runner, &params, &name, !batch)?;
+    let (backend, avgs) = averages::compute(&sets, &runner, &params, &name, !batch, a.keep_going)?;
     let algorithm = if backend == "gpu" {
         runner.algorithm()
     } else {
         params.algorithm
     };
-    averages::write(&avgs, batch, backend, algorithm.name(), &target, a.latlon)
+    let dims: Vec<usize> = sets
+        .iter()
+        .map(|s| s.points.first().map_or(3, |p| p.len()))
+        .collect();
+    averages::write(
+        &avgs,
+        &dims,
+        batch,
+        backend,
+        algorithm.name(),
+        &target,
+        a.latlon,
+        status,
+    )?;
+    outcome(avgs.iter().filter(|a| a.is_err()).count(), avgs.len())
 }
 
 fn finish_curves(
@@ -173,7 +208,12 @@ fn finish_curves(
     let picture = plot
         .map(|p| curves::plot_jobs(&chunks.first, more, p, title))
         .transpose()?;
-    curves::write_jobs(chunks, &runner, &s.average, target, s.latlon, s.derivs)?;
+    let failed = if s.keep_going {
+        curves::write_keep_going(chunks, &runner, &s.average, target, s.latlon, s.derivs)?
+    } else {
+        curves::write_jobs(chunks, &runner, &s.average, target, s.latlon, s.derivs)?;
+        0
+    };
     if let Some(why) = runner.cpu_handoff_reason() {
         eprintln!("note: {why}; --backend auto computes it on the CPU instead");
     }
@@ -183,7 +223,7 @@ fn finish_curves(
         }
         eprintln!("{line}");
     }
-    Ok(())
+    output::keep_going_outcome(failed, chunks.count(), "curves")
 }
 
 /// A flag that only goes with an NPY input, given beside a JSON input,
@@ -199,8 +239,9 @@ fn ignored_flag(flag: &str, given: bool, needs: &str, has: bool) -> CliResult {
 }
 
 /// Checks the outputs of `eval` and `interpolate` (the samples, their NPY
-/// companion, the picture) before anything is read or computed.
-fn check_curve_outputs(target: &Target, plot: Option<&Path>) -> CliResult {
+/// companion, the status file of `--keep-going`, the picture) before
+/// anything is read or computed.
+fn check_curve_outputs(target: &Target, plot: Option<&Path>, keep_going: bool) -> CliResult {
     let mut paths: Vec<std::path::PathBuf> = Vec::new();
     if let Some(p) = &target.path {
         paths.push(p.clone());
@@ -208,25 +249,29 @@ fn check_curve_outputs(target: &Target, plot: Option<&Path>) -> CliResult {
             paths.push(super::npy::companion_path(p));
         }
     }
+    paths.extend(output::status_output(target, keep_going));
     paths.extend(plot.map(Path::to_path_buf));
     output::check_outputs(&paths.iter().map(|p| p.as_path()).collect::<Vec<_>>())
 }
 
 fn eval(a: &EvalArgs) -> CliResult {
     let target = Target::resolve(&a.out)?;
-    check_curve_outputs(&target, a.curve.plot.as_deref())?;
+    check_curve_outputs(&target, a.curve.plot.as_deref(), a.keep_going)?;
     ignored_flag(
         "--knots K.npy",
         a.knots.is_some(),
         "--control-points C.npy",
         a.control_points.is_some(),
     )?;
-    let s = settings(&a.curve, &a.engine, ParametrizationArg::Chordal, false)?;
+    let s = Settings {
+        keep_going: a.keep_going,
+        ..settings(&a.curve, &a.engine, ParametrizationArg::Chordal, false)?
+    };
     let mut chunks = match &a.control_points {
         Some(c) => curves::eval_from_npy(c, a.knots.as_deref(), &s)?,
         None => {
             let (name, text) = output::read_input(a.input.as_deref())?;
-            CurveChunks::whole(curves::parse_eval(&Doc::parse(&name, text)?, &s)?)
+            curves::parse_eval_all(&Doc::parse(&name, text)?, &s)?
         }
     };
     finish_curves(
@@ -241,19 +286,22 @@ fn eval(a: &EvalArgs) -> CliResult {
 
 fn interpolate_cmd(a: &InterpolateArgs) -> CliResult {
     let target = Target::resolve(&a.out)?;
-    check_curve_outputs(&target, a.curve.plot.as_deref())?;
+    check_curve_outputs(&target, a.curve.plot.as_deref(), a.keep_going)?;
     ignored_flag(
         "--params T.npy",
         a.params.is_some(),
         "--points P.npy",
         a.points.is_some(),
     )?;
-    let s = settings(&a.curve, &a.engine, a.parametrization, true)?;
+    let s = Settings {
+        keep_going: a.keep_going,
+        ..settings(&a.curve, &a.engine, a.parametrization, true)?
+    };
     let mut chunks = match &a.points {
         Some(p) => curves::interpolate_from_npy(p, a.params.as_deref(), &s)?,
         None => {
             let (name, text) = output::read_input(a.input.as_deref())?;
-            CurveChunks::whole(curves::parse_interpolate(&Doc::parse(&name, text)?, &s)?)
+            curves::parse_interpolate_all(&Doc::parse(&name, text)?, &s)?
         }
     };
     // The interpolation tolerance and cap are the solver's, not the samples'.
@@ -272,7 +320,21 @@ fn interpolate_cmd(a: &InterpolateArgs) -> CliResult {
 
 fn fit_cmd(a: &FitArgs) -> CliResult {
     let target = Target::resolve(&a.out)?;
-    check_curve_outputs(&target, a.curve.plot.as_deref())?;
+    check_curve_outputs(&target, a.curve.plot.as_deref(), false)?;
+    // clap's `requires = "points"` does not fire beside INPUT (which
+    // conflicts with --points), so these would be silently ignored.
+    ignored_flag(
+        "--times T.npy",
+        a.times.is_some(),
+        "--points Y.npy",
+        a.points.is_some(),
+    )?;
+    ignored_flag(
+        "--weights W.npy",
+        a.weights.is_some(),
+        "--points Y.npy",
+        a.points.is_some(),
+    )?;
     let s = settings(&a.curve, &a.engine, a.parametrization, false)?;
     let mut params = sphspline::FitParams {
         parametrization: parametrization(a.parametrization),
