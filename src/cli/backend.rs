@@ -72,6 +72,10 @@ impl EngineKnobs {
 pub struct Runner {
     engine: Engine,
     used: std::cell::Cell<UsedBackend>,
+    /// Some batch ran on the CPU although `used` is the GPU (the library
+    /// handed it over), so the run reports `"cpu"`; routing still follows
+    /// `used`.
+    ran_cpu: std::cell::Cell<bool>,
     /// `--backend auto` (after the environment override): the library
     /// computes a batch beyond the GPU's limits on the CPU instead of
     /// failing, and the command says why.
@@ -109,6 +113,7 @@ impl Runner {
             auto: engine.settings().backend == Backend::Auto,
             engine,
             used: std::cell::Cell::new(used),
+            ran_cpu: std::cell::Cell::new(false),
         })
     }
 
@@ -118,13 +123,18 @@ impl Runner {
     /// commands print), the CPU is what ran.
     fn note_handoff(&self, used: UsedBackend) {
         if self.auto && used == UsedBackend::Cpu && self.engine.cpu_handoff_reason().is_some() {
-            self.used.set(UsedBackend::Cpu);
+            self.ran_cpu.set(true);
         }
     }
 
-    /// `"gpu"` or `"cpu"`.
+    /// `"gpu"` or `"cpu"`: what ran the batches so far (a writer that
+    /// asks at its first sample gets the engine of that sample's batch).
     pub fn name(&self) -> &'static str {
-        self.used.get().name()
+        if self.ran_cpu.get() {
+            UsedBackend::Cpu.name()
+        } else {
+            self.used.get().name()
+        }
     }
 
     /// Whether the GPU runs the batches.
@@ -169,7 +179,14 @@ impl Runner {
         piece: usize,
         sink: &mut dyn FnMut(usize, &BatchOutput) -> Result<()>,
     ) -> Result<UsedBackend> {
-        let r = self.engine.evaluate_curves_streaming(batch, piece, sink);
+        let r = self
+            .engine
+            .evaluate_curves_streaming(batch, piece, &mut |first, out| {
+                // Before the sink: a writer names the backend at its first
+                // sample.
+                self.note_handoff(out.backend());
+                sink(first, out)
+            });
         if let Ok(used) = &r {
             self.note_handoff(*used);
         }
