@@ -1027,8 +1027,8 @@ fn newton_step<D: Dim>(
     row_end.clear();
     row_end.resize(count, 0);
     for (i, &l) in lo.iter().enumerate() {
-        for r in l..=i {
-            row_end[r] = row_end[r].max(i);
+        for e in &mut row_end[l..=i] {
+            *e = (*e).max(i);
         }
     }
     blocks.clear();

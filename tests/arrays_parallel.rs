@@ -65,7 +65,7 @@ fn spoil(
     at: usize,
     bad: Bad,
 ) {
-    let (set, j) = (at / n, at % n);
+    let set = at / n;
     match (bad, weights.as_mut()) {
         (Bad::NanCoordinate, _) | (_, None) => points[at * dim + dim - 1] = f64::NAN,
         (Bad::ZeroPoint, _) => points[at * dim..(at + 1) * dim].fill(0.0),
@@ -73,7 +73,6 @@ fn spoil(
         (Bad::InfiniteWeight, Some(w)) => w[at] = f64::INFINITY,
         (Bad::ZeroWeights, Some(w)) => w[set * n..(set + 1) * n].fill(0.0),
     }
-    let _ = j;
 }
 
 fn check(points: &[f64], weights: Option<&[f64]>, m: usize, n: usize, dim: usize) {
