@@ -115,6 +115,46 @@ impl SphereBSpline {
         Self::with_knots(control_points, KnotVector::bezier(control_points.len())?)
     }
 
+    /// A curve on control points that are unit vectors already, kept bit for
+    /// bit (no normalisation), with a validated knot vector: for rebuilding a
+    /// curve exactly from its parts (a pickled or saved curve), since
+    /// normalising a unit vector again may move its last bits.
+    ///
+    /// ```
+    /// use sphspline::{KnotVector, SphereBSpline};
+    /// let h = 0.5f64.sqrt();
+    /// let c = SphereBSpline::new(&[[1.0, 0.0, 0.0], [h, h, 0.0], [0.0, 1.0, 0.0]], 2, None).unwrap();
+    /// let pts: Vec<&[f64]> = c.control_points().collect();
+    /// let again = SphereBSpline::from_unit_points(&pts, c.knots().clone()).unwrap();
+    /// assert_eq!(again, c);
+    /// ```
+    ///
+    /// # Errors
+    /// As [`SphereBSpline::with_knots`], and [`Error::InvalidParameter`] for
+    /// a control point whose squared norm is more than `16 eps` from 1.
+    pub fn from_unit_points<P: AsRef<[f64]>>(
+        control_points: &[P],
+        knots: KnotVector,
+    ) -> Result<Self> {
+        let mut curve = Self::with_knots(control_points, knots)?;
+        for (i, p) in control_points.iter().enumerate() {
+            let p = p.as_ref();
+            let s: f64 = p.iter().map(|x| x * x).sum();
+            if (s - 1.0).abs() > 16.0 * f64::EPSILON {
+                return Err(Error::InvalidParameter(format!(
+                    "control point {i}: squared norm {s} is not 1 (a unit vector was expected)"
+                )));
+            }
+        }
+        curve.points = control_points
+            .iter()
+            .flat_map(|p| p.as_ref().iter().copied())
+            .collect();
+        // The spans again: the points moved by rounding.
+        curve.check_spans()?;
+        Ok(curve)
+    }
+
     /// A curve from checked unit control points (flat) and knots for them;
     /// the spans are still checked for open hemispheres, as in
     /// [`SphereBSpline::with_knots`].

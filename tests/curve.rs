@@ -1169,3 +1169,28 @@ fn spans_nearly_antipodal_or_just_off_a_great_circle_are_curves() {
         }
     }
 }
+
+/// `from_unit_points` rebuilds a curve bit for bit from its own parts, also
+/// for interpolated curves, whose solved control points are unit only to
+/// rounding (normalising them again can move their last bits: the Python
+/// package's pickling failed that way); it refuses points that are not unit.
+#[test]
+fn sphere_bspline_from_unit_points_rebuilds_exactly() {
+    let mut g = Gen::new(0x5eed_u64);
+    for case in 0..200 {
+        let dim = DIMS[case % DIMS.len()];
+        let pts = random_points(&mut g, dim, 6, 3);
+        let c = match sphspline::interpolate(&pts, &Default::default()) {
+            Ok(i) => i.curve,
+            Err(_) => continue,
+        };
+        let cps: Vec<&[f64]> = c.control_points().collect();
+        let again = SphereBSpline::from_unit_points(&cps, c.knots().clone()).unwrap();
+        assert_eq!(again, c, "case {case}");
+    }
+    let h = 0.5f64.sqrt();
+    let kv = KnotVector::clamped_uniform(3, 2).unwrap();
+    let off = [[1.0, 0.0, 0.0], [h, h * (1.0 + 1e-14), 0.0], [0.0, 1.0, 0.0]];
+    let e = SphereBSpline::from_unit_points(&off, kv).unwrap_err();
+    assert!(e.to_string().contains("control point 1"), "{e}");
+}

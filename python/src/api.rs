@@ -461,6 +461,22 @@ pub fn spline(
     SphereBSpline::new(&rows(points, dim), degree, knots.map(<[f64]>::to_vec))
 }
 
+/// The library's curve rebuilt exactly from unit control points (flat),
+/// degree and knots (no normalisation: pickled curves come back bit for bit).
+pub fn spline_exact(
+    points: &[f64],
+    dim: usize,
+    degree: usize,
+    knots: &[f64],
+) -> sphspline::Result<SphereBSpline> {
+    if dim < 2 {
+        return Err(Error::DimensionTooSmall { found: dim });
+    }
+    let rows = rows(points, dim);
+    let kv = sphspline::KnotVector::new(knots.to_vec(), degree, rows.len())?;
+    SphereBSpline::from_unit_points(&rows, kv)
+}
+
 /// How interpolation parameters are chosen.
 pub enum Params<'a> {
     /// A rule.

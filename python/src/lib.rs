@@ -510,7 +510,20 @@ fn _spline_from_state(
     knots: &Bound<'_, PyAny>,
     fit: Option<(Vec<f64>, usize, f64)>,
 ) -> PyResult<PySpline> {
-    let mut s = PySpline::new(py, control_points, degree, Some(knots))?;
+    let p = array(control_points, "control_points")?;
+    let shape = shape_of(&p);
+    let [_, dim] = shape[..] else {
+        return Err(invalid(
+            py,
+            format!("control_points: expected shape (n+1, d+1), got {shape:?}"),
+        ));
+    };
+    let k = array(knots, "knots")?;
+    let (ps, ks) = (slice(py, &p, "control_points")?, slice(py, &k, "knots")?);
+    // Bit for bit: normalising the unit control points again could move
+    // their last bits, and the unpickled curve would differ.
+    let curve = api::spline_exact(ps, dim, degree, ks).map_err(|e| lib_err(py, e))?;
+    let mut s = PySpline { curve, fit: None };
     s.fit = fit.map(|(params, iterations, residual)| Fit {
         params,
         iterations,
