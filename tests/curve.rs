@@ -1190,7 +1190,11 @@ fn sphere_bspline_from_unit_points_rebuilds_exactly() {
     }
     let h = 0.5f64.sqrt();
     let kv = KnotVector::clamped_uniform(3, 2).unwrap();
-    let off = [[1.0, 0.0, 0.0], [h, h * (1.0 + 1e-14), 0.0], [0.0, 1.0, 0.0]];
+    let off = [
+        [1.0, 0.0, 0.0],
+        [h, h * (1.0 + 1e-14), 0.0],
+        [0.0, 1.0, 0.0],
+    ];
     let e = SphereBSpline::from_unit_points(&off, kv).unwrap_err();
     assert!(e.to_string().contains("control point 1"), "{e}");
 }

@@ -107,6 +107,22 @@ fn out<'py>(
     Ok(a.into_pyarray(py))
 }
 
+/// The control points of one curve, shape `(n+1, d+1)`, and `d+1`.
+fn control_point_array<'py>(
+    py: Python<'_>,
+    control_points: &Bound<'py, PyAny>,
+) -> PyResult<(PyReadonlyArrayDyn<'py, f64>, usize)> {
+    let p = array(control_points, "control_points")?;
+    let shape = shape_of(&p);
+    let [_, dim] = shape[..] else {
+        return Err(invalid(
+            py,
+            format!("control_points: expected shape (n+1, d+1), got {shape:?}"),
+        ));
+    };
+    Ok((p, dim))
+}
+
 fn shape_of(a: &PyReadonlyArrayDyn<'_, f64>) -> Vec<usize> {
     a.shape().to_vec()
 }
@@ -293,14 +309,7 @@ impl PySpline {
         degree: usize,
         knots: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
-        let p = array(control_points, "control_points")?;
-        let shape = shape_of(&p);
-        let [_, dim] = shape[..] else {
-            return Err(invalid(
-                py,
-                format!("control_points: expected shape (n+1, d+1), got {shape:?}"),
-            ));
-        };
+        let (p, dim) = control_point_array(py, control_points)?;
         let k = knots.map(|k| array(k, "knots")).transpose()?;
         if let Some(k) = &k {
             if k.ndim() != 1 {
@@ -510,14 +519,7 @@ fn _spline_from_state(
     knots: &Bound<'_, PyAny>,
     fit: Option<(Vec<f64>, usize, f64)>,
 ) -> PyResult<PySpline> {
-    let p = array(control_points, "control_points")?;
-    let shape = shape_of(&p);
-    let [_, dim] = shape[..] else {
-        return Err(invalid(
-            py,
-            format!("control_points: expected shape (n+1, d+1), got {shape:?}"),
-        ));
-    };
+    let (p, dim) = control_point_array(py, control_points)?;
     let k = array(knots, "knots")?;
     let (ps, ks) = (slice(py, &p, "control_points")?, slice(py, &k, "knots")?);
     // Bit for bit: normalising the unit control points again could move

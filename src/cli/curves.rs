@@ -1283,16 +1283,9 @@ fn common_dim(jobs: &[Job], format: &str) -> CliResult<usize> {
     Ok(dim)
 }
 
-/// Samples the curves of `chunks`, chunk by chunk, and writes them to
-/// `target`.
-pub fn write_jobs(
-    chunks: &mut CurveChunks,
-    runner: &Runner,
-    average: &AverageParams,
-    target: &Target,
-    latlon: bool,
-    derivs: Derivs,
-) -> CliResult {
+/// `--latlon` is for points on `S^2` and cannot carry derivatives (vectors
+/// in `R^(d+1)`); checked on the first chunk before anything is written.
+fn check_output_options(chunks: &CurveChunks, latlon: bool, derivs: Derivs) -> CliResult {
     if latlon && derivs.any() {
         return Err(CliError::input(
             "--derivatives 1 or 2 writes vectors in R^(d+1): use it without --latlon",
@@ -1311,6 +1304,20 @@ pub fn write_jobs(
             )));
         }
     }
+    Ok(())
+}
+
+/// Samples the curves of `chunks`, chunk by chunk, and writes them to
+/// `target`.
+pub fn write_jobs(
+    chunks: &mut CurveChunks,
+    runner: &Runner,
+    average: &AverageParams,
+    target: &Target,
+    latlon: bool,
+    derivs: Derivs,
+) -> CliResult {
+    check_output_options(chunks, latlon, derivs)?;
     let total = chunks.total_samples()?;
     let bar = output::progress(total, runner.name());
     let r = match target.format {
@@ -1637,24 +1644,7 @@ pub fn write_keep_going(
     latlon: bool,
     derivs: Derivs,
 ) -> CliResult<usize> {
-    if latlon && derivs.any() {
-        return Err(CliError::input(
-            "--derivatives 1 or 2 writes vectors in R^(d+1): use it without --latlon",
-        ));
-    }
-    if latlon {
-        if let Some((i, j)) = chunks
-            .first
-            .iter()
-            .enumerate()
-            .find(|(_, j)| j.curve.dim() != 3)
-        {
-            return Err(CliError::input(format!(
-                "--latlon is for points on S^2, but curve {i} has {} coordinates",
-                j.curve.dim()
-            )));
-        }
-    }
+    check_output_options(chunks, latlon, derivs)?;
     let total = chunks.total_samples()?;
     let count = chunks.count();
     let bar = output::progress(total, runner.name());
