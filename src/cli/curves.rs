@@ -1259,6 +1259,23 @@ pub fn out_point(p: &[f64], latlon: bool) -> Out {
     }
 }
 
+/// The CSV header: `curve,t`, the coordinates, then the velocity (`v_`) and
+/// acceleration (`a_`) columns asked for.
+fn csv_header(dim: usize, latlon: bool, derivs: Derivs) -> String {
+    let names = coord_names(dim, latlon);
+    let mut header = format!("curve,t,{}", names.join(","));
+    for (on, prefix) in [(derivs.velocity, "v_"), (derivs.acceleration, "a_")] {
+        if on {
+            for n in &names {
+                header.push(',');
+                header.push_str(prefix);
+                header.push_str(n);
+            }
+        }
+    }
+    header
+}
+
 /// Column names of the coordinates.
 fn coord_names(dim: usize, latlon: bool) -> Vec<String> {
     match (dim, latlon) {
@@ -1335,18 +1352,7 @@ pub fn write_jobs(
             let mut out = target.open()?;
             let name = out.name();
             let werr = |e: std::io::Error| CliError::write(&name, &e);
-            let names = coord_names(dim, latlon);
-            let mut header = format!("curve,t,{}", names.join(","));
-            for (on, prefix) in [(derivs.velocity, "v_"), (derivs.acceleration, "a_")] {
-                if on {
-                    for n in &names {
-                        header.push(',');
-                        header.push_str(prefix);
-                        header.push_str(n);
-                    }
-                }
-            }
-            writeln!(out.writer(), "{header}").map_err(werr)?;
+            writeln!(out.writer(), "{}", csv_header(dim, latlon, derivs)).map_err(werr)?;
             chunks.for_each(&mut |base, jobs, _| {
                 evaluate_stream(jobs, base, runner, average, &bar, &mut |c, t, p| {
                     let w = out.writer();
@@ -1696,18 +1702,7 @@ pub fn write_keep_going(
             let mut out = target.open()?;
             let name = out.name();
             let werr = |e: std::io::Error| CliError::write(&name, &e);
-            let names = coord_names(dim, latlon);
-            let mut header = format!("curve,t,{}", names.join(","));
-            for (on, prefix) in [(derivs.velocity, "v_"), (derivs.acceleration, "a_")] {
-                if on {
-                    for n in &names {
-                        header.push(',');
-                        header.push_str(prefix);
-                        header.push_str(n);
-                    }
-                }
-            }
-            writeln!(out.writer(), "{header}").map_err(werr)?;
+            writeln!(out.writer(), "{}", csv_header(dim, latlon, derivs)).map_err(werr)?;
             chunks.for_each(&mut |base, jobs, failed| {
                 let (_, items) = sample_chunk(base, jobs, failed, runner, average, derivs, &bar)?;
                 for (i, item) in &items {
