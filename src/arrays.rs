@@ -249,6 +249,11 @@ impl CurveBatch {
             return Err(Error::Empty.at(Location::Curve { index: 0 }));
         }
         let mut batch = CurveBatch::new();
+        // With m = 0 the shape check holds for any n: reserve nothing for
+        // curves that do not exist (n = 2^60 rows would abort).
+        if m == 0 {
+            return Ok(batch);
+        }
         batch.curves.reserve(m);
         batch.points.reserve(m * n);
         // A degree of n or more fails in push_curve; reserve only for a valid one.

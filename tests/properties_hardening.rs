@@ -115,3 +115,36 @@ fn curve_batch_with_no_control_points_and_huge_m_is_an_error() {
     assert!(e.to_string().contains("curve 0"), "{e}");
     assert!(matches!(e.root(), sphspline::Error::Empty), "{e:?}");
 }
+
+/// Regression (found by `curve_batch_any_shape` in CI on 2026-12-17): with
+/// `m = 0` the shape `m * n * dim = 0` matches an empty array for any `n`,
+/// and the row buffer reserved `n` slices (an abort for a huge `n`) before
+/// the empty batch came back.
+#[test]
+fn curve_batch_with_no_curves_and_huge_n_is_empty() {
+    let n = 1usize << 60;
+    let b = CurveBatch::from_arrays(&[], 0, n, 3, 3, None, sphspline::Samples::Even(2))
+        .expect("no curves is an empty batch");
+    assert_eq!(b.len(), 0);
+    let b = CurveBatch::from_arrays(&[], 0, n, 4, 1, None, sphspline::Samples::At(&[]))
+        .expect("no curves is an empty batch");
+    assert_eq!(b.len(), 0);
+}
+
+/// Regression (found by `npy_any_shape` in CI on 2026-12-17): shapes
+/// `[m, 0, d]` and `[m, n, 0]` hold no numbers for any `m`, and splitting
+/// them made `m` empty sets (2^30 of them would reserve 24 GiB: an abort or the
+/// OOM killer). They are refused, naming the shape.
+#[test]
+fn npy_sets_of_nothing_are_refused_before_any_set_is_made() {
+    for (shape, want) in [
+        ([1u64 << 20, 0, 3], "sets of no points"),
+        ([1u64 << 20, 1 << 10, 0], "points of no coordinates"),
+    ] {
+        let b = npy_bytes(&shape, 0);
+        let a = npy::read_from("p.npy", &b[..], b.len() as u64).expect("a valid empty array");
+        let e = curves::npy_point_sets(&a, "p.npy", false).expect_err("no data is no sets");
+        assert!(e.message.starts_with("p.npy: "), "{}", e.message);
+        assert!(e.message.contains(want), "{}", e.message);
+    }
+}

@@ -434,6 +434,18 @@ fn point_shape(shape: &[usize], name: &str, latlon: bool) -> CliResult<(usize, u
             "{name}: expected an array of shape [m, n, d+1] (m sets of n points), got shape {shape:?}"
         )));
     };
+    // A set of no points, or points of no coordinates, hold no data for
+    // any m: refused here, before m empty sets are made (or read in chunks).
+    if m > 0 && n == 0 {
+        return Err(CliError::input(format!(
+            "{name}: shape {shape:?} has sets of no points (set 0 is empty)"
+        )));
+    }
+    if m > 0 && d == 0 {
+        return Err(CliError::input(format!(
+            "{name}: shape {shape:?} has points of no coordinates"
+        )));
+    }
     if latlon && d != 2 {
         return Err(CliError::input(format!(
             "{name}: with --latlon the last axis holds [latitude, longitude], so it must have length 2, got {d}"
