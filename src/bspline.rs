@@ -183,7 +183,11 @@ impl KnotVector {
 
     /// Basis values and derivatives up to `order` at `t` in span `s`:
     /// `ders[r][j]` is the `r`-th derivative of `N_(s-k+j)` at `t`
-    /// (Piegl & Tiller algorithm A2.3). Derivatives above the degree are zero.
+    /// (Piegl & Tiller, eqs. 2.9 and 2.10, from the basis functions of
+    /// degrees `k - min(order, k)..=k`). Derivatives above the degree are
+    /// zero. Memory: the `(order + 1) (k + 1)` values returned plus as many
+    /// again at most (no `(k + 1)^2` table); time `O(k^2)` for the orders
+    /// up to 2 that curves use.
     ///
     /// # Panics
     /// If `order` is `usize::MAX` (`order + 1` rows cannot exist), or `span`
@@ -265,7 +269,86 @@ pub(crate) fn basis_funs(knots: &[f64], degree: usize, span: usize, t: f64, out:
     }
 }
 
+/// Basis values and their derivatives up to `order` (Piegl & Tiller, eqs.
+/// 2.9 and 2.10) in `O(k)` memory per derivative order:
+///
+/// ```text
+/// N_(i,k)^(r)(t) = k! / (k - r)! * sum_(j=0..r) a_(r,j) N_(i+j,k-r)(t),
+/// a_(0,0) = 1,
+/// a_(r,j) = (a_(r-1,j) - a_(r-1,j-1)) / (u_(i+j+k-r+1) - u_(i+j)),
+/// ```
+///
+/// with `a_(r-1,-1) = a_(r-1,r) = 0`. The basis functions of degrees
+/// `k - top..=k` (`top = min(order, k)`) are the last stages of one
+/// Cox-de Boor pass (A2.2): `top + 1` rows of at most `k + 1` values, where
+/// algorithm A2.3 keeps the whole `(k + 1)^2` triangle (34 GB at degree
+/// 65,536). A term whose function `N_(i+j,k-r)` vanishes on span `s` is
+/// skipped, as in A2.3; the knot differences of the others contain
+/// `[u_s, u_(s+1)]`, so no division is by zero. Time `O(k^2 + k top^2)`.
 fn ders_basis_funs(knots: &[f64], p: usize, span: usize, t: f64, order: usize) -> Vec<Vec<f64>> {
+    let rows = order.checked_add(1).expect("derivative order below usize::MAX");
+    let top = order.min(p);
+    // stages[top - r][m] = N_(s-q+m, q)(t), q = p - r, m = 0..=q.
+    let mut stages: Vec<Vec<f64>> = Vec::with_capacity(top + 1);
+    let mut n = vec![0.0; p + 1];
+    n[0] = 1.0;
+    if p == top {
+        stages.push(vec![1.0]);
+    }
+    for j in 1..=p {
+        let mut saved = 0.0;
+        for r in 0..j {
+            let right = knots[span + r + 1] - t;
+            let left = t - knots[span + r + 1 - j];
+            let temp = n[r] / (right + left);
+            n[r] = saved + right * temp;
+            saved = left * temp;
+        }
+        n[j] = saved;
+        if j + top >= p {
+            stages.push(n[..=j].to_vec());
+        }
+    }
+    drop(n);
+    let mut ders = vec![vec![0.0; p + 1]; rows];
+    ders[0].copy_from_slice(&stages[top]);
+    let mut prev = vec![0.0; top + 1];
+    let mut next = vec![0.0; top + 1];
+    // r picks a column across the rows of `ders` (and enters the index
+    // arithmetic), so a range is the plain way to say it.
+    #[allow(clippy::needless_range_loop)]
+    for r in 0..=p {
+        prev[0] = 1.0;
+        let mut factor = 1.0;
+        for k in 1..=top {
+            let q = p - k;
+            let lower = &stages[top - k];
+            let mut d = 0.0;
+            for (j, a) in next.iter_mut().enumerate().take(k + 1) {
+                // N_(s-p+r+j, q) is N_(s-q+m, q) with m = r + j - k; it is
+                // one of span s's functions for 0 <= m <= q.
+                *a = 0.0;
+                if r + j < k || r + j - k > q {
+                    continue;
+                }
+                let m = r + j - k;
+                let hi = if j < k { prev[j] } else { 0.0 };
+                let lo = if j > 0 { prev[j - 1] } else { 0.0 };
+                *a = (hi - lo) / (knots[span + m + 1] - knots[span + m - q]);
+                d += *a * lower[m];
+            }
+            factor *= (q + 1) as f64;
+            ders[k][r] = factor * d;
+            std::mem::swap(&mut prev, &mut next);
+        }
+    }
+    ders
+}
+
+/// Algorithm A2.3 with its full `(k + 1)^2` table, kept as the reference
+/// for [`ders_basis_funs`].
+#[cfg(test)]
+fn ders_basis_funs_table(knots: &[f64], p: usize, span: usize, t: f64, order: usize) -> Vec<Vec<f64>> {
     let mut ndu = vec![vec![0.0; p + 1]; p + 1];
     let mut left = vec![0.0; p + 1];
     let mut right = vec![0.0; p + 1];
@@ -399,6 +482,123 @@ mod tests {
             sum.abs() < 1e-9,
             "third derivatives must sum to zero, got {sum}"
         );
+    }
+
+    /// Knots for `degree` and `control_points` from `gaps` (a zero gap
+    /// repeats a knot), each run capped at `degree + 1` knots by turning
+    /// further zero gaps into `0.5`. `None` if the domain is empty.
+    fn knots_from_gaps(gaps: &[f64], degree: usize, control_points: usize) -> Option<KnotVector> {
+        let mut knots = vec![0.0];
+        let mut run = 1;
+        for &g in gaps.iter().take(control_points + degree) {
+            let g = if g == 0.0 && run == degree + 1 { 0.5 } else { g };
+            run = if g == 0.0 { run + 1 } else { 1 };
+            knots.push(knots.last().unwrap() + g);
+        }
+        KnotVector::new(knots, degree, control_points).ok()
+    }
+
+    /// `|got - want| <= tol * scale` for every entry, where `scale` is the
+    /// largest `|want|` of the row (at least 1): rows of derivatives are
+    /// sums of terms of that size.
+    fn assert_rows_close(got: &[Vec<f64>], want: &[Vec<f64>], tol: f64, what: &str) {
+        assert_eq!(got.len(), want.len(), "{what}: rows");
+        for (r, (g, w)) in got.iter().zip(want).enumerate() {
+            assert_eq!(g.len(), w.len(), "{what}: row {r}");
+            let scale = w.iter().fold(1.0f64, |m, x| m.max(x.abs()));
+            for (j, (a, b)) in g.iter().zip(w).enumerate() {
+                assert!(
+                    (a - b).abs() <= tol * scale,
+                    "{what}: derivative {r} of N_{j}: {a} vs {b} (scale {scale})"
+                );
+            }
+        }
+    }
+
+    use proptest::prelude::*;
+
+    fn gap() -> impl Strategy<Value = f64> {
+        prop_oneof![1 => Just(0.0), 3 => 0.01f64..1.0]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(512))]
+
+        /// The O(k)-memory derivatives agree with the A2.3 table on random
+        /// knots (repeated knots included), degrees 0..=8, every span and
+        /// orders up to `degree + 1`, at random points and at knots.
+        #[test]
+        fn basis_derivatives_match_the_table(
+            degree in 0usize..=8,
+            extra in 0usize..6,
+            gaps in prop::collection::vec(gap(), 24),
+            f in 0.0f64..=1.0,
+        ) {
+            let count = degree + 1 + extra;
+            let kv = knots_from_gaps(&gaps, degree, count);
+            prop_assume!(kv.is_some());
+            let kv = kv.unwrap();
+            let u = kv.knots();
+            for s in kv.spans() {
+                for t in [u[s], u[s] + f * (u[s + 1] - u[s]), u[s + 1]] {
+                    let order = degree + 1;
+                    let got = ders_basis_funs(u, degree, s, t, order);
+                    let want = ders_basis_funs_table(u, degree, s, t, order);
+                    assert_rows_close(&got, &want, 1e-12, &format!("span {s}, t = {t}"));
+                    let mut n = vec![0.0; degree + 1];
+                    basis_funs(u, degree, s, t, &mut n);
+                    prop_assert_eq!(&got[0], &n);
+                    prop_assert!(got[order].iter().all(|&x| x == 0.0));
+                }
+            }
+        }
+
+        /// First and second derivatives against central differences of
+        /// `basis_funs` on the same span's polynomial piece, with step `h`
+        /// a ten-thousandth of the span: truncation `h^2 |N'''| / 6` (and
+        /// `h^2 |N''''| / 12`) is below `1e-6` of the row's scale for these
+        /// degrees; rounding adds at most `eps / h` (and `4 eps / h^2`),
+        /// the values being at most 1.
+        #[test]
+        fn basis_derivatives_match_finite_differences_of_basis(
+            degree in 0usize..=8,
+            extra in 0usize..6,
+            gaps in prop::collection::vec(gap(), 24),
+            f in 0.0f64..=1.0,
+        ) {
+            let count = degree + 1 + extra;
+            let kv = knots_from_gaps(&gaps, degree, count);
+            prop_assume!(kv.is_some());
+            let kv = kv.unwrap();
+            let u = kv.knots();
+            let b = |s: usize, t: f64| {
+                let mut o = vec![0.0; degree + 1];
+                basis_funs(u, degree, s, t, &mut o);
+                o
+            };
+            for s in kv.spans() {
+                let w = u[s + 1] - u[s];
+                let (t, h) = (u[s] + f * w, 1e-4 * w);
+                let d = ders_basis_funs(u, degree, s, t, 2);
+                let (a, m, c) = (b(s, t - h), b(s, t), b(s, t + h));
+                for (k, round) in [(1, f64::EPSILON / h), (2, 4.0 * f64::EPSILON / (h * h))] {
+                    let scale = d[k].iter().fold(1.0f64, |x, v| x.max(v.abs()));
+                    for j in 0..=degree {
+                        let fd = if k == 1 {
+                            (c[j] - a[j]) / (2.0 * h)
+                        } else {
+                            (c[j] - 2.0 * m[j] + a[j]) / (h * h)
+                        };
+                        let err = (d[k][j] - fd).abs();
+                        prop_assert!(
+                            err <= 1e-5 * scale + round,
+                            "span {}, t = {}: derivative {} of N_{}: {} vs {} (difference {})",
+                            s, t, k, j, d[k][j], fd, err
+                        );
+                    }
+                }
+            }
+        }
     }
 
     #[test]
