@@ -6,7 +6,6 @@
 //! in `f64` at the returned point whichever engine found it.
 
 use rayon::prelude::*;
-use serde_json::Value;
 
 use sphspline::{
     weighted_average, AverageBatch, AverageParams, BatchOutput, Error, Location, Status,
@@ -15,7 +14,7 @@ use sphspline::{
 use super::backend::Runner;
 use super::curves::npy_point_sets;
 use super::error::{CliError, CliResult};
-use super::json::{fmt_f64, xyz_to_latlon, Doc, Out};
+use super::json::{fmt_f64, xyz_to_latlon, Doc, Out, Value};
 use super::npy;
 use super::output::{self, AtomicFile, Format, Target};
 
@@ -59,7 +58,7 @@ pub fn parse_json(doc: &Doc, latlon: bool) -> CliResult<(bool, Vec<Set>)> {
     let top = doc.object(&doc.root, "")?;
     if let Some(b) = top.get("batch") {
         doc.check_fields(top, "", &["batch"], &[])?;
-        let items = doc.array(b, "\"batch\"")?;
+        let items = doc.objects(b, "\"batch\"", "average")?;
         let sets = items
             .iter()
             .enumerate()

@@ -8,7 +8,6 @@
 //! [`SphereBSpline::eval_many`].
 
 use rayon::prelude::*;
-use serde_json::Value;
 
 use sphspline::{
     interpolate, interpolate_at, interpolate_many, AverageParams, BatchOutput, CurveBatch,
@@ -18,7 +17,7 @@ use sphspline::{
 
 use super::backend::Runner;
 use super::error::{CliError, CliResult};
-use super::json::{join, xyz_to_latlon, Doc, Out};
+use super::json::{join, xyz_to_latlon, Doc, Map, Out, Value};
 use super::limits;
 use super::npy::{self, Array};
 use super::output::{self, AtomicFile, Format, Target};
@@ -173,12 +172,7 @@ impl Spec {
 }
 
 /// A curve's `"closed"` (a boolean), else `default` (`--closed`).
-fn closed_of(
-    doc: &Doc,
-    m: &serde_json::Map<String, Value>,
-    at: &str,
-    default: bool,
-) -> CliResult<bool> {
+fn closed_of(doc: &Doc, m: &Map, at: &str, default: bool) -> CliResult<bool> {
     match m.get("closed") {
         None => Ok(default),
         Some(Value::Bool(b)) => Ok(*b),
@@ -210,21 +204,22 @@ pub fn parse_parametrization(doc: &Doc, v: &Value, at: &str) -> CliResult<Parame
 /// `--samples`, top-level `samples`, or [`DEFAULT_SAMPLES`].
 pub fn parse_samples(
     doc: &Doc,
-    curve: &serde_json::Map<String, Value>,
-    top: &serde_json::Map<String, Value>,
+    curve: &Map,
+    top: &Map,
     at: &str,
     cli: Option<usize>,
 ) -> CliResult<Samples> {
-    let params_of = |m: &serde_json::Map<String, Value>, at: &str| -> CliResult<Option<Vec<f64>>> {
+    let params_of = |m: &Map, at: &str| -> CliResult<Option<Vec<f64>>> {
         match m.get("sample_params") {
             None => Ok(None),
             Some(v) => Ok(Some(doc.numbers(v, &join(at, "\"sample_params\""))?)),
         }
     };
     // A per-curve "samples" array is the output of an earlier run: ignored.
-    let count_of = |m: &serde_json::Map<String, Value>, at: &str| -> CliResult<Option<usize>> {
+    let count_of = |m: &Map, at: &str| -> CliResult<Option<usize>> {
         match m.get("samples") {
-            None | Some(Value::Array(_)) => Ok(None),
+            None => Ok(None),
+            Some(v) if v.is_array() => Ok(None),
             Some(v) => {
                 let here = join(at, "\"samples\"");
                 let n = doc.count(v, &here)?;
@@ -257,7 +252,7 @@ pub fn parse_samples(
     ))
 }
 
-pub fn top_and_curves(doc: &Doc) -> CliResult<(&serde_json::Map<String, Value>, &Vec<Value>)> {
+pub fn top_and_curves(doc: &Doc) -> CliResult<(&Map, &[Value])> {
     let top = doc.object(&doc.root, "")?;
     doc.check_fields(
         top,
@@ -268,14 +263,10 @@ pub fn top_and_curves(doc: &Doc) -> CliResult<(&serde_json::Map<String, Value>, 
     let curves = top
         .get("curves")
         .ok_or_else(|| doc.err("", "missing field \"curves\" (see --help for the format)"))?;
-    Ok((top, doc.array(curves, "\"curves\"")?))
+    Ok((top, doc.objects(curves, "\"curves\"", "curve")?))
 }
 
-pub fn degree_of(
-    doc: &Doc,
-    m: &serde_json::Map<String, Value>,
-    at: &str,
-) -> CliResult<Option<usize>> {
+pub fn degree_of(doc: &Doc, m: &Map, at: &str) -> CliResult<Option<usize>> {
     m.get("degree")
         .map(|v| {
             let here = join(at, "\"degree\"");

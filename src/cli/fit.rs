@@ -4,7 +4,6 @@
 //! can be resampled), with the data, their residuals and the fit's report.
 
 use rayon::prelude::*;
-use serde_json::Value;
 
 use sphspline::{fit, ControlPoints, FitParams, FitReport, Smoothing, DEFAULT_CONTROL_POINTS};
 
@@ -13,7 +12,7 @@ use super::curves::{
     Samples, Settings, DEFAULT_SAMPLES,
 };
 use super::error::{CliError, CliResult};
-use super::json::{join, latlon_to_xyz, Doc, Out};
+use super::json::{join, latlon_to_xyz, Doc, Out, Value};
 use super::npy::{self, Array};
 
 /// Data points drawn at most by `--plot` (evenly thinned beyond).

@@ -4,14 +4,305 @@
 //!
 //! Inputs are parsed by serde_json into a [`Value`] and then walked by hand,
 //! so that a message can say `curve 3, point 7: expected a number, found a
-//! string` rather than a serde path. Python's `json` writes `NaN`,
+//! string` rather than a serde path. [`Value`] is serde_json's tree with
+//! arrays of floats and of points kept flat (8 bytes a coordinate, where
+//! serde_json's tree takes a 32-byte value a coordinate and a heap block a
+//! point), and the text is dropped once parsed (peak memory in
+//! `BENCHMARKS.md`, "JSON inputs"). Python's `json` writes `NaN`,
 //! `Infinity` and `-Infinity` for non-finite floats; they are accepted as
 //! numbers here so that the library can reject them with the index of the
 //! point (`curve 3, point 7: not a finite number`).
 
-use serde_json::Value;
-
 use super::error::{CliError, CliResult};
+
+/// A parsed JSON value: serde_json's tree, except that an array of floats,
+/// or of arrays that each hold the same number of floats (points), is kept
+/// flat. A point then takes 8 bytes a coordinate instead of a 32-byte
+/// `Value` a coordinate plus a heap block, and a document of points about
+/// half its text's size. "Float" means a token with a fraction or an
+/// exponent (`1.0`, `1e3`); arrays with integer tokens (`[1, 0, 0]`) stay
+/// [`Value::Array`], so that every value prints as it was written.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Value {
+    /// `null`.
+    Null,
+    /// `true` or `false`.
+    Bool(bool),
+    /// A number as serde_json read it (integer or float).
+    Number(serde_json::Number),
+    /// A string.
+    String(String),
+    /// An array of values (not all floats, nor all rows of floats).
+    Array(Vec<Value>),
+    /// A non-empty array of floats.
+    Floats(Vec<f64>),
+    /// A non-empty array of `data.len() / width` rows of `width >= 1`
+    /// floats each.
+    FloatRows {
+        /// Numbers per row.
+        width: usize,
+        /// The rows one after another.
+        data: Vec<f64>,
+    },
+    /// An object; keys in sorted order, as serde_json's map keeps them.
+    Object(Map),
+}
+
+/// The fields of a JSON object, sorted by key as serde_json's map keeps
+/// them (so that messages list them in the same order), in one exactly
+/// sized vector (a `BTreeMap` node holds room for 11 fields: 700 bytes for
+/// the one field of a typical curve).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Map(Vec<(String, Value)>);
+
+impl Map {
+    /// The fields given, the last of a repeated key kept (as serde_json
+    /// does; [`Doc::parse`] refuses repeated keys anyway).
+    fn from_fields(mut fields: Vec<(String, Value)>) -> Map {
+        // Stable: among equal keys the last given stays last.
+        fields.sort_by(|a, b| a.0.cmp(&b.0));
+        let mut out: Vec<(String, Value)> = Vec::with_capacity(fields.len());
+        for f in fields {
+            match out.last_mut() {
+                Some(last) if last.0 == f.0 => *last = f,
+                _ => out.push(f),
+            }
+        }
+        out.shrink_to_fit();
+        Map(out)
+    }
+
+    /// The value of `key`.
+    pub fn get(&self, key: &str) -> Option<&Value> {
+        self.0
+            .binary_search_by(|(k, _)| k.as_str().cmp(key))
+            .ok()
+            .map(|i| &self.0[i].1)
+    }
+
+    /// Whether `key` is a field.
+    pub fn contains_key(&self, key: &str) -> bool {
+        self.get(key).is_some()
+    }
+
+    /// The keys, sorted.
+    pub fn keys(&self) -> impl Iterator<Item = &String> {
+        self.0.iter().map(|(k, _)| k)
+    }
+}
+
+impl serde::Serialize for Map {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_map(self.0.iter().map(|(k, v)| (k, v)))
+    }
+}
+
+impl Value {
+    /// The field `key` of an object (`None` for other values).
+    pub fn get(&self, key: &str) -> Option<&Value> {
+        match self {
+            Value::Object(m) => m.get(key),
+            _ => None,
+        }
+    }
+
+    /// The entries of an array that is neither [`Value::Floats`] nor
+    /// [`Value::FloatRows`].
+    pub fn as_array(&self) -> Option<&Vec<Value>> {
+        match self {
+            Value::Array(xs) => Some(xs),
+            _ => None,
+        }
+    }
+
+    /// Whether this is an array, of whatever entries.
+    pub fn is_array(&self) -> bool {
+        matches!(
+            self,
+            Value::Array(_) | Value::Floats(_) | Value::FloatRows { .. }
+        )
+    }
+
+    /// The fields of an object.
+    pub fn as_object(&self) -> Option<&Map> {
+        match self {
+            Value::Object(m) => Some(m),
+            _ => None,
+        }
+    }
+
+    /// A string's text.
+    pub fn as_str(&self) -> Option<&str> {
+        match self {
+            Value::String(s) => Some(s),
+            _ => None,
+        }
+    }
+
+    /// A non-negative integer token.
+    pub fn as_u64(&self) -> Option<u64> {
+        match self {
+            Value::Number(n) => n.as_u64(),
+            _ => None,
+        }
+    }
+}
+
+/// Compact JSON, as serde_json prints its own values.
+impl std::fmt::Display for Value {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        let s = serde_json::to_string(self).map_err(|_| std::fmt::Error)?;
+        f.write_str(&s)
+    }
+}
+
+impl serde::Serialize for Value {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeSeq;
+        match self {
+            Value::Null => s.serialize_unit(),
+            Value::Bool(b) => s.serialize_bool(*b),
+            Value::Number(n) => n.serialize(s),
+            Value::String(t) => s.serialize_str(t),
+            Value::Array(xs) => xs.serialize(s),
+            Value::Floats(xs) => xs.serialize(s),
+            Value::FloatRows { width, data } => {
+                let mut seq = s.serialize_seq(Some(data.len() / width))?;
+                for row in data.chunks_exact(*width) {
+                    seq.serialize_element(row)?;
+                }
+                seq.end()
+            }
+            Value::Object(m) => m.serialize(s),
+        }
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for Value {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        d.deserialize_any(ValueVisitor)
+    }
+}
+
+struct ValueVisitor;
+
+/// The entries of an array read so far: flat while they allow it.
+enum Entries {
+    Empty,
+    Floats(Vec<f64>),
+    Rows(usize, Vec<f64>),
+    Values(Vec<Value>),
+}
+
+impl Entries {
+    fn push(self, v: Value) -> Entries {
+        match (self, v) {
+            (Entries::Empty, Value::Number(n)) if n.is_f64() => {
+                Entries::Floats(vec![n.as_f64().expect("a float")])
+            }
+            (Entries::Empty, Value::Floats(row)) => Entries::Rows(row.len(), row),
+            (Entries::Empty, v) => Entries::Values(vec![v]),
+            (Entries::Floats(mut xs), Value::Number(n)) if n.is_f64() => {
+                xs.push(n.as_f64().expect("a float"));
+                Entries::Floats(xs)
+            }
+            (Entries::Rows(w, mut data), Value::Floats(row)) if row.len() == w => {
+                data.extend_from_slice(&row);
+                Entries::Rows(w, data)
+            }
+            (Entries::Values(mut xs), v) => {
+                xs.push(v);
+                Entries::Values(xs)
+            }
+            (flat, v) => {
+                let mut xs = flat.into_values();
+                xs.push(v);
+                Entries::Values(xs)
+            }
+        }
+    }
+
+    /// The entries as values (for an array that turned out mixed).
+    fn into_values(self) -> Vec<Value> {
+        let float = |x: f64| Value::Number(serde_json::Number::from_f64(x).expect("finite"));
+        match self {
+            Entries::Empty => Vec::new(),
+            Entries::Floats(xs) => xs.into_iter().map(float).collect(),
+            Entries::Rows(w, data) => data
+                .chunks_exact(w)
+                .map(|r| Value::Floats(r.to_vec()))
+                .collect(),
+            Entries::Values(xs) => xs,
+        }
+    }
+
+    /// The array, in exactly sized vectors (a vector grown by doubling
+    /// holds up to twice the room it needs).
+    fn into_value(self) -> Value {
+        match self {
+            Entries::Floats(mut xs) => {
+                xs.shrink_to_fit();
+                Value::Floats(xs)
+            }
+            Entries::Rows(width, mut data) => {
+                data.shrink_to_fit();
+                Value::FloatRows { width, data }
+            }
+            other => {
+                let mut xs = other.into_values();
+                xs.shrink_to_fit();
+                Value::Array(xs)
+            }
+        }
+    }
+}
+
+impl<'de> serde::de::Visitor<'de> for ValueVisitor {
+    type Value = Value;
+
+    fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str("any valid JSON value")
+    }
+
+    fn visit_bool<E>(self, b: bool) -> Result<Value, E> {
+        Ok(Value::Bool(b))
+    }
+    fn visit_i64<E>(self, n: i64) -> Result<Value, E> {
+        Ok(Value::Number(n.into()))
+    }
+    fn visit_u64<E>(self, n: u64) -> Result<Value, E> {
+        Ok(Value::Number(n.into()))
+    }
+    fn visit_f64<E>(self, x: f64) -> Result<Value, E> {
+        Ok(serde_json::Number::from_f64(x).map_or(Value::Null, Value::Number))
+    }
+    fn visit_str<E>(self, s: &str) -> Result<Value, E> {
+        Ok(Value::String(s.to_string()))
+    }
+    fn visit_string<E>(self, s: String) -> Result<Value, E> {
+        Ok(Value::String(s))
+    }
+    fn visit_unit<E>(self) -> Result<Value, E> {
+        Ok(Value::Null)
+    }
+    fn visit_none<E>(self) -> Result<Value, E> {
+        Ok(Value::Null)
+    }
+    fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut a: A) -> Result<Value, A::Error> {
+        let mut entries = Entries::Empty;
+        while let Some(v) = a.next_element::<Value>()? {
+            entries = entries.push(v);
+        }
+        Ok(entries.into_value())
+    }
+    fn visit_map<A: serde::de::MapAccess<'de>>(self, mut m: A) -> Result<Value, A::Error> {
+        let mut fields = Vec::new();
+        while let Some(field) = m.next_entry::<String, Value>()? {
+            fields.push(field);
+        }
+        Ok(Value::Object(Map::from_fields(fields)))
+    }
+}
 
 /// A parsed JSON input and the name of its source (a path or `<stdin>`).
 #[derive(Debug)]
@@ -32,12 +323,13 @@ const NEG_INF_MARK: &str = "\"-Infini\"";
 /// strings by string markers of the same length (so that line and column of
 /// later parse errors stay right). Returns whether anything was replaced.
 fn mark_nonfinite(text: &mut String) -> bool {
-    let bytes = text.as_bytes();
-    let mut out: Option<Vec<u8>> = None;
+    // Same-length ASCII replacements: done in place, without a second copy
+    // of the text.
+    let mut bytes = std::mem::take(text).into_bytes();
+    let mut marked = false;
     let mut in_string = false;
     let mut escaped = false;
     let mut i = 0;
-    let mut last = 0;
     while i < bytes.len() {
         let b = bytes[i];
         if in_string {
@@ -71,24 +363,16 @@ fn mark_nonfinite(text: &mut String) -> bool {
                 && (i == 0 || !bytes[i - 1].is_ascii_alphanumeric())
         });
         if let Some((tok, mark)) = hit {
-            let o = out.get_or_insert_with(|| Vec::with_capacity(bytes.len()));
-            o.extend_from_slice(&bytes[last..i]);
-            o.extend_from_slice(mark.as_bytes());
+            bytes[i..i + tok.len()].copy_from_slice(mark.as_bytes());
             i += tok.len();
-            last = i;
+            marked = true;
         } else {
             i += 1;
         }
     }
-    match out {
-        Some(mut o) => {
-            o.extend_from_slice(&bytes[last..]);
-            // Only ASCII was replaced by ASCII, so the text stays UTF-8.
-            *text = String::from_utf8(o).expect("ASCII replacement keeps UTF-8");
-            true
-        }
-        None => false,
-    }
+    // Only ASCII was replaced by ASCII, so the text stays UTF-8.
+    *text = String::from_utf8(bytes).expect("ASCII replacement keeps UTF-8");
+    marked
 }
 
 impl Doc {
@@ -135,24 +419,14 @@ impl Doc {
     }
 
     /// The object at `v`, or an error naming `at`.
-    pub fn object<'a>(
-        &self,
-        v: &'a Value,
-        at: &str,
-    ) -> CliResult<&'a serde_json::Map<String, Value>> {
+    pub fn object<'a>(&self, v: &'a Value, at: &str) -> CliResult<&'a Map> {
         v.as_object()
             .ok_or_else(|| self.err(at, format!("expected an object, found {}", kind(v))))
     }
 
     /// Rejects fields of `obj` not in `known` (typos would otherwise be
     /// silently ignored); `ignored` fields are accepted and skipped.
-    pub fn check_fields(
-        &self,
-        obj: &serde_json::Map<String, Value>,
-        at: &str,
-        known: &[&str],
-        ignored: &[&str],
-    ) -> CliResult {
+    pub fn check_fields(&self, obj: &Map, at: &str, known: &[&str], ignored: &[&str]) -> CliResult {
         for key in obj.keys() {
             if !known.contains(&key.as_str()) && !ignored.contains(&key.as_str()) {
                 return Err(self.err(
@@ -199,19 +473,41 @@ impl Doc {
             })
     }
 
-    /// An array, or an error naming `at`.
-    pub fn array<'a>(&self, v: &'a Value, at: &str) -> CliResult<&'a Vec<Value>> {
-        v.as_array()
-            .ok_or_else(|| self.err(at, format!("expected an array, found {}", kind(v))))
+    /// An array whose entries must be objects, or an error naming `at`.
+    /// A flat array ([`Value::Floats`], [`Value::FloatRows`]) has no object
+    /// to give: it is refused as its first entry `{item} 0` would be.
+    pub fn objects<'a>(&self, v: &'a Value, at: &str, item: &str) -> CliResult<&'a [Value]> {
+        match v {
+            Value::Array(xs) => Ok(xs),
+            Value::Floats(_) | Value::FloatRows { .. } => {
+                let first = if matches!(v, Value::Floats(_)) {
+                    "a number"
+                } else {
+                    "an array"
+                };
+                Err(self.err(
+                    &format!("{item} 0"),
+                    format!("expected an object, found {first}"),
+                ))
+            }
+            _ => Err(self.err(at, format!("expected an array, found {}", kind(v)))),
+        }
     }
 
     /// An array of numbers.
     pub fn numbers(&self, v: &Value, at: &str) -> CliResult<Vec<f64>> {
-        self.array(v, at)?
-            .iter()
-            .enumerate()
-            .map(|(i, x)| self.number(x, &join(at, &format!("entry {i}"))))
-            .collect()
+        match v {
+            Value::Floats(xs) => Ok(xs.clone()),
+            Value::FloatRows { .. } => {
+                Err(self.err(&join(at, "entry 0"), "expected a number, found an array"))
+            }
+            Value::Array(xs) => xs
+                .iter()
+                .enumerate()
+                .map(|(i, x)| self.number(x, &join(at, &format!("entry {i}"))))
+                .collect(),
+            _ => Err(self.err(at, format!("expected an array, found {}", kind(v)))),
+        }
     }
 
     /// An array of points, each an array of numbers (`[lat, lon]` pairs
@@ -224,15 +520,49 @@ impl Doc {
         item: &str,
         latlon: bool,
     ) -> CliResult<Vec<Vec<f64>>> {
-        let arr = self.array(v, at)?;
+        let check = |coords: Vec<f64>, here: &str| -> CliResult<Vec<f64>> {
+            if !latlon {
+                return Ok(coords);
+            }
+            if coords.len() != 2 {
+                return Err(self.err(
+                    here,
+                    format!(
+                        "with --latlon a point is [latitude, longitude] in degrees, got {} numbers",
+                        coords.len()
+                    ),
+                ));
+            }
+            let p = checked_latlon(coords[0], coords[1]).map_err(|m| self.err(here, m))?;
+            Ok(p.to_vec())
+        };
+        let here = |i: usize| join(at, &format!("{item} {i}"));
+        let arr = match v {
+            Value::FloatRows { width, data } => {
+                return data
+                    .chunks_exact(*width)
+                    .enumerate()
+                    .map(|(i, row)| check(row.to_vec(), &here(i)))
+                    .collect();
+            }
+            Value::Floats(_) => {
+                return Err(self.err(&here(0), "expected an array of coordinates, found a number"))
+            }
+            Value::Array(xs) => xs,
+            _ => return Err(self.err(at, format!("expected an array, found {}", kind(v)))),
+        };
         let mut out = Vec::with_capacity(arr.len());
         for (i, p) in arr.iter().enumerate() {
-            let here = join(at, &format!("{item} {i}"));
+            let here = here(i);
             let coords = match p {
                 Value::Array(xs) => xs
                     .iter()
                     .map(|x| self.number(x, &here))
                     .collect::<CliResult<Vec<f64>>>()?,
+                Value::Floats(xs) => xs.clone(),
+                Value::FloatRows { .. } => {
+                    return Err(self.err(&here, "expected a number, found an array"))
+                }
                 other => {
                     return Err(self.err(
                         &here,
@@ -240,21 +570,7 @@ impl Doc {
                     ))
                 }
             };
-            if latlon {
-                if coords.len() != 2 {
-                    return Err(self.err(
-                        &here,
-                        format!(
-                            "with --latlon a point is [latitude, longitude] in degrees, got {} numbers",
-                            coords.len()
-                        ),
-                    ));
-                }
-                let p = checked_latlon(coords[0], coords[1]).map_err(|m| self.err(&here, m))?;
-                out.push(p.to_vec());
-            } else {
-                out.push(coords);
-            }
+            out.push(check(coords, &here)?);
         }
         Ok(out)
     }
@@ -340,7 +656,7 @@ fn kind(v: &Value) -> &'static str {
         Value::Bool(_) => "a boolean",
         Value::Number(_) => "a number",
         Value::String(_) => "a string",
-        Value::Array(_) => "an array",
+        Value::Array(_) | Value::Floats(_) | Value::FloatRows { .. } => "an array",
         Value::Object(_) => "an object",
     }
 }
@@ -544,9 +860,9 @@ mod tests {
         assert!(mark_nonfinite(&mut marked));
         assert_eq!(marked.len(), text.len());
         let doc = Doc::parse("x", text.to_string()).unwrap();
-        let a = doc.numbers(&doc.root["a"], "").unwrap();
+        let a = doc.numbers(doc.root.get("a").unwrap(), "").unwrap();
         assert!(a[0].is_nan() && a[1] == f64::NEG_INFINITY && a[2] == f64::INFINITY);
-        assert_eq!(doc.root["b"], Value::String("NaN".into()));
+        assert_eq!(doc.root.get("b"), Some(&Value::String("NaN".into())));
     }
 
     #[test]
@@ -584,7 +900,7 @@ mod tests {
         let t = v.to_text();
         assert!(t.contains("\"a\": [1.0, 2.0]"), "{t}");
         assert!(t.contains("\"b\": [\n"), "{t}");
-        let back: Value = serde_json::from_str(&t).unwrap();
+        let back: serde_json::Value = serde_json::from_str(&t).unwrap();
         assert_eq!(back["b"][39], 39000);
     }
 
@@ -593,5 +909,92 @@ mod tests {
         let p = latlon_to_xyz(30.0, -120.0);
         let [la, lo] = xyz_to_latlon(&p);
         assert!((la - 30.0).abs() < 1e-12 && (lo + 120.0).abs() < 1e-12);
+    }
+
+    /// Arrays of floats and of float rows are kept flat, others as they
+    /// are; each prints exactly as serde_json's own tree of the same text.
+    #[test]
+    fn flat_arrays_print_as_serde_json_values() {
+        let text = r#"{"a": [[1.0, 2.5], [3e0, -4.0]], "b": [0.5, 1e3], "c": [1, 2.0],
+            "d": [[1.0], [2.0, 3.0]], "e": [], "f": [[1.0, 2.0], [3, 4.0]], "g": [[[0.5]]]}"#;
+        let doc = Doc::parse("x", text.to_string()).unwrap();
+        let theirs: serde_json::Value = serde_json::from_str(text).unwrap();
+        let get = |k: &str| doc.root.get(k).unwrap();
+        assert!(matches!(get("a"), Value::FloatRows { width: 2, data } if data.len() == 4));
+        assert!(matches!(get("b"), Value::Floats(xs) if xs == &[0.5, 1000.0]));
+        for k in ["c", "d", "e", "f", "g"] {
+            assert!(matches!(get(k), Value::Array(_)), "{k}");
+        }
+        for k in ["a", "b", "c", "d", "e", "f", "g"] {
+            assert_eq!(get(k).to_string(), theirs[k].to_string(), "{k}");
+        }
+        assert_eq!(doc.root.to_string(), theirs.to_string());
+    }
+
+    /// A flat array is read, and refused, with the messages of the same
+    /// array written with integers (kept as values).
+    #[test]
+    fn flat_arrays_read_and_fail_as_values_do() {
+        let read = |text: &str| {
+            let doc = Doc::parse("x", text.to_string()).unwrap();
+            let v = doc.root.get("p").unwrap();
+            (
+                doc.points(v, "set", "point", false).map_err(|e| e.message),
+                doc.numbers(v, "w").map_err(|e| e.message),
+                // As the readers of "batch" and "curves" walk their items.
+                doc.objects(v, "\"p\"", "curve")
+                    .and_then(|xs| {
+                        xs.iter()
+                            .enumerate()
+                            .try_for_each(|(i, x)| doc.object(x, &format!("curve {i}")).map(|_| ()))
+                    })
+                    .map_err(|e| e.message),
+                doc.points(v, "", "point", true).map_err(|e| e.message),
+            )
+        };
+        for (flat, values) in [
+            (
+                r#"{"p": [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]}"#,
+                r#"{"p": [[1, 0, 0], [0, 1, 0]]}"#,
+            ),
+            (
+                r#"{"p": [[91.0, 0.0], [0.0, 1.0]]}"#,
+                r#"{"p": [[91, 0], [0, 1]]}"#,
+            ),
+            (r#"{"p": [1.0, 2.0]}"#, r#"{"p": [1, 2]}"#),
+            (r#"{"p": [[1.0], [2.0, 1.0]]}"#, r#"{"p": [[1], [2, 1]]}"#),
+        ] {
+            assert_eq!(read(flat), read(values), "{flat}");
+        }
+    }
+
+    proptest::proptest! {
+        /// Any JSON value prints as serde_json's tree of the same text.
+        #[test]
+        fn values_print_as_serde_json_values(v in json_value()) {
+            let text = v.to_string();
+            let doc = Doc::parse("x", text.clone()).unwrap();
+            proptest::prop_assert_eq!(doc.root.to_string(), text);
+        }
+    }
+
+    fn json_value() -> impl proptest::strategy::Strategy<Value = serde_json::Value> {
+        use proptest::prelude::*;
+        let leaf = prop_oneof![
+            Just(serde_json::Value::Null),
+            any::<bool>().prop_map(serde_json::Value::Bool),
+            any::<i64>().prop_map(|n| serde_json::json!(n)),
+            (-1e6f64..1e6).prop_map(|x| serde_json::json!(x)),
+            "[a-z]{0,3}".prop_map(serde_json::Value::String),
+        ];
+        leaf.prop_recursive(4, 64, 6, |inner| {
+            prop_oneof![
+                prop::collection::vec(inner.clone(), 0..6).prop_map(serde_json::Value::Array),
+                prop::collection::vec((-1e6f64..1e6).prop_map(|x| serde_json::json!(x)), 1..4)
+                    .prop_map(serde_json::Value::Array),
+                prop::collection::btree_map("[a-c]{1,2}", inner, 0..4)
+                    .prop_map(|m| serde_json::Value::Object(m.into_iter().collect())),
+            ]
+        })
     }
 }
