@@ -1388,6 +1388,97 @@ fn newton_step_band<D: Dim>(
     resid: &mut [f64],
     work: &mut NewtonWork,
 ) -> bool {
+    if !assemble_band(d, lu, ctrl, on_curve, resid, work) {
+        return false;
+    }
+    let n = d.n();
+    let size = lu.n * n;
+    let bw = (lu.k + 1) * n - 1;
+    let width = 2 * bw + 1;
+    let NewtonWork {
+        m,
+        rhs,
+        first_col,
+        first_row,
+        row_last,
+        col_last,
+        ..
+    } = work;
+    let at = |r: usize, c: usize| r * width + (c + bw - r);
+    // Elimination of column r touches rows r+1..=row_last[r] (those whose
+    // profile starts at or before r) and columns r+1..=col_last[r]; both are
+    // non-decreasing in r and within the band.
+    row_last.clear();
+    row_last.resize(size, 0);
+    col_last.clear();
+    col_last.resize(size, 0);
+    {
+        let mut i = 0;
+        let mut c = 0;
+        for r in 0..size {
+            while i + 1 < size && first_col[(i + 1) / n] * n <= r {
+                i += 1;
+            }
+            while c + 1 < size && first_row[(c + 1) / n] * n <= r {
+                c += 1;
+            }
+            row_last[r] = i.max(r).min(r + bw);
+            col_last[r] = c.max(r).min(r + bw);
+        }
+    }
+    // Banded Gaussian elimination without pivoting. Row i's entries in
+    // columns r+1..=last are contiguous in band storage, as are row r's.
+    for r in 0..size {
+        let piv = m[at(r, r)];
+        if !(piv.abs() > 1e-12) {
+            return false;
+        }
+        let len = col_last[r] - r;
+        for i in r + 1..=row_last[r] {
+            let f = m[at(i, r)] / piv;
+            if f == 0.0 {
+                continue;
+            }
+            let (head, tail) = m.split_at_mut(i * width);
+            let from = at(r, r + 1);
+            let row_r = &head[from..from + len];
+            let to = r + 1 + bw - i;
+            tail[to..to + len]
+                .iter_mut()
+                .zip(row_r)
+                .for_each(|(a, b)| *a -= f * b);
+            rhs[i] -= f * rhs[r];
+        }
+    }
+    for r in (0..size).rev() {
+        let mut v = rhs[r];
+        for c in r + 1..=col_last[r] {
+            v -= m[at(r, c)] * rhs[c];
+        }
+        rhs[r] = v / m[at(r, r)];
+    }
+    if rhs.iter().any(|x| !x.is_finite()) {
+        return false;
+    }
+    resid.copy_from_slice(rhs);
+    true
+}
+
+/// The Newton system of [`newton_step_band`] in band storage (`work.m`,
+/// row `r` at `r * width`, column `c` at offset `c + bw - r`, with
+/// `bw = (k + 1)(d + 1) - 1` and `width = 2 bw + 1`) and its right-hand side
+/// `H_i e_i` (`work.rhs`), before elimination; also the block profile
+/// (`work.first_col`, `work.first_row`). `false` when `H_i` is not positive
+/// definite.
+#[cfg(test)]
+fn assemble_band<D: Dim>(
+    d: D,
+    lu: &BandedLu,
+    ctrl: &[f64],
+    on_curve: &[f64],
+    resid: &[f64],
+    work: &mut NewtonWork,
+) -> bool {
     let n = d.n();
     let count = lu.n;
     let k = lu.k;
@@ -1403,8 +1494,7 @@ fn newton_step_band<D: Dim>(
         angles,
         first_col,
         first_row,
-        row_last,
-        col_last,
+        ..
     } = work;
     // The block profile: block row i is non-zero from block column
     // first_col[i] on (the first basis function non-zero at t_i, or i), and
@@ -1474,62 +1564,6 @@ fn newton_step_band<D: Dim>(
             }
         }
     }
-    // Elimination of column r touches rows r+1..=row_last[r] (those whose
-    // profile starts at or before r) and columns r+1..=col_last[r]; both are
-    // non-decreasing in r and within the band.
-    row_last.clear();
-    row_last.resize(size, 0);
-    col_last.clear();
-    col_last.resize(size, 0);
-    {
-        let mut i = 0;
-        let mut c = 0;
-        for r in 0..size {
-            while i + 1 < size && first_col[(i + 1) / n] * n <= r {
-                i += 1;
-            }
-            while c + 1 < size && first_row[(c + 1) / n] * n <= r {
-                c += 1;
-            }
-            row_last[r] = i.max(r).min(r + bw);
-            col_last[r] = c.max(r).min(r + bw);
-        }
-    }
-    // Banded Gaussian elimination without pivoting. Row i's entries in
-    // columns r+1..=last are contiguous in band storage, as are row r's.
-    for r in 0..size {
-        let piv = m[at(r, r)];
-        if !(piv.abs() > 1e-12) {
-            return false;
-        }
-        let len = col_last[r] - r;
-        for i in r + 1..=row_last[r] {
-            let f = m[at(i, r)] / piv;
-            if f == 0.0 {
-                continue;
-            }
-            let (head, tail) = m.split_at_mut(i * width);
-            let from = at(r, r + 1);
-            let row_r = &head[from..from + len];
-            let to = r + 1 + bw - i;
-            tail[to..to + len]
-                .iter_mut()
-                .zip(row_r)
-                .for_each(|(a, b)| *a -= f * b);
-            rhs[i] -= f * rhs[r];
-        }
-    }
-    for r in (0..size).rev() {
-        let mut v = rhs[r];
-        for c in r + 1..=col_last[r] {
-            v -= m[at(r, c)] * rhs[c];
-        }
-        rhs[r] = v / m[at(r, r)];
-    }
-    if rhs.iter().any(|x| !x.is_finite()) {
-        return false;
-    }
-    resid.copy_from_slice(rhs);
     true
 }
 
@@ -1645,6 +1679,16 @@ mod tests {
             .collect()
     }
 
+    /// Both Newton steps (whether each was taken, and the step) and the
+    /// condition number of the system they solve.
+    struct Steps {
+        ok_block: bool,
+        block: Vec<f64>,
+        ok_band: bool,
+        band: Vec<f64>,
+        kappa: f64,
+    }
+
     /// Both Newton steps from the same state: the Euclidean start, the
     /// curve points there (averages of the blended control points) and the
     /// residuals to the targets. `None` when that state has no average.
@@ -1653,7 +1697,7 @@ mod tests {
         targets: &[f64],
         degree: usize,
         kind: Parametrization,
-    ) -> Option<(bool, Vec<f64>, bool, Vec<f64>)> {
+    ) -> Option<Steps> {
         let n = d.n();
         let t = parameters(targets, n, kind).ok()?;
         let count = t.len();
@@ -1681,6 +1725,7 @@ mod tests {
                 &mut resid[i * n..(i + 1) * n],
             );
         }
+        let kappa = condition_number(d, &lu, &ctrl, &on_curve, &resid)?;
         let (mut block, mut band) = (resid.clone(), resid.clone());
         let ok_block = newton_step(
             d,
@@ -1698,13 +1743,66 @@ mod tests {
             &mut band,
             &mut NewtonWork::default(),
         );
-        Some((ok_block, block, ok_band, band))
+        Some(Steps {
+            ok_block,
+            block,
+            ok_band,
+            band,
+            kappa,
+        })
+    }
+
+    /// The infinity-norm condition number `||J|| ||J^(-1)||` of the Newton
+    /// system that both steps solve, from its dense copy (the band
+    /// assembly) inverted by partial pivoting (`dense_solve`, another
+    /// elimination than either step's). `None` when `H_i` is not positive
+    /// definite or the matrix is singular.
+    fn condition_number<D: Dim>(
+        d: D,
+        lu: &BandedLu,
+        ctrl: &[f64],
+        on_curve: &[f64],
+        resid: &[f64],
+    ) -> Option<f64> {
+        let n = d.n();
+        let size = lu.n * n;
+        let bw = (lu.k + 1) * n - 1;
+        let width = 2 * bw + 1;
+        let mut work = NewtonWork::default();
+        if !assemble_band(d, lu, ctrl, on_curve, resid, &mut work) {
+            return None;
+        }
+        let mut dense = vec![0.0; size * size];
+        for r in 0..size {
+            for c in r.saturating_sub(bw)..(r + bw + 1).min(size) {
+                dense[r * size + c] = work.m[r * width + (c + bw - r)];
+            }
+        }
+        let row_sum = |m: &[f64]| {
+            m.chunks_exact(size)
+                .map(|row| row.iter().map(|x| x.abs()).sum::<f64>())
+                .fold(0.0f64, f64::max)
+        };
+        let norm_j = row_sum(&dense);
+        let mut inv = vec![0.0; size * size];
+        (0..size).for_each(|i| inv[i * size + i] = 1.0);
+        if !dense_solve(&mut dense, size, &mut inv, size) {
+            return None;
+        }
+        Some(norm_j * row_sum(&inv))
     }
 
     /// Whether both steps were taken (and agree; a disagreement panics).
     fn compare(targets: &[f64], dim: usize, degree: usize, kind: Parametrization) -> bool {
         let got = dispatch_dim!(dim, |d| both_steps(d, targets, degree, kind));
-        let Some((ok_block, block, ok_band, band)) = got else {
+        let Some(Steps {
+            ok_block,
+            block,
+            ok_band,
+            band,
+            kappa,
+        }) = got
+        else {
             return false;
         };
         assert_eq!(ok_block, ok_band, "one solver failed, the other did not");
@@ -1717,10 +1815,19 @@ mod tests {
             .zip(&band)
             .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
         // The same elimination without pivoting in another order: rounding
-        // differences only, a few ulps times the (modest) condition number.
+        // differences only. Each solution's forward error is bounded by
+        // about size * eps * kappa relative to the solution (a backward
+        // stable solve of a system of condition kappa), so their difference
+        // by twice that.
+        let size = block.len() as f64;
+        let bound = 2.0 * size * f64::EPSILON * kappa;
+        if std::env::var_os("SPHSPLINE_PRINT_STEP_RATIO").is_some() {
+            eprintln!("ratio {:e} kappa {kappa:e}", diff / (bound * scale.max(1e-300)));
+        }
         assert!(
-            diff <= 1e-12 * scale.max(1e-300),
-            "block and band Newton steps differ by {diff:e} (scale {scale:e})"
+            diff <= bound * scale.max(1e-300),
+            "block and band Newton steps differ by {diff:e} (scale {scale:e}, \
+             condition number {kappa:e}, bound {bound:e} relative)"
         );
         true
     }
@@ -1743,6 +1850,17 @@ mod tests {
             ][kind];
             compare(&path(seed, dim, count, spread), dim, degree, kind);
         }
+    }
+
+    /// Regression (found by `block_newton_step_equals_the_band_step` on
+    /// 2026-12-17): a degree-5 chordal curve through 8 points on `S^1`,
+    /// where the steps differ by 1.2e-10 relative: its Newton system's
+    /// condition number is large, and the old fixed tolerance (1e-12
+    /// relative) did not allow for it.
+    #[test]
+    fn block_newton_step_equals_the_band_step_on_an_ill_conditioned_system() {
+        let p = path(1764351490437709116, 2, 8, 1.2559006068065186);
+        assert!(compare(&p, 2, 5, Parametrization::Chordal));
     }
 
     #[test]
