@@ -11,76 +11,24 @@
 
 use std::io::{Read, Write};
 use std::path::Path;
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Stdio};
 
 use serde_json::{json, Value};
 
-const BIN: &str = env!("CARGO_BIN_EXE_sphspline");
+mod cli_support;
+use cli_support::{files, npy_read, npy_write, run_command, s, tmp, Run};
 
 /// The binary with a clean environment: CPU backend unless `gpu`.
 fn cmd(gpu: bool) -> Command {
-    let mut c = Command::new(BIN);
-    c.env_remove("SPHSPLINE_BACKEND")
-        .env_remove("SPHSPLINE_ADAPTER");
-    if !gpu {
-        c.env("SPHSPLINE_BACKEND", "cpu");
-    }
-    c
-}
-
-/// Exit code, standard output and standard error of one run.
-struct Run {
-    code: i32,
-    stdout: String,
-    stderr: String,
-}
-
-impl Run {
-    fn json(&self) -> Value {
-        serde_json::from_str(&self.stdout).unwrap_or_else(|e| {
-            panic!(
-                "stdout is not JSON ({e}):\n{}\nstderr: {}",
-                self.stdout, self.stderr
-            )
-        })
-    }
-
-    fn ok(self) -> Self {
-        assert_eq!(
-            self.code, 0,
-            "exit code {}; stderr:\n{}",
-            self.code, self.stderr
-        );
-        self
-    }
-}
-
-fn finish(out: Output) -> Run {
-    Run {
-        code: out.status.code().expect("exited normally"),
-        stdout: String::from_utf8(out.stdout).expect("UTF-8 stdout"),
-        stderr: String::from_utf8(out.stderr).expect("UTF-8 stderr"),
-    }
+    cli_support::command(!gpu)
 }
 
 /// Runs `c` with `args`, feeding `stdin`, in `dir` if given.
 fn run_in(mut c: Command, args: &[&str], stdin: &str, dir: Option<&Path>) -> Run {
-    c.args(args)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped());
     if let Some(d) = dir {
         c.current_dir(d);
     }
-    let mut child = c.spawn().expect("spawn sphspline");
-    let mut input = child.stdin.take().expect("stdin");
-    let text = stdin.to_string();
-    let writer = std::thread::spawn(move || {
-        let _ = input.write_all(text.as_bytes());
-    });
-    let out = child.wait_with_output().expect("wait");
-    writer.join().expect("stdin writer");
-    finish(out)
+    run_command(c, args, stdin)
 }
 
 /// Runs on the CPU backend with `stdin` as input.
@@ -137,86 +85,8 @@ fn assert_close(got: &[f64], want: &[f64], tol: f64, what: &str) {
     );
 }
 
-// ------------------------------------------------------------- NPY codec
-// An independent reader and writer of the NPY format (version 1.0 and 2.0
-// headers, little-endian f64, C order), so that the binary's files are
-// checked by code that does not share its implementation.
-
-fn npy_write(path: &Path, shape: &[usize], data: &[f64]) {
-    assert_eq!(shape.iter().product::<usize>(), data.len());
-    let dims: String = shape.iter().map(|s| format!("{s}, ")).collect();
-    let mut header = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': ({dims}), }}");
-    while (10 + header.len() + 1) % 64 != 0 {
-        header.push(' ');
-    }
-    header.push('\n');
-    let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
-    bytes.extend((header.len() as u16).to_le_bytes());
-    bytes.extend(header.as_bytes());
-    for x in data {
-        bytes.extend(x.to_le_bytes());
-    }
-    std::fs::write(path, bytes).unwrap();
-}
-
-/// (shape, data) of a little-endian f64 C-order NPY file; panics on
-/// anything else, naming what was wrong.
-fn npy_read(path: &Path) -> (Vec<usize>, Vec<f64>) {
-    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    assert_eq!(&bytes[..6], b"\x93NUMPY", "magic");
-    let (len, start) = match bytes[6] {
-        1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
-        2 | 3 => (
-            u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize,
-            12,
-        ),
-        v => panic!("NPY version {v}"),
-    };
-    assert_eq!((start + len) % 16, 0, "data must start 16-byte aligned");
-    let header = std::str::from_utf8(&bytes[start..start + len]).unwrap();
-    assert!(header.contains("'descr': '<f8'"), "dtype: {header}");
-    assert!(header.contains("'fortran_order': False"), "order: {header}");
-    let shape_text = header
-        .split("'shape': (")
-        .nth(1)
-        .and_then(|s| s.split(')').next())
-        .unwrap_or_else(|| panic!("shape: {header}"));
-    let shape: Vec<usize> = shape_text
-        .split(',')
-        .map(str::trim)
-        .filter(|s| !s.is_empty())
-        .map(|s| s.parse().unwrap())
-        .collect();
-    let body = &bytes[start + len..];
-    assert_eq!(
-        body.len(),
-        8 * shape.iter().product::<usize>(),
-        "data length for {shape:?}"
-    );
-    let data = body
-        .chunks_exact(8)
-        .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
-        .collect();
-    (shape, data)
-}
-
-fn tmp() -> tempfile::TempDir {
-    tempfile::tempdir().unwrap()
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
-
-/// Files in `dir` (no temporary leftovers allowed).
-fn files(dir: &Path) -> Vec<String> {
-    let mut v: Vec<String> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    v.sort();
-    v
-}
+// The NPY files are read and written by the tests' own codec
+// (`tests/cli_support`), independent of the command's.
 
 // ------------------------------------------------------------- average
 

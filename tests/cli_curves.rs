@@ -2,41 +2,17 @@
 //! interpolation (issue 11): the binary spawned on the CPU backend, its
 //! outputs checked against the library.
 
-use std::io::Write;
-use std::process::{Command, Stdio};
-
 use rand::Rng;
 use serde_json::Value;
 use sphspline::random::{points_around, rng, unit};
 use sphspline::{interpolate, Error, InterpolationParams, Parametrization, SphereBSpline};
 
-const BIN: &str = env!("CARGO_BIN_EXE_sphspline");
+mod cli_support;
+use cli_support::{Cli, Run};
 
-struct Run {
-    code: i32,
-    stdout: String,
-    stderr: String,
-}
-
+/// Runs the binary (CPU backend) with `args`, feeding `stdin`.
 fn run(args: &[&str], stdin: &str) -> Run {
-    let mut child = Command::new(BIN)
-        .args(args)
-        .env("SPHSPLINE_BACKEND", "cpu")
-        .env_remove("SPHSPLINE_ADAPTER")
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn sphspline");
-    // A run refused at the flags exits before reading: a broken pipe here
-    // is not the test's failure.
-    let _ = child.stdin.take().unwrap().write_all(stdin.as_bytes());
-    let out = child.wait_with_output().unwrap();
-    Run {
-        code: out.status.code().unwrap_or(-1),
-        stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
-        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
-    }
+    Cli::cpu().run(args, stdin)
 }
 
 fn json(r: &Run) -> Value {

@@ -5,62 +5,14 @@
 //! JSON, `--latlon`, `--plot`, the output fed back to `eval`, and every
 //! class of bad input with exit code 2 and a message naming the place.
 
-use std::io::Write;
-use std::path::Path;
-use std::process::{Command, Stdio};
-
 use serde_json::{json, Value};
 
-const BIN: &str = env!("CARGO_BIN_EXE_sphspline");
-
-struct Run {
-    code: i32,
-    stdout: String,
-    stderr: String,
-}
-
-impl Run {
-    fn json(&self) -> Value {
-        serde_json::from_str(&self.stdout).unwrap_or_else(|e| {
-            panic!(
-                "stdout is not JSON ({e}):\n{}\nstderr: {}",
-                self.stdout, self.stderr
-            )
-        })
-    }
-
-    fn ok(self) -> Self {
-        assert_eq!(
-            self.code, 0,
-            "exit code {}; stderr:\n{}",
-            self.code, self.stderr
-        );
-        self
-    }
-}
+mod cli_support;
+use cli_support::{npy_write, Cli, Run};
 
 /// Runs the binary (CPU backend) with `args`, feeding `stdin`.
 fn run(args: &[&str], stdin: &str) -> Run {
-    let mut child = Command::new(BIN)
-        .env("SPHSPLINE_BACKEND", "cpu")
-        .args(args)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn sphspline");
-    let mut input = child.stdin.take().expect("stdin");
-    let text = stdin.to_string();
-    let writer = std::thread::spawn(move || {
-        let _ = input.write_all(text.as_bytes());
-    });
-    let out = child.wait_with_output().expect("wait");
-    writer.join().expect("stdin writer");
-    Run {
-        code: out.status.code().expect("exited normally"),
-        stdout: String::from_utf8(out.stdout).expect("UTF-8"),
-        stderr: String::from_utf8(out.stderr).expect("UTF-8"),
-    }
+    Cli::cpu().run(args, stdin)
 }
 
 fn f(v: &Value) -> f64 {
@@ -90,23 +42,6 @@ fn angle(a: &[f64], b: &[f64]) -> f64 {
 /// The point at angle `a` on the equator.
 fn eq(a: f64) -> Vec<f64> {
     vec![a.cos(), a.sin(), 0.0]
-}
-
-/// Little-endian f64 C-order NPY (version 1.0), written here.
-fn npy_write(path: &Path, shape: &[usize], data: &[f64]) {
-    let dims: String = shape.iter().map(|s| format!("{s}, ")).collect();
-    let mut header = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': ({dims}), }}");
-    while (10 + header.len() + 1) % 64 != 0 {
-        header.push(' ');
-    }
-    header.push('\n');
-    let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
-    bytes.extend((header.len() as u16).to_le_bytes());
-    bytes.extend(header.as_bytes());
-    for x in data {
-        bytes.extend(x.to_le_bytes());
-    }
-    std::fs::write(path, bytes).unwrap();
 }
 
 /// Noisy data along a curve that bends: angle `u` along the equator,

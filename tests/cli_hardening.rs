@@ -8,39 +8,14 @@ use std::io::Write;
 use std::path::Path;
 use std::process::{Command, Stdio};
 
-const BIN: &str = env!("CARGO_BIN_EXE_sphspline");
+use cli_support::BIN;
 
-struct Run {
-    code: i32,
-    stderr: String,
-}
+mod cli_support;
+use cli_support::{Cli, Run};
 
+/// Runs `args` in `dir` on the CPU backend, feeding `stdin`.
 fn run_in(args: &[&str], stdin: &str, dir: &Path) -> Run {
-    let mut c = Command::new(BIN);
-    c.env("SPHSPLINE_BACKEND", "cpu")
-        .env_remove("SPHSPLINE_ADAPTER")
-        .args(args)
-        .current_dir(dir)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped());
-    let mut child = c.spawn().expect("spawn sphspline");
-    let mut input = child.stdin.take().unwrap();
-    let text = stdin.to_string();
-    let w = std::thread::spawn(move || {
-        let _ = input.write_all(text.as_bytes());
-    });
-    let out = child.wait_with_output().unwrap();
-    w.join().unwrap();
-    let code = out.status.code().expect("exited normally, not by a signal");
-    assert!(
-        code != 101 && code != 134,
-        "{args:?}: exit {code} (panic or abort)"
-    );
-    Run {
-        code,
-        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
-    }
+    Cli::cpu().dir(dir).run(args, stdin)
 }
 
 fn fails_in(args: &[&str], stdin: &str, dir: &Path, code: i32, needle: &str) -> Run {

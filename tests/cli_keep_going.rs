@@ -8,48 +8,20 @@
 //! Without the flag nothing changes: the first failure stops the run and
 //! nothing is written.
 //!
-//! The status files are read here by a parser of their own (an NPY header
-//! and little-endian int32), not by the command's reader.
+//! The status files are read by the tests' own NPY parser
+//! (`tests/cli_support`), not by the command's reader.
 
-use std::io::Write;
 use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::Command;
 
 use serde_json::Value;
 
-const BIN: &str = env!("CARGO_BIN_EXE_sphspline");
+mod cli_support;
+use cli_support::{npy_decode, npy_parts, npy_write, status_codes, Cli, Run, BIN};
 
-struct Run {
-    code: i32,
-    stdout: String,
-    stderr: String,
-}
-
+/// Runs `args` in `dir` with the backend the flags choose.
 fn run_in(args: &[&str], stdin: &str, dir: &Path) -> Run {
-    let mut child = Command::new(BIN)
-        .env_remove("SPHSPLINE_BACKEND")
-        .env_remove("SPHSPLINE_ADAPTER")
-        .args(args)
-        .current_dir(dir)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn sphspline");
-    let mut input = child.stdin.take().unwrap();
-    let text = stdin.to_string();
-    let w = std::thread::spawn(move || {
-        let _ = input.write_all(text.as_bytes());
-    });
-    let out = child.wait_with_output().unwrap();
-    w.join().unwrap();
-    let code = out.status.code().expect("exited normally, not by a signal");
-    assert!(code != 101 && code != 134, "{args:?}: exit {code}");
-    Run {
-        code,
-        stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
-        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
-    }
+    Cli::default_backend().dir(dir).run(args, stdin)
 }
 
 /// Good sets: three points within a few degrees of a centre.
@@ -115,71 +87,13 @@ fn good_sets() -> Vec<Vec<[f64; 3]>> {
     GOOD.iter().map(|&i| all[i].clone()).collect()
 }
 
-/// An NPY v1 file of `<f8`, C order, written here (not by the command).
-fn write_npy(path: &Path, shape: &[usize], data: &[f64]) {
-    let dims: Vec<String> = shape.iter().map(|s| s.to_string()).collect();
-    let shape = if dims.len() == 1 {
-        format!("({},)", dims[0])
-    } else {
-        format!("({})", dims.join(", "))
-    };
-    let mut h = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {shape}, }}");
-    while (10 + h.len() + 1) % 64 != 0 {
-        h.push(' ');
-    }
-    h.push('\n');
-    let mut b = b"\x93NUMPY\x01\x00".to_vec();
-    b.extend((h.len() as u16).to_le_bytes());
-    b.extend(h.as_bytes());
-    for x in data {
-        b.extend(x.to_le_bytes());
-    }
-    std::fs::write(path, b).unwrap();
-}
-
-/// Reads an NPY v1 file: its header text and the data bytes.
-fn read_npy(path: &Path) -> (String, Vec<u8>) {
-    let b = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    assert!(b.starts_with(b"\x93NUMPY\x01\x00"), "{}", path.display());
-    let len = u16::from_le_bytes([b[8], b[9]]) as usize;
-    let head = String::from_utf8(b[10..10 + len].to_vec()).unwrap();
-    (head, b[10 + len..].to_vec())
-}
-
-/// The shape in an NPY header: `(6, 3)`, `(6, 3, )`, `(6,)` all read.
-fn shape_of(head: &str) -> Vec<usize> {
-    let start = head.find("'shape': (").expect("a shape") + "'shape': (".len();
-    let end = start + head[start..].find(')').unwrap();
-    head[start..end]
-        .split(',')
-        .map(str::trim)
-        .filter(|s| !s.is_empty())
-        .map(|s| s.parse().unwrap())
-        .collect()
-}
-
-/// The codes of a status file, checking that it is int32 of shape `[m]`.
-fn status_codes(path: &Path) -> Vec<i32> {
-    let (head, data) = read_npy(path);
-    assert!(head.contains("'descr': '<i4'"), "{head}");
-    assert!(head.contains("'fortran_order': False"), "{head}");
-    let codes: Vec<i32> = data
-        .chunks_exact(4)
-        .map(|c| i32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-        .collect();
-    assert_eq!(shape_of(&head), [codes.len()], "{head}");
-    codes
-}
-
 /// The rows of an `<f8` NPY output of `cols` columns.
 fn f8_rows(path: &Path, cols: usize) -> Vec<Vec<f64>> {
-    let (head, data) = read_npy(path);
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let (head, _) = npy_parts(&bytes, &path.display().to_string());
     assert!(head.contains("'descr': '<f8'"), "{head}");
-    let xs: Vec<f64> = data
-        .chunks_exact(8)
-        .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
-        .collect();
-    assert_eq!(shape_of(&head), [xs.len() / cols, cols], "{head}");
+    let (shape, xs) = npy_decode(&bytes, &path.display().to_string());
+    assert_eq!(shape, [xs.len() / cols, cols], "{head}");
     xs.chunks(cols).map(|r| r.to_vec()).collect()
 }
 
@@ -404,8 +318,8 @@ fn npy_input_keeps_going_on_the_flat_path() {
     let d = dir.path();
     let flat =
         |sets: &[Vec<[f64; 3]>]| -> Vec<f64> { sets.iter().flatten().flatten().copied().collect() };
-    write_npy(&d.join("P.npy"), &[6, 3, 3], &flat(&sets()));
-    write_npy(&d.join("G.npy"), &[4, 3, 3], &flat(&good_sets()));
+    npy_write(&d.join("P.npy"), &[6, 3, 3], &flat(&sets()));
+    npy_write(&d.join("G.npy"), &[4, 3, 3], &flat(&good_sets()));
     let expected = expected_lines(d, "P.npy");
     for out in ["A.npy", "A.json", "A.csv"] {
         let mut a = vec!["average", "--points", "P.npy", "--keep-going", "-o", out];
@@ -440,7 +354,7 @@ fn npy_input_keeps_going_on_the_flat_path() {
     // input failure of that set alone.
     let mut with_zero = sets();
     with_zero[1][2] = [0.0, 0.0, 0.0];
-    write_npy(&d.join("Z.npy"), &[6, 3, 3], &flat(&with_zero));
+    npy_write(&d.join("Z.npy"), &[6, 3, 3], &flat(&with_zero));
     let mut a = vec![
         "average",
         "--points",

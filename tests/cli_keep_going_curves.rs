@@ -9,9 +9,7 @@
 //! Which curves fail, and how, is decided by the library itself on the same
 //! settings (interpolate, evaluate_curves), not by the command.
 
-use std::io::Write;
 use std::path::Path;
-use std::process::{Command, Stdio};
 
 use rand::Rng;
 use serde_json::Value;
@@ -21,66 +19,12 @@ use sphspline::{
     Settings, Status,
 };
 
-const BIN: &str = env!("CARGO_BIN_EXE_sphspline");
+mod cli_support;
+use cli_support::{npy_read as read_npy, Cli, Run};
 
-struct Run {
-    code: i32,
-    stdout: String,
-    stderr: String,
-}
-
+/// Runs `args` in `dir` on the CPU backend.
 fn run(dir: &Path, args: &[&str], stdin: &str) -> Run {
-    let mut child = Command::new(BIN)
-        .args(args)
-        .current_dir(dir)
-        .env("SPHSPLINE_BACKEND", "cpu")
-        .env_remove("SPHSPLINE_ADAPTER")
-        .env_remove("SPHSPLINE_CHUNK_CURVES")
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn sphspline");
-    let _ = child.stdin.take().unwrap().write_all(stdin.as_bytes());
-    let out = child.wait_with_output().unwrap();
-    Run {
-        code: out.status.code().unwrap_or(-1),
-        stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
-        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
-    }
-}
-
-/// The values of an `f8` or `i4` NPY file written by the command, and its
-/// shape.
-fn read_npy(path: &Path) -> (Vec<usize>, Vec<f64>) {
-    let b = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let hlen = u16::from_le_bytes([b[8], b[9]]) as usize;
-    let head = std::str::from_utf8(&b[10..10 + hlen]).unwrap();
-    let shape_text = head
-        .split("'shape': (")
-        .nth(1)
-        .unwrap()
-        .split(')')
-        .next()
-        .unwrap();
-    let shape: Vec<usize> = shape_text
-        .split(',')
-        .map(str::trim)
-        .filter(|s| !s.is_empty())
-        .map(|s| s.parse().unwrap())
-        .collect();
-    let data = &b[10 + hlen..];
-    let values = if head.contains("'<i4'") {
-        data.chunks_exact(4)
-            .map(|c| i32::from_le_bytes(c.try_into().unwrap()) as f64)
-            .collect()
-    } else {
-        assert!(head.contains("'<f8'"), "{head}");
-        data.chunks_exact(8)
-            .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
-            .collect()
-    };
-    (shape, values)
+    Cli::cpu().dir(dir).run(args, stdin)
 }
 
 /// The rough loops on S^3 (as in tests/interpolate_infeasible.rs).
@@ -377,15 +321,12 @@ fn interpolate_npy_keep_going_in_chunks() {
     assert_eq!(json.code, 1, "{}", json.stderr);
     let mut a = vec!["interpolate", "--points", "P.npy", "-o", "N.npy"];
     a.extend(common);
-    let mut child = Command::new(BIN);
-    child
-        .args(&a)
-        .current_dir(dir)
-        .env("SPHSPLINE_BACKEND", "cpu")
-        .env("SPHSPLINE_CHUNK_CURVES", "2");
-    let out = child.output().unwrap();
-    assert_eq!(out.status.code(), Some(1));
-    let stderr = String::from_utf8_lossy(&out.stderr);
+    let out = Cli::cpu()
+        .dir(dir)
+        .env("SPHSPLINE_CHUNK_CURVES", "2")
+        .run(&a, "");
+    assert_eq!(out.code, 1);
+    let stderr = out.stderr;
     // The same failures, named in P.npy instead of standard input.
     assert_eq!(stderr.replace("P.npy", "<stdin>"), json.stderr);
     for (j, n) in [

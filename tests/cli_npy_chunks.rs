@@ -10,67 +10,24 @@
 //! Rust's shortest round-trip formatting parse back to the same `f64`), so
 //! any difference is a bug in the chunking, not rounding.
 
-use std::io::Write;
 use std::path::Path;
 use std::process::{Command, Stdio};
 
 use rand::Rng;
 use sphspline::random::{path_around, rng};
 
-const BIN: &str = env!("CARGO_BIN_EXE_sphspline");
-
-struct Run {
-    code: i32,
-    stdout: Vec<u8>,
-    stderr: String,
-}
+mod cli_support;
+use cli_support::{npy_write as write_npy, Cli, Run, BIN};
 
 /// Runs the command in `dir` on the CPU backend, with chunks of `chunk`
 /// curves when given.
 fn run(dir: &Path, args: &[&str], stdin: &str, chunk: Option<usize>) -> Run {
-    let mut cmd = Command::new(BIN);
-    cmd.args(args)
-        .current_dir(dir)
-        .env("SPHSPLINE_BACKEND", "cpu")
-        .env_remove("SPHSPLINE_ADAPTER")
-        .env_remove("SPHSPLINE_CHUNK_CURVES")
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped());
-    if let Some(k) = chunk {
-        cmd.env("SPHSPLINE_CHUNK_CURVES", k.to_string());
+    let cli = Cli::cpu().dir(dir);
+    match chunk {
+        Some(k) => cli.env("SPHSPLINE_CHUNK_CURVES", &k.to_string()),
+        None => cli,
     }
-    let mut child = cmd.spawn().expect("spawn sphspline");
-    let _ = child.stdin.take().unwrap().write_all(stdin.as_bytes());
-    let out = child.wait_with_output().unwrap();
-    Run {
-        code: out.status.code().unwrap_or(-1),
-        stdout: out.stdout,
-        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
-    }
-}
-
-/// Writes a little-endian `f8` NPY file of `shape` holding `data`.
-fn write_npy(path: &Path, shape: &[usize], data: &[f64]) {
-    let dims: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
-    let shape = if dims.len() == 1 {
-        format!("({},)", dims[0])
-    } else {
-        format!("({})", dims.join(", "))
-    };
-    let mut h = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {shape}, }}");
-    while (10 + h.len() + 1) % 64 != 0 {
-        h.push(' ');
-    }
-    h.push('\n');
-    let mut f = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
-    f.write_all(b"\x93NUMPY\x01\x00").unwrap();
-    f.write_all(&(h.len() as u16).to_le_bytes()).unwrap();
-    f.write_all(h.as_bytes()).unwrap();
-    for x in data {
-        f.write_all(&x.to_le_bytes()).unwrap();
-    }
-    f.flush().unwrap();
+    .run(args, stdin)
 }
 
 /// `m` sets of `n` points of `dim` coordinates, each in order along a path
@@ -153,7 +110,7 @@ fn same_as_json(dir: &Path, npy_args: &[&str], json_args: &[&str], json: &str, c
     assert_eq!(r.code, 0, "{}", r.stderr);
     let r2 = run(dir, npy_args, "", Some(chunks[0]));
     assert_eq!(r2.code, 0, "{}", r2.stderr);
-    assert!(r.stdout == r2.stdout, "standard output differs");
+    assert!(r.raw == r2.raw, "standard output differs");
 }
 
 #[test]

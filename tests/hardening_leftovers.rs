@@ -3,34 +3,17 @@
 //! caller's degree and control-point count (`n + k + 1` and `k + 1`, which
 //! wrapped for huge degrees and gave wrong messages or an index panic).
 
-use std::io::Write;
-use std::process::{Command, Stdio};
-
 use proptest::prelude::*;
 use sphspline::{Error, KnotVector};
 
-const BIN: &str = env!("CARGO_BIN_EXE_sphspline");
+mod cli_support;
+use cli_support::Cli;
 
-/// Exit code and standard error of `sphspline args` with `stdin`, in `dir`.
+/// Exit code and standard error of `sphspline args` with `stdin`, in `dir`,
+/// on the CPU backend.
 fn run_in(args: &[&str], stdin: &str, dir: &std::path::Path) -> (i32, String) {
-    let mut child = Command::new(BIN)
-        .env("SPHSPLINE_BACKEND", "cpu")
-        .args(args)
-        .current_dir(dir)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn sphspline");
-    let mut input = child.stdin.take().unwrap();
-    let text = stdin.to_string();
-    let w = std::thread::spawn(move || {
-        let _ = input.write_all(text.as_bytes());
-    });
-    let out = child.wait_with_output().unwrap();
-    w.join().unwrap();
-    let code = out.status.code().expect("exited normally");
-    (code, String::from_utf8_lossy(&out.stderr).into_owned())
+    let r = Cli::cpu().dir(dir).run(args, stdin);
+    (r.code, r.stderr)
 }
 
 const FIT: &str = r#"{"curves": [{"points": [[1, 0, 0], [0.8, 0.6, 0.05], [0.3, 0.95, -0.02],
@@ -134,12 +117,10 @@ proptest! {
 /// would use, from `sphspline info --format json`; `None` (after saying
 /// so, or failing under CI) without an adapter.
 fn binding_limit() -> Option<u64> {
-    let out = Command::new(BIN)
-        .args(["info", "--format", "json"])
-        .env_remove("SPHSPLINE_BACKEND")
-        .output()
-        .unwrap();
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = Cli::default_backend()
+        .run(&["info", "--format", "json"], "")
+        .ok()
+        .json();
     let used = v["adapters"]
         .as_array()
         .and_then(|a| a.iter().find(|ad| ad["used"] == "yes"));
@@ -199,9 +180,8 @@ fn auto_hands_a_batch_beyond_the_gpu_binding_limit_to_the_cpu() {
     }
     std::fs::write(d.join("P.npy"), b).unwrap();
     let run = |backend: &str, out: &str| {
-        let r = Command::new(BIN)
-            .env_remove("SPHSPLINE_BACKEND")
-            .args([
+        let r = Cli::default_backend().dir(d).run(
+            &[
                 "average",
                 "--points",
                 "P.npy",
@@ -209,12 +189,10 @@ fn auto_hands_a_batch_beyond_the_gpu_binding_limit_to_the_cpu() {
                 out,
                 "--backend",
                 backend,
-            ])
-            .current_dir(d)
-            .output()
-            .unwrap();
-        let code = r.status.code().expect("exited normally");
-        (code, String::from_utf8_lossy(&r.stderr).into_owned())
+            ],
+            "",
+        );
+        (r.code, r.stderr)
     };
     let (code, err) = run("auto", "auto.npy");
     assert_eq!(code, 0, "{err}");

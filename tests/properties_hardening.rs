@@ -8,21 +8,11 @@ use proptest::prelude::*;
 use sphspline::cli::{curves, json::Doc, limits, npy};
 use sphspline::{AverageBatch, AverageParams, CurveBatch, InterpolationParams, Parametrization};
 
+mod cli_support;
+
 /// An NPY v1 `<f8` file claiming `shape`, holding `data` bytes after the header.
 fn npy_bytes(shape: &[u64], data: usize) -> Vec<u8> {
-    let dims: Vec<String> = shape.iter().map(u64::to_string).collect();
-    let shape = match dims.len() {
-        1 => format!("({},)", dims[0]),
-        _ => format!("({})", dims.join(", ")),
-    };
-    let mut h = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {shape}, }}");
-    while (10 + h.len() + 1) % 64 != 0 {
-        h.push(' ');
-    }
-    h.push('\n');
-    let mut b = b"\x93NUMPY\x01\x00".to_vec();
-    b.extend((h.len() as u16).to_le_bytes());
-    b.extend(h.as_bytes());
+    let mut b = cli_support::npy_head(shape);
     b.extend(std::iter::repeat_n(0u8, data));
     b
 }

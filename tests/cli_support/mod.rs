@@ -1,0 +1,278 @@
+//! Shared helpers of the command-line tests: the binary run with a clean
+//! environment (and the check that it never panics or aborts), and an NPY
+//! reader and writer of their own (little-endian `f8` and `i4`, C order,
+//! version 1 to 3 headers), so that the command's files are checked by code
+//! that does not share its implementation.
+//!
+//! Each test file includes this module with `mod cli_support;`.
+
+#![allow(dead_code)]
+
+use std::io::Write;
+use std::path::Path;
+use std::process::{Command, Stdio};
+
+/// The binary under test.
+pub const BIN: &str = env!("CARGO_BIN_EXE_sphspline");
+
+/// Exit code, standard output and standard error of one run.
+pub struct Run {
+    pub code: i32,
+    /// Standard output as text (invalid UTF-8 replaced).
+    pub stdout: String,
+    /// Standard output as written (NPY on standard output).
+    pub raw: Vec<u8>,
+    pub stderr: String,
+}
+
+impl Run {
+    /// Standard output parsed as JSON, panicking with both streams if it
+    /// is not JSON.
+    pub fn json(&self) -> serde_json::Value {
+        serde_json::from_str(&self.stdout).unwrap_or_else(|e| {
+            panic!(
+                "stdout is not JSON ({e}):\n{}\nstderr: {}",
+                self.stdout, self.stderr
+            )
+        })
+    }
+
+    /// The run, after checking that it exited 0.
+    pub fn ok(self) -> Self {
+        assert_eq!(
+            self.code, 0,
+            "exit code {}; stderr:\n{}",
+            self.code, self.stderr
+        );
+        self
+    }
+}
+
+/// A run of the binary being set up: without `SPHSPLINE_ADAPTER` and
+/// `SPHSPLINE_CHUNK_CURVES` from the test's own environment.
+pub struct Cli {
+    cmd: Command,
+}
+
+impl Cli {
+    /// On the CPU backend (`SPHSPLINE_BACKEND=cpu`): `f64` results whatever
+    /// the machine.
+    pub fn cpu() -> Cli {
+        Cli { cmd: command(true) }
+    }
+
+    /// With the backend the flags (or the binary's default) choose.
+    pub fn default_backend() -> Cli {
+        Cli {
+            cmd: command(false),
+        }
+    }
+
+    /// In `dir` (relative paths in the arguments are read and written there).
+    pub fn dir(mut self, dir: &Path) -> Cli {
+        self.cmd.current_dir(dir);
+        self
+    }
+
+    /// With one more environment variable.
+    pub fn env(mut self, key: &str, value: &str) -> Cli {
+        self.cmd.env(key, value);
+        self
+    }
+
+    /// Runs with `args` and `stdin`, as [`run_command`].
+    pub fn run(self, args: &[&str], stdin: &str) -> Run {
+        run_command(self.cmd, args, stdin)
+    }
+}
+
+/// The binary without `SPHSPLINE_BACKEND`, `SPHSPLINE_ADAPTER` and
+/// `SPHSPLINE_CHUNK_CURVES` from the test's own environment; with
+/// `SPHSPLINE_BACKEND=cpu` when `cpu`.
+pub fn command(cpu: bool) -> Command {
+    let mut c = Command::new(BIN);
+    c.env_remove("SPHSPLINE_BACKEND")
+        .env_remove("SPHSPLINE_ADAPTER")
+        .env_remove("SPHSPLINE_CHUNK_CURVES");
+    if cpu {
+        c.env("SPHSPLINE_BACKEND", "cpu");
+    }
+    c
+}
+
+/// Runs `c` with `args`, `stdin` fed from another thread (a run refused at
+/// the flags exits before reading, and a broken pipe is then not the
+/// test's failure). Panics if the process was killed by a signal or exited
+/// 101 or 134 (a panic or an abort): never acceptable, whatever the input.
+pub fn run_command(mut c: Command, args: &[&str], stdin: &str) -> Run {
+    let mut child = c
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn sphspline");
+    let mut input = child.stdin.take().expect("stdin");
+    let text = stdin.to_string();
+    let writer = std::thread::spawn(move || {
+        let _ = input.write_all(text.as_bytes());
+    });
+    let out = child.wait_with_output().expect("wait for sphspline");
+    writer.join().expect("stdin writer");
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    let code = out
+        .status
+        .code()
+        .unwrap_or_else(|| panic!("{args:?}: killed by a signal; stderr:\n{stderr}"));
+    assert!(
+        code != 101 && code != 134,
+        "{args:?}: exit {code} (a panic or an abort); stderr:\n{stderr}"
+    );
+    Run {
+        code,
+        stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
+        raw: out.stdout,
+        stderr,
+    }
+}
+
+/// A temporary directory, removed when dropped.
+pub fn tmp() -> tempfile::TempDir {
+    tempfile::tempdir().expect("a temporary directory")
+}
+
+/// The path as `&str` (the tests' paths are UTF-8).
+pub fn s(p: &Path) -> &str {
+    p.to_str().expect("a UTF-8 path")
+}
+
+/// The magic, version and header of a version 1.0 little-endian `f8`
+/// C-order NPY file of `shape` (any claimed shape: the data need not
+/// follow), padded so that the data start 64-byte aligned.
+pub fn npy_head(shape: &[u64]) -> Vec<u8> {
+    let dims: Vec<String> = shape.iter().map(u64::to_string).collect();
+    let shape = match dims.len() {
+        1 => format!("({},)", dims[0]),
+        _ => format!("({})", dims.join(", ")),
+    };
+    let mut h = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {shape}, }}");
+    while (10 + h.len() + 1) % 64 != 0 {
+        h.push(' ');
+    }
+    h.push('\n');
+    let mut b = b"\x93NUMPY\x01\x00".to_vec();
+    b.extend((h.len() as u16).to_le_bytes());
+    b.extend(h.as_bytes());
+    b
+}
+
+/// Writes a little-endian `f8` C-order NPY (version 1.0) file of `shape`
+/// holding `data`.
+pub fn npy_write(path: &Path, shape: &[usize], data: &[f64]) {
+    assert_eq!(
+        shape.iter().product::<usize>(),
+        data.len(),
+        "shape and data"
+    );
+    let shape: Vec<u64> = shape.iter().map(|&d| d as u64).collect();
+    // Streamed: the memory tests write inputs of hundreds of MB.
+    let file = std::fs::File::create(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut f = std::io::BufWriter::new(file);
+    f.write_all(&npy_head(&shape)).unwrap();
+    for x in data {
+        f.write_all(&x.to_le_bytes()).unwrap();
+    }
+    f.flush().unwrap();
+}
+
+/// The header text and the data bytes of an NPY file (version 1 to 3),
+/// checking the magic, C order and that the data start 16-byte aligned.
+pub fn npy_parts(bytes: &[u8], what: &str) -> (String, Vec<u8>) {
+    assert!(bytes.starts_with(b"\x93NUMPY"), "{what}: not NPY");
+    let (len, start) = match bytes[6] {
+        1 => (usize::from(u16::from_le_bytes([bytes[8], bytes[9]])), 10),
+        2 | 3 => (
+            u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize,
+            12,
+        ),
+        v => panic!("{what}: NPY version {v}"),
+    };
+    assert_eq!(
+        (start + len) % 16,
+        0,
+        "{what}: data must start 16-byte aligned"
+    );
+    let header = String::from_utf8(bytes[start..start + len].to_vec()).expect("an ASCII header");
+    assert!(
+        header.contains("'fortran_order': False"),
+        "{what}: order: {header}"
+    );
+    (header, bytes[start + len..].to_vec())
+}
+
+/// The shape in an NPY header: `(6, 3)`, `(6, 3, )` and `(6,)` all read.
+pub fn npy_shape(header: &str) -> Vec<usize> {
+    let start = header.find("'shape': (").expect("a shape") + "'shape': (".len();
+    let end = start + header[start..].find(')').expect("a closed shape");
+    header[start..end]
+        .split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(|s| s.parse().expect("a dimension"))
+        .collect()
+}
+
+/// Shape and values of NPY bytes holding `<f8` or `<i4` (the status
+/// files), the values as `f64`.
+pub fn npy_decode(bytes: &[u8], what: &str) -> (Vec<usize>, Vec<f64>) {
+    let (header, body) = npy_parts(bytes, what);
+    let shape = npy_shape(&header);
+    let data: Vec<f64> = if header.contains("'descr': '<f8'") {
+        body.chunks_exact(8)
+            .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
+            .collect()
+    } else if header.contains("'descr': '<i4'") {
+        body.chunks_exact(4)
+            .map(|c| f64::from(i32::from_le_bytes(c.try_into().unwrap())))
+            .collect()
+    } else {
+        panic!("{what}: dtype: {header}")
+    };
+    assert_eq!(
+        data.len(),
+        shape.iter().product::<usize>(),
+        "{what}: data length for {shape:?}"
+    );
+    (shape, data)
+}
+
+/// Shape and values of an NPY file (`<f8`, or `<i4` as `f64`).
+pub fn npy_read(path: &Path) -> (Vec<usize>, Vec<f64>) {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    npy_decode(&bytes, &path.display().to_string())
+}
+
+/// The codes of a `--keep-going` status file, checking that it is `<i4`
+/// of shape `[m]`.
+pub fn status_codes(path: &Path) -> Vec<i32> {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let (header, body) = npy_parts(&bytes, &path.display().to_string());
+    assert!(header.contains("'descr': '<i4'"), "{header}");
+    let codes: Vec<i32> = body
+        .chunks_exact(4)
+        .map(|c| i32::from_le_bytes(c.try_into().unwrap()))
+        .collect();
+    assert_eq!(npy_shape(&header), [codes.len()], "{header}");
+    codes
+}
+
+/// The names of the files in `dir`, sorted (to check that no temporary
+/// file is left behind).
+pub fn files(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    v.sort();
+    v
+}
