@@ -78,9 +78,16 @@ fn spline(keys: &[DQuat], times: &[f64], degree: usize) -> RotationSpline {
 fn keyframes_are_hit_to_the_interpolation_tolerance() {
     let mut g = Gen::new(80);
     let mut worst: f64 = 0.0;
-    // Degree 5 is left out: on some of these gentle keys (9 keys, steps
-    // up to 0.5 rad) every solver fails at degree 5 (reported, not yet
-    // understood), while degrees 1 to 4 converge in a few iterations.
+    // Degree 5 is left out: on one of these gentle key sets (9 keys, steps
+    // up to 0.5 rad, all within 0.61 rad of each other on S^3) every
+    // solver fails at degree 5, and rightly: the keys zigzag (a new random
+    // axis at every key), and even the flat degree-5 interpolant through
+    // them (the collocation solve in R^4, condition number 45) has control
+    // points of norm up to 2.1, up to 66 degrees from their keys and 121
+    // degrees from each other; on S^3 the control points must spread
+    // further still, and the solver reports them leaving every open
+    // hemisphere (no spline with defined averages). Degrees 1 to 4 converge
+    // in a few iterations on all of them.
     for degree in 1..=4 {
         for _ in 0..8 {
             let count = g.int(2, 12);
