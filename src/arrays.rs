@@ -18,14 +18,17 @@ use rayon::prelude::*;
 /// The largest index any array of a batch may reach (kernels index with `u32`).
 const MAX_INDEX: usize = u32::MAX as usize - 1;
 
-/// The samples wanted of each curve of [`CurveBatch::from_arrays`].
+/// The samples wanted of each curve of [`CurveBatch::from_arrays`] (or of
+/// one curve, [`CurveRequest`](crate::CurveRequest)).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Samples<'a> {
     /// This many evenly spaced samples per curve, both ends of its domain
     /// included.
     Even(usize),
-    /// Explicit parameters: `m * k` numbers, row `i` the `k` parameters of
-    /// curve `i` (each inside that curve's domain).
+    /// Explicit parameters: for [`CurveBatch::from_arrays`], `m * k`
+    /// numbers, row `i` the `k` parameters of curve `i` (each inside that
+    /// curve's domain); for one curve of a list
+    /// ([`CurveRequest`](crate::CurveRequest)), its own parameters.
     At(&'a [f64]),
 }
 

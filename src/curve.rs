@@ -261,10 +261,10 @@ impl SphereBSpline {
                 )));
             }
         }
-        Ok(self
-            .eval_sweep(&[t], Some(warm), params)
-            .map_err(|(_, e)| e.at(Location::Param { t }))?
-            .remove(0))
+        match self.eval_sweep(&[t], Some(warm), params) {
+            (mut out, None) => Ok(out.remove(0)),
+            (_, Some((_, e))) => Err(e.at(Location::Param { t })),
+        }
     }
 
     /// `s(t)` at every `t` of `ts`, each average warm-started from the
@@ -274,26 +274,54 @@ impl SphereBSpline {
         for &t in ts {
             self.knots.span(t)?;
         }
-        let out = self
-            .eval_sweep(ts, None, params)
-            .map_err(|(i, e)| {
-                e.at(Location::Sample {
-                    index: i,
-                    t: Some(ts[i]),
-                })
-            })?;
-        Ok(out.into_iter().map(|a| a.point).collect())
+        match self.eval_sweep(ts, None, params) {
+            (out, None) => Ok(out.into_iter().map(|a| a.point).collect()),
+            (_, Some((i, e))) => Err(e.at(Location::Sample {
+                index: i,
+                t: Some(ts[i]),
+            })),
+        }
+    }
+
+    /// `s(t)` at every `t` of `ts` as [`SphereBSpline::eval_many`] computes
+    /// them, up to the first sample that fails: the points before it, and
+    /// its error located at the sample ([`Location::Sample`]). A parameter
+    /// outside the domain fails at its index, after the samples before it.
+    /// For a caller that reports each curve's samples up to its first
+    /// failure (the per-curve path of [`crate::Engine::evaluate_splines`]).
+    pub(crate) fn eval_prefix(
+        &self,
+        ts: &[f64],
+        params: &AverageParams,
+    ) -> (Vec<Vec<f64>>, Option<Error>) {
+        if let Err(e) = params.check() {
+            return (Vec::new(), Some(e));
+        }
+        let at = |i: usize, e: Error| {
+            e.at(Location::Sample {
+                index: i,
+                t: Some(ts[i]),
+            })
+        };
+        let (valid, bad) = match ts.iter().position(|&t| self.knots.span(t).is_err()) {
+            Some(b) => (b, self.knots.span(ts[b]).err().map(|e| at(b, e))),
+            None => (ts.len(), None),
+        };
+        let (out, failed) = self.eval_sweep(&ts[..valid], None, params);
+        let points = out.into_iter().map(|a| a.point).collect();
+        (points, failed.map(|(i, e)| at(i, e)).or(bad))
     }
 
     /// The averages at every `t` of `ts` (checked to lie in the domain), the
     /// first from `first_warm` or the mean, each later one warm-started from
-    /// its predecessor. An error comes with the index of its sample.
+    /// its predecessor, up to the first that fails: those before it, and its
+    /// error with the index of its sample.
     fn eval_sweep(
         &self,
         ts: &[f64],
         first_warm: Option<Option<&[f64]>>,
         params: &AverageParams,
-    ) -> std::result::Result<Vec<Average>, (usize, Error)> {
+    ) -> (Vec<Average>, Option<(usize, Error)>) {
         let mut scratch = SampleScratch::default();
         dispatch_dim!(self.dim, |d| {
             let kernel = SampleKernel::new(d, params);
@@ -330,11 +358,13 @@ impl SphereBSpline {
                         warm,
                         false,
                     )
-                    .and_then(|s| s.into_average())
-                    .map_err(|e| (i, e))?;
-                out.push(s);
+                    .and_then(|s| s.into_average());
+                match s {
+                    Ok(s) => out.push(s),
+                    Err(e) => return (out, Some((i, e))),
+                }
             }
-            Ok(out)
+            (out, None)
         })
     }
 

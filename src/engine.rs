@@ -466,22 +466,35 @@ fn curve_failure(batch: &CurveBatch, i: usize, out: &BatchOutput, k: usize) -> E
             .filter(|p| p.curve == c)
             .count()
     };
-    let e = match out.status[k] {
-        Status::NotConverged => Error::NoConvergence {
-            iterations: out.iterations[k] as usize,
-            residual: curve_residual(batch, c as usize, t, &out.points[k]),
-        },
-        // The blended control points of the span hold the origin in their
-        // hull: the CPU's own check gives the margin.
-        _ => Error::IllPosed {
-            margin: span_margin(batch, c as usize, t),
-        },
-    };
-    e.at(Location::Sample {
+    sample_error(batch, c as usize, t, out, k)
+        .at(Location::Sample {
         index: within,
         t: Some(t),
     })
     .at(Location::Curve { index: c as usize })
+}
+
+/// Why the sample of curve `c` at `t` (at `out[k]`, not converged) failed,
+/// unlocated: [`Error::NoConvergence`] with its residual, or
+/// [`Error::IllPosed`] with the margin of the control points blended there.
+pub(crate) fn sample_error(
+    batch: &CurveBatch,
+    c: usize,
+    t: f64,
+    out: &BatchOutput,
+    k: usize,
+) -> Error {
+    match out.status[k] {
+        Status::NotConverged => Error::NoConvergence {
+            iterations: out.iterations[k] as usize,
+            residual: curve_residual(batch, c, t, &out.points[k]),
+        },
+        // The blended control points of the span hold the origin in their
+        // hull: the CPU's own check gives the margin.
+        _ => Error::IllPosed {
+            margin: span_margin(batch, c, t),
+        },
+    }
 }
 
 /// The basis weights of curve `c` at `t` and the first control point they

@@ -42,6 +42,7 @@ pub(crate) mod dim;
 mod fit;
 mod location;
 mod many;
+mod route;
 mod settings;
 pub mod sphere;
 
@@ -93,6 +94,7 @@ pub use interpolate::{
 pub use location::Location;
 pub use many::{interpolate_many, ParamSpec};
 pub use rotation::{align_signs, point_to_quat, quat_to_point, Frame, RotationSpline};
+pub use route::{CurveRequest, CurveSample, SampledCurve, SplineOutput, SplineRun};
 pub use settings::{
     Backend, Precision, Settings, UsedBackend, ADAPTER_ENV, AUTO_GPU_MIN_WORK, BACKEND_ENV,
 };

@@ -1,12 +1,12 @@
 //! The engine as the command line sees it: `--backend`, `--algorithm`,
 //! `--tolerance` and `--max-iterations` mapped onto one
 //! [`sphspline::Settings`], and the [`sphspline::Engine`] built from it. Every
-//! numerical decision (the `auto` threshold, the `f32` tolerance, routing)
-//! is the library's.
+//! numerical decision (the `auto` threshold, the `f32` tolerance, routing
+//! curves between the batch and the per-curve CPU path) is the library's.
 
 use sphspline::{
-    Algorithm, AverageBatch, Backend, BatchOutput, CurveBatch, Engine, Precision, Result, Settings,
-    UsedBackend, ValidationReport, BACKEND_ENV,
+    Algorithm, AverageBatch, Backend, BatchOutput, CurveBatch, CurveRequest, CurveSample, Engine,
+    Precision, Result, Settings, SplineRun, UsedBackend, ValidationReport, BACKEND_ENV,
 };
 
 use super::args::{AlgorithmArg, BackendArg, PrecisionArg};
@@ -68,13 +68,16 @@ impl EngineKnobs {
     }
 }
 
-/// A ready engine, and the engine the command's work goes to.
+/// A ready engine, the engine the command's work is meant for (what was
+/// asked), and what ran it (what is reported). The library routes each
+/// list of curves from what was asked ([`Engine::evaluate_splines`]); a
+/// hand-over to the CPU changes only what is reported.
 pub struct Runner {
     engine: Engine,
-    used: std::cell::Cell<UsedBackend>,
-    /// Some batch ran on the CPU although `used` is the GPU (the library
-    /// handed it over), so the run reports `"cpu"`; routing still follows
-    /// `used`.
+    /// The engine the run's work goes to, decided once for all of it.
+    asked: UsedBackend,
+    /// Some batch ran on the CPU although `asked` is the GPU (the library
+    /// handed it over), so the run reports `"cpu"`.
     ran_cpu: std::cell::Cell<bool>,
     /// `--backend auto` (after the environment override): the library
     /// computes a batch beyond the GPU's limits on the CPU instead of
@@ -108,11 +111,11 @@ impl Runner {
     pub fn new(choice: BackendArg, knobs: &EngineKnobs, work: usize) -> CliResult<Runner> {
         let engine = Engine::new(knobs.settings(backend(choice)).for_work(work))
             .map_err(|e| CliError::from_lib("", &e))?;
-        let used = engine.backend_for(work);
+        let asked = engine.backend_for(work);
         Ok(Runner {
             auto: engine.settings().backend == Backend::Auto,
             engine,
-            used: std::cell::Cell::new(used),
+            asked,
             ran_cpu: std::cell::Cell::new(false),
         })
     }
@@ -133,13 +136,14 @@ impl Runner {
         if self.ran_cpu.get() {
             UsedBackend::Cpu.name()
         } else {
-            self.used.get().name()
+            self.asked.name()
         }
     }
 
-    /// Whether the GPU runs the batches.
+    /// Whether the run's work is meant for the GPU (what was asked; a batch
+    /// the library hands to the CPU does not change it).
     pub fn is_gpu(&self) -> bool {
-        self.used.get() == UsedBackend::Gpu
+        self.asked == UsedBackend::Gpu
     }
 
     /// What runs the batches, in one line.
@@ -189,6 +193,29 @@ impl Runner {
             });
         if let Ok(used) = &r {
             self.note_handoff(*used);
+        }
+        r
+    }
+
+    /// Evaluates a list of curves in curve order, routed by the library
+    /// ([`Engine::evaluate_splines_streaming`]).
+    pub fn evaluate_splines_streaming(
+        &self,
+        curves: &[CurveRequest],
+        sink: &mut dyn FnMut(&CurveSample) -> Result<()>,
+    ) -> Result<SplineRun> {
+        let mut noted = false;
+        let r = self.engine.evaluate_splines_streaming(curves, &mut |s| {
+            // Before the sink: a writer names the backend at its first
+            // sample.
+            if !noted {
+                self.note_handoff(s.backend);
+                noted = true;
+            }
+            sink(s)
+        });
+        if let Ok(run) = &r {
+            self.note_handoff(run.backend);
         }
         r
     }

@@ -219,9 +219,9 @@ fn finish_curves(
         .map(|p| curves::plot_jobs(&chunks.first, more, p, title))
         .transpose()?;
     let failed = if s.keep_going {
-        curves::write_keep_going(chunks, &runner, &s.average, target, s.latlon, s.derivs)?
+        curves::write_keep_going(chunks, &runner, target, s.latlon, s.derivs)?
     } else {
-        curves::write_jobs(chunks, &runner, &s.average, target, s.latlon, s.derivs)?;
+        curves::write_jobs(chunks, &runner, target, s.latlon, s.derivs)?;
         0
     };
     if let Some(why) = runner.cpu_handoff_reason() {

@@ -2,18 +2,19 @@
 //! and checking them (in parallel), sampling them on the engine, and writing
 //! the samples (JSON, CSV or NPY, the last streamed).
 //!
-//! Curves on `S^2` and `S^3` go through one [`CurveBatch`] on the engine
-//! (the GPU when there is one); curves of other dimensions (and, on the
-//! GPU, of a degree above its limit) are sampled on the CPU with
-//! [`SphereBSpline::eval_many`].
+//! The library routes the curves ([`sphspline::Engine::evaluate_splines`]):
+//! those on `S^2` and `S^3` go through one batch on the engine (the GPU
+//! when there is one), the others (other dimensions and, on the GPU, a
+//! degree above its limit) through the per-curve CPU path; this module
+//! only words the failures and writes.
 
 use rayon::prelude::*;
 use serde_json::Value;
 
 use sphspline::{
-    interpolate, interpolate_at, interpolate_many, AverageParams, BatchOutput, CurveBatch,
-    CurveDerivatives, Engine, Error, InterpolationParams, Location, ParamSpec, Parametrization,
-    SphereBSpline, Status,
+    interpolate, interpolate_at, interpolate_many, AverageParams, CurveBatch, CurveDerivatives,
+    CurveRequest, Error, InterpolationParams, Location, ParamSpec, Parametrization,
+    Samples as LibSamples, SphereBSpline, UsedBackend,
 };
 
 use super::backend::Runner;
@@ -26,9 +27,6 @@ use super::plot::{Figure, Panel, PlotCurve, DEFAULT_PLOT_SAMPLES};
 
 /// Samples when neither the input nor `--samples` says.
 pub const DEFAULT_SAMPLES: usize = 64;
-
-/// Samples per piece when the CPU streams a batch.
-const CPU_PIECE: usize = 1 << 16;
 
 /// Curves drawn at most by `--plot`.
 const MAX_PLOTTED: usize = 24;
@@ -643,10 +641,6 @@ type Chunk = (usize, Vec<Job>, Vec<Failed>);
 /// What [`CurveChunks::for_each`] calls on every chunk.
 type ChunkFn<'a> = dyn FnMut(usize, &[Job], &[Failed]) -> CliResult + 'a;
 
-/// Where [`run_batch_each`] hands each sample: curve, parameter, and the
-/// point or why it failed.
-type SampleFn<'a> = dyn FnMut(usize, f64, Result<&[f64], CliError>) + 'a;
-
 /// What a chunk of an NPY input becomes.
 #[derive(Clone, Copy)]
 enum ChunkKind {
@@ -1070,14 +1064,22 @@ pub fn check_total_samples(jobs: &[Job]) -> CliResult<usize> {
     limits::total_samples(jobs.iter().map(|j| j.samples.len()))
 }
 
-/// Whether `job` goes through the batch engine.
-fn batchable(job: &Job, runner: &Runner) -> bool {
-    matches!(job.curve.dim(), 3 | 4)
-        && (!runner.is_gpu() || Engine::gpu_supports_degree(job.curve.degree()))
+/// The library's list of `jobs`: each curve with the samples wanted of it.
+fn requests(jobs: &[Job]) -> Vec<CurveRequest<'_>> {
+    jobs.iter()
+        .map(|j| CurveRequest {
+            curve: &j.curve,
+            samples: match &j.samples {
+                Samples::Even(n) => LibSamples::Even(*n),
+                Samples::At(ts) => LibSamples::At(ts),
+            },
+        })
+        .collect()
 }
 
-/// The batch of `jobs` (all batchable), its samples in job order: evenly
-/// spaced samples when every job wants those, else explicit pairs.
+/// The batch of `jobs` (all on `S^2` or `S^3`), its samples in job order:
+/// evenly spaced samples when every job wants those, else explicit pairs
+/// (what `validate` compares).
 pub fn make_batch(jobs: &[&Job]) -> CliResult<CurveBatch> {
     let mut batch = CurveBatch::new();
     let all_even = jobs.iter().all(|j| matches!(j.samples, Samples::Even(_)));
@@ -1108,9 +1110,9 @@ pub fn make_batch(jobs: &[&Job]) -> CliResult<CurveBatch> {
     Ok(batch)
 }
 
-/// A failed sample (the library's located error from
-/// [`BatchOutput::check`]) as the command line reports it, batch curve `c`
-/// numbered `number(c)`.
+/// A failed sample of the batch (the library's error, located at its curve
+/// and sample) as the command line reports it, curve `c` numbered
+/// `number(c)`.
 fn sample_failure(e: &Error, number: &dyn Fn(usize) -> usize) -> CliError {
     let (curve, sample, t) = match e.locations()[..] {
         [Location::Curve { index: c }, Location::Sample {
@@ -1131,130 +1133,98 @@ fn sample_failure(e: &Error, number: &dyn Fn(usize) -> usize) -> CliError {
     }
 }
 
-/// The backend reported for `jobs`: the runner's, or `"cpu"` when no
-/// curve goes through the batch.
-fn backend_name(jobs: &[Job], runner: &Runner) -> &'static str {
-    if jobs.iter().any(|j| batchable(j, runner)) {
-        runner.name()
-    } else {
-        "cpu"
+/// A failed sample as the command line reports it, curve `c` numbered
+/// `number(c)`: one of the batch as [`sample_failure`] words it, one of the
+/// per-curve CPU path (`batched` false) as the library does.
+fn failure_of(e: &Error, batched: bool, number: &dyn Fn(usize) -> usize) -> CliError {
+    if batched {
+        return sample_failure(e, number);
+    }
+    let c = match e.locations().first() {
+        Some(Location::Curve { index }) => *index,
+        _ => 0,
+    };
+    CliError::from_lib(
+        "",
+        &unlocate(e.clone()).at(Location::Curve { index: number(c) }),
+    )
+}
+
+/// Samples the progress bar is told of at once (each report takes a lock).
+const BAR_STEP: u64 = 4096;
+
+/// Counts samples for the progress bar, [`BAR_STEP`] at a time.
+struct Ticks<'a> {
+    bar: &'a indicatif::ProgressBar,
+    pending: u64,
+}
+
+impl Ticks<'_> {
+    fn tick(&mut self) {
+        self.pending += 1;
+        if self.pending == BAR_STEP {
+            self.bar.inc(BAR_STEP);
+            self.pending = 0;
+        }
     }
 }
 
-/// Samples every job, calling `sink(job, t, point)` in job order, sample
-/// order (`job` indexes `jobs`; errors number the curves from `base`).
-/// Returns the name of the backend that ran the batch (`"cpu"` when no
-/// curve went through it).
+impl Drop for Ticks<'_> {
+    fn drop(&mut self) {
+        self.bar.inc(self.pending);
+    }
+}
+
+/// Where [`evaluate_stream`] hands each sample: its job, parameter, point,
+/// and the engine that runs the batch.
+type SampleSink<'a> = dyn FnMut(usize, f64, &[f64], UsedBackend) -> CliResult + 'a;
+
+/// Samples every job, calling `sink(job, t, point, backend)` in job order,
+/// sample order (`job` indexes `jobs`; errors number the curves from
+/// `base`). The library routes the curves (the batch on the engine, the
+/// rest on the CPU); `backend` is the engine that runs the batch, known at
+/// the first sample. Returns its name (`"cpu"` when no curve went through
+/// the batch).
 pub fn evaluate_stream(
     jobs: &[Job],
     base: usize,
     runner: &Runner,
-    average: &AverageParams,
     bar: &indicatif::ProgressBar,
-    sink: &mut dyn FnMut(usize, f64, &[f64]) -> CliResult,
+    sink: &mut SampleSink,
 ) -> CliResult<&'static str> {
-    let in_batch: Vec<usize> = (0..jobs.len())
-        .filter(|&i| batchable(&jobs[i], runner))
-        .collect();
-    if in_batch.len() == jobs.len() {
-        let refs: Vec<&Job> = jobs.iter().collect();
-        run_batch(&refs, &|c| base + c, runner, bar, &mut |c, t, p| {
-            sink(c, t, p)
-        })?;
-        // After the run: `--backend auto` may have handed it to the CPU.
-        return Ok(backend_name(jobs, runner));
-    }
-    // Mixed: the batch in memory, the rest on the CPU, then everything in order.
-    let mut is_batched = vec![false; jobs.len()];
-    in_batch.iter().for_each(|&i| is_batched[i] = true);
-    let mut results: Vec<CurveSamples> = vec![Vec::new(); jobs.len()];
-    let refs: Vec<&Job> = in_batch.iter().map(|&i| &jobs[i]).collect();
-    // The batch's curve c is job in_batch[c]: its errors are numbered so.
-    run_batch(
-        &refs,
-        &|c| base + in_batch[c],
-        runner,
-        bar,
-        &mut |c, t, p| {
-            results[in_batch[c]].push((t, p.to_vec()));
-            Ok(())
-        },
-    )?;
-    let cpu: Vec<(usize, CliResult<CurveSamples>)> = (0..jobs.len())
-        .into_par_iter()
-        .filter(|&i| !is_batched[i])
-        .map(|i| {
-            let j = &jobs[i];
-            let ts = j.samples.params(&j.curve);
-            let r = j
-                .curve
-                .eval_many(&ts, average)
-                .map(|pts| ts.into_iter().zip(pts).collect())
-                .map_err(|e| CliError::from_lib("", &e.at(format!("curve {}", base + i))));
-            (i, r)
-        })
-        .collect();
-    for (i, r) in cpu {
-        results[i] = r?;
-    }
-    for (i, samples) in results.iter().enumerate() {
-        for (t, p) in samples {
-            sink(i, *t, p)?;
-        }
-    }
-    Ok(backend_name(jobs, runner))
-}
-
-/// Samples `jobs` as one batch; `number(c)` is the number its curve `c`
-/// has in messages.
-fn run_batch(
-    jobs: &[&Job],
-    number: &dyn Fn(usize) -> usize,
-    runner: &Runner,
-    bar: &indicatif::ProgressBar,
-    sink: &mut dyn FnMut(usize, f64, &[f64]) -> CliResult,
-) -> CliResult {
-    if jobs.is_empty() {
-        return Ok(());
-    }
-    let batch = make_batch(jobs)?;
-    // The sink's own error, kept apart from the library's.
+    let reqs = requests(jobs);
+    // The sink's own error (or the command's wording of a failed sample),
+    // kept apart from the library's.
     let mut failure: Option<CliError> = None;
-    let r = runner.evaluate_curves_streaming(&batch, CPU_PIECE, &mut |first, out: &BatchOutput| {
-        let failed = out.check().err();
-        for k in 0..out.len() {
-            let i = first + k;
-            let (c, t) = batch.sample(i);
-            let res = match (&failed, out.status()[k]) {
-                (Some(e), s) if s != Status::Converged => Err(sample_failure(e, number)),
-                _ => sink(c as usize, t, out.point(k)),
-            };
-            if let Err(e) = res {
-                failure = Some(e);
-                return Err(Error::InvalidParameter("stopped".into()));
-            }
+    let mut ticks = Ticks { bar, pending: 0 };
+    let r = runner.evaluate_splines_streaming(&reqs, &mut |s| {
+        let res = match s.point {
+            Ok(p) => sink(s.curve, s.t, p, s.backend),
+            Err(e) => Err(failure_of(e, s.batched, &|c| base + c)),
+        };
+        if let Err(e) = res {
+            failure = Some(e);
+            return Err(Error::InvalidParameter("stopped".into()));
         }
-        bar.inc(out.len() as u64);
+        ticks.tick();
         Ok(())
     });
+    drop(ticks);
     if let Some(e) = failure {
         return Err(e);
     }
-    r.map(|_| ()).map_err(|e| CliError::from_lib("", &e))
+    let run = r.map_err(|e| CliError::from_lib("", &e))?;
+    Ok(run.backend.name())
 }
 
 /// The samples of every job, in memory.
-pub fn evaluate_all(
-    jobs: &[Job],
-    runner: &Runner,
-    average: &AverageParams,
-) -> CliResult<(&'static str, Vec<CurveSamples>)> {
+pub fn evaluate_all(jobs: &[Job], runner: &Runner) -> CliResult<(&'static str, Vec<CurveSamples>)> {
     let mut results: Vec<CurveSamples> = jobs
         .iter()
         .map(|j| Vec::with_capacity(j.samples.len()))
         .collect();
     let bar = output::progress(total_samples(jobs), runner.name());
-    let backend = evaluate_stream(jobs, 0, runner, average, &bar, &mut |c, t, p| {
+    let backend = evaluate_stream(jobs, 0, runner, &bar, &mut |c, t, p, _| {
         results[c].push((t, p.to_vec()));
         Ok(())
     })?;
@@ -1341,7 +1311,6 @@ fn check_output_options(chunks: &CurveChunks, latlon: bool, derivs: Derivs) -> C
 pub fn write_jobs(
     chunks: &mut CurveChunks,
     runner: &Runner,
-    average: &AverageParams,
     target: &Target,
     latlon: bool,
     derivs: Derivs,
@@ -1352,13 +1321,13 @@ pub fn write_jobs(
     let r = match target.format {
         Format::Json if chunks.is_whole() && total <= STREAM_MIN => {
             let jobs = &chunks.first;
-            let (backend, samples) = evaluate_all(jobs, runner, average)?;
+            let (backend, samples) = evaluate_all(jobs, runner)?;
             let d = derivatives_of(jobs, &samples, derivs)?;
             target.write_text(
                 &to_json(jobs, backend, &samples, latlon, d.as_deref(), derivs).to_text(),
             )
         }
-        Format::Json => stream_json(chunks, runner, average, target, latlon, derivs, &bar),
+        Format::Json => stream_json(chunks, runner, target, latlon, derivs, &bar),
         Format::Csv => {
             let dim = common_dim(&chunks.first, "CSV")?;
             let mut out = target.open()?;
@@ -1366,7 +1335,7 @@ pub fn write_jobs(
             let werr = |e: std::io::Error| CliError::write(&name, &e);
             writeln!(out.writer(), "{}", csv_header(dim, latlon, derivs)).map_err(werr)?;
             chunks.for_each(&mut |base, jobs, _| {
-                evaluate_stream(jobs, base, runner, average, &bar, &mut |c, t, p| {
+                evaluate_stream(jobs, base, runner, &bar, &mut |c, t, p, _| {
                     let w = out.writer();
                     write!(w, "{},{}", base + c, super::json::fmt_f64(t)).map_err(werr)?;
                     let ll;
@@ -1394,7 +1363,7 @@ pub fn write_jobs(
         Format::Npy => {
             let dim = common_dim(&chunks.first, "NPY")?;
             let path = target.path.as_ref().expect("NPY output has a path");
-            write_npy(chunks, runner, average, path, dim, latlon, derivs, &bar)
+            write_npy(chunks, runner, path, dim, latlon, derivs, &bar)
         }
     };
     bar.finish_and_clear();
@@ -1404,11 +1373,9 @@ pub fn write_jobs(
 /// Streams the samples to `path` (`[total, d+1]`, or `[total, 2]` with
 /// `latlon`) and their parameters and curve indices to the companion file
 /// (`[total, 2]`).
-#[allow(clippy::too_many_arguments)]
 fn write_npy(
     chunks: &mut CurveChunks,
     runner: &Runner,
-    average: &AverageParams,
     path: &std::path::Path,
     dim: usize,
     latlon: bool,
@@ -1428,7 +1395,7 @@ fn write_npy(
         let mut sw = npy::writer(params_file.writer(), &[total, 2])
             .map_err(|e| CliError::write(&sname, &e))?;
         chunks.for_each(&mut |base, jobs, _| {
-            evaluate_stream(jobs, base, runner, average, bar, &mut |c, t, p| {
+            evaluate_stream(jobs, base, runner, bar, &mut |c, t, p, _| {
                 let r = if latlon {
                     pw.extend(xyz_to_latlon(p))
                 } else {
@@ -1453,128 +1420,41 @@ fn write_npy(
 
 // ---- `--keep-going` (issue 11): every curve its own result. ----
 
-/// A failed sample as [`sample_failure`] words it, from its status.
-fn status_failure(
-    curve: usize,
-    sample: usize,
-    t: f64,
-    status: Status,
-    iterations: u32,
-) -> CliError {
-    let e = match status {
-        Status::NotConverged => Error::NoConvergence {
-            iterations: iterations as usize,
-            residual: 0.0,
-        },
-        _ => Error::IllPosed { margin: 0.0 },
-    };
-    let e = e
-        .at(Location::Sample {
-            index: sample,
-            t: Some(t),
-        })
-        .at(Location::Curve { index: 0 });
-    sample_failure(&e, &|_| curve)
-}
-
-/// Samples `jobs` as one batch, handing every sample to `sink` as its point
-/// or, for a sample that failed, the error the command reports for it.
-fn run_batch_each(
-    jobs: &[&Job],
-    number: &dyn Fn(usize) -> usize,
-    runner: &Runner,
-    bar: &indicatif::ProgressBar,
-    sink: &mut SampleFn,
-) -> CliResult {
-    if jobs.is_empty() {
-        return Ok(());
-    }
-    let batch = make_batch(jobs)?;
-    // Samples arrive in curve order: the count so far is a sample's index
-    // within its curve.
-    let mut seen = vec![0usize; jobs.len()];
-    runner
-        .evaluate_curves_streaming(&batch, CPU_PIECE, &mut |first, out: &BatchOutput| {
-            for k in 0..out.len() {
-                let (c, t) = batch.sample(first + k);
-                let c = c as usize;
-                let within = seen[c];
-                seen[c] += 1;
-                match out.status()[k] {
-                    Status::Converged => sink(c, t, Ok(out.point(k))),
-                    s => sink(
-                        c,
-                        t,
-                        Err(status_failure(number(c), within, t, s, out.iterations()[k])),
-                    ),
-                }
-            }
-            bar.inc(out.len() as u64);
-            Ok(())
-        })
-        .map(|_| ())
-        .map_err(|e| CliError::from_lib("", &e))
-}
-
 /// The samples of every job, each curve its own result (`--keep-going`): a
 /// failed sample fails its curve, and the others go on. `number(c)` is job
 /// `c`'s index in the input. Returns the backend's name too.
 fn evaluate_each(
     jobs: &[Job],
-    number: &(dyn Fn(usize) -> usize + Sync),
+    number: &dyn Fn(usize) -> usize,
     runner: &Runner,
-    average: &AverageParams,
     bar: &indicatif::ProgressBar,
 ) -> CliResult<(&'static str, Vec<CliResult<CurveSamples>>)> {
     let mut results: Vec<CliResult<CurveSamples>> = jobs
         .iter()
         .map(|j| Ok(Vec::with_capacity(j.samples.len())))
         .collect();
-    let in_batch: Vec<usize> = (0..jobs.len())
-        .filter(|&i| batchable(&jobs[i], runner))
-        .collect();
-    let refs: Vec<&Job> = in_batch.iter().map(|&i| &jobs[i]).collect();
-    run_batch_each(
-        &refs,
-        &|c| number(in_batch[c]),
-        runner,
-        bar,
-        &mut |c, t, p| {
-            let slot = &mut results[in_batch[c]];
-            match p {
+    let reqs = requests(jobs);
+    let mut ticks = Ticks { bar, pending: 0 };
+    let run = runner
+        .evaluate_splines_streaming(&reqs, &mut |s| {
+            let slot = &mut results[s.curve];
+            match s.point {
                 Ok(p) => {
                     if let Ok(rows) = slot {
-                        rows.push((t, p.to_vec()));
+                        rows.push((s.t, p.to_vec()));
                     }
                 }
                 Err(e) => {
                     if slot.is_ok() {
-                        *slot = Err(e);
+                        *slot = Err(failure_of(e, s.batched, number));
                     }
                 }
             }
-        },
-    )?;
-    let mut is_batched = vec![false; jobs.len()];
-    in_batch.iter().for_each(|&i| is_batched[i] = true);
-    let cpu: Vec<(usize, CliResult<CurveSamples>)> = (0..jobs.len())
-        .into_par_iter()
-        .filter(|&i| !is_batched[i])
-        .map(|i| {
-            let j = &jobs[i];
-            let ts = j.samples.params(&j.curve);
-            let r = j
-                .curve
-                .eval_many(&ts, average)
-                .map(|pts| ts.into_iter().zip(pts).collect())
-                .map_err(|e| CliError::from_lib("", &e.at(format!("curve {}", number(i)))));
-            (i, r)
+            ticks.tick();
+            Ok(())
         })
-        .collect();
-    for (i, r) in cpu {
-        results[i] = r;
-    }
-    Ok((backend_name(jobs, runner), results))
+        .map_err(|e| CliError::from_lib("", &e))?;
+    Ok((run.backend.name(), results))
 }
 
 /// One curve of a `--keep-going` chunk, in input order.
@@ -1590,13 +1470,11 @@ enum Item<'a> {
 
 /// The curves of a chunk (`jobs` and `failed`, from curve `base`) in input
 /// order, sampled.
-#[allow(clippy::too_many_arguments)]
 fn sample_chunk<'a>(
     base: usize,
     jobs: &'a [Job],
     failed: &'a [Failed],
     runner: &Runner,
-    average: &AverageParams,
     derivs: Derivs,
     bar: &indicatif::ProgressBar,
 ) -> CliResult<(&'static str, Vec<(usize, Item<'a>)>)> {
@@ -1610,7 +1488,7 @@ fn sample_chunk<'a>(
         }
         i += 1;
     }
-    let (backend, results) = evaluate_each(jobs, &|c| numbers[c], runner, average, bar)?;
+    let (backend, results) = evaluate_each(jobs, &|c| numbers[c], runner, bar)?;
     let mut items: Vec<(usize, Item)> = Vec::with_capacity(jobs.len() + failed.len());
     items.extend(failed.iter().map(|f| (f.index, Item::Failed(f))));
     for (c, (j, r)) in jobs.iter().zip(results).enumerate() {
@@ -1657,7 +1535,6 @@ fn failed_out(j: Option<&Job>, e: &CliError, latlon: bool) -> Out {
 pub fn write_keep_going(
     chunks: &mut CurveChunks,
     runner: &Runner,
-    average: &AverageParams,
     target: &Target,
     latlon: bool,
     derivs: Derivs,
@@ -1682,8 +1559,7 @@ pub fn write_keep_going(
             let werr = |e: std::io::Error| CliError::write(&name, &e);
             let mut started = false;
             chunks.for_each(&mut |base, jobs, failed| {
-                let (backend, items) =
-                    sample_chunk(base, jobs, failed, runner, average, derivs, &bar)?;
+                let (backend, items) = sample_chunk(base, jobs, failed, runner, derivs, &bar)?;
                 if !started {
                     json_header(backend, out.writer()).map_err(werr)?;
                     started = true;
@@ -1716,7 +1592,7 @@ pub fn write_keep_going(
             let werr = |e: std::io::Error| CliError::write(&name, &e);
             writeln!(out.writer(), "{}", csv_header(dim, latlon, derivs)).map_err(werr)?;
             chunks.for_each(&mut |base, jobs, failed| {
-                let (_, items) = sample_chunk(base, jobs, failed, runner, average, derivs, &bar)?;
+                let (_, items) = sample_chunk(base, jobs, failed, runner, derivs, &bar)?;
                 for (i, item) in &items {
                     note(item);
                     let Item::Done(_, Ok((rows, ds))) = item else {
@@ -1767,8 +1643,7 @@ pub fn write_keep_going(
                 let mut sw = npy::writer(params_file.writer(), &[total, 2])
                     .map_err(|e| CliError::write(&sname, &e))?;
                 chunks.for_each(&mut |base, jobs, failed| {
-                    let (_, items) =
-                        sample_chunk(base, jobs, failed, runner, average, derivs, &bar)?;
+                    let (_, items) = sample_chunk(base, jobs, failed, runner, derivs, &bar)?;
                     for (i, item) in &items {
                         note(item);
                         let pe = |e: std::io::Error| CliError::write(&pname, &e);
@@ -2143,7 +2018,6 @@ fn json_header(backend: &str, w: &mut dyn std::io::Write) -> std::io::Result<()>
 fn stream_json(
     chunks: &mut CurveChunks,
     runner: &Runner,
-    average: &AverageParams,
     target: &Target,
     latlon: bool,
     derivs: Derivs,
@@ -2158,9 +2032,9 @@ fn stream_json(
     let mut s = JsonStream::new(chunks.count(), latlon, derivs);
     let mut backend = "cpu";
     chunks.for_each(&mut |base, jobs, _| {
-        backend = evaluate_stream(jobs, base, runner, average, bar, &mut |c, t, p| {
+        backend = evaluate_stream(jobs, base, runner, bar, &mut |c, t, p, used| {
             if !started {
-                json_header(backend_name(jobs, runner), out.writer()).map_err(werr)?;
+                json_header(used.name(), out.writer()).map_err(werr)?;
                 started = true;
             }
             let d = if derivs.any() {
@@ -2297,8 +2171,7 @@ mod tests {
             } else {
                 parse_eval(&doc, &settings()).unwrap()
             };
-            let avg = AverageParams::default();
-            let (backend, samples) = evaluate_all(&jobs, &runner, &avg).unwrap();
+            let (backend, samples) = evaluate_all(&jobs, &runner).unwrap();
             let derivs = Derivs {
                 velocity: true,
                 acceleration: false,
@@ -2314,7 +2187,7 @@ mod tests {
                 let bar = indicatif::ProgressBar::hidden();
                 for (ci, chunk) in jobs.chunks(size).enumerate() {
                     let base = ci * size;
-                    evaluate_stream(chunk, base, &runner, &avg, &bar, &mut |c, t, p| {
+                    evaluate_stream(chunk, base, &runner, &bar, &mut |c, t, p, _| {
                         let d = sample_derivatives(chunk, base, c, t).ok();
                         s.sample(chunk, base, c, t, p, d, &mut out).unwrap();
                         Ok(())
