@@ -92,7 +92,7 @@ pub use interpolate::{
     DEFAULT_INTERPOLATION_TOLERANCE,
 };
 pub use location::Location;
-pub use many::{interpolate_many, ParamSpec};
+pub use many::{interpolate_each, interpolate_many, InterpolationSpec, ParamSpec};
 pub use rotation::{align_signs, point_to_quat, quat_to_point, Frame, RotationSpline};
 pub use route::{CurveRequest, CurveSample, SampledCurve, SplineOutput, SplineRun};
 pub use settings::{

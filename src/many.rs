@@ -1,4 +1,6 @@
-//! Many interpolations from one flat array, in parallel.
+//! Many interpolations in parallel: from one flat array
+//! ([`interpolate_many`]), or curve by curve with their own options
+//! ([`interpolate_each`]).
 
 use rayon::prelude::*;
 
@@ -97,6 +99,69 @@ pub fn interpolate_many(
                 ParamSpec::Times(ts) => {
                     interpolate_at(&rows, &ts[i * per_curve..(i + 1) * per_curve], &opts)
                 }
+            }
+            .map_err(|e| e.at(Location::Curve { index: i }))
+        })
+        .collect()
+}
+
+/// One curve for [`interpolate_each`]: the points it passes through, their
+/// parameters (keyframe times as for [`interpolate_at`], or `None` for
+/// `params.parametrization`), and its own options (degree, parametrization,
+/// closed, tolerances).
+#[derive(Debug, Clone, PartialEq)]
+pub struct InterpolationSpec<'a, P> {
+    /// The points, each a vector of the curve's dimension (normalised by the
+    /// solver).
+    pub points: &'a [P],
+    /// Their parameters (finite, strictly increasing; for a closed curve
+    /// one more, the time the loop is back at its first point), or `None`.
+    pub times: Option<&'a [f64]>,
+    /// This curve's options.
+    pub params: InterpolationParams,
+}
+
+/// Interpolates curves that each have their own length, dimension, degree,
+/// parameter rule or times (one [`InterpolationSpec`] each), in parallel
+/// (rayon): the result of curve `i` is that of
+/// [`interpolate_at`]`(points, times, params)` (or [`interpolate`] without
+/// times), its errors located at [`Location::Curve`] `i`, so one bad curve
+/// loses nothing of the others. For `m` curves of one shape in one flat
+/// array, see [`interpolate_many`].
+///
+/// ```
+/// use sphspline::{interpolate, interpolate_at, interpolate_each, InterpolationParams,
+///     InterpolationSpec, Location, Parametrization};
+/// let h = 0.5f64.sqrt();
+/// let arc = [[1.0, 0.0, 0.0], [h, h, 0.0], [0.0, 1.0, 0.0], [0.0, h, h]];
+/// let keyframes = [[1.0, 0.0, 0.0, 0.0], [0.8, 0.6, 0.0, 0.0], [0.6, 0.6, 0.53, 0.0]];
+/// let twice = [[1.0, 0.0, 0.0], [1.0, 0.0, 0.0]];
+/// let quadratic = InterpolationParams { degree: 2, ..Default::default() };
+/// let uniform = InterpolationParams { parametrization: Parametrization::Uniform, ..Default::default() };
+/// let times = [0.0, 0.3, 2.0];
+/// let specs = [
+///     InterpolationSpec { points: &arc[..], times: None, params: uniform.clone() },
+///     InterpolationSpec { points: &twice[..], times: None, params: InterpolationParams::default() },
+/// ];
+/// let all = interpolate_each(&specs);
+/// assert_eq!(all[0], interpolate(&arc, &uniform).map_err(|e| e.at(Location::Curve { index: 0 })));
+/// // A repeated point: curve 1 fails, located there; curve 0 is kept.
+/// assert_eq!(all[1].as_ref().unwrap_err().locations()[0], &Location::Curve { index: 1 });
+/// // Curves of different dimensions, with keyframe times.
+/// let on_s3 = [InterpolationSpec { points: &keyframes[..], times: Some(&times[..]), params: quadratic.clone() }];
+/// let one = interpolate_each(&on_s3).remove(0).unwrap();
+/// assert_eq!(one, interpolate_at(&keyframes, &times, &quadratic).unwrap());
+/// ```
+pub fn interpolate_each<P: AsRef<[f64]> + Sync>(
+    specs: &[InterpolationSpec<P>],
+) -> Vec<Result<Interpolant>> {
+    specs
+        .par_iter()
+        .enumerate()
+        .map(|(i, s)| {
+            match s.times {
+                Some(ts) => interpolate_at(s.points, ts, &s.params),
+                None => interpolate(s.points, &s.params),
             }
             .map_err(|e| e.at(Location::Curve { index: i }))
         })

@@ -12,8 +12,8 @@ use rayon::prelude::*;
 use serde_json::Value;
 
 use sphspline::{
-    interpolate, interpolate_at, interpolate_many, AverageParams, CurveBatch, CurveDerivatives,
-    CurveRequest, Error, InterpolationParams, Location, ParamSpec, Parametrization,
+    interpolate_each, interpolate_many, AverageParams, CurveBatch, CurveDerivatives, CurveRequest,
+    Error, InterpolationParams, InterpolationSpec, Location, ParamSpec, Parametrization,
     Samples as LibSamples, SphereBSpline, UsedBackend,
 };
 
@@ -141,33 +141,25 @@ impl Derivs {
     }
 }
 
-/// A curve as read, before it is built.
-enum Spec {
-    Eval {
-        points: Vec<Vec<f64>>,
-        degree: Option<usize>,
-        explicit_degree: bool,
-        knots: Option<Vec<f64>>,
-        samples: Samples,
-        closed: bool,
-    },
-    Interpolate {
-        points: Vec<Vec<f64>>,
-        given: Option<Vec<Vec<f64>>>,
-        degree: usize,
-        parametrization: Parametrization,
-        times: Option<Vec<f64>>,
-        samples: Samples,
-        closed: bool,
-    },
+/// A curve of `eval` as read, before it is built.
+struct Spec {
+    points: Vec<Vec<f64>>,
+    degree: Option<usize>,
+    explicit_degree: bool,
+    knots: Option<Vec<f64>>,
+    samples: Samples,
+    closed: bool,
 }
 
-impl Spec {
-    fn samples(&self) -> &Samples {
-        match self {
-            Spec::Eval { samples, .. } | Spec::Interpolate { samples, .. } => samples,
-        }
-    }
+/// A curve of `interpolate` as read, before it is solved.
+struct InterpSpec {
+    points: Vec<Vec<f64>>,
+    given: Option<Vec<Vec<f64>>>,
+    degree: usize,
+    parametrization: Parametrization,
+    times: Option<Vec<f64>>,
+    samples: Samples,
+    closed: bool,
 }
 
 /// A curve's `"closed"` (a boolean), else `default` (`--closed`).
@@ -294,7 +286,7 @@ pub fn parse_eval_all(doc: &Doc, s: &Settings) -> CliResult<CurveChunks> {
 /// Reads `interpolate` input as [`parse_eval_all`] does.
 pub fn parse_interpolate_all(doc: &Doc, s: &Settings) -> CliResult<CurveChunks> {
     let specs = interpolate_specs(doc, s)?;
-    let (jobs, failed) = build(&doc.name, None, 0, specs, s)?;
+    let (jobs, failed) = build_interpolated(&doc.name, specs, s)?;
     Ok(CurveChunks::with_failed(jobs, failed))
 }
 
@@ -315,7 +307,7 @@ pub fn parse_interpolate(doc: &Doc, s: &Settings) -> CliResult<Vec<Job>> {
         keep_going: false,
         ..s.clone()
     };
-    Ok(build(&doc.name, None, 0, specs, &s)?.0)
+    Ok(build_interpolated(&doc.name, specs, &s)?.0)
 }
 
 fn eval_specs(doc: &Doc, s: &Settings) -> CliResult<Vec<Spec>> {
@@ -346,7 +338,7 @@ fn eval_specs(doc: &Doc, s: &Settings) -> CliResult<Vec<Spec>> {
             .map(|v| doc.numbers(v, &join(&at, "\"knots\"")))
             .transpose()?;
         let degree = degree_of(doc, m, &at)?;
-        specs.push(Spec::Eval {
+        specs.push(Spec {
             points,
             explicit_degree: degree.is_some() || s.degree.is_some(),
             degree: degree.or(s.degree),
@@ -358,7 +350,7 @@ fn eval_specs(doc: &Doc, s: &Settings) -> CliResult<Vec<Spec>> {
     Ok(specs)
 }
 
-fn interpolate_specs(doc: &Doc, s: &Settings) -> CliResult<Vec<Spec>> {
+fn interpolate_specs(doc: &Doc, s: &Settings) -> CliResult<Vec<InterpSpec>> {
     let (top, curves) = top_and_curves(doc)?;
     let mut specs = Vec::with_capacity(curves.len());
     for (i, c) in curves.iter().enumerate() {
@@ -404,7 +396,7 @@ fn interpolate_specs(doc: &Doc, s: &Settings) -> CliResult<Vec<Spec>> {
             .get("params")
             .map(|v| doc.numbers(v, &join(&at, "\"params\"")))
             .transpose()?;
-        specs.push(Spec::Interpolate {
+        specs.push(InterpSpec {
             points,
             given,
             degree: degree_of(doc, m, &at)?.or(s.degree).unwrap_or(3),
@@ -714,7 +706,7 @@ impl Chunker {
         let mut knots = knots.map(|k| k.into_iter());
         let specs = sets
             .into_iter()
-            .map(|points| Spec::Eval {
+            .map(|points| Spec {
                 points,
                 degree: s.degree,
                 explicit_degree: s.degree.is_some(),
@@ -882,11 +874,11 @@ fn located(name: &str, aux: Option<&str>, i: usize, e: Error) -> CliError {
     CliError::from_lib(file, &e.at(format!("curve {i}")))
 }
 
-/// Builds and checks every curve, in parallel; the error reported is that of
-/// the first bad curve. The curves are numbered from `first`.
+/// Builds and checks every curve of `eval`, in parallel; the error reported
+/// is that of the first bad curve. The curves are numbered from `first`.
 ///
-/// `aux` names the file of the knots (`eval`) or the parameters
-/// (`interpolate`) when they came from one, for the errors about them.
+/// `aux` names the file of the knots when they came from one, for the
+/// errors about them.
 fn build(
     name: &str,
     aux: Option<&str>,
@@ -897,12 +889,7 @@ fn build(
     let results: Vec<(usize, CliResult<Job>)> = specs
         .into_par_iter()
         .enumerate()
-        .map(|(i, spec)| {
-            (
-                spec.samples().len(),
-                build_one(name, aux, first + i, spec, s),
-            )
-        })
+        .map(|(i, spec)| (spec.samples.len(), build_one(name, aux, first + i, spec)))
         .collect();
     let mut jobs = Vec::with_capacity(results.len());
     let mut failed = Vec::new();
@@ -920,117 +907,135 @@ fn build(
     Ok((jobs, failed))
 }
 
-fn build_one(name: &str, aux: Option<&str>, i: usize, spec: Spec, s: &Settings) -> CliResult<Job> {
-    let job = build_curve(name, aux, i, spec, s)?;
+fn build_one(name: &str, aux: Option<&str>, i: usize, spec: Spec) -> CliResult<Job> {
+    let job = build_curve(name, aux, i, spec)?;
     check_samples(name, i, job)
 }
 
-fn build_curve(
-    name: &str,
-    aux: Option<&str>,
-    i: usize,
-    spec: Spec,
-    s: &Settings,
-) -> CliResult<Job> {
+fn build_curve(name: &str, aux: Option<&str>, i: usize, spec: Spec) -> CliResult<Job> {
     // Errors about the knots or the parameters name their own file.
     let file = |e: &Error| match (aux, e.root()) {
         (Some(a), Error::InvalidKnots(_) | Error::InvalidParams { .. }) => a,
         _ => name,
     };
     let lib = |e: Error| CliError::from_lib(file(&e), &e.at(format!("curve {i}")));
-    let job = match spec {
-        Spec::Eval {
-            points,
-            degree,
-            explicit_degree,
-            knots,
+    let Spec {
+        points,
+        degree,
+        explicit_degree,
+        knots,
+        samples,
+        closed,
+    } = spec;
+    let n = points.len();
+    if closed {
+        // A period's knots (n + 1 of them) say nothing of the degree.
+        let degree = degree.unwrap_or(3);
+        let degree = if explicit_degree {
+            degree
+        } else {
+            degree.min(n)
+        };
+        return Ok(Job {
+            curve: SphereBSpline::closed(&points, degree, knots).map_err(lib)?,
             samples,
-            closed,
-        } => {
-            let n = points.len();
-            if closed {
-                // A period's knots (n + 1 of them) say nothing of the degree.
-                let degree = degree.unwrap_or(3);
-                let degree = if explicit_degree {
-                    degree
-                } else {
-                    degree.min(n)
-                };
-                return Ok(Job {
-                    curve: SphereBSpline::closed(&points, degree, knots).map_err(lib)?,
-                    samples,
-                    interp: None,
-                    fit: None,
-                });
-            }
-            let mut implied = None;
-            let degree = match (degree, &knots) {
-                (Some(k), _) if explicit_degree => k,
-                // Knots without a degree: the degree their number implies.
-                (_, Some(kn)) if kn.len() > n => {
-                    implied = Some(kn.len());
-                    kn.len() - n - 1
-                }
-                (_, Some(kn)) => {
-                    return Err(CliError::input(format!(
-                        "{name}: curve {i}: {} knots for {n} control points: a curve of degree k needs n + k + 1 knots",
-                        kn.len()
-                    )))
-                }
-                // The default degree, lowered for short curves.
-                (d, None) => d.unwrap_or(3).min(n.saturating_sub(1)),
-            };
-            let curve = SphereBSpline::new(&points, degree, knots).map_err(|e| match implied {
-                Some(k) => CliError::from_lib(
-                    file(&e),
-                    &e.at(format!(
-                        "curve {i} (degree {degree}, implied by {k} knots for {n} control points)"
-                    )),
-                ),
-                None => lib(e),
-            })?;
-            Job {
-                curve,
-                samples,
-                interp: None,
-                fit: None,
-            }
+            interp: None,
+            fit: None,
+        });
+    }
+    let mut implied = None;
+    let degree = match (degree, &knots) {
+        (Some(k), _) if explicit_degree => k,
+        // Knots without a degree: the degree their number implies.
+        (_, Some(kn)) if kn.len() > n => {
+            implied = Some(kn.len());
+            kn.len() - n - 1
         }
-        Spec::Interpolate {
-            points,
-            given,
-            degree,
-            parametrization,
-            times,
-            samples,
-            closed,
-        } => {
-            let params = InterpolationParams {
-                degree,
-                parametrization,
-                closed,
-                ..s.interpolation.clone()
-            };
-            let r = match &times {
-                Some(ts) => interpolate_at(&points, ts, &params),
-                None => interpolate(&points, &params),
-            }
-            .map_err(lib)?;
-            Job {
-                curve: r.curve,
-                samples,
-                interp: Some(Interp {
-                    params: r.params,
-                    points: r.points,
-                    given,
-                    iterations: r.iterations,
-                    residual: r.residual,
-                }),
-                fit: None,
-            }
+        (_, Some(kn)) => {
+            return Err(CliError::input(format!(
+                "{name}: curve {i}: {} knots for {n} control points: a curve of degree k needs n + k + 1 knots",
+                kn.len()
+            )))
         }
+        // The default degree, lowered for short curves.
+        (d, None) => d.unwrap_or(3).min(n.saturating_sub(1)),
     };
-    Ok(job)
+    let curve = SphereBSpline::new(&points, degree, knots).map_err(|e| match implied {
+        Some(k) => CliError::from_lib(
+            file(&e),
+            &e.at(format!(
+                "curve {i} (degree {degree}, implied by {k} knots for {n} control points)"
+            )),
+        ),
+        None => lib(e),
+    })?;
+    Ok(Job {
+        curve,
+        samples,
+        interp: None,
+        fit: None,
+    })
+}
+
+/// Solves every interpolation of a JSON input with the library's
+/// [`interpolate_each`] (in parallel, a `Result` per curve) and checks the
+/// samples each curve asks for; the error reported is that of the first
+/// bad curve, or with `--keep-going` every bad curve is kept apart.
+fn build_interpolated(
+    name: &str,
+    specs: Vec<InterpSpec>,
+    s: &Settings,
+) -> CliResult<(Vec<Job>, Vec<Failed>)> {
+    let each: Vec<InterpolationSpec<Vec<f64>>> = specs
+        .iter()
+        .map(|sp| InterpolationSpec {
+            points: &sp.points,
+            times: sp.times.as_deref(),
+            params: InterpolationParams {
+                degree: sp.degree,
+                parametrization: sp.parametrization,
+                closed: sp.closed,
+                ..s.interpolation.clone()
+            },
+        })
+        .collect();
+    let results = interpolate_each(&each);
+    drop(each);
+    let mut jobs = Vec::with_capacity(results.len());
+    let mut failed = Vec::new();
+    for (i, (sp, r)) in specs.into_iter().zip(results).enumerate() {
+        let samples = sp.samples.len();
+        let job = r
+            .map_err(|e| located(name, None, i, unlocate(e)))
+            .and_then(|r| {
+                check_samples(
+                    name,
+                    i,
+                    Job {
+                        curve: r.curve,
+                        samples: sp.samples,
+                        interp: Some(Interp {
+                            params: r.params,
+                            points: r.points,
+                            given: sp.given,
+                            iterations: r.iterations,
+                            residual: r.residual,
+                        }),
+                        fit: None,
+                    },
+                )
+            });
+        match job {
+            Ok(j) => jobs.push(j),
+            Err(error) if s.keep_going => failed.push(Failed {
+                index: i,
+                error,
+                samples,
+            }),
+            Err(e) => return Err(e),
+        }
+    }
+    Ok((jobs, failed))
 }
 
 /// Checks explicit sample parameters against the curve's domain.
