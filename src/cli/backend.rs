@@ -1,72 +1,15 @@
-//! The engine as the command line sees it: `--backend`, `--algorithm`,
-//! `--tolerance` and `--max-iterations` mapped onto one
-//! [`sphspline::Settings`], and the [`sphspline::Engine`] built from it. Every
+//! The engine as the command line sees it: the [`sphspline::Engine`] built
+//! from the command's resolved [`sphspline::Settings`] (`config.rs` maps the
+//! flags onto them), what was asked and what ran. Every
 //! numerical decision (the `auto` threshold, the `f32` tolerance, routing
 //! curves between the batch and the per-curve CPU path) is the library's.
 
 use sphspline::{
     Algorithm, AverageBatch, Backend, BatchOutput, CurveBatch, CurveRequest, CurveSample, Engine,
-    Precision, Result, Settings, SplineRun, UsedBackend, ValidationReport, BACKEND_ENV,
+    Result, Settings, SplineRun, UsedBackend, ValidationReport, BACKEND_ENV,
 };
 
-use super::args::{AlgorithmArg, BackendArg, PrecisionArg};
 use super::error::{CliError, CliResult};
-
-/// Knobs given on the command line.
-#[derive(Debug, Clone, Default)]
-pub struct EngineKnobs {
-    /// `--algorithm`.
-    pub algorithm: Option<Algorithm>,
-    /// `--tolerance`, for per-sample averages.
-    pub tolerance: Option<f64>,
-    /// `--max-iterations`, for per-sample averages.
-    pub max_iterations: Option<u64>,
-    /// `--precision`, of the GPU's answers.
-    pub precision: Option<Precision>,
-}
-
-impl EngineKnobs {
-    /// Knobs from the flags.
-    pub fn new(
-        algorithm: Option<AlgorithmArg>,
-        tolerance: Option<f64>,
-        max_iterations: Option<u64>,
-    ) -> Self {
-        EngineKnobs {
-            algorithm: algorithm.map(|a| match a {
-                AlgorithmArg::A1 => Algorithm::A1,
-                AlgorithmArg::A2 => Algorithm::A2,
-            }),
-            tolerance,
-            max_iterations,
-            precision: None,
-        }
-    }
-
-    /// These knobs with `--precision`.
-    pub fn with_precision(mut self, precision: Option<PrecisionArg>) -> Self {
-        self.precision = precision.map(|p| match p {
-            PrecisionArg::F32 => Precision::F32,
-            PrecisionArg::F64 => Precision::F64,
-        });
-        self
-    }
-
-    /// The library's settings for these knobs on `backend`.
-    pub fn settings(&self, backend: Backend) -> Settings {
-        let d = Settings::default();
-        Settings {
-            backend,
-            algorithm: self.algorithm.unwrap_or(d.algorithm),
-            tolerance: self.tolerance.unwrap_or(d.tolerance),
-            max_iterations: self.max_iterations.map_or(d.max_iterations, |m| {
-                usize::try_from(m).unwrap_or(usize::MAX)
-            }),
-            precision: self.precision.unwrap_or(d.precision),
-            ..d
-        }
-    }
-}
 
 /// A ready engine, the engine the command's work is meant for (what was
 /// asked), and what ran it (what is reported). The library routes each
@@ -91,26 +34,17 @@ impl std::fmt::Debug for Runner {
     }
 }
 
-/// The library's backend for a `--backend` value.
-pub fn backend(choice: BackendArg) -> Backend {
-    match choice {
-        BackendArg::Auto => Backend::Auto,
-        BackendArg::Cpu => Backend::Cpu,
-        BackendArg::Gpu => Backend::Gpu,
-    }
-}
-
 impl Runner {
-    /// The engine for `--backend` (after the environment override), for
-    /// `work` samples (or averages): the library decides where that much
-    /// work runs.
+    /// The engine for `settings` (the command's [`Config`](super::config::Config);
+    /// the backend after the environment override), for `work` samples (or
+    /// averages) in all: the library decides where that much work runs.
     ///
     /// # Errors
     /// A bad `SPHSPLINE_BACKEND` is a usage error (exit 2); `gpu` without an
     /// adapter, or a GPU that fails to start, a runtime failure (exit 1).
-    pub fn new(choice: BackendArg, knobs: &EngineKnobs, work: usize) -> CliResult<Runner> {
-        let engine = Engine::new(knobs.settings(backend(choice)).for_work(work))
-            .map_err(|e| CliError::from_lib("", &e))?;
+    pub fn new(settings: &Settings, work: usize) -> CliResult<Runner> {
+        let engine =
+            Engine::new(settings.for_work(work)).map_err(|e| CliError::from_lib("", &e))?;
         let asked = engine.backend_for(work);
         Ok(Runner {
             auto: engine.settings().backend == Backend::Auto,

@@ -10,7 +10,8 @@ use sphspline::{Backend, Engine, Settings, BACKEND_ENV};
 use super::benchmark::{self, BenchRow, BenchSize};
 
 use super::args::{BenchArgs, BenchSizeArg};
-use super::backend::{backend, Runner};
+use super::backend::Runner;
+use super::config::backend;
 use super::demo::thousands;
 use super::error::{CliError, CliResult};
 use super::output;

@@ -1,27 +1,26 @@
-//! The subcommands: flags resolved into settings, then run.
+//! The subcommands: each resolves its flags into one [`Config`]
+//! (`config.rs`), reads its input, calls the library and writes.
 
 use std::io::Write as _;
-use std::path::Path;
 
 use sphspline::{
-    AverageBatch, AverageParams, Engine, InterpolationParams, Parametrization,
-    Settings as EngineSettings, ValidationReport, ADAPTER_ENV, BACKEND_ENV,
+    AverageBatch, Engine, Settings as EngineSettings, ValidationReport, ADAPTER_ENV, BACKEND_ENV,
 };
 
 use super::args::{
-    AverageArgs, BackendArg, Cli, Command, CurveArgs, EngineArgs, EvalArgs, FitArgs, InfoArgs,
-    InterpolateArgs, ParametrizationArg, ReportFormat, ValidateArgs,
+    AverageArgs, Cli, Command, EvalArgs, FitArgs, InfoArgs, InterpolateArgs, ReportFormat,
+    ValidateArgs,
 };
 use super::averages;
-use super::backend::{EngineKnobs, Runner};
+use super::backend::Runner;
 use super::bench;
-use super::curves::{self, CurveChunks, Job, Settings};
+use super::config::Config;
+use super::curves::{self, CurveChunks, Job};
 use super::demo;
 use super::error::{CliError, CliResult};
 use super::fit as fitting;
 use super::json::{Doc, Out};
-use super::limits;
-use super::output::{self, Target};
+use super::output;
 
 /// Runs the command line.
 pub fn run(cli: Cli) -> CliResult {
@@ -37,80 +36,6 @@ pub fn run(cli: Cli) -> CliResult {
     }
 }
 
-fn knobs(e: &EngineArgs) -> EngineKnobs {
-    EngineKnobs::new(e.algorithm, e.tolerance, e.max_iterations).with_precision(e.precision)
-}
-
-fn average_params(e: &EngineArgs) -> AverageParams {
-    let k = knobs(e);
-    let mut p = AverageParams::default();
-    if let Some(a) = k.algorithm {
-        p.algorithm = a;
-    }
-    if let Some(t) = k.tolerance {
-        p.tolerance = t;
-    }
-    if let Some(m) = k.max_iterations {
-        p.max_iterations = usize::try_from(m).unwrap_or(usize::MAX);
-    }
-    p
-}
-
-/// The library's parametrization for a flag value.
-pub fn parametrization(p: ParametrizationArg) -> Parametrization {
-    match p {
-        ParametrizationArg::Uniform => Parametrization::Uniform,
-        ParametrizationArg::Chordal => Parametrization::Chordal,
-        ParametrizationArg::Centripetal => Parametrization::Centripetal,
-    }
-}
-
-fn settings(
-    c: &CurveArgs,
-    e: &EngineArgs,
-    par: ParametrizationArg,
-    interpolating: bool,
-) -> CliResult<Settings> {
-    let avg = average_params(e);
-    let mut interpolation = InterpolationParams::default();
-    interpolation.average.algorithm = avg.algorithm;
-    if interpolating {
-        if let Some(t) = e.tolerance {
-            interpolation.tolerance = t;
-        }
-        if let Some(m) = e.max_iterations {
-            interpolation.max_iterations = usize::try_from(m).unwrap_or(usize::MAX);
-        }
-    }
-    Ok(Settings {
-        samples: c
-            .samples
-            .map(|n| limits::samples("--samples", n as u64))
-            .transpose()?,
-        degree: c
-            .degree
-            .map(|k| limits::degree("--degree", k as u64))
-            .transpose()?,
-        latlon: c.latlon,
-        closed: c.closed,
-        derivs: curves::Derivs {
-            velocity: c.derivatives.contains(&1),
-            acceleration: c.derivatives.contains(&2),
-        },
-        parametrization: parametrization(par),
-        keep_going: false,
-        interpolation,
-        average: if interpolating {
-            AverageParams {
-                algorithm: avg.algorithm,
-                ..AverageParams::default()
-            }
-        } else {
-            avg
-        },
-    })
-}
-
 /// Says on standard error why `--backend auto` computed work meant for the
 /// GPU on the CPU, if it did.
 fn handoff_note(runner: &Runner) {
@@ -120,46 +45,33 @@ fn handoff_note(runner: &Runner) {
 }
 
 fn average(a: &AverageArgs) -> CliResult {
-    let target = Target::resolve(&a.out)?;
-    let status = output::status_output(&target, a.keep_going);
-    let paths: Vec<&Path> = target
-        .path
-        .iter()
-        .chain(&status)
-        .map(|p| p.as_path())
-        .collect();
-    output::check_outputs(&paths)?;
-    ignored_flag(
-        "--weights W.npy",
-        a.weights.is_some(),
-        "--points P.npy",
-        a.points.is_some(),
-    )?;
-    let params = average_params(&a.engine);
-    let status = status.as_deref();
+    let cfg = Config::average(a)?;
+    let target = &cfg.target;
+    let params = &cfg.average;
+    let status = cfg.status.as_deref();
     let outcome = |failed: usize, total: usize| {
         let what = if total == 1 { "average" } else { "averages" };
         output::keep_going_outcome(failed, total, what)
     };
     if let Some(p) = &a.points {
         // Large inputs: the NPY arrays go straight into one flat batch.
-        let flat = averages::flat_from_npy(p, a.weights.as_deref(), a.latlon, a.keep_going)?;
+        let flat = averages::flat_from_npy(p, a.weights.as_deref(), a.latlon, cfg.keep_going)?;
         if let Some(input) = flat {
             let name = p.display().to_string();
-            let runner = Runner::new(a.engine.backend, &knobs(&a.engine), input.batch.len())?;
+            let runner = Runner::new(&cfg.engine, input.batch.len())?;
             let (backend, out, errors) =
-                averages::compute_flat(&input, &runner, &params, &name, a.keep_going)?;
+                averages::compute_flat(&input, &runner, params, &name, cfg.keep_going)?;
             handoff_note(&runner);
             let failed = errors.iter().filter(|e| e.is_some()).count();
             if target.format == output::Format::Npy {
-                averages::write_flat_npy(&out, &errors, &target, a.latlon, status)?;
+                averages::write_flat_npy(&out, &errors, target, a.latlon, status)?;
                 return outcome(failed, out.len());
             }
             let algorithm = runner.algorithm().name();
             let dims: Vec<usize> = (0..out.len()).map(|k| out.dim(k)).collect();
             let avgs = averages::avgs_of(&out, errors);
             averages::write(
-                &avgs, &dims, true, backend, algorithm, &target, a.latlon, status,
+                &avgs, &dims, true, backend, algorithm, target, a.latlon, status,
             )?;
             return outcome(failed, avgs.len());
         }
@@ -177,8 +89,8 @@ fn average(a: &AverageArgs) -> CliResult {
             (name, batch, sets)
         }
     };
-    let runner = Runner::new(a.engine.backend, &knobs(&a.engine), sets.len())?;
-    let (backend, avgs) = averages::compute(&sets, &runner, &params, &name, !batch, a.keep_going)?;
+    let runner = Runner::new(&cfg.engine, sets.len())?;
+    let (backend, avgs) = averages::compute(&sets, &runner, params, &name, !batch, cfg.keep_going)?;
     handoff_note(&runner);
     let algorithm = if backend == "gpu" {
         runner.algorithm()
@@ -195,38 +107,38 @@ fn average(a: &AverageArgs) -> CliResult {
         batch,
         backend,
         algorithm.name(),
-        &target,
+        target,
         a.latlon,
         status,
     )?;
     outcome(avgs.iter().filter(|a| a.is_err()).count(), avgs.len())
 }
 
-fn finish_curves(
-    chunks: &mut CurveChunks,
-    s: &Settings,
-    engine: &EngineArgs,
-    target: &Target,
-    plot: Option<&Path>,
-    title: &str,
-) -> CliResult {
+/// Samples and writes the curves of `chunks` as `cfg` says (the picture
+/// first, into a temporary file committed after the samples).
+fn finish_curves(chunks: &mut CurveChunks, cfg: &Config, title: &str) -> CliResult {
+    let s = cfg
+        .curves
+        .as_ref()
+        .expect("a curve command has curve settings");
     let total = chunks.total_samples()?;
-    let runner = Runner::new(engine.backend, &knobs(engine), total)?;
+    let runner = Runner::new(&cfg.engine, total)?;
     // The picture first, into a temporary file: a bad --plot path fails the
     // run before any output is written.
     let more = chunks.unread();
-    let picture = plot
+    let picture = cfg
+        .plot
+        .as_deref()
         .map(|p| curves::plot_jobs(&chunks.first, more, p, title))
         .transpose()?;
+    let target = &cfg.target;
     let failed = if s.keep_going {
         curves::write_keep_going(chunks, &runner, target, s.latlon, s.derivs)?
     } else {
         curves::write_jobs(chunks, &runner, target, s.latlon, s.derivs)?;
         0
     };
-    if let Some(why) = runner.cpu_handoff_reason() {
-        eprintln!("note: {why}; --backend auto computes it on the CPU instead");
-    }
+    handoff_note(&runner);
     if let Some((file, line)) = picture {
         if let Some(f) = file {
             f.commit()?;
@@ -236,161 +148,45 @@ fn finish_curves(
     output::keep_going_outcome(failed, chunks.count(), "curves")
 }
 
-/// A flag that only goes with an NPY input, given beside a JSON input,
-/// would be ignored: a usage error.
-fn ignored_flag(flag: &str, given: bool, needs: &str, has: bool) -> CliResult {
-    if given && !has {
-        return Err(CliError::input(format!(
-            "{flag} goes with {needs}; beside a JSON input it would be ignored \
-             (put the values in the JSON, or give the input as {needs})"
-        )));
-    }
-    Ok(())
-}
-
-/// Checks the outputs of `eval` and `interpolate` (the samples, their NPY
-/// companion, the status file of `--keep-going`, the picture) before
-/// anything is read or computed.
-fn check_curve_outputs(target: &Target, plot: Option<&Path>, keep_going: bool) -> CliResult {
-    let mut paths: Vec<std::path::PathBuf> = Vec::new();
-    if let Some(p) = &target.path {
-        paths.push(p.clone());
-        if target.format == output::Format::Npy {
-            paths.push(super::npy::companion_path(p));
-        }
-    }
-    paths.extend(output::status_output(target, keep_going));
-    paths.extend(plot.map(Path::to_path_buf));
-    output::check_outputs(&paths.iter().map(|p| p.as_path()).collect::<Vec<_>>())
-}
-
 fn eval(a: &EvalArgs) -> CliResult {
-    let target = Target::resolve(&a.out)?;
-    check_curve_outputs(&target, a.curve.plot.as_deref(), a.keep_going)?;
-    ignored_flag(
-        "--knots K.npy",
-        a.knots.is_some(),
-        "--control-points C.npy",
-        a.control_points.is_some(),
-    )?;
-    let s = Settings {
-        keep_going: a.keep_going,
-        ..settings(&a.curve, &a.engine, ParametrizationArg::Chordal, false)?
-    };
+    let cfg = Config::eval(a)?;
+    let s = cfg.curves.as_ref().expect("eval has curve settings");
     let mut chunks = match &a.control_points {
-        Some(c) => curves::eval_from_npy(c, a.knots.as_deref(), &s)?,
+        Some(c) => curves::eval_from_npy(c, a.knots.as_deref(), s)?,
         None => {
             let (name, text) = output::read_input(a.input.as_deref())?;
-            curves::parse_eval_all(&Doc::parse(&name, text)?, &s)?
+            curves::parse_eval_all(&Doc::parse(&name, text)?, s)?
         }
     };
-    finish_curves(
-        &mut chunks,
-        &s,
-        &a.engine,
-        &target,
-        a.curve.plot.as_deref(),
-        "sphspline eval",
-    )
+    finish_curves(&mut chunks, &cfg, "sphspline eval")
 }
 
 fn interpolate_cmd(a: &InterpolateArgs) -> CliResult {
-    let target = Target::resolve(&a.out)?;
-    check_curve_outputs(&target, a.curve.plot.as_deref(), a.keep_going)?;
-    ignored_flag(
-        "--params T.npy",
-        a.params.is_some(),
-        "--points P.npy",
-        a.points.is_some(),
-    )?;
-    let s = Settings {
-        keep_going: a.keep_going,
-        ..settings(&a.curve, &a.engine, a.parametrization, true)?
-    };
+    let cfg = Config::interpolate(a)?;
+    let s = cfg.curves.as_ref().expect("interpolate has curve settings");
     let mut chunks = match &a.points {
-        Some(p) => curves::interpolate_from_npy(p, a.params.as_deref(), &s)?,
+        Some(p) => curves::interpolate_from_npy(p, a.params.as_deref(), s)?,
         None => {
             let (name, text) = output::read_input(a.input.as_deref())?;
-            curves::parse_interpolate_all(&Doc::parse(&name, text)?, &s)?
+            curves::parse_interpolate_all(&Doc::parse(&name, text)?, s)?
         }
     };
-    // The interpolation tolerance and cap are the solver's, not the samples'.
-    let mut engine = a.engine.clone();
-    engine.tolerance = None;
-    engine.max_iterations = None;
-    finish_curves(
-        &mut chunks,
-        &s,
-        &engine,
-        &target,
-        a.curve.plot.as_deref(),
-        "sphspline interpolate",
-    )
+    finish_curves(&mut chunks, &cfg, "sphspline interpolate")
 }
 
 fn fit_cmd(a: &FitArgs) -> CliResult {
-    let target = Target::resolve(&a.out)?;
-    check_curve_outputs(&target, a.curve.plot.as_deref(), false)?;
-    // clap's `requires = "points"` does not fire beside INPUT (which
-    // conflicts with --points), so these would be silently ignored.
-    ignored_flag(
-        "--times T.npy",
-        a.times.is_some(),
-        "--points Y.npy",
-        a.points.is_some(),
-    )?;
-    ignored_flag(
-        "--weights W.npy",
-        a.weights.is_some(),
-        "--points Y.npy",
-        a.points.is_some(),
-    )?;
-    let s = settings(&a.curve, &a.engine, a.parametrization, false)?;
-    let mut params = sphspline::FitParams {
-        parametrization: parametrization(a.parametrization),
-        ..Default::default()
-    };
-    params.average.algorithm = s.average.algorithm;
-    if let Some(t) = a.engine.tolerance {
-        params.step_tolerance = t;
-    }
-    if let Some(m) = a.engine.max_iterations {
-        params.max_iterations = usize::try_from(m).unwrap_or(usize::MAX);
-    }
-    let f = fitting::FitSettings {
-        control_points: a
-            .control_points
-            .map(|n| usize::try_from(n).unwrap_or(usize::MAX)),
-        smoothing: a.smoothing,
-        params,
-    };
+    let cfg = Config::fit(a)?;
+    let s = cfg.curves.as_ref().expect("fit has curve settings");
+    let f = cfg.fit.as_ref().expect("fit has fit settings");
     let jobs = match &a.points {
-        Some(p) => fitting::from_npy(p, a.times.as_deref(), a.weights.as_deref(), &s, &f)?,
+        Some(p) => fitting::from_npy(p, a.times.as_deref(), a.weights.as_deref(), s, f)?,
         None => {
             let (name, text) = output::read_input(a.input.as_deref())?;
-            fitting::parse_json(&Doc::parse(&name, text)?, &s, &f)?
+            fitting::parse_json(&Doc::parse(&name, text)?, s, f)?
         }
     };
-    // The tolerance and cap are the fit's, not the samples'.
-    let mut engine = a.engine.clone();
-    engine.tolerance = None;
-    engine.max_iterations = None;
-    let s = Settings {
-        average: AverageParams {
-            algorithm: s.average.algorithm,
-            ..AverageParams::default()
-        },
-        ..s
-    };
     let mut chunks = CurveChunks::whole(jobs);
-    finish_curves(
-        &mut chunks,
-        &s,
-        &engine,
-        &target,
-        a.curve.plot.as_deref(),
-        "sphspline fit",
-    )?;
+    finish_curves(&mut chunks, &cfg, "sphspline fit")?;
     for (i, j) in chunks.first.iter().enumerate() {
         if let Some(f) = &j.fit {
             eprintln!("{}", f.summary(i));
@@ -406,21 +202,8 @@ enum Work {
 }
 
 fn validate(a: &ValidateArgs) -> CliResult {
-    let curve_args = CurveArgs {
-        samples: a.samples,
-        degree: a.degree,
-        latlon: a.latlon,
-        plot: None,
-        closed: false,
-        derivatives: Vec::new(),
-    };
-    let engine_args = EngineArgs {
-        backend: BackendArg::Gpu,
-        algorithm: a.algorithm,
-        tolerance: None,
-        max_iterations: None,
-        precision: a.precision,
-    };
+    let cfg = Config::validate(a)?;
+    let s = cfg.curves.as_ref().expect("validate has curve settings");
     let work = match &a.input {
         None => Work::Curves(demo::validation_batch()?),
         Some(p) => {
@@ -434,11 +217,9 @@ fn validate(a: &ValidateArgs) -> CliResult {
             let jobs = if doc.root.get("curves").is_none() {
                 None
             } else if first_curve.is_some_and(|c| c.get("points").is_some()) {
-                let s = settings(&curve_args, &engine_args, a.parametrization, true)?;
-                Some(curves::parse_interpolate(&doc, &s)?)
+                Some(curves::parse_interpolate(&doc, s)?)
             } else {
-                let s = settings(&curve_args, &engine_args, a.parametrization, false)?;
-                Some(curves::parse_eval(&doc, &s)?)
+                Some(curves::parse_eval(&doc, s)?)
             };
             match jobs {
                 Some(jobs) => {
@@ -470,12 +251,8 @@ fn validate(a: &ValidateArgs) -> CliResult {
             }
         }
     };
-    let runner = Runner::new(
-        BackendArg::Gpu,
-        &EngineKnobs::new(a.algorithm, None, None).with_precision(a.precision),
-        usize::MAX,
-    )
-    .map_err(|e| CliError::runtime(format!("validate needs a GPU, and there is none: {e}")))?;
+    let runner = Runner::new(&cfg.engine, usize::MAX)
+        .map_err(|e| CliError::runtime(format!("validate needs a GPU, and there is none: {e}")))?;
     if !runner.is_gpu() {
         return Err(CliError::runtime(format!(
             "validate needs a GPU, but {BACKEND_ENV}={} selects the CPU",

@@ -2137,8 +2137,6 @@ pub fn plot_jobs(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cli::args::BackendArg;
-    use crate::cli::backend::EngineKnobs;
 
     fn settings() -> Settings {
         Settings {
@@ -2160,7 +2158,11 @@ mod tests {
     /// samples), whether the curves come whole or in chunks.
     #[test]
     fn json_stream_matches_the_document() {
-        let runner = Runner::new(BackendArg::Cpu, &EngineKnobs::default(), 1).unwrap();
+        let runner = Runner::new(
+            &sphspline::Settings::with_backend(sphspline::Backend::Cpu),
+            1,
+        )
+        .unwrap();
         let eval = r#"{"curves": [
             {"control_points": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "samples": 3000},
             {"control_points": [[1, 0, 0], [0, 1, 0]], "samples": 0},

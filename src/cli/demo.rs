@@ -19,7 +19,7 @@ use sphspline::{
 };
 
 use super::args::DemoArgs;
-use super::backend::{EngineKnobs, Runner};
+use super::backend::Runner;
 use super::error::{CliError, CliResult};
 use super::json::latlon_to_xyz;
 use super::output;
@@ -154,7 +154,10 @@ pub fn run(a: &DemoArgs) -> CliResult {
     let mut line = |k: &str, v: String| out.push_str(&format!("{k:<12} {v}\n"));
 
     // The demo shows the GPU whenever there is one, whatever the batch size.
-    let runner = Runner::new(a.backend, &EngineKnobs::default(), usize::MAX)?;
+    let runner = Runner::new(
+        &sphspline::Settings::with_backend(super::config::backend(a.backend)),
+        usize::MAX,
+    )?;
     let backend_line = match (runner.is_gpu(), runner.fallback_reason()) {
         (true, _) => "gpu".to_string(),
         (false, Some(r)) => format!(

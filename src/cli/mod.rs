@@ -2,7 +2,9 @@
 //!
 //! - [`args`]: the flags (clap), with the help texts that show each input
 //!   format;
-//! - [`commands`]: each subcommand, from resolved flags to output;
+//! - [`config`]: the flags of a command resolved once into one `Config`
+//!   (settings for the library, checked outputs, refused flags);
+//! - [`commands`]: each subcommand, from its `Config` to output;
 //! - [`averages`] and [`curves`]: reading, building, evaluating and writing
 //!   averages and curves;
 //! - [`fit`]: curves fitted to noisy data (`sphspline fit`);
@@ -20,6 +22,7 @@ pub mod backend;
 pub mod bench;
 pub mod benchmark;
 pub mod commands;
+pub mod config;
 pub mod curves;
 pub mod demo;
 pub mod error;

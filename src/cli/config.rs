@@ -1,0 +1,355 @@
+//! The flags of a command resolved once into one [`Config`] (ripgrep's
+//! `flags/` -> one resolved configuration -> `main.rs::run` is the model):
+//! every flag is mapped onto the library's settings here and nowhere else,
+//! the output paths are checked, and a flag that would be ignored beside
+//! the input given is refused here, before any input is read. The commands
+//! then read, call the library with these settings, and write.
+
+use std::path::{Path, PathBuf};
+
+use sphspline::{
+    Algorithm, AverageParams, Backend, FitParams, InterpolationParams, Parametrization, Precision,
+    Settings,
+};
+
+use super::args::{
+    AlgorithmArg, AverageArgs, BackendArg, CurveArgs, EngineArgs, EvalArgs, FitArgs,
+    InterpolateArgs, ParametrizationArg, PrecisionArg, ValidateArgs,
+};
+use super::curves::{self, Derivs};
+use super::error::{CliError, CliResult};
+use super::fit::FitSettings;
+use super::limits;
+use super::npy;
+use super::output::{self, Format, Target};
+
+/// One command's flags, resolved and checked.
+#[derive(Debug, Clone)]
+pub struct Config {
+    /// Where the results go, in which format.
+    pub target: Target,
+    /// The status file of `--keep-going` (CSV and NPY output to a file).
+    pub status: Option<PathBuf>,
+    /// `--keep-going`.
+    pub keep_going: bool,
+    /// The engine's settings: the backend as asked (`SPHSPLINE_BACKEND`
+    /// overrides it when the engine is made), the algorithm, the precision,
+    /// and the tolerance and cap of each average where they are the
+    /// averages' (`average`, `eval`; for `interpolate` and `fit` they are
+    /// the solver's, and the engine keeps its defaults).
+    pub engine: Settings,
+    /// One average on the CPU, outside a batch (`average`).
+    pub average: AverageParams,
+    /// The curve flags (`eval`, `interpolate`, `fit`, `validate`).
+    pub curves: Option<curves::Settings>,
+    /// `--plot`.
+    pub plot: Option<PathBuf>,
+    /// The fit's own knobs (`fit`).
+    pub fit: Option<FitSettings>,
+}
+
+/// The library's backend for a `--backend` value.
+pub fn backend(choice: BackendArg) -> Backend {
+    match choice {
+        BackendArg::Auto => Backend::Auto,
+        BackendArg::Cpu => Backend::Cpu,
+        BackendArg::Gpu => Backend::Gpu,
+    }
+}
+
+/// The library's parametrization for a flag value.
+fn parametrization(p: ParametrizationArg) -> Parametrization {
+    match p {
+        ParametrizationArg::Uniform => Parametrization::Uniform,
+        ParametrizationArg::Chordal => Parametrization::Chordal,
+        ParametrizationArg::Centripetal => Parametrization::Centripetal,
+    }
+}
+
+fn algorithm(a: Option<AlgorithmArg>) -> Option<Algorithm> {
+    a.map(|a| match a {
+        AlgorithmArg::A1 => Algorithm::A1,
+        AlgorithmArg::A2 => Algorithm::A2,
+    })
+}
+
+fn precision(p: Option<PrecisionArg>) -> Option<Precision> {
+    p.map(|p| match p {
+        PrecisionArg::F32 => Precision::F32,
+        PrecisionArg::F64 => Precision::F64,
+    })
+}
+
+/// An iteration cap as the library counts it.
+fn cap(m: u64) -> usize {
+    usize::try_from(m).unwrap_or(usize::MAX)
+}
+
+/// The engine's settings for the engine flags; `--tolerance` and
+/// `--max-iterations` are the averages' when `averages` (else the
+/// defaults).
+fn engine_settings(e: &EngineArgs, averages: bool) -> Settings {
+    let d = Settings::default();
+    let (tolerance, max_iterations) = if averages {
+        (e.tolerance, e.max_iterations)
+    } else {
+        (None, None)
+    };
+    Settings {
+        backend: backend(e.backend),
+        algorithm: algorithm(e.algorithm).unwrap_or(d.algorithm),
+        tolerance: tolerance.unwrap_or(d.tolerance),
+        max_iterations: max_iterations.map_or(d.max_iterations, cap),
+        precision: precision(e.precision).unwrap_or(d.precision),
+        ..d
+    }
+}
+
+/// A flag that only goes with an NPY input, given beside a JSON input,
+/// would be ignored: a usage error.
+fn ignored_flag(flag: &str, given: bool, needs: &str, has: bool) -> CliResult {
+    if given && !has {
+        return Err(CliError::input(format!(
+            "{flag} goes with {needs}; beside a JSON input it would be ignored \
+             (put the values in the JSON, or give the input as {needs})"
+        )));
+    }
+    Ok(())
+}
+
+/// The curve flags, resolved (`interpolating`: `--tolerance` and
+/// `--max-iterations` are the interpolation solver's).
+fn curve_settings(
+    c: &CurveArgs,
+    e: &EngineArgs,
+    par: ParametrizationArg,
+    interpolating: bool,
+    keep_going: bool,
+) -> CliResult<curves::Settings> {
+    let algorithm = algorithm(e.algorithm).unwrap_or(Settings::default().algorithm);
+    let mut interpolation = InterpolationParams::default();
+    interpolation.average.algorithm = algorithm;
+    if interpolating {
+        if let Some(t) = e.tolerance {
+            interpolation.tolerance = t;
+        }
+        if let Some(m) = e.max_iterations {
+            interpolation.max_iterations = cap(m);
+        }
+    }
+    Ok(curves::Settings {
+        samples: c
+            .samples
+            .map(|n| limits::samples("--samples", n as u64))
+            .transpose()?,
+        degree: c
+            .degree
+            .map(|k| limits::degree("--degree", k as u64))
+            .transpose()?,
+        latlon: c.latlon,
+        closed: c.closed,
+        derivs: Derivs {
+            velocity: c.derivatives.contains(&1),
+            acceleration: c.derivatives.contains(&2),
+        },
+        parametrization: parametrization(par),
+        keep_going,
+        interpolation,
+        average: engine_settings(e, !interpolating).average_params(),
+    })
+}
+
+/// Checks the outputs of `eval`, `interpolate` and `fit` (the samples,
+/// their NPY companion, the status file of `--keep-going`, the picture)
+/// before anything is read or computed.
+fn check_curve_outputs(target: &Target, plot: Option<&Path>, keep_going: bool) -> CliResult {
+    let mut paths: Vec<PathBuf> = Vec::new();
+    if let Some(p) = &target.path {
+        paths.push(p.clone());
+        if target.format == Format::Npy {
+            paths.push(npy::companion_path(p));
+        }
+    }
+    paths.extend(output::status_output(target, keep_going));
+    paths.extend(plot.map(Path::to_path_buf));
+    output::check_outputs(&paths.iter().map(|p| p.as_path()).collect::<Vec<_>>())
+}
+
+impl Config {
+    fn new(target: Target, keep_going: bool, engine: Settings) -> Config {
+        Config {
+            status: output::status_output(&target, keep_going),
+            target,
+            keep_going,
+            average: engine.average_params(),
+            engine,
+            curves: None,
+            plot: None,
+            fit: None,
+        }
+    }
+
+    /// `sphspline average`.
+    pub fn average(a: &AverageArgs) -> CliResult<Config> {
+        let cfg = Config::new(
+            Target::resolve(&a.out)?,
+            a.keep_going,
+            engine_settings(&a.engine, true),
+        );
+        let paths: Vec<&Path> = cfg
+            .target
+            .path
+            .iter()
+            .chain(&cfg.status)
+            .map(|p| p.as_path())
+            .collect();
+        output::check_outputs(&paths)?;
+        ignored_flag(
+            "--weights W.npy",
+            a.weights.is_some(),
+            "--points P.npy",
+            a.points.is_some(),
+        )?;
+        Ok(cfg)
+    }
+
+    /// `sphspline eval`.
+    pub fn eval(a: &EvalArgs) -> CliResult<Config> {
+        let mut cfg = Config::new(
+            Target::resolve(&a.out)?,
+            a.keep_going,
+            engine_settings(&a.engine, true),
+        );
+        check_curve_outputs(&cfg.target, a.curve.plot.as_deref(), a.keep_going)?;
+        ignored_flag(
+            "--knots K.npy",
+            a.knots.is_some(),
+            "--control-points C.npy",
+            a.control_points.is_some(),
+        )?;
+        cfg.curves = Some(curve_settings(
+            &a.curve,
+            &a.engine,
+            ParametrizationArg::Chordal,
+            false,
+            a.keep_going,
+        )?);
+        cfg.plot = a.curve.plot.clone();
+        Ok(cfg)
+    }
+
+    /// `sphspline interpolate`: `--tolerance` and `--max-iterations` are
+    /// the solver's, not the samples'.
+    pub fn interpolate(a: &InterpolateArgs) -> CliResult<Config> {
+        let mut cfg = Config::new(
+            Target::resolve(&a.out)?,
+            a.keep_going,
+            engine_settings(&a.engine, false),
+        );
+        check_curve_outputs(&cfg.target, a.curve.plot.as_deref(), a.keep_going)?;
+        ignored_flag(
+            "--params T.npy",
+            a.params.is_some(),
+            "--points P.npy",
+            a.points.is_some(),
+        )?;
+        cfg.curves = Some(curve_settings(
+            &a.curve,
+            &a.engine,
+            a.parametrization,
+            true,
+            a.keep_going,
+        )?);
+        cfg.plot = a.curve.plot.clone();
+        Ok(cfg)
+    }
+
+    /// `sphspline validate`: the GPU, with the algorithm and precision
+    /// asked; curves in its input are read with the curve flags it has.
+    pub fn validate(a: &ValidateArgs) -> CliResult<Config> {
+        let curve = CurveArgs {
+            samples: a.samples,
+            degree: a.degree,
+            latlon: a.latlon,
+            plot: None,
+            closed: false,
+            derivatives: Vec::new(),
+        };
+        let engine = EngineArgs {
+            backend: BackendArg::Gpu,
+            algorithm: a.algorithm,
+            tolerance: None,
+            max_iterations: None,
+            precision: a.precision,
+        };
+        // The report goes to standard output.
+        let stdout = Target {
+            path: None,
+            format: Format::Json,
+        };
+        let mut cfg = Config::new(stdout, false, engine_settings(&engine, true));
+        // Without --tolerance and --max-iterations, curves to evaluate and
+        // curves to interpolate read alike.
+        cfg.curves = Some(curve_settings(
+            &curve,
+            &engine,
+            a.parametrization,
+            false,
+            false,
+        )?);
+        Ok(cfg)
+    }
+
+    /// `sphspline fit`: `--tolerance` and `--max-iterations` are the fit's
+    /// step tolerance and cap, not the samples'.
+    pub fn fit(a: &FitArgs) -> CliResult<Config> {
+        let mut cfg = Config::new(
+            Target::resolve(&a.out)?,
+            false,
+            engine_settings(&a.engine, false),
+        );
+        check_curve_outputs(&cfg.target, a.curve.plot.as_deref(), false)?;
+        // clap's `requires = "points"` does not fire beside INPUT (which
+        // conflicts with --points), so these would be silently ignored.
+        ignored_flag(
+            "--times T.npy",
+            a.times.is_some(),
+            "--points Y.npy",
+            a.points.is_some(),
+        )?;
+        ignored_flag(
+            "--weights W.npy",
+            a.weights.is_some(),
+            "--points Y.npy",
+            a.points.is_some(),
+        )?;
+        let mut s = curve_settings(&a.curve, &a.engine, a.parametrization, false, false)?;
+        let mut params = FitParams {
+            parametrization: parametrization(a.parametrization),
+            ..Default::default()
+        };
+        params.average.algorithm = s.average.algorithm;
+        if let Some(t) = a.engine.tolerance {
+            params.step_tolerance = t;
+        }
+        if let Some(m) = a.engine.max_iterations {
+            params.max_iterations = cap(m);
+        }
+        cfg.fit = Some(FitSettings {
+            control_points: a
+                .control_points
+                .map(|n| usize::try_from(n).unwrap_or(usize::MAX)),
+            smoothing: a.smoothing,
+            params,
+        });
+        // The fit is read with the averages' flags, the curves sampled with
+        // the defaults.
+        cfg.plot = a.curve.plot.clone();
+        s.average = AverageParams {
+            algorithm: s.average.algorithm,
+            ..AverageParams::default()
+        };
+        cfg.curves = Some(s);
+        Ok(cfg)
+    }
+}
