@@ -1,80 +1,26 @@
-//! The engine as the command line sees it: `--backend`, `--algorithm`,
-//! `--tolerance` and `--max-iterations` mapped onto one
-//! [`sphspline::Settings`], and the [`sphspline::Engine`] built from it. Every
-//! numerical decision (the `auto` threshold, the `f32` tolerance, routing)
-//! is the library's.
+//! The engine as the command line sees it: the [`sphspline::Engine`] built
+//! from the command's resolved [`sphspline::Settings`] (`config.rs` maps the
+//! flags onto them), what was asked and what ran. Every
+//! numerical decision (the `auto` threshold, the `f32` tolerance, routing
+//! curves between the batch and the per-curve CPU path) is the library's.
 
 use sphspline::{
-    Algorithm, AverageBatch, Backend, BatchOutput, CurveBatch, Engine, Precision, Result, Settings,
-    UsedBackend, ValidationReport, BACKEND_ENV,
+    Algorithm, AverageBatch, Backend, BatchOutput, CurveBatch, CurveRequest, CurveSample, Engine,
+    Result, Settings, SplineRun, UsedBackend, ValidationReport, BACKEND_ENV,
 };
 
-use super::args::{AlgorithmArg, BackendArg, PrecisionArg};
 use super::error::{CliError, CliResult};
 
-/// Knobs given on the command line.
-#[derive(Debug, Clone, Default)]
-pub struct EngineKnobs {
-    /// `--algorithm`.
-    pub algorithm: Option<Algorithm>,
-    /// `--tolerance`, for per-sample averages.
-    pub tolerance: Option<f64>,
-    /// `--max-iterations`, for per-sample averages.
-    pub max_iterations: Option<u64>,
-    /// `--precision`, of the GPU's answers.
-    pub precision: Option<Precision>,
-}
-
-impl EngineKnobs {
-    /// Knobs from the flags.
-    pub fn new(
-        algorithm: Option<AlgorithmArg>,
-        tolerance: Option<f64>,
-        max_iterations: Option<u64>,
-    ) -> Self {
-        EngineKnobs {
-            algorithm: algorithm.map(|a| match a {
-                AlgorithmArg::A1 => Algorithm::A1,
-                AlgorithmArg::A2 => Algorithm::A2,
-            }),
-            tolerance,
-            max_iterations,
-            precision: None,
-        }
-    }
-
-    /// These knobs with `--precision`.
-    pub fn with_precision(mut self, precision: Option<PrecisionArg>) -> Self {
-        self.precision = precision.map(|p| match p {
-            PrecisionArg::F32 => Precision::F32,
-            PrecisionArg::F64 => Precision::F64,
-        });
-        self
-    }
-
-    /// The library's settings for these knobs on `backend`.
-    pub fn settings(&self, backend: Backend) -> Settings {
-        let d = Settings::default();
-        Settings {
-            backend,
-            algorithm: self.algorithm.unwrap_or(d.algorithm),
-            tolerance: self.tolerance.unwrap_or(d.tolerance),
-            max_iterations: self.max_iterations.map_or(d.max_iterations, |m| {
-                usize::try_from(m).unwrap_or(usize::MAX)
-            }),
-            precision: self.precision.unwrap_or(d.precision),
-            ..d
-        }
-    }
-}
-
-/// A ready engine, and the engine the command's work goes to.
+/// A ready engine, the engine the command's work is meant for (what was
+/// asked), and what ran it (what is reported). The library routes each
+/// list of curves from what was asked ([`Engine::evaluate_splines`]); a
+/// hand-over to the CPU changes only what is reported.
 pub struct Runner {
     engine: Engine,
-    used: std::cell::Cell<UsedBackend>,
-    /// Some batch ran on the CPU although `used` is the GPU (the library
-    /// handed it over), so the run reports `"cpu"`; routing still follows
-    /// `used`.
+    /// The engine the run's work goes to, decided once for all of it.
+    asked: UsedBackend,
+    /// Some batch ran on the CPU although `asked` is the GPU (the library
+    /// handed it over), so the run reports `"cpu"`.
     ran_cpu: std::cell::Cell<bool>,
     /// `--backend auto` (after the environment override): the library
     /// computes a batch beyond the GPU's limits on the CPU instead of
@@ -88,31 +34,22 @@ impl std::fmt::Debug for Runner {
     }
 }
 
-/// The library's backend for a `--backend` value.
-pub fn backend(choice: BackendArg) -> Backend {
-    match choice {
-        BackendArg::Auto => Backend::Auto,
-        BackendArg::Cpu => Backend::Cpu,
-        BackendArg::Gpu => Backend::Gpu,
-    }
-}
-
 impl Runner {
-    /// The engine for `--backend` (after the environment override), for
-    /// `work` samples (or averages): the library decides where that much
-    /// work runs.
+    /// The engine for `settings` (the command's [`Config`](super::config::Config);
+    /// the backend after the environment override), for `work` samples (or
+    /// averages) in all: the library decides where that much work runs.
     ///
     /// # Errors
     /// A bad `SPHSPLINE_BACKEND` is a usage error (exit 2); `gpu` without an
     /// adapter, or a GPU that fails to start, a runtime failure (exit 1).
-    pub fn new(choice: BackendArg, knobs: &EngineKnobs, work: usize) -> CliResult<Runner> {
-        let engine = Engine::new(knobs.settings(backend(choice)).for_work(work))
-            .map_err(|e| CliError::from_lib("", &e))?;
-        let used = engine.backend_for(work);
+    pub fn new(settings: &Settings, work: usize) -> CliResult<Runner> {
+        let engine =
+            Engine::new(settings.for_work(work)).map_err(|e| CliError::from_lib("", &e))?;
+        let asked = engine.backend_for(work);
         Ok(Runner {
             auto: engine.settings().backend == Backend::Auto,
             engine,
-            used: std::cell::Cell::new(used),
+            asked,
             ran_cpu: std::cell::Cell::new(false),
         })
     }
@@ -133,13 +70,14 @@ impl Runner {
         if self.ran_cpu.get() {
             UsedBackend::Cpu.name()
         } else {
-            self.used.get().name()
+            self.asked.name()
         }
     }
 
-    /// Whether the GPU runs the batches.
+    /// Whether the run's work is meant for the GPU (what was asked; a batch
+    /// the library hands to the CPU does not change it).
     pub fn is_gpu(&self) -> bool {
-        self.used.get() == UsedBackend::Gpu
+        self.asked == UsedBackend::Gpu
     }
 
     /// What runs the batches, in one line.
@@ -189,6 +127,29 @@ impl Runner {
             });
         if let Ok(used) = &r {
             self.note_handoff(*used);
+        }
+        r
+    }
+
+    /// Evaluates a list of curves in curve order, routed by the library
+    /// ([`Engine::evaluate_splines_streaming`]).
+    pub fn evaluate_splines_streaming(
+        &self,
+        curves: &[CurveRequest],
+        sink: &mut dyn FnMut(&CurveSample) -> Result<()>,
+    ) -> Result<SplineRun> {
+        let mut noted = false;
+        let r = self.engine.evaluate_splines_streaming(curves, &mut |s| {
+            // Before the sink: a writer names the backend at its first
+            // sample.
+            if !noted {
+                self.note_handoff(s.backend);
+                noted = true;
+            }
+            sink(s)
+        });
+        if let Ok(run) = &r {
+            self.note_handoff(run.backend);
         }
         r
     }
