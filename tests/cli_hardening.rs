@@ -33,14 +33,7 @@ const CURVE: &str = r#"{"curves": [{"control_points": [[1, 0, 0], [0, 1, 0], [0,
 
 /// An NPY v1 file of `<f8` with the header's `shape` and `data_bytes` zero bytes.
 fn npy(path: &Path, shape: &str, data_bytes: usize) {
-    let mut h = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {shape}, }}");
-    while (10 + h.len() + 1) % 64 != 0 {
-        h.push(' ');
-    }
-    h.push('\n');
-    let mut b = b"\x93NUMPY\x01\x00".to_vec();
-    b.extend((h.len() as u16).to_le_bytes());
-    b.extend(h.as_bytes());
+    let mut b = cli_support::npy_header("<f8", shape);
     b.extend(vec![0u8; data_bytes]);
     std::fs::write(path, b).unwrap();
 }

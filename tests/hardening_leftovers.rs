@@ -156,14 +156,7 @@ fn auto_hands_a_batch_beyond_the_gpu_binding_limit_to_the_cpu() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     // P.npy: f4, [m, n, 3], each set within 0.1 rad of its own centre.
-    let mut h = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': ({m}, {n}, 3), }}");
-    while (10 + h.len() + 1) % 64 != 0 {
-        h.push(' ');
-    }
-    h.push('\n');
-    let mut b = b"\x93NUMPY\x01\x00".to_vec();
-    b.extend((h.len() as u16).to_le_bytes());
-    b.extend(h.as_bytes());
+    let mut b = cli_support::npy_header("<f4", &format!("({m}, {n}, 3)"));
     b.reserve(bytes as usize);
     for i in 0..m {
         let (ci, si) = ((i as f64 * 1e-4).cos(), (i as f64 * 1e-4).sin());

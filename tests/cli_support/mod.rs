@@ -146,16 +146,12 @@ pub fn s(p: &Path) -> &str {
     p.to_str().expect("a UTF-8 path")
 }
 
-/// The magic, version and header of a version 1.0 little-endian `f8`
-/// C-order NPY file of `shape` (any claimed shape: the data need not
-/// follow), padded so that the data start 64-byte aligned.
-pub fn npy_head(shape: &[u64]) -> Vec<u8> {
-    let dims: Vec<String> = shape.iter().map(u64::to_string).collect();
-    let shape = match dims.len() {
-        1 => format!("({},)", dims[0]),
-        _ => format!("({})", dims.join(", ")),
-    };
-    let mut h = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {shape}, }}");
+/// The magic, version and header of a version 1.0 NPY file of dtype
+/// `descr` (`<f8`, `<f4`, ...) and C order whose header claims `shape`,
+/// given as the header's text (`(2, 3)`, or any text a test wants the
+/// reader to refuse); padded so that the data start 64-byte aligned.
+pub fn npy_header(descr: &str, shape: &str) -> Vec<u8> {
+    let mut h = format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': {shape}, }}");
     while (10 + h.len() + 1) % 64 != 0 {
         h.push(' ');
     }
@@ -164,6 +160,17 @@ pub fn npy_head(shape: &[u64]) -> Vec<u8> {
     b.extend((h.len() as u16).to_le_bytes());
     b.extend(h.as_bytes());
     b
+}
+
+/// [`npy_header`] of a little-endian `f8` array of `shape` (any claimed
+/// shape: the data need not follow).
+pub fn npy_head(shape: &[u64]) -> Vec<u8> {
+    let dims: Vec<String> = shape.iter().map(u64::to_string).collect();
+    let shape = match dims.len() {
+        1 => format!("({},)", dims[0]),
+        _ => format!("({})", dims.join(", ")),
+    };
+    npy_header("<f8", &shape)
 }
 
 /// Writes a little-endian `f8` C-order NPY (version 1.0) file of `shape`
