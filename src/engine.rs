@@ -16,7 +16,6 @@ use std::fmt;
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
-use crate::average::weighted_average;
 use crate::batch::{AverageBatch, BatchOutput, CurveBatch, Status};
 use crate::bspline::{basis_funs, find_span};
 use crate::cpu::{self, CpuParams};
@@ -376,33 +375,8 @@ impl Engine {
             .status
             .iter()
             .position(|&s| s != Status::Converged)
-            .map(|i| self.average_failure(batch, &out, i));
+            .and_then(|i| self.average_error(batch, &out, i));
         Ok(out)
-    }
-
-    fn average_failure(&self, batch: &AverageBatch, out: &BatchOutput, i: usize) -> Error {
-        let e = match out.status[i] {
-            Status::NotConverged => Error::NoConvergence {
-                iterations: out.iterations[i] as usize,
-                residual: out.residuals[i],
-            },
-            // The CPU says exactly why, with the distance to the hull.
-            _ => {
-                let desc = &batch.sets[i];
-                let range =
-                    desc.point_offset as usize..(desc.point_offset + desc.point_count) as usize;
-                let dim = desc.dim as usize;
-                let pts: Vec<&[f64]> = batch.points[range.clone()]
-                    .iter()
-                    .map(|p| &p[..dim])
-                    .collect();
-                weighted_average(&pts, &batch.weights[range], &self.settings.average_params())
-                    .err()
-                    .map(|e| e.root().clone())
-                    .unwrap_or(Error::IllPosed { margin: 0.0 })
-            }
-        };
-        e.at(Location::Average { index: i })
     }
 
     /// Fills the dims, backend and first failure of a piece of curve output

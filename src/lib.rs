@@ -38,6 +38,7 @@ internal!(
 );
 
 mod arrays;
+mod average_list;
 pub(crate) mod dim;
 mod fit;
 mod location;
@@ -73,6 +74,7 @@ pub use average::{
     average, weighted_average, Algorithm, Average, AverageParams, DEFAULT_MAX_ITERATIONS,
     DEFAULT_TOLERANCE,
 };
+pub use average_list::{AverageList, AverageRequest};
 pub use batch::{
     AverageBatch, AverageDesc, BatchOutput, CurveBatch, CurveDesc, SamplePair, Status,
 };

@@ -361,6 +361,34 @@ impl Engine {
     }
 }
 
+impl CurveBatch {
+    /// The batch of a list of curves on `S^2` or `S^3`, their samples in
+    /// curve order: evenly spaced when every curve asks for those
+    /// ([`Samples::Even`]), else explicit parameters for all (the evenly
+    /// spaced ones computed as [`SphereBSpline::even_params`] does). This is
+    /// the batch [`Engine::evaluate_splines`] builds of the curves it routes
+    /// to the engine.
+    ///
+    /// ```
+    /// use sphspline::{CurveBatch, CurveRequest, Samples, SphereBSpline};
+    /// let c = SphereBSpline::new(&[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], 2, None).unwrap();
+    /// let b = CurveBatch::from_requests(&[
+    ///     CurveRequest { curve: &c, samples: Samples::Even(5) },
+    ///     CurveRequest { curve: &c, samples: Samples::At(&[0.25]) },
+    /// ])
+    /// .unwrap();
+    /// assert_eq!(b.len(), 6);
+    /// ```
+    ///
+    /// # Errors
+    /// As [`CurveBatch::push_spline`] and [`CurveBatch::push_sample`]
+    /// (located at the curve's index in the list): a curve in another
+    /// dimension, a parameter outside its domain, a batch too large.
+    pub fn from_requests(curves: &[CurveRequest]) -> Result<CurveBatch> {
+        batch_of(curves, &(0..curves.len()).collect::<Vec<_>>())
+    }
+}
+
 /// The batch of the curves `in_batch` of `curves`, their samples in curve
 /// order: evenly spaced when every one of them asks for those, else
 /// explicit parameters (the evenly spaced ones computed as

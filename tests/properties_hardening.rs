@@ -5,7 +5,7 @@
 //! `fuzzing` feature (`sphspline::cli`), as the fuzz targets reach them.
 
 use proptest::prelude::*;
-use sphspline::cli::{curves, json::Doc, limits, npy};
+use sphspline::cli::{averages, curves, json::Doc, limits, npy};
 use sphspline::{AverageBatch, AverageParams, CurveBatch, InterpolationParams, Parametrization};
 
 mod cli_support;
@@ -48,7 +48,9 @@ proptest! {
                 let n: u64 = shape.iter().product();
                 prop_assert_eq!(a.data.len() as u64, n);
                 prop_assert!(n * 8 <= b.len() as u64);
-                let _ = curves::npy_point_sets(&a, "p.npy", false);
+                if let Ok(sets) = averages::NpySets::new(a, "p.npy", None, false) {
+                    let _ = averages::from_npy(&sets);
+                }
             }
             Err(e) => prop_assert!(e.message.starts_with("p.npy: "), "{}", e.message),
         }
@@ -133,7 +135,9 @@ fn npy_sets_of_nothing_are_refused_before_any_set_is_made() {
     ] {
         let b = npy_bytes(&shape, 0);
         let a = npy::read_from("p.npy", &b[..], b.len() as u64).expect("a valid empty array");
-        let e = curves::npy_point_sets(&a, "p.npy", false).expect_err("no data is no sets");
+        let e = averages::NpySets::new(a, "p.npy", None, false)
+            .err()
+            .expect("no data is no sets");
         assert!(e.message.starts_with("p.npy: "), "{}", e.message);
         assert!(e.message.contains(want), "{}", e.message);
     }

@@ -1,60 +1,91 @@
 //! `average`: one spherical weighted average or a batch, from JSON or NPY.
 //!
-//! Sets on `S^2` and `S^3` go through one [`AverageBatch`] on the engine;
-//! sets in other dimensions are computed on the CPU with
-//! [`weighted_average`]. The residual `|sum_i w_i log_q(p_i)|` is computed
-//! in `f64` at the returned point whichever engine found it.
+//! The library routes the sets ([`sphspline::Engine::evaluate_average_list`]:
+//! those on `S^2` and `S^3` through one batch, the others on the CPU); this
+//! module reads the sets flat, maps the library's errors onto the command's
+//! messages and writes the results.
 
-use rayon::prelude::*;
+use std::borrow::Cow;
 
-use sphspline::{
-    weighted_average, AverageBatch, AverageParams, BatchOutput, Error, Location, Status,
-};
+use sphspline::{Average, AverageBatch, AverageRequest, BatchOutput, Error, Location};
 
 use super::backend::Runner;
-use super::curves::npy_point_sets;
 use super::error::{CliError, CliResult};
 use super::json::{fmt_f64, xyz_to_latlon, Doc, Out, Value};
 use super::npy;
 use super::output::{self, AtomicFile, Format, Target};
 
-/// One point set as read.
+/// One point set as read: its points flat (borrowed from the parsed input
+/// where it is flat already), and its weights.
 #[derive(Debug, Clone)]
-pub struct Set {
-    /// The points (any non-zero length).
-    pub points: Vec<Vec<f64>>,
-    /// The weights (equal if none were given).
-    pub weights: Vec<f64>,
+pub struct Set<'a> {
+    /// The points, `dim` coordinates each, one after another.
+    pub points: Cow<'a, [f64]>,
+    /// Coordinates per point (those of the first point).
+    pub dim: usize,
+    /// The weights (`None`: equal).
+    pub weights: Option<Cow<'a, [f64]>>,
+    /// The first point whose number of coordinates differs from the first
+    /// point's (index, coordinates): the set has no average.
+    pub ragged: Option<(usize, usize)>,
 }
 
-/// One computed average.
-#[derive(Debug, Clone)]
-pub struct Avg {
-    /// The average, a unit vector.
-    pub point: Vec<f64>,
-    /// Iterations taken.
-    pub iterations: usize,
-    /// `|sum_i w_i log_q(p_i)|` at the average, radians.
-    pub residual: f64,
+impl Set<'_> {
+    /// The set as the library takes it, or why it is not a point set.
+    pub fn request(&self) -> Result<AverageRequest<'_>, Error> {
+        match self.ragged {
+            Some((index, found)) => Err(Error::DimensionMismatch {
+                index,
+                expected: self.dim,
+                found,
+            }),
+            None => Ok(AverageRequest {
+                points: &self.points,
+                dim: self.dim,
+                weights: self.weights.as_deref(),
+            }),
+        }
+    }
+
+    /// The points as rows.
+    pub fn rows(&self) -> Vec<&[f64]> {
+        self.points.chunks_exact(self.dim.max(1)).collect()
+    }
+
+    /// The weights, equal ones when none were given.
+    pub fn weights_or_equal(&self) -> Cow<'_, [f64]> {
+        match &self.weights {
+            Some(w) => Cow::Borrowed(w),
+            None => Cow::Owned(vec![1.0; self.points.len() / self.dim.max(1)]),
+        }
+    }
 }
 
-fn parse_set(doc: &Doc, v: &Value, at: &str, latlon: bool) -> CliResult<Set> {
+fn parse_set<'a>(doc: &Doc, v: &'a Value, at: &str, latlon: bool) -> CliResult<Set<'a>> {
     let m = doc.object(v, at)?;
     doc.check_fields(m, at, &["points", "weights"], &[])?;
     let pts = m
         .get("points")
         .ok_or_else(|| doc.err(at, "missing field \"points\" (see --help for the format)"))?;
-    let points = doc.points(pts, at, "point", latlon)?;
+    let rows = doc.point_rows(pts, at, "point", latlon)?;
     let weights = match m.get("weights") {
-        Some(w) => doc.numbers(w, &super::json::join(at, "\"weights\""))?,
-        None => vec![1.0; points.len()],
+        Some(Value::Floats(w)) => Some(Cow::Borrowed(&w[..])),
+        Some(w) => Some(Cow::Owned(
+            doc.numbers(w, &super::json::join(at, "\"weights\""))?,
+        )),
+        None => None,
     };
-    Ok(Set { points, weights })
+    Ok(Set {
+        points: rows.data,
+        dim: rows.width,
+        weights,
+        ragged: rows.ragged,
+    })
 }
 
 /// Reads `average` JSON input: one set, or `{"batch": [...]}`. Returns
 /// whether it was a batch, and the sets.
-pub fn parse_json(doc: &Doc, latlon: bool) -> CliResult<(bool, Vec<Set>)> {
+pub fn parse_json(doc: &Doc, latlon: bool) -> CliResult<(bool, Vec<Set<'_>>)> {
     let top = doc.object(&doc.root, "")?;
     if let Some(b) = top.get("batch") {
         doc.check_fields(top, "", &["batch"], &[])?;
@@ -69,40 +100,87 @@ pub fn parse_json(doc: &Doc, latlon: bool) -> CliResult<(bool, Vec<Set>)> {
     Ok((false, vec![parse_set(doc, &doc.root, "", latlon)?]))
 }
 
-/// Reads `--points P.npy [--weights W.npy]`.
-pub fn from_npy(
+/// The points (and weights) of `--points P.npy [--weights W.npy]` as read,
+/// `[m, n, d]` and `[m, n]`, for [`from_npy`] to split into sets.
+pub struct NpySets {
+    points: Vec<f64>,
+    weights: Option<Vec<f64>>,
+    m: usize,
+    n: usize,
+    d: usize,
+}
+
+/// Reads `--points P.npy [--weights W.npy]` (see [`NpySets::new`]).
+pub fn read_npy(
     p: &std::path::Path,
     w: Option<&std::path::Path>,
     latlon: bool,
-) -> CliResult<Vec<Set>> {
-    let pname = p.display().to_string();
-    let sets = npy_point_sets(&npy::read(p)?, &pname, latlon)?;
-    let n = sets.first().map_or(0, |s| s.len());
+) -> CliResult<NpySets> {
     let weights = match w {
-        Some(w) => Some(super::curves::npy_rows(
-            &npy::read(w)?,
-            &w.display().to_string(),
-            sets.len(),
-            Some(n),
-            "weights",
-        )?),
+        Some(w) => Some((npy::read(w)?, w.display().to_string())),
         None => None,
     };
-    Ok(sets
-        .into_iter()
-        .enumerate()
-        .map(|(i, points)| Set {
-            weights: weights
-                .as_ref()
-                .map_or_else(|| vec![1.0; points.len()], |w| w[i].clone()),
-            points,
-        })
-        .collect())
+    NpySets::new(npy::read(p)?, &p.display().to_string(), weights, latlon)
 }
 
-/// The library's first failure of a batch as the command line reports it:
-/// `index(k)` maps batch index `k` to the input's index; `single` drops the
-/// `average 0` location.
+impl NpySets {
+    /// The point sets of `points` (`[m, n, d]`, read from the file `name`),
+    /// with `latlon` `[lat, lon]` pairs converted to unit vectors, and their
+    /// weights (`[m, n]`, from the file named beside them).
+    pub fn new(
+        points: npy::Array,
+        name: &str,
+        weights: Option<(npy::Array, String)>,
+        latlon: bool,
+    ) -> CliResult<NpySets> {
+        let (m, n, d) = super::curves::point_shape(&points.shape, name, latlon)?;
+        let data = if latlon {
+            let mut xyz = Vec::with_capacity(points.data.len() / 2 * 3);
+            for (k, x) in points.data.chunks_exact(2).enumerate() {
+                let p = super::json::checked_latlon(x[0], x[1]).map_err(|e| {
+                    CliError::input(format!("{name}: set {}, point {}: {e}", k / n, k % n))
+                })?;
+                xyz.extend(p);
+            }
+            xyz
+        } else {
+            points.data
+        };
+        let weights = match weights {
+            Some((wa, wname)) => {
+                super::curves::check_rows(&wa.shape, &wname, m, Some(n), "weights")?;
+                Some(wa.data)
+            }
+            None => None,
+        };
+        Ok(NpySets {
+            points: data,
+            weights,
+            m,
+            n,
+            d: if latlon { 3 } else { d },
+        })
+    }
+}
+
+/// The sets of an NPY input, borrowed from it.
+pub fn from_npy(a: &NpySets) -> Vec<Set<'_>> {
+    (0..a.m)
+        .map(|i| Set {
+            points: Cow::Borrowed(&a.points[i * a.n * a.d..(i + 1) * a.n * a.d]),
+            dim: a.d,
+            weights: a
+                .weights
+                .as_ref()
+                .map(|w| Cow::Borrowed(&w[i * a.n..(i + 1) * a.n])),
+            ragged: None,
+        })
+        .collect()
+}
+
+/// A library error about average `k` as the command line reports it:
+/// `index(k)` maps the library's index `k` to the input's index; `single`
+/// drops the `average 0` location.
 fn failure(e: &Error, index: impl Fn(usize) -> usize, name: &str, single: bool) -> CliError {
     let k = match e.locations().first() {
         Some(Location::Average { index }) => *index,
@@ -127,168 +205,64 @@ fn failure(e: &Error, index: impl Fn(usize) -> usize, name: &str, single: bool) 
 
 /// One average's outcome: the average, or why it has none (with
 /// `--keep-going`; without it the first failure stops the run).
-pub type Item = CliResult<Avg>;
+pub type Item = CliResult<Average>;
 
-/// Item `k` of a batch's output that did not converge or has no average,
-/// as a located error (`average k`), as the engine's first failure reads:
-/// [`Error::NoConvergence`], or for an ill-posed set the CPU's own reason
-/// (with its distance to the hemisphere).
-fn batch_item_error(
-    batch: &AverageBatch,
-    out: &BatchOutput,
-    k: usize,
-    params: &AverageParams,
-) -> Error {
-    let e = match out.status()[k] {
-        Status::NotConverged => Error::NoConvergence {
-            iterations: out.iterations()[k] as usize,
-            residual: out.residuals().map_or(f64::NAN, |r| r[k]),
-        },
-        _ => {
-            let d = &batch.sets[k];
-            let range = d.point_offset as usize..(d.point_offset + d.point_count) as usize;
-            let dim = d.dim as usize;
-            let pts: Vec<&[f64]> = batch.points[range.clone()]
-                .iter()
-                .map(|p| &p[..dim])
-                .collect();
-            weighted_average(&pts, &batch.weights[range], params)
-                .err()
-                .map(|e| e.root().clone())
-                .unwrap_or(Error::IllPosed { margin: 0.0 })
-        }
-    };
-    e.at(Location::Average { index: k })
-}
-
-/// The error of each item of `out` (`None` where it converged), mapped to
-/// the input's indices by `index` as [`failure`] does.
-fn item_errors(
-    batch: &AverageBatch,
-    out: &BatchOutput,
-    params: &AverageParams,
-    index: impl Fn(usize) -> usize,
-    name: &str,
-    single: bool,
-) -> Vec<Option<CliError>> {
-    (0..out.len())
-        .map(|k| {
-            (out.status()[k] != Status::Converged).then(|| {
-                failure(
-                    &batch_item_error(batch, out, k, params),
-                    &index,
-                    name,
-                    single,
-                )
-            })
-        })
-        .collect()
-}
-
-/// Computes every average. `single` drops the `average 0` location from
-/// messages. Returns the backend name (`"cpu"` when no set went through the
-/// batch) and each average in order. Without `keep_going` the first
-/// failure is the error and every item is `Ok`; with it each set that has
-/// no average (or does not converge) is its own `Err`, and only a failure
-/// of the whole run (the GPU, say) is the error.
+/// Computes every average with the library's routing. `single` drops the
+/// `average 0` location from messages. Returns the backend name (`"cpu"`
+/// when no set went through the batch) and each average in order. Without
+/// `keep_going` the first failure (in input order) is the error and every
+/// item is `Ok`; with it each set that has no average (or does not
+/// converge) is its own `Err`, and only a failure of the whole run (the
+/// GPU, say) is the error.
 pub fn compute(
     sets: &[Set],
     runner: &Runner,
-    params: &AverageParams,
     name: &str,
     single: bool,
     keep_going: bool,
 ) -> CliResult<(&'static str, Vec<Item>)> {
-    let lib = |i: usize, e: Error| {
-        let e = if single {
-            e
-        } else {
-            e.at(Location::Average { index: i })
-        };
-        CliError::from_lib(name, &e)
-    };
-    let unwrap_single = |e: Error| match e {
-        Error::At { location, source }
-            if single && location == (Location::Average { index: 0 }) =>
-        {
-            *source
-        }
-        e => e,
-    };
+    // Sets that are not point sets (points of different lengths) are
+    // their own errors; the others go to the library.
+    let mut good: Vec<usize> = Vec::with_capacity(sets.len());
+    let mut requests = Vec::with_capacity(sets.len());
     let mut out: Vec<Option<Item>> = vec![None; sets.len()];
-    let mut in_batch: Vec<usize> = Vec::new();
-    let mut batch = AverageBatch::new();
-    for i in 0..sets.len() {
-        let s = &sets[i];
-        if !matches!(s.points.first().map(|p| p.len()), Some(3 | 4)) {
-            continue;
-        }
-        if let Err(e) = batch.push(&s.points, &s.weights) {
-            // Index the batch by the input's index, so messages name it.
-            let e = match e {
-                Error::At { source, .. } => *source,
-                e => e,
-            };
-            if !keep_going {
-                return Err(lib(i, e));
+    for (i, s) in sets.iter().enumerate() {
+        match s.request() {
+            Ok(r) => {
+                good.push(i);
+                requests.push(r);
             }
-            out[i] = Some(Err(lib(i, e)));
-            continue;
-        }
-        in_batch.push(i);
-    }
-    if !in_batch.is_empty() {
-        let res = runner
-            .evaluate_averages(&batch)
-            .map_err(|e| CliError::from_lib(name, &unwrap_single(e)))?;
-        if !keep_going {
-            res.check()
-                .map_err(|e| failure(&e, |k| in_batch[k], name, single))?;
-        }
-        let errors = item_errors(&batch, &res, params, |k| in_batch[k], name, single);
-        let residuals = res.residuals().unwrap_or_default();
-        for ((k, &i), e) in in_batch.iter().enumerate().zip(errors) {
-            out[i] = Some(match e {
-                Some(e) => Err(e),
-                None => Ok(Avg {
-                    point: res.point(k).to_vec(),
-                    iterations: res.iterations()[k] as usize,
-                    residual: residuals[k],
-                }),
-            });
+            Err(e) => {
+                out[i] = Some(Err(failure(
+                    &e.at(Location::Average { index: i }),
+                    |k| k,
+                    name,
+                    single,
+                )))
+            }
         }
     }
-    let rest: Vec<(usize, Result<Avg, Error>)> = (0..sets.len())
-        .into_par_iter()
-        .filter(|i| out[*i].is_none())
-        .map(|i| {
-            let s = &sets[i];
-            let r = weighted_average(&s.points, &s.weights, params).map(|a| Avg {
-                point: a.point,
-                iterations: a.iterations,
-                residual: a.residual,
-            });
-            (i, r)
-        })
+    let list = runner
+        .evaluate_average_list(&requests)
+        .map_err(|e| CliError::from_lib(name, &e))?;
+    for (r, &i) in list.averages.into_iter().zip(&good) {
+        out[i] = Some(r.map_err(|e| failure(&e, |k| good[k], name, single)));
+    }
+    let items: Vec<Item> = out
+        .into_iter()
+        .map(|a| a.expect("every set computed"))
         .collect();
-    for (i, r) in rest {
-        let r = r.map_err(|e| lib(i, e));
-        if !keep_going {
-            r.clone()?;
+    if !keep_going {
+        if let Some(Err(e)) = items.iter().find(|a| a.is_err()) {
+            return Err(e.clone());
         }
-        out[i] = Some(r);
     }
-    let backend = if in_batch.is_empty() {
-        "cpu"
-    } else {
+    let backend = if list.batched.iter().any(|&b| b) {
         runner.name()
+    } else {
+        "cpu"
     };
-    Ok((
-        backend,
-        out.into_iter()
-            .map(|a| a.expect("every set computed"))
-            .collect(),
-    ))
+    Ok((backend, items))
 }
 
 /// `--points P.npy [--weights W.npy]` read straight into one flat batch
@@ -371,7 +345,6 @@ pub fn flat_from_npy(
 pub fn compute_flat(
     input: &FlatInput,
     runner: &Runner,
-    params: &AverageParams,
     name: &str,
     keep_going: bool,
 ) -> CliResult<(&'static str, BatchOutput, Vec<Option<CliError>>)> {
@@ -381,7 +354,13 @@ pub fn compute_flat(
     if !keep_going {
         res.check().map_err(|e| failure(&e, |k| k, name, false))?;
     }
-    let errors = item_errors(&input.batch, &res, params, |k| k, name, false);
+    let errors = (0..res.len())
+        .map(|k| {
+            runner
+                .average_error(&input.batch, &res, k)
+                .map(|e| failure(&e, |k| k, name, false))
+        })
+        .collect();
     Ok((res.backend().name(), res, errors))
 }
 
@@ -394,7 +373,7 @@ pub fn avgs_of(out: &BatchOutput, errors: Vec<Option<CliError>>) -> Vec<Item> {
         .enumerate()
         .map(|(k, e)| match e {
             Some(e) => Err(e),
-            None => Ok(Avg {
+            None => Ok(Average {
                 point: out.point(k).to_vec(),
                 iterations: out.iterations()[k] as usize,
                 residual: residuals.get(k).copied().unwrap_or(0.0),

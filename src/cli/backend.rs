@@ -5,8 +5,9 @@
 //! curves between the batch and the per-curve CPU path) is the library's.
 
 use sphspline::{
-    Algorithm, AverageBatch, Backend, BatchOutput, CurveBatch, CurveRequest, CurveSample, Engine,
-    Result, Settings, SplineRun, UsedBackend, ValidationReport, BACKEND_ENV,
+    Algorithm, AverageBatch, AverageList, AverageRequest, Backend, BatchOutput, CurveBatch,
+    CurveRequest, CurveSample, Engine, Result, Settings, SplineRun, UsedBackend, ValidationReport,
+    BACKEND_ENV,
 };
 
 use super::error::{CliError, CliResult};
@@ -161,6 +162,26 @@ impl Runner {
             self.note_handoff(out.backend());
         }
         r
+    }
+
+    /// Averages a list of point sets, routed by the library
+    /// ([`Engine::evaluate_average_list`]).
+    pub fn evaluate_average_list(&self, sets: &[AverageRequest]) -> Result<AverageList> {
+        let r = self.engine.evaluate_average_list(sets);
+        if let Ok(out) = &r {
+            self.note_handoff(out.backend);
+        }
+        r
+    }
+
+    /// Why average `k` of `out` has no result ([`Engine::average_error`]).
+    pub fn average_error(
+        &self,
+        batch: &AverageBatch,
+        out: &BatchOutput,
+        k: usize,
+    ) -> Option<sphspline::Error> {
+        self.engine.average_error(batch, out, k)
     }
 
     /// Runs `batch` on the GPU and on the CPU and compares them; `None`

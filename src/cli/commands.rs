@@ -15,7 +15,7 @@ use super::averages;
 use super::backend::Runner;
 use super::bench;
 use super::config::Config;
-use super::curves::{self, CurveChunks, Job};
+use super::curves::{self, CurveChunks};
 use super::demo;
 use super::error::{CliError, CliResult};
 use super::fit as fitting;
@@ -60,7 +60,7 @@ fn average(a: &AverageArgs) -> CliResult {
             let name = p.display().to_string();
             let runner = Runner::new(&cfg.engine, input.batch.len())?;
             let (backend, out, errors) =
-                averages::compute_flat(&input, &runner, params, &name, cfg.keep_going)?;
+                averages::compute_flat(&input, &runner, &name, cfg.keep_going)?;
             handoff_note(&runner);
             let failed = errors.iter().filter(|e| e.is_some()).count();
             if target.format == output::Format::Npy {
@@ -76,31 +76,31 @@ fn average(a: &AverageArgs) -> CliResult {
             return outcome(failed, avgs.len());
         }
     }
-    let (name, batch, sets) = match &a.points {
-        Some(p) => (
-            p.display().to_string(),
-            true,
-            averages::from_npy(p, a.weights.as_deref(), a.latlon)?,
-        ),
+    // Inputs the flat path does not take: JSON, and NPY sets in other
+    // dimensions (or, with --keep-going, sets the batch refuses).
+    let (npy_sets, json_doc, name);
+    let (batch, sets) = match &a.points {
+        Some(p) => {
+            name = p.display().to_string();
+            npy_sets = averages::read_npy(p, a.weights.as_deref(), a.latlon)?;
+            (true, averages::from_npy(&npy_sets))
+        }
         None => {
-            let (name, text) = output::read_input(a.input.as_deref())?;
-            let doc = Doc::parse(&name, text)?;
-            let (batch, sets) = averages::parse_json(&doc, a.latlon)?;
-            (name, batch, sets)
+            let (n, text) = output::read_input(a.input.as_deref())?;
+            name = n;
+            json_doc = Doc::parse(&name, text)?;
+            averages::parse_json(&json_doc, a.latlon)?
         }
     };
     let runner = Runner::new(&cfg.engine, sets.len())?;
-    let (backend, avgs) = averages::compute(&sets, &runner, params, &name, !batch, cfg.keep_going)?;
+    let (backend, avgs) = averages::compute(&sets, &runner, &name, !batch, cfg.keep_going)?;
     handoff_note(&runner);
     let algorithm = if backend == "gpu" {
         runner.algorithm()
     } else {
         params.algorithm
     };
-    let dims: Vec<usize> = sets
-        .iter()
-        .map(|s| s.points.first().map_or(3, |p| p.len()))
-        .collect();
+    let dims: Vec<usize> = sets.iter().map(|s| s.dim).collect();
     averages::write(
         &avgs,
         &dims,
@@ -155,7 +155,7 @@ fn eval(a: &EvalArgs) -> CliResult {
         Some(c) => curves::eval_from_npy(c, a.knots.as_deref(), s)?,
         None => {
             let (name, text) = output::read_input(a.input.as_deref())?;
-            curves::parse_eval_all(&Doc::parse(&name, text)?, s)?
+            curves::parse_eval_all(Doc::parse(&name, text)?, s)?
         }
     };
     finish_curves(&mut chunks, &cfg, "sphspline eval")
@@ -168,7 +168,7 @@ fn interpolate_cmd(a: &InterpolateArgs) -> CliResult {
         Some(p) => curves::interpolate_from_npy(p, a.params.as_deref(), s)?,
         None => {
             let (name, text) = output::read_input(a.input.as_deref())?;
-            curves::parse_interpolate_all(&Doc::parse(&name, text)?, s)?
+            curves::parse_interpolate_all(Doc::parse(&name, text)?, s)?
         }
     };
     finish_curves(&mut chunks, &cfg, "sphspline interpolate")
@@ -235,15 +235,15 @@ fn validate(a: &ValidateArgs) -> CliResult {
                         )));
                     }
                     curves::check_total_samples(&jobs)?;
-                    let refs: Vec<&Job> = jobs.iter().collect();
-                    Work::Curves(curves::make_batch(&refs)?)
+                    Work::Curves(curves::make_batch(&jobs)?)
                 }
                 None => {
                     let (_, sets) = averages::parse_json(&doc, a.latlon)?;
                     let mut batch = AverageBatch::new();
-                    for s in &sets {
-                        batch
-                            .push(&s.points, &s.weights)
+                    for (i, s) in sets.iter().enumerate() {
+                        s.request()
+                            .map_err(|e| e.at(sphspline::Location::Average { index: i }))
+                            .and_then(|_| batch.push(&s.rows(), &s.weights_or_equal()))
                             .map_err(|e| CliError::from_lib(&name, &e))?;
                     }
                     Work::Averages(batch)

@@ -8,6 +8,8 @@
 //! degree above its limit) through the per-curve CPU path; this module
 //! only words the failures and writes.
 
+use std::ops::Range;
+
 use rayon::prelude::*;
 
 use sphspline::{
@@ -20,7 +22,7 @@ use super::backend::Runner;
 use super::error::{CliError, CliResult};
 use super::json::{join, xyz_to_latlon, Doc, Map, Out, Value};
 use super::limits;
-use super::npy::{self, Array};
+use super::npy;
 use super::output::{self, AtomicFile, Format, Target};
 use super::plot::{Figure, Panel, PlotCurve, DEFAULT_PLOT_SAMPLES};
 
@@ -51,13 +53,6 @@ impl Samples {
         }
     }
 
-    /// The parameters on `curve`.
-    pub fn params(&self, curve: &SphereBSpline) -> Vec<f64> {
-        match self {
-            Samples::Even(n) => curve.even_params(*n),
-            Samples::At(ts) => ts.clone(),
-        }
-    }
 }
 
 /// How an interpolating curve was found.
@@ -140,9 +135,35 @@ impl Derivs {
     }
 }
 
+/// Control points as read: flat (`dim` coordinates each, the usual case:
+/// one block a curve, not one a point), or one row a point when the points
+/// have different lengths (which the library then refuses, naming the
+/// point).
+enum Points {
+    Flat { data: Vec<f64>, dim: usize },
+    Rows(Vec<Vec<f64>>),
+}
+
+impl Points {
+    /// The points as the library takes them.
+    fn rows(&self) -> Vec<&[f64]> {
+        match self {
+            Points::Flat { data, dim } => data.chunks_exact((*dim).max(1)).collect(),
+            Points::Rows(rows) => rows.iter().map(Vec::as_slice).collect(),
+        }
+    }
+
+    fn len(&self) -> usize {
+        match self {
+            Points::Flat { data, dim } => data.len() / (*dim).max(1),
+            Points::Rows(rows) => rows.len(),
+        }
+    }
+}
+
 /// A curve of `eval` as read, before it is built.
 struct Spec {
-    points: Vec<Vec<f64>>,
+    points: Points,
     degree: Option<usize>,
     explicit_degree: bool,
     knots: Option<Vec<f64>>,
@@ -267,23 +288,28 @@ pub fn degree_of(doc: &Doc, m: &Map, at: &str) -> CliResult<Option<usize>> {
 }
 
 /// Reads `eval` input: every curve, or with `--keep-going` the curves that
-/// build and the ones that fail.
-pub fn parse_eval_all(doc: &Doc, s: &Settings) -> CliResult<CurveChunks> {
-    let specs = eval_specs(doc, s)?;
-    let (jobs, failed) = build(&doc.name, None, 0, specs, s)?;
-    Ok(CurveChunks::with_failed(jobs, failed))
+/// build and the ones that fail. An input of more curves than a chunk holds
+/// is read in chunks ([`CurveChunks::for_each`]): every curve is parsed
+/// (and its errors reported) before the first is built, and each chunk is
+/// built, sampled and written before the next, so that the curves of a
+/// large input are never all in memory besides the parsed document.
+pub fn parse_eval_all(doc: Doc, s: &Settings) -> CliResult<CurveChunks> {
+    CurveChunks::from_json(ChunkKind::Eval, doc, s)
 }
 
 /// Reads `interpolate` input as [`parse_eval_all`] does.
-pub fn parse_interpolate_all(doc: &Doc, s: &Settings) -> CliResult<CurveChunks> {
-    let specs = interpolate_specs(doc, s)?;
-    let (jobs, failed) = build_interpolated(&doc.name, specs, s)?;
-    Ok(CurveChunks::with_failed(jobs, failed))
+pub fn parse_interpolate_all(doc: Doc, s: &Settings) -> CliResult<CurveChunks> {
+    CurveChunks::from_json(ChunkKind::Interpolate, doc, s)
+}
+
+/// The number of curves of a curve input.
+fn curve_count(doc: &Doc) -> CliResult<usize> {
+    Ok(top_and_curves(doc)?.1.len())
 }
 
 /// Reads `eval` input (all curves or the first error).
 pub fn parse_eval(doc: &Doc, s: &Settings) -> CliResult<Vec<Job>> {
-    let specs = eval_specs(doc, s)?;
+    let specs = eval_specs(doc, s, 0..curve_count(doc)?)?;
     let s = Settings {
         keep_going: false,
         ..s.clone()
@@ -293,18 +319,20 @@ pub fn parse_eval(doc: &Doc, s: &Settings) -> CliResult<Vec<Job>> {
 
 /// Reads `interpolate` input (all curves or the first error).
 pub fn parse_interpolate(doc: &Doc, s: &Settings) -> CliResult<Vec<Job>> {
-    let specs = interpolate_specs(doc, s)?;
+    let specs = interpolate_specs(doc, s, 0..curve_count(doc)?)?;
     let s = Settings {
         keep_going: false,
         ..s.clone()
     };
-    Ok(build_interpolated(&doc.name, specs, &s)?.0)
+    Ok(build_interpolated(&doc.name, 0, specs, &s)?.0)
 }
 
-fn eval_specs(doc: &Doc, s: &Settings) -> CliResult<Vec<Spec>> {
+/// The curves `range` of an `eval` input, as read.
+fn eval_specs(doc: &Doc, s: &Settings, range: Range<usize>) -> CliResult<Vec<Spec>> {
     let (top, curves) = top_and_curves(doc)?;
-    let mut specs = Vec::with_capacity(curves.len());
-    for (i, c) in curves.iter().enumerate() {
+    let mut specs = Vec::with_capacity(range.len());
+    for (i, c) in curves[range.clone()].iter().enumerate() {
+        let i = range.start + i;
         let at = format!("curve {i}");
         let m = doc.object(c, &at)?;
         doc.check_fields(
@@ -323,7 +351,14 @@ fn eval_specs(doc: &Doc, s: &Settings) -> CliResult<Vec<Spec>> {
         let cps = m.get("control_points").ok_or_else(|| {
             doc.err(&at, "missing field \"control_points\" (eval takes control points; interpolate takes \"points\")")
         })?;
-        let points = doc.points(cps, &at, "control point", s.latlon)?;
+        let rows = doc.point_rows(cps, &at, "control point", s.latlon)?;
+        let points = match rows.ragged {
+            None => Points::Flat {
+                data: rows.data.into_owned(),
+                dim: rows.width,
+            },
+            Some(_) => Points::Rows(doc.points(cps, &at, "control point", s.latlon)?),
+        };
         let knots = m
             .get("knots")
             .map(|v| doc.numbers(v, &join(&at, "\"knots\"")))
@@ -341,10 +376,12 @@ fn eval_specs(doc: &Doc, s: &Settings) -> CliResult<Vec<Spec>> {
     Ok(specs)
 }
 
-fn interpolate_specs(doc: &Doc, s: &Settings) -> CliResult<Vec<InterpSpec>> {
+/// The curves `range` of an `interpolate` input, as read.
+fn interpolate_specs(doc: &Doc, s: &Settings, range: Range<usize>) -> CliResult<Vec<InterpSpec>> {
     let (top, curves) = top_and_curves(doc)?;
-    let mut specs = Vec::with_capacity(curves.len());
-    for (i, c) in curves.iter().enumerate() {
+    let mut specs = Vec::with_capacity(range.len());
+    for (i, c) in curves[range.clone()].iter().enumerate() {
+        let i = range.start + i;
         let at = format!("curve {i}");
         let m = doc.object(c, &at)?;
         doc.check_fields(
@@ -400,16 +437,9 @@ fn interpolate_specs(doc: &Doc, s: &Settings) -> CliResult<Vec<InterpSpec>> {
     Ok(specs)
 }
 
-/// Splits an NPY array of shape `[m, n, d]` into `m` lists of `n` points
-/// (with `latlon`, `d` must be 2 and the pairs are converted).
-pub fn npy_point_sets(a: &Array, name: &str, latlon: bool) -> CliResult<Vec<Vec<Vec<f64>>>> {
-    let (m, n, d) = point_shape(&a.shape, name, latlon)?;
-    split_sets(&a.data, m, n, d, name, latlon, 0)
-}
-
 /// The `[m, n, d]` of an NPY array of point sets, checked (with `latlon`,
 /// `d` must be 2).
-fn point_shape(shape: &[usize], name: &str, latlon: bool) -> CliResult<(usize, usize, usize)> {
+pub fn point_shape(shape: &[usize], name: &str, latlon: bool) -> CliResult<(usize, usize, usize)> {
     let [m, n, d] = shape[..] else {
         return Err(CliError::input(format!(
             "{name}: expected an array of shape [m, n, d+1] (m sets of n points), got shape {shape:?}"
@@ -472,7 +502,13 @@ fn split_sets(
 
 /// Checks that an NPY array of `shape` is 2-D with `m` rows and (when
 /// given) `cols` columns.
-fn check_rows(shape: &[usize], name: &str, m: usize, cols: Option<usize>, what: &str) -> CliResult {
+pub fn check_rows(
+    shape: &[usize],
+    name: &str,
+    m: usize,
+    cols: Option<usize>,
+    what: &str,
+) -> CliResult {
     let ok = shape.len() == 2 && shape[0] == m && cols.is_none_or(|c| shape[1] == c);
     if !ok {
         let want = match cols {
@@ -484,18 +520,6 @@ fn check_rows(shape: &[usize], name: &str, m: usize, cols: Option<usize>, what: 
         )));
     }
     Ok(())
-}
-
-/// Rows of a 2-D NPY array of shape `[m, cols]`; `cols = None` accepts any.
-pub fn npy_rows(
-    a: &Array,
-    name: &str,
-    m: usize,
-    cols: Option<usize>,
-    what: &str,
-) -> CliResult<Vec<Vec<f64>>> {
-    check_rows(&a.shape, name, m, cols, what)?;
-    Ok(split_rows(&a.data, a.shape[1], m))
 }
 
 /// `m` rows of `c` values each.
@@ -534,8 +558,8 @@ pub struct CurveChunks {
     first_failed: Vec<Failed>,
     /// Curves in all.
     count: usize,
-    /// The rest of an NPY input, with its samples per curve.
-    rest: Option<(Chunker, usize)>,
+    /// The rest of an input read in chunks.
+    rest: Option<Chunker>,
 }
 
 impl CurveChunks {
@@ -579,7 +603,7 @@ impl CurveChunks {
                     .map(|j| j.samples.len())
                     .chain(self.first_failed.iter().map(|f| f.samples)),
             ),
-            Some((_, per)) => limits::total_samples(std::iter::repeat_n(*per, self.count)),
+            Some(chunker) => chunker.total_samples(),
         }
     }
 
@@ -589,7 +613,7 @@ impl CurveChunks {
     /// `jobs` the others, in input order.
     fn for_each(&mut self, f: &mut ChunkFn) -> CliResult {
         f(0, &self.first, &self.first_failed)?;
-        if let Some((chunker, _)) = &mut self.rest {
+        if let Some(chunker) = &mut self.rest {
             // Written: its memory goes back before the next chunk is read.
             self.first = Vec::new();
             self.first_failed = Vec::new();
@@ -601,18 +625,68 @@ impl CurveChunks {
     }
 
     fn from_chunker(mut chunker: Chunker) -> CliResult<Self> {
-        let count = chunker.main.count();
+        let count = chunker.count();
         let (first, first_failed) = match chunker.next()? {
             Some((_, jobs, failed)) => (jobs, failed),
             None => Default::default(),
         };
-        let per = chunker.s.samples.unwrap_or(DEFAULT_SAMPLES);
-        let rest = (chunker.start < count).then_some((chunker, per));
+        let rest = (chunker.start < count).then_some(chunker);
         Ok(CurveChunks {
             first,
             first_failed,
             count,
             rest,
+        })
+    }
+
+    /// The curves of a JSON input: in one chunk when they fit, else parsed
+    /// once through (every input error found before any curve is built,
+    /// as for one chunk) and then built chunk by chunk.
+    fn from_json(kind: ChunkKind, doc: Doc, s: &Settings) -> CliResult<Self> {
+        let count = curve_count(&doc)?;
+        let size = chunk_curves();
+        let mut ends = Vec::new();
+        let mut total = Ok(0);
+        if count > size {
+            let mut counts = Vec::with_capacity(count);
+            for start in (0..count).step_by(size) {
+                let range = start..(start + size).min(count);
+                match kind {
+                    ChunkKind::Eval => counts.extend(
+                        eval_specs(&doc, s, range)?
+                            .iter()
+                            .map(|sp| sp.samples.len()),
+                    ),
+                    ChunkKind::Interpolate => counts.extend(
+                        interpolate_specs(&doc, s, range)?
+                            .iter()
+                            .map(|sp| sp.samples.len()),
+                    ),
+                }
+            }
+            total = limits::total_samples(counts.iter().copied());
+            // With --keep-going a chunk's samples are held until its
+            // curves are known good: chunks of about 2^20 samples.
+            let (mut curves, mut samples) = (0, 0usize);
+            for (i, &c) in counts.iter().enumerate() {
+                let full = curves == size || (s.keep_going && samples + c > KEEP_GOING_SAMPLES);
+                if full && curves > 0 {
+                    ends.push(i);
+                    (curves, samples) = (0, 0);
+                }
+                curves += 1;
+                samples = samples.saturating_add(c);
+            }
+        }
+        ends.push(count);
+        let name = doc.name.clone();
+        CurveChunks::from_chunker(Chunker {
+            kind,
+            source: Source::Json { doc, ends, total },
+            name,
+            s: s.clone(),
+            size,
+            start: 0,
         })
     }
 }
@@ -633,15 +707,30 @@ enum ChunkKind {
     Interpolate,
 }
 
-/// Reads an NPY input of `[m, n, d]` point sets (and its knots or
-/// parameters file, one row per set) a chunk of curves at a time.
+/// Where a [`Chunker`]'s curves come from.
+enum Source {
+    /// An NPY input of `[m, n, d]` point sets, and its knots or parameters
+    /// file (one row per set), read a chunk of curves at a time.
+    Npy {
+        main: npy::Rows<'static>,
+        aux: Option<(npy::Rows<'static>, String)>,
+        n: usize,
+        d: usize,
+    },
+    /// A parsed JSON input, its curves already checked: the end of each
+    /// chunk, and the samples in all.
+    Json {
+        doc: Doc,
+        ends: Vec<usize>,
+        total: CliResult<usize>,
+    },
+}
+
+/// Reads the curves of an input a chunk at a time, and builds them.
 struct Chunker {
     kind: ChunkKind,
-    main: npy::Rows<'static>,
+    source: Source,
     name: String,
-    aux: Option<(npy::Rows<'static>, String)>,
-    n: usize,
-    d: usize,
     s: Settings,
     size: usize,
     /// The first curve of the next chunk.
@@ -649,56 +738,133 @@ struct Chunker {
 }
 
 impl Chunker {
+    /// Curves in all.
+    fn count(&self) -> usize {
+        match &self.source {
+            Source::Npy { main, .. } => main.count(),
+            Source::Json { ends, .. } => ends.last().copied().unwrap_or(0),
+        }
+    }
+
+    /// Samples in all, or an input error above [`limits::MAX_SAMPLES`].
+    fn total_samples(&self) -> CliResult<usize> {
+        match &self.source {
+            Source::Npy { main, .. } => limits::total_samples(std::iter::repeat_n(
+                self.s.samples.unwrap_or(DEFAULT_SAMPLES),
+                main.count(),
+            )),
+            Source::Json { total, .. } => total.clone(),
+        }
+    }
+
     /// The next chunk, as its first curve's index, its curves and those of
     /// them that failed (`--keep-going`); `None` after the last (an input of
     /// no curves has one, empty).
     fn next(&mut self) -> CliResult<Option<Chunk>> {
-        let m = self.main.count();
+        let m = self.count();
         if self.start >= m && (m > 0 || self.start > 0) {
             return Ok(None);
         }
         let start = self.start;
-        // With --keep-going a chunk's samples are held until its curves are
-        // known good: chunks of about 2^20 samples.
-        let size = if self.s.keep_going {
-            let per = self.s.samples.unwrap_or(DEFAULT_SAMPLES).max(1);
-            self.size.min((KEEP_GOING_SAMPLES / per).max(1))
-        } else {
-            self.size
-        };
-        let k = size.min(m - start);
-        let data = self.main.next_rows(k)?;
-        let aux = match &mut self.aux {
-            Some((r, _)) => Some(split_rows(&r.next_rows(k)?, r.row_len(), k)),
-            None => None,
+        let s = &self.s;
+        let (k, built) = match &mut self.source {
+            Source::Json { doc, ends, .. } => {
+                let end = ends.iter().copied().find(|&e| e > start).unwrap_or(m);
+                let built = match self.kind {
+                    ChunkKind::Eval => {
+                        let specs = eval_specs(doc, s, start..end)?;
+                        build(&doc.name, None, start, specs, s)?
+                    }
+                    ChunkKind::Interpolate => {
+                        let specs = interpolate_specs(doc, s, start..end)?;
+                        build_interpolated(&doc.name, start, specs, s)?
+                    }
+                };
+                (end - start, built)
+            }
+            Source::Npy { main, aux, n, d } => {
+                // With --keep-going a chunk's samples are held until its
+                // curves are known good: chunks of about 2^20 samples.
+                let size = if s.keep_going {
+                    let per = s.samples.unwrap_or(DEFAULT_SAMPLES).max(1);
+                    self.size.min((KEEP_GOING_SAMPLES / per).max(1))
+                } else {
+                    self.size
+                };
+                let k = size.min(m - start);
+                let data = main.next_rows(k)?;
+                let (aux, aux_name) = match aux {
+                    Some((r, an)) => (
+                        Some(split_rows(&r.next_rows(k)?, r.row_len(), k)),
+                        Some(an.as_str()),
+                    ),
+                    None => (None, None),
+                };
+                let at = NpyChunk {
+                    name: &self.name,
+                    aux_name,
+                    start,
+                    k,
+                    n: *n,
+                    d: *d,
+                    s,
+                };
+                let built = match self.kind {
+                    ChunkKind::Eval => at.eval(&data, aux)?,
+                    ChunkKind::Interpolate => at.interpolate(data, aux)?,
+                };
+                (k, built)
+            }
         };
         // An empty input still makes one (empty) chunk.
         self.start = start + k.max(1);
-        let (jobs, failed) = match self.kind {
-            ChunkKind::Eval => self.eval_chunk(start, k, &data, aux)?,
-            ChunkKind::Interpolate => self.interpolate_chunk(start, k, data, aux)?,
-        };
+        let (jobs, failed) = built;
         Ok(Some((start, jobs, failed)))
     }
+}
 
-    fn aux_name(&self) -> Option<&str> {
-        self.aux.as_ref().map(|(_, n)| n.as_str())
-    }
+/// A chunk of an NPY input: `k` sets of `n` points of `d` values from the
+/// file `name`, the first of them set `start`, with the knots or
+/// parameters from the file `aux_name`.
+struct NpyChunk<'a> {
+    name: &'a str,
+    aux_name: Option<&'a str>,
+    start: usize,
+    k: usize,
+    n: usize,
+    d: usize,
+    s: &'a Settings,
+}
 
-    fn eval_chunk(
+impl NpyChunk<'_> {
+    fn eval(
         &self,
-        start: usize,
-        k: usize,
         data: &[f64],
         knots: Option<Vec<Vec<f64>>>,
     ) -> CliResult<(Vec<Job>, Vec<Failed>)> {
-        let s = &self.s;
-        let sets = split_sets(data, k, self.n, self.d, &self.name, s.latlon, start)?;
+        let s = self.s;
+        let (n, d) = (self.n, self.d);
+        // One flat block of coordinates a curve (with --latlon the pairs
+        // converted to unit vectors).
+        let mut sets = Vec::with_capacity(self.k);
+        for (c, set) in data.chunks_exact(n * d).take(self.k).enumerate() {
+            let flat = if s.latlon {
+                let mut xyz = Vec::with_capacity(n * 3);
+                for (p, x) in set.chunks_exact(2).enumerate() {
+                    xyz.extend(npy_point(x, self.name, true, self.start + c, p)?);
+                }
+                xyz
+            } else {
+                set.to_vec()
+            };
+            sets.push(flat);
+        }
+        let dim = if s.latlon { 3 } else { d };
         let mut knots = knots.map(|k| k.into_iter());
         let specs = sets
             .into_iter()
-            .map(|points| Spec {
-                points,
+            .map(|data| Spec {
+                points: Points::Flat { data, dim },
                 degree: s.degree,
                 explicit_degree: s.degree.is_some(),
                 knots: knots.as_mut().and_then(|k| k.next()),
@@ -706,31 +872,29 @@ impl Chunker {
                 closed: s.closed,
             })
             .collect();
-        build(&self.name, self.aux_name(), start, specs, s)
+        build(self.name, self.aux_name, self.start, specs, s)
     }
 
     /// Interpolates the curves of a chunk with the library's
     /// [`interpolate_many`] (one flat array, in parallel, a `Result` per
     /// curve); the error reported is that of the first bad curve.
-    fn interpolate_chunk(
+    fn interpolate(
         &self,
-        start: usize,
-        k: usize,
         data: Vec<f64>,
         times: Option<Vec<Vec<f64>>>,
     ) -> CliResult<(Vec<Job>, Vec<Failed>)> {
-        let s = &self.s;
+        let (s, start, k) = (self.s, self.start, self.k);
         let (n, d) = (self.n, self.d);
         // With --latlon the pairs become unit vectors, and are echoed as given.
         let (flat, dim, given) = if s.latlon {
             let mut flat = Vec::with_capacity(k * n * 3);
             for (j, x) in data.chunks_exact(2).enumerate() {
-                flat.extend(npy_point(x, &self.name, true, start + j / n, j % n)?);
+                flat.extend(npy_point(x, self.name, true, start + j / n, j % n)?);
             }
             (
                 flat,
                 3,
-                Some(split_sets(&data, k, n, d, &self.name, false, start)?),
+                Some(split_sets(&data, k, n, d, self.name, false, start)?),
             )
         } else {
             (data, d, None)
@@ -756,7 +920,7 @@ impl Chunker {
             let r = match r {
                 Ok(r) => r,
                 Err(e) => {
-                    let error = located(&self.name, self.aux_name(), start + i, unlocate(e));
+                    let error = located(self.name, self.aux_name, start + i, unlocate(e));
                     if !s.keep_going {
                         return Err(error);
                     }
@@ -770,7 +934,7 @@ impl Chunker {
             };
             jobs.push(Job {
                 curve: r.curve,
-                samples: Samples::Even(s.samples.unwrap_or(DEFAULT_SAMPLES)),
+                samples: Samples::Even(per),
                 interp: Some(Interp {
                     params: r.params,
                     points: r.points,
@@ -844,11 +1008,8 @@ fn chunked(
     };
     CurveChunks::from_chunker(Chunker {
         kind,
-        main,
+        source: Source::Npy { main, aux, n, d },
         name,
-        aux,
-        n,
-        d,
         s: s.clone(),
         size: chunk_curves(),
         start: 0,
@@ -928,7 +1089,7 @@ fn build_curve(name: &str, aux: Option<&str>, i: usize, spec: Spec) -> CliResult
             degree.min(n)
         };
         return Ok(Job {
-            curve: SphereBSpline::closed(&points, degree, knots).map_err(lib)?,
+            curve: SphereBSpline::closed(&points.rows(), degree, knots).map_err(lib)?,
             samples,
             interp: None,
             fit: None,
@@ -951,7 +1112,7 @@ fn build_curve(name: &str, aux: Option<&str>, i: usize, spec: Spec) -> CliResult
         // The default degree, lowered for short curves.
         (d, None) => d.unwrap_or(3).min(n.saturating_sub(1)),
     };
-    let curve = SphereBSpline::new(&points, degree, knots).map_err(|e| match implied {
+    let curve = SphereBSpline::new(&points.rows(), degree, knots).map_err(|e| match implied {
         Some(k) => CliError::from_lib(
             file(&e),
             &e.at(format!(
@@ -974,6 +1135,7 @@ fn build_curve(name: &str, aux: Option<&str>, i: usize, spec: Spec) -> CliResult
 /// bad curve, or with `--keep-going` every bad curve is kept apart.
 fn build_interpolated(
     name: &str,
+    first: usize,
     specs: Vec<InterpSpec>,
     s: &Settings,
 ) -> CliResult<(Vec<Job>, Vec<Failed>)> {
@@ -995,6 +1157,7 @@ fn build_interpolated(
     let mut jobs = Vec::with_capacity(results.len());
     let mut failed = Vec::new();
     for (i, (sp, r)) in specs.into_iter().zip(results).enumerate() {
+        let i = first + i;
         let samples = sp.samples.len();
         let job = r
             .map_err(|e| located(name, None, i, unlocate(e)))
@@ -1073,37 +1236,11 @@ fn requests(jobs: &[Job]) -> Vec<CurveRequest<'_>> {
         .collect()
 }
 
-/// The batch of `jobs` (all on `S^2` or `S^3`), its samples in job order:
-/// evenly spaced samples when every job wants those, else explicit pairs
-/// (what `validate` compares).
-pub fn make_batch(jobs: &[&Job]) -> CliResult<CurveBatch> {
-    let mut batch = CurveBatch::new();
-    let all_even = jobs.iter().all(|j| matches!(j.samples, Samples::Even(_)));
-    for j in jobs {
-        let cps: Vec<&[f64]> = j.curve.control_points().collect();
-        let even = match j.samples {
-            Samples::Even(n) if all_even => n,
-            _ => 0,
-        };
-        batch
-            .push_curve(
-                &cps,
-                j.curve.degree(),
-                Some(j.curve.knots().knots().to_vec()),
-                even,
-            )
-            .map_err(|e| CliError::from_lib("", &e))?;
-    }
-    if !all_even {
-        for (c, j) in jobs.iter().enumerate() {
-            for t in j.samples.params(&j.curve) {
-                batch
-                    .push_sample(c as u32, t)
-                    .map_err(|e| CliError::from_lib("", &e))?;
-            }
-        }
-    }
-    Ok(batch)
+/// The batch of `jobs` (all on `S^2` or `S^3`), its samples in job order,
+/// as the library builds it ([`CurveBatch::from_requests`]): what
+/// `validate` compares.
+pub fn make_batch(jobs: &[Job]) -> CliResult<CurveBatch> {
+    CurveBatch::from_requests(&requests(jobs)).map_err(|e| CliError::from_lib("", &e))
 }
 
 /// A failed sample of the batch (the library's error, located at its curve
@@ -1278,6 +1415,22 @@ fn common_dim(jobs: &[Job], format: &str) -> CliResult<usize> {
     Ok(dim)
 }
 
+/// Checks that the curves of a later chunk (from curve `base` on) have the
+/// dimension `dim` of the first, for CSV and NPY output: a JSON input read
+/// in chunks can change dimension after the first chunk was written (the
+/// output is then discarded).
+fn chunk_dim(jobs: &[Job], base: usize, dim: usize, format: &str) -> CliResult {
+    match jobs.iter().position(|j| j.curve.dim() != dim) {
+        Some(i) if base > 0 => Err(CliError::input(format!(
+            "{format} output needs every curve in one dimension: curve 0 has {dim} coordinates, \
+             curve {} has {} (use JSON)",
+            base + i,
+            jobs[i].curve.dim()
+        ))),
+        _ => Ok(()),
+    }
+}
+
 /// `--latlon` is for points on `S^2` and cannot carry derivatives (vectors
 /// in `R^(d+1)`); checked on the first chunk before anything is written.
 fn check_output_options(chunks: &CurveChunks, latlon: bool, derivs: Derivs) -> CliResult {
@@ -1331,6 +1484,7 @@ pub fn write_jobs(
             let werr = |e: std::io::Error| CliError::write(&name, &e);
             writeln!(out.writer(), "{}", csv_header(dim, latlon, derivs)).map_err(werr)?;
             chunks.for_each(&mut |base, jobs, _| {
+                chunk_dim(jobs, base, dim, "CSV")?;
                 evaluate_stream(jobs, base, runner, &bar, &mut |c, t, p, _| {
                     let w = out.writer();
                     write!(w, "{},{}", base + c, super::json::fmt_f64(t)).map_err(werr)?;
@@ -1391,6 +1545,7 @@ fn write_npy(
         let mut sw = npy::writer(params_file.writer(), &[total, 2])
             .map_err(|e| CliError::write(&sname, &e))?;
         chunks.for_each(&mut |base, jobs, _| {
+            chunk_dim(jobs, base, dim, "NPY")?;
             evaluate_stream(jobs, base, runner, bar, &mut |c, t, p, _| {
                 let r = if latlon {
                     pw.extend(xyz_to_latlon(p))
@@ -1588,6 +1743,7 @@ pub fn write_keep_going(
             let werr = |e: std::io::Error| CliError::write(&name, &e);
             writeln!(out.writer(), "{}", csv_header(dim, latlon, derivs)).map_err(werr)?;
             chunks.for_each(&mut |base, jobs, failed| {
+                chunk_dim(jobs, base, dim, "CSV")?;
                 let (_, items) = sample_chunk(base, jobs, failed, runner, derivs, &bar)?;
                 for (i, item) in &items {
                     note(item);
@@ -1639,6 +1795,7 @@ pub fn write_keep_going(
                 let mut sw = npy::writer(params_file.writer(), &[total, 2])
                     .map_err(|e| CliError::write(&sname, &e))?;
                 chunks.for_each(&mut |base, jobs, failed| {
+                    chunk_dim(jobs, base, dim, "NPY")?;
                     let (_, items) = sample_chunk(base, jobs, failed, runner, derivs, &bar)?;
                     for (i, item) in &items {
                         note(item);

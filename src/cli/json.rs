@@ -520,30 +520,82 @@ impl Doc {
         item: &str,
         latlon: bool,
     ) -> CliResult<Vec<Vec<f64>>> {
-        let check = |coords: Vec<f64>, here: &str| -> CliResult<Vec<f64>> {
+        let mut out = Vec::new();
+        self.each_point(v, at, item, latlon, &mut |_, p| out.push(p.to_vec()))?;
+        Ok(out)
+    }
+
+    /// An array of points as [`Doc::points`] reads it, kept flat: borrowed
+    /// from the tree when it is already flat and no conversion is asked
+    /// for, so that a large point set is not copied a point at a time.
+    pub fn point_rows<'a>(
+        &self,
+        v: &'a Value,
+        at: &str,
+        item: &str,
+        latlon: bool,
+    ) -> CliResult<PointRows<'a>> {
+        if let (Value::FloatRows { width, data }, false) = (v, latlon) {
+            return Ok(PointRows {
+                data: std::borrow::Cow::Borrowed(data),
+                width: *width,
+                ragged: None,
+            });
+        }
+        let mut data = Vec::new();
+        let mut width = None;
+        let mut ragged = None;
+        self.each_point(v, at, item, latlon, &mut |i, p| match width {
+            None => {
+                width = Some(p.len());
+                data.extend_from_slice(p);
+            }
+            Some(w) if ragged.is_none() && p.len() != w => ragged = Some((i, p.len())),
+            Some(_) if ragged.is_none() => data.extend_from_slice(p),
+            Some(_) => {}
+        })?;
+        Ok(PointRows {
+            data: std::borrow::Cow::Owned(data),
+            width: width.unwrap_or(if latlon { 3 } else { 0 }),
+            ragged,
+        })
+    }
+
+    /// Calls `f(i, point)` on every point of an array of points, in order,
+    /// after checking it (and converting `[lat, lon]` with `latlon`).
+    fn each_point(
+        &self,
+        v: &Value,
+        at: &str,
+        item: &str,
+        latlon: bool,
+        f: &mut dyn FnMut(usize, &[f64]),
+    ) -> CliResult {
+        let here = |i: usize| join(at, &format!("{item} {i}"));
+        let mut emit = |i: usize, coords: &[f64]| -> CliResult {
             if !latlon {
-                return Ok(coords);
+                f(i, coords);
+                return Ok(());
             }
             if coords.len() != 2 {
                 return Err(self.err(
-                    here,
+                    &here(i),
                     format!(
                         "with --latlon a point is [latitude, longitude] in degrees, got {} numbers",
                         coords.len()
                     ),
                 ));
             }
-            let p = checked_latlon(coords[0], coords[1]).map_err(|m| self.err(here, m))?;
-            Ok(p.to_vec())
+            let p = checked_latlon(coords[0], coords[1]).map_err(|m| self.err(&here(i), m))?;
+            f(i, &p);
+            Ok(())
         };
-        let here = |i: usize| join(at, &format!("{item} {i}"));
         let arr = match v {
             Value::FloatRows { width, data } => {
-                return data
-                    .chunks_exact(*width)
-                    .enumerate()
-                    .map(|(i, row)| check(row.to_vec(), &here(i)))
-                    .collect();
+                for (i, row) in data.chunks_exact(*width).enumerate() {
+                    emit(i, row)?;
+                }
+                return Ok(());
             }
             Value::Floats(_) => {
                 return Err(self.err(&here(0), "expected an array of coordinates, found a number"))
@@ -551,29 +603,52 @@ impl Doc {
             Value::Array(xs) => xs,
             _ => return Err(self.err(at, format!("expected an array, found {}", kind(v)))),
         };
-        let mut out = Vec::with_capacity(arr.len());
+        let mut coords = Vec::new();
         for (i, p) in arr.iter().enumerate() {
-            let here = here(i);
-            let coords = match p {
-                Value::Array(xs) => xs
-                    .iter()
-                    .map(|x| self.number(x, &here))
-                    .collect::<CliResult<Vec<f64>>>()?,
-                Value::Floats(xs) => xs.clone(),
+            match p {
+                Value::Array(xs) => {
+                    coords.clear();
+                    for x in xs {
+                        // The location's text only for a message.
+                        let c = match x {
+                            Value::Number(n) => n.as_f64(),
+                            _ => None,
+                        };
+                        coords.push(match c {
+                            Some(c) => c,
+                            None => self.number(x, &here(i))?,
+                        });
+                    }
+                    emit(i, &coords)?;
+                }
+                Value::Floats(xs) => emit(i, xs)?,
                 Value::FloatRows { .. } => {
-                    return Err(self.err(&here, "expected a number, found an array"))
+                    return Err(self.err(&here(i), "expected a number, found an array"))
                 }
                 other => {
                     return Err(self.err(
-                        &here,
+                        &here(i),
                         format!("expected an array of coordinates, found {}", kind(other)),
                     ))
                 }
-            };
-            out.push(check(coords, &here)?);
+            }
         }
-        Ok(out)
+        Ok(())
     }
+}
+
+/// An array of points read flat by [`Doc::point_rows`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct PointRows<'a> {
+    /// The points' coordinates, one point after another (up to the first
+    /// point of another length).
+    pub data: std::borrow::Cow<'a, [f64]>,
+    /// Coordinates per point (those of the first point; 0 for no point, 3
+    /// with `--latlon`).
+    pub width: usize,
+    /// The first point whose number of coordinates differs from the first
+    /// point's: its index and its number of coordinates.
+    pub ragged: Option<(usize, usize)>,
 }
 
 /// A JSON value walked only to find an object with a key twice.

@@ -4,16 +4,19 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use sphspline::cli::{curves, npy};
+use sphspline::cli::{averages, curves, npy};
 
 fuzz_target!(|data: &[u8]| {
     let Ok(a) = npy::read_from("fuzz.npy", data, data.len() as u64) else {
         return;
     };
-    let _ = curves::npy_point_sets(&a, "fuzz.npy", false);
-    let _ = curves::npy_point_sets(&a, "fuzz.npy", true);
+    for latlon in [false, true] {
+        if let Ok(sets) = averages::NpySets::new(a.clone(), "fuzz.npy", None, latlon) {
+            let _ = averages::from_npy(&sets);
+        }
+    }
     if let Some(&m) = a.shape.first() {
-        let _ = curves::npy_rows(&a, "fuzz.npy", m, None, "knots");
-        let _ = curves::npy_rows(&a, "fuzz.npy", m, Some(3), "parameters");
+        let _ = curves::check_rows(&a.shape, "fuzz.npy", m, None, "knots");
+        let _ = curves::check_rows(&a.shape, "fuzz.npy", m, Some(3), "parameters");
     }
 });

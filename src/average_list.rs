@@ -1,0 +1,226 @@
+//! Lists of point sets of any dimension, each averaged with its own
+//! `Result` ([`Engine::evaluate_average_list`]): the sets the batch layout
+//! holds go through one [`AverageBatch`] on the engine, the others through
+//! [`weighted_average`] on the CPU (`f64`, in parallel).
+//!
+//! The routing rule: a set goes through the batch when its points have 3
+//! or 4 coordinates (`S^2`, `S^3`) and the batch takes it (non-zero points,
+//! non-negative weights with a positive sum, as [`AverageBatch::push`]
+//! checks); a set on `S^2` or `S^3` the batch refuses gets the batch's
+//! reason as its error. The residual `|sum_i w_i log_q(p_i)|` is computed in
+//! `f64` at the returned point whichever engine found it.
+
+use rayon::prelude::*;
+
+use crate::average::{weighted_average, Average};
+use crate::batch::{AverageBatch, BatchOutput, Status};
+use crate::engine::Engine;
+use crate::error::{Error, Result};
+use crate::location::Location;
+use crate::settings::UsedBackend;
+
+/// One point set of a list for [`Engine::evaluate_average_list`]:
+/// `points.len() / dim` points of `dim` coordinates each, row after row (not
+/// necessarily unit vectors: they are normalised), and one weight per point
+/// (`None`: equal weights).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AverageRequest<'a> {
+    /// The points, row-major.
+    pub points: &'a [f64],
+    /// Coordinates per point (`d + 1` on `S^d`, at least 2).
+    pub dim: usize,
+    /// The weights, one per point; `None` for equal weights.
+    pub weights: Option<&'a [f64]>,
+}
+
+/// What [`Engine::evaluate_average_list`] returns, in the order the sets
+/// were given.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AverageList {
+    /// Per set: its average (with iterations and residual), or why it has
+    /// none (located at [`Location::Average`] with the set's index in the
+    /// list). One bad set loses nothing of the others.
+    pub averages: Vec<Result<Average>>,
+    /// Whether each set went through the batch.
+    pub batched: Vec<bool>,
+    /// The engine that ran the batch ([`UsedBackend::Cpu`] when no set went
+    /// through it); the sets outside it ran on the CPU.
+    pub backend: UsedBackend,
+}
+
+/// The points of `r` as rows, or why they are not a point set.
+fn rows<'a>(r: &AverageRequest<'a>) -> Result<Vec<&'a [f64]>> {
+    if r.dim < 2 {
+        return Err(Error::DimensionTooSmall { found: r.dim });
+    }
+    if !r.points.len().is_multiple_of(r.dim) {
+        return Err(Error::InvalidParameter(format!(
+            "{} coordinates are not a whole number of points of {} coordinates",
+            r.points.len(),
+            r.dim
+        )));
+    }
+    Ok(r.points.chunks_exact(r.dim).collect())
+}
+
+/// The weights of `r`: its own, or equal ones for `n` points.
+fn weights_of<'a>(r: &AverageRequest<'a>, n: usize) -> std::borrow::Cow<'a, [f64]> {
+    match r.weights {
+        Some(w) => std::borrow::Cow::Borrowed(w),
+        None => std::borrow::Cow::Owned(vec![1.0; n]),
+    }
+}
+
+impl Engine {
+    /// Averages a list of point sets of any dimension, each with its own
+    /// `Result`: the sets on `S^2` and `S^3` go through one
+    /// [`AverageBatch`] on this engine (the GPU when its settings send that
+    /// much work there), the others through [`weighted_average`] on the CPU
+    /// with the engine's [`Settings::average_params`](crate::Settings::average_params),
+    /// in parallel.
+    ///
+    /// ```
+    /// use sphspline::{AverageRequest, Backend, Engine, Settings, UsedBackend};
+    /// let engine = Engine::new(Settings::with_backend(Backend::Cpu)).unwrap();
+    /// let on_s2 = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0];
+    /// // Two points on S^4: no batch holds them, the CPU averages them alone.
+    /// let on_s4 = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0];
+    /// // Antipodal points have no average.
+    /// let antipodal = [1.0, 0.0, 0.0, -1.0, 0.0, 0.0];
+    /// let out = engine
+    ///     .evaluate_average_list(&[
+    ///         AverageRequest { points: &on_s2, dim: 3, weights: None },
+    ///         AverageRequest { points: &on_s4, dim: 5, weights: Some(&[1.0, 1.0]) },
+    ///         AverageRequest { points: &antipodal, dim: 3, weights: None },
+    ///     ])
+    ///     .unwrap();
+    /// assert_eq!(out.batched, [true, false, true]);
+    /// assert_eq!(out.backend, UsedBackend::Cpu);
+    /// let h = 0.5f64.sqrt();
+    /// let a = &out.averages[0].as_ref().unwrap().point;
+    /// assert!((a[0] - h).abs() < 1e-15 && (a[1] - h).abs() < 1e-15);
+    /// let b = &out.averages[1].as_ref().unwrap().point;
+    /// assert!((b[0] - h).abs() < 1e-15 && (b[4] - h).abs() < 1e-15);
+    /// assert!(out.averages[2].is_err());
+    /// ```
+    ///
+    /// # Errors
+    /// Only a failure of the whole call: the GPU failing, or a batch beyond
+    /// its limits. A set without an average ([`Error::IllPosed`]), one that
+    /// does not converge ([`Error::NoConvergence`]) or bad input (a zero
+    /// point, a weight count that does not match) is that set's error.
+    pub fn evaluate_average_list(&self, sets: &[AverageRequest]) -> Result<AverageList> {
+        let at = |i: usize, e: Error| e.at(Location::Average { index: i });
+        let mut averages: Vec<Option<Result<Average>>> = vec![None; sets.len()];
+        let mut batched = vec![false; sets.len()];
+        let mut in_batch: Vec<usize> = Vec::new();
+        let mut batch = AverageBatch::new();
+        for (i, r) in sets.iter().enumerate() {
+            if !matches!(r.dim, 3 | 4) {
+                continue;
+            }
+            let pts = match rows(r) {
+                Ok(pts) => pts,
+                Err(e) => {
+                    averages[i] = Some(Err(at(i, e)));
+                    continue;
+                }
+            };
+            match batch.push(&pts, &weights_of(r, pts.len())) {
+                Ok(_) => {
+                    in_batch.push(i);
+                    batched[i] = true;
+                }
+                // Located at the batch's index: this set's input is bad.
+                Err(Error::At {
+                    location: Location::Average { .. },
+                    source,
+                }) => averages[i] = Some(Err(at(i, *source))),
+                // The batch as a whole is too large: the call's failure.
+                Err(e) => return Err(e),
+            }
+        }
+        let backend = if in_batch.is_empty() {
+            UsedBackend::Cpu
+        } else {
+            let out = self.evaluate_averages(&batch)?;
+            let residuals = out.residuals().unwrap_or_default();
+            for (k, &i) in in_batch.iter().enumerate() {
+                averages[i] = Some(match self.average_error(&batch, &out, k) {
+                    Some(e) => Err(at(i, e.root().clone())),
+                    None => Ok(Average {
+                        point: out.point(k).to_vec(),
+                        iterations: out.iterations()[k] as usize,
+                        residual: residuals[k],
+                    }),
+                });
+            }
+            out.backend()
+        };
+        let params = self.settings().average_params();
+        let rest: Vec<(usize, Result<Average>)> = (0..sets.len())
+            .into_par_iter()
+            .filter(|&i| averages[i].is_none())
+            .map(|i| {
+                let r = &sets[i];
+                let avg = rows(r).and_then(|pts| {
+                    let w = weights_of(r, pts.len());
+                    weighted_average(&pts, &w, &params)
+                });
+                (i, avg.map_err(|e| at(i, e)))
+            })
+            .collect();
+        for (i, r) in rest {
+            averages[i] = Some(r);
+        }
+        Ok(AverageList {
+            averages: averages
+                .into_iter()
+                .map(|a| a.expect("every set averaged"))
+                .collect(),
+            batched,
+            backend,
+        })
+    }
+
+    /// Why average `k` of `out` (the output of
+    /// [`Engine::evaluate_averages`] on `batch`) has no result, located at
+    /// [`Location::Average`] `k`; `None` where it converged.
+    /// [`Error::NoConvergence`] with its iterations and residual, or for a
+    /// set without an average the CPU's own reason ([`Error::IllPosed`] with
+    /// the distance to the hemisphere).
+    pub fn average_error(
+        &self,
+        batch: &AverageBatch,
+        out: &BatchOutput,
+        k: usize,
+    ) -> Option<Error> {
+        let e = match out.status().get(k)? {
+            Status::Converged => return None,
+            Status::NotConverged => Error::NoConvergence {
+                iterations: out.iterations()[k] as usize,
+                residual: out.residuals().map_or(f64::NAN, |r| r[k]),
+            },
+            // The CPU says exactly why, with the distance to the hull.
+            _ => {
+                let desc = &batch.sets[k];
+                let range =
+                    desc.point_offset as usize..(desc.point_offset + desc.point_count) as usize;
+                let dim = desc.dim as usize;
+                let pts: Vec<&[f64]> = batch.points[range.clone()]
+                    .iter()
+                    .map(|p| &p[..dim])
+                    .collect();
+                weighted_average(
+                    &pts,
+                    &batch.weights[range],
+                    &self.settings().average_params(),
+                )
+                .err()
+                .map(|e| e.root().clone())
+                .unwrap_or(Error::IllPosed { margin: 0.0 })
+            }
+        };
+        Some(e.at(Location::Average { index: k }))
+    }
+}
