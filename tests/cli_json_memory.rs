@@ -29,14 +29,20 @@ fn point(r: &mut impl Rng) -> String {
     format!("[{:?}, {:?}, {:?}]", x / n, y / n, 1.0 / n)
 }
 
-/// Runs `args` in `dir` under `/usr/bin/time -v`; the peak RSS in kB.
-fn peak_kb(dir: &Path, args: &[&str]) -> u64 {
+/// Runs `args` in `dir` under `/usr/bin/time -v`, standard input from the
+/// file `stdin` when given; the peak RSS in kB.
+fn peak_kb(dir: &Path, args: &[&str], stdin: Option<&Path>) -> u64 {
+    let input = match stdin {
+        Some(p) => Stdio::from(std::fs::File::open(p).unwrap()),
+        None => Stdio::null(),
+    };
     let out = Command::new("/usr/bin/time")
         .arg("-v")
         .arg(BIN)
         .args(args)
         .env("SPHSPLINE_BACKEND", "cpu")
         .current_dir(dir)
+        .stdin(input)
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .output()
@@ -82,8 +88,11 @@ fn average_json_memory_is_bounded() {
     f.write_all(b"]}\n").unwrap();
     drop(f);
     let input = std::fs::metadata(&path).unwrap().len();
-    let kb = peak_kb(d.path(), &["average", "P.json", "-o", "A.json"]);
+    let kb = peak_kb(d.path(), &["average", "P.json", "-o", "A.json"], None);
     check("average", input, kb);
+    // The same input on standard input, redirected from the file.
+    let kb = peak_kb(d.path(), &["average", "-", "-o", "A.json"], Some(&path));
+    check("average (standard input)", input, kb);
 }
 
 /// Curves of 4 control points, 4 samples each, to NPY:
@@ -112,6 +121,7 @@ fn eval_json_memory_is_bounded() {
     let kb = peak_kb(
         d.path(),
         &["eval", "C.json", "--samples", "4", "-o", "S.npy"],
+        None,
     );
     let samples = std::fs::metadata(d.path().join("S.npy")).unwrap().len();
     assert_eq!(samples, 128 + curves * 4 * 3 * 8, "every sample written");

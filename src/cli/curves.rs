@@ -52,7 +52,6 @@ impl Samples {
             Samples::At(ts) => ts.len(),
         }
     }
-
 }
 
 /// How an interpolating curve was found.

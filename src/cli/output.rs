@@ -683,6 +683,14 @@ pub fn read_input(path: Option<&Path>) -> CliResult<(String, String)> {
     };
     if stdin {
         let mut s = String::new();
+        // Standard input redirected from a file: read into a buffer of its
+        // size, not one that doubles as it fills (a peak of up to twice the
+        // input while the last doubling copies).
+        if let Some(len) = stdin_file_len() {
+            s.try_reserve_exact(len).map_err(|_| {
+                CliError::input(format!("<stdin>: {len} bytes do not fit in memory"))
+            })?;
+        }
         io::Read::read_to_string(&mut io::stdin().lock(), &mut s)
             .map_err(|e| CliError::input(format!("<stdin>: cannot read: {e}")))?;
         return Ok(("<stdin>".into(), s));
@@ -694,6 +702,20 @@ pub fn read_input(path: Option<&Path>) -> CliResult<(String, String)> {
     let text = String::from_utf8(bytes)
         .map_err(|e| CliError::input(format!("{name}: not UTF-8 text: {e}")))?;
     Ok((name, text))
+}
+
+/// The size of standard input when it is a regular file.
+#[cfg(unix)]
+fn stdin_file_len() -> Option<usize> {
+    use std::os::fd::AsFd;
+    let f = std::fs::File::from(io::stdin().as_fd().try_clone_to_owned().ok()?);
+    let m = f.metadata().ok()?;
+    m.is_file().then(|| usize::try_from(m.len()).ok()).flatten()
+}
+
+#[cfg(not(unix))]
+fn stdin_file_len() -> Option<usize> {
+    None
 }
 
 #[cfg(test)]
