@@ -50,6 +50,55 @@ fn fit_times_and_weights_beside_a_json_input_are_refused() {
     assert_eq!(code, 0, "{err}");
 }
 
+/// `--precision` beside `--backend cpu` would be ignored (the CPU computes
+/// in f64 whatever it says): refused on every command that takes it, before
+/// anything is read or written; with `--backend auto` it is taken.
+#[test]
+fn precision_beside_backend_cpu_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let avg = r#"{"points": [[1, 0, 0], [0, 1, 0]]}"#;
+    let curve = r#"{"curves": [{"control_points": [[1, 0, 0], [0, 1, 0]]}]}"#;
+    let interp = r#"{"curves": [{"points": [[1, 0, 0], [0.6, 0.8, 0], [0, 1, 0]]}]}"#;
+    for (cmd, input) in [
+        ("average", avg),
+        ("eval", curve),
+        ("interpolate", interp),
+        ("fit", FIT),
+    ] {
+        for p in ["f32", "f64"] {
+            let args = [
+                cmd,
+                "-",
+                "--backend",
+                "cpu",
+                "--precision",
+                p,
+                "-o",
+                "out.json",
+            ];
+            let (code, err) = run_in(&args, input, d);
+            assert_eq!(code, 2, "{cmd} --precision {p}: {err}");
+            assert!(
+                err.contains("--precision") && err.contains("would be ignored"),
+                "{cmd}: {err}"
+            );
+            assert!(!d.join("out.json").exists(), "{cmd}");
+        }
+        // The same run without the flag, or with the backend left to auto
+        // (this machine may have no GPU: then auto runs on the CPU), succeeds.
+        let (code, err) = run_in(&[cmd, "-", "--backend", "cpu", "-o", "out.json"], input, d);
+        assert_eq!(code, 0, "{cmd}: {err}");
+        let (code, err) = run_in(
+            &[cmd, "-", "--precision", "f64", "-o", "out.json"],
+            input,
+            d,
+        );
+        assert_eq!(code, 0, "{cmd} --precision f64 (auto): {err}");
+        std::fs::remove_file(d.join("out.json")).unwrap();
+    }
+}
+
 /// Regression: `KnotVector::new(_, usize::MAX, 5)` said "at most degree + 1
 /// = 0 allowed" (the count wrapped), and `KnotVector::new(_, 1, usize::MAX)`
 /// indexed past its knots (the count `n + k + 1` wrapped to 1).

@@ -150,7 +150,7 @@ pub struct EngineArgs {
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     pub max_iterations: Option<u64>,
     /// Arithmetic of the GPU's answers [default: f32]; the CPU always
-    /// computes in f64.
+    /// computes in f64 (so beside --backend cpu the flag is refused).
     #[arg(long, value_enum)]
     pub precision: Option<PrecisionArg>,
 }

@@ -105,6 +105,19 @@ fn engine_settings(e: &EngineArgs, averages: bool) -> Settings {
     }
 }
 
+/// The engine's settings for the engine flags of a command (see
+/// [`engine_settings`]), refusing `--precision` beside `--backend cpu`: the
+/// CPU computes in `f64` whatever it says, so the flag would be ignored.
+fn engine_flags(e: &EngineArgs, averages: bool) -> CliResult<Settings> {
+    if e.precision.is_some() && e.backend == BackendArg::Cpu {
+        return Err(CliError::input(
+            "--precision sets the arithmetic of the GPU's answers; with --backend cpu it would \
+             be ignored (the CPU always computes in f64)",
+        ));
+    }
+    Ok(engine_settings(e, averages))
+}
+
 /// A flag that only goes with an NPY input, given beside a JSON input,
 /// would be ignored: a usage error.
 fn ignored_flag(flag: &str, given: bool, needs: &str, has: bool) -> CliResult {
@@ -194,7 +207,7 @@ impl Config {
         let cfg = Config::new(
             Target::resolve(&a.out)?,
             a.keep_going,
-            engine_settings(&a.engine, true),
+            engine_flags(&a.engine, true)?,
         );
         let paths: Vec<&Path> = cfg
             .target
@@ -218,7 +231,7 @@ impl Config {
         let mut cfg = Config::new(
             Target::resolve(&a.out)?,
             a.keep_going,
-            engine_settings(&a.engine, true),
+            engine_flags(&a.engine, true)?,
         );
         check_curve_outputs(&cfg.target, a.curve.plot.as_deref(), a.keep_going)?;
         ignored_flag(
@@ -244,7 +257,7 @@ impl Config {
         let mut cfg = Config::new(
             Target::resolve(&a.out)?,
             a.keep_going,
-            engine_settings(&a.engine, false),
+            engine_flags(&a.engine, false)?,
         );
         check_curve_outputs(&cfg.target, a.curve.plot.as_deref(), a.keep_going)?;
         ignored_flag(
@@ -306,7 +319,7 @@ impl Config {
         let mut cfg = Config::new(
             Target::resolve(&a.out)?,
             false,
-            engine_settings(&a.engine, false),
+            engine_flags(&a.engine, false)?,
         );
         check_curve_outputs(&cfg.target, a.curve.plot.as_deref(), false)?;
         // clap's `requires = "points"` does not fire beside INPUT (which
