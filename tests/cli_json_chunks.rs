@@ -26,12 +26,7 @@ mod cli_support;
 use cli_support::{files, status_codes, Cli, Run};
 
 fn run(dir: &Path, args: &[&str], stdin: &str, chunk: Option<usize>) -> Run {
-    let cli = Cli::cpu().dir(dir);
-    match chunk {
-        Some(k) => cli.env("SPHSPLINE_CHUNK_CURVES", &k.to_string()),
-        None => cli,
-    }
-    .run(args, stdin)
+    Cli::cpu().dir(dir).chunk_curves(chunk).run(args, stdin)
 }
 
 fn point(p: &[f64]) -> String {

@@ -22,12 +22,7 @@ use cli_support::{npy_write as write_npy, Cli, Run, BIN};
 /// Runs the command in `dir` on the CPU backend, with chunks of `chunk`
 /// curves when given.
 fn run(dir: &Path, args: &[&str], stdin: &str, chunk: Option<usize>) -> Run {
-    let cli = Cli::cpu().dir(dir);
-    match chunk {
-        Some(k) => cli.env("SPHSPLINE_CHUNK_CURVES", &k.to_string()),
-        None => cli,
-    }
-    .run(args, stdin)
+    Cli::cpu().dir(dir).chunk_curves(chunk).run(args, stdin)
 }
 
 /// `m` sets of `n` points of `dim` coordinates, each in order along a path

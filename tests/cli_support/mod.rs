@@ -80,6 +80,15 @@ impl Cli {
         self
     }
 
+    /// With chunks of `curves` curves when given (`SPHSPLINE_CHUNK_CURVES`,
+    /// the test knob of the chunked readers), else the default.
+    pub fn chunk_curves(self, curves: Option<usize>) -> Cli {
+        match curves {
+            Some(k) => self.env("SPHSPLINE_CHUNK_CURVES", &k.to_string()),
+            None => self,
+        }
+    }
+
     /// Runs with `args` and `stdin`, as [`run_command`].
     pub fn run(self, args: &[&str], stdin: &str) -> Run {
         run_command(self.cmd, args, stdin)
