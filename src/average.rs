@@ -555,7 +555,7 @@ pub(crate) fn solve<D: Dim>(
         c.valid
             && c.hops < MAX_CARRY_HOPS
             && c.angles.len() == m
-            && chord(&c.point, q.as_ref()) <= 0.9 * INCREMENTAL_STEP
+            && chord(&c.point, q.as_ref()) + c.drift <= 0.9 * INCREMENTAL_STEP
     });
     let hops = carried.map_or(0, |c| c.hops + 1);
     let mut ev = evaluate(
@@ -579,6 +579,9 @@ pub(crate) fn solve<D: Dim>(
     // without evaluating at its end point (`q_new`); `q` stays the last
     // point evaluated, whose angles are carried.
     let mut accepted_on_bound = false;
+    // Whether `h` holds the Cholesky factor of `H + q q^T` at `q` (the
+    // last Newton step's), for a carry that keeps it.
+    let mut factored;
     loop {
         // With A2 the Newton step at q is the next step and also, as Newton
         // converges quadratically, an estimate of the distance from q to the
@@ -586,6 +589,7 @@ pub(crate) fn solve<D: Dim>(
         // `kappa` times that far away (`kappa = 1 / lambda_min(H)`), and one
         // more step then lands on the rounding floor.
         let took_newton = newton && newton_step(d, &mut h, q.as_ref(), g.as_ref(), step.as_mut());
+        factored = took_newton;
         if res <= tolerance
             && !(took_newton && norm(step.as_ref()) > NEWTON_STEP_FACTOR * tolerance)
         {
@@ -667,6 +671,13 @@ pub(crate) fn solve<D: Dim>(
         c.angles.copy_from_slice(angles);
         c.valid = true;
         c.hops = hops;
+        c.drift = 0.0;
+        c.factored = c.keep_factor && factored;
+        if c.factored {
+            let f = D::flat(&mut h);
+            c.factor.resize(f.len(), 0.0);
+            c.factor.copy_from_slice(f);
+        }
     }
     if accepted_on_bound {
         std::mem::swap(&mut q, &mut q_new);
@@ -682,6 +693,12 @@ pub(crate) fn solve<D: Dim>(
 /// The angles from the last point of one solve to its points, handed to the
 /// next solve on the same points (the next sample of a curve in the same
 /// knot span), whose first evaluation then needs no `atan2`.
+///
+/// The interpolation solver keeps one per interpolated point across its
+/// iterations: there the points move between solves (by at most
+/// [`AngleCarry::points_moved`]'s total), and it also asks for the
+/// Cholesky factor of the Hessian at the carried point
+/// ([`AngleCarry::keep_factor`]), which its Newton step reuses.
 #[derive(Debug, Clone, Default)]
 pub(crate) struct AngleCarry {
     point: Vec<f64>,
@@ -689,6 +706,16 @@ pub(crate) struct AngleCarry {
     valid: bool,
     /// Solves since the angles were last computed by `atan2`.
     hops: usize,
+    /// How far (radians) each point may have moved since the angles were
+    /// computed: `|theta_new - theta_old|` is at most the start's distance
+    /// from `point` plus this, and must stay within [`INCREMENTAL_STEP`].
+    drift: f64,
+    /// Whether the solve should also keep its last Cholesky factor.
+    keep_factor: bool,
+    /// Whether `factor` holds the factor of `H + q q^T` at `point`
+    /// (lower triangle, reciprocal diagonal: see `newton_step`).
+    factored: bool,
+    factor: Vec<f64>,
 }
 
 /// Each incremental update adds about an ulp of rounding to an angle, and
@@ -697,10 +724,68 @@ pub(crate) struct AngleCarry {
 const MAX_CARRY_HOPS: usize = 3;
 
 impl AngleCarry {
+    /// A carry whose solves also keep the Cholesky factor of the Hessian at
+    /// their last evaluated point (see [`AngleCarry::linearisation`]).
+    pub(crate) fn keeping_factor() -> Self {
+        AngleCarry {
+            keep_factor: true,
+            ..Self::default()
+        }
+    }
+
     /// Forgets the carried angles (the points changed).
     pub(crate) fn invalidate(&mut self) {
         self.valid = false;
+        self.factored = false;
     }
+
+    /// Records that each point moved by at most `by` radians (along a
+    /// great circle) since the angles were computed.
+    pub(crate) fn points_moved(&mut self, by: f64) {
+        self.drift += by;
+    }
+
+    /// The last point `q` the solve evaluated (within its last step of the
+    /// returned average, where Newton's method stopped on the quadratic
+    /// bound; the average itself otherwise), the angles from `q` to the
+    /// points (`theta` NaN where the weight was zero), and the Cholesky
+    /// factor of `H + q q^T` at `q`. `None` unless the solve kept them.
+    pub(crate) fn linearisation(&self) -> Option<(&[f64], &[Angle], &[f64])> {
+        (self.valid && self.factored)
+            .then(|| (&self.point[..], &self.angles[..], &self.factor[..]))
+    }
+}
+
+/// `out = H v` for a tangent vector `v` at `q`, with `H + q q^T = L L^T`
+/// given by its Cholesky factor `factor` as `newton_step` leaves it (lower
+/// triangle, the diagonal holding `1 / L_jj`); the `q q^T` part, zero on
+/// tangent vectors up to rounding, is projected out. The same product as
+/// [`hessian_apply`] up to the rounding of the factorisation, without
+/// evaluating the Hessian again. Returns `false` if the result is not finite.
+pub(crate) fn factor_apply<D: Dim>(d: D, factor: &[f64], q: &[f64], v: &[f64], out: &mut [f64]) -> bool {
+    let n = d.n();
+    let l = &factor[..n * n];
+    let (q, v, out) = (&q[..n], &v[..n], &mut out[..n]);
+    // y = L^T v, then out = L y.
+    let mut y = d.vector();
+    let y = &mut y.as_mut()[..n];
+    for k in 0..n {
+        let mut acc = v[k] / l[k * n + k];
+        for i in k + 1..n {
+            acc += l[i * n + k] * v[i];
+        }
+        y[k] = acc;
+    }
+    for i in 0..n {
+        let mut acc = y[i] / l[i * n + i];
+        for k in 0..i {
+            acc += l[i * n + k] * y[k];
+        }
+        out[i] = acc;
+    }
+    let off = dot(out, q);
+    out.iter_mut().zip(q).for_each(|(o, qk)| *o -= off * qk);
+    out.iter().all(|x| x.is_finite())
 }
 
 /// `|a - b|`, an upper bound for the angle between nearby unit vectors
@@ -1170,6 +1255,116 @@ fn newton_step<D: Dim>(d: D, h: &mut D::Matrix, q: &[f64], g: &[f64], step: &mut
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+    use rand::{Rng, SeedableRng};
+
+    /// `m` unit points within `spread` radians of a random centre of
+    /// `S^(n-1)`, and positive weights summing to 1.
+    fn cluster(seed: u64, n: usize, m: usize, spread: f64) -> (Vec<f64>, Vec<f64>) {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+        let mut c: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let l = norm(&c);
+        c.iter_mut().for_each(|x| *x /= l);
+        let mut pts = Vec::new();
+        for _ in 0..m {
+            let mut v: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let off = dot(&v, &c);
+            v.iter_mut().zip(&c).for_each(|(x, ck)| *x -= off * ck);
+            let a = spread * rng.random_range(0.0..1.0) / norm(&v);
+            let mut p: Vec<f64> = c.iter().zip(&v).map(|(ck, vk)| ck + a * vk).collect();
+            let l = norm(&p);
+            p.iter_mut().for_each(|x| *x /= l);
+            pts.extend(p);
+        }
+        let mut w: Vec<f64> = (0..m).map(|_| rng.random_range(0.05..1.0)).collect();
+        let total: f64 = w.iter().sum();
+        w.iter_mut().for_each(|x| *x /= total);
+        (pts, w)
+    }
+
+    /// What a solve keeping its factor leaves in the carry, checked against
+    /// a closed form: the angles against libm's `atan2` from the carried
+    /// point `q`, and `factor_apply` against `H v = sum_i w_i [(u_i . v) u_i
+    /// + theta_i cot(theta_i) (v - (u_i . v) u_i)]` (`u_i` the unit direction
+    /// from `q` to `p_i`) for a random tangent `v`. Returns the largest
+    /// angle error and the largest error of `H v` relative to `|v|`.
+    fn kept_linearisation<D: Dim>(d: D, seed: u64, m: usize, spread: f64) -> (f64, f64) {
+        let n = d.n();
+        let (pts, w) = cluster(seed, n, m, spread);
+        let mut start = d.vector();
+        for (i, &wi) in w.iter().enumerate() {
+            for k in 0..n {
+                start.as_mut()[k] += wi * pts[i * n + k];
+            }
+        }
+        let l = norm(start.as_ref());
+        start.as_mut().iter_mut().for_each(|x| *x /= l);
+        let mut carry = AngleCarry::keeping_factor();
+        let out = solve(d, &pts, &w, start, Algorithm::A2, DEFAULT_TOLERANCE, 100, Some(&mut carry));
+        assert!(out.converged);
+        let (q, angles, factor) = carry.linearisation().expect("the solve kept its factor");
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed ^ 0x5eed);
+        let mut v: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let off = dot(&v, q);
+        v.iter_mut().zip(q).for_each(|(x, qk)| *x -= off * qk);
+        let mut want = vec![0.0; n];
+        let mut worst_angle = 0.0f64;
+        for (i, &wi) in w.iter().enumerate() {
+            let p = &pts[i * n..(i + 1) * n];
+            let c = dot(p, q);
+            let r: Vec<f64> = p.iter().zip(q).map(|(pk, qk)| pk - c * qk).collect();
+            let s = norm(&r);
+            let theta = s.atan2(c);
+            worst_angle = worst_angle.max((angles[i].theta - theta).abs());
+            let u: Vec<f64> = r.iter().map(|x| x / s).collect();
+            let uv = dot(&u, &v);
+            let tcot = theta * c / s;
+            for k in 0..n {
+                want[k] += wi * (uv * u[k] + tcot * (v[k] - uv * u[k]));
+            }
+        }
+        // The closed form's `u_i` carry the rounding of `r_i` (`eps / s_i`
+        // in direction, off the tangent plane too); compare tangent parts.
+        let off = dot(&want, q);
+        want.iter_mut().zip(q).for_each(|(x, qk)| *x -= off * qk);
+        let mut got = vec![0.0; n];
+        assert!(factor_apply(d, factor, q, &v, &mut got));
+        let err = got
+            .iter()
+            .zip(&want)
+            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        (worst_angle, err / norm(&v))
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(200))]
+        #[test]
+        fn kept_factor_and_angles_are_those_at_the_kept_point(
+            seed in any::<u64>(),
+            n in 2usize..=5,
+            m in 2usize..=12,
+            log_spread in -8.0f64..0.2,
+        ) {
+            let spread = 10f64.powf(log_spread);
+            let (angle, hv) = dispatch_dim!(n, |d| kept_linearisation(d, seed, m, spread));
+            // Angles: a few ulps of pi (atan2, then incremental updates);
+            // H v: the rounding of H's entries and of the factorisation,
+            // far below the O(step) a factor kept at another point would
+            // leave (steps reach 1e-8 rad at the last iteration).
+            prop_assert!(angle <= 8.0 * f64::EPSILON * std::f64::consts::PI, "angle {angle:e}");
+            prop_assert!(hv <= 64.0 * f64::EPSILON, "H v {hv:e}");
+        }
+    }
+
+    /// Regression (found by the property above): two points 5.6e-7 rad
+    /// apart on `S^1`, where the closed form's unprojected `H v` was off
+    /// the tangent plane by 9.5e-14.
+    #[test]
+    fn kept_factor_on_a_tight_pair_on_the_circle() {
+        let (angle, hv) = kept_linearisation(Const::<2>, 2982171918845429348, 2, 10f64.powf(-6.251424654379453));
+        assert!(angle <= 8.0 * f64::EPSILON * std::f64::consts::PI, "angle {angle:e}");
+        assert!(hv <= 64.0 * f64::EPSILON, "H v {hv:e}");
+    }
 
     #[test]
     fn angle_change_matches_atan2_over_the_incremental_range() {

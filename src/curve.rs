@@ -612,7 +612,17 @@ pub(crate) fn prepare_points<P: AsRef<[f64]>>(points: &[P]) -> Result<(usize, Ve
 pub(crate) struct SampleScratch {
     weights: Vec<f64>,
     points: Vec<f64>,
-    carry: AngleCarry,
+    /// The angles carried from the last solve. A caller that keeps one
+    /// carry per sample and swaps it in (the interpolation solver) sets
+    /// `tracked`, vouching that the carry was computed for the same
+    /// blended points, moved by at most the distance recorded in it
+    /// ([`AngleCarry::points_moved`]); otherwise the carry is kept only
+    /// while the blended points stay the same.
+    pub(crate) carry: AngleCarry,
+    pub(crate) tracked: bool,
+    /// The index of the first blended control point of the last sample
+    /// (`span - degree`).
+    pub(crate) first: usize,
 }
 
 /// One curve sample, the computation shared by [`SphereBSpline`], the
@@ -693,9 +703,10 @@ impl<D: Dim> SampleKernel<D> {
                 dst[k] = src[k];
             }
         }
-        if !same {
+        if !same && !scratch.tracked {
             scratch.carry.invalidate();
         }
+        scratch.first = span - degree;
         let pts = &scratch.points[..m * n];
         let ws = &scratch.weights[..m];
         let mut q = self.d.vector();

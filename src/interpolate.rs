@@ -35,7 +35,7 @@
 //! The residual reported is the largest miss `max_i theta(s(t_i), c_i)` in
 //! radians.
 
-use crate::average::{Angle, AverageParams};
+use crate::average::{factor_apply, Angle, AngleCarry, AverageParams};
 use crate::bspline::{basis_funs, find_span, KnotVector};
 use crate::curve::{prepare_points, SampleKernel, SampleScratch, SphereBSpline};
 use crate::dim::{dispatch_dim, Dim};
@@ -758,8 +758,51 @@ impl BandedLu {
     }
 }
 
+/// The buffers of [`solve_control_points`], kept from one call to the next
+/// on each thread (see [`SOLVER_WORK`]).
+#[derive(Debug, Default)]
+struct SolverWork {
+    scratch: SampleScratch,
+    rows: Vec<Row>,
+    block: BlockWork,
+    fit: Vec<f64>,
+    on_curve: Vec<f64>,
+    resid: Vec<f64>,
+    base: Base,
+}
+
+/// A solve whose largest buffers (the Newton system's blocks, the state
+/// vectors) hold up to this many `f64` in all leaves them to the thread's
+/// next solve (1 MiB); larger ones are freed, so that one long curve does
+/// not hold its memory for the thread's life.
+const KEEP_WORK_FLOATS: usize = 1 << 17;
+
+impl SolverWork {
+    /// The `f64` capacity of the buffers that grow with the curve.
+    fn floats(&self) -> usize {
+        self.block.blocks.capacity()
+            + self.block.rhs.capacity()
+            + self.fit.capacity()
+            + self.on_curve.capacity()
+            + self.resid.capacity()
+            + self.base.ctrl.capacity()
+            + self.base.step.capacity()
+            + self.base.on_curve.capacity()
+            + 16 * self.rows.capacity()
+    }
+}
+
+thread_local! {
+    /// The buffers of this thread's last solve (taken out while a solve
+    /// runs, so a nested solve simply starts with empty ones).
+    static SOLVER_WORK: std::cell::RefCell<SolverWork> = std::cell::RefCell::default();
+}
+
 /// The solver loop; leaves the control points (flat) in `ctrl` (the last
 /// iterate when it fails) and returns the iterations and the largest miss.
+/// Its buffers (the sample solves' scratch and carries, the Newton system,
+/// the damped step's saved state) come from the thread's last call, so
+/// that interpolating many curves on one thread allocates once.
 fn solve_control_points<D: Dim>(
     d: D,
     targets: &[f64],
@@ -768,8 +811,37 @@ fn solve_control_points<D: Dim>(
     params: &InterpolationParams,
     ctrl: &mut Vec<f64>,
 ) -> Result<(usize, f64)> {
+    let mut w = SOLVER_WORK.try_with(|c| c.take()).unwrap_or_default();
+    let out = solve_control_points_in(d, targets, t, knots, params, ctrl, &mut w);
+    if w.floats() <= KEEP_WORK_FLOATS {
+        // Fails only while the thread is being torn down: then the buffers
+        // are simply dropped.
+        let _ = SOLVER_WORK.try_with(|c| *c.borrow_mut() = w);
+    }
+    out
+}
+
+/// [`solve_control_points`] with its buffers in `w`.
+fn solve_control_points_in<D: Dim>(
+    d: D,
+    targets: &[f64],
+    t: &[f64],
+    knots: &KnotVector,
+    params: &InterpolationParams,
+    ctrl: &mut Vec<f64>,
+    w: &mut SolverWork,
+) -> Result<(usize, f64)> {
     let n = d.n();
     let count = t.len();
+    let SolverWork {
+        scratch,
+        rows,
+        block: work,
+        fit,
+        on_curve,
+        resid,
+        base,
+    } = w;
     let lu = match params.solver {
         Solver::Collocation | Solver::Newton => Some(BandedLu::new(t, knots)?),
         Solver::FixedPoint => None,
@@ -778,9 +850,10 @@ fn solve_control_points<D: Dim>(
     ctrl.extend_from_slice(targets);
     if let Some(lu) = &lu {
         // Start from the Euclidean interpolant, pushed onto the sphere.
-        let mut flat_fit = targets.to_vec();
-        lu.solve(&mut flat_fit, n);
-        for (c, f) in ctrl.chunks_exact_mut(n).zip(flat_fit.chunks_exact(n)) {
+        fit.clear();
+        fit.extend_from_slice(targets);
+        lu.solve(fit, n);
+        for (c, f) in ctrl.chunks_exact_mut(n).zip(fit.chunks_exact(n)) {
             if norm(f) > 1e-3 {
                 let l = norm(f);
                 c.iter_mut().zip(f).for_each(|(ck, fk)| *ck = fk / l);
@@ -788,25 +861,38 @@ fn solve_control_points<D: Dim>(
         }
     }
     let kernel = SampleKernel::new(d, &params.average);
-    let mut scratch = SampleScratch::default();
     // s(t_i) of the last iteration: warm starts, beginning at the targets.
-    let mut on_curve = targets.to_vec();
-    let mut resid = vec![0.0; count * n];
+    on_curve.clear();
+    on_curve.extend_from_slice(targets);
+    resid.clear();
+    resid.resize(count * n, 0.0);
     let degree = knots.degree();
     let mut warm = d.vector();
     // The collocation step is exact only in the flat limit; on wide curves
     // a full step can overshoot (and cycle, or reach control points with no
     // open hemisphere). So the last accepted state is kept, and a step that
     // fails to lower the miss is retried at half length from it.
-    let mut base = lu.as_ref().map(|_| Base {
-        ctrl: ctrl.clone(),
-        step: vec![0.0; count * n],
-        on_curve: on_curve.clone(),
-        miss: f64::INFINITY,
-        alpha: 0.0,
+    let mut base = lu.as_ref().map(|_| {
+        base.ctrl.clear();
+        base.ctrl.extend_from_slice(ctrl);
+        base.step.clear();
+        base.step.resize(count * n, 0.0);
+        base.on_curve.clear();
+        base.on_curve.extend_from_slice(on_curve);
+        base.miss = f64::INFINITY;
+        base.alpha = 0.0;
+        base
     });
     let mut from_targets = lu.is_none();
-    let mut work = BlockWork::default();
+    // Per interpolated point, what its last sample solve found (the point
+    // it last evaluated, the angles there and the Hessian's factor): handed
+    // to the Newton step, and the next solve's starting angles (the kernel
+    // is told the carry is tracked: the caller records how far the control
+    // points moved, and forgets the angles where the state jumps back).
+    rows.truncate(count);
+    rows.iter_mut().for_each(|r| r.carry.invalidate());
+    rows.resize_with(count, Row::default);
+    scratch.tracked = true;
     let mut iteration = 0;
     // Whether ctrl is the result of a full (undamped) Newton step.
     let mut full_newton = false;
@@ -821,17 +907,20 @@ fn solve_control_points<D: Dim>(
                 // better start; otherwise the last curve points are.
                 let from = if full_newton { targets } else { &on_curve[..] };
                 warm.as_mut().copy_from_slice(&from[i * n..(i + 1) * n]);
-                let sol = kernel
-                    .eval(
-                        &mut scratch,
-                        knots.knots(),
-                        degree,
-                        count,
-                        |j| &ctrl[j * n..(j + 1) * n],
-                        t[i],
-                        Some(warm.as_ref()),
-                        true,
-                    )
+                std::mem::swap(&mut scratch.carry, &mut rows[i].carry);
+                let sol = kernel.eval(
+                    scratch,
+                    knots.knots(),
+                    degree,
+                    count,
+                    |j| &ctrl[j * n..(j + 1) * n],
+                    t[i],
+                    Some(warm.as_ref()),
+                    true,
+                );
+                std::mem::swap(&mut scratch.carry, &mut rows[i].carry);
+                rows[i].first = scratch.first;
+                let sol = sol
                     .and_then(|s| {
                         // into_average's check, without its copy of the point.
                         if s.converged {
@@ -876,6 +965,7 @@ fn solve_control_points<D: Dim>(
                     ctrl.copy_from_slice(&b.ctrl);
                     on_curve.copy_from_slice(&b.on_curve);
                     apply_step(ctrl, &b.step, b.alpha, n);
+                    rows.iter_mut().for_each(|r| r.carry.invalidate());
                     continue;
                 }
                 if b.alpha == 0.0 && !from_targets {
@@ -886,6 +976,7 @@ fn solve_control_points<D: Dim>(
                     fresh_jacobian = false;
                     ctrl.copy_from_slice(targets);
                     on_curve.copy_from_slice(targets);
+                    rows.iter_mut().for_each(|r| r.carry.invalidate());
                     continue;
                 }
             }
@@ -921,24 +1012,29 @@ fn solve_control_points<D: Dim>(
         if let Some(lu) = &lu {
             let newton = params.solver == Solver::Newton
                 && if chord {
-                    chord_step(d, lu, ctrl, &on_curve, &mut resid, &mut work)
+                    chord_step(d, lu, ctrl, on_curve, resid, work, Some(&rows[..]))
                 } else {
-                    fresh_jacobian = newton_step(d, lu, ctrl, &on_curve, &mut resid, &mut work);
+                    fresh_jacobian =
+                        newton_step(d, lu, ctrl, on_curve, resid, work, Some(&rows[..]));
                     fresh_jacobian
                 };
             if !newton {
-                lu.solve(&mut resid, n);
+                lu.solve(resid, n);
             }
             full_newton = newton;
         }
         if let Some(b) = base.as_mut() {
             b.ctrl.copy_from_slice(ctrl);
-            b.step.copy_from_slice(&resid);
-            b.on_curve.copy_from_slice(&on_curve);
+            b.step.copy_from_slice(resid);
+            b.on_curve.copy_from_slice(on_curve);
             b.miss = miss;
             b.alpha = 1.0;
         }
-        apply_step(ctrl, &resid, 1.0, n);
+        // The next sample solves start from angles carried from these
+        // (each solve's last point, to control points that move by at most
+        // `moved`), so that their first evaluation needs no `atan2`.
+        let moved = apply_step(ctrl, resid, 1.0, n);
+        rows.iter_mut().for_each(|r| r.carry.points_moved(moved));
     }
 }
 
@@ -967,6 +1063,16 @@ fn solve_control_points<D: Dim>(
 /// Returns `false` (leaving `resid` as it was) when a pivot vanishes or
 /// `H_i` is not positive definite; the caller then takes the collocation
 /// step.
+///
+/// With `rows`, row `i` is linearised where the sample solve for `s_i` last
+/// evaluated, `q_i` (its start, or its last iterate before the step it
+/// returned: within that step of `s_i`), with the angles and the factored
+/// Hessian the solve left there (see [`linearised_row`]): the Jacobian at
+/// points `O(|q_i - s_i|)` from the exact ones, which keeps Newton's
+/// quadratic rate (that distance is at most the last miss, and below `3e-8`
+/// rad where the solve stopped on its quadratic bound). Rows without them
+/// (a one-point average, a solve that did not factor its Hessian) evaluate
+/// the Hessian at `s_i` as before.
 fn newton_step<D: Dim>(
     d: D,
     lu: &BandedLu,
@@ -974,6 +1080,7 @@ fn newton_step<D: Dim>(
     on_curve: &[f64],
     resid: &mut [f64],
     work: &mut BlockWork,
+    rows: Option<&[Row]>,
 ) -> bool {
     let n = d.n();
     let nn = n * n;
@@ -1054,17 +1161,18 @@ fn newton_step<D: Dim>(
         let sum: f64 = ws.iter().sum();
         ws.iter_mut().for_each(|w| *w /= sum);
         let angles = &mut angles[..ws.len()];
-        if !crate::average::hessian_apply(
-            d,
-            pts,
-            ws,
-            s_i,
-            &resid[i * n..(i + 1) * n],
-            &mut rhs[i * n..(i + 1) * n],
-            angles,
-        ) {
-            return false;
-        }
+        let e_i = &resid[i * n..(i + 1) * n];
+        let rhs_i = &mut rhs[i * n..(i + 1) * n];
+        let lin = rows.and_then(|r| linearised_row(d, lu, i, from, to, &r[i], e_i, rhs_i, angles));
+        let s_i = match lin {
+            Some((q, used)) if used == angles.len() => q,
+            _ => {
+                if !crate::average::hessian_apply(d, pts, ws, s_i, e_i, rhs_i, angles) {
+                    return false;
+                }
+                s_i
+            }
+        };
         let mut used = 0;
         for j in from..=to {
             if lu.entry(i, j) == 0.0 {
@@ -1255,6 +1363,7 @@ fn chord_step<D: Dim>(
     on_curve: &[f64],
     resid: &mut [f64],
     work: &mut BlockWork,
+    rows: Option<&[Row]>,
 ) -> bool {
     let n = d.n();
     let count = lu.n;
@@ -1268,9 +1377,17 @@ fn chord_step<D: Dim>(
         ..
     } = work;
     for i in 0..count {
+        let (from, to) = (lo[i], (i + k).min(count - 1));
+        let e_i = &resid[i * n..(i + 1) * n];
+        let rhs_i = &mut rhs[i * n..(i + 1) * n];
+        if let Some(row) = rows.map(|r| &r[i]) {
+            if linearised_row(d, lu, i, from, to, row, e_i, rhs_i, angles).is_some() {
+                continue;
+            }
+        }
         pts.clear();
         ws.clear();
-        for j in lo[i]..=(i + k).min(count - 1) {
+        for j in from..=to {
             let w = lu.entry(i, j);
             if w != 0.0 {
                 pts.extend_from_slice(&ctrl[j * n..(j + 1) * n]);
@@ -1296,6 +1413,60 @@ fn chord_step<D: Dim>(
     }
     resid.copy_from_slice(&work.rhs);
     true
+}
+
+/// What the last sample solve for one interpolated point left: its carry
+/// (the point last evaluated, the angles there, the Hessian's factor) and
+/// the index of its first blended control point.
+#[derive(Debug)]
+struct Row {
+    carry: AngleCarry,
+    first: usize,
+}
+
+impl Default for Row {
+    fn default() -> Self {
+        Row {
+            carry: AngleCarry::keeping_factor(),
+            first: 0,
+        }
+    }
+}
+
+/// Row `i` of the Newton system from what its sample solve left in `row`:
+/// `rhs_i = H(q_i) e_i` by the kept factor, and in `angles` the angles from
+/// `q_i` to the control points `from..=to` of non-zero weight in `lu`'s
+/// row, in order. Returns `q_i` and the number of angles written, or `None`
+/// (with `rhs_i` and `angles` unspecified) when the solve kept no factor or
+/// an angle is missing; the caller then evaluates the Hessian at `s_i`
+/// instead.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn linearised_row<'r, D: Dim>(
+    d: D,
+    lu: &BandedLu,
+    i: usize,
+    from: usize,
+    to: usize,
+    row: &'r Row,
+    e_i: &[f64],
+    rhs_i: &mut [f64],
+    angles: &mut [Angle],
+) -> Option<(&'r [f64], usize)> {
+    let (q, kept, factor) = row.carry.linearisation()?;
+    let mut used = 0;
+    for j in from..=to {
+        if lu.entry(i, j) == 0.0 {
+            continue;
+        }
+        let a = kept.get(j.checked_sub(row.first)?)?;
+        if a.theta.is_nan() || used == angles.len() {
+            return None;
+        }
+        angles[used] = *a;
+        used += 1;
+    }
+    factor_apply(d, factor, q, e_i, rhs_i).then_some((q, used))
 }
 
 /// A chord step is taken when the previous miss times the current one is at
@@ -1618,6 +1789,7 @@ fn log_derivative<D: Dim>(d: D, s: &[f64], p: &[f64], angle: &Angle, out: &mut [
 }
 
 /// The state a damped collocation step returns to.
+#[derive(Debug, Default)]
 struct Base {
     ctrl: Vec<f64>,
     step: Vec<f64>,
@@ -1633,21 +1805,26 @@ struct Base {
 const MIN_STEP: f64 = 1.0 / 1024.0;
 
 /// Moves each control point `p_j` by `alpha` times its correction `step_j`,
-/// carried to `p_j`'s tangent plane, along the great circle.
-fn apply_step(ctrl: &mut [f64], step: &[f64], alpha: f64, n: usize) {
+/// carried to `p_j`'s tangent plane, along the great circle. Returns the
+/// longest move (radians).
+fn apply_step(ctrl: &mut [f64], step: &[f64], alpha: f64, n: usize) -> f64 {
     let mut e = vec![0.0; n];
+    let mut longest = 0.0f64;
     for (p, x) in ctrl.chunks_exact_mut(n).zip(step.chunks_exact(n)) {
         let off = alpha * dot(x, p);
         e.iter_mut()
             .zip(x.iter().zip(p.iter()))
             .for_each(|(ek, (xk, pk))| *ek = alpha * xk - off * pk);
-        let (c, s) = cos_sinc(norm(&e));
+        let a = norm(&e);
+        longest = longest.max(a);
+        let (c, s) = cos_sinc(a);
         p.iter_mut()
             .zip(e.iter())
             .for_each(|(pk, ek)| *pk = c * *pk + s * ek);
         let l = norm(p);
         p.iter_mut().for_each(|x| *x /= l);
     }
+    longest
 }
 
 #[cfg(test)]
@@ -1734,6 +1911,7 @@ mod tests {
             &on_curve,
             &mut block,
             &mut BlockWork::default(),
+            None,
         );
         let ok_band = newton_step_band(
             d,

@@ -901,3 +901,58 @@ fn newton_solver_converges_quadratically() {
     // floor; elsewhere there must be genuine squaring steps.
     assert!(squared_steps >= 8, "only {squared_steps} steps checked");
 }
+
+/// The solver keeps its buffers (sample solves' carried angles and kept
+/// Hessian factors, the Newton system, the damped step's state) from one
+/// curve to the next on a thread: nothing of an earlier curve may reach a
+/// later one. Curves of several dimensions, lengths, degrees and solvers,
+/// interpolated one after another on this thread, must equal bit for bit
+/// the same curves interpolated each on a fresh thread (fresh buffers).
+#[test]
+fn reused_buffers_leave_no_trace_between_curves() {
+    let mut g = Gen::new(97);
+    let mut cases: Vec<(Vec<Vec<f64>>, InterpolationParams)> = Vec::new();
+    for round in 0..40 {
+        let dim = [3, 4, 5, 2][round % 4];
+        let count = 2 + (round * 7) % 23;
+        let pts = walk_points(&mut g, dim, count);
+        let p = InterpolationParams {
+            degree: 1 + round % 5,
+            ..params(SOLVERS[(round / 4) % 3], PARAMETRIZATIONS[round % 3])
+        };
+        // Each curve is followed by a copy with its points moved by about
+        // 1e-3 rad, whose sample solves start near the first one's: where
+        // they would pick up its angles, the results would differ.
+        let nudged: Vec<Vec<f64>> = pts
+            .iter()
+            .map(|c| {
+                unit(
+                    &c.iter()
+                        .map(|x| x + 1e-3 * g.uniform(-1.0, 1.0))
+                        .collect::<Vec<_>>(),
+                )
+            })
+            .collect();
+        cases.push((pts, p.clone()));
+        cases.push((nudged, p));
+    }
+    let here: Vec<_> = cases.iter().map(|(pts, p)| interpolate(pts, p)).collect();
+    // Again in reverse order, still on this thread.
+    let back: Vec<_> = cases
+        .iter()
+        .rev()
+        .map(|(pts, p)| interpolate(pts, p))
+        .collect();
+    for (i, (pts, p)) in cases.iter().enumerate() {
+        let (pts, p) = (pts.clone(), p.clone());
+        let fresh = std::thread::spawn(move || interpolate(&pts, &p))
+            .join()
+            .unwrap();
+        assert_eq!(here[i], fresh, "case {i}, after the cases before it");
+        assert_eq!(
+            back[cases.len() - 1 - i],
+            fresh,
+            "case {i}, after the cases after it"
+        );
+    }
+}
