@@ -178,11 +178,23 @@ impl SphereBSpline {
     fn check_spans(&self) -> Result<()> {
         let k = self.degree();
         let n = self.dim;
+        let mut mean = vec![0.0; n];
         for s in self.knots.spans() {
             let pts = &self.points[(s - k) * n..(s + 1) * n];
-            let mut mean = vec![0.0; n];
+            mean.iter_mut().for_each(|m| *m = 0.0);
             for p in pts.chunks_exact(n) {
                 mean.iter_mut().zip(p).for_each(|(m, x)| *m += x);
+            }
+            // `find_hemisphere`'s own quick test with the mean as the hint
+            // (conclusive when it passes), without its allocations: nearly
+            // every span passes it.
+            let len = dot(&mean, &mean).sqrt();
+            if len > 0.0
+                && pts
+                    .chunks_exact(n)
+                    .all(|p| dot(p, &mean) / len > crate::hemisphere::MIN_MARGIN)
+            {
+                continue;
             }
             if let Hemisphere::None { margin } = find_hemisphere(pts, n, |_| true, Some(&mean)) {
                 let u = self.knots.knots();

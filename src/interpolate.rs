@@ -41,7 +41,7 @@ use crate::curve::{prepare_points, SampleKernel, SampleScratch, SphereBSpline};
 use crate::dim::{dispatch_dim, Dim};
 use crate::location::Location;
 use crate::error::{Error, Result};
-use crate::sphere::{angle, cos_sinc, dot, log_map, norm};
+use crate::sphere::{angle, atan2_nonneg, cos_sinc, dot, log_map, norm};
 
 /// How the parameters `t_i` of the interpolated points are chosen.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
@@ -516,7 +516,7 @@ fn solve_closed<D: Dim>(
                 alpha *= 0.5;
                 ctrl.copy_from_slice(&base_ctrl);
                 on_curve.copy_from_slice(&base_on);
-                apply_step(ctrl, &base_step, alpha, n);
+                apply_step(d, ctrl, &base_step, alpha);
                 continue;
             }
             if alpha == 0.0 && !from_targets {
@@ -554,7 +554,7 @@ fn solve_closed<D: Dim>(
         base_on.copy_from_slice(&on_curve);
         base_miss = miss;
         alpha = 1.0;
-        apply_step(ctrl, &resid, 1.0, n);
+        apply_step(d, ctrl, &resid, 1.0);
     }
 }
 
@@ -733,26 +733,37 @@ impl BandedLu {
     }
 
     /// Solves `A x = b` in place for `b` with `dim` columns, row-major.
-    fn solve(&self, b: &mut [f64], dim: usize) {
+    /// Rows of known length (`D`'s) so that their loops unroll.
+    fn solve<D: Dim>(&self, d: D, b: &mut [f64]) {
+        let dim = d.n();
         let (n, k, w) = (self.n, self.k, 2 * self.k + 1);
+        let b = &mut b[..n * dim];
         for i in 0..n {
+            let (head, tail) = b.split_at_mut(i * dim);
+            let bi = &mut tail[..dim];
+            let row = &self.band[i * w..][..w];
             for r in i.saturating_sub(k)..i {
-                let f = self.band[i * w + (r + k - i)];
+                let f = row[r + k - i];
+                let br = &head[r * dim..][..dim];
                 for c in 0..dim {
-                    b[i * dim + c] -= f * b[r * dim + c];
+                    bi[c] -= f * br[c];
                 }
             }
         }
         for i in (0..n).rev() {
+            let (head, tail) = b.split_at_mut((i + 1) * dim);
+            let bi = &mut head[i * dim..][..dim];
+            let row = &self.band[i * w..][..w];
             for j in i + 1..n.min(i + k + 1) {
-                let f = self.band[i * w + (j + k - i)];
+                let f = row[j + k - i];
+                let bj = &tail[(j - i - 1) * dim..][..dim];
                 for c in 0..dim {
-                    b[i * dim + c] -= f * b[j * dim + c];
+                    bi[c] -= f * bj[c];
                 }
             }
-            let d = self.band[i * w + k];
+            let dd = row[k];
             for c in 0..dim {
-                b[i * dim + c] /= d;
+                bi[c] /= dd;
             }
         }
     }
@@ -852,7 +863,7 @@ fn solve_control_points_in<D: Dim>(
         // Start from the Euclidean interpolant, pushed onto the sphere.
         fit.clear();
         fit.extend_from_slice(targets);
-        lu.solve(fit, n);
+        lu.solve(d, fit);
         for (c, f) in ctrl.chunks_exact_mut(n).zip(fit.chunks_exact(n)) {
             if norm(f) > 1e-3 {
                 let l = norm(f);
@@ -942,8 +953,7 @@ fn solve_control_points_in<D: Dim>(
                 let sol = sol.as_ref();
                 on_curve[i * n..(i + 1) * n].copy_from_slice(sol);
                 let e = &mut resid[i * n..(i + 1) * n];
-                log_map(sol, &targets[i * n..(i + 1) * n], e);
-                miss = miss.max(norm(e));
+                miss = miss.max(residual_log(d, sol, &targets[i * n..(i + 1) * n], e));
             }
             Ok(miss)
         })();
@@ -964,7 +974,7 @@ fn solve_control_points_in<D: Dim>(
                     fresh_jacobian = false;
                     ctrl.copy_from_slice(&b.ctrl);
                     on_curve.copy_from_slice(&b.on_curve);
-                    apply_step(ctrl, &b.step, b.alpha, n);
+                    apply_step(d, ctrl, &b.step, b.alpha);
                     rows.iter_mut().for_each(|r| r.carry.invalidate());
                     continue;
                 }
@@ -1019,7 +1029,7 @@ fn solve_control_points_in<D: Dim>(
                     fresh_jacobian
                 };
             if !newton {
-                lu.solve(resid, n);
+                lu.solve(d, resid);
             }
             full_newton = newton;
         }
@@ -1033,7 +1043,7 @@ fn solve_control_points_in<D: Dim>(
         // The next sample solves start from angles carried from these
         // (each solve's last point, to control points that move by at most
         // `moved`), so that their first evaluation needs no `atan2`.
-        let moved = apply_step(ctrl, resid, 1.0, n);
+        let moved = apply_step(d, ctrl, resid, 1.0);
         rows.iter_mut().for_each(|r| r.carry.points_moved(moved));
     }
 }
@@ -1800,6 +1810,29 @@ struct Base {
     alpha: f64,
 }
 
+/// `out = l_s(c)` (as [`log_map`]) for `D`'s length, with the crate's
+/// `atan2_nonneg` (within 1 ulp of the library's `atan2`); returns `|out|`.
+#[inline(always)]
+fn residual_log<D: Dim>(d: D, s: &[f64], c: &[f64], out: &mut [f64]) -> f64 {
+    let n = d.n();
+    let (s, c, out) = (&s[..n], &c[..n], &mut out[..n]);
+    let cs = dot(c, s);
+    for k in 0..n {
+        out[k] = c[k] - cs * s[k];
+    }
+    let sn = norm(out);
+    // theta / sin(theta), as `theta_over_sin` in sphere.rs.
+    let f = if sn > 0.0 {
+        atan2_nonneg(sn, cs) / sn * (sn * sn + cs * cs).sqrt()
+    } else if cs > 0.0 {
+        1.0
+    } else {
+        0.0
+    };
+    out.iter_mut().for_each(|o| *o *= f);
+    norm(out)
+}
+
 /// The smallest fraction of a collocation step tried before the step is
 /// taken even though it does not lower the miss.
 const MIN_STEP: f64 = 1.0 / 1024.0;
@@ -1807,15 +1840,18 @@ const MIN_STEP: f64 = 1.0 / 1024.0;
 /// Moves each control point `p_j` by `alpha` times its correction `step_j`,
 /// carried to `p_j`'s tangent plane, along the great circle. Returns the
 /// longest move (radians).
-fn apply_step(ctrl: &mut [f64], step: &[f64], alpha: f64, n: usize) -> f64 {
-    let mut e = vec![0.0; n];
+fn apply_step<D: Dim>(d: D, ctrl: &mut [f64], step: &[f64], alpha: f64) -> f64 {
+    let n = d.n();
+    let mut e = d.vector();
+    let e = &mut e.as_mut()[..n];
     let mut longest = 0.0f64;
     for (p, x) in ctrl.chunks_exact_mut(n).zip(step.chunks_exact(n)) {
+        let (p, x) = (&mut p[..n], &x[..n]);
         let off = alpha * dot(x, p);
         e.iter_mut()
             .zip(x.iter().zip(p.iter()))
             .for_each(|(ek, (xk, pk))| *ek = alpha * xk - off * pk);
-        let a = norm(&e);
+        let a = norm(e);
         longest = longest.max(a);
         let (c, s) = cos_sinc(a);
         p.iter_mut()
@@ -1882,7 +1918,7 @@ mod tests {
         let knots = KnotVector::new(averaged_knots(&t, degree), degree, count).ok()?;
         let lu = BandedLu::new(&t, &knots).ok()?;
         let mut ctrl = targets.to_vec();
-        lu.solve(&mut ctrl, n);
+        lu.solve(d, &mut ctrl);
         for p in ctrl.chunks_exact_mut(n) {
             let l = norm(p);
             p.iter_mut().for_each(|x| *x /= l);
