@@ -506,6 +506,26 @@ pub(crate) fn solve<D: Dim>(
     d: D,
     points: &[f64],
     weights: &[f64],
+    q: D::Vector,
+    algorithm: Algorithm,
+    tolerance: f64,
+    max_iterations: usize,
+    carry: Option<&mut AngleCarry>,
+) -> Solved<D::Vector> {
+    solve_with::<D, false>(d, points, weights, q, algorithm, tolerance, max_iterations, carry)
+}
+
+/// [`solve`], and with `TRACKED` for a carry whose points move between
+/// solves (the interpolation solver's, see [`AngleCarry`]): its drift is
+/// allowed for, and the Hessian's factor kept where the carry asks for it.
+/// A compile-time switch, so that the plain averages and curve sweeps run
+/// the loop without that bookkeeping (as a run-time one it cost them 2 to
+/// 4% of their instructions).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn solve_with<D: Dim, const TRACKED: bool>(
+    d: D,
+    points: &[f64],
+    weights: &[f64],
     mut q: D::Vector,
     algorithm: Algorithm,
     tolerance: f64,
@@ -555,7 +575,8 @@ pub(crate) fn solve<D: Dim>(
         c.valid
             && c.hops < MAX_CARRY_HOPS
             && c.angles.len() == m
-            && chord(&c.point, q.as_ref()) + c.drift <= 0.9 * INCREMENTAL_STEP
+            && chord(&c.point, q.as_ref()) + if TRACKED { c.drift } else { 0.0 }
+                <= 0.9 * INCREMENTAL_STEP
     });
     let hops = carried.map_or(0, |c| c.hops + 1);
     let mut ev = evaluate(
@@ -580,8 +601,8 @@ pub(crate) fn solve<D: Dim>(
     // point evaluated, whose angles are carried.
     let mut accepted_on_bound = false;
     // Whether `h` holds the Cholesky factor of `H + q q^T` at `q` (the
-    // last Newton step's), for a carry that keeps it.
-    let mut factored;
+    // last Newton step's), for a tracked carry that keeps it.
+    let mut factored = false;
     loop {
         // With A2 the Newton step at q is the next step and also, as Newton
         // converges quadratically, an estimate of the distance from q to the
@@ -589,7 +610,9 @@ pub(crate) fn solve<D: Dim>(
         // `kappa` times that far away (`kappa = 1 / lambda_min(H)`), and one
         // more step then lands on the rounding floor.
         let took_newton = newton && newton_step(d, &mut h, q.as_ref(), g.as_ref(), step.as_mut());
-        factored = took_newton;
+        if TRACKED {
+            factored = took_newton;
+        }
         if res <= tolerance
             && !(took_newton && norm(step.as_ref()) > NEWTON_STEP_FACTOR * tolerance)
         {
@@ -671,12 +694,14 @@ pub(crate) fn solve<D: Dim>(
         c.angles.copy_from_slice(angles);
         c.valid = true;
         c.hops = hops;
-        c.drift = 0.0;
-        c.factored = c.keep_factor && factored;
-        if c.factored {
-            let f = D::flat(&mut h);
-            c.factor.resize(f.len(), 0.0);
-            c.factor.copy_from_slice(f);
+        if TRACKED {
+            c.drift = 0.0;
+            c.factored = c.keep_factor && factored;
+            if c.factored {
+                let f = D::flat(&mut h);
+                c.factor.resize(f.len(), 0.0);
+                c.factor.copy_from_slice(f);
+            }
         }
     }
     if accepted_on_bound {
@@ -695,10 +720,11 @@ pub(crate) fn solve<D: Dim>(
 /// knot span), whose first evaluation then needs no `atan2`.
 ///
 /// The interpolation solver keeps one per interpolated point across its
-/// iterations: there the points move between solves (by at most
+/// iterations and solves with them through [`solve_with`]`::<_, true>`
+/// (tracked): there the points move between solves (by at most
 /// [`AngleCarry::points_moved`]'s total), and it also asks for the
 /// Cholesky factor of the Hessian at the carried point
-/// ([`AngleCarry::keep_factor`]), which its Newton step reuses.
+/// ([`AngleCarry::keeping_factor`]), which its Newton step reuses.
 #[derive(Debug, Clone, Default)]
 pub(crate) struct AngleCarry {
     point: Vec<f64>,
@@ -1300,7 +1326,16 @@ mod tests {
         let l = norm(start.as_ref());
         start.as_mut().iter_mut().for_each(|x| *x /= l);
         let mut carry = AngleCarry::keeping_factor();
-        let out = solve(d, &pts, &w, start, Algorithm::A2, DEFAULT_TOLERANCE, 100, Some(&mut carry));
+        let out = solve_with::<D, true>(
+            d,
+            &pts,
+            &w,
+            start,
+            Algorithm::A2,
+            DEFAULT_TOLERANCE,
+            100,
+            Some(&mut carry),
+        );
         assert!(out.converged);
         let (q, angles, factor) = carry.linearisation().expect("the solve kept its factor");
         let mut rng = rand::rngs::StdRng::seed_from_u64(seed ^ 0x5eed);

@@ -11,7 +11,7 @@
 //! vector ([`SphereBSpline::bezier`]) its weights are the Bernstein
 //! polynomials.
 
-use crate::average::{solve, Algorithm, AngleCarry, Average, AverageParams, Solved};
+use crate::average::{solve, solve_with, Algorithm, AngleCarry, Average, AverageParams, Solved};
 use crate::bspline::{basis_funs, find_span, KnotVector};
 use crate::dim::{dispatch_dim, Dim};
 use crate::location::Location;
@@ -619,6 +619,27 @@ pub(crate) fn prepare_points<P: AsRef<[f64]>>(points: &[P]) -> Result<(usize, Ve
     Ok((dim, flat))
 }
 
+/// [`solve`], or [`solve_with`] for a tracked carry.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn solve_as<D: Dim>(
+    tracked: bool,
+    d: D,
+    points: &[f64],
+    weights: &[f64],
+    q: D::Vector,
+    algorithm: Algorithm,
+    tolerance: f64,
+    max_iterations: usize,
+    carry: Option<&mut AngleCarry>,
+) -> Solved<D::Vector> {
+    if tracked {
+        solve_with::<D, true>(d, points, weights, q, algorithm, tolerance, max_iterations, carry)
+    } else {
+        solve(d, points, weights, q, algorithm, tolerance, max_iterations, carry)
+    }
+}
+
 /// Reusable buffers for [`SampleKernel::eval`], so that sweeps do not allocate.
 #[derive(Debug, Default, Clone)]
 pub(crate) struct SampleScratch {
@@ -758,7 +779,8 @@ impl<D: Dim> SampleKernel<D> {
             start.as_mut().copy_from_slice(w);
             let len = dot(w, w).sqrt();
             start.as_mut().iter_mut().for_each(|x| *x /= len);
-            let solved = solve(
+            let solved = solve_as(
+                scratch.tracked,
                 self.d,
                 &scratch.points,
                 &scratch.weights,
@@ -773,7 +795,8 @@ impl<D: Dim> SampleKernel<D> {
             }
             spent = solved.iterations;
         }
-        let mut solved = solve(
+        let mut solved = solve_as(
+            scratch.tracked,
             self.d,
             &scratch.points,
             &scratch.weights,

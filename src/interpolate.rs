@@ -762,9 +762,7 @@ impl BandedLu {
                 }
             }
             let dd = row[k];
-            for c in 0..dim {
-                bi[c] /= dd;
-            }
+            bi.iter_mut().for_each(|x| *x /= dd);
         }
     }
 }
