@@ -11,7 +11,7 @@
 //! vector ([`SphereBSpline::bezier`]) its weights are the Bernstein
 //! polynomials.
 
-use crate::average::{solve, Algorithm, AngleCarry, Average, AverageParams, Solved};
+use crate::average::{solve, solve_with, Algorithm, AngleCarry, Average, AverageParams, Solved};
 use crate::bspline::{basis_funs, find_span, KnotVector};
 use crate::dim::{dispatch_dim, Dim};
 use crate::location::Location;
@@ -178,11 +178,23 @@ impl SphereBSpline {
     fn check_spans(&self) -> Result<()> {
         let k = self.degree();
         let n = self.dim;
+        let mut mean = vec![0.0; n];
         for s in self.knots.spans() {
             let pts = &self.points[(s - k) * n..(s + 1) * n];
-            let mut mean = vec![0.0; n];
+            mean.iter_mut().for_each(|m| *m = 0.0);
             for p in pts.chunks_exact(n) {
                 mean.iter_mut().zip(p).for_each(|(m, x)| *m += x);
+            }
+            // `find_hemisphere`'s own quick test with the mean as the hint
+            // (conclusive when it passes), without its allocations: nearly
+            // every span passes it.
+            let len = dot(&mean, &mean).sqrt();
+            if len > 0.0
+                && pts
+                    .chunks_exact(n)
+                    .all(|p| dot(p, &mean) / len > crate::hemisphere::MIN_MARGIN)
+            {
+                continue;
             }
             if let Hemisphere::None { margin } = find_hemisphere(pts, n, |_| true, Some(&mean)) {
                 let u = self.knots.knots();
@@ -607,12 +619,43 @@ pub(crate) fn prepare_points<P: AsRef<[f64]>>(points: &[P]) -> Result<(usize, Ve
     Ok((dim, flat))
 }
 
+/// [`solve`], or [`solve_with`] for a tracked carry.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn solve_as<D: Dim>(
+    tracked: bool,
+    d: D,
+    points: &[f64],
+    weights: &[f64],
+    q: D::Vector,
+    algorithm: Algorithm,
+    tolerance: f64,
+    max_iterations: usize,
+    carry: Option<&mut AngleCarry>,
+) -> Solved<D::Vector> {
+    if tracked {
+        solve_with::<D, true>(d, points, weights, q, algorithm, tolerance, max_iterations, carry)
+    } else {
+        solve(d, points, weights, q, algorithm, tolerance, max_iterations, carry)
+    }
+}
+
 /// Reusable buffers for [`SampleKernel::eval`], so that sweeps do not allocate.
 #[derive(Debug, Default, Clone)]
 pub(crate) struct SampleScratch {
     weights: Vec<f64>,
     points: Vec<f64>,
-    carry: AngleCarry,
+    /// The angles carried from the last solve. A caller that keeps one
+    /// carry per sample and swaps it in (the interpolation solver) sets
+    /// `tracked`, vouching that the carry was computed for the same
+    /// blended points, moved by at most the distance recorded in it
+    /// ([`AngleCarry::points_moved`]); otherwise the carry is kept only
+    /// while the blended points stay the same.
+    pub(crate) carry: AngleCarry,
+    pub(crate) tracked: bool,
+    /// The index of the first blended control point of the last sample
+    /// (`span - degree`).
+    pub(crate) first: usize,
 }
 
 /// One curve sample, the computation shared by [`SphereBSpline`], the
@@ -693,9 +736,10 @@ impl<D: Dim> SampleKernel<D> {
                 dst[k] = src[k];
             }
         }
-        if !same {
+        if !same && !scratch.tracked {
             scratch.carry.invalidate();
         }
+        scratch.first = span - degree;
         let pts = &scratch.points[..m * n];
         let ws = &scratch.weights[..m];
         let mut q = self.d.vector();
@@ -735,7 +779,8 @@ impl<D: Dim> SampleKernel<D> {
             start.as_mut().copy_from_slice(w);
             let len = dot(w, w).sqrt();
             start.as_mut().iter_mut().for_each(|x| *x /= len);
-            let solved = solve(
+            let solved = solve_as(
+                scratch.tracked,
                 self.d,
                 &scratch.points,
                 &scratch.weights,
@@ -750,7 +795,8 @@ impl<D: Dim> SampleKernel<D> {
             }
             spent = solved.iterations;
         }
-        let mut solved = solve(
+        let mut solved = solve_as(
+            scratch.tracked,
             self.d,
             &scratch.points,
             &scratch.weights,
