@@ -881,6 +881,22 @@ fn solve_control_points_in<D: Dim>(
     // a full step can overshoot (and cycle, or reach control points with no
     // open hemisphere). So the last accepted state is kept, and a step that
     // fails to lower the miss is retried at half length from it.
+    // Newton's method on the interpolation conditions needs no sample
+    // solves until its last step: then one round of them verifies it (and
+    // the steps below, from the same state as before, mend what it left).
+    let mut iteration = match &lu {
+        Some(lu) if params.solver == Solver::Newton => direct_newton(
+            d,
+            lu,
+            targets,
+            ctrl,
+            resid,
+            fit,
+            work,
+            params.max_iterations,
+        ),
+        _ => 0,
+    };
     let mut base = lu.as_ref().map(|_| {
         base.ctrl.clear();
         base.ctrl.extend_from_slice(ctrl);
@@ -902,9 +918,8 @@ fn solve_control_points_in<D: Dim>(
     rows.iter_mut().for_each(|r| r.carry.invalidate());
     rows.resize_with(count, Row::default);
     scratch.tracked = true;
-    let mut iteration = 0;
     // Whether ctrl is the result of a full (undamped) Newton step.
-    let mut full_newton = false;
+    let mut full_newton = iteration > 0;
     // Whether that step factored a new Jacobian (work holds it).
     let mut fresh_jacobian = false;
     loop {
@@ -1023,7 +1038,7 @@ fn solve_control_points_in<D: Dim>(
                     chord_step(d, lu, ctrl, on_curve, resid, work, Some(&rows[..]))
                 } else {
                     fresh_jacobian =
-                        newton_step(d, lu, ctrl, on_curve, resid, work, Some(&rows[..]));
+                        newton_step(d, lu, ctrl, on_curve, resid, work, Linearise::Curve(Some(&rows[..])));
                     fresh_jacobian
                 };
             if !newton {
@@ -1088,7 +1103,7 @@ fn newton_step<D: Dim>(
     on_curve: &[f64],
     resid: &mut [f64],
     work: &mut BlockWork,
-    rows: Option<&[Row]>,
+    lin: Linearise,
 ) -> bool {
     let n = d.n();
     let nn = n * n;
@@ -1107,7 +1122,9 @@ fn newton_step<D: Dim>(
         row_end,
         diag,
         lblk,
+        largest_rhs,
     } = work;
+    *largest_rhs = 0.0;
     // The profile. lo[i]: the first non-zero block column of row i (or i);
     // first_row[j]: the first row reaching column j (or j); hi[i]: the
     // last column whose first row is at or before i (at least i,
@@ -1171,14 +1188,25 @@ fn newton_step<D: Dim>(
         let angles = &mut angles[..ws.len()];
         let e_i = &resid[i * n..(i + 1) * n];
         let rhs_i = &mut rhs[i * n..(i + 1) * n];
-        let lin = rows.and_then(|r| linearised_row(d, lu, i, from, to, &r[i], e_i, rhs_i, angles));
         let s_i = match lin {
-            Some((q, used)) if used == angles.len() => q,
-            _ => {
-                if !crate::average::hessian_apply(d, pts, ws, s_i, e_i, rhs_i, angles) {
-                    return false;
+            Linearise::Target => {
+                match conditions_at(d, pts, ws, s_i, rhs_i, angles) {
+                    Some(f) => *largest_rhs = largest_rhs.max(f),
+                    None => return false,
                 }
                 s_i
+            }
+            Linearise::Curve(rows) => {
+                let kept = rows.and_then(|r| linearised_row(d, lu, i, from, to, &r[i], e_i, rhs_i, angles));
+                match kept {
+                    Some((q, used)) if used == angles.len() => q,
+                    _ => {
+                        if !crate::average::hessian_apply(d, pts, ws, s_i, e_i, rhs_i, angles) {
+                            return false;
+                        }
+                        s_i
+                    }
+                }
             }
         };
         let mut used = 0;
@@ -1423,6 +1451,112 @@ fn chord_step<D: Dim>(
     true
 }
 
+/// Where [`newton_step`] linearises row `i` and takes its right-hand side
+/// from.
+#[derive(Debug, Clone, Copy)]
+enum Linearise<'r> {
+    /// At the curve point `s_i` (`on_curve`), the right-hand side `H_i e_i`
+    /// for the miss `e_i` in `resid`; with rows, where and as their sample
+    /// solves left them ([`linearised_row`]).
+    Curve(Option<&'r [Row]>),
+    /// At the target `p_i` (passed as `on_curve`), the right-hand side
+    /// `-F_i = -sum_j N_j(t_i) l_(p_i)(c_j)` ([`conditions_at`]): Newton's
+    /// method on the interpolation conditions themselves (`resid` is not
+    /// read). The matrix is the same one, evaluated at `p_i`.
+    Target,
+}
+
+/// `out = -sum_j w_j l_q(p_j)` (minus the gradient of the averaged squared
+/// distance at `q`: zero exactly where `q` is the weighted average of the
+/// unit `points`, given that one exists) and the angles from `q` to the
+/// points in `angles`. Returns `|out|`, or `None` when a point is at least
+/// a right angle from `q` (the interpolation conditions are then left to
+/// the sample solves, which decide whether an average exists) or the result
+/// is not finite.
+fn conditions_at<D: Dim>(
+    d: D,
+    points: &[f64],
+    weights: &[f64],
+    q: &[f64],
+    out: &mut [f64],
+    angles: &mut [Angle],
+) -> Option<f64> {
+    let n = d.n();
+    let (q, out) = (&q[..n], &mut out[..n]);
+    out.fill(0.0);
+    for ((p, &w), a) in points.chunks_exact(n).zip(weights).zip(angles.iter_mut()) {
+        let p = &p[..n];
+        let c = dot(p, q);
+        if !(c > 0.0) {
+            return None;
+        }
+        let mut r = d.vector();
+        let r = &mut r.as_mut()[..n];
+        for k in 0..n {
+            r[k] = p[k] - c * q[k];
+        }
+        let sn = norm(r);
+        let theta = atan2_nonneg(sn, c);
+        *a = Angle { theta, s: sn, c };
+        let f = if sn > 0.0 { w * theta / sn } else { w };
+        for k in 0..n {
+            out[k] -= f * r[k];
+        }
+    }
+    let size = norm(out);
+    size.is_finite().then_some(size)
+}
+
+/// A step of [`direct_newton`] at most this long (radians) is its last:
+/// Newton's quadratic rate leaves the next miss about its square times a
+/// modest constant, below `1e-16`, for the sample solves to confirm.
+const DIRECT_LAST_STEP: f64 = 1e-9;
+
+/// Newton's method on the interpolation conditions `F_i(c) = sum_j
+/// N_j(t_i) l_(p_i)(c_j) = 0` (the target `p_i` is then a critical point of
+/// the averaged squared distance to the control points weighted by
+/// `N_j(t_i)`), from the control points in `ctrl`: no average is solved on
+/// the way, each step costs the assembly and factoring of the Newton system
+/// at the targets. Stops after a step of at most [`DIRECT_LAST_STEP`], after
+/// `cap` steps, where a step cannot be taken, or where the largest `|F_i|`
+/// fails to fall (then `ctrl` is the iterate before the last step). Returns the
+/// steps taken; `ctrl` is left for [`solve_control_points`]' sample solves
+/// to verify (a critical point that is not the average, or a miss the steps
+/// did not remove, is theirs to find and mend). `keep` and `step` are
+/// scratch.
+#[allow(clippy::too_many_arguments)]
+fn direct_newton<D: Dim>(
+    d: D,
+    lu: &BandedLu,
+    targets: &[f64],
+    ctrl: &mut [f64],
+    step: &mut [f64],
+    keep: &mut Vec<f64>,
+    work: &mut BlockWork,
+    cap: usize,
+) -> usize {
+    let mut largest = f64::INFINITY;
+    let mut steps = 0;
+    keep.clear();
+    keep.extend_from_slice(ctrl);
+    while steps < cap {
+        if !newton_step(d, lu, ctrl, targets, step, work, Linearise::Target) {
+            break;
+        }
+        if !(work.largest_rhs < largest) {
+            ctrl.copy_from_slice(keep);
+            break;
+        }
+        largest = work.largest_rhs;
+        keep.copy_from_slice(ctrl);
+        steps += 1;
+        if apply_step(d, ctrl, step, 1.0) <= DIRECT_LAST_STEP {
+            break;
+        }
+    }
+    steps
+}
+
 /// What the last sample solve for one interpolated point left: its carry
 /// (the point last evaluated, the angles there, the Hessian's factor) and
 /// the index of its first blended control point.
@@ -1485,6 +1619,9 @@ const CHORD_PRODUCT: f64 = 1e-17;
 /// Buffers of [`newton_step`], kept across iterations.
 #[derive(Debug, Default)]
 struct BlockWork {
+    /// With [`Linearise::Target`], the largest `|F_i|` of the last step
+    /// (radians).
+    largest_rhs: f64,
     /// The profile's `n x n` blocks, row by row.
     blocks: Vec<f64>,
     rhs: Vec<f64>,
@@ -1890,6 +2027,147 @@ mod tests {
             .collect()
     }
 
+    /// `F_i = sum_j N_j(t_i) l_(p_i)(c_j)` for every row, flat, from the
+    /// crate's log map (not `conditions_at`).
+    fn own_conditions(n: usize, lu: &BandedLu, targets: &[f64], ctrl: &[f64]) -> Vec<f64> {
+        let mut out = vec![0.0; lu.n * n];
+        let mut l = vec![0.0; n];
+        for (i, f) in out.chunks_exact_mut(n).enumerate() {
+            let p = &targets[i * n..(i + 1) * n];
+            let sum: f64 = (0..lu.n).map(|j| lu.entry(i, j)).sum();
+            for j in 0..lu.n {
+                let w = lu.entry(i, j) / sum;
+                if w != 0.0 {
+                    log_map(p, &ctrl[j * n..(j + 1) * n], &mut l);
+                    f.iter_mut().zip(&l).for_each(|(fk, lk)| *fk += w * lk);
+                }
+            }
+        }
+        out
+    }
+
+    fn largest_row(n: usize, v: &[f64]) -> f64 {
+        v.chunks_exact(n).map(norm).fold(0.0, f64::max)
+    }
+
+    /// The Euclidean start of the solver for `targets`: its collocation
+    /// matrix and the control points.
+    fn euclidean_start(
+        n: usize,
+        targets: &[f64],
+        degree: usize,
+        kind: Parametrization,
+    ) -> Option<(BandedLu, Vec<f64>)> {
+        let t = parameters(targets, n, kind).ok()?;
+        let count = t.len();
+        let degree = degree.min(count - 1);
+        let knots = KnotVector::new(averaged_knots(&t, degree), degree, count).ok()?;
+        let lu = BandedLu::new(&t, &knots).ok()?;
+        let mut ctrl = targets.to_vec();
+        dispatch_dim!(n, |d| lu.solve(d, &mut ctrl));
+        for p in ctrl.chunks_exact_mut(n) {
+            let l = norm(p);
+            p.iter_mut().for_each(|x| *x /= l);
+        }
+        Some((lu, ctrl))
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(200))]
+
+        /// `conditions_at` is minus the weighted sum of log maps (the
+        /// crate's `log_map`, written apart from it), and vanishes at the
+        /// weighted average.
+        #[test]
+        fn conditions_are_the_averaging_gradient(
+            seed in any::<u64>(),
+            n in 2usize..=5,
+            m in 2usize..=8,
+            spread in 1e-6f64..1.4,
+        ) {
+            let pts = path(seed, n, m, spread);
+            let mut rng = rand::rngs::StdRng::seed_from_u64(seed ^ 1);
+            let mut ws: Vec<f64> = (0..m).map(|_| rng.random_range(0.05..1.0)).collect();
+            let sum: f64 = ws.iter().sum();
+            ws.iter_mut().for_each(|w| *w /= sum);
+            let rows: Vec<&[f64]> = pts.chunks_exact(n).collect();
+            let avg = crate::weighted_average(&rows, &ws, &AverageParams::default()).unwrap();
+            let q = &pts[..n];
+            let mut own = vec![0.0; n];
+            let mut l = vec![0.0; n];
+            for (p, w) in rows.iter().zip(&ws) {
+                log_map(q, p, &mut l);
+                own.iter_mut().zip(&l).for_each(|(o, lk)| *o -= w * lk);
+            }
+            let mut out = vec![0.0; n];
+            let mut angles = vec![Angle::default(); m];
+            let size = dispatch_dim!(n, |d| conditions_at(d, &pts, &ws, q, &mut out, &mut angles));
+            if let Some(size) = size {
+                let gap = own.iter().zip(&out).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+                prop_assert!(gap <= 8.0 * f64::EPSILON * spread.max(1e-300) + 1e-300, "gap {gap:e}");
+                prop_assert!((size - norm(&own)).abs() <= 8.0 * f64::EPSILON * spread + 1e-300);
+                for (a, p) in angles.iter().zip(&rows) {
+                    prop_assert!((a.theta - angle(q, p)).abs() <= 4.0 * f64::EPSILON * (1.0 + a.theta));
+                }
+            } else {
+                // Refused only where a point is a right angle or more away.
+                prop_assert!(rows.iter().any(|p| dot(p, q) <= 0.0));
+            }
+            let at = dispatch_dim!(n, |d| conditions_at(d, &pts, &ws, &avg.point, &mut out, &mut angles));
+            match at {
+                Some(f) => prop_assert!(f <= 1e-14, "|F| at the average {f:e}"),
+                None => prop_assert!(rows.iter().any(|p| dot(p, &avg.point) <= 0.0)),
+            }
+        }
+
+        /// The step of `newton_step` at the targets is Newton's step for
+        /// the interpolation conditions: the derivative of `F` along it,
+        /// by central differences of `F` computed with the crate's log map,
+        /// is `-F` (`J x = -F`), to the differences' own error. A matrix
+        /// off by a relative `1e-3` fails it.
+        #[test]
+        fn target_step_is_newtons_step_for_the_conditions(
+            seed in any::<u64>(),
+            n in 2usize..=5,
+            count in 3usize..=16,
+            degree in 1usize..=5,
+            spread in 0.05f64..1.2,
+            uniform in any::<bool>(),
+        ) {
+            let targets = path(seed, n, count, spread);
+            let kind = if uniform { Parametrization::Uniform } else { Parametrization::Chordal };
+            let Some((lu, ctrl)) = euclidean_start(n, &targets, degree, kind) else {
+                return Ok(());
+            };
+            let f0 = own_conditions(n, &lu, &targets, &ctrl);
+            let size = largest_row(n, &f0);
+            if size < 1e-8 {
+                // Linear curves, and others the Euclidean start already
+                // interpolates: nothing to differentiate against.
+                return Ok(());
+            }
+            let mut work = BlockWork::default();
+            let mut step = vec![0.0; targets.len()];
+            let ok = dispatch_dim!(n, |d| newton_step(d, &lu, &ctrl, &targets, &mut step, &mut work, Linearise::Target));
+            prop_assume!(ok);
+            // F is a sum of log maps up to about `spread` long that cancel
+            // down to `size`: the two computations agree to their rounding.
+            let agree = 64.0 * f64::EPSILON * (1.0 + spread);
+            prop_assert!((work.largest_rhs - size).abs() <= agree, "{:e} {size:e}", work.largest_rhs);
+            let h = 1e-4 / largest_row(n, &step);
+            let moved = |alpha: f64| {
+                let mut c = ctrl.clone();
+                dispatch_dim!(n, |d| apply_step(d, &mut c, &step, alpha));
+                own_conditions(n, &lu, &targets, &c)
+            };
+            let (plus, minus) = (moved(h), moved(-h));
+            let gap = (0..f0.len())
+                .map(|k| ((plus[k] - minus[k]) / (2.0 * h) + f0[k]).abs())
+                .fold(0.0, f64::max);
+            prop_assert!(gap <= 1e-5 * size, "|J x + F| {gap:e}, |F| {size:e}");
+        }
+    }
+
     /// Both Newton steps (whether each was taken, and the step) and the
     /// condition number of the system they solve.
     struct Steps {
@@ -1945,7 +2223,7 @@ mod tests {
             &on_curve,
             &mut block,
             &mut BlockWork::default(),
-            None,
+            Linearise::Curve(None),
         );
         let ok_band = newton_step_band(
             d,
