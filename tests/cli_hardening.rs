@@ -327,6 +327,32 @@ fn inputs_that_would_be_mishandled_are_exit_2_with_the_reason() {
         2,
         "point 0: latitude 91 lies outside [-90, 90] degrees",
     );
+    // The same latitude in an NPY input is located as in a JSON batch,
+    // with and without --keep-going (which leaves the flat path for sets
+    // the batch refuses, not for places that are not places).
+    fails_in(
+        &["average", "-", "--latlon"],
+        r#"{"batch": [{"points": [[0, 0], [0, 10]]}, {"points": [[91, 0], [0, 10]]}]}"#,
+        dir,
+        2,
+        "average 1, point 0: latitude 91 lies outside [-90, 90] degrees",
+    );
+    cli_support::npy_write(
+        &dir.join("LL.npy"),
+        &[2, 2, 2],
+        &[0.0, 0.0, 0.0, 10.0, 0.0, 20.0, 91.0, 0.0],
+    );
+    for extra in [&[][..], &["--keep-going"][..]] {
+        let mut args = vec!["average", "--points", "LL.npy", "--latlon"];
+        args.extend(extra);
+        fails_in(
+            &args,
+            "",
+            dir,
+            2,
+            "LL.npy: average 1, point 1: latitude 91 lies outside [-90, 90] degrees",
+        );
+    }
     fails_in(
         &["interpolate", "-", "--latlon"],
         r#"{"curves": [{"points": [[0, 0], [10, Infinity], [0, 40]]}]}"#,

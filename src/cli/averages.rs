@@ -123,6 +123,21 @@ pub fn read_npy(
     NpySets::new(npy::read(p)?, &p.display().to_string(), weights, latlon)
 }
 
+/// The `[lat, lon]` pairs of an NPY input (`n` points a set, read from the
+/// file `name`) as unit vectors, or why one is not a place, located as the
+/// JSON input locates it: `name: average k, point p: ...`.
+fn latlon_to_xyz(data: &[f64], n: usize, name: &str) -> CliResult<Vec<f64>> {
+    let n = n.max(1);
+    let mut xyz = Vec::with_capacity(data.len() / 2 * 3);
+    for (k, x) in data.chunks_exact(2).enumerate() {
+        let p = super::json::checked_latlon(x[0], x[1]).map_err(|e| {
+            CliError::input(format!("{name}: average {}, point {}: {e}", k / n, k % n))
+        })?;
+        xyz.extend(p);
+    }
+    Ok(xyz)
+}
+
 impl NpySets {
     /// The point sets of `points` (`[m, n, d]`, read from the file `name`),
     /// with `latlon` `[lat, lon]` pairs converted to unit vectors, and their
@@ -135,14 +150,7 @@ impl NpySets {
     ) -> CliResult<NpySets> {
         let (m, n, d) = super::curves::point_shape(&points.shape, name, latlon)?;
         let data = if latlon {
-            let mut xyz = Vec::with_capacity(points.data.len() / 2 * 3);
-            for (k, x) in points.data.chunks_exact(2).enumerate() {
-                let p = super::json::checked_latlon(x[0], x[1]).map_err(|e| {
-                    CliError::input(format!("{name}: set {}, point {}: {e}", k / n, k % n))
-                })?;
-                xyz.extend(p);
-            }
-            xyz
+            latlon_to_xyz(&points.data, n, name)?
         } else {
             points.data
         };
@@ -298,18 +306,7 @@ pub fn flat_from_npy(
         )));
     }
     let (points, dim) = if latlon {
-        let mut xyz: Vec<f64> = Vec::with_capacity(a.data.len() / 2 * 3);
-        for (k, x) in a.data.chunks_exact(2).enumerate() {
-            let p = super::json::checked_latlon(x[0], x[1]).map_err(|e| {
-                CliError::input(format!(
-                    "{pname}: average {}, point {}: {e}",
-                    k / n.max(1),
-                    k % n.max(1)
-                ))
-            })?;
-            xyz.extend(p);
-        }
-        (xyz, 3)
+        (latlon_to_xyz(&a.data, n, &pname)?, 3)
     } else {
         (a.data, d)
     };
@@ -564,5 +561,27 @@ pub fn write(
             let status = status_file(status, &codes)?;
             commit(f, status)
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The general NPY path (`NpySets::new`, for inputs the flat batch does
+    /// not take) locates a bad `[lat, lon]` pair as the flat path and the
+    /// JSON input do: `average k, point p`.
+    #[test]
+    fn npy_sets_locate_a_bad_latitude_by_average_and_point() {
+        let points = npy::Array {
+            shape: vec![2, 2, 2],
+            data: vec![0.0, 0.0, 0.0, 10.0, 0.0, 20.0, -90.5, 0.0],
+        };
+        let e = NpySets::new(points, "P.npy", None, true).err().unwrap();
+        assert_eq!(e.kind, crate::cli::error::Kind::Input);
+        assert_eq!(
+            e.message,
+            "P.npy: average 1, point 1: latitude -90.5 lies outside [-90, 90] degrees"
+        );
     }
 }
