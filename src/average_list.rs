@@ -53,7 +53,17 @@ fn rows<'a>(r: &AverageRequest<'a>) -> Result<Vec<&'a [f64]>> {
     if r.dim < 2 {
         return Err(Error::DimensionTooSmall { found: r.dim });
     }
-    if !r.points.len().is_multiple_of(r.dim) {
+    whole_rows(r)
+}
+
+/// The points of `r` as rows of `r.dim` coordinates (none when it has no
+/// coordinates), or why they are not whole rows; the dimension itself is
+/// left to the caller.
+fn whole_rows<'a>(r: &AverageRequest<'a>) -> Result<Vec<&'a [f64]>> {
+    if r.points.is_empty() {
+        return Ok(Vec::new());
+    }
+    if r.dim == 0 || !r.points.len().is_multiple_of(r.dim) {
         return Err(Error::InvalidParameter(format!(
             "{} coordinates are not a whole number of points of {} coordinates",
             r.points.len(),
@@ -68,6 +78,38 @@ fn weights_of<'a>(r: &AverageRequest<'a>, n: usize) -> std::borrow::Cow<'a, [f64
     match r.weights {
         Some(w) => std::borrow::Cow::Borrowed(w),
         None => std::borrow::Cow::Owned(vec![1.0; n]),
+    }
+}
+
+impl AverageBatch {
+    /// Adds the set `r` as [`AverageBatch::push`] adds its rows and its
+    /// weights (equal ones when it has none): its index in the batch, or
+    /// why the batch refuses it, located at [`Location::Average`] with that
+    /// index. Coordinates that are not a whole number of points of `r.dim`
+    /// are refused here; a set in a dimension other than 3 or 4, without
+    /// points, or with points or weights the batch does not take, by
+    /// [`AverageBatch::push`] with its own reason.
+    ///
+    /// ```
+    /// use sphspline::{AverageBatch, AverageRequest};
+    /// let mut batch = AverageBatch::new();
+    /// let pts = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0];
+    /// let r = AverageRequest { points: &pts, dim: 3, weights: None };
+    /// assert_eq!(batch.push_request(&r).unwrap(), 0);
+    /// let mut same = AverageBatch::new();
+    /// same.push(&[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], &[1.0, 1.0]).unwrap();
+    /// assert_eq!(batch, same);
+    /// let on_s4 = AverageRequest { points: &[1.0; 5], dim: 5, weights: None };
+    /// assert!(batch.push_request(&on_s4).is_err());
+    /// ```
+    ///
+    /// # Errors
+    /// As [`AverageBatch::push`], and [`Error::InvalidParameter`] for
+    /// coordinates that are not whole points.
+    pub fn push_request(&mut self, r: &AverageRequest) -> Result<u32> {
+        let set = self.len();
+        let pts = whole_rows(r).map_err(|e| e.at(Location::Average { index: set }))?;
+        self.push(&pts, &weights_of(r, pts.len()))
     }
 }
 
@@ -119,14 +161,7 @@ impl Engine {
             if !matches!(r.dim, 3 | 4) {
                 continue;
             }
-            let pts = match rows(r) {
-                Ok(pts) => pts,
-                Err(e) => {
-                    averages[i] = Some(Err(at(i, e)));
-                    continue;
-                }
-            };
-            match batch.push(&pts, &weights_of(r, pts.len())) {
+            match batch.push_request(r) {
                 Ok(_) => {
                     in_batch.push(i);
                     batched[i] = true;

@@ -10,8 +10,8 @@ mod support;
 
 use proptest::prelude::*;
 use sphspline::{
-    weighted_average, AverageParams, AverageRequest, Backend, Engine, Error, Location, Settings,
-    UsedBackend,
+    weighted_average, AverageBatch, AverageParams, AverageRequest, Backend, Engine, Error,
+    Location, Settings, UsedBackend,
 };
 use support::{angle, reference::Reference, Gen};
 
@@ -229,6 +229,63 @@ fn mixed_list_on_the_gpu_keeps_s2_and_s3_on_the_gpu() {
     let out = engine.evaluate_average_list(&reqs).unwrap();
     assert_eq!(out.backend, UsedBackend::Gpu);
     assert!(batched.iter().filter(|&&b| b).count() >= 6);
+}
+
+/// `AverageBatch::push_request` adds a set as `push` adds its rows and its
+/// weights (equal ones where it has none), refusals included, with the
+/// same reason at the same index; coordinates that are not whole points
+/// are its own refusal.
+#[test]
+fn push_request_is_push_of_the_rows_and_weights() {
+    let mut list = mixed();
+    list.push(Set {
+        points: Vec::new(),
+        dim: 3,
+        weights: None,
+    });
+    list.push(Set {
+        points: vec![1.0, 0.5, 0.25],
+        dim: 1,
+        weights: None,
+    });
+    let mut by_request = AverageBatch::new();
+    let mut by_rows = AverageBatch::new();
+    for (i, s) in list.iter().enumerate() {
+        let got = by_request.push_request(&s.request());
+        let want = by_rows.push(&s.rows(), &s.weights_or_equal());
+        assert_eq!(got, want, "set {i} (dim {})", s.dim);
+    }
+    assert_eq!(by_request, by_rows);
+    assert!(by_request.len() >= 6, "{} sets taken", by_request.len());
+    // No points in no dimension: `push`'s own reason.
+    let none = AverageRequest {
+        points: &[],
+        dim: 0,
+        weights: None,
+    };
+    let e = by_request.push_request(&none).unwrap_err();
+    assert_eq!(e.root(), &Error::Empty);
+    // Seven coordinates are not points of three.
+    let ragged = AverageRequest {
+        points: &[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0],
+        dim: 3,
+        weights: None,
+    };
+    let e = by_request.push_request(&ragged).unwrap_err();
+    assert_eq!(
+        e.locations().first().copied(),
+        Some(&Location::Average {
+            index: by_rows.len()
+        })
+    );
+    assert!(
+        matches!(e.root(), Error::InvalidParameter(m) if m.contains("not a whole number")),
+        "{e}"
+    );
+    assert_eq!(
+        by_request, by_rows,
+        "a refused set leaves the batch as it was"
+    );
 }
 
 proptest! {

@@ -46,19 +46,6 @@ impl Set<'_> {
             }),
         }
     }
-
-    /// The points as rows.
-    pub fn rows(&self) -> Vec<&[f64]> {
-        self.points.chunks_exact(self.dim.max(1)).collect()
-    }
-
-    /// The weights, equal ones when none were given.
-    pub fn weights_or_equal(&self) -> Cow<'_, [f64]> {
-        match &self.weights {
-            Some(w) => Cow::Borrowed(w),
-            None => Cow::Owned(vec![1.0; self.points.len() / self.dim.max(1)]),
-        }
-    }
 }
 
 fn parse_set<'a>(doc: &Doc, v: &'a Value, at: &str, latlon: bool) -> CliResult<Set<'a>> {

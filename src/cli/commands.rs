@@ -243,7 +243,7 @@ fn validate(a: &ValidateArgs) -> CliResult {
                     for (i, s) in sets.iter().enumerate() {
                         s.request()
                             .map_err(|e| e.at(sphspline::Location::Average { index: i }))
-                            .and_then(|_| batch.push(&s.rows(), &s.weights_or_equal()))
+                            .and_then(|r| batch.push_request(&r))
                             .map_err(|e| CliError::from_lib(&name, &e))?;
                     }
                     Work::Averages(batch)
