@@ -392,33 +392,13 @@ fn inputs_that_would_be_mishandled_are_exit_2_with_the_reason() {
 #[ignore]
 fn streamed_json_memory_is_bounded() {
     let d = tempfile::tempdir().unwrap();
-    let out = Command::new("/usr/bin/time")
-        .arg("-v")
-        .arg(BIN)
-        .args(["eval", "-", "-o", "s.json", "--samples", "5000000"])
-        .env("SPHSPLINE_BACKEND", "cpu")
-        .current_dir(d.path())
-        .stdin(Stdio::piped())
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .and_then(|mut c| {
-            c.stdin.take().unwrap().write_all(CURVE.as_bytes())?;
-            c.wait_with_output()
-        })
-        .unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    let kb: u64 = err
-        .lines()
-        .find_map(|l| {
-            l.trim()
-                .strip_prefix("Maximum resident set size (kbytes): ")
-        })
-        .and_then(|v| v.parse().ok())
-        .expect("time -v reports the peak");
-    println!("peak RSS {} MiB for 5,000,000 samples as JSON", kb / 1024);
-    assert!(out.status.success(), "{err}");
-    assert!(kb < 512 * 1024, "peak RSS {kb} kB");
+    let input = d.path().join("curve.json");
+    std::fs::write(&input, CURVE).unwrap();
+    let kb = Cli::cpu().dir(d.path()).peak_rss_kb(
+        &["eval", "-", "-o", "s.json", "--samples", "5000000"],
+        Some(&input),
+    );
+    cli_support::check_peak_rss("eval (5,000,000 samples as JSON)", CURVE.len() as u64, kb);
 }
 
 #[test]

@@ -6,12 +6,12 @@
 
 use std::io::Write;
 use std::path::Path;
-use std::process::{Command, Stdio};
 
 use rand::Rng;
 use sphspline::random::rng;
 
-const BIN: &str = env!("CARGO_BIN_EXE_sphspline");
+mod cli_support;
+use cli_support::{check_peak_rss as check, Cli};
 
 fn target_bytes() -> u64 {
     std::env::var("SPHSPLINE_JSON_MB")
@@ -29,44 +29,10 @@ fn point(r: &mut impl Rng) -> String {
     format!("[{:?}, {:?}, {:?}]", x / n, y / n, 1.0 / n)
 }
 
-/// Runs `args` in `dir` under `/usr/bin/time -v`, standard input from the
-/// file `stdin` when given; the peak RSS in kB.
+/// Runs `args` in `dir` on the CPU backend under `/usr/bin/time -v`,
+/// standard input from the file `stdin` when given; the peak RSS in kB.
 fn peak_kb(dir: &Path, args: &[&str], stdin: Option<&Path>) -> u64 {
-    let input = match stdin {
-        Some(p) => Stdio::from(std::fs::File::open(p).unwrap()),
-        None => Stdio::null(),
-    };
-    let out = Command::new("/usr/bin/time")
-        .arg("-v")
-        .arg(BIN)
-        .args(args)
-        .env("SPHSPLINE_BACKEND", "cpu")
-        .current_dir(dir)
-        .stdin(input)
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{args:?}: {err}");
-    err.lines()
-        .find_map(|l| {
-            l.trim()
-                .strip_prefix("Maximum resident set size (kbytes): ")
-        })
-        .and_then(|v| v.parse().ok())
-        .expect("time -v reports the peak")
-}
-
-fn check(what: &str, input: u64, kb: u64) {
-    let budget = input / 1024 + 512 * 1024;
-    println!(
-        "{what}: peak RSS {} MiB for a {} MB input (budget {} MiB)",
-        kb / 1024,
-        input / 1_000_000,
-        budget / 1024
-    );
-    assert!(kb < budget, "peak RSS {kb} kB, budget {budget} kB");
+    Cli::cpu().dir(dir).peak_rss_kb(args, stdin)
 }
 
 /// One average of as many points as fill the input: `{"points": [...]}`.

@@ -11,13 +11,12 @@
 //! any difference is a bug in the chunking, not rounding.
 
 use std::path::Path;
-use std::process::{Command, Stdio};
 
 use rand::Rng;
 use sphspline::random::{path_around, rng};
 
 mod cli_support;
-use cli_support::{npy_write as write_npy, Cli, Run, BIN};
+use cli_support::{check_peak_rss, npy_write as write_npy, Cli, Run};
 
 /// Runs the command in `dir` on the CPU backend, with chunks of `chunk`
 /// curves when given.
@@ -372,13 +371,18 @@ fn errors_in_a_later_chunk_are_the_whole_runs() {
 /// 1.5 million curves of 4 control points on S^2 (a 144 MB input; issue 14
 /// measured 1.1 GB before the input was read in chunks). The budget is the
 /// input's size plus 512 MiB. A measurement, not a timed test: run with
-/// `cargo test --release --test cli_npy_chunks -- --ignored --nocapture`.
+/// `cargo test --release --test cli_npy_chunks -- --ignored --nocapture`
+/// (`SPHSPLINE_NPY_CURVES` sets the number of curves, default 1,500,000).
 #[test]
 #[ignore]
 fn eval_npy_memory_is_bounded() {
     let d = tempfile::tempdir().unwrap();
     let dir = d.path();
-    let (m, n) = (1_500_000, 4);
+    let m = std::env::var("SPHSPLINE_NPY_CURVES")
+        .ok()
+        .and_then(|v| v.parse::<usize>().ok())
+        .unwrap_or(1_500_000);
+    let n = 4;
     let mut r = rng(7);
     let flat: Vec<f64> = (0..m * n)
         .flat_map(|_| [r.random_range(-0.5..0.5), r.random_range(-0.5..0.5), 1.0])
@@ -386,10 +390,8 @@ fn eval_npy_memory_is_bounded() {
     write_npy(&dir.join("C.npy"), &[m, n, 3], &flat);
     drop(flat);
     let input = std::fs::metadata(dir.join("C.npy")).unwrap().len();
-    let out = Command::new("/usr/bin/time")
-        .arg("-v")
-        .arg(BIN)
-        .args([
+    let kb = Cli::cpu().dir(dir).peak_rss_kb(
+        &[
             "eval",
             "--control-points",
             "C.npy",
@@ -397,35 +399,18 @@ fn eval_npy_memory_is_bounded() {
             "4",
             "-o",
             "S.npy",
-        ])
-        .env("SPHSPLINE_BACKEND", "cpu")
-        .env_remove("SPHSPLINE_CHUNK_CURVES")
-        .current_dir(dir)
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    let kb: u64 = err
-        .lines()
-        .find_map(|l| {
-            l.trim()
-                .strip_prefix("Maximum resident set size (kbytes): ")
-        })
-        .and_then(|v| v.parse().ok())
-        .expect("time -v reports the peak");
-    println!(
-        "peak RSS {} MiB for 1,500,000 curves ({} MB input) to NPY",
-        kb / 1024,
-        input / 1_000_000
+        ],
+        None,
     );
-    assert!(out.status.success(), "{err}");
     let samples = std::fs::metadata(dir.join("S.npy")).unwrap().len();
     assert_eq!(
         samples,
         128 + (m * 4 * 3 * 8) as u64,
         "every sample written"
     );
-    let budget = input / 1024 + 512 * 1024;
-    assert!(kb < budget, "peak RSS {kb} kB, budget {budget} kB");
+    check_peak_rss(
+        &format!("eval ({m} curves of {n} points, to NPY)"),
+        input,
+        kb,
+    );
 }

@@ -93,6 +93,57 @@ impl Cli {
     pub fn run(self, args: &[&str], stdin: &str) -> Run {
         run_command(self.cmd, args, stdin)
     }
+
+    /// Runs with `args` under `/usr/bin/time -v` (this run's environment
+    /// and directory), standard input from the file `stdin` when given,
+    /// standard output discarded; panics unless it exits 0. Returns the
+    /// peak resident set size in kB, as `time` reports it.
+    pub fn peak_rss_kb(self, args: &[&str], stdin: Option<&Path>) -> u64 {
+        let mut c = Command::new("/usr/bin/time");
+        c.arg("-v").arg(self.cmd.get_program()).args(args);
+        for (key, value) in self.cmd.get_envs() {
+            match value {
+                Some(v) => c.env(key, v),
+                None => c.env_remove(key),
+            };
+        }
+        if let Some(dir) = self.cmd.get_current_dir() {
+            c.current_dir(dir);
+        }
+        let input = match stdin {
+            Some(p) => Stdio::from(std::fs::File::open(p).expect("the input file")),
+            None => Stdio::null(),
+        };
+        let out = c
+            .stdin(input)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .output()
+            .expect("run /usr/bin/time");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{args:?}: {err}");
+        err.lines()
+            .find_map(|l| {
+                l.trim()
+                    .strip_prefix("Maximum resident set size (kbytes): ")
+            })
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| panic!("time -v reports no peak: {err}"))
+    }
+}
+
+/// Prints a peak RSS of `kb` kB for `what` and checks it against the
+/// memory budget of a run over an input of `input` bytes: the input's
+/// size plus 512 MiB.
+pub fn check_peak_rss(what: &str, input: u64, kb: u64) {
+    let budget = input / 1024 + 512 * 1024;
+    println!(
+        "{what}: peak RSS {} MiB for a {} MB input (budget {} MiB)",
+        kb / 1024,
+        input / 1_000_000,
+        budget / 1024
+    );
+    assert!(kb < budget, "{what}: peak RSS {kb} kB, budget {budget} kB");
 }
 
 /// The binary without `SPHSPLINE_BACKEND`, `SPHSPLINE_ADAPTER` and
