@@ -34,7 +34,8 @@ pub struct AverageRequest<'a> {
 }
 
 /// What [`Engine::evaluate_average_list`] returns, in the order the sets
-/// were given.
+/// were given ([`Engine::evaluate_average_list_until_error`]: the sets up
+/// to the first without an average).
 #[derive(Debug, Clone, PartialEq)]
 pub struct AverageList {
     /// Per set: its average (with iterations and residual), or why it has
@@ -152,11 +153,51 @@ impl Engine {
     /// does not converge ([`Error::NoConvergence`]) or bad input (a zero
     /// point, a weight count that does not match) is that set's error.
     pub fn evaluate_average_list(&self, sets: &[AverageRequest]) -> Result<AverageList> {
+        self.average_list(sets, false)
+    }
+
+    /// [`Engine::evaluate_average_list`] up to the first set without an
+    /// average in the list's order: `averages` (and `batched`) hold the
+    /// sets up to and including it, each exactly what
+    /// [`Engine::evaluate_average_list`] gives it, or every set when all
+    /// have one. The sets after the first that the batch refuses (a zero
+    /// point, a weight count that does not match) are not evaluated, nor
+    /// pushed; the sets before it are, as they must be to know whether one
+    /// of them fails first. For a caller that stops at the first failure.
+    ///
+    /// ```
+    /// use sphspline::{AverageRequest, Backend, Engine, Settings};
+    /// let engine = Engine::new(Settings::with_backend(Backend::Cpu)).unwrap();
+    /// let zero = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+    /// let good = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0];
+    /// let mut sets = vec![AverageRequest { points: &zero, dim: 3, weights: None }];
+    /// sets.extend([AverageRequest { points: &good, dim: 3, weights: None }; 1000]);
+    /// let out = engine.evaluate_average_list_until_error(&sets).unwrap();
+    /// assert_eq!(out.averages.len(), 1);
+    /// let all = engine.evaluate_average_list(&sets).unwrap();
+    /// assert_eq!(out.averages[0], all.averages[0]);
+    /// ```
+    ///
+    /// # Errors
+    /// As [`Engine::evaluate_average_list`]: only a failure of the whole
+    /// call.
+    pub fn evaluate_average_list_until_error(
+        &self,
+        sets: &[AverageRequest],
+    ) -> Result<AverageList> {
+        self.average_list(sets, true)
+    }
+
+    /// [`Engine::evaluate_average_list`], or with `until_error`
+    /// [`Engine::evaluate_average_list_until_error`].
+    fn average_list(&self, sets: &[AverageRequest], until_error: bool) -> Result<AverageList> {
         let at = |i: usize, e: Error| e.at(Location::Average { index: i });
         let mut averages: Vec<Option<Result<Average>>> = vec![None; sets.len()];
         let mut batched = vec![false; sets.len()];
         let mut in_batch: Vec<usize> = Vec::new();
         let mut batch = AverageBatch::new();
+        // The sets evaluated: all, or those up to the first refused one.
+        let mut end = sets.len();
         for (i, r) in sets.iter().enumerate() {
             if !matches!(r.dim, 3 | 4) {
                 continue;
@@ -170,7 +211,13 @@ impl Engine {
                 Err(Error::At {
                     location: Location::Average { .. },
                     source,
-                }) => averages[i] = Some(Err(at(i, *source))),
+                }) => {
+                    averages[i] = Some(Err(at(i, *source)));
+                    if until_error {
+                        end = i + 1;
+                        break;
+                    }
+                }
                 // The batch as a whole is too large: the call's failure.
                 Err(e) => return Err(e),
             }
@@ -193,7 +240,7 @@ impl Engine {
             out.backend()
         };
         let params = self.settings().average_params();
-        let rest: Vec<(usize, Result<Average>)> = (0..sets.len())
+        let rest: Vec<(usize, Result<Average>)> = (0..end)
             .into_par_iter()
             .filter(|&i| averages[i].is_none())
             .map(|i| {
@@ -207,6 +254,14 @@ impl Engine {
             .collect();
         for (i, r) in rest {
             averages[i] = Some(r);
+        }
+        if until_error {
+            end = averages[..end]
+                .iter()
+                .position(|a| matches!(a, Some(Err(_))))
+                .map_or(end, |k| k + 1);
+            averages.truncate(end);
+            batched.truncate(end);
         }
         Ok(AverageList {
             averages: averages

@@ -288,6 +288,63 @@ fn push_request_is_push_of_the_rows_and_weights() {
     );
 }
 
+/// `evaluate_average_list_until_error` gives what `evaluate_average_list`
+/// gives up to and including the first set without an average, on every
+/// suffix of the mixed list (refusals, sets without an average, sets off
+/// the batch, first or later), and stops at a refused set before the many
+/// sets after it.
+#[test]
+fn until_error_is_the_full_list_up_to_its_first_failure() {
+    let engine = Engine::new(Settings::with_backend(Backend::Cpu)).unwrap();
+    let list = mixed();
+    for start in 0..list.len() {
+        let reqs: Vec<AverageRequest> = list[start..].iter().map(Set::request).collect();
+        let full = engine.evaluate_average_list(&reqs).unwrap();
+        let end = full
+            .averages
+            .iter()
+            .position(Result::is_err)
+            .map_or(reqs.len(), |k| k + 1);
+        let until = engine.evaluate_average_list_until_error(&reqs).unwrap();
+        assert_eq!(until.averages, full.averages[..end], "from set {start}");
+        assert_eq!(until.batched, full.batched[..end], "from set {start}");
+    }
+    // A zero point first, then many good sets: one set evaluated.
+    let mut g = Gen::new(77);
+    let zero = Set {
+        points: vec![1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        dim: 3,
+        weights: None,
+    };
+    let many: Vec<Set> = (0..2000).map(|i| set(&mut g, 3, 5, 0.5, i)).collect();
+    let reqs: Vec<AverageRequest> = std::iter::once(&zero)
+        .chain(&many)
+        .map(Set::request)
+        .collect();
+    let until = engine.evaluate_average_list_until_error(&reqs).unwrap();
+    assert_eq!(until.averages.len(), 1);
+    let alone = weighted_average(
+        &zero.rows(),
+        &zero.weights_or_equal(),
+        &AverageParams::default(),
+    )
+    .unwrap_err();
+    let e = until.averages[0].as_ref().unwrap_err();
+    assert_eq!(
+        e.locations().first().copied(),
+        Some(&Location::Average { index: 0 })
+    );
+    assert_eq!(
+        std::mem::discriminant(e.root()),
+        std::mem::discriminant(alone.root()),
+        "{e}, alone {alone}"
+    );
+    // No failure: every set, as the full list.
+    let reqs: Vec<AverageRequest> = many.iter().map(Set::request).collect();
+    let until = engine.evaluate_average_list_until_error(&reqs).unwrap();
+    assert_eq!(until, engine.evaluate_average_list(&reqs).unwrap());
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(48))]
 

@@ -244,6 +244,51 @@ fn without_the_flag_the_first_failure_stops_and_nothing_is_written() {
     assert!(r.stdout.is_empty());
 }
 
+/// Without the flag the run stops at the first refused set (the library
+/// evaluates nothing after it) and still reports the first failure in
+/// input order: a refused set first among many good ones is its lone
+/// message, and a set without an average before a refused one (or before
+/// one that is not a point set) is that set's message.
+#[test]
+fn without_the_flag_a_refused_set_stops_the_run_and_an_earlier_failure_wins() {
+    let dir = tempfile::tempdir().unwrap();
+    let zero = vec![[1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 1.0, 0.0]];
+    let mut args = vec!["average", "-"];
+    args.extend(flags());
+    let run = |items: Vec<Value>| {
+        let r = run_in(
+            &args,
+            &serde_json::json!({ "batch": items }).to_string(),
+            dir.path(),
+        );
+        assert!(r.stdout.is_empty(), "{}", r.stdout);
+        (r.code, r.stderr.trim().to_string())
+    };
+    let set = |s: &[[f64; 3]]| serde_json::json!({ "points": s });
+    let ragged = serde_json::json!({ "points": [[1, 0, 0], [0, 1]] });
+    let many = |first: Vec<Value>| -> Vec<Value> {
+        first
+            .into_iter()
+            .chain((0..3000).map(|i| set(&good(i % 4))))
+            .collect()
+    };
+    let (zero_code, zero_line) = lone_failure(&zero, dir.path());
+    assert_eq!(zero_code, 2);
+    assert!(zero_line.contains("average 0, point 1"), "{zero_line}");
+    assert_eq!(run(many(vec![set(&zero)])), (2, zero_line.clone()));
+    let lone_ragged = run(vec![ragged.clone()]);
+    assert_eq!(lone_ragged.0, 2);
+    assert_eq!(run(many(vec![ragged.clone()])), lone_ragged);
+    // The set without an average comes first in input order.
+    let (ill_code, ill_line) = lone_failure(&ILL_POSED, dir.path());
+    let ill_line_1 = ill_line.replace("average 0", "average 1");
+    assert_ne!(ill_line_1, ill_line);
+    for bad in [set(&zero), ragged] {
+        let items = many(vec![set(&good(0)), set(&ILL_POSED), bad]);
+        assert_eq!(run(items), (ill_code, ill_line_1.clone()));
+    }
+}
+
 #[test]
 fn npy_and_csv_outputs_mark_failures_in_a_status_file() {
     let dir = tempfile::tempdir().unwrap();

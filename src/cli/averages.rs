@@ -206,9 +206,11 @@ pub type Item = CliResult<Average>;
 /// `average 0` location from messages. Returns the backend name (`"cpu"`
 /// when no set went through the batch) and each average in order. Without
 /// `keep_going` the first failure (in input order) is the error and every
-/// item is `Ok`; with it each set that has no average (or does not
-/// converge) is its own `Err`, and only a failure of the whole run (the
-/// GPU, say) is the error.
+/// item is `Ok`: the sets after the first refused one (not a point set, or
+/// one the batch refuses) are not evaluated
+/// ([`Runner::evaluate_average_list_until_error`]); with it each set that
+/// has no average (or does not converge) is its own `Err`, and only a
+/// failure of the whole run (the GPU, say) is the error.
 pub fn compute(
     sets: &[Set],
     runner: &Runner,
@@ -233,25 +235,32 @@ pub fn compute(
                     |k| k,
                     name,
                     single,
-                )))
+                )));
+                if !keep_going {
+                    break;
+                }
             }
         }
     }
-    let list = runner
-        .evaluate_average_list(&requests)
-        .map_err(|e| CliError::from_lib(name, &e))?;
+    let list = if keep_going {
+        runner.evaluate_average_list(&requests)
+    } else {
+        runner.evaluate_average_list_until_error(&requests)
+    }
+    .map_err(|e| CliError::from_lib(name, &e))?;
     for (r, &i) in list.averages.into_iter().zip(&good) {
         out[i] = Some(r.map_err(|e| failure(&e, |k| good[k], name, single)));
+    }
+    if !keep_going {
+        // The sets not evaluated (`None`) all come after the first failure.
+        if let Some(Err(e)) = out.iter().flatten().find(|a| a.is_err()) {
+            return Err(e.clone());
+        }
     }
     let items: Vec<Item> = out
         .into_iter()
         .map(|a| a.expect("every set computed"))
         .collect();
-    if !keep_going {
-        if let Some(Err(e)) = items.iter().find(|a| a.is_err()) {
-            return Err(e.clone());
-        }
-    }
     let backend = if list.batched.iter().any(|&b| b) {
         runner.name()
     } else {

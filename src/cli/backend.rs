@@ -174,6 +174,19 @@ impl Runner {
         r
     }
 
+    /// Averages a list of point sets up to the first without an average
+    /// ([`Engine::evaluate_average_list_until_error`]).
+    pub fn evaluate_average_list_until_error(
+        &self,
+        sets: &[AverageRequest],
+    ) -> Result<AverageList> {
+        let r = self.engine.evaluate_average_list_until_error(sets);
+        if let Ok(out) = &r {
+            self.note_handoff(out.backend);
+        }
+        r
+    }
+
     /// Why average `k` of `out` has no result ([`Engine::average_error`]).
     pub fn average_error(
         &self,
