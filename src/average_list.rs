@@ -34,7 +34,8 @@ pub struct AverageRequest<'a> {
 }
 
 /// What [`Engine::evaluate_average_list`] returns, in the order the sets
-/// were given.
+/// were given ([`Engine::evaluate_average_list_until_error`]: the sets up
+/// to the first without an average).
 #[derive(Debug, Clone, PartialEq)]
 pub struct AverageList {
     /// Per set: its average (with iterations and residual), or why it has
@@ -53,7 +54,17 @@ fn rows<'a>(r: &AverageRequest<'a>) -> Result<Vec<&'a [f64]>> {
     if r.dim < 2 {
         return Err(Error::DimensionTooSmall { found: r.dim });
     }
-    if !r.points.len().is_multiple_of(r.dim) {
+    whole_rows(r)
+}
+
+/// The points of `r` as rows of `r.dim` coordinates (none when it has no
+/// coordinates), or why they are not whole rows; the dimension itself is
+/// left to the caller.
+fn whole_rows<'a>(r: &AverageRequest<'a>) -> Result<Vec<&'a [f64]>> {
+    if r.points.is_empty() {
+        return Ok(Vec::new());
+    }
+    if r.dim == 0 || !r.points.len().is_multiple_of(r.dim) {
         return Err(Error::InvalidParameter(format!(
             "{} coordinates are not a whole number of points of {} coordinates",
             r.points.len(),
@@ -68,6 +79,38 @@ fn weights_of<'a>(r: &AverageRequest<'a>, n: usize) -> std::borrow::Cow<'a, [f64
     match r.weights {
         Some(w) => std::borrow::Cow::Borrowed(w),
         None => std::borrow::Cow::Owned(vec![1.0; n]),
+    }
+}
+
+impl AverageBatch {
+    /// Adds the set `r` as [`AverageBatch::push`] adds its rows and its
+    /// weights (equal ones when it has none): its index in the batch, or
+    /// why the batch refuses it, located at [`Location::Average`] with that
+    /// index. Coordinates that are not a whole number of points of `r.dim`
+    /// are refused here; a set in a dimension other than 3 or 4, without
+    /// points, or with points or weights the batch does not take, by
+    /// [`AverageBatch::push`] with its own reason.
+    ///
+    /// ```
+    /// use sphspline::{AverageBatch, AverageRequest};
+    /// let mut batch = AverageBatch::new();
+    /// let pts = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0];
+    /// let r = AverageRequest { points: &pts, dim: 3, weights: None };
+    /// assert_eq!(batch.push_request(&r).unwrap(), 0);
+    /// let mut same = AverageBatch::new();
+    /// same.push(&[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], &[1.0, 1.0]).unwrap();
+    /// assert_eq!(batch, same);
+    /// let on_s4 = AverageRequest { points: &[1.0; 5], dim: 5, weights: None };
+    /// assert!(batch.push_request(&on_s4).is_err());
+    /// ```
+    ///
+    /// # Errors
+    /// As [`AverageBatch::push`], and [`Error::InvalidParameter`] for
+    /// coordinates that are not whole points.
+    pub fn push_request(&mut self, r: &AverageRequest) -> Result<u32> {
+        let set = self.len();
+        let pts = whole_rows(r).map_err(|e| e.at(Location::Average { index: set }))?;
+        self.push(&pts, &weights_of(r, pts.len()))
     }
 }
 
@@ -110,23 +153,56 @@ impl Engine {
     /// does not converge ([`Error::NoConvergence`]) or bad input (a zero
     /// point, a weight count that does not match) is that set's error.
     pub fn evaluate_average_list(&self, sets: &[AverageRequest]) -> Result<AverageList> {
+        self.average_list(sets, false)
+    }
+
+    /// [`Engine::evaluate_average_list`] up to the first set without an
+    /// average in the list's order: `averages` (and `batched`) hold the
+    /// sets up to and including it, each exactly what
+    /// [`Engine::evaluate_average_list`] gives it, or every set when all
+    /// have one. The sets after the first that the batch refuses (a zero
+    /// point, a weight count that does not match) are not evaluated, nor
+    /// pushed; the sets before it are, as they must be to know whether one
+    /// of them fails first. For a caller that stops at the first failure.
+    ///
+    /// ```
+    /// use sphspline::{AverageRequest, Backend, Engine, Settings};
+    /// let engine = Engine::new(Settings::with_backend(Backend::Cpu)).unwrap();
+    /// let zero = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+    /// let good = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0];
+    /// let mut sets = vec![AverageRequest { points: &zero, dim: 3, weights: None }];
+    /// sets.extend([AverageRequest { points: &good, dim: 3, weights: None }; 1000]);
+    /// let out = engine.evaluate_average_list_until_error(&sets).unwrap();
+    /// assert_eq!(out.averages.len(), 1);
+    /// let all = engine.evaluate_average_list(&sets).unwrap();
+    /// assert_eq!(out.averages[0], all.averages[0]);
+    /// ```
+    ///
+    /// # Errors
+    /// As [`Engine::evaluate_average_list`]: only a failure of the whole
+    /// call.
+    pub fn evaluate_average_list_until_error(
+        &self,
+        sets: &[AverageRequest],
+    ) -> Result<AverageList> {
+        self.average_list(sets, true)
+    }
+
+    /// [`Engine::evaluate_average_list`], or with `until_error`
+    /// [`Engine::evaluate_average_list_until_error`].
+    fn average_list(&self, sets: &[AverageRequest], until_error: bool) -> Result<AverageList> {
         let at = |i: usize, e: Error| e.at(Location::Average { index: i });
         let mut averages: Vec<Option<Result<Average>>> = vec![None; sets.len()];
         let mut batched = vec![false; sets.len()];
         let mut in_batch: Vec<usize> = Vec::new();
         let mut batch = AverageBatch::new();
+        // The sets evaluated: all, or those up to the first refused one.
+        let mut end = sets.len();
         for (i, r) in sets.iter().enumerate() {
             if !matches!(r.dim, 3 | 4) {
                 continue;
             }
-            let pts = match rows(r) {
-                Ok(pts) => pts,
-                Err(e) => {
-                    averages[i] = Some(Err(at(i, e)));
-                    continue;
-                }
-            };
-            match batch.push(&pts, &weights_of(r, pts.len())) {
+            match batch.push_request(r) {
                 Ok(_) => {
                     in_batch.push(i);
                     batched[i] = true;
@@ -135,7 +211,13 @@ impl Engine {
                 Err(Error::At {
                     location: Location::Average { .. },
                     source,
-                }) => averages[i] = Some(Err(at(i, *source))),
+                }) => {
+                    averages[i] = Some(Err(at(i, *source)));
+                    if until_error {
+                        end = i + 1;
+                        break;
+                    }
+                }
                 // The batch as a whole is too large: the call's failure.
                 Err(e) => return Err(e),
             }
@@ -158,7 +240,7 @@ impl Engine {
             out.backend()
         };
         let params = self.settings().average_params();
-        let rest: Vec<(usize, Result<Average>)> = (0..sets.len())
+        let rest: Vec<(usize, Result<Average>)> = (0..end)
             .into_par_iter()
             .filter(|&i| averages[i].is_none())
             .map(|i| {
@@ -172,6 +254,14 @@ impl Engine {
             .collect();
         for (i, r) in rest {
             averages[i] = Some(r);
+        }
+        if until_error {
+            end = averages[..end]
+                .iter()
+                .position(|a| matches!(a, Some(Err(_))))
+                .map_or(end, |k| k + 1);
+            averages.truncate(end);
+            batched.truncate(end);
         }
         Ok(AverageList {
             averages: averages

@@ -10,8 +10,8 @@ mod support;
 
 use proptest::prelude::*;
 use sphspline::{
-    weighted_average, AverageParams, AverageRequest, Backend, Engine, Error, Location, Settings,
-    UsedBackend,
+    weighted_average, AverageBatch, AverageParams, AverageRequest, Backend, Engine, Error,
+    Location, Settings, UsedBackend,
 };
 use support::{angle, reference::Reference, Gen};
 
@@ -229,6 +229,120 @@ fn mixed_list_on_the_gpu_keeps_s2_and_s3_on_the_gpu() {
     let out = engine.evaluate_average_list(&reqs).unwrap();
     assert_eq!(out.backend, UsedBackend::Gpu);
     assert!(batched.iter().filter(|&&b| b).count() >= 6);
+}
+
+/// `AverageBatch::push_request` adds a set as `push` adds its rows and its
+/// weights (equal ones where it has none), refusals included, with the
+/// same reason at the same index; coordinates that are not whole points
+/// are its own refusal.
+#[test]
+fn push_request_is_push_of_the_rows_and_weights() {
+    let mut list = mixed();
+    list.push(Set {
+        points: Vec::new(),
+        dim: 3,
+        weights: None,
+    });
+    list.push(Set {
+        points: vec![1.0, 0.5, 0.25],
+        dim: 1,
+        weights: None,
+    });
+    let mut by_request = AverageBatch::new();
+    let mut by_rows = AverageBatch::new();
+    for (i, s) in list.iter().enumerate() {
+        let got = by_request.push_request(&s.request());
+        let want = by_rows.push(&s.rows(), &s.weights_or_equal());
+        assert_eq!(got, want, "set {i} (dim {})", s.dim);
+    }
+    assert_eq!(by_request, by_rows);
+    assert!(by_request.len() >= 6, "{} sets taken", by_request.len());
+    // No points in no dimension: `push`'s own reason.
+    let none = AverageRequest {
+        points: &[],
+        dim: 0,
+        weights: None,
+    };
+    let e = by_request.push_request(&none).unwrap_err();
+    assert_eq!(e.root(), &Error::Empty);
+    // Seven coordinates are not points of three.
+    let ragged = AverageRequest {
+        points: &[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0],
+        dim: 3,
+        weights: None,
+    };
+    let e = by_request.push_request(&ragged).unwrap_err();
+    assert_eq!(
+        e.locations().first().copied(),
+        Some(&Location::Average {
+            index: by_rows.len()
+        })
+    );
+    assert!(
+        matches!(e.root(), Error::InvalidParameter(m) if m.contains("not a whole number")),
+        "{e}"
+    );
+    assert_eq!(
+        by_request, by_rows,
+        "a refused set leaves the batch as it was"
+    );
+}
+
+/// `evaluate_average_list_until_error` gives what `evaluate_average_list`
+/// gives up to and including the first set without an average, on every
+/// suffix of the mixed list (refusals, sets without an average, sets off
+/// the batch, first or later), and stops at a refused set before the many
+/// sets after it.
+#[test]
+fn until_error_is_the_full_list_up_to_its_first_failure() {
+    let engine = Engine::new(Settings::with_backend(Backend::Cpu)).unwrap();
+    let list = mixed();
+    for start in 0..list.len() {
+        let reqs: Vec<AverageRequest> = list[start..].iter().map(Set::request).collect();
+        let full = engine.evaluate_average_list(&reqs).unwrap();
+        let end = full
+            .averages
+            .iter()
+            .position(Result::is_err)
+            .map_or(reqs.len(), |k| k + 1);
+        let until = engine.evaluate_average_list_until_error(&reqs).unwrap();
+        assert_eq!(until.averages, full.averages[..end], "from set {start}");
+        assert_eq!(until.batched, full.batched[..end], "from set {start}");
+    }
+    // A zero point first, then many good sets: one set evaluated.
+    let mut g = Gen::new(77);
+    let zero = Set {
+        points: vec![1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        dim: 3,
+        weights: None,
+    };
+    let many: Vec<Set> = (0..2000).map(|i| set(&mut g, 3, 5, 0.5, i)).collect();
+    let reqs: Vec<AverageRequest> = std::iter::once(&zero)
+        .chain(&many)
+        .map(Set::request)
+        .collect();
+    let until = engine.evaluate_average_list_until_error(&reqs).unwrap();
+    assert_eq!(until.averages.len(), 1);
+    let alone = weighted_average(
+        &zero.rows(),
+        &zero.weights_or_equal(),
+        &AverageParams::default(),
+    )
+    .unwrap_err();
+    let e = until.averages[0].as_ref().unwrap_err();
+    assert_eq!(
+        e.locations().first().copied(),
+        Some(&Location::Average { index: 0 })
+    );
+    assert_eq!(
+        std::mem::discriminant(e.root()),
+        std::mem::discriminant(alone.root()),
+        "{e}, alone {alone}"
+    );
+    // No failure: every set, as the full list.
+    let reqs: Vec<AverageRequest> = many.iter().map(Set::request).collect();
+    let until = engine.evaluate_average_list_until_error(&reqs).unwrap();
+    assert_eq!(until, engine.evaluate_average_list(&reqs).unwrap());
 }
 
 proptest! {

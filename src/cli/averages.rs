@@ -46,19 +46,6 @@ impl Set<'_> {
             }),
         }
     }
-
-    /// The points as rows.
-    pub fn rows(&self) -> Vec<&[f64]> {
-        self.points.chunks_exact(self.dim.max(1)).collect()
-    }
-
-    /// The weights, equal ones when none were given.
-    pub fn weights_or_equal(&self) -> Cow<'_, [f64]> {
-        match &self.weights {
-            Some(w) => Cow::Borrowed(w),
-            None => Cow::Owned(vec![1.0; self.points.len() / self.dim.max(1)]),
-        }
-    }
 }
 
 fn parse_set<'a>(doc: &Doc, v: &'a Value, at: &str, latlon: bool) -> CliResult<Set<'a>> {
@@ -123,6 +110,21 @@ pub fn read_npy(
     NpySets::new(npy::read(p)?, &p.display().to_string(), weights, latlon)
 }
 
+/// The `[lat, lon]` pairs of an NPY input (`n` points a set, read from the
+/// file `name`) as unit vectors, or why one is not a place, located as the
+/// JSON input locates it: `name: average k, point p: ...`.
+fn latlon_to_xyz(data: &[f64], n: usize, name: &str) -> CliResult<Vec<f64>> {
+    let n = n.max(1);
+    let mut xyz = Vec::with_capacity(data.len() / 2 * 3);
+    for (k, x) in data.chunks_exact(2).enumerate() {
+        let p = super::json::checked_latlon(x[0], x[1]).map_err(|e| {
+            CliError::input(format!("{name}: average {}, point {}: {e}", k / n, k % n))
+        })?;
+        xyz.extend(p);
+    }
+    Ok(xyz)
+}
+
 impl NpySets {
     /// The point sets of `points` (`[m, n, d]`, read from the file `name`),
     /// with `latlon` `[lat, lon]` pairs converted to unit vectors, and their
@@ -135,14 +137,7 @@ impl NpySets {
     ) -> CliResult<NpySets> {
         let (m, n, d) = super::curves::point_shape(&points.shape, name, latlon)?;
         let data = if latlon {
-            let mut xyz = Vec::with_capacity(points.data.len() / 2 * 3);
-            for (k, x) in points.data.chunks_exact(2).enumerate() {
-                let p = super::json::checked_latlon(x[0], x[1]).map_err(|e| {
-                    CliError::input(format!("{name}: set {}, point {}: {e}", k / n, k % n))
-                })?;
-                xyz.extend(p);
-            }
-            xyz
+            latlon_to_xyz(&points.data, n, name)?
         } else {
             points.data
         };
@@ -211,9 +206,11 @@ pub type Item = CliResult<Average>;
 /// `average 0` location from messages. Returns the backend name (`"cpu"`
 /// when no set went through the batch) and each average in order. Without
 /// `keep_going` the first failure (in input order) is the error and every
-/// item is `Ok`; with it each set that has no average (or does not
-/// converge) is its own `Err`, and only a failure of the whole run (the
-/// GPU, say) is the error.
+/// item is `Ok`: the sets after the first refused one (not a point set, or
+/// one the batch refuses) are not evaluated
+/// ([`Runner::evaluate_average_list_until_error`]); with it each set that
+/// has no average (or does not converge) is its own `Err`, and only a
+/// failure of the whole run (the GPU, say) is the error.
 pub fn compute(
     sets: &[Set],
     runner: &Runner,
@@ -238,25 +235,32 @@ pub fn compute(
                     |k| k,
                     name,
                     single,
-                )))
+                )));
+                if !keep_going {
+                    break;
+                }
             }
         }
     }
-    let list = runner
-        .evaluate_average_list(&requests)
-        .map_err(|e| CliError::from_lib(name, &e))?;
+    let list = if keep_going {
+        runner.evaluate_average_list(&requests)
+    } else {
+        runner.evaluate_average_list_until_error(&requests)
+    }
+    .map_err(|e| CliError::from_lib(name, &e))?;
     for (r, &i) in list.averages.into_iter().zip(&good) {
         out[i] = Some(r.map_err(|e| failure(&e, |k| good[k], name, single)));
+    }
+    if !keep_going {
+        // The sets not evaluated (`None`) all come after the first failure.
+        if let Some(Err(e)) = out.iter().flatten().find(|a| a.is_err()) {
+            return Err(e.clone());
+        }
     }
     let items: Vec<Item> = out
         .into_iter()
         .map(|a| a.expect("every set computed"))
         .collect();
-    if !keep_going {
-        if let Some(Err(e)) = items.iter().find(|a| a.is_err()) {
-            return Err(e.clone());
-        }
-    }
     let backend = if list.batched.iter().any(|&b| b) {
         runner.name()
     } else {
@@ -298,18 +302,7 @@ pub fn flat_from_npy(
         )));
     }
     let (points, dim) = if latlon {
-        let mut xyz: Vec<f64> = Vec::with_capacity(a.data.len() / 2 * 3);
-        for (k, x) in a.data.chunks_exact(2).enumerate() {
-            let p = super::json::checked_latlon(x[0], x[1]).map_err(|e| {
-                CliError::input(format!(
-                    "{pname}: average {}, point {}: {e}",
-                    k / n.max(1),
-                    k % n.max(1)
-                ))
-            })?;
-            xyz.extend(p);
-        }
-        (xyz, 3)
+        (latlon_to_xyz(&a.data, n, &pname)?, 3)
     } else {
         (a.data, d)
     };
@@ -564,5 +557,27 @@ pub fn write(
             let status = status_file(status, &codes)?;
             commit(f, status)
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The general NPY path (`NpySets::new`, for inputs the flat batch does
+    /// not take) locates a bad `[lat, lon]` pair as the flat path and the
+    /// JSON input do: `average k, point p`.
+    #[test]
+    fn npy_sets_locate_a_bad_latitude_by_average_and_point() {
+        let points = npy::Array {
+            shape: vec![2, 2, 2],
+            data: vec![0.0, 0.0, 0.0, 10.0, 0.0, 20.0, -90.5, 0.0],
+        };
+        let e = NpySets::new(points, "P.npy", None, true).err().unwrap();
+        assert_eq!(e.kind, crate::cli::error::Kind::Input);
+        assert_eq!(
+            e.message,
+            "P.npy: average 1, point 1: latitude -90.5 lies outside [-90, 90] degrees"
+        );
     }
 }
