@@ -22,9 +22,15 @@
 //!     LU on fixed-size `(d+1) x (d+1)` blocks: quadratic convergence, about
 //!     3 iterations where the collocation step takes 13 to 22 and the fixed
 //!     point about 130, and the fastest of the three (measured in
-//!     `benches/interpolation.rs`; `BENCHMARKS.md`). When the last two
-//!     misses multiply to far below the tolerance, the next step reuses the
-//!     last factored Jacobian (a chord step, `chord_step`).
+//!     `benches/interpolation.rs`; `BENCHMARKS.md`). Its first steps
+//!     (`direct_newton`) solve the interpolation conditions themselves,
+//!     `F_i = sum_j N_j(t_i) l_(c_i)(p_j) = 0` (each target a critical point
+//!     of its averaged squared distance), with the same matrix evaluated at
+//!     the targets: no average is solved until one round of them verifies
+//!     the last step. Where that round finds a miss, the steps go on from
+//!     the curve points it computed; when the last two misses multiply to
+//!     far below the tolerance, the next step reuses the last factored
+//!     Jacobian (a chord step, `chord_step`).
 //!
 //!   The collocation and Newton iterations start from the normalised
 //!   Euclidean interpolant `A^(-1) c` (or from the points themselves where
