@@ -279,6 +279,37 @@ impl CurveBatch {
     }
 }
 
+/// [`CurveBatch::sample`] for consecutive sample indices: the evenly spaced
+/// samples of the curve found last are computed from its range directly,
+/// without the binary search over the curves (the same `(curve, t)`). For
+/// every pass over a batch's samples in order: the engines' sweeps, and
+/// the bookkeeping of their output.
+#[derive(Debug, Default, Clone)]
+pub(crate) struct SampleCursor {
+    /// The curve, its first and one-past-last even sample, its domain.
+    current: Option<(u32, usize, usize, (f64, f64))>,
+}
+
+impl SampleCursor {
+    /// `batch.sample(i)`, exactly.
+    #[inline]
+    pub(crate) fn sample(&mut self, batch: &CurveBatch, i: usize) -> (u32, f64) {
+        if let Some((c, lo, hi, domain)) = self.current {
+            if (lo..hi).contains(&i) {
+                let count = batch.curves[c as usize].even_count;
+                return (c, even_param(domain, i - lo, count));
+            }
+        }
+        let (c, t) = batch.sample(i);
+        self.current = (i < batch.even_len()).then(|| {
+            let desc = &batch.curves[c as usize];
+            let lo = desc.even_offset as usize;
+            (c, lo, lo + desc.even_count as usize, batch.domain(desc))
+        });
+        (c, t)
+    }
+}
+
 /// `t_j = lo + (hi - lo) j / (count - 1)`, exactly `hi` at the last sample.
 #[inline]
 pub fn even_param((lo, hi): (f64, f64), j: usize, count: u32) -> f64 {
@@ -554,6 +585,38 @@ mod tests {
         assert!(b.push_sample(5, 0.5).is_err());
         b.push_sample(0, 0.5).unwrap();
         assert!(b.push_curve(&quarter(3), 2, None, 2).is_err());
+    }
+
+    proptest::proptest! {
+        /// The cursor gives `sample(i)` bit for bit, whatever the order of
+        /// the indices: in order, backwards, and jumping around, over
+        /// curves with 0, 1 or many even samples and explicit pairs.
+        #[test]
+        fn sample_cursor_is_sample(
+            evens in proptest::collection::vec(0usize..6, 1..8),
+            pairs in proptest::collection::vec((0usize..8, 0.0f64..1.0), 0..6),
+            jumps in proptest::collection::vec(0usize..64, 0..40),
+        ) {
+            let mut b = CurveBatch::new();
+            for (c, &even) in evens.iter().enumerate() {
+                b.push_curve(&quarter(4 + c % 3), 1 + c % 3, None, even).unwrap();
+            }
+            for &(c, t) in &pairs {
+                b.push_sample((c % evens.len()) as u32, t).unwrap();
+            }
+            let all = b.len();
+            let mut orders: Vec<Vec<usize>> = vec![(0..all).collect(), (0..all).rev().collect()];
+            orders.push(jumps.iter().filter_map(|&j| (all > 0).then_some(j % all.max(1))).collect());
+            for order in orders {
+                let mut cursor = SampleCursor::default();
+                for i in order {
+                    let (c, t) = cursor.sample(&b, i);
+                    let (c0, t0) = b.sample(i);
+                    proptest::prop_assert_eq!(c, c0);
+                    proptest::prop_assert_eq!(t.to_bits(), t0.to_bits(), "sample {}", i);
+                }
+            }
+        }
     }
 
     #[test]

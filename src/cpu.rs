@@ -16,7 +16,7 @@
 use rayon::prelude::*;
 
 use crate::average::{solve, Algorithm, AverageParams, DEFAULT_MAX_ITERATIONS, DEFAULT_TOLERANCE};
-use crate::batch::{AverageBatch, BatchOutput, CurveBatch, Status};
+use crate::batch::{AverageBatch, BatchOutput, CurveBatch, SampleCursor, Status};
 use crate::curve::{SampleKernel, SampleScratch};
 use crate::dim::{Const, Dim};
 use crate::error::Error;
@@ -80,10 +80,10 @@ pub fn evaluate_curve_range(
             let first = start + c * CHUNK;
             let mut scratch = SampleScratch::default();
             let mut history = History::default();
-            let mut sweep = Sweep::default();
+            let mut cursor = SampleCursor::default();
             for j in 0..pts.len() {
                 let i = first + j;
-                let (curve, t) = sweep.sample(batch, i);
+                let (curve, t) = cursor.sample(batch, i);
                 let even = i < batch.even_len();
                 let warm = history.predict(curve, even);
                 let (p, s, n) = sample_with(batch, (curve, t), warm.as_ref(), params, &mut scratch);
@@ -94,34 +94,6 @@ pub fn evaluate_curve_range(
             }
         });
     out
-}
-
-/// [`CurveBatch::sample`] for consecutive output indices: the evenly spaced
-/// samples of the curve found last are computed from its range directly,
-/// without the binary search over the curves (the same `(curve, t)`).
-#[derive(Debug, Default)]
-struct Sweep {
-    /// The curve, its first and one-past-last even sample, its domain.
-    current: Option<(u32, usize, usize, (f64, f64))>,
-}
-
-impl Sweep {
-    #[inline]
-    fn sample(&mut self, batch: &CurveBatch, i: usize) -> (u32, f64) {
-        if let Some((c, lo, hi, domain)) = self.current {
-            if (lo..hi).contains(&i) {
-                let count = batch.curves[c as usize].even_count;
-                return (c, crate::batch::even_param(domain, i - lo, count));
-            }
-        }
-        let (c, t) = batch.sample(i);
-        self.current = (i < batch.even_len()).then(|| {
-            let desc = &batch.curves[c as usize];
-            let lo = desc.even_offset as usize;
-            (c, lo, lo + desc.even_count as usize, batch.domain(desc))
-        });
-        (c, t)
-    }
 }
 
 /// The last converged samples of the curve being swept, for warm starts.

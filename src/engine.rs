@@ -16,7 +16,7 @@ use std::fmt;
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
-use crate::batch::{AverageBatch, BatchOutput, CurveBatch, Status};
+use crate::batch::{AverageBatch, BatchOutput, CurveBatch, SampleCursor, Status};
 use crate::bspline::{basis_funs, find_span};
 use crate::cpu::{self, CpuParams};
 use crate::error::{Error, Result};
@@ -389,8 +389,9 @@ impl Engine {
         used: UsedBackend,
     ) {
         out.backend = used;
+        let mut cursor = SampleCursor::default();
         out.dims = (first..first + out.len())
-            .map(|i| batch.curves[batch.sample(i).0 as usize].dim as u8)
+            .map(|i| batch.curves[cursor.sample(batch, i).0 as usize].dim as u8)
             .collect();
         out.failure = out
             .status

@@ -15,7 +15,7 @@
 use rayon::prelude::*;
 
 use crate::arrays::Samples;
-use crate::batch::{BatchOutput, CurveBatch, Status};
+use crate::batch::{BatchOutput, CurveBatch, SampleCursor, Status};
 use crate::curve::SphereBSpline;
 use crate::engine::{sample_error, Engine};
 use crate::error::{Error, Result};
@@ -315,11 +315,12 @@ impl Engine {
         // index within its curve.
         let mut seen = vec![0usize; in_batch.len()];
         let mut failed = vec![false; in_batch.len()];
+        let mut cursor = SampleCursor::default();
         let used =
             self.evaluate_curves_streaming(&batch, PIECE, &mut |first, out: &BatchOutput| {
                 let backend = out.backend();
                 for k in 0..out.len() {
-                    let (b, t) = batch.sample(first + k);
+                    let (b, t) = cursor.sample(&batch, first + k);
                     let b = b as usize;
                     let c = in_batch[b];
                     // Per-curve results due before this curve (checked here, not
