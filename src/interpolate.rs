@@ -1041,7 +1041,7 @@ fn solve_control_points_in<D: Dim>(
         if let Some(lu) = &lu {
             let newton = params.solver == Solver::Newton
                 && if chord {
-                    chord_step(d, lu, ctrl, on_curve, resid, work, Some(&rows[..]))
+                    chord_step(d, lu, ctrl, on_curve, resid, work, Linearise::Curve(Some(&rows[..])))
                 } else {
                     fresh_jacobian =
                         newton_step(d, lu, ctrl, on_curve, resid, work, Linearise::Curve(Some(&rows[..])));
@@ -1394,8 +1394,9 @@ fn block_solve<D: Dim>(d: D, work: &mut BlockWork) -> bool {
 }
 
 /// A chord step: [`newton_step`]'s system with the Jacobian factored by the
-/// last call (at the previous control points) and the right-hand side
-/// `H_i e_i` at the current curve points. Replaces `resid` by the step and
+/// last call (at the previous control points) and the right-hand side of
+/// `lin` at the current control points (`H_i e_i` at the curve points, or
+/// `-F_i` at the targets). Replaces `resid` by the step and
 /// returns `true`, or returns `false` (leaving `resid` alone) like
 /// [`newton_step`].
 fn chord_step<D: Dim>(
@@ -1405,7 +1406,7 @@ fn chord_step<D: Dim>(
     on_curve: &[f64],
     resid: &mut [f64],
     work: &mut BlockWork,
-    rows: Option<&[Row]>,
+    lin: Linearise,
 ) -> bool {
     let n = d.n();
     let count = lu.n;
@@ -1416,14 +1417,16 @@ fn chord_step<D: Dim>(
         ws,
         angles,
         lo,
+        largest_rhs,
         ..
     } = work;
+    *largest_rhs = 0.0;
     for i in 0..count {
         let (from, to) = (lo[i], (i + k).min(count - 1));
         let e_i = &resid[i * n..(i + 1) * n];
         let rhs_i = &mut rhs[i * n..(i + 1) * n];
-        if let Some(row) = rows.map(|r| &r[i]) {
-            if linearised_row(d, lu, i, from, to, row, e_i, rhs_i, angles).is_some() {
+        if let Linearise::Curve(Some(rows)) = lin {
+            if linearised_row(d, lu, i, from, to, &rows[i], e_i, rhs_i, angles).is_some() {
                 continue;
             }
         }
@@ -1438,15 +1441,15 @@ fn chord_step<D: Dim>(
         }
         let sum: f64 = ws.iter().sum();
         ws.iter_mut().for_each(|w| *w /= sum);
-        if !crate::average::hessian_apply(
-            d,
-            pts,
-            ws,
-            &on_curve[i * n..(i + 1) * n],
-            &resid[i * n..(i + 1) * n],
-            &mut rhs[i * n..(i + 1) * n],
-            &mut angles[..ws.len()],
-        ) {
+        let s_i = &on_curve[i * n..(i + 1) * n];
+        let angles = &mut angles[..ws.len()];
+        let ok = match lin {
+            Linearise::Target => conditions_at(d, pts, ws, s_i, rhs_i, angles)
+                .map(|f| *largest_rhs = largest_rhs.max(f))
+                .is_some(),
+            Linearise::Curve(_) => crate::average::hessian_apply(d, pts, ws, s_i, e_i, rhs_i, angles),
+        };
+        if !ok {
             return false;
         }
     }
@@ -1513,22 +1516,34 @@ fn conditions_at<D: Dim>(
     size.is_finite().then_some(size)
 }
 
-/// A step of [`direct_newton`] at most this long (radians) is its last:
-/// Newton's quadratic rate leaves the next miss about its square times a
-/// modest constant, below `1e-16`, for the sample solves to confirm.
-const DIRECT_LAST_STEP: f64 = 1e-9;
+/// A step of [`direct_newton`] that lands within this (radians, up to a
+/// modest constant) is its last: a Newton step of at most `1e-9` rad (the
+/// next miss is about its square), a chord step whose length times the
+/// factor's distance is as small. The sample solves then confirm it.
+const DIRECT_LANDING: f64 = 1e-18;
+
+/// Once the control points are within this (radians) of where the matrix
+/// was last factored, [`direct_newton`] takes chord steps with that factor:
+/// each lowers `|F|` by a factor of about this distance times a modest
+/// constant (the matrix's relative change), and costs the right-hand side
+/// and the two triangular solves instead of the assembly and factoring.
+const DIRECT_CHORD_MOVE: f64 = 1e-4;
 
 /// Newton's method on the interpolation conditions `F_i(c) = sum_j
 /// N_j(t_i) l_(p_i)(c_j) = 0` (the target `p_i` is then a critical point of
 /// the averaged squared distance to the control points weighted by
-/// `N_j(t_i)`), from the control points in `ctrl`: no average is solved on
-/// the way, each step costs the assembly and factoring of the Newton system
-/// at the targets. Stops after a step of at most [`DIRECT_LAST_STEP`], after
-/// `cap` steps, where a step cannot be taken, or where the largest `|F_i|`
-/// fails to fall (then `ctrl` is the iterate before the last step). Returns the
-/// steps taken; `ctrl` is left for [`solve_control_points`]' sample solves
-/// to verify (a critical point that is not the average, or a miss the steps
-/// did not remove, is theirs to find and mend). `keep` and `step` are
+/// `N_j(t_i)`), from the control points in `ctrl`. No average is solved on
+/// the way: a step costs the assembly and factoring of the Newton system at
+/// the targets, or, once the control points are within
+/// [`DIRECT_CHORD_MOVE`] of where it was last factored, only its right-hand
+/// side and solves (a chord step).
+///
+/// Stops after a step that lands within [`DIRECT_LANDING`] or after `cap`
+/// steps; where a step cannot be taken or the largest `|F_i|` fails to fall,
+/// it stops with `ctrl` back at the iterate before the last step (the start,
+/// or one of smaller `|F|`). Returns the steps taken. `ctrl` is left for [`solve_control_points`]' sample solves
+/// to verify: a critical point that is not the average, or a miss the steps
+/// did not remove, is theirs to find and mend. `keep` and `step` are
 /// scratch.
 #[allow(clippy::too_many_arguments)]
 fn direct_newton<D: Dim>(
@@ -1543,20 +1558,38 @@ fn direct_newton<D: Dim>(
 ) -> usize {
     let mut largest = f64::INFINITY;
     let mut steps = 0;
+    // How far the control points moved since the factored matrix's point.
+    let mut since_factored = f64::INFINITY;
     keep.clear();
     keep.extend_from_slice(ctrl);
     while steps < cap {
-        if !newton_step(d, lu, ctrl, targets, step, work, Linearise::Target) {
-            break;
-        }
-        if !(work.largest_rhs < largest) {
+        let chord = since_factored <= DIRECT_CHORD_MOVE;
+        let ok = if chord {
+            chord_step(d, lu, ctrl, targets, step, work, Linearise::Target)
+        } else {
+            newton_step(d, lu, ctrl, targets, step, work, Linearise::Target)
+        };
+        // A step that cannot be taken (a control point a right angle or
+        // more from a target, a vanishing pivot) or that does not lower the
+        // largest |F_i| follows one that went too far: back to where that
+        // one started, the best iterate known.
+        if !ok || !(work.largest_rhs < largest) {
             ctrl.copy_from_slice(keep);
             break;
+        }
+        if !chord {
+            since_factored = 0.0;
         }
         largest = work.largest_rhs;
         keep.copy_from_slice(ctrl);
         steps += 1;
-        if apply_step(d, ctrl, step, 1.0) <= DIRECT_LAST_STEP {
+        let moved = apply_step(d, ctrl, step, 1.0);
+        // Where this step lands, from its rate: quadratic for a Newton
+        // step, linear with the factor's distance for a chord step (up to
+        // modest constants).
+        let landing = moved * if chord { since_factored } else { moved };
+        since_factored += moved;
+        if landing <= DIRECT_LANDING {
             break;
         }
     }
@@ -2171,6 +2204,36 @@ mod tests {
                 .map(|k| ((plus[k] - minus[k]) / (2.0 * h) + f0[k]).abs())
                 .fold(0.0, f64::max);
             prop_assert!(gap <= 1e-5 * size, "|J x + F| {gap:e}, |F| {size:e}");
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(200))]
+
+        /// The direct iteration (full steps, then chord steps) either ends
+        /// on the interpolation conditions (`|F_i|` from the crate's log map
+        /// at the rounding floor) or hands back control points no worse
+        /// than its start.
+        #[test]
+        fn direct_newton_lands_on_the_conditions(
+            seed in any::<u64>(),
+            n in 2usize..=5,
+            count in 3usize..=16,
+            degree in 1usize..=5,
+            spread in 0.05f64..1.2,
+            uniform in any::<bool>(),
+        ) {
+            let targets = path(seed, n, count, spread);
+            let kind = if uniform { Parametrization::Uniform } else { Parametrization::Chordal };
+            let Some((lu, mut ctrl)) = euclidean_start(n, &targets, degree, kind) else {
+                return Ok(());
+            };
+            let (mut step, mut keep) = (vec![0.0; targets.len()], Vec::new());
+            let mut work = BlockWork::default();
+            let start = largest_row(n, &own_conditions(n, &lu, &targets, &ctrl));
+            let steps = dispatch_dim!(n, |d| direct_newton(d, &lu, &targets, &mut ctrl, &mut step, &mut keep, &mut work, 50));
+            let left = largest_row(n, &own_conditions(n, &lu, &targets, &ctrl));
+            prop_assert!(left <= 1e-15 || left <= start, "{steps} steps: |F| {start:e} -> {left:e}");
         }
     }
 
