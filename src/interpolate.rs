@@ -2089,6 +2089,21 @@ mod tests {
         v.chunks_exact(n).map(norm).fold(0.0, f64::max)
     }
 
+    /// A random path (see [`path`]) and the solver's Euclidean start for it.
+    fn random_start(
+        seed: u64,
+        n: usize,
+        count: usize,
+        degree: usize,
+        spread: f64,
+        uniform: bool,
+    ) -> Option<(Vec<f64>, BandedLu, Vec<f64>)> {
+        let targets = path(seed, n, count, spread);
+        let kind = if uniform { Parametrization::Uniform } else { Parametrization::Chordal };
+        let (lu, ctrl) = euclidean_start(n, &targets, degree, kind)?;
+        Some((targets, lu, ctrl))
+    }
+
     /// The Euclidean start of the solver for `targets`: its collocation
     /// matrix and the control points.
     fn euclidean_start(
@@ -2173,9 +2188,7 @@ mod tests {
             spread in 0.05f64..1.2,
             uniform in any::<bool>(),
         ) {
-            let targets = path(seed, n, count, spread);
-            let kind = if uniform { Parametrization::Uniform } else { Parametrization::Chordal };
-            let Some((lu, ctrl)) = euclidean_start(n, &targets, degree, kind) else {
+            let Some((targets, lu, ctrl)) = random_start(seed, n, count, degree, spread, uniform) else {
                 return Ok(());
             };
             let f0 = own_conditions(n, &lu, &targets, &ctrl);
@@ -2205,10 +2218,6 @@ mod tests {
                 .fold(0.0, f64::max);
             prop_assert!(gap <= 1e-5 * size, "|J x + F| {gap:e}, |F| {size:e}");
         }
-    }
-
-    proptest! {
-        #![proptest_config(ProptestConfig::with_cases(200))]
 
         /// The direct iteration (full steps, then chord steps) either ends
         /// on the interpolation conditions (`|F_i|` from the crate's log map
@@ -2223,9 +2232,7 @@ mod tests {
             spread in 0.05f64..1.2,
             uniform in any::<bool>(),
         ) {
-            let targets = path(seed, n, count, spread);
-            let kind = if uniform { Parametrization::Uniform } else { Parametrization::Chordal };
-            let Some((lu, mut ctrl)) = euclidean_start(n, &targets, degree, kind) else {
+            let Some((targets, lu, mut ctrl)) = random_start(seed, n, count, degree, spread, uniform) else {
                 return Ok(());
             };
             let (mut step, mut keep) = (vec![0.0; targets.len()], Vec::new());
@@ -2257,17 +2264,8 @@ mod tests {
         kind: Parametrization,
     ) -> Option<Steps> {
         let n = d.n();
-        let t = parameters(targets, n, kind).ok()?;
-        let count = t.len();
-        let degree = degree.min(count - 1);
-        let knots = KnotVector::new(averaged_knots(&t, degree), degree, count).ok()?;
-        let lu = BandedLu::new(&t, &knots).ok()?;
-        let mut ctrl = targets.to_vec();
-        lu.solve(d, &mut ctrl);
-        for p in ctrl.chunks_exact_mut(n) {
-            let l = norm(p);
-            p.iter_mut().for_each(|x| *x /= l);
-        }
+        let (lu, ctrl) = euclidean_start(n, targets, degree, kind)?;
+        let count = lu.n;
         let mut on_curve = vec![0.0; count * n];
         let mut resid = vec![0.0; count * n];
         for i in 0..count {
