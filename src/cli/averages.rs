@@ -113,7 +113,7 @@ pub fn read_npy(
 /// The `[lat, lon]` pairs of an NPY input (`n` points a set, read from the
 /// file `name`) as unit vectors, or why one is not a place, located as the
 /// JSON input locates it: `name: average k, point p: ...`.
-fn latlon_to_xyz(data: &[f64], n: usize, name: &str) -> CliResult<Vec<f64>> {
+fn latlon_rows_to_xyz(data: &[f64], n: usize, name: &str) -> CliResult<Vec<f64>> {
     let n = n.max(1);
     let mut xyz = Vec::with_capacity(data.len() / 2 * 3);
     for (k, x) in data.chunks_exact(2).enumerate() {
@@ -137,7 +137,7 @@ impl NpySets {
     ) -> CliResult<NpySets> {
         let (m, n, d) = super::curves::point_shape(&points.shape, name, latlon)?;
         let data = if latlon {
-            latlon_to_xyz(&points.data, n, name)?
+            latlon_rows_to_xyz(&points.data, n, name)?
         } else {
             points.data
         };
@@ -302,7 +302,7 @@ pub fn flat_from_npy(
         )));
     }
     let (points, dim) = if latlon {
-        (latlon_to_xyz(&a.data, n, &pname)?, 3)
+        (latlon_rows_to_xyz(&a.data, n, &pname)?, 3)
     } else {
         (a.data, d)
     };
