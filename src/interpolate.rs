@@ -1180,40 +1180,23 @@ fn newton_step<D: Dim>(
     for i in 0..count {
         let s_i = &on_curve[i * n..(i + 1) * n];
         let (from, to) = (lo[i], (i + k).min(count - 1));
-        pts.clear();
-        ws.clear();
-        for j in from..=to {
-            let w = lu.entry(i, j);
-            if w != 0.0 {
-                pts.extend_from_slice(&ctrl[j * n..(j + 1) * n]);
-                ws.push(w);
-            }
-        }
-        let sum: f64 = ws.iter().sum();
-        ws.iter_mut().for_each(|w| *w /= sum);
+        gather_row(n, lu, ctrl, i, from, to, pts, ws);
         let angles = &mut angles[..ws.len()];
         let e_i = &resid[i * n..(i + 1) * n];
         let rhs_i = &mut rhs[i * n..(i + 1) * n];
-        let s_i = match lin {
-            Linearise::Target => {
-                match conditions_at(d, pts, ws, s_i, rhs_i, angles) {
-                    Some(f) => *largest_rhs = largest_rhs.max(f),
-                    None => return false,
-                }
-                s_i
-            }
-            Linearise::Curve(rows) => {
-                let kept = rows.and_then(|r| linearised_row(d, lu, i, from, to, &r[i], e_i, rhs_i, angles));
-                match kept {
-                    Some((q, used)) if used == angles.len() => q,
-                    _ => {
-                        if !crate::average::hessian_apply(d, pts, ws, s_i, e_i, rhs_i, angles) {
-                            return false;
-                        }
-                        s_i
-                    }
+        let kept = match lin {
+            Linearise::Curve(Some(rows)) => {
+                match linearised_row(d, lu, i, from, to, &rows[i], e_i, rhs_i, angles) {
+                    Some((q, used)) if used == angles.len() => Some(q),
+                    _ => None,
                 }
             }
+            _ => None,
+        };
+        let s_i = match kept {
+            Some(q) => q,
+            None if row_rhs(d, lin, pts, ws, s_i, e_i, rhs_i, angles, largest_rhs) => s_i,
+            None => return false,
         };
         let mut used = 0;
         for j in from..=to {
@@ -1430,26 +1413,10 @@ fn chord_step<D: Dim>(
                 continue;
             }
         }
-        pts.clear();
-        ws.clear();
-        for j in from..=to {
-            let w = lu.entry(i, j);
-            if w != 0.0 {
-                pts.extend_from_slice(&ctrl[j * n..(j + 1) * n]);
-                ws.push(w);
-            }
-        }
-        let sum: f64 = ws.iter().sum();
-        ws.iter_mut().for_each(|w| *w /= sum);
+        gather_row(n, lu, ctrl, i, from, to, pts, ws);
         let s_i = &on_curve[i * n..(i + 1) * n];
         let angles = &mut angles[..ws.len()];
-        let ok = match lin {
-            Linearise::Target => conditions_at(d, pts, ws, s_i, rhs_i, angles)
-                .map(|f| *largest_rhs = largest_rhs.max(f))
-                .is_some(),
-            Linearise::Curve(_) => crate::average::hessian_apply(d, pts, ws, s_i, e_i, rhs_i, angles),
-        };
-        if !ok {
+        if !row_rhs(d, lin, pts, ws, s_i, e_i, rhs_i, angles, largest_rhs) {
             return false;
         }
     }
@@ -1460,6 +1427,60 @@ fn chord_step<D: Dim>(
     true
 }
 
+/// The control points of non-zero weight in row `i` of `lu` (columns
+/// `from..=to`) into `pts`, and their weights, normalised to sum 1, into
+/// `ws`: the average whose point `s_i` is.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn gather_row(
+    n: usize,
+    lu: &BandedLu,
+    ctrl: &[f64],
+    i: usize,
+    from: usize,
+    to: usize,
+    pts: &mut Vec<f64>,
+    ws: &mut Vec<f64>,
+) {
+    pts.clear();
+    ws.clear();
+    for j in from..=to {
+        let w = lu.entry(i, j);
+        if w != 0.0 {
+            pts.extend_from_slice(&ctrl[j * n..(j + 1) * n]);
+            ws.push(w);
+        }
+    }
+    let sum: f64 = ws.iter().sum();
+    ws.iter_mut().for_each(|w| *w /= sum);
+}
+
+/// Row `i`'s right-hand side evaluated afresh at `s_i` (no kept row): with
+/// [`Linearise::Target`] `-F_i` (its size raising `largest`), with
+/// [`Linearise::Curve`] `H_i e_i`; the angles from `s_i` to `pts` go to
+/// `angles`. `false` where it cannot be had (see [`conditions_at`] and
+/// `hessian_apply`).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn row_rhs<D: Dim>(
+    d: D,
+    lin: Linearise,
+    pts: &[f64],
+    ws: &[f64],
+    s_i: &[f64],
+    e_i: &[f64],
+    rhs_i: &mut [f64],
+    angles: &mut [Angle],
+    largest: &mut f64,
+) -> bool {
+    match lin {
+        Linearise::Target => conditions_at(d, pts, ws, s_i, rhs_i, angles)
+            .map(|f| *largest = largest.max(f))
+            .is_some(),
+        Linearise::Curve(_) => crate::average::hessian_apply(d, pts, ws, s_i, e_i, rhs_i, angles),
+    }
+}
+
 /// Where [`newton_step`] linearises row `i` and takes its right-hand side
 /// from.
 #[derive(Debug, Clone, Copy)]
@@ -1468,10 +1489,10 @@ enum Linearise<'r> {
     /// for the miss `e_i` in `resid`; with rows, where and as their sample
     /// solves left them ([`linearised_row`]).
     Curve(Option<&'r [Row]>),
-    /// At the target `p_i` (passed as `on_curve`), the right-hand side
-    /// `-F_i = -sum_j N_j(t_i) l_(p_i)(c_j)` ([`conditions_at`]): Newton's
+    /// At the target `c_i` (passed as `on_curve`), the right-hand side
+    /// `-F_i = -sum_j N_j(t_i) l_(c_i)(p_j)` ([`conditions_at`]): Newton's
     /// method on the interpolation conditions themselves (`resid` is not
-    /// read). The matrix is the same one, evaluated at `p_i`.
+    /// read). The matrix is the same one, evaluated at `c_i`.
     Target,
 }
 
@@ -1529,9 +1550,9 @@ const DIRECT_LANDING: f64 = 1e-18;
 /// and the two triangular solves instead of the assembly and factoring.
 const DIRECT_CHORD_MOVE: f64 = 1e-4;
 
-/// Newton's method on the interpolation conditions `F_i(c) = sum_j
-/// N_j(t_i) l_(p_i)(c_j) = 0` (the target `p_i` is then a critical point of
-/// the averaged squared distance to the control points weighted by
+/// Newton's method on the interpolation conditions `F_i(p) = sum_j
+/// N_j(t_i) l_(c_i)(p_j) = 0` (the target `c_i` is then a critical point of
+/// the averaged squared distance to the control points `p_j` weighted by
 /// `N_j(t_i)`), from the control points in `ctrl`. No average is solved on
 /// the way: a step costs the assembly and factoring of the Newton system at
 /// the targets, or, once the control points are within
@@ -1541,10 +1562,10 @@ const DIRECT_CHORD_MOVE: f64 = 1e-4;
 /// Stops after a step that lands within [`DIRECT_LANDING`] or after `cap`
 /// steps; where a step cannot be taken or the largest `|F_i|` fails to fall,
 /// it stops with `ctrl` back at the iterate before the last step (the start,
-/// or one of smaller `|F|`). Returns the steps taken. `ctrl` is left for [`solve_control_points`]' sample solves
-/// to verify: a critical point that is not the average, or a miss the steps
-/// did not remove, is theirs to find and mend. `keep` and `step` are
-/// scratch.
+/// or one of smaller `|F|`). Returns the steps taken. `ctrl` is left for
+/// [`solve_control_points`]' sample solves to verify: a critical point that
+/// is not the average, or a miss the steps did not remove, is theirs to
+/// find and mend. `keep` and `step` are scratch.
 #[allow(clippy::too_many_arguments)]
 fn direct_newton<D: Dim>(
     d: D,
@@ -2066,8 +2087,9 @@ mod tests {
             .collect()
     }
 
-    /// `F_i = sum_j N_j(t_i) l_(p_i)(c_j)` for every row, flat, from the
-    /// crate's log map (not `conditions_at`).
+    /// `F_i = sum_j N_j(t_i) l_(c_i)(p_j)` (targets `c_i`, control points
+    /// `p_j`) for every row, flat, from the crate's log map (not
+    /// `conditions_at`).
     fn own_conditions(n: usize, lu: &BandedLu, targets: &[f64], ctrl: &[f64]) -> Vec<f64> {
         let mut out = vec![0.0; lu.n * n];
         let mut l = vec![0.0; n];
