@@ -5,7 +5,9 @@
 // (normalised to sum 1 on the host, rounded to f32 on upload).
 //
 // CPU twin: `sphspline::cpu::evaluate_average_set` (f64), which the host also
-// runs for every set this kernel leaves UNDECIDED.
+// runs for every set this kernel leaves UNDECIDED: sets of more than
+// MAX_GPU_SET_POINTS points, sets the cheap hemisphere test does not settle,
+// and sets whose loops were cut (`loops_cut`).
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> sets: array<AverageDesc>;
@@ -20,12 +22,15 @@ var<private> set_end: u32;
 fn gradient(q: vec4<f32>, dim: u32) -> Eval {
     let fr = make_frame(q);
     var acc = new_accum();
-    for (var a = set_first; a < set_end; a++) {
+    var a = set_first;
+    while a < set_end {
         let w = weights[a];
         if w != 0.0 {
             accumulate(&acc, fr, points[a], w);
         }
+        a++;
     }
+    loops_cut = loops_cut || a != set_end;
     return finish_eval(acc, fr, dim);
 }
 
@@ -37,21 +42,30 @@ fn average_main(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
     let i = params.chunk_base + local;
     let desc = sets[i];
+    if desc.point_count > MAX_GPU_SET_POINTS {
+        write_undecided(local);
+        return;
+    }
     set_first = desc.point_offset;
     set_end = desc.point_offset + desc.point_count;
 
     var m = vec4<f32>(0.0);
-    for (var a = set_first; a < set_end; a++) {
+    var a = set_first;
+    while a < set_end {
         m += weights[a] * points[a];
+        a++;
     }
     let q0 = mean_start(m);
-    var ok = dot(q0, q0) > 0.0;
-    for (var a = set_first; a < set_end; a++) {
+    var ok = a == set_end && dot(q0, q0) > 0.0;
+    a = set_first;
+    while a < set_end {
         if weights[a] != 0.0 && !mean_check(q0, points[a]) {
             ok = false;
         }
+        a++;
     }
-    if !ok {
+    // A check cut short proves nothing.
+    if !ok || a != set_end {
         write_undecided(local);
         return;
     }

@@ -2,8 +2,11 @@
 //
 // Sample i (i = chunk_base + x + y * row_width for invocation (x, y)) is
 // either evenly spaced (i < even_total: the curve is the last one whose
-// even_offset <= i, the parameter t_j = lo + (hi - lo) j / (count - 1), never
-// uploaded) or explicit (a (curve, t) pair). The sample is the spherical
+// even_offset <= i, the parameter t_j = lo + (hi - lo) j / (count - 1),
+// uploaded only for curves whose even_table says so) or explicit (a
+// (curve, t) pair). Parameters and knots arrive relative to their curve's
+// domain start, so the basis is computed in coordinates local to the curve
+// whatever the knots' magnitude. The sample is the spherical
 // average of the degree + 1 control points p_(s-k)..p_s of the knot span s
 // holding t, with the B-spline basis values as weights.
 //
@@ -61,7 +64,8 @@ fn support_point(a: u32) -> vec4<f32> {
 }
 
 // Where the sample sits: for an evenly spaced sample its index j on the
-// curve, for an explicit one its parameter t = t + t_lo (split by the host).
+// curve, for an explicit one (or a tabled even one) its parameter relative
+// to the curve's domain start, t + t_lo (split by the host).
 struct Where {
     even: bool,
     j: u32,
@@ -72,13 +76,16 @@ struct Where {
 fn gradient(q: vec4<f32>, dim: u32) -> Eval {
     let fr = make_frame(q);
     var acc = new_accum();
-    for (var a = 0u; a < support_count(); a++) {
+    var a = 0u;
+    while a < support_count() {
         let w = support_weights[a];
         // A zero weight adds exact zeros: with a fixed degree no test.
         if DEGREE > 0u || w != 0.0 {
             accumulate(&acc, fr, support_point(a), w);
         }
+        a++;
     }
+    loops_cut = loops_cut || a != support_count();
     return finish_eval(acc, fr, dim);
 }
 
@@ -242,7 +249,16 @@ fn curve_main(@builtin(global_invocation_id) gid: vec3<u32>) {
     if i < params.even_total {
         blk = blocks[i / EVEN_BLOCK];
         c = find_curve(i, blk.curve_lo, blk.curve_hi);
-        w = Where(true, i - curves[c].even_offset, 0.0, 0.0);
+        let j = i - curves[c].even_offset;
+        let table = curves[c].even_table;
+        if table == 0u {
+            w = Where(true, j, 0.0, 0.0);
+        } else {
+            // The host uploaded this curve's parameters: search and weigh
+            // as for an explicit pair.
+            let pair = pairs[table - 1u + j];
+            w = Where(false, 0u, pair.t_hi, pair.t_lo);
+        }
     } else {
         let pair = pairs[i - params.even_total];
         c = pair.curve;

@@ -17,6 +17,15 @@ const EVEN_BLOCK: u32 = 64u;
 // with a higher degree. Rust twin: `sphspline::gpu::MAX_GPU_DEGREE`.
 const MAX_GPU_DEGREE: u32 = 15u;
 
+// Most points of one set the average kernel averages itself; larger sets are
+// written UNDECIDED and the host averages them on the CPU. One invocation
+// walks its set several times per iteration: f32 sums of many terms drift
+// (a sorted set of 40,000 points was 0.36 rad off), and drivers bound the
+// loop iterations of one invocation (Mesa's llvmpipe stops every loop after
+// 65,535 iterations in all, silently; see `loops_cut` in sphere.wgsl).
+// Rust twin: `sphspline::gpu::MAX_GPU_SET_POINTS`.
+const MAX_GPU_SET_POINTS: u32 = 1024u;
+
 // Sample status codes. Rust twin: `sphspline::batch::Status` (0, 1, 2); code
 // 3 is GPU-only: the cheap hemisphere test failed and the host decides the
 // sample exactly on the CPU, so no UNDECIDED code survives into the output.
@@ -38,7 +47,11 @@ struct CurveDesc {
     dim: u32,
     even_offset: u32,
     even_count: u32,
-    _pad: u32,
+    // 0, or 1 + the index in `pairs` of the first of this curve's evenly
+    // spaced parameters, uploaded by the host where the sample-index grid
+    // would not reproduce the CPU's f64 parameters (a domain far from 0
+    // against its spans; `sphspline::gpu::even_grid_holds`).
+    even_table: u32,
 }
 
 // One point set of an average batch. Rust twin: `sphspline::batch::AverageDesc`.
@@ -49,18 +62,20 @@ struct AverageDesc {
     _pad: u32,
 }
 
-// One explicit sample request, t rounded to f32 on upload.
+// One explicit sample request (or one entry of a curve's parameter table).
 // Rust twin: `sphspline::gpu::GpuSamplePair` (from `sphspline::batch::SamplePair`).
 struct SamplePair {
     curve: u32,
-    // t = t_hi + t_lo, as the host split it (like the knots' u_hi, u_lo).
+    // t - lo = t_hi + t_lo, lo the curve's domain start, as the host split
+    // it (like the knots' u_hi, u_lo).
     t_hi: f32,
     t_lo: f32,
 }
 
-// One knot, prepared by the host in f64 (see `GpuKnot` in src/gpu.rs):
-// - `u_hi + u_lo` is the knot value u as a pair of f32 (about 48 bits), so that
-//   t - u is accurate to f32 rounding of the difference for explicit pairs;
+// One knot, prepared by the host in f64 (see `GpuKnot` in src/gpu/layout.rs):
+// - `u_hi + u_lo` is u - lo (lo the curve's domain start) as a pair of f32
+//   (about 48 bits), so that t - u is accurate to f32 rounding of the
+//   difference for explicit pairs whatever the knots' magnitude;
 // - `x_hi + x_lo` is the knot in sample-index coordinates of the curve's
 //   evenly spaced samples, x = (u - lo) / (hi - lo) * (even_count - 1), so that
 //   sample j sits at x = j exactly and j - x is accurate likewise;

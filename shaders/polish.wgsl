@@ -64,6 +64,10 @@ const MIN_PIVOT_64: f64 = 1e-12lf;
 const NEWTON_STEP_FACTOR_64: f64 = 0.25lf;
 const NOISE_FLOOR_FACTOR_64: f64 = 16.0lf;
 
+// Set when a loop of this invocation ended before its condition said so
+// (see `loops_cut` in sphere.wgsl): the sample is then UNDECIDED.
+var<private> polish_cut: bool = false;
+
 // g, |g| and the lower triangle of H + q^ q^T at q.
 struct Eval64 {
     g: vec4<f64>,
@@ -82,7 +86,8 @@ fn eval64(it: PolishItem, q: vec4<f64>) -> Eval64 {
     var sum_cot = 0.0lf;
     var m00 = 0.0lf; var m10 = 0.0lf; var m11 = 0.0lf; var m20 = 0.0lf; var m21 = 0.0lf;
     var m22 = 0.0lf; var m30 = 0.0lf; var m31 = 0.0lf; var m32 = 0.0lf; var m33 = 0.0lf;
-    for (var a = 0u; a < it.point_count; a++) {
+    var a = 0u;
+    while a < it.point_count {
         let w = weights64[it.weight_offset + a];
         if w != 0.0lf {
             let p = points64[it.point_offset + a];
@@ -103,7 +108,10 @@ fn eval64(it: PolishItem, q: vec4<f64>) -> Eval64 {
             m30 += k * r.w * r.x; m31 += k * r.w * r.y; m32 += k * r.w * r.z;
             m33 += k * r.w * r.w;
         }
+        a++;
     }
+    // A loop the driver cut short (see `loops_cut` in sphere.wgsl).
+    polish_cut = polish_cut || a != it.point_count;
     ev.g = g;
     ev.res = sqrt(dot(g, g));
     let qh = q * inv_len;
@@ -204,7 +212,7 @@ fn polish_main(@builtin(global_invocation_id) gid: vec3<u32>) {
         q = q_new;
         ev = ev_new;
     }
-    if decided {
+    if decided && !polish_cut {
         out64[local] = q;
         samples[local].iterations += steps;
     } else {

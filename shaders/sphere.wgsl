@@ -61,6 +61,16 @@ const F32_RESIDUAL_FLOOR: f32 = 1e-6;
 // noise is 1e-16. Rust twin: `sphspline::gpu::MIN_PIVOT_F32`.
 const MIN_PIVOT: f32 = 1e-6;
 
+// Set when a loop of this invocation ended before its condition said so.
+// Drivers may bound the iterations a shader runs (Mesa's llvmpipe stops
+// every loop once an invocation has run 65,535 loop iterations in all,
+// without an error), which would leave a gradient summed over part of the
+// points or an iteration stopped early, reported as converged. Loops that
+// depend on the data check their exit and set this flag; the kernels then
+// write UNDECIDED, and the host decides the sample on the CPU (counted in
+// `cpu_decided`).
+var<private> loops_cut: bool = false;
+
 // The current iterate q with the quantities every point term needs.
 // `q` itself need not be exactly unit (f32 normalisation leaves an error of an
 // ulp or so); the terms below are computed for the direction q / |q|, so that
@@ -220,7 +230,8 @@ struct Solved {
 // |g| is retried as an A1 step). Stops with CONVERGED when |g| <= tolerance,
 // or when a step fails to lower |g| below max(NOISE_FLOOR_FACTOR * tolerance,
 // F32_RESIDUAL_FLOOR) (the rounding floor; the previous iterate is kept); with
-// NOT_CONVERGED after max_iterations steps. Retries count as the CPU counts
+// NOT_CONVERGED after max_iterations steps; UNDECIDED if a loop of the
+// invocation was cut short (`loops_cut`). Retries count as the CPU counts
 // them: the A1 retry is a step of its own (+1), and a retry due when the cap
 // is reached ends the iteration NOT_CONVERGED at q.
 //
@@ -249,6 +260,8 @@ fn solve(q0: vec4<f32>, dim: u32) -> Solved {
             status = STATUS_NOT_CONVERGED;
         } else {
             var retry = false;
+            // Only the break below ends this loop: anything else is a cut.
+            var finished = false;
             loop {
                 iterations += 1u;
                 var step = ev.g;
@@ -285,10 +298,15 @@ fn solve(q0: vec4<f32>, dim: u32) -> Solved {
                     }
                 }
                 if done {
+                    finished = true;
                     break;
                 }
             }
+            loops_cut = loops_cut || !finished;
         }
+    }
+    if loops_cut {
+        status = STATUS_UNDECIDED;
     }
     return Solved(q, status, iterations);
 }

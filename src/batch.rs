@@ -49,8 +49,12 @@ pub struct CurveDesc {
     pub even_offset: u32,
     /// Number of evenly spaced samples.
     pub even_count: u32,
-    /// Padding to 32 bytes; always 0.
-    pub _pad: u32,
+    /// 0 in a batch (both engines ignore it there). In the GPU engine's
+    /// copy: 0, or 1 + the index of the first of this curve's evenly spaced
+    /// parameters in the uploaded pair table, for a curve whose `f64`
+    /// parameters the kernel cannot reproduce from the sample index
+    /// (`sphspline::gpu::PreparedCurves`).
+    pub even_table: u32,
 }
 
 /// One explicit sample request. WGSL twin: `SamplePair` in `shaders/layout.wgsl`
@@ -193,7 +197,7 @@ impl CurveBatch {
             dim: dim as u32,
             even_offset: self.even_total,
             even_count: even_count as u32,
-            _pad: 0,
+            even_table: 0,
         });
         self.points.extend(flat.chunks_exact(dim).map(|p| {
             let mut q = [0.0; 4];

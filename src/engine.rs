@@ -592,6 +592,9 @@ pub struct ValidationReport {
     /// ([`BatchOutput::cpu_decided`]); they are left out of the errors
     /// below, which compare what the GPU itself computed.
     pub cpu_decided: usize,
+    /// Samples whose points were compared: converged on both engines and
+    /// computed by the GPU itself. The errors below are over these.
+    pub compared: usize,
     /// Largest angular difference (radians) over samples both engines
     /// report as converged, the GPU's own answer (not decided on the CPU).
     pub max_error: f64,
@@ -627,6 +630,9 @@ pub struct Comparison {
     /// ([`BatchOutput::cpu_decided`]): statuses compared, points not (they
     /// would compare the CPU with itself).
     pub cpu_decided: usize,
+    /// Samples whose points were compared (the errors above are over
+    /// these): converged in both outputs and not in `a.cpu_decided`.
+    pub compared: usize,
     /// Samples that are ill-posed in both outputs but whose points differ
     /// (ill-posed samples carry the zero point by contract).
     pub ill_posed_point_mismatches: usize,
@@ -645,6 +651,7 @@ pub fn compare(a: &BatchOutput, b: &BatchOutput) -> Comparison {
         status_mismatches: 0,
         first_mismatch: None,
         cpu_decided: a.cpu_decided.len(),
+        compared: 0,
         ill_posed_point_mismatches: 0,
     };
     let mut by_cpu = a.cpu_decided.iter().copied().peekable();
@@ -673,6 +680,7 @@ pub fn compare(a: &BatchOutput, b: &BatchOutput) -> Comparison {
         }
     }
     c.status_mismatches += a.len().abs_diff(b.len());
+    c.compared = count;
     if count > 0 {
         c.mean_error = sum / count as f64;
     }
@@ -692,6 +700,7 @@ fn report(
         adapter: format!("{} ({:?})", info.name, info.backend),
         samples: cpu.len(),
         cpu_decided: c.cpu_decided,
+        compared: c.compared,
         max_error: c.max_error,
         mean_error: c.mean_error,
         worst_sample: c.worst,

@@ -152,6 +152,9 @@ struct Comparison {
     mean_iterations: f64,
     /// Samples the GPU left to the CPU, not compared.
     cpu_decided: usize,
+    /// Samples whose points were compared (converged in both, computed by
+    /// the GPU itself): what `max_error` is over.
+    compared: usize,
 }
 
 /// Compares GPU and CPU outputs with the engine's own comparison
@@ -179,12 +182,19 @@ fn compare(gpu: &BatchOutput, cpu: &BatchOutput) -> Comparison {
             assert_eq!(gpu.points[i], [0.0; 4], "sample {i}");
         }
     }
+    // The count the engine reports, recounted here from the outputs.
+    let by_cpu: std::collections::HashSet<usize> = gpu.cpu_decided.iter().copied().collect();
+    let compared = (0..gpu.len())
+        .filter(|&i| gpu.status[i] == Status::Converged && !by_cpu.contains(&i))
+        .count();
+    assert_eq!(c.compared, compared, "samples compared");
     let iters: u64 = gpu.iterations.iter().map(|&n| n as u64).sum();
     Comparison {
         max_error: c.max_error,
         worst: c.worst.unwrap_or(0),
         mean_iterations: iters as f64 / gpu.len().max(1) as f64,
         cpu_decided: c.cpu_decided,
+        compared,
     }
 }
 
@@ -985,8 +995,8 @@ fn gpu_f64_math_functions_are_accurate() {
     };
     if !gpu.supports_f64() {
         assert!(
-            std::env::var("CI").map_or(true, |v| v != "true"),
-            "CI=true but the adapter has no SHADER_F64 (lavapipe has)"
+            std::env::var("CI").map_or(true, |v| v.is_empty()),
+            "CI is set but the adapter has no SHADER_F64 (lavapipe has)"
         );
         eprintln!("skipping: the adapter has no SHADER_F64");
         return;
@@ -1339,7 +1349,7 @@ fn gpu_refuses_or_hands_over_what_f32_cannot_represent() {
     let gpu = Engine::new(Settings::with_backend(Backend::Gpu)).unwrap();
     let e = gpu.evaluate_curves(&huge).unwrap_err().to_string();
     assert!(
-        e.contains("curve 0, knot 0") && e.contains("f32 range"),
+        e.contains("curve 0, knot 3") && e.contains("f32 range"),
         "{e}"
     );
     let auto = Engine::new(Settings {
@@ -1359,13 +1369,56 @@ fn gpu_refuses_or_hands_over_what_f32_cannot_represent() {
     assert!(c.max_error < 1e-6, "{:e}", c.max_error);
 }
 
+/// The `f64` polish's stated bound (radians from the CPU engine's answer,
+/// README): the largest difference measured over random batches
+/// (`gpu_sweep_over_magnitudes_spreads_sizes_and_degrees`, 2026-12-25 on
+/// lavapipe), rounded up. Both engines stop once `|g| <= tolerance` (`1e-15`
+/// by default) and the Newton step is below a quarter of it, so the two
+/// answers lie within about `tolerance / lambda_min(H)` of each other.
+const POLISH_BOUND: f64 = 3e-15;
+
+/// `out` (Precision::F64) was polished on the GPU: no sample decided on the
+/// CPU, every converged sample compared, and the polish ran: more
+/// iterations than the `f32` stage alone (`f32_out`, the same batch) and
+/// points that are not `f32` values (a polish that wrote nothing would leave
+/// the `f32` points).
+fn assert_polished(out: &BatchOutput, f32_out: &BatchOutput, c: &Comparison, what: &str) {
+    assert_eq!(c.cpu_decided, 0, "{what}: samples decided on the CPU");
+    let converged = out
+        .status
+        .iter()
+        .filter(|&&s| s == Status::Converged)
+        .count();
+    assert!(
+        converged > 0 && c.compared == converged,
+        "{what}: {} of {converged} compared",
+        c.compared
+    );
+    let total = |o: &BatchOutput| o.iterations.iter().map(|&n| n as u64).sum::<u64>();
+    assert!(
+        total(out) > total(f32_out),
+        "{what}: {} iterations with the polish, {} without",
+        total(out),
+        total(f32_out)
+    );
+    let wide = out
+        .points
+        .iter()
+        .filter(|p| p.iter().any(|&x| (x as f32) as f64 != x))
+        .count();
+    assert!(
+        wide * 10 >= converged * 9,
+        "{what}: only {wide} of {converged} points carry more than f32"
+    );
+}
+
 /// Precision::F64 (issue 13): the f32 answer polished in f64 on the GPU is
-/// within 1e-15 rad of the CPU engine's f64 answer, with the same statuses,
-/// on the validation batches: curves and averages with points spread up to
-/// 90 degrees, and clusters down to 1e-8 rad, on S^2 and S^3, A1 and A2 in
-/// the f32 stage.
+/// within [`POLISH_BOUND`] of the CPU engine's f64 answer, with the same
+/// statuses, on the validation batches: curves and averages with points
+/// spread up to 90 degrees, and clusters down to 1e-8 rad, on S^2 and S^3,
+/// A1 and A2 in the f32 stage; every sample polished on the GPU itself.
 #[test]
-fn gpu_f64_precision_matches_cpu_to_1e_15() {
+fn gpu_f64_precision_matches_cpu() {
     let Some(mut gpu) = engine_for_tests() else {
         return;
     };
@@ -1375,8 +1428,8 @@ fn gpu_f64_precision_matches_cpu_to_1e_15() {
     };
     if !gpu.supports_f64() {
         assert!(
-            std::env::var("CI").map_or(true, |v| v != "true"),
-            "CI=true but the adapter has no SHADER_F64 (lavapipe has)"
+            std::env::var("CI").map_or(true, |v| v.is_empty()),
+            "CI is set but the adapter has no SHADER_F64 (lavapipe has)"
         );
         let e = gpu
             .evaluate_curves(&random_batch(1, 2, 3, 0), &p64)
@@ -1397,7 +1450,14 @@ fn gpu_f64_precision_matches_cpu_to_1e_15() {
         for algorithm in [Algorithm::A1, Algorithm::A2] {
             gpu.set_algorithm(algorithm);
             let out = gpu.evaluate_curves(&batch, &p64).unwrap();
+            let f32_out = gpu.evaluate_curves(&batch, &GpuParams::default()).unwrap();
             let c = compare(&out, &cpu);
+            assert_polished(
+                &out,
+                &f32_out,
+                &c,
+                &format!("curves {radius:e} {algorithm:?}"),
+            );
             println!(
                 "f64 curves, radius {radius:e}, {algorithm:?}: {} samples, max error {:.3e} rad \
                  at {:?}, {:.2} iterations per sample",
@@ -1407,7 +1467,7 @@ fn gpu_f64_precision_matches_cpu_to_1e_15() {
                 c.mean_iterations
             );
             assert!(
-                c.max_error <= 1e-15,
+                c.max_error <= POLISH_BOUND,
                 "radius {radius:e} {algorithm:?}: max error {:e} at sample {} {:?}",
                 c.max_error,
                 c.worst,
@@ -1427,17 +1487,278 @@ fn gpu_f64_precision_matches_cpu_to_1e_15() {
         let cpu = cpu::evaluate_averages(&ab, &CpuParams::default());
         gpu.set_algorithm(Algorithm::A2);
         let out = gpu.evaluate_averages(&ab, &p64).unwrap();
+        let f32_out = gpu.evaluate_averages(&ab, &GpuParams::default()).unwrap();
         let c = compare(&out, &cpu);
+        assert_polished(&out, &f32_out, &c, &format!("averages {radius:e}"));
         println!(
             "f64 averages, radius {radius:e}: max error {:.3e} rad, {:.2} iterations",
             c.max_error, c.mean_iterations
         );
         assert!(
-            c.max_error <= 1e-15,
+            c.max_error <= POLISH_BOUND,
             "averages radius {radius:e}: {:e}",
             c.max_error
         );
         worst = worst.max(c.max_error);
     }
     println!("f64: worst {worst:.3e} rad from the CPU");
+}
+
+/// A batch of random curves (as [`random_batch_spread`]) moved onto knots
+/// `offset + scale * u`, with `pairs` explicit samples at random `f64`
+/// parameters (not rounded to `f32`) in the domains.
+fn offset_batch(
+    seed: u64,
+    curves: usize,
+    samples: usize,
+    pairs: usize,
+    radius: f64,
+    (offset, scale): (f64, f64),
+) -> CurveBatch {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let mut b = CurveBatch::new();
+    while b.curves.len() < curves {
+        let dim = if rng.random_bool(0.5) { 3 } else { 4 };
+        let n = rng.random_range(2..=16);
+        let k = rng.random_range(1..=7.min(n - 1));
+        let pts = cap(&mut rng, dim, n, radius);
+        let count = rng.random_range(0..=2 * samples);
+        let u: Vec<f64> = knots(&mut rng, n, k)
+            .iter()
+            .map(|x| offset + scale * x)
+            .collect();
+        // Knots that collapse at this magnitude (1e15 + 0.3 is a multiple
+        // of 0.125) may repeat too often: such curves are redrawn.
+        let _ = b.push_curve(&pts, k, Some(u), count);
+    }
+    for _ in 0..pairs {
+        let c = rng.random_range(0..curves as u32);
+        let (lo, hi) = b.domain(&b.curves[c as usize]);
+        b.push_sample(c, rng.random_range(lo..=hi)).unwrap();
+    }
+    b
+}
+
+/// Issue 23 items 1 and 5: a sweep over the knots' magnitude (offsets to
+/// 1e15, scales 1e-6 to 1e6), spreads (1e-6 rad to 80 degrees), degrees 1
+/// to 7, evenly spaced and explicit samples, GPU (f32, and f64 where the
+/// adapter has SHADER_F64) against the CPU: every sample within the stated
+/// bound (1e-6 rad, [`POLISH_BOUND`]) or, for knot vectors `f32` cannot
+/// resolve (curves 1e12 times longer than a span), refused with the reason.
+/// On the old code the offsets of 1e12 were 3.1e-4 rad off and 1e15 0.277
+/// rad (evenly spaced samples evaluated at the exact grid points, not at the
+/// `f64` parameters the CPU evaluates and the output reports), and explicit
+/// parameters at such offsets were refused. Prints the worst case of each
+/// cell (BENCHMARKS.md quotes them).
+#[test]
+fn gpu_sweep_over_magnitudes_spreads_sizes_and_degrees() {
+    let Some(mut gpu) = engine_for_tests() else {
+        return;
+    };
+    gpu.set_poison_output(true);
+    let f64_too = gpu.supports_f64();
+    let p64 = GpuParams {
+        precision: sphspline::Precision::F64,
+        ..GpuParams::default()
+    };
+    let (mut worst32, mut worst64) = (0.0f64, 0.0f64);
+    let mut seed = 300;
+    for (offset, scale) in [
+        (0.0, 1.0),
+        (1e6, 1.0),
+        (1e9, 1.0),
+        (1.7e12, 1.0),
+        (-1.7e12, 10.0),
+        (1e15, 1.0),
+        (0.0, 1e-6),
+        (1e3, 1e6),
+    ] {
+        for radius in [1e-6, 1e-2, std::f64::consts::FRAC_PI_4, 1.4] {
+            seed += 1;
+            let batch = offset_batch(seed, 150, 40, 1500, radius, (offset, scale));
+            let cpu = cpu::evaluate_curves(&batch, &CpuParams::default());
+            gpu.set_algorithm(Algorithm::A2);
+            let out = gpu.evaluate_curves(&batch, &GpuParams::default()).unwrap();
+            let c = compare(&out, &cpu);
+            println!(
+                "offset {offset:e} scale {scale:e} radius {radius:e}: {} samples, {} compared, \
+                 {} decided on the CPU, f32 max {:.3e} rad",
+                batch.len(),
+                c.compared,
+                c.cpu_decided,
+                c.max_error
+            );
+            assert!(
+                c.max_error <= 1e-6,
+                "offset {offset:e} radius {radius:e}: {:e} at sample {} {:?}",
+                c.max_error,
+                c.worst,
+                batch.sample(c.worst)
+            );
+            // Points within 45 degrees of a centre pass the cheap test;
+            // wider ones leave the samples near its margin to the CPU.
+            if radius <= std::f64::consts::FRAC_PI_4 {
+                assert_eq!(c.cpu_decided, 0, "offset {offset:e} radius {radius:e}");
+            }
+            worst32 = worst32.max(c.max_error);
+            if f64_too {
+                let out = gpu.evaluate_curves(&batch, &p64).unwrap();
+                let c = compare(&out, &cpu);
+                println!(
+                    "  f64 max {:.3e} rad, {} decided on the CPU",
+                    c.max_error, c.cpu_decided
+                );
+                if radius <= std::f64::consts::FRAC_PI_4 {
+                    assert_eq!(c.cpu_decided, 0, "offset {offset:e} radius {radius:e}");
+                }
+                assert!(
+                    c.max_error <= POLISH_BOUND,
+                    "f64 offset {offset:e} radius {radius:e}: {:e} at sample {} {:?}",
+                    c.max_error,
+                    c.worst,
+                    batch.sample(c.worst)
+                );
+                worst64 = worst64.max(c.max_error);
+            }
+        }
+    }
+    println!("sweep: worst f32 {worst32:.3e} rad, worst f64 {worst64:.3e} rad");
+    // What f32 cannot resolve is refused, not answered: a span of 1e-6 on a
+    // curve 1e6 long.
+    let pts = [[1.0, 0.0, 0.0], [0.8, 0.6, 0.0], [0.0, 1.0, 0.0]];
+    let mut b = CurveBatch::new();
+    b.push_curve(&pts, 1, Some(vec![0.0, 0.0, 1e-6, 1e6, 1e6]), 10)
+        .unwrap();
+    let e = gpu.evaluate_curves(&b, &GpuParams::default()).unwrap_err();
+    assert!(e.to_string().contains("not resolved in f32"), "{e}");
+}
+
+/// Issue 23 item 2: single sets of 1e3 to 1e6 points, clustered, spread,
+/// sorted in two halves, and with the origin in their hull. Sets of up to
+/// `MAX_GPU_SET_POINTS` are the GPU's own answer within 1e-6 rad of the CPU;
+/// larger ones are averaged on the CPU and counted as such; a hull around
+/// the origin is ill-posed however large the set. On the old code a set of
+/// 1e5 points was 0.06 rad off and the 1e6-point hull got an answer (the
+/// f32 sums, and llvmpipe stopping the kernel's loops after 65,535
+/// iterations).
+#[test]
+fn gpu_large_sets_are_exact_or_decided_on_the_cpu() {
+    let Some(gpu) = engine_for_tests() else {
+        return;
+    };
+    let max = sphspline::gpu::MAX_GPU_SET_POINTS as usize;
+    let mut rng = StdRng::seed_from_u64(23);
+    for n in [1000, max, max + 1, 10_000, 100_000, 1_000_000] {
+        let mut batch = AverageBatch::new();
+        let mut kinds = Vec::new();
+        for radius in [1e-4, 0.1, 1.3] {
+            batch
+                .push(&cap(&mut rng, 3, n, radius), &vec![1.0; n])
+                .unwrap();
+            kinds.push(format!("spread {radius}"));
+        }
+        // Two clusters 0.73 rad apart, one after the other: f32 partial
+        // sums run far from the total.
+        let (a, b) = (
+            cap(&mut rng, 4, 1, 1e-9).remove(0),
+            cap(&mut rng, 4, 1, 1e-9).remove(0),
+        );
+        let mut halves = vec![a.clone(); n / 2];
+        halves.extend(vec![b; n - n / 2]);
+        if angle(&four(&halves[0]), &four(&halves[n - 1])) < 3.0 {
+            batch.push(&halves, &vec![1.0; n]).unwrap();
+            kinds.push("two halves".into());
+        }
+        // The origin in the hull: a cluster and one point opposite it.
+        let mut hull = cap(&mut rng, 3, n - 1, 0.3);
+        hull.push(hull[0].iter().map(|x| -x).collect());
+        batch.push(&hull, &vec![1.0; n]).unwrap();
+        kinds.push("hull".into());
+        let out = gpu
+            .evaluate_averages(&batch, &GpuParams::default())
+            .unwrap();
+        let cpu = cpu::evaluate_averages(&batch, &CpuParams::default());
+        let c = compare(&out, &cpu);
+        let sets = batch.len();
+        assert_eq!(out.status[sets - 1], Status::IllPosed, "{n} points: hull");
+        if n > max {
+            assert_eq!(out.cpu_decided, (0..sets).collect::<Vec<_>>(), "{n} points");
+        } else {
+            // Only the hull (the cheap test fails) goes to the CPU.
+            assert_eq!(out.cpu_decided, vec![sets - 1], "{n} points");
+            assert_eq!(c.compared, sets - 1, "{n} points");
+        }
+        println!(
+            "{n} points: {kinds:?}: {} compared, {} decided on the CPU, max error {:.3e} rad",
+            c.compared, c.cpu_decided, c.max_error
+        );
+        assert!(
+            c.max_error <= 1e-6,
+            "{n} points: {:e} at set {}",
+            c.max_error,
+            c.worst
+        );
+    }
+}
+
+fn four(p: &[f64]) -> [f64; 4] {
+    let mut q = [0.0; 4];
+    q[..p.len()].copy_from_slice(p);
+    q
+}
+
+/// Issue 23 item 2: a loop the driver cuts short is no answer. A1 on sets of
+/// 1000 points 86 degrees either side of their centre needs about a hundred
+/// iterations, each walking the set twice: more loop iterations than llvmpipe runs in
+/// one invocation (65,535). The kernels notice the cut (`loops_cut`) and
+/// leave those sets to the CPU; other drivers run them to the end. Either
+/// way every set agrees with the CPU (on the old code llvmpipe returned the
+/// iterate where its loops stopped).
+#[test]
+fn gpu_cut_loops_go_to_the_cpu() {
+    let Some(mut gpu) = engine_for_tests() else {
+        return;
+    };
+    gpu.set_algorithm(Algorithm::A1);
+    let params = GpuParams {
+        max_iterations: 10_000,
+        ..GpuParams::default()
+    };
+    // Points 86 degrees either side of a centre along one direction, spread
+    // a little across it: across, the Hessian's eigenvalue is about
+    // theta cot theta = 0.1, so A1 gains a factor 0.9 per iteration.
+    let mut rng = StdRng::seed_from_u64(231);
+    let mut batch = AverageBatch::new();
+    for _ in 0..8 {
+        let pts: Vec<[f64; 3]> = (0..1000)
+            .map(|i| {
+                let side = if i % 2 == 0 { 1.55f64 } else { -1.55 };
+                let v = rng.random_range(0.0..0.1);
+                let p = [side.sin(), v, side.cos()];
+                let n = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+                p.map(|x| x / n)
+            })
+            .collect();
+        batch.push(&pts, &vec![1.0; 1000]).unwrap();
+    }
+    let out = gpu.evaluate_averages(&batch, &params).unwrap();
+    let cpu = cpu::evaluate_averages(
+        &batch,
+        &CpuParams {
+            algorithm: Algorithm::A1,
+            max_iterations: 10_000,
+            ..CpuParams::default()
+        },
+    );
+    let c = compare(&out, &cpu);
+    let llvmpipe = gpu.adapter_info().name.contains("llvmpipe");
+    println!(
+        "A1 on 1000-point sets: {} decided on the CPU (llvmpipe: {llvmpipe}), max error {:.3e} \
+         rad, {:.1} iterations",
+        c.cpu_decided, c.max_error, c.mean_iterations
+    );
+    if llvmpipe {
+        assert_eq!(c.cpu_decided, batch.len(), "llvmpipe cuts these loops");
+    }
+    assert!(c.max_error <= 1e-6, "{:e} at set {}", c.max_error, c.worst);
 }

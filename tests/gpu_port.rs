@@ -122,8 +122,9 @@ fn port_params(gpu: &GpuEngine, p: &GpuParams) -> PortParams {
 }
 
 /// Curves of mixed degrees (1..=5: the any-degree pipeline, which the port
-/// follows) with random knots, on S^2 and S^3, evenly spaced samples and
-/// explicit pairs; A1 and A2.
+/// follows) with random knots near 0 and far from it (the parameter
+/// tables), on S^2 and S^3, evenly spaced samples and explicit pairs; A1
+/// and A2.
 #[test]
 fn gpu_port_and_oracle_agree_on_curves() {
     let Some(mut gpu) = engine_for_tests() else {
@@ -137,26 +138,35 @@ fn gpu_port_and_oracle_agree_on_curves() {
         let k = rng.random_range(1..=5.min(n - 1));
         let radius = [1.2, 0.3, 1e-3][rng.random_range(0..3)];
         let pts = cluster(&mut rng, dim, n, radius);
-        let mut u: Vec<f64> = (0..n + k + 1).map(|_| rng.random_range(0.0..4.0)).collect();
+        // Far from 0 (keyframe times in Unix milliseconds, say), the
+        // evenly spaced parameters go up as a table (issue 23).
+        let offset = [0.0, 0.0, 1e9, 1.7e12][rng.random_range(0..4)];
+        let mut u: Vec<f64> = (0..n + k + 1)
+            .map(|_| offset + rng.random_range(0.0..4.0))
+            .collect();
         u.sort_by(f64::total_cmp);
         let _ = b.push_curve(&pts, k, Some(u), rng.random_range(0..40));
     }
     for _ in 0..2000 {
         let c = rng.random_range(0..b.curves.len() as u32);
         let (lo, hi) = b.domain(&b.curves[c as usize]);
-        let t = rng.random_range(lo..=hi) as f32 as f64;
+        let t = rng.random_range(lo..=hi);
         if t >= lo && t <= hi {
             b.push_sample(c, t).unwrap();
         }
     }
-    let (curves, knots) = prepare_curves(&b).unwrap();
-    let blocks = even_blocks(&curves, &knots, b.even_len());
+    let prepared = prepare_curves(&b).unwrap();
+    assert!(
+        prepared.curves.iter().filter(|c| c.even_table != 0).count() > 50,
+        "test construction: too few curves with a parameter table"
+    );
+    let blocks = even_blocks(&prepared.curves, &prepared.knots, b.even_len());
     let oracle = cpu::evaluate_curves(&b, &CpuParams::default());
     let params = GpuParams::default();
     for algorithm in [Algorithm::A1, Algorithm::A2] {
         gpu.set_algorithm(algorithm);
         let out = gpu.evaluate_curves(&b, &params).unwrap();
-        let port = port::curve_kernel(&b, &curves, &knots, &blocks, &port_params(&gpu, &params));
+        let port = port::curve_kernel(&b, &prepared, &blocks, &port_params(&gpu, &params));
         three_way(&format!("curves {algorithm:?}"), &out, &port, &oracle);
     }
 }

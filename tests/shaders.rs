@@ -213,6 +213,7 @@ fn shared_constants_match_rust() {
         ("WORKGROUP_SIZE", U32(gpu::WORKGROUP_SIZE)),
         ("EVEN_BLOCK", U32(gpu::EVEN_BLOCK)),
         ("MAX_GPU_DEGREE", U32(gpu::MAX_GPU_DEGREE)),
+        ("MAX_GPU_SET_POINTS", U32(gpu::MAX_GPU_SET_POINTS)),
         ("STATUS_UNDECIDED", U32(gpu::STATUS_UNDECIDED)),
         ("MIN_PIVOT", F32(gpu::MIN_PIVOT_F32)),
         ("HEMISPHERE_MARGIN", F32(gpu::HEMISPHERE_MARGIN)),

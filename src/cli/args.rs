@@ -574,13 +574,15 @@ Output (text), on Mesa lavapipe (sphspline validate):
   adapter             llvmpipe (LLVM 15.0.6, 256 bits) (Vulkan)
   samples             50432
   cpu_decided         88 (left to the CPU by the GPU; not compared)
+  compared            50344 (converged on both engines, computed by the GPU)
   max error           1.232e-7 rad (sample 36307: curve 144, t = 0.8274509803921568)
   mean error          2.296e-8 rad
   status mismatches   0
   time                GPU 43.3 ms, CPU 22.1 ms
   result              PASS: max error 1.232e-7 rad <= 1e-6 rad
 Exit code 1 when the error exceeds --max-error, when a sample's status differs
-between the engines, or when there is no GPU (it says so).
+between the engines, when no sample could be compared, or when there is no
+GPU (it says so).
 
 Examples:
   sphspline validate

@@ -285,7 +285,10 @@ fn validate(a: &ValidateArgs) -> CliResult {
     }
     .expect("the runner has a GPU")
     .map_err(|e| CliError::from_lib("", &e))?;
-    let pass = report.max_error <= a.max_error && report.status_mismatches == 0;
+    // A comparison of no point proves nothing.
+    let pass = report.max_error <= a.max_error
+        && report.status_mismatches == 0
+        && (report.compared > 0 || report.samples == 0);
     let worst = report.worst_sample.map(|i| match &work {
         Work::Curves(b) => {
             let (c, t) = b.sample(i);
@@ -299,6 +302,7 @@ fn validate(a: &ValidateArgs) -> CliResult {
             ("adapter", Out::Str(report.adapter.clone())),
             ("samples", Out::Int(report.samples as u64)),
             ("cpu_decided", Out::Int(report.cpu_decided as u64)),
+            ("compared", Out::Int(report.compared as u64)),
             ("max_error", Out::Num(report.max_error)),
             ("mean_error", Out::Num(report.mean_error)),
             (
@@ -323,8 +327,13 @@ fn validate(a: &ValidateArgs) -> CliResult {
         Ok(())
     } else {
         Err(CliError::runtime(format!(
-            "validation failed: max error {:e} rad (allowed {:e}), {} status mismatches",
-            report.max_error, a.max_error, report.status_mismatches
+            "validation failed: max error {:e} rad (allowed {:e}), {} status mismatches, {} of \
+             {} samples compared",
+            report.max_error,
+            a.max_error,
+            report.status_mismatches,
+            report.compared,
+            report.samples
         )))
     }
 }
@@ -339,6 +348,13 @@ fn report_text(r: &ValidationReport, worst: Option<&str>, allowed: f64, pass: bo
         format!(
             "{} (left to the CPU by the GPU; not compared)",
             r.cpu_decided
+        ),
+    );
+    line(
+        "compared",
+        format!(
+            "{} (converged on both engines, computed by the GPU)",
+            r.compared
         ),
     );
     line(
@@ -365,8 +381,9 @@ fn report_text(r: &ValidationReport, worst: Option<&str>, allowed: f64, pass: bo
             format!("PASS: max error {:.3e} rad <= {allowed:e} rad", r.max_error)
         } else {
             format!(
-                "FAIL: max error {:.3e} rad, allowed {allowed:e} rad, {} status mismatches",
-                r.max_error, r.status_mismatches
+                "FAIL: max error {:.3e} rad, allowed {allowed:e} rad, {} status mismatches, {} \
+                 compared",
+                r.max_error, r.status_mismatches, r.compared
             )
         },
     );

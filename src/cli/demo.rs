@@ -275,13 +275,14 @@ pub fn run(a: &DemoArgs) -> CliResult {
             .validate_curves(&batch)
             .expect("a GPU")
             .map_err(|e| CliError::from_lib("demo", &e))?;
-        let ok = report.max_error <= 1e-6 && report.status_mismatches == 0;
+        let ok = report.max_error <= 1e-6 && report.status_mismatches == 0 && report.compared > 0;
         line(
             "validation",
             format!(
-                "GPU against CPU over {} samples ({} decided on the CPU, not compared): \
+                "GPU against CPU over {} samples ({} compared, {} decided on the CPU): \
                  max angular error {:.2e} rad, mean {:.2e} rad, {} status mismatches: {}",
                 thousands(report.samples),
+                thousands(report.compared),
                 thousands(report.cpu_decided),
                 report.max_error,
                 report.mean_error,

@@ -545,7 +545,11 @@ impl GpuEngine {
     ) -> Result<GpuTimings> {
         params.check()?;
         let mut timings = GpuTimings::default();
-        let (curves, knots) = prepare_curves(batch)?;
+        let PreparedCurves {
+            curves,
+            knots,
+            pairs,
+        } = prepare_curves(batch)?;
         let f64 = params.precision == Precision::F64;
         if f64 {
             self.polish_kernel()?;
@@ -563,18 +567,6 @@ impl GpuEngine {
         let max_count = chunks.iter().map(|c| c.count).max().unwrap_or(0);
         let ((io, bind_group, polish), upload) = self.upload("uploading a curve batch", || {
             let points: Vec<[f32; 4]> = batch.points.iter().map(|p| p.map(|x| x as f32)).collect();
-            let pairs: Vec<GpuSamplePair> = batch
-                .pairs
-                .iter()
-                .map(|p| {
-                    let (t_hi, t_lo) = prepare::split(p.t);
-                    GpuSamplePair {
-                        curve: p.curve,
-                        t_hi,
-                        t_lo,
-                    }
-                })
-                .collect();
             let blocks = even_blocks(&curves, &knots, batch.even_len());
             let inputs = [
                 self.input("curves", bytemuck::cast_slice(&curves))?,

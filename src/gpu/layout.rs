@@ -60,18 +60,21 @@ pub struct GpuPolishParams {
     pub tolerance: f64,
 }
 
-/// An explicit sample as uploaded: [`crate::batch::SamplePair`] with `t`
-/// as a pair of `f32` like the knots (`t_hi + t_lo` carries about 48 bits),
-/// so that the differences `t - u` of the basis are as accurate as for
-/// evenly spaced samples. WGSL twin: `SamplePair` in `shaders/layout.wgsl`.
+/// An explicit sample as uploaded: [`crate::batch::SamplePair`] with
+/// `t - lo` (`lo` the curve's domain start) as a pair of `f32` like the
+/// knots (`t_hi + t_lo` carries about 48 bits), so that the differences
+/// `t - u` of the basis are as accurate as for evenly spaced samples,
+/// whatever the magnitude of `t`. Also the entries of the parameter tables
+/// ([`PreparedCurves::pairs`](super::PreparedCurves)). WGSL twin:
+/// `SamplePair` in `shaders/layout.wgsl`.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct GpuSamplePair {
     /// Index of the curve.
     pub curve: u32,
-    /// Parameter, rounded to `f32`...
+    /// `t - lo`, rounded to `f32`...
     pub t_hi: f32,
-    /// ...and the rest, `t - t_hi` rounded to `f32`.
+    /// ...and the rest, `t - lo - t_hi` rounded to `f32`.
     pub t_lo: f32,
 }
 
@@ -83,9 +86,10 @@ pub struct GpuSamplePair {
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct GpuKnot {
-    /// The knot `u` rounded to `f32`...
+    /// The knot relative to the curve's domain start, `u - lo`, rounded to
+    /// `f32`...
     pub u_hi: f32,
-    /// ...and the rest, `u - u_hi` rounded to `f32`.
+    /// ...and the rest, `u - lo - u_hi` rounded to `f32`.
     pub u_lo: f32,
     /// The knot in the curve's sample-index units,
     /// `x = (u - lo) / (hi - lo) * (even_count - 1)` (exactly `j` when the

@@ -69,7 +69,13 @@
 //! pairs carry `t` as an `f32` pair too (`t_hi + t_lo`, about 48 bits, see
 //! [`GpuSamplePair`]), so the GPU answers for `t` itself, not for `t`
 //! rounded to `f32` (on a domain near `t = 1000` that rounding alone would
-//! move samples by up to `1.5e-2` rad; tests/gpu.rs).
+//! move samples by up to `1.5e-2` rad; tests/gpu.rs). Knots and parameters
+//! are uploaded relative to their curve's domain start, so the magnitude of
+//! the knots does not matter (keyframes at Unix times in milliseconds are
+//! as accurate as at 0). Evenly spaced samples are computed from their
+//! index, except on curves where the `f64` parameters `t_j` the CPU
+//! evaluates (and the output reports) are not the exact grid points to
+//! `f32` accuracy ([`even_grid_holds`]): their parameters are uploaded.
 //! Measured on lavapipe (tests/gpu.rs): at most `1.9e-7` rad from the CPU
 //! on 10^5 samples of random curves on `S^2` and `S^3` (degrees 1 to 5, 2 to
 //! 16 control points up to 90 degrees apart, random clamped and unclamped
@@ -118,7 +124,8 @@ pub use kernels::{
 pub use layout::*;
 #[allow(unused_imports)]
 pub use prepare::{
-    check_representable, even_blocks, prepare_curves, KNOT_RESOLUTION,
+    check_representable, even_blocks, even_grid_holds, prepare_curves, PreparedCurves,
+    KNOT_RESOLUTION,
 };
 #[allow(unused_imports)]
 use device::*;
@@ -165,6 +172,15 @@ pub const DEFAULT_GPU_TOLERANCE: f32 = 1e-7;
 /// an A1 step (the CPU's `f64` solver uses `1e-12`; see `MIN_PIVOT` in
 /// `shaders/sphere.wgsl` for why they differ). WGSL twin: `MIN_PIVOT`.
 pub const MIN_PIVOT_F32: f32 = 1e-6;
+
+/// Most points of one set that the average kernel averages itself: larger
+/// sets come back undecided and are averaged on the CPU in `f64` (counted
+/// in [`BatchOutput::cpu_decided`]). One invocation walks its set a few
+/// times per iteration, so both the drift of `f32` sums over many terms and
+/// the drivers' bounds on the loop iterations of one invocation (Mesa's
+/// llvmpipe stops every loop after 65,535 iterations in all, silently) grow
+/// with the set. WGSL twin: `MAX_GPU_SET_POINTS` in `shaders/layout.wgsl`.
+pub const MAX_GPU_SET_POINTS: u32 = 1024;
 
 /// Cheap hemisphere test margin of the kernels (`q0 . p > margin` for every
 /// point of non-zero weight decides the sample on the GPU). WGSL twin:
@@ -446,8 +462,9 @@ mod tests {
         ));
     }
 
-    /// Issue 14 item 6: what the f32 kernels cannot represent is refused
-    /// with the curve, the knot (or pair) and the reason.
+    /// Issue 14 item 6, issue 23 item 1: what the f32 kernels cannot
+    /// represent is refused with the curve, the knot (or pair) and the
+    /// reason; the knots' magnitude alone is not a reason.
     #[test]
     fn check_representable_refuses_what_f32_cannot_hold() {
         let pts: Vec<[f64; 3]> = (0..4).map(|i| [1.0, i as f64 * 0.3, 0.1]).collect();
@@ -464,29 +481,41 @@ mod tests {
             let k: Vec<f64> = [0.0, 0.0, 0.0, 0.5, 1.0, 1.0, 1.0].iter().map(|u| u * s).collect();
             assert!(check_representable(&batch(&k, &[0.3 * s])).is_ok(), "scale {s}");
         }
-        // Beyond the f32 range (the issue's 1e39: samples 0.14 rad off).
+        // Beyond the f32 range (the issue's 1e39: samples 0.14 rad off):
+        // knot 3 is 5e38 past the domain start.
         let k = [1e39, 1e39, 1e39, 1.5e39, 2e39, 2e39, 2e39];
         let e = check_representable(&batch(&k, &[])).unwrap_err().to_string();
-        assert!(e.contains("curve 0, knot 0") && e.contains("f32 range"), "{e}");
-        // In range but not resolved: spans of 0.1 at 1e12 (the (hi, lo)
-        // pair carries about 48 bits: 1e12 * 2^-48 = 3.6e-3, a few percent
-        // of a span).
-        let k = [1e12, 1e12, 1e12, 1e12 + 0.1, 1e12 + 0.2, 1e12 + 0.2, 1e12 + 0.2];
+        assert!(e.contains("curve 0, knot 3") && e.contains("f32 range"), "{e}");
+        // A curve 1e17 times longer than its shortest interval: the (hi, lo)
+        // pair carries about 48 bits, not resolved.
+        let k = [0.0, 0.0, 0.0, 1e-9, 1e8 + 0.3, 1e8 + 0.3, 1e8 + 0.3];
         let e = check_representable(&batch(&k, &[])).unwrap_err().to_string();
-        assert!(e.contains("not resolved"), "{e}");
-        // ...while 1e3 + spans of 1 is (2^-48 * 1e3 << 2^-24).
-        let k = [1e3, 1e3, 1e3, 1e3 + 1.0, 1e3 + 2.0, 1e3 + 2.0, 1e3 + 2.0];
-        assert!(check_representable(&batch(&k, &[1e3 + 0.5])).is_ok());
-        // Pairs are (hi, lo) pairs too: 1e6 + 0.005 on spans of 0.01 is
-        // resolved; 1e12 + 0.3 on integer knots (exact as pairs) is not.
-        let k = [1e6, 1e6, 1e6, 1e6 + 0.01, 1e6 + 0.02, 1e6 + 0.02, 1e6 + 0.02];
-        assert!(check_representable(&batch(&k, &[1e6 + 0.005])).is_ok());
-        let k = [1e12, 1e12, 1e12, 1e12 + 1.0, 1e12 + 2.0, 1e12 + 2.0, 1e12 + 2.0];
-        assert!(check_representable(&batch(&k, &[])).is_ok());
-        let e = check_representable(&batch(&k, &[1e12 + 0.3]))
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("sample pair 0") && e.contains("not resolved"), "{e}");
+        assert!(
+            e.contains("curve 0, knot 4") && e.contains("not resolved in f32 against"),
+            "{e}"
+        );
+        // Spans of 0.1 and pairs at 1e12 (issue 23: Unix times in
+        // milliseconds): resolved, since knots and parameters go up relative
+        // to the domain start; the evenly spaced parameters (rounded to
+        // ulp(1e12) = 1.2e-4 in f64) go up as a table.
+        let k = [1e12, 1e12, 1e12, 1e12 + 0.1, 1e12 + 0.2, 1e12 + 0.2, 1e12 + 0.2];
+        let b = batch(&k, &[1e12 + 0.15, 1e12 + 0.05]);
+        assert!(check_representable(&b).is_ok());
+        assert!(!even_grid_holds((1e12, 1e12 + 0.2), 0.1));
+        let p = prepare_curves(&b).unwrap();
+        assert_eq!(p.curves[0].even_table, 3, "after the 2 explicit pairs");
+        assert_eq!(p.pairs.len(), 2 + 9);
+        for (j, q) in p.pairs[2..].iter().enumerate() {
+            let t = even_param((1e12, 1e12 + 0.2), j, 9);
+            assert_eq!(q.t_hi as f64 + q.t_lo as f64, t - 1e12, "sample {j}");
+        }
+        // The pair carries t - lo exactly (t itself is 1e12 + 0.15 rounded).
+        let q = p.pairs[0];
+        assert_eq!(q.t_hi as f64 + q.t_lo as f64, (1e12 + 0.15) - 1e12);
+        // Near 0 the grid holds and nothing is tabled.
+        let k = [0.0, 0.0, 0.0, 0.1, 0.2, 0.2, 0.2];
+        let p = prepare_curves(&batch(&k, &[])).unwrap();
+        assert!(p.curves[0].even_table == 0 && p.pairs.is_empty());
         // prepare_curves, which every GPU evaluation runs, refuses alike.
         let k = [1e39, 1e39, 1e39, 1.5e39, 2e39, 2e39, 2e39];
         assert!(prepare_curves(&batch(&k, &[])).is_err());

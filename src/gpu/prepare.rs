@@ -8,47 +8,115 @@ use super::*;
 /// knot's `(hi, lo)` pair (in parameter and in sample-index units) must
 /// carry it to within `KNOT_RESOLUTION * h`, so that the knot differences
 /// the basis is built from are as accurate as their own `f32` rounding
-/// (`2^-24`). Knot vectors whose magnitude exceeds about `2^24 h` (the pair
-/// carries 48 bits), or that leave the `f32` range, fail.
+/// (`2^-24`). Values are uploaded relative to the curve's domain start
+/// (see [`GpuKnot`]), so the magnitude of the knots does not matter, only
+/// the curve's length against its shortest interval: the pair carries about
+/// 48 bits, so curves longer than about `2^24 h`, or leaving the `f32`
+/// range, fail.
 pub const KNOT_RESOLUTION: f64 = 1.0 / (1u64 << 24) as f64;
 
-/// Whether the `f32` kernels can represent `batch`: knots and explicit
-/// parameters (both uploaded as `(hi, lo)` pairs of `f32`) within the `f32`
-/// range and resolved to [`KNOT_RESOLUTION`] of the curve's shortest knot
-/// interval (parameters: of their own span). Control points are unit
-/// vectors, always representable; weights below the `f32` range round to 0,
-/// which changes the answer by less than the weight itself.
+/// A curve batch as the curve kernel reads it ([`prepare_curves`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PreparedCurves {
+    /// The descriptors, with knot offsets into `knots` and
+    /// [`CurveDesc::even_table`] set for the curves that need a table.
+    pub curves: Vec<CurveDesc>,
+    /// One run of [`GpuKnot`]s per curve.
+    pub knots: Vec<GpuKnot>,
+    /// The batch's explicit pairs in order, then the parameter tables: for
+    /// each curve whose evenly spaced parameters the sample-index grid does
+    /// not reproduce ([`even_grid_holds`]), one pair per evenly spaced
+    /// sample, holding the CPU's own `f64` parameter `t_j`. All parameters
+    /// relative to the curve's domain start.
+    pub pairs: Vec<GpuSamplePair>,
+}
+
+/// Whether the kernel may compute curve `desc`'s evenly spaced samples from
+/// their index: `t_j = lo + (hi - lo) j / (count - 1)` evaluated in `f64`
+/// ([`even_param`], what the CPU evaluates and what the output reports)
+/// differs from the exact grid point by up to about
+/// `2^-53 (max(|lo|, |hi|) + 3 (hi - lo))`, while the kernel, working in
+/// sample-index units, evaluates at the exact grid point. That is invisible
+/// when the rounding is far below `KNOT_RESOLUTION * h` (`h` the shortest
+/// knot interval); on a domain far from 0 compared with its spans (keyframe
+/// times in Unix milliseconds, knots offset by `1e12`) it is not, and those
+/// curves' parameters are uploaded instead (a table in
+/// [`PreparedCurves::pairs`]).
+pub fn even_grid_holds((lo, hi): (f64, f64), h: f64) -> bool {
+    let rounding = f64::EPSILON * (lo.abs().max(hi.abs()) + 2.0 * (hi - lo));
+    rounding <= KNOT_RESOLUTION * h
+}
+
+/// Why the `(hi, lo)` pair of `v` ([`split`]) cannot stand for it against
+/// `scale` (a knot interval), if it cannot.
+fn unrepresentable(v: f64, scale: f64) -> Option<&'static str> {
+    let (hi, lo) = split(v);
+    if !hi.is_finite() {
+        Some("beyond the f32 range")
+    } else if !((v - (hi as f64 + lo as f64)).abs() <= KNOT_RESOLUTION * scale) {
+        Some(RESOLUTION)
+    } else {
+        None
+    }
+}
+
+const RESOLUTION: &str = "not resolved in f32";
+
+/// Whether the `f32` kernels can represent `batch`: knots and parameters
+/// (both uploaded relative to their curve's domain start as `(hi, lo)`
+/// pairs of `f32`) within the `f32` range and resolved to
+/// [`KNOT_RESOLUTION`] of the curve's shortest knot interval (explicit
+/// parameters: of their own span). Control points are unit vectors, always
+/// representable; weights below the `f32` range round to 0, which changes
+/// the answer by less than the weight itself.
 ///
 /// # Errors
-/// [`Error::InvalidParameter`] naming the curve and the knot or the sample
-/// pair, the value, and the reason ("beyond the f32 range" or "not resolved
-/// in f32"), and saying to use the CPU engine.
+/// [`Error::InvalidParameter`] naming the curve and the knot, sample or
+/// sample pair, the value, and the reason ("beyond the f32 range" or "not
+/// resolved in f32"), and saying to use the CPU engine.
 pub fn check_representable(batch: &CurveBatch) -> Result<()> {
+    let refuse = |what: String, v: f64, why: &str, scale: f64, against: &str| {
+        let against = if why == RESOLUTION { format!(" against {against}") } else { String::new() };
+        Error::InvalidParameter(format!(
+            "{what} {v:e} is {why}{against} ({scale:e}); the GPU engine computes in f32: use \
+             the CPU engine"
+        ))
+    };
     for (c, desc) in batch.curves.iter().enumerate() {
         let knots = batch.curve_knots(desc);
         let (lo, hi) = batch.domain(desc);
         let h = shortest_interval(knots);
         let scale = desc.even_count.max(2) as f64 - 1.0;
         let h_x = h / (hi - lo) * scale;
+        let grid = even_grid_holds((lo, hi), h);
+        let shortest = "the curve's shortest knot interval";
         for (i, &u) in knots.iter().enumerate() {
             let k = gpu_knot(u, lo, hi, desc.even_count);
             let x = (u - lo) / (hi - lo) * scale;
-            let why = if !(k.u_hi.is_finite() && k.x_hi.is_finite()) {
-                Some("beyond the f32 range")
-            } else if !((u - (k.u_hi as f64 + k.u_lo as f64)).abs() <= KNOT_RESOLUTION * h)
-                || !(desc.even_count == 0
+            let why = unrepresentable(u - lo, h).or_else(|| {
+                let x_ok = !grid
+                    || desc.even_count == 0
                     || (x - (k.x_hi as f64 + k.x_lo as f64)).abs() <= KNOT_RESOLUTION * h_x
-                    || k.x_lo == 0.0 && k.x_hi as f64 == k.first_even as f64)
-            {
-                Some("not resolved in f32 against the curve's shortest knot interval")
-            } else {
-                None
-            };
+                    || k.x_lo == 0.0 && k.x_hi as f64 == k.first_even as f64;
+                (!x_ok).then_some(if k.x_hi.is_finite() {
+                    RESOLUTION
+                } else {
+                    "beyond the f32 range"
+                })
+            });
             if let Some(why) = why {
-                return Err(Error::InvalidParameter(format!(
-                    "curve {c}, knot {i}: {u:e} is {why} ({h:e}); the GPU engine computes in \
-                     f32: use the CPU engine"
-                )));
+                return Err(refuse(format!("curve {c}, knot {i}:"), u, why, h, shortest));
+            }
+        }
+        if !grid {
+            // The table's parameters, checked as the knots are.
+            let bad = (0..desc.even_count as usize).into_par_iter().find_first(|&j| {
+                unrepresentable(even_param((lo, hi), j, desc.even_count) - lo, h).is_some()
+            });
+            if let Some(j) = bad {
+                let t = even_param((lo, hi), j, desc.even_count);
+                let why = unrepresentable(t - lo, h).unwrap_or_default();
+                return Err(refuse(format!("curve {c}, sample {j}: t ="), t, why, h, shortest));
             }
         }
     }
@@ -60,22 +128,14 @@ pub fn check_representable(batch: &CurveBatch) -> Result<()> {
         let (k, n) = (desc.degree as usize, desc.point_count as usize);
         let s = crate::bspline::find_span(knots, k, n, p.t);
         let span = knots[s + 1] - knots[s];
-        // Uploaded as a (hi, lo) pair like the knots: the same rule,
-        // against the span holding t.
-        let (t_hi, t_lo) = split(p.t);
-        let why = if !t_hi.is_finite() {
-            Some("beyond the f32 range")
-        } else if !((p.t - (t_hi as f64 + t_lo as f64)).abs() <= KNOT_RESOLUTION * span) {
-            Some("not resolved in f32 against its knot span")
-        } else {
-            None
-        };
-        if let Some(why) = why {
-            return Err(Error::InvalidParameter(format!(
-                "sample pair {i} (curve {}): t = {:e} is {why} ({span:e}); the GPU engine \
-                 computes in f32: use the CPU engine",
-                p.curve, p.t
-            )));
+        if let Some(why) = unrepresentable(p.t - batch.domain(desc).0, span) {
+            return Err(refuse(
+                format!("sample pair {i} (curve {}): t =", p.curve),
+                p.t,
+                why,
+                span,
+                "its knot span",
+            ));
         }
     }
     Ok(())
@@ -91,16 +151,15 @@ fn shortest_interval(knots: &[f64]) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
-/// Checks a curve batch for the kernel and prepares what it reads: the curve
-/// descriptors (with knot offsets into the prepared knot table) and the
-/// [`GpuKnot`] table, one run of knots per curve.
+/// Checks a curve batch for the kernel and prepares what it reads
+/// ([`PreparedCurves`]).
 ///
 /// # Errors
 /// [`Error::InvalidParameter`] naming the curve for a degree above
 /// [`MAX_GPU_DEGREE`] or a descriptor inconsistent with the batch arrays,
 /// naming the pair for a pair on a missing curve, and as
 /// [`check_representable`] for what `f32` cannot represent.
-pub fn prepare_curves(batch: &CurveBatch) -> Result<(Vec<CurveDesc>, Vec<GpuKnot>)> {
+pub fn prepare_curves(batch: &CurveBatch) -> Result<PreparedCurves> {
     let mut curves = Vec::with_capacity(batch.curves.len());
     let mut knots = Vec::with_capacity(batch.knots.len());
     let mut even_next = 0u64;
@@ -126,6 +185,7 @@ pub fn prepare_curves(batch: &CurveBatch) -> Result<(Vec<CurveDesc>, Vec<GpuKnot
         even_next += desc.even_count as u64;
         let mut gpu_desc = *desc;
         gpu_desc.knot_offset = knots.len() as u32;
+        gpu_desc.even_table = 0;
         curves.push(gpu_desc);
         let (lo, hi) = batch.domain(desc);
         for &u in batch.curve_knots(desc) {
@@ -148,7 +208,40 @@ pub fn prepare_curves(batch: &CurveBatch) -> Result<(Vec<CurveDesc>, Vec<GpuKnot
         )));
     }
     check_representable(batch)?;
-    Ok((curves, knots))
+    let pair = |curve: u32, t: f64, lo: f64| {
+        let (t_hi, t_lo) = split(t - lo);
+        GpuSamplePair { curve, t_hi, t_lo }
+    };
+    let mut pairs: Vec<GpuSamplePair> = batch
+        .pairs
+        .par_iter()
+        .map(|p| pair(p.curve, p.t, batch.domain(&batch.curves[p.curve as usize]).0))
+        .collect();
+    for (c, desc) in batch.curves.iter().enumerate() {
+        let domain = batch.domain(desc);
+        if desc.even_count == 0 || even_grid_holds(domain, shortest_interval(batch.curve_knots(desc))) {
+            continue;
+        }
+        // 1 + the index of the table's first entry (0: no table); the
+        // batch's sample count fits u32 (checked when the batch was built).
+        curves[c].even_table = u32::try_from(pairs.len() + 1).map_err(|_| {
+            Error::BatchTooLarge(format!(
+                "curve {c}: the parameter tables exceed {} entries",
+                u32::MAX
+            ))
+        })?;
+        let count = desc.even_count;
+        pairs.par_extend(
+            (0..count as usize)
+                .into_par_iter()
+                .map(|j| pair(c as u32, even_param(domain, j, count), domain.0)),
+        );
+    }
+    Ok(PreparedCurves {
+        curves,
+        knots,
+        pairs,
+    })
 }
 
 /// The kernel's knot span for evenly spaced sample `j` of curve `desc` (a
@@ -236,7 +329,7 @@ pub(super) fn gpu_knot(u: f64, lo: f64, hi: f64, count: u32) -> GpuKnot {
     } else {
         (u - lo) / (hi - lo) * scale
     };
-    let (u_hi, u_lo) = split(u);
+    let (u_hi, u_lo) = split(u - lo);
     let (x_hi, x_lo) = split(x);
     GpuKnot {
         u_hi,

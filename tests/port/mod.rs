@@ -16,8 +16,8 @@
 #![allow(clippy::excessive_precision, clippy::approx_constant)]
 
 use sphspline::gpu::{
-    GpuEvenBlock, GpuKnot, EVEN_BLOCK, F32_RESIDUAL_FLOOR, HEMISPHERE_MARGIN, MIN_PIVOT_F32,
-    STATUS_UNDECIDED,
+    GpuEvenBlock, GpuKnot, GpuSamplePair, PreparedCurves, EVEN_BLOCK, F32_RESIDUAL_FLOOR,
+    HEMISPHERE_MARGIN, MAX_GPU_SET_POINTS, MIN_PIVOT_F32, STATUS_UNDECIDED,
 };
 use sphspline::{AverageBatch, CurveBatch, CurveDesc};
 
@@ -481,6 +481,13 @@ pub fn average_kernel(batch: &AverageBatch, p: &PortParams) -> Vec<Solved> {
         .sets
         .iter()
         .map(|d| {
+            if d.point_count > MAX_GPU_SET_POINTS {
+                return Solved {
+                    q: [0.0; 4],
+                    status: STATUS_UNDECIDED,
+                    iterations: 0,
+                };
+            }
             let r = d.point_offset as usize..(d.point_offset + d.point_count) as usize;
             let pts: Vec<V4> = batch.points[r.clone()]
                 .iter()
@@ -602,39 +609,41 @@ fn basis(knots: &[GpuKnot], desc: &CurveDesc, s: u32, w: Where) -> Vec<f32> {
 }
 
 /// `curve_main` for every sample of `batch`, on the prepared descriptors,
-/// knots and blocks (`sphspline::gpu::prepare_curves`, `even_blocks`).
+/// knots, pairs and blocks (`sphspline::gpu::prepare_curves`, `even_blocks`).
 pub fn curve_kernel(
     batch: &CurveBatch,
-    curves: &[CurveDesc],
-    knots: &[GpuKnot],
+    prepared: &PreparedCurves,
     blocks: &[GpuEvenBlock],
     p: &PortParams,
 ) -> Vec<Solved> {
+    let (curves, knots) = (&prepared.curves[..], &prepared.knots[..]);
     let points: Vec<V4> = batch.points.iter().map(|x| x.map(|c| c as f32)).collect();
     let even_total = batch.even_len() as u32;
+    let explicit = |pair: GpuSamplePair| Where {
+        even: false,
+        j: 0,
+        t: pair.t_hi,
+        t_lo: pair.t_lo,
+    };
     (0..batch.len() as u32)
         .map(|i| {
             let (w, c, blk) = if i < even_total {
                 let blk = blocks[(i / EVEN_BLOCK) as usize];
                 let c = find_curve(curves, i, blk.curve_lo, blk.curve_hi);
-                let w = Where {
-                    even: true,
-                    j: i - curves[c as usize].even_offset,
-                    t: 0.0,
-                    t_lo: 0.0,
+                let j = i - curves[c as usize].even_offset;
+                let w = match curves[c as usize].even_table {
+                    0 => Where {
+                        even: true,
+                        j,
+                        t: 0.0,
+                        t_lo: 0.0,
+                    },
+                    table => explicit(prepared.pairs[(table - 1 + j) as usize]),
                 };
                 (w, c, blk)
             } else {
-                let pair = batch.pairs[(i - even_total) as usize];
-                // The host's split of t (`split` in src/gpu/prepare.rs).
-                let t_hi = pair.t as f32;
-                let w = Where {
-                    even: false,
-                    j: 0,
-                    t: t_hi,
-                    t_lo: (pair.t - t_hi as f64) as f32,
-                };
-                (w, pair.curve, bytemuck::Zeroable::zeroed())
+                let pair = prepared.pairs[(i - even_total) as usize];
+                (explicit(pair), pair.curve, bytemuck::Zeroable::zeroed())
             };
             let desc = &curves[c as usize];
             let bounded = w.even && blk.curve_lo == blk.curve_hi;
