@@ -234,6 +234,15 @@ fn interpolate_impl<P: AsRef<[f64]>>(
             params.tolerance
         )));
     }
+    if params.degree == 0 {
+        // The averaged knots of degree 0 divide by the degree (0/0): refused
+        // here with the reason, not as a knot that is not a number.
+        return Err(Error::InvalidParameter(
+            "interpolation needs degree 1 or more (a curve of degree 0 is a step function: it \
+             jumps between its control points and passes through none of the points between)"
+                .into(),
+        ));
+    }
     let (dim, flat) = prepare_points(points)?;
     let count = flat.len() / dim;
     if count < 2 {
@@ -676,6 +685,26 @@ fn infeasible_or(e: Error, ctrl: &[f64], dim: usize, t: &[f64], knots: &KnotVect
     }
 }
 
+/// Why the collocation matrix is singular at row `r`: the parameters are
+/// finite and increasing (checked before), but some neighbours lie closer
+/// than `f64` resolves against the whole span (`[0, 1, 1e300]`: 0 and 1
+/// are one point at that scale), so two rows of the matrix coincide.
+fn singular_collocation(t: &[f64], r: usize) -> Error {
+    let span = t.last().copied().unwrap_or(0.0) - t.first().copied().unwrap_or(0.0);
+    let (gap, i) = t
+        .windows(2)
+        .enumerate()
+        .map(|(i, w)| (w[1] - w[0], i))
+        .fold((f64::INFINITY, r), |a, b| if b.0 < a.0 { b } else { a });
+    Error::InvalidParameter(format!(
+        "the parameters are too unevenly spaced to interpolate (the collocation matrix is \
+         singular at row {r}): they span {span:e}, but parameters {i} and {} are only {gap:e} \
+         apart, a ratio of {:.1e}, below what f64 resolves; rescale or respace the parameters",
+        i + 1,
+        gap / span
+    ))
+}
+
 /// The collocation matrix `A_ij = N_j(t_i)` in band storage, LU-factored
 /// without pivoting (it is totally positive, so elimination without
 /// pivoting is stable: de Boor, *A Practical Guide to Splines*, ch. XIII).
@@ -716,7 +745,7 @@ impl BandedLu {
         for r in 0..n {
             let piv = band[r * w + k];
             if !(piv.abs() > 1e-300) {
-                return Err(Error::InvalidParams { index: r });
+                return Err(singular_collocation(t, r));
             }
             for i in r + 1..n.min(r + k + 1) {
                 let f = band[i * w + (r + k - i)] / piv;

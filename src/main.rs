@@ -2,10 +2,11 @@
 //! sphere from the command line. Run `sphspline --help`, or start with
 //! `sphspline demo`.
 //!
-//! Exit codes: 0 success (also when standard output is closed early);
-//! 1 runtime failure (GPU or I/O error, no convergence, validation above
-//! tolerance, no GPU for `validate`); 2 invalid input or usage (nothing is
-//! written to the output).
+//! Exit codes: 0 success (also when the reader of standard output goes
+//! away early: a broken pipe); 1 runtime failure (GPU or I/O error, a
+//! closed standard output, no convergence, validation above tolerance, no
+//! GPU for `validate`); 2 invalid input or usage (nothing is written to the
+//! output).
 
 use std::process::ExitCode;
 
@@ -16,6 +17,7 @@ mod cli;
 use cli::error::{CliResult, Kind};
 
 fn main() -> ExitCode {
+    cli::output::ignore_file_size_signal();
     match run() {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

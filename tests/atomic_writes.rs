@@ -1,7 +1,8 @@
 //! Atomic writes of the `sphspline` binary, tested by failures that happen
 //! after the temporary file exists: the process runs with a file-size limit
-//! (`ulimit -f`) and `SIGXFSZ` ignored, so a write past the limit fails with
-//! `EFBIG` part-way, as on a full disk. Whatever fails (a streamed NPY file,
+//! (`ulimit -f`) and `SIGXFSZ` at its default action (which ends the
+//! process): the binary ignores it itself (issue 24), so a write past the
+//! limit fails with `EFBIG` part-way, as on a full disk, and is reported. Whatever fails (a streamed NPY file,
 //! its companion, a JSON result, the picture), the old files stay as they
 //! were, no new file appears, and no temporary file is left behind; with
 //! room enough the same runs succeed (so the limit is what broke them).
@@ -20,7 +21,7 @@ fn run(dir: &Path, args: &[&str], input: &str, limit_kib: Option<u64>) -> (i32, 
     let limit = limit_kib.map_or("unlimited".to_string(), |k| k.to_string());
     let mut child = Command::new("bash")
         .arg("-c")
-        .arg(r#"trap '' XFSZ; ulimit -f "$1" || exit 99; shift; exec "$@""#)
+        .arg(r#"trap - XFSZ; ulimit -f "$1" || exit 99; shift; exec "$@""#)
         .arg("bash")
         .arg(limit)
         .arg(BIN)
@@ -38,7 +39,13 @@ fn run(dir: &Path, args: &[&str], input: &str, limit_kib: Option<u64>) -> (i32, 
         stdin.write_all(input.as_bytes()).unwrap();
     }
     let out = child.wait_with_output().unwrap();
-    let code = out.status.code().expect("exited normally, not by a signal");
+    let code = out.status.code().unwrap_or_else(|| {
+        panic!(
+            "{args:?}: killed by a signal ({:?}), SIGXFSZ not ignored?\n{}",
+            out.status,
+            String::from_utf8_lossy(&out.stderr)
+        )
+    });
     assert_ne!(code, 99, "ulimit -f failed");
     (code, String::from_utf8_lossy(&out.stderr).into_owned())
 }
@@ -180,4 +187,26 @@ fn a_picture_that_cannot_be_written_keeps_the_old_result_and_picture() {
             limit,
         );
     }
+}
+
+#[test]
+fn standard_output_past_the_file_size_limit_is_a_reported_write_error() {
+    // Standard output redirected to a file by the shell, under the limit:
+    // was killed by SIGXFSZ (exit 153, nothing said).
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("in.json"), curves_input(20, 4000)).unwrap();
+    let out = Command::new("bash")
+        .arg("-c")
+        .arg(r#"trap - XFSZ; ulimit -f 64 || exit 99; exec "$0" eval in.json > out.json"#)
+        .arg(BIN)
+        .current_dir(dir.path())
+        .env("SPHSPLINE_BACKEND", "cpu")
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{:?}: {stderr}", out.status);
+    assert!(
+        stderr.contains("standard output") && stderr.contains("File too large"),
+        "{stderr}"
+    );
 }

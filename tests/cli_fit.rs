@@ -340,3 +340,76 @@ fn fit_bad_input_exits_2_naming_the_place() {
         r.stderr
     );
 }
+
+/// `fit --keep-going` (issue 24): a curve whose fit fails (its times
+/// decrease) among good ones. Every good curve
+/// is exactly what a run on the good curves alone gives, the failed one is
+/// marked (JSON `"error"`; NPY zero rows and a status file), its failure has
+/// its own line on standard error and the exit status is 1.
+#[test]
+fn fit_keep_going_marks_the_failed_curve_and_writes_the_others() {
+    let (t, y) = wiggly(20);
+    let good = json!({"points": y, "times": t, "control_points": 6, "smoothing": 1e-4});
+    let mut back = t.clone();
+    back.swap(3, 4);
+    let bad = json!({"points": y, "times": back, "control_points": 6, "smoothing": 1e-4});
+    let doc = |curves: Vec<&Value>| json!({"curves": curves, "samples": 5}).to_string();
+    let all = doc(vec![&good, &bad, &good]);
+    let alone = run(&["fit", "-"], &doc(vec![&good, &good])).ok().json();
+    // Was: "unexpected argument '--keep-going'".
+    let r = run(&["fit", "-", "--keep-going"], &all);
+    assert_eq!(r.code, 1, "{}", r.stderr);
+    let v = r.json();
+    let curves = v["curves"].as_array().unwrap();
+    assert_eq!(curves.len(), 3);
+    assert_eq!(curves[0], alone["curves"][0]);
+    assert_eq!(curves[2], alone["curves"][1]);
+    let e = &curves[1]["error"];
+    assert_eq!(e["kind"], "input", "{e}");
+    let message = e["message"].as_str().unwrap();
+    assert!(
+        message.starts_with("<stdin>: curve 1: time 4 ") && message.contains("non-decreasing"),
+        "{message}"
+    );
+    assert!(curves[1].get("samples").is_none());
+    // One line for the failure, the summaries of the others, the count.
+    assert!(
+        r.stderr.contains(&format!("error: {message}\n")),
+        "{}",
+        r.stderr
+    );
+    assert!(r.stderr.contains("curve 0: lambda") && r.stderr.contains("curve 2: lambda"));
+    assert!(!r.stderr.contains("curve 1: lambda"), "{}", r.stderr);
+    assert!(r.stderr.contains("1 of 3 curves failed"), "{}", r.stderr);
+    // Without the flag: the failure, nothing written.
+    let r = run(&["fit", "-"], &all);
+    assert_eq!(r.code, 2, "{}", r.stderr);
+    assert!(r.stdout.is_empty());
+    assert!(r.stderr.contains(message), "{}", r.stderr);
+    // NPY: zero rows for the failed curve, a status file beside.
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    let r = Cli::cpu()
+        .dir(dir)
+        .run(&["fit", "-", "--keep-going", "-o", "S.npy"], &all);
+    assert_eq!(r.code, 1, "{}", r.stderr);
+    assert_eq!(
+        cli_support::status_codes(&dir.join("S.status.npy")),
+        [0, 2, 0]
+    );
+    let (shape, rows) = cli_support::npy_read(&dir.join("S.npy"));
+    assert_eq!(shape, [15, 3]);
+    let (_, params) = cli_support::npy_read(&dir.join("S.params.npy"));
+    for k in 0..15 {
+        let row = &rows[3 * k..3 * k + 3];
+        let curve = k / 5;
+        if curve == 1 {
+            assert_eq!(row, [0.0; 3], "row {k}");
+            assert_eq!(params[2 * k..2 * k + 2], [0.0; 2], "row {k}");
+        } else {
+            assert_eq!(params[2 * k + 1], curve as f64, "row {k}");
+            let want = vecf(&alone["curves"][curve / 2]["samples"][k % 5]["point"]);
+            assert_eq!(row, &want[..], "row {k}");
+        }
+    }
+}

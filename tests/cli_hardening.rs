@@ -386,19 +386,43 @@ fn inputs_that_would_be_mishandled_are_exit_2_with_the_reason() {
 }
 
 /// Peak memory of a long JSON run written to a file (issue 14: 5 million
-/// samples took 2.2 GB). A measurement, not a timed test: run with
-/// `cargo test --release --test cli_hardening -- --ignored --nocapture`.
+/// samples took 2.2 GB, 440 bytes a sample; the README: 8 MiB peak). The
+/// output is streamed, so the peak must not grow with the samples: ten
+/// times the samples may cost at most 32 MiB more. `SPHSPLINE_JSON_SAMPLES`
+/// sets the larger run's samples (default 500,000, a second; the README's
+/// figure: 5,000,000), with
+/// `cargo test --release --test cli_hardening streamed -- --nocapture`.
 #[test]
-#[ignore]
 fn streamed_json_memory_is_bounded() {
     let d = tempfile::tempdir().unwrap();
     let input = d.path().join("curve.json");
     std::fs::write(&input, CURVE).unwrap();
-    let kb = Cli::cpu().dir(d.path()).peak_rss_kb(
-        &["eval", "-", "-o", "s.json", "--samples", "5000000"],
-        Some(&input),
+    let n = cli_support::knob("SPHSPLINE_JSON_SAMPLES", 500_000);
+    let peak = |samples: u64| {
+        Cli::cpu().dir(d.path()).peak_rss_kb(
+            &[
+                "eval",
+                "-",
+                "-o",
+                "s.json",
+                "--samples",
+                &samples.to_string(),
+            ],
+            Some(&input),
+        )
+    };
+    let (small, large) = (peak(n / 10), peak(n));
+    cli_support::check_peak_rss(
+        &format!("eval ({n} samples as JSON)"),
+        CURVE.len() as u64,
+        large,
     );
-    cli_support::check_peak_rss("eval (5,000,000 samples as JSON)", CURVE.len() as u64, kb);
+    assert!(
+        large.saturating_sub(small) < 32 * 1024,
+        "{} samples more cost {} kB more",
+        n - n / 10,
+        large.saturating_sub(small)
+    );
 }
 
 #[test]
@@ -491,4 +515,564 @@ fn fuzz_regression_npy_header_nesting_is_refused_at_once() {
         "h.npy: the NPY header nests brackets more than 4 deep",
     );
     assert!(start.elapsed().as_secs() < 5, "{:?}", start.elapsed());
+}
+
+// ---- Issue 24: the command-line items. ----
+
+#[test]
+fn demo_sizes_beyond_the_limit_are_exit_2_before_anything_is_built() {
+    let d = tempfile::tempdir().unwrap();
+    // Was: 2.8 GB after 20 s, then an abort.
+    let start = std::time::Instant::now();
+    fails_in(
+        &["demo", "--no-plot", "--size", "100000000000"],
+        "",
+        d.path(),
+        2,
+        "--size: 100000000000 samples is more than the demo's limit of 100000000 samples",
+    );
+    fails_in(
+        &["demo", "--no-plot", "--size", "18446744073709551615"],
+        "",
+        d.path(),
+        2,
+        "more than the demo's limit",
+    );
+    // fit's count of control points: was an abort allocating 8 TB of knots.
+    let five = "[[1, 0, 0], [0.9, 0.4, 0], [0.6, 0.8, 0.1], [0.2, 0.9, 0.3], [0, 0.8, 0.6]]";
+    let data = format!(r#"{{"curves": [{{"points": {five}}}]}}"#);
+    fails_in(
+        &["fit", "-", "--control-points", "1000000000000"],
+        &data,
+        d.path(),
+        2,
+        "--control-points: 1000000000000 control points is more than the limit of 1048576",
+    );
+    fails_in(
+        &["fit", "-"],
+        &format!(r#"{{"curves": [{{"points": {five}, "control_points": 1e12}}]}}"#),
+        d.path(),
+        2,
+        "curve 0, \"control_points\": 1000000000000 control points is more than the limit",
+    );
+    assert!(start.elapsed().as_secs() < 10, "{:?}", start.elapsed());
+}
+
+/// Writes `data` as an `f8` NPY file of `shape` in `dir`.
+fn f8(dir: &Path, name: &str, shape: &[usize], data: &[f64]) {
+    cli_support::npy_write(&dir.join(name), shape, data);
+}
+
+#[test]
+fn an_output_that_is_an_input_is_refused_before_anything_is_written() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    let cps = [1., 0., 0., 0., 1., 0., 0., 0., 1.];
+    // Was: the companion x.params.npy written over the input.
+    f8(dir, "x.params.npy", &[1, 3, 3], &cps);
+    let before = std::fs::read(dir.join("x.params.npy")).unwrap();
+    let clash = "(an output) and x.params.npy (an input) are the same file";
+    fails_in(
+        &["eval", "--control-points", "x.params.npy", "-o", "x.npy"],
+        "",
+        dir,
+        2,
+        clash,
+    );
+    // Likewise the status file of --keep-going, for every command.
+    f8(dir, "S.status.npy", &[1, 3, 3], &cps);
+    for (cmd, flag) in [
+        ("eval", "--control-points"),
+        ("average", "--points"),
+        ("interpolate", "--points"),
+        ("fit", "--points"),
+    ] {
+        let args = [cmd, flag, "S.status.npy", "-o", "S.csv", "--keep-going"];
+        fails_in(
+            &args,
+            "",
+            dir,
+            2,
+            "S.status.npy (an output) and S.status.npy (an input) are the same file",
+        );
+        // And the companion of fit's NPY output.
+        if cmd == "fit" {
+            let args = [cmd, flag, "x.params.npy", "-o", "x.npy"];
+            fails_in(&args, "", dir, 2, clash);
+        }
+    }
+    // The knots, parameters, weights and times files are inputs too.
+    f8(dir, "C.npy", &[1, 3, 3], &cps);
+    fails_in(
+        &[
+            "average",
+            "--points",
+            "C.npy",
+            "--weights",
+            "A.npy",
+            "-o",
+            "A.npy",
+        ],
+        "",
+        dir,
+        2,
+        "A.npy (an output) and A.npy (an input)",
+    );
+    // Any spelling, a symlink, a hard link.
+    std::os::unix::fs::symlink("C.npy", dir.join("link.npy")).unwrap();
+    std::fs::hard_link(dir.join("C.npy"), dir.join("hard.npy")).unwrap();
+    for out in ["./C.npy", "link.npy", "hard.npy"] {
+        fails_in(
+            &["eval", "--control-points", "C.npy", "-o", out],
+            "",
+            dir,
+            2,
+            "(an input) are the same file",
+        );
+        fails_in(
+            &[
+                "average", "--points", "C.npy", "--format", "json", "-o", out,
+            ],
+            "",
+            dir,
+            2,
+            "(an input) are the same file",
+        );
+    }
+    // A JSON input, by name or on standard input from the file.
+    std::fs::write(dir.join("in.json"), CURVE).unwrap();
+    std::fs::create_dir(dir.join("sub")).unwrap();
+    for flag in ["-o", "--plot"] {
+        fails_in(
+            &[
+                "eval",
+                "in.json",
+                flag,
+                "sub/../in.json",
+                "--format",
+                "json",
+            ],
+            "",
+            dir,
+            2,
+            "sub/../in.json (an output) and in.json (an input) are the same file",
+        );
+    }
+    let out = Command::new("bash")
+        .arg("-c")
+        .arg(r#"exec "$0" eval - -o in.json < in.json"#)
+        .arg(BIN)
+        .current_dir(dir)
+        .env("SPHSPLINE_BACKEND", "cpu")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("in.json (an output) and standard input"),
+        "{err}"
+    );
+    // Nothing was changed, no temporary file left; distinct files still run.
+    assert_eq!(std::fs::read(dir.join("x.params.npy")).unwrap(), before);
+    assert_eq!(std::fs::read_to_string(dir.join("in.json")).unwrap(), CURVE);
+    assert!(!dir.join("A.npy").exists() && !dir.join("x.npy").exists());
+    assert!(tmp_files(dir).is_empty(), "{:?}", tmp_files(dir));
+    let r = run_in(
+        &["eval", "--control-points", "C.npy", "-o", "y.npy"],
+        "",
+        dir,
+    );
+    assert_eq!(r.code, 0, "{}", r.stderr);
+}
+
+/// Starts `eval` of one curve with `samples` samples to `out` (an NPY
+/// output with its companion) in `dir`, waits until its temporary files
+/// exist, sends `sig`, and returns the exit status.
+fn interrupt(dir: &Path, out: &str, sig: &str) -> std::process::ExitStatus {
+    let mut child = Command::new(BIN)
+        .env("SPHSPLINE_BACKEND", "cpu")
+        .args(["eval", "-", "-o", out, "--samples", "400000000"])
+        .current_dir(dir)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(CURVE.as_bytes())
+        .unwrap();
+    let start = std::time::Instant::now();
+    while tmp_files(dir).len() < 2 {
+        assert!(
+            start.elapsed().as_secs() < 60,
+            "no temporary files appeared"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(200));
+    let killed = Command::new("kill")
+        .args([&format!("-{sig}"), &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    child.wait().unwrap()
+}
+
+#[test]
+fn every_signal_that_ends_the_run_removes_its_temporary_files() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    // Was: .big.npy.XXXX.tmp files left on HUP, QUIT, USR1, ALRM.
+    std::fs::write(dir.join("big.npy"), "old samples").unwrap();
+    std::fs::write(dir.join("big.params.npy"), "old params").unwrap();
+    for (sig, number) in [
+        ("HUP", 1),
+        ("INT", 2),
+        ("QUIT", 3),
+        ("USR1", 10),
+        ("USR2", 12),
+        ("ALRM", 14),
+        ("TERM", 15),
+    ] {
+        let status = interrupt(dir, "big.npy", sig);
+        assert_eq!(status.code(), Some(128 + number), "SIG{sig}: {status:?}");
+        assert!(tmp_files(dir).is_empty(), "SIG{sig}: {:?}", tmp_files(dir));
+        assert_eq!(
+            std::fs::read_to_string(dir.join("big.npy")).unwrap(),
+            "old samples"
+        );
+        assert_eq!(
+            std::fs::read_to_string(dir.join("big.params.npy")).unwrap(),
+            "old params"
+        );
+    }
+    // With no old files, none appear.
+    let status = interrupt(dir, "new.npy", "HUP");
+    assert_eq!(status.code(), Some(129));
+    assert!(!dir.join("new.npy").exists() && !dir.join("new.params.npy").exists());
+    assert!(tmp_files(dir).is_empty(), "{:?}", tmp_files(dir));
+}
+
+#[test]
+fn a_replaced_output_keeps_its_mode_and_a_new_one_gets_the_umask() {
+    use std::os::unix::fs::PermissionsExt;
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    let mode = |name: &str| {
+        std::fs::metadata(dir.join(name))
+            .unwrap()
+            .permissions()
+            .mode()
+            & 0o777
+    };
+    let umask_run = |umask: &str, args: &str| {
+        let out = Command::new("bash")
+            .arg("-c")
+            .arg(format!(r#"umask {umask}; exec "$0" {args}"#))
+            .arg(BIN)
+            .current_dir(dir)
+            .env("SPHSPLINE_BACKEND", "cpu")
+            .stdin(Stdio::null())
+            .output()
+            .unwrap();
+        assert_eq!(
+            out.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    std::fs::write(dir.join("in.json"), CURVE).unwrap();
+    // Was: m.json of mode 600 left 644, readable by everyone.
+    for (m, out) in [(0o600, "m.json"), (0o640, "m.npy"), (0o755, "m.csv")] {
+        std::fs::write(dir.join(out), "old").unwrap();
+        std::fs::set_permissions(dir.join(out), std::fs::Permissions::from_mode(m)).unwrap();
+        umask_run("022", &format!("eval in.json -o {out}"));
+        assert_eq!(mode(out), m, "{out}");
+        assert_ne!(std::fs::read(dir.join(out)).unwrap(), b"old");
+    }
+    // A new file (and the new companion beside the kept m.npy) gets the umask's.
+    assert_eq!(mode("m.params.npy"), 0o644);
+    umask_run("077", "eval in.json -o n.json");
+    assert_eq!(mode("n.json"), 0o600);
+    umask_run("002", "eval in.json -o o.json");
+    assert_eq!(mode("o.json"), 0o664);
+}
+
+#[test]
+fn an_output_its_user_may_not_write_is_not_replaced() {
+    // As root every file is writable: the run is made as nobody, in a
+    // folder nobody may write, replacing a file nobody may not.
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o777)).unwrap();
+    std::fs::write(dir.join("in.json"), CURVE).unwrap();
+    std::fs::write(dir.join("ro.json"), "old").unwrap();
+    std::fs::set_permissions(dir.join("ro.json"), std::fs::Permissions::from_mode(0o444)).unwrap();
+    let as_root = Command::new("id").arg("-u").output().unwrap();
+    let root = String::from_utf8_lossy(&as_root.stdout).trim() == "0";
+    let mut c = if root {
+        let mut c = Command::new("setpriv");
+        c.args(["--reuid=65534", "--regid=65534", "--clear-groups", BIN]);
+        c
+    } else {
+        Command::new(BIN)
+    };
+    let out = c
+        .args(["eval", "in.json", "-o", "ro.json"])
+        .current_dir(dir)
+        .env("SPHSPLINE_BACKEND", "cpu")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    if root && err.contains("Permission denied") && err.contains(BIN) {
+        eprintln!("skipped: nobody cannot run the binary here ({err})");
+        return;
+    }
+    // Was: replaced (renaming needs only the folder's permission).
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("ro.json: cannot replace the output file: it is not writable"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read_to_string(dir.join("ro.json")).unwrap(), "old");
+    assert!(tmp_files(dir).is_empty(), "{:?}", tmp_files(dir));
+}
+
+#[test]
+fn a_closed_standard_output_or_a_failed_write_is_exit_1_with_a_message() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    std::fs::write(dir.join("in.json"), CURVE).unwrap();
+    let shell = |redirect: &str, args: &str| {
+        let out = Command::new("bash")
+            .arg("-c")
+            .arg(format!(r#"exec "$0" {args} {redirect}"#))
+            .arg(BIN)
+            .current_dir(dir)
+            .env("SPHSPLINE_BACKEND", "cpu")
+            .stdin(Stdio::null())
+            .output()
+            .unwrap();
+        (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    };
+    // Was: exit 0 with nothing written.
+    for args in [
+        "eval in.json",
+        "eval in.json --format csv",
+        "info",
+        "demo --quick --no-plot",
+    ] {
+        let (code, err) = shell(">&-", args);
+        assert_eq!(code, Some(1), "{args}: {err}");
+        assert!(err.contains("standard output is closed"), "{args}: {err}");
+    }
+    // Discarding the output on purpose is fine.
+    let (code, err) = shell(">/dev/null", "eval in.json");
+    assert_eq!(code, Some(0), "{err}");
+    // A full device.
+    let (code, err) = shell(">/dev/full", "eval in.json");
+    assert_eq!(code, Some(1), "{err}");
+    assert!(
+        err.contains("standard output: No space left on device"),
+        "{err}"
+    );
+}
+
+#[test]
+fn messages_say_what_is_wrong_at_the_right_item() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    let five = "[[1, 0, 0], [0.9, 0.4, 0], [0.6, 0.8, 0.1], [0.2, 0.9, 0.3], [0, 0.8, 0.6]]";
+    // Was: "parameters must be finite and strictly increasing" (they are).
+    let r = fails_in(
+        &["interpolate", "-"],
+        r#"{"curves": [{"points": [[1, 0, 0], [0, 1, 0], [0, 0.6, 0.8]], "params": [0, 1, 1e300]}]}"#,
+        dir,
+        2,
+        "curve 0: invalid parameter: the parameters are too unevenly spaced to interpolate",
+    );
+    assert!(r.stderr.contains("they span 1e300"), "{}", r.stderr);
+    assert!(!r.stderr.contains("strictly increasing"), "{}", r.stderr);
+    // Was: "invalid knot vector: knot 1: not a finite number".
+    fails_in(
+        &["interpolate", "-"],
+        r#"{"curves": [{"points": [[1, 0, 0], [0, 1, 0], [0, 0.6, 0.8]], "degree": 0}]}"#,
+        dir,
+        2,
+        "curve 0: invalid parameter: interpolation needs degree 1 or more",
+    );
+    // Was: got "N".
+    fails_in(
+        &["fit", "-"],
+        &format!(r#"{{"curves": [{{"points": {five}, "smoothing": NaN}}]}}"#),
+        dir,
+        2,
+        "curve 0, \"smoothing\": expected \"auto\" or a finite number >= 0, got NaN",
+    );
+    // A string is still quoted as given.
+    fails_in(
+        &["fit", "-"],
+        &format!(r#"{{"curves": [{{"points": {five}, "smoothing": "lots"}}]}}"#),
+        dir,
+        2,
+        "got \"lots\"",
+    );
+    // Was: "no points were given".
+    let r = fails_in(
+        &["fit", "-"],
+        &format!(r#"{{"curves": [{{"points": {five}, "control_points": 0}}]}}"#),
+        dir,
+        2,
+        "curve 0, \"control_points\": 0 control points: a curve needs at least one",
+    );
+    assert!(!r.stderr.contains("no points"), "{}", r.stderr);
+    // Was: "expected a non-negative integer, found 1000000000000.0".
+    fails_in(
+        &["eval", "-"],
+        r#"{"curves": [{"control_points": [[1, 0, 0], [0, 1, 0]]}], "samples": 1e12}"#,
+        dir,
+        2,
+        "\"samples\": 1000000000000 samples is more than the limit of 4294967294 samples",
+    );
+    fails_in(
+        &["eval", "-"],
+        r#"{"curves": [{"control_points": [[1, 0, 0], [0, 1, 0]]}], "samples": 1e30}"#,
+        dir,
+        2,
+        "\"samples\": 1e+30 is more than any limit of the command",
+    );
+    fails_in(
+        &["eval", "-"],
+        r#"{"curves": [{"control_points": [[1, 0, 0], [0, 1, 0]]}], "samples": 2.5}"#,
+        dir,
+        2,
+        "\"samples\": expected a non-negative integer, found 2.5",
+    );
+    // A whole number written as a float is that number.
+    let r = run_in(
+        &["eval", "-"],
+        r#"{"curves": [{"control_points": [[1, 0, 0], [0, 1, 0]]}], "samples": 3e0}"#,
+        dir,
+    );
+    assert_eq!(r.code, 0, "{}", r.stderr);
+    assert_eq!(
+        r.json()["curves"][0]["samples"].as_array().unwrap().len(),
+        3
+    );
+    // Was: "expected value" at line 1 column 1.
+    let r = run_in(
+        &["average", "-"],
+        "\u{feff}{\"points\": [[1, 0, 0], [0, 1, 0]]}",
+        dir,
+    );
+    assert_eq!(r.code, 0, "{}", r.stderr);
+    let want = std::f64::consts::FRAC_1_SQRT_2;
+    let avg = &r.json()["average"];
+    assert!((avg[0].as_f64().unwrap() - want).abs() < 1e-15, "{avg}");
+    assert!((avg[1].as_f64().unwrap() - want).abs() < 1e-15, "{avg}");
+    // Was: errors in W.npy and T.npy named P.npy and Y.npy.
+    f8(
+        dir,
+        "P.npy",
+        &[1, 3, 3],
+        &[1., 0., 0., 0., 1., 0., 0., 0., 1.],
+    );
+    f8(dir, "W.npy", &[1, 3], &[1., -1., 1.]);
+    for extra in [&[][..], &["--keep-going"][..]] {
+        let mut args = vec!["average", "--points", "P.npy", "--weights", "W.npy"];
+        args.extend(extra);
+        let code = if extra.is_empty() { 2 } else { 1 };
+        fails_in(
+            &args,
+            "",
+            dir,
+            code,
+            "W.npy: average 0, weight 1: negative (-1); weights must be >= 0",
+        );
+    }
+    let ys: Vec<f64> = (0..8)
+        .flat_map(|i| {
+            let a = f64::from(i) * 0.2;
+            [a.cos(), a.sin(), 0.1 * (3.0 * a).sin()]
+        })
+        .collect();
+    f8(dir, "Y.npy", &[8, 3], &ys);
+    f8(dir, "T.npy", &[8], &[0., 1., 2., 3., 2., 5., 6., 7.]);
+    f8(dir, "FW.npy", &[8], &[1., 1., 1., -1., 1., 1., 1., 1.]);
+    fails_in(
+        &[
+            "fit",
+            "--points",
+            "Y.npy",
+            "--times",
+            "T.npy",
+            "--control-points",
+            "4",
+        ],
+        "",
+        dir,
+        2,
+        "T.npy: curve 0: time 4 (2) is less than time 3 (3)",
+    );
+    fails_in(
+        &[
+            "fit",
+            "--points",
+            "Y.npy",
+            "--weights",
+            "FW.npy",
+            "--control-points",
+            "4",
+        ],
+        "",
+        dir,
+        2,
+        "FW.npy: curve 0, weight 3: negative (-1)",
+    );
+}
+
+#[test]
+fn average_without_keep_going_reports_the_first_failure_in_input_order() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    // Set 2 has no average (antipodal points); set 4, which the batch
+    // refuses before evaluating anything, has a zero point.
+    let ok = [1., 0., 0., 0., 1., 0.];
+    let mut data = Vec::new();
+    for set in [
+        &ok[..],
+        &ok,
+        &[1., 0., 0., -1., 0., 0.],
+        &ok,
+        &[0., 0., 0., 0., 1., 0.],
+    ] {
+        data.extend_from_slice(set);
+    }
+    f8(dir, "P.npy", &[5, 2, 3], &data);
+    // Was: "P.npy: average 4, point 0: zero-length vector".
+    for out in [&[][..], &["-o", "A.npy"][..]] {
+        let mut args = vec!["average", "--points", "P.npy"];
+        args.extend(out);
+        let r = fails_in(&args, "", dir, 2, "P.npy: average 2: points do not lie");
+        assert!(!r.stderr.contains("average 4"), "{}", r.stderr);
+    }
+    let json = r#"{"batch": [{"points": [[1, 0, 0], [0, 1, 0]]}, {"points": [[1, 0, 0], [0, 1, 0]]},
+        {"points": [[1, 0, 0], [-1, 0, 0]]}, {"points": [[1, 0, 0], [0, 1, 0]]},
+        {"points": [[0, 0, 0], [0, 1, 0]]}]}"#;
+    let r = fails_in(
+        &["average", "-"],
+        json,
+        dir,
+        2,
+        "<stdin>: average 2: points do not lie",
+    );
+    assert!(!r.stderr.contains("average 4"), "{}", r.stderr);
 }

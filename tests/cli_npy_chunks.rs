@@ -3,7 +3,8 @@
 //! bytes as the same curves given as JSON (one chunk, the per-curve path),
 //! whatever the chunk size (`SPHSPLINE_CHUNK_CURVES`, a test knob), in every
 //! output format; errors in a later chunk are the ones the whole run
-//! reports; and memory stays bounded (an ignored measurement).
+//! reports; and memory stays bounded (a measurement at CI's size, a knob
+//! for the full one).
 //!
 //! Byte equality is the right test here: both paths build every curve with
 //! the same library calls on the same `f64` values (JSON numbers written with
@@ -16,7 +17,7 @@ use rand::Rng;
 use sphspline::random::{path_around, rng};
 
 mod cli_support;
-use cli_support::{check_peak_rss, npy_write as write_npy, Cli, Run};
+use cli_support::{npy_write as write_npy, Cli, Run};
 
 /// Runs the command in `dir` on the CPU backend, with chunks of `chunk`
 /// curves when given.
@@ -368,49 +369,58 @@ fn errors_in_a_later_chunk_are_the_whole_runs() {
 }
 
 /// Peak memory of `eval --control-points C.npy --samples 4 -o S.npy` over
-/// 1.5 million curves of 4 control points on S^2 (a 144 MB input; issue 14
-/// measured 1.1 GB before the input was read in chunks). The budget is the
-/// input's size plus 512 MiB. A measurement, not a timed test: run with
-/// `cargo test --release --test cli_npy_chunks -- --ignored --nocapture`
-/// (`SPHSPLINE_NPY_CURVES` sets the number of curves, default 1,500,000).
+/// curves of 4 control points on S^2 read in chunks (issue 14 measured
+/// 1.1 GB for 1.5 million curves, a 144 MB input, before the input was read
+/// in chunks; the README: 80 MB). Run on two inputs, one ten times the
+/// other, in chunks of 8,192 curves: the peak may grow at most a byte a
+/// byte of input ([`cli_support::check_growth`]), and stay within the
+/// input's size plus 512 MiB. `SPHSPLINE_NPY_CURVES` sets the larger
+/// input's curves (default 150,000, a 14 MB input and a second or two; the
+/// README's figure: 1,500,000 with `SPHSPLINE_CHUNK_CURVES=65536`), with
+/// `cargo test --release --test cli_npy_chunks memory -- --nocapture`.
 #[test]
-#[ignore]
 fn eval_npy_memory_is_bounded() {
     let d = tempfile::tempdir().unwrap();
     let dir = d.path();
-    let m = std::env::var("SPHSPLINE_NPY_CURVES")
-        .ok()
-        .and_then(|v| v.parse::<usize>().ok())
-        .unwrap_or(1_500_000);
+    let m = cli_support::knob("SPHSPLINE_NPY_CURVES", 150_000) as usize;
+    let chunk = std::env::var("SPHSPLINE_CHUNK_CURVES").unwrap_or_else(|_| "8192".into());
     let n = 4;
-    let mut r = rng(7);
-    let flat: Vec<f64> = (0..m * n)
-        .flat_map(|_| [r.random_range(-0.5..0.5), r.random_range(-0.5..0.5), 1.0])
-        .collect();
-    write_npy(&dir.join("C.npy"), &[m, n, 3], &flat);
-    drop(flat);
-    let input = std::fs::metadata(dir.join("C.npy")).unwrap().len();
-    let kb = Cli::cpu().dir(dir).peak_rss_kb(
-        &[
-            "eval",
-            "--control-points",
-            "C.npy",
-            "--samples",
-            "4",
-            "-o",
-            "S.npy",
-        ],
-        None,
-    );
-    let samples = std::fs::metadata(dir.join("S.npy")).unwrap().len();
-    assert_eq!(
-        samples,
-        128 + (m * 4 * 3 * 8) as u64,
-        "every sample written"
-    );
-    check_peak_rss(
+    let run = |m: usize| {
+        let mut r = rng(7);
+        let flat: Vec<f64> = (0..m * n)
+            .flat_map(|_| [r.random_range(-0.5..0.5), r.random_range(-0.5..0.5), 1.0])
+            .collect();
+        write_npy(&dir.join("C.npy"), &[m, n, 3], &flat);
+        drop(flat);
+        let input = std::fs::metadata(dir.join("C.npy")).unwrap().len();
+        let kb = Cli::cpu()
+            .dir(dir)
+            .env("SPHSPLINE_CHUNK_CURVES", &chunk)
+            .peak_rss_kb(
+                &[
+                    "eval",
+                    "--control-points",
+                    "C.npy",
+                    "--samples",
+                    "4",
+                    "-o",
+                    "S.npy",
+                ],
+                None,
+            );
+        let samples = std::fs::metadata(dir.join("S.npy")).unwrap().len();
+        assert_eq!(
+            samples,
+            128 + (m * 4 * 3 * 8) as u64,
+            "every sample written"
+        );
+        (input, kb)
+    };
+    let small = run(m / 10);
+    let large = run(m);
+    cli_support::check_growth(
         &format!("eval ({m} curves of {n} points, to NPY)"),
-        input,
-        kb,
+        small,
+        large,
     );
 }

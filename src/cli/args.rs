@@ -6,8 +6,9 @@ use std::path::PathBuf;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
 const EXIT_CODES: &str = "\
-Exit codes: 0 success; 1 runtime failure (GPU or I/O error, no convergence,
-validation above tolerance); 2 invalid input or usage (nothing is written).
+Exit codes: 0 success; 1 runtime failure (GPU or I/O error, a closed standard
+output, no convergence, validation above tolerance); 2 invalid input or usage
+(nothing is written).
 
 Environment: SPHSPLINE_BACKEND=auto|cpu|gpu overrides --backend.";
 
@@ -180,9 +181,10 @@ pub struct DemoArgs {
     /// Do not write the picture.
     #[arg(long, conflicts_with = "plot")]
     pub no_plot: bool,
-    /// Samples in the random batch (split between S^2 and S^3).
+    /// Samples in the random batch (split between S^2 and S^3), at most
+    /// 100,000,000.
     #[arg(long, value_name = "N", default_value_t = 300_000)]
-    pub size: usize,
+    pub size: u64,
     /// A small random batch (20,000 samples), for a fast check.
     #[arg(long, conflicts_with = "size")]
     pub quick: bool,
@@ -337,6 +339,9 @@ pub struct FitArgs {
     #[command(flatten)]
     #[allow(missing_docs)]
     pub curve: CurveArgs,
+    /// Go on past items that fail (the help text says how they are marked).
+    #[arg(long, help = KEEP_GOING_SHORT, long_help = KEEP_GOING_LONG)]
+    pub keep_going: bool,
     #[command(flatten)]
     #[allow(missing_docs)]
     pub engine: EngineArgs,
@@ -535,7 +540,9 @@ line per curve goes to standard error. --plot draws the data (dots), the fitted
 curve and its control points (circles).
 
 Bad input (too few points for the curve, times decreasing, all weights zero,
-data with no open hemisphere) is an error naming the curve and the point, exit 2."#;
+data with no open hemisphere) is an error naming the curve and the point, exit 2;
+with --keep-going the other curves are fitted and written, the failed ones
+marked as for eval."#;
 
 const INTERPOLATE_HELP: &str = r#"Input (JSON): the points each curve passes through, with "parametrization"
 (uniform, chordal, centripetal; default --parametrization) or "params" (the

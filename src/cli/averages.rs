@@ -10,7 +10,7 @@ use std::borrow::Cow;
 use sphspline::{Average, AverageBatch, AverageRequest, BatchOutput, Error, Location};
 
 use super::backend::Runner;
-use super::error::{CliError, CliResult};
+use super::error::{CliError, CliResult, Files};
 use super::json::{fmt_f64, xyz_to_latlon, Doc, Out, Value};
 use super::npy;
 use super::output::{self, AtomicFile, Format, Target};
@@ -214,10 +214,11 @@ pub type Item = CliResult<Average>;
 pub fn compute(
     sets: &[Set],
     runner: &Runner,
-    name: &str,
+    files: Files,
     single: bool,
     keep_going: bool,
 ) -> CliResult<(&'static str, Vec<Item>)> {
+    let name = files.main;
     // Sets that are not point sets (points of different lengths) are
     // their own errors; the others go to the library.
     let mut good: Vec<usize> = Vec::with_capacity(sets.len());
@@ -249,7 +250,7 @@ pub fn compute(
     }
     .map_err(|e| CliError::from_lib(name, &e))?;
     for (r, &i) in list.averages.into_iter().zip(&good) {
-        out[i] = Some(r.map_err(|e| failure(&e, |k| good[k], name, single)));
+        out[i] = Some(r.map_err(|e| failure(&e, |k| good[k], files.of(&e), single)));
     }
     if !keep_going {
         // The sets not evaluated (`None`) all come after the first failure.
@@ -278,15 +279,15 @@ pub struct FlatInput {
 }
 
 /// Reads `--points P.npy [--weights W.npy]` into a batch when the points
-/// have 3 or 4 coordinates (after `--latlon`); `Ok(None)` otherwise. With
-/// `keep_going` a set the batch refuses (a zero point, negative weights)
-/// gives `Ok(None)` too, so that [`from_npy`] and [`compute`] mark that set
-/// alone.
+/// have 3 or 4 coordinates (after `--latlon`); `Ok(None)` otherwise. A set
+/// the batch refuses (a zero point, negative weights) gives `Ok(None)` too,
+/// so that [`from_npy`] and [`compute`] mark that set alone (`--keep-going`)
+/// or report the first failure in input order, which may be an earlier set
+/// that has no average (without it).
 pub fn flat_from_npy(
     p: &std::path::Path,
     w: Option<&std::path::Path>,
     latlon: bool,
-    keep_going: bool,
 ) -> CliResult<Option<FlatInput>> {
     let pname = p.display().to_string();
     let a = npy::read(p)?;
@@ -325,10 +326,15 @@ pub fn flat_from_npy(
     };
     match AverageBatch::from_arrays(&points, weights.as_deref(), m, n, dim) {
         Ok(batch) => Ok(Some(FlatInput { batch })),
-        Err(e) if keep_going && matches!(e.locations().first(), Some(Location::Average { .. })) => {
-            Ok(None)
+        Err(e) if matches!(e.locations().first(), Some(Location::Average { .. })) => Ok(None),
+        Err(e) => {
+            let wname = w.map(|w| w.display().to_string());
+            let files = Files {
+                weights: wname.as_deref(),
+                ..Files::one(&pname)
+            };
+            Err(files.error(&e))
         }
-        Err(e) => Err(CliError::from_lib(&pname, &e)),
     }
 }
 
@@ -495,22 +501,27 @@ pub fn write(
     };
     let errors: Vec<Option<&CliError>> = avgs.iter().map(|a| a.as_ref().err()).collect();
     match target.format {
-        Format::Json => {
-            let doc = if batch {
-                Out::Obj(vec![
-                    (
-                        "averages",
-                        Out::Arr(avgs.iter().map(|a| Out::Obj(one(a))).collect()),
-                    ),
-                    ("backend", Out::Str(backend.to_string())),
-                ])
-            } else {
-                let mut f = one(&avgs[0]);
-                f.push(("backend", Out::Str(backend.to_string())));
-                Out::Obj(f)
-            };
+        Format::Json if batch => {
             report(&errors);
-            target.write_text(&doc.to_text())
+            // Streamed an average at a time: a tree of millions of
+            // averages would hold several times the input.
+            let mut out = target.open()?;
+            let name = out.name();
+            Out::write_array_doc(
+                out.writer(),
+                "averages",
+                avgs.len(),
+                &mut |i| Out::Obj(one(&avgs[i])),
+                vec![("backend", Out::Str(backend.to_string()))],
+            )
+            .map_err(|e| CliError::write(&name, &e))?;
+            out.finish()
+        }
+        Format::Json => {
+            let mut f = one(&avgs[0]);
+            f.push(("backend", Out::Str(backend.to_string())));
+            report(&errors);
+            target.write_text(&Out::Obj(f).to_text())
         }
         Format::Csv => {
             let d = dims_check()?;

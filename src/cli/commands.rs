@@ -17,7 +17,7 @@ use super::bench;
 use super::config::Config;
 use super::curves::{self, CurveChunks};
 use super::demo;
-use super::error::{CliError, CliResult};
+use super::error::{CliError, CliResult, Files};
 use super::fit as fitting;
 use super::json::{Doc, Out};
 use super::output;
@@ -55,7 +55,7 @@ fn average(a: &AverageArgs) -> CliResult {
     };
     if let Some(p) = &a.points {
         // Large inputs: the NPY arrays go straight into one flat batch.
-        let flat = averages::flat_from_npy(p, a.weights.as_deref(), a.latlon, cfg.keep_going)?;
+        let flat = averages::flat_from_npy(p, a.weights.as_deref(), a.latlon)?;
         if let Some(input) = flat {
             let name = p.display().to_string();
             let runner = Runner::new(&cfg.engine, input.batch.len())?;
@@ -79,6 +79,7 @@ fn average(a: &AverageArgs) -> CliResult {
     // Inputs the flat path does not take: JSON, and NPY sets in other
     // dimensions (or, with --keep-going, sets the batch refuses).
     let (npy_sets, json_doc, name);
+    let wname = a.weights.as_ref().map(|w| w.display().to_string());
     let (batch, sets) = match &a.points {
         Some(p) => {
             name = p.display().to_string();
@@ -93,7 +94,11 @@ fn average(a: &AverageArgs) -> CliResult {
         }
     };
     let runner = Runner::new(&cfg.engine, sets.len())?;
-    let (backend, avgs) = averages::compute(&sets, &runner, &name, !batch, cfg.keep_going)?;
+    let files = Files {
+        weights: wname.as_deref(),
+        ..Files::one(&name)
+    };
+    let (backend, avgs) = averages::compute(&sets, &runner, files, !batch, cfg.keep_going)?;
     handoff_note(&runner);
     let algorithm = if backend == "gpu" {
         runner.algorithm()
@@ -178,21 +183,24 @@ fn fit_cmd(a: &FitArgs) -> CliResult {
     let cfg = Config::fit(a)?;
     let s = cfg.curves.as_ref().expect("fit has curve settings");
     let f = cfg.fit.as_ref().expect("fit has fit settings");
-    let jobs = match &a.points {
+    let fitted = match &a.points {
         Some(p) => fitting::from_npy(p, a.times.as_deref(), a.weights.as_deref(), s, f)?,
         None => {
             let (name, text) = output::read_input(a.input.as_deref())?;
             fitting::parse_json(&Doc::parse(&name, text)?, s, f)?
         }
     };
-    let mut chunks = CurveChunks::whole(jobs);
-    finish_curves(&mut chunks, &cfg, "sphspline fit")?;
-    for (i, j) in chunks.first.iter().enumerate() {
-        if let Some(f) = &j.fit {
-            eprintln!("{}", f.summary(i));
+    let indices = fitted.indices();
+    let mut chunks = fitted.into_chunks();
+    let outcome = finish_curves(&mut chunks, &cfg, "sphspline fit");
+    if outcome.is_ok() || cfg.keep_going {
+        for (&i, j) in indices.iter().zip(&chunks.first) {
+            if let Some(f) = &j.fit {
+                eprintln!("{}", f.summary(i));
+            }
         }
     }
-    Ok(())
+    outcome
 }
 
 /// What `validate` compares.

@@ -172,20 +172,40 @@ fn curve_settings(
     })
 }
 
-/// Checks the outputs of `eval`, `interpolate` and `fit` (the samples,
-/// their NPY companion, the status file of `--keep-going`, the picture)
-/// before anything is read or computed.
-fn check_curve_outputs(target: &Target, plot: Option<&Path>, keep_going: bool) -> CliResult {
+/// The inputs of a command, for the same-file check: the NPY files when
+/// the first is given, else the JSON input (`None` or `-`: standard input).
+fn inputs<'a>(json: Option<&'a Path>, npy: [Option<&'a Path>; 3]) -> Vec<Option<&'a Path>> {
+    if npy[0].is_some() {
+        npy.into_iter().filter(Option::is_some).collect()
+    } else {
+        vec![json]
+    }
+}
+
+/// Checks the outputs of a command (the results, the NPY companion of
+/// `eval`, `interpolate` and `fit`, the status file of `--keep-going`, the
+/// picture) against each other and against its `inputs`, before anything
+/// is read or computed.
+fn check_paths(
+    target: &Target,
+    companion: bool,
+    plot: Option<&Path>,
+    keep_going: bool,
+    inputs: &[Option<&Path>],
+) -> CliResult {
     let mut paths: Vec<PathBuf> = Vec::new();
     if let Some(p) = &target.path {
         paths.push(p.clone());
-        if target.format == Format::Npy {
+        if companion && target.format == Format::Npy {
             paths.push(npy::companion_path(p));
         }
     }
     paths.extend(output::status_output(target, keep_going));
     paths.extend(plot.map(Path::to_path_buf));
-    output::check_outputs(&paths.iter().map(|p| p.as_path()).collect::<Vec<_>>())
+    output::check_files(
+        &paths.iter().map(|p| p.as_path()).collect::<Vec<_>>(),
+        inputs,
+    )
 }
 
 impl Config {
@@ -209,14 +229,16 @@ impl Config {
             a.keep_going,
             engine_flags(&a.engine, true)?,
         );
-        let paths: Vec<&Path> = cfg
-            .target
-            .path
-            .iter()
-            .chain(&cfg.status)
-            .map(|p| p.as_path())
-            .collect();
-        output::check_outputs(&paths)?;
+        check_paths(
+            &cfg.target,
+            false,
+            None,
+            a.keep_going,
+            &inputs(
+                a.input.as_deref(),
+                [a.points.as_deref(), a.weights.as_deref(), None],
+            ),
+        )?;
         ignored_flag(
             "--weights W.npy",
             a.weights.is_some(),
@@ -233,7 +255,16 @@ impl Config {
             a.keep_going,
             engine_flags(&a.engine, true)?,
         );
-        check_curve_outputs(&cfg.target, a.curve.plot.as_deref(), a.keep_going)?;
+        check_paths(
+            &cfg.target,
+            true,
+            a.curve.plot.as_deref(),
+            a.keep_going,
+            &inputs(
+                a.input.as_deref(),
+                [a.control_points.as_deref(), a.knots.as_deref(), None],
+            ),
+        )?;
         ignored_flag(
             "--knots K.npy",
             a.knots.is_some(),
@@ -259,7 +290,16 @@ impl Config {
             a.keep_going,
             engine_flags(&a.engine, false)?,
         );
-        check_curve_outputs(&cfg.target, a.curve.plot.as_deref(), a.keep_going)?;
+        check_paths(
+            &cfg.target,
+            true,
+            a.curve.plot.as_deref(),
+            a.keep_going,
+            &inputs(
+                a.input.as_deref(),
+                [a.points.as_deref(), a.params.as_deref(), None],
+            ),
+        )?;
         ignored_flag(
             "--params T.npy",
             a.params.is_some(),
@@ -318,10 +358,23 @@ impl Config {
     pub fn fit(a: &FitArgs) -> CliResult<Config> {
         let mut cfg = Config::new(
             Target::resolve(&a.out)?,
-            false,
+            a.keep_going,
             engine_flags(&a.engine, false)?,
         );
-        check_curve_outputs(&cfg.target, a.curve.plot.as_deref(), false)?;
+        check_paths(
+            &cfg.target,
+            true,
+            a.curve.plot.as_deref(),
+            a.keep_going,
+            &inputs(
+                a.input.as_deref(),
+                [
+                    a.points.as_deref(),
+                    a.times.as_deref(),
+                    a.weights.as_deref(),
+                ],
+            ),
+        )?;
         // clap's `requires = "points"` does not fire beside INPUT (which
         // conflicts with --points), so these would be silently ignored.
         ignored_flag(
@@ -336,7 +389,7 @@ impl Config {
             "--points Y.npy",
             a.points.is_some(),
         )?;
-        let mut s = curve_settings(&a.curve, &a.engine, a.parametrization, false, false)?;
+        let mut s = curve_settings(&a.curve, &a.engine, a.parametrization, false, a.keep_going)?;
         let mut params = FitParams {
             parametrization: parametrization(a.parametrization),
             ..Default::default()
@@ -351,7 +404,8 @@ impl Config {
         cfg.fit = Some(FitSettings {
             control_points: a
                 .control_points
-                .map(|n| usize::try_from(n).unwrap_or(usize::MAX)),
+                .map(|n| limits::control_points("--control-points", n))
+                .transpose()?,
             smoothing: a.smoothing,
             params,
         });

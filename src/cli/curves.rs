@@ -19,7 +19,7 @@ use sphspline::{
 };
 
 use super::backend::Runner;
-use super::error::{CliError, CliResult};
+use super::error::{CliError, CliResult, Files};
 use super::json::{join, xyz_to_latlon, Doc, Map, Out, Value};
 use super::limits;
 use super::npy;
@@ -233,10 +233,7 @@ pub fn parse_samples(
             Some(v) => {
                 let here = join(at, "\"samples\"");
                 let n = doc.count(v, &here)?;
-                Ok(Some(limits::samples(
-                    &format!("{}: {here}", doc.name),
-                    n as u64,
-                )?))
+                Ok(Some(limits::samples(&format!("{}: {here}", doc.name), n)?))
             }
         }
     };
@@ -281,7 +278,7 @@ pub fn degree_of(doc: &Doc, m: &Map, at: &str) -> CliResult<Option<usize>> {
         .map(|v| {
             let here = join(at, "\"degree\"");
             let k = doc.count(v, &here)?;
-            limits::degree(&format!("{}: {here}", doc.name), k as u64)
+            limits::degree(&format!("{}: {here}", doc.name), k)
         })
         .transpose()
 }
@@ -562,11 +559,6 @@ pub struct CurveChunks {
 }
 
 impl CurveChunks {
-    /// Curves all in memory.
-    pub fn whole(jobs: Vec<Job>) -> Self {
-        Self::with_failed(jobs, Vec::new())
-    }
-
     /// Curves all in memory, with those that failed (`--keep-going`).
     pub fn with_failed(jobs: Vec<Job>, failed: Vec<Failed>) -> Self {
         CurveChunks {
@@ -1018,11 +1010,11 @@ fn chunked(
 /// A library error about curve `i` as the command line reports it: in the
 /// file of the knots or parameters (`aux`) when about them, else in `name`.
 fn located(name: &str, aux: Option<&str>, i: usize, e: Error) -> CliError {
-    let file = match (aux, e.root()) {
-        (Some(a), Error::InvalidKnots(_) | Error::InvalidParams { .. }) => a,
-        _ => name,
+    let files = Files {
+        knots_or_times: aux,
+        ..Files::one(name)
     };
-    CliError::from_lib(file, &e.at(format!("curve {i}")))
+    files.error(&e.at(format!("curve {i}")))
 }
 
 /// Builds and checks every curve of `eval`, in parallel; the error reported

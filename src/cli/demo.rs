@@ -149,7 +149,13 @@ pub fn thousands(n: usize) -> String {
 
 /// Runs the demo.
 pub fn run(a: &DemoArgs) -> CliResult {
-    let size = if a.quick { QUICK_SIZE } else { a.size };
+    // Checked before anything is built: a size beyond the limit is exit 2.
+    let size = if a.quick {
+        QUICK_SIZE
+    } else {
+        super::limits::demo_samples(a.size)?
+    };
+    output::check_stdout()?;
     let mut out = String::new();
     let mut line = |k: &str, v: String| out.push_str(&format!("{k:<12} {v}\n"));
 

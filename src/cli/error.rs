@@ -2,8 +2,8 @@
 //!
 //! | exit code | meaning |
 //! | --- | --- |
-//! | 0 | success (also when standard output is closed early: a broken pipe) |
-//! | 1 | runtime failure: GPU or I/O error, no convergence, validation above tolerance, no GPU for `validate` |
+//! | 0 | success (also when the reader of standard output goes away early: a broken pipe) |
+//! | 1 | runtime failure: GPU or I/O error (a closed standard output included), no convergence, validation above tolerance, no GPU for `validate` |
 //! | 2 | invalid input or usage (including interpolation points no curve of the degree can pass through: "no interpolating curve ... exists"): nothing was written to the output |
 
 use std::fmt;
@@ -97,6 +97,50 @@ impl CliError {
 impl fmt::Display for CliError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(&self.message)
+    }
+}
+
+/// The input files of a command, so that a library error names the one it
+/// is about: the knots or the times (parameters) when it is about them,
+/// the weights likewise, else the main input (the points).
+#[derive(Debug, Clone, Copy)]
+pub struct Files<'a> {
+    /// The points (or control points), or the JSON input.
+    pub main: &'a str,
+    /// `K.npy` (eval) or `T.npy` (interpolate, fit), when given apart.
+    pub knots_or_times: Option<&'a str>,
+    /// `W.npy` (average, fit), when given apart.
+    pub weights: Option<&'a str>,
+}
+
+impl<'a> Files<'a> {
+    /// One input holding everything (a JSON file, say).
+    pub fn one(main: &'a str) -> Self {
+        Files {
+            main,
+            knots_or_times: None,
+            weights: None,
+        }
+    }
+
+    /// The file `e` is about.
+    pub fn of(&self, e: &Error) -> &'a str {
+        match e.root() {
+            Error::InvalidKnots(_)
+            | Error::InvalidParams { .. }
+            | Error::DecreasingTime { .. }
+            | Error::TimesMismatch { .. } => self.knots_or_times.unwrap_or(self.main),
+            Error::NonFiniteWeight { .. }
+            | Error::NegativeWeight { .. }
+            | Error::ZeroTotalWeight
+            | Error::LengthMismatch { .. } => self.weights.unwrap_or(self.main),
+            _ => self.main,
+        }
+    }
+
+    /// [`CliError::from_lib`] in the file `e` is about.
+    pub fn error(&self, e: &Error) -> CliError {
+        CliError::from_lib(self.of(e), e)
     }
 }
 

@@ -8,11 +8,12 @@ use rayon::prelude::*;
 use sphspline::{fit, ControlPoints, FitParams, FitReport, Smoothing, DEFAULT_CONTROL_POINTS};
 
 use super::curves::{
-    check_samples, degree_of, out_point, parse_parametrization, parse_samples, top_and_curves, Job,
-    Samples, Settings, DEFAULT_SAMPLES,
+    check_samples, degree_of, out_point, parse_parametrization, parse_samples, top_and_curves,
+    CurveChunks, Failed, Job, Samples, Settings, DEFAULT_SAMPLES,
 };
-use super::error::{CliError, CliResult};
+use super::error::{CliError, CliResult, Files};
 use super::json::{join, latlon_to_xyz, Doc, Out, Value};
+use super::limits;
 use super::npy::{self, Array};
 
 /// Data points drawn at most by `--plot` (evenly thinned beyond).
@@ -137,7 +138,7 @@ pub fn parse_smoothing(s: &str) -> Result<Smoothing, String> {
 }
 
 /// Reads `fit` input (see the command's help for the format).
-pub fn parse_json(doc: &Doc, s: &Settings, f: &FitSettings) -> CliResult<Vec<Job>> {
+pub fn parse_json(doc: &Doc, s: &Settings, f: &FitSettings) -> CliResult<Fitted> {
     let (top, curves) = top_and_curves(doc)?;
     let mut specs = Vec::with_capacity(curves.len());
     for (i, c) in curves.iter().enumerate() {
@@ -208,15 +209,29 @@ pub fn parse_json(doc: &Doc, s: &Settings, f: &FitSettings) -> CliResult<Vec<Job
             (Some(v), _, _) => ControlPoints::Knots(doc.numbers(v, &join(&at, "\"knots\""))?),
             (None, Some(n), _) => ControlPoints::Count(n),
             (None, None, Some(v)) => {
-                ControlPoints::Count(doc.count(v, &join(&at, "\"control_points\""))?)
+                let here = join(&at, "\"control_points\"");
+                match doc.count(v, &here)? {
+                    0 => {
+                        return Err(doc.err(
+                            &here,
+                            "0 control points: a curve needs at least one (and degree + 1 for \
+                             its degree)",
+                        ))
+                    }
+                    n => ControlPoints::Count(limits::control_points(
+                        &format!("{}: {here}", doc.name),
+                        n,
+                    )?),
+                }
             }
             (None, None, None) => ControlPoints::Count(DEFAULT_CONTROL_POINTS),
         };
         params.smoothing = match (f.smoothing, m.get("smoothing")) {
             (Some(sm), _) => sm,
             (None, None) => Smoothing::Gcv,
-            (None, Some(Value::String(v))) => {
-                parse_smoothing(v).map_err(|e| doc.err(&join(&at, "\"smoothing\""), e))?
+            (None, Some(v)) if doc.text(v).is_some() => {
+                parse_smoothing(doc.text(v).unwrap_or_default())
+                    .map_err(|e| doc.err(&join(&at, "\"smoothing\""), e))?
             }
             (None, Some(v)) => match doc.number(v, &join(&at, "\"smoothing\""))? {
                 l if l >= 0.0 && l.is_finite() => Smoothing::Fixed(l),
@@ -245,7 +260,7 @@ pub fn parse_json(doc: &Doc, s: &Settings, f: &FitSettings) -> CliResult<Vec<Job
             samples: parse_samples(doc, m, top, &at, s.samples)?,
         });
     }
-    build(&doc.name, specs)
+    build(Files::one(&doc.name), specs, s.keep_going)
 }
 
 /// The points of one curve.
@@ -321,16 +336,18 @@ fn npy_values(path: &std::path::Path, m: usize, n: usize, what: &str) -> CliResu
 /// `fit --points Y.npy [--times T.npy] [--weights W.npy]`.
 pub fn from_npy(
     points: &std::path::Path,
-    times: Option<&std::path::Path>,
-    weights: Option<&std::path::Path>,
+    times_path: Option<&std::path::Path>,
+    weights_path: Option<&std::path::Path>,
     s: &Settings,
     f: &FitSettings,
-) -> CliResult<Vec<Job>> {
+) -> CliResult<Fitted> {
     let name = points.display().to_string();
     let (sets, given) = npy_sets(&npy::read(points)?, &name, s.latlon)?;
     let (m, n) = (sets.len(), sets.first().map_or(0, |p| p.len()));
-    let times = times.map(|t| npy_values(t, m, n, "times")).transpose()?;
-    let weights = weights
+    let times = times_path
+        .map(|t| npy_values(t, m, n, "times"))
+        .transpose()?;
+    let weights = weights_path
         .map(|w| npy_values(w, m, n, "weights"))
         .transpose()?;
     let mut params = f.params.clone();
@@ -353,46 +370,102 @@ pub fn from_npy(
             samples: Samples::Even(s.samples.unwrap_or(DEFAULT_SAMPLES)),
         })
         .collect();
-    build(&name, specs)
+    let tname = times_path.map(|p| p.display().to_string());
+    let wname = weights_path.map(|p| p.display().to_string());
+    let files = Files {
+        main: &name,
+        knots_or_times: tname.as_deref(),
+        weights: wname.as_deref(),
+    };
+    build(files, specs, s.keep_going)
 }
 
-/// Fits every curve, in parallel; the error reported is that of the first
-/// bad curve.
-fn build(name: &str, specs: Vec<Spec>) -> CliResult<Vec<Job>> {
-    let results: Vec<CliResult<Job>> = specs
+/// The fitted curves, in input order, and (with `--keep-going`) the
+/// curves whose fit failed.
+pub struct Fitted {
+    /// The curves fitted.
+    pub jobs: Vec<Job>,
+    /// The curves that failed.
+    pub failed: Vec<Failed>,
+}
+
+impl Fitted {
+    /// The input index of each fitted curve, in the order of `jobs`.
+    pub fn indices(&self) -> Vec<usize> {
+        let mut failed = self.failed.iter().map(|f| f.index).peekable();
+        (0..self.jobs.len() + self.failed.len())
+            .filter(|&i| {
+                let bad = failed.peek() == Some(&i);
+                if bad {
+                    failed.next();
+                }
+                !bad
+            })
+            .collect()
+    }
+
+    /// The curves to sample and write.
+    pub fn into_chunks(self) -> CurveChunks {
+        CurveChunks::with_failed(self.jobs, self.failed)
+    }
+}
+
+/// Fits every curve, in parallel; without `keep_going` the error reported
+/// is that of the first bad curve in input order, with it every failure is
+/// kept (the others fitted).
+fn build(files: Files, specs: Vec<Spec>, keep_going: bool) -> CliResult<Fitted> {
+    let results: Vec<(usize, CliResult<Job>)> = specs
         .into_par_iter()
         .enumerate()
-        .map(|(i, spec)| {
-            let r = fit(
-                &spec.points,
-                spec.times.as_deref(),
-                spec.weights.as_deref(),
-                &spec.params,
-            )
-            .map_err(|e| CliError::from_lib(name, &e.at(format!("curve {i}"))))?;
-            let job = Job {
-                curve: r.curve,
-                samples: spec.samples,
-                interp: None,
-                fit: Some(FitInfo {
-                    times: r.times,
-                    points: spec
-                        .points
-                        .iter()
-                        .map(|p| {
-                            let l = p.iter().map(|x| x * x).sum::<f64>().sqrt();
-                            p.iter().map(|x| x / l).collect()
-                        })
-                        .collect(),
-                    given: spec.given,
-                    weights: spec.weights.unwrap_or_else(|| vec![1.0; spec.points.len()]),
-                    residuals: r.residuals,
-                    auto: spec.params.smoothing == Smoothing::Gcv,
-                    report: r.report,
-                }),
-            };
-            check_samples(name, i, job)
-        })
+        .map(|(i, spec)| (spec.samples.len(), build_one(files, i, spec)))
         .collect();
-    results.into_iter().collect()
+    let mut fitted = Fitted {
+        jobs: Vec::with_capacity(results.len()),
+        failed: Vec::new(),
+    };
+    for (index, (samples, r)) in results.into_iter().enumerate() {
+        match r {
+            Ok(j) => fitted.jobs.push(j),
+            Err(error) if keep_going => fitted.failed.push(Failed {
+                index,
+                error,
+                samples,
+            }),
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(fitted)
+}
+
+/// Fits curve `i`.
+fn build_one(files: Files, i: usize, spec: Spec) -> CliResult<Job> {
+    let r = fit(
+        &spec.points,
+        spec.times.as_deref(),
+        spec.weights.as_deref(),
+        &spec.params,
+    )
+    .map_err(|e| files.error(&e.at(format!("curve {i}"))))?;
+    let job = Job {
+        curve: r.curve,
+        samples: spec.samples,
+        interp: None,
+        fit: Some(FitInfo {
+            times: r.times,
+            points: spec
+                .points
+                .iter()
+                .map(|p| {
+                    let l = p.iter().map(|x| x * x).sum::<f64>().sqrt();
+                    p.iter().map(|x| x / l).collect()
+                })
+                .collect(),
+            given: spec.given,
+            weights: spec.weights.unwrap_or_else(|| vec![1.0; spec.points.len()]),
+            residuals: r.residuals,
+            auto: spec.params.smoothing == Smoothing::Gcv,
+            report: r.report,
+        }),
+    };
+    check_samples(files.main, i, job)
 }

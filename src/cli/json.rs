@@ -383,6 +383,11 @@ impl Doc {
                 "{name}: empty input, expected JSON"
             )));
         }
+        // A UTF-8 byte order mark (as some Windows editors write) is not
+        // part of the JSON: dropped.
+        if text.starts_with('\u{feff}') {
+            text.drain(..'\u{feff}'.len_utf8());
+        }
         let marked = mark_nonfinite(&mut text);
         let root: Value = serde_json::from_str(&text).map_err(|e| {
             CliError::input(format!(
@@ -461,16 +466,49 @@ impl Doc {
         }
     }
 
-    /// A non-negative integer.
-    pub fn count(&self, v: &Value, at: &str) -> CliResult<usize> {
-        v.as_u64()
-            .and_then(|n| usize::try_from(n).ok())
-            .ok_or_else(|| {
-                self.err(
-                    at,
-                    format!("expected a non-negative integer, found {}", short(v)),
-                )
-            })
+    /// A non-negative integer: an integer token, or a number with no
+    /// fraction (`1e12`, `3.0`) below `2^64`, exactly. Larger whole numbers
+    /// are more than any of the command's limits, and said so.
+    pub fn count(&self, v: &Value, at: &str) -> CliResult<u64> {
+        if let Some(n) = v.as_u64() {
+            return Ok(n);
+        }
+        let not_integer = || {
+            self.err(
+                at,
+                format!("expected a non-negative integer, found {}", short(v)),
+            )
+        };
+        let Value::Number(n) = v else {
+            return Err(not_integer());
+        };
+        match n.as_f64() {
+            // Below 2^64 a whole f64 converts exactly.
+            Some(f) if f >= 0.0 && f.fract() == 0.0 && f < 18_446_744_073_709_551_616.0 => {
+                Ok(f as u64)
+            }
+            Some(f) if f.is_finite() && f > 0.0 && f.fract() == 0.0 => Err(self.err(
+                at,
+                format!(
+                    "{} is more than any limit of the command (the largest count it reads is \
+                     {})",
+                    fmt_f64(f),
+                    u64::MAX
+                ),
+            )),
+            _ => Err(not_integer()),
+        }
+    }
+
+    /// A string's text, or `None` for a number (the markers that stand for
+    /// `NaN` and the infinities are numbers, not text).
+    pub fn text<'a>(&self, v: &'a Value) -> Option<&'a str> {
+        let s = v.as_str()?;
+        let marker = |m: &str| m.trim_matches('"') == s;
+        if self.nonfinite_markers && [NAN_MARK, INF_MARK, NEG_INF_MARK].into_iter().any(marker) {
+            return None;
+        }
+        Some(s)
     }
 
     /// An array whose entries must be objects, or an error naming `at`.
@@ -908,6 +946,62 @@ impl Out {
         o.push('\n');
         o
     }
+
+    /// Writes the document `{key: [item(0), ..., item(n - 1)], tail...}`
+    /// to `w` byte for byte as [`Out::to_text`] lays it out, building one
+    /// item at a time (never the array, nor the text of the whole
+    /// document): for outputs of millions of items.
+    pub fn write_array_doc(
+        w: &mut dyn std::io::Write,
+        key: &'static str,
+        n: usize,
+        item: &mut dyn FnMut(usize) -> Out,
+        tail: Vec<(&'static str, Out)>,
+    ) -> std::io::Result<()> {
+        const WIDTH: usize = 100;
+        // An array that fits on one line fits in a few items: then the
+        // document is small, and laid out whole.
+        let mut len = 0usize;
+        let mut short = true;
+        for i in 0..n {
+            match item(i).compact_len(WIDTH.saturating_sub(len)) {
+                Some(l) => len += l + 2,
+                None => {
+                    short = false;
+                    break;
+                }
+            }
+            if len > WIDTH {
+                short = false;
+                break;
+            }
+        }
+        if short {
+            let mut fields = vec![(key, Out::Arr((0..n).map(&mut *item).collect()))];
+            fields.extend(tail);
+            return w.write_all(Out::Obj(fields).to_text().as_bytes());
+        }
+        // As `pretty` expands an object and an array too long for a line.
+        let mut o = format!("{{\n  \"{key}\": [\n");
+        for i in 0..n {
+            push_indent(&mut o, 4);
+            item(i).pretty(&mut o, 4, 4);
+            o.push_str(if i + 1 < n { ",\n" } else { "\n" });
+            if o.len() >= 1 << 16 {
+                w.write_all(o.as_bytes())?;
+                o.clear();
+            }
+        }
+        o.push_str("  ]");
+        for (k, v) in &tail {
+            o.push_str(",\n  \"");
+            o.push_str(k);
+            o.push_str("\": ");
+            v.pretty(&mut o, 2, 2 + k.len() + 4);
+        }
+        o.push_str("\n}\n");
+        w.write_all(o.as_bytes())
+    }
 }
 
 fn push_indent(o: &mut String, n: usize) {
@@ -927,6 +1021,53 @@ pub fn fmt_f64(x: f64) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The streamed layout is the whole tree's, byte for byte: short
+    /// arrays (on one line), long ones, items that fit a line and items
+    /// that do not, with and without a tail.
+    #[test]
+    fn write_array_doc_lays_out_as_to_text() {
+        let item = |i: usize, wide: usize| {
+            Out::Obj(vec![
+                ("average", Out::nums(&vec![0.1 * i as f64; wide])),
+                ("iterations", Out::Int(i as u64)),
+                ("error", Out::Str("x".repeat(i % 3))),
+            ])
+        };
+        for n in [0, 1, 2, 3, 7, 40] {
+            for wide in [0, 1, 3, 12] {
+                for tail in [false, true] {
+                    let tail_fields = || {
+                        if tail {
+                            vec![("backend", Out::Str("cpu".into()))]
+                        } else {
+                            Vec::new()
+                        }
+                    };
+                    let mut fields = vec![(
+                        "averages",
+                        Out::Arr((0..n).map(|i| item(i, wide)).collect()),
+                    )];
+                    fields.extend(tail_fields());
+                    let whole = Out::Obj(fields).to_text();
+                    let mut streamed = Vec::new();
+                    Out::write_array_doc(
+                        &mut streamed,
+                        "averages",
+                        n,
+                        &mut |i| item(i, wide),
+                        tail_fields(),
+                    )
+                    .unwrap();
+                    assert_eq!(
+                        String::from_utf8(streamed).unwrap(),
+                        whole,
+                        "n {n}, wide {wide}, tail {tail}"
+                    );
+                }
+            }
+        }
+    }
 
     #[test]
     fn nonfinite_tokens_become_same_length_markers() {

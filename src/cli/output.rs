@@ -74,7 +74,10 @@ impl Target {
     pub fn open(&self) -> CliResult<TextOut> {
         Ok(match &self.path {
             Some(p) => TextOut::File(AtomicFile::create(p)?, p.display().to_string()),
-            None => TextOut::Stdout(BufWriter::with_capacity(1 << 16, io::stdout().lock())),
+            None => {
+                check_stdout()?;
+                TextOut::Stdout(BufWriter::with_capacity(1 << 16, io::stdout().lock()))
+            }
         })
     }
 
@@ -129,12 +132,58 @@ impl TextOut {
     }
 }
 
-/// Writes `bytes` to standard output; a closed pipe ends the program quietly.
+/// Writes `bytes` to standard output; a closed pipe ends the program
+/// quietly, a closed standard output is an error (see [`check_stdout`]).
 pub fn write_stdout(bytes: &[u8]) -> CliResult {
+    check_stdout()?;
     let mut out = io::stdout().lock();
     out.write_all(bytes)
         .and_then(|_| out.flush())
         .map_err(|e| CliError::write("standard output", &e))
+}
+
+/// Refuses a closed standard output (`>&-`), a runtime error (exit 1).
+///
+/// The Rust runtime reopens a closed standard descriptor on `/dev/null`
+/// before `main` (read-write, as no shell redirection opens it), so a
+/// closed standard output would swallow the results and exit 0. That
+/// descriptor is recognised by what the runtime leaves: `/dev/null`,
+/// opened read-write (`/proc/self/fdinfo/1`, Linux). `>/dev/null` opens it
+/// write-only and is accepted.
+pub fn check_stdout() -> CliResult {
+    if stdout_was_closed() {
+        return Err(CliError::runtime(
+            "standard output is closed: the results would be lost (give --output FILE, or \
+             send standard output to >/dev/null to discard them)",
+        ));
+    }
+    Ok(())
+}
+
+#[cfg(target_os = "linux")]
+fn stdout_was_closed() -> bool {
+    use std::os::unix::fs::MetadataExt;
+    let rdev = |p: &str| std::fs::metadata(p).ok().map(|m| (m.is_file(), m.rdev()));
+    let (Some((false, null)), Some((false, out))) = (rdev("/dev/null"), rdev("/proc/self/fd/1"))
+    else {
+        return false;
+    };
+    if null != out {
+        return false;
+    }
+    // `flags:\t0100002`: octal, the access mode in the low two bits.
+    let Ok(info) = std::fs::read_to_string("/proc/self/fdinfo/1") else {
+        return false;
+    };
+    info.lines()
+        .find_map(|l| l.strip_prefix("flags:"))
+        .and_then(|f| u32::from_str_radix(f.trim(), 8).ok())
+        .is_some_and(|f| f & 0o3 == 0o2)
+}
+
+#[cfg(not(target_os = "linux"))]
+fn stdout_was_closed() -> bool {
+    false
 }
 
 /// How an output path is written, decided before anything is computed.
@@ -163,6 +212,18 @@ fn plan(path: &Path) -> CliResult<(Dest, PathBuf)> {
                 let ft = m.file_type();
                 let canon = std::fs::canonicalize(&p).unwrap_or_else(|_| p.clone());
                 if ft.is_file() {
+                    // Renaming over a file needs only the folder's write
+                    // permission; a file its user may not write is not
+                    // replaced either. Opening it to write (never
+                    // truncated) asks the system, ACLs included.
+                    if let Err(e) = std::fs::OpenOptions::new().write(true).open(&canon) {
+                        if e.kind() == io::ErrorKind::PermissionDenied {
+                            return Err(CliError::runtime(format!(
+                                "{shown}: cannot replace the output file: it is not writable \
+                                 ({e})"
+                            )));
+                        }
+                    }
                     return Ok((
                         Dest::Replace {
                             target: canon.clone(),
@@ -229,14 +290,59 @@ fn plan(path: &Path) -> CliResult<(Dest, PathBuf)> {
     )))
 }
 
+/// What makes two paths one file: the device and inode of a file that
+/// exists (so hard links and every spelling agree), else the canonical
+/// path it would be created at.
+#[derive(Debug, Clone, PartialEq, Eq)]
+enum FileId {
+    Inode(u64, u64),
+    Path(PathBuf),
+}
+
+#[cfg(unix)]
+fn inode(m: &std::fs::Metadata) -> Option<FileId> {
+    use std::os::unix::fs::MetadataExt;
+    Some(FileId::Inode(m.dev(), m.ino()))
+}
+
+#[cfg(not(unix))]
+fn inode(_: &std::fs::Metadata) -> Option<FileId> {
+    None
+}
+
+/// The identity of an input: a regular file that exists (by inode), one
+/// that does not (by the canonical path it would have), standard input
+/// (`None` or `-`) when it is redirected from a regular file. FIFOs and
+/// devices are not compared with the outputs: reading one never clobbers
+/// a file, and standard input and output may be one terminal.
+fn input_id(path: Option<&Path>) -> Option<FileId> {
+    let meta = match path.filter(|p| p.as_os_str() != "-") {
+        Some(p) => match std::fs::metadata(p) {
+            Ok(m) => m,
+            Err(e) if e.kind() == io::ErrorKind::NotFound => {
+                return plan(p).ok().map(|(_, c)| FileId::Path(c));
+            }
+            Err(_) => return None,
+        },
+        None => stdin_metadata()?,
+    };
+    meta.is_file().then(|| inode(&meta)).flatten()
+}
+
 /// Checks every output path of a run before anything is computed: each
-/// must be a regular file (or a new one in an existing folder), a FIFO or
-/// a character device, and no file may be named twice (two spellings of
-/// one file, or a symlink and its target, count as the same).
-pub fn check_outputs(paths: &[&Path]) -> CliResult {
-    let mut seen: Vec<(PathBuf, &Path)> = Vec::new();
-    for &p in paths {
-        let (_, id) = plan(p)?;
+/// must be a regular file (or a new one in an existing folder) the user
+/// may write, a FIFO or a character device; no file may be named twice
+/// among the outputs, and none may be one of the `inputs` (`None` or `-`:
+/// standard input). Two spellings of one file, a symlink and its target,
+/// and two hard links of one file all count as the same file.
+pub fn check_files(outputs: &[&Path], inputs: &[Option<&Path>]) -> CliResult {
+    let mut seen: Vec<(FileId, &Path)> = Vec::new();
+    for &p in outputs {
+        let (_, canon) = plan(p)?;
+        let id = std::fs::metadata(p)
+            .ok()
+            .and_then(|m| inode(&m))
+            .unwrap_or(FileId::Path(canon));
         if let Some((_, first)) = seen.iter().find(|(q, _)| *q == id) {
             return Err(CliError::input(format!(
                 "{} and {} are the same file: give each output its own path",
@@ -246,27 +352,63 @@ pub fn check_outputs(paths: &[&Path]) -> CliResult {
         }
         seen.push((id, p));
     }
+    for &input in inputs {
+        let Some(id) = input_id(input) else { continue };
+        if let Some((_, out)) = seen.iter().find(|(q, _)| *q == id) {
+            let shown = match input {
+                Some(p) if p.as_os_str() != "-" => p.display().to_string(),
+                _ => "standard input".into(),
+            };
+            return Err(CliError::input(format!(
+                "{} (an output) and {shown} (an input) are the same file: the input would be \
+                 replaced; give the output another path",
+                out.display()
+            )));
+        }
+    }
     Ok(())
 }
 
 /// Temporary files not yet renamed into place, removed by the signal
-/// handler on SIGINT and SIGTERM (tempfile removes them on drop, which a
-/// signal skips).
+/// handler (tempfile removes them on drop, which a signal skips).
 static PENDING: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
 
 fn pending() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
     PENDING.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-/// Installs (once) the handler that removes [`PENDING`] files on SIGINT and
-/// SIGTERM and exits with 128 + the signal's number, as a shell reports it.
+/// The signals whose default action ends the process and that a user or
+/// the system sends to stop a run: hang-up, interrupt, quit, terminate,
+/// the two user signals, the alarm. `SIGPIPE` is not among them: the Rust
+/// runtime ignores it, so a closed pipe is a write error (`EPIPE`), and
+/// `SIGXFSZ` is ignored by [`ignore_file_size_signal`].
+#[cfg(unix)]
+pub const CLEANUP_SIGNALS: [i32; 7] = {
+    use signal_hook::consts::*;
+    [SIGHUP, SIGINT, SIGQUIT, SIGTERM, SIGUSR1, SIGUSR2, SIGALRM]
+};
+
+/// Makes a write past the file-size limit (`ulimit -f`) a write error
+/// (`EFBIG`, reported, exit 1, temporary files removed) rather than the
+/// `SIGXFSZ` that would end the process at once. Called first thing.
+pub fn ignore_file_size_signal() {
+    #[cfg(unix)]
+    {
+        let flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        // A handler that only sets a flag: the write then fails with EFBIG.
+        let _ = signal_hook::flag::register(signal_hook::consts::SIGXFSZ, flag);
+    }
+}
+
+/// Installs (once) the handler that removes [`PENDING`] files on any of
+/// [`CLEANUP_SIGNALS`], puts back the old files of a commit in progress,
+/// and exits with 128 + the signal's number, as a shell reports it.
 fn install_signal_cleanup() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
         #[cfg(unix)]
         {
-            use signal_hook::consts::{SIGINT, SIGTERM};
-            if let Ok(mut signals) = signal_hook::iterator::Signals::new([SIGINT, SIGTERM]) {
+            if let Ok(mut signals) = signal_hook::iterator::Signals::new(CLEANUP_SIGNALS) {
                 std::thread::spawn(move || {
                     if let Some(sig) = signals.forever().next() {
                         // Held to the exit: a commit in progress stops here.
@@ -285,8 +427,8 @@ fn install_signal_cleanup() {
 
 /// A file being written: a regular file goes to a temporary file in the
 /// destination's folder, renamed over the destination by
-/// [`AtomicFile::commit`] and deleted if dropped before (or on SIGINT or
-/// SIGTERM); a FIFO or a character device is written in place.
+/// [`AtomicFile::commit`] and deleted if dropped before (or on one of
+/// [`CLEANUP_SIGNALS`]); a FIFO or a character device is written in place.
 pub struct AtomicFile {
     path: PathBuf,
     file: BufWriter<std::fs::File>,
@@ -295,7 +437,9 @@ pub struct AtomicFile {
 }
 
 impl AtomicFile {
-    /// Starts writing `path` (see [`check_outputs`] for what it may be).
+    /// Starts writing `path` (see [`check_files`] for what it may be). A
+    /// file that replaces another gets the old file's permission bits; a new
+    /// one, `0666` less the umask.
     pub fn create(path: &Path) -> CliResult<AtomicFile> {
         let (dest, _) = plan(path)?;
         let cannot = |e: io::Error| {
@@ -332,8 +476,11 @@ impl AtomicFile {
         #[cfg(unix)]
         {
             use std::os::unix::fs::PermissionsExt;
-            // As for a file created the usual way: 0666 less the umask.
-            b.permissions(std::fs::Permissions::from_mode(0o666));
+            // As for a file created the usual way: 0666 less the umask; a
+            // file replacing another starts private and gets the old mode
+            // below, never readable by more users in between.
+            let mode = if target.exists() { 0o600 } else { 0o666 };
+            b.permissions(std::fs::Permissions::from_mode(mode));
         }
         // Registered before the file exists, so that a signal between the
         // two removes it too (removing a missing file is harmless).
@@ -344,6 +491,14 @@ impl AtomicFile {
             t
         };
         let (file, tmp_path) = tmp.into_parts();
+        #[cfg(unix)]
+        if let Ok(old) = std::fs::metadata(&target) {
+            use std::os::unix::fs::PermissionsExt;
+            // Set explicitly: a mode given at creation is cut by the umask.
+            let mode = old.permissions().mode() & 0o777;
+            file.set_permissions(std::fs::Permissions::from_mode(mode))
+                .map_err(cannot)?;
+        }
         Ok(AtomicFile {
             path: path.to_path_buf(),
             file: BufWriter::with_capacity(1 << 20, file),
@@ -409,7 +564,7 @@ struct Undo {
 }
 
 /// The files of the [`commit_all`] in progress, undone by the signal
-/// handler on SIGINT and SIGTERM (so that an interrupted commit leaves the
+/// handler on any of [`CLEANUP_SIGNALS`] (so that an interrupted commit leaves the
 /// old files, not a mixture). Held while a rename and its bookkeeping are
 /// done, so the handler sees them consistent.
 static COMMITTING: Mutex<Vec<Undo>> = Mutex::new(Vec::new());
@@ -484,7 +639,7 @@ fn keep_old(target: &Path) -> CliResult<Option<PathBuf>> {
 /// Commits several files together: all of them appear, or (if one fails)
 /// none does and every file that was there before is as it was. The old
 /// files are kept under a second name until every rename has succeeded,
-/// then dropped; a failed rename (or SIGINT, SIGTERM) puts them back and
+/// then dropped; a failed rename (or a signal) puts them back and
 /// removes the new files that replaced nothing. FIFOs and devices, written
 /// in place, cannot be taken back.
 pub fn commit_all(mut files: Vec<AtomicFile>) -> CliResult {
@@ -705,16 +860,21 @@ pub fn read_input(path: Option<&Path>) -> CliResult<(String, String)> {
 }
 
 /// The size of standard input when it is a regular file.
-#[cfg(unix)]
 fn stdin_file_len() -> Option<usize> {
-    use std::os::fd::AsFd;
-    let f = std::fs::File::from(io::stdin().as_fd().try_clone_to_owned().ok()?);
-    let m = f.metadata().ok()?;
+    let m = stdin_metadata()?;
     m.is_file().then(|| usize::try_from(m.len()).ok()).flatten()
 }
 
+/// What standard input is (a regular file, a pipe, a terminal).
+#[cfg(unix)]
+fn stdin_metadata() -> Option<std::fs::Metadata> {
+    use std::os::fd::AsFd;
+    let f = std::fs::File::from(io::stdin().as_fd().try_clone_to_owned().ok()?);
+    f.metadata().ok()
+}
+
 #[cfg(not(unix))]
-fn stdin_file_len() -> Option<usize> {
+fn stdin_metadata() -> Option<std::fs::Metadata> {
     None
 }
 

@@ -146,6 +146,37 @@ pub fn check_peak_rss(what: &str, input: u64, kb: u64) {
     assert!(kb < budget, "{what}: peak RSS {kb} kB, budget {budget} kB");
 }
 
+/// The value of the test knob `name` (`SPHSPLINE_...`: the full sizes of
+/// the memory tests), else `default` (the size CI runs in seconds).
+pub fn knob(name: &str, default: u64) -> u64 {
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+/// Checks how peak memory grows with the input, from two runs on inputs
+/// of `small.0` and `large.0` bytes peaking at `small.1` and `large.1` kB:
+/// the README's bound, the input's size plus 512 MiB for inputs of any
+/// size, holds only if each byte more of input costs at most a byte more
+/// of memory, and the run on the larger input within its budget. A 10%
+/// margin (and 8 MiB) absorbs the allocator's rounding.
+pub fn check_growth(what: &str, small: (u64, u64), large: (u64, u64)) {
+    check_peak_rss(what, large.0, large.1);
+    let extra_input = large.0.saturating_sub(small.0);
+    let extra_kb = large.1.saturating_sub(small.1);
+    println!(
+        "{what}: {} MB more input, {} MiB more peak",
+        extra_input / 1_000_000,
+        extra_kb / 1024
+    );
+    assert!(
+        extra_kb * 1024 <= extra_input + extra_input / 10 + (8 << 20),
+        "{what}: {extra_input} bytes more input cost {extra_kb} kB more memory: more than a byte \
+         a byte, so the budget of input + 512 MiB fails for large enough inputs"
+    );
+}
+
 /// The binary without `SPHSPLINE_BACKEND`, `SPHSPLINE_ADAPTER` and
 /// `SPHSPLINE_CHUNK_CURVES` from the test's own environment; with
 /// `SPHSPLINE_BACKEND=cpu` when `cpu`.
