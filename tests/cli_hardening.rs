@@ -264,36 +264,8 @@ fn symlinks_are_followed_and_devices_and_fifos_written_in_place() {
 fn an_interrupted_run_leaves_no_temporary_file() {
     let d = tempfile::tempdir().unwrap();
     let dir = d.path();
-    for sig in ["INT", "TERM"] {
-        let mut child = Command::new(BIN)
-            .env("SPHSPLINE_BACKEND", "cpu")
-            .args(["eval", "-", "-o", "big.csv", "--samples", "400000000"])
-            .current_dir(dir)
-            .stdin(Stdio::piped())
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap();
-        child
-            .stdin
-            .take()
-            .unwrap()
-            .write_all(CURVE.as_bytes())
-            .unwrap();
-        // Wait until the temporary file exists (the run is under way).
-        let start = std::time::Instant::now();
-        while tmp_files(dir).is_empty() {
-            assert!(start.elapsed().as_secs() < 60, "no temporary file appeared");
-            std::thread::sleep(std::time::Duration::from_millis(20));
-        }
-        std::thread::sleep(std::time::Duration::from_millis(200));
-        let killed = Command::new("kill")
-            .args([&format!("-{sig}"), &child.id().to_string()])
-            .status()
-            .unwrap();
-        assert!(killed.success());
-        let status = child.wait().unwrap();
-        let want = if sig == "INT" { 130 } else { 143 };
+    for (sig, want) in [("INT", 130), ("TERM", 143)] {
+        let status = interrupt(dir, "big.csv", 1, sig);
         assert_eq!(status.code(), Some(want), "SIG{sig}: {status:?}");
         assert!(tmp_files(dir).is_empty(), "SIG{sig}: {:?}", tmp_files(dir));
         assert!(!dir.join("big.csv").exists());
@@ -685,10 +657,11 @@ fn an_output_that_is_an_input_is_refused_before_anything_is_written() {
     assert_eq!(r.code, 0, "{}", r.stderr);
 }
 
-/// Starts `eval` of one curve with `samples` samples to `out` (an NPY
-/// output with its companion) in `dir`, waits until its temporary files
-/// exist, sends `sig`, and returns the exit status.
-fn interrupt(dir: &Path, out: &str, sig: &str) -> std::process::ExitStatus {
+/// Starts `eval` of one curve with 400,000,000 samples to `out` in `dir`,
+/// waits until its `files` temporary files exist (the run is under way:
+/// two for an NPY output and its companion), sends `sig` (`kill -SIG`),
+/// and returns the exit status.
+fn interrupt(dir: &Path, out: &str, files: usize, sig: &str) -> std::process::ExitStatus {
     let mut child = Command::new(BIN)
         .env("SPHSPLINE_BACKEND", "cpu")
         .args(["eval", "-", "-o", out, "--samples", "400000000"])
@@ -705,7 +678,7 @@ fn interrupt(dir: &Path, out: &str, sig: &str) -> std::process::ExitStatus {
         .write_all(CURVE.as_bytes())
         .unwrap();
     let start = std::time::Instant::now();
-    while tmp_files(dir).len() < 2 {
+    while tmp_files(dir).len() < files {
         assert!(
             start.elapsed().as_secs() < 60,
             "no temporary files appeared"
@@ -737,7 +710,7 @@ fn every_signal_that_ends_the_run_removes_its_temporary_files() {
         ("ALRM", 14),
         ("TERM", 15),
     ] {
-        let status = interrupt(dir, "big.npy", sig);
+        let status = interrupt(dir, "big.npy", 2, sig);
         assert_eq!(status.code(), Some(128 + number), "SIG{sig}: {status:?}");
         assert!(tmp_files(dir).is_empty(), "SIG{sig}: {:?}", tmp_files(dir));
         assert_eq!(
@@ -750,7 +723,7 @@ fn every_signal_that_ends_the_run_removes_its_temporary_files() {
         );
     }
     // With no old files, none appear.
-    let status = interrupt(dir, "new.npy", "HUP");
+    let status = interrupt(dir, "new.npy", 2, "HUP");
     assert_eq!(status.code(), Some(129));
     assert!(!dir.join("new.npy").exists() && !dir.join("new.params.npy").exists());
     assert!(tmp_files(dir).is_empty(), "{:?}", tmp_files(dir));
