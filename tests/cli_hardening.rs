@@ -795,15 +795,19 @@ fn an_output_its_user_may_not_write_is_not_replaced() {
     } else {
         Command::new(BIN)
     };
-    let out = c
+    let Ok(out) = c
         .args(["eval", "in.json", "-o", "ro.json"])
         .current_dir(dir)
         .env("SPHSPLINE_BACKEND", "cpu")
         .output()
-        .unwrap();
+    else {
+        eprintln!("skipped: no setpriv to run as nobody");
+        return;
+    };
     let err = String::from_utf8_lossy(&out.stderr);
-    if root && err.contains("Permission denied") && err.contains(BIN) {
-        eprintln!("skipped: nobody cannot run the binary here ({err})");
+    if root && err.contains("Permission denied") && !err.contains("cannot replace") {
+        // The binary or the folder is out of nobody's reach here.
+        eprintln!("skipped: nobody cannot run the binary or read its input here ({err})");
         return;
     }
     // Was: replaced (renaming needs only the folder's permission).
