@@ -239,7 +239,8 @@ impl Engine {
     /// - Routing: a curve goes through the batch when it has 3 or 4
     ///   coordinates, every parameter it asks for lies in its domain, and,
     ///   if this engine sends the call's work to the GPU
-    ///   ([`Engine::backend_for`] of the samples on `S^2` and `S^3`), the
+    ///   ([`Engine::backend_for`] of the samples of the curves on `S^2` and
+    ///   `S^3` whose parameters lie in their domains), the
     ///   GPU supports its degree. The batch holds evenly spaced samples when
     ///   every curve in it asks for those, else explicit parameters.
     /// - Each curve's samples come in order up to its first failure, which
@@ -267,9 +268,11 @@ impl Engine {
                 ts.iter().all(|&t| t >= lo && t <= hi)
             }
         };
+        // The backend follows the curves the batch can take: a curve that
+        // fails (parameters outside its domain) does not move the others.
         let work = curves
             .iter()
-            .filter(|r| on_s2_s3(r))
+            .filter(|r| on_s2_s3(r) && in_domain(r))
             .fold(0usize, |w, r| w.saturating_add(sample_count(&r.samples)));
         let gpu = curves.iter().any(on_s2_s3) && self.backend_for(work) == UsedBackend::Gpu;
         let batched: Vec<bool> = curves

@@ -1025,7 +1025,8 @@ fn gpu_backend_is_used_and_agrees_with_the_cpu() {
             .zip(cc["samples"].as_array().unwrap())
         {
             assert_eq!(gs["t"], cs["t"]);
-            assert_close(&vecf(&gs["point"]), &vecf(&cs["point"]), 1e-5, "GPU vs CPU");
+            // The documented bound of the f32 engine (README).
+            assert_close(&vecf(&gs["point"]), &vecf(&cs["point"]), 1e-6, "GPU vs CPU");
         }
     }
     let a = run_in(
@@ -1042,6 +1043,10 @@ fn gpu_backend_is_used_and_agrees_with_the_cpu() {
     std::fs::write(&path, &input).unwrap();
     let v = run_in(cmd(true), &["validate", s(&path)], "", None).ok();
     assert!(v.stdout.contains("PASS"), "{}", v.stdout);
+    // It says how many samples it compared: all 66 here (none left to the
+    // CPU).
+    assert!(v.stdout.contains("compared            66 "), "{}", v.stdout);
+    assert!(v.stdout.contains("cpu_decided         0 "), "{}", v.stdout);
     let v = run_in(
         cmd(true),
         &["validate", s(&path), "--max-error", "1e-15"],

@@ -388,3 +388,57 @@ fn eval_keep_going_writes_the_good_curves_and_marks_the_rest() {
     let args = ["eval", "-", "--max-iterations", &cap, "--samples", "9"];
     check_keep_going(dir, &args, &all, &good_only, 5, &[(1, 2), (3, 1)]);
 }
+
+/// Issue 23 item 3: where the work runs follows the good curves. Six good
+/// curves of 7,000 samples (42,000, below the automatic GPU threshold of
+/// 65,536) and five that fail to build (degree 5 on 3 control points), also
+/// asking 7,000 samples each (77,000 in all): with and without the bad
+/// curves the good curves' entries and `"backend"` are the same bytes. On
+/// the old code the bad curves sent the run to the GPU where there is one,
+/// and the good rows changed by 1.5e-7 rad.
+#[test]
+fn failed_curves_do_not_move_the_good_ones_to_another_engine() {
+    let mut r = rng(23);
+    let good: Vec<serde_json::Value> = (0..6)
+        .map(|_| {
+            let c = unit(&mut r, 3);
+            serde_json::json!({"control_points": points_around(&mut r, &c, 6, 0.5)})
+        })
+        .collect();
+    let bad = serde_json::json!({"control_points": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "degree": 5});
+    let mut mixed = Vec::new();
+    for (i, g) in good.iter().enumerate() {
+        mixed.push(g.clone());
+        if i < 5 {
+            mixed.push(bad.clone());
+        }
+    }
+    let input = |curves: &[serde_json::Value]| {
+        serde_json::json!({"curves": curves, "samples": 7000}).to_string()
+    };
+    let dir = cli_support::tmp();
+    let args = ["eval", "-", "--keep-going", "--output", "out.json"];
+    let alone = Cli::default_backend()
+        .dir(dir.path())
+        .run(&args, &input(&good));
+    assert_eq!(alone.code, 0, "{}", alone.stderr);
+    let alone: Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("out.json")).unwrap()).unwrap();
+    let with_bad = Cli::default_backend()
+        .dir(dir.path())
+        .run(&args, &input(&mixed));
+    assert_eq!(with_bad.code, 1, "{}", with_bad.stderr);
+    let with_bad: Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("out.json")).unwrap()).unwrap();
+    assert_eq!(alone["backend"], with_bad["backend"]);
+    let kept: Vec<&Value> = with_bad["curves"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|c| c.get("error").is_none())
+        .collect();
+    assert_eq!(kept.len(), 6);
+    for (a, b) in alone["curves"].as_array().unwrap().iter().zip(kept) {
+        assert_eq!(a.to_string(), b.to_string(), "a good curve's entry changed");
+    }
+}

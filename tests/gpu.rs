@@ -1370,12 +1370,14 @@ fn gpu_refuses_or_hands_over_what_f32_cannot_represent() {
 }
 
 /// The `f64` polish's stated bound (radians from the CPU engine's answer,
-/// README): the largest difference measured over random batches
-/// (`gpu_sweep_over_magnitudes_spreads_sizes_and_degrees`, 2026-12-25 on
-/// lavapipe), rounded up. Both engines stop once `|g| <= tolerance` (`1e-15`
-/// by default) and the Newton step is below a quarter of it, so the two
-/// answers lie within about `tolerance / lambda_min(H)` of each other.
-const POLISH_BOUND: f64 = 3e-15;
+/// README). Measured 2026-12-25 on lavapipe: at most 5.4e-16 over the sweep
+/// of `gpu_sweep_over_magnitudes_spreads_sizes_and_degrees` (about 2.4e5
+/// samples, control points up to 160 degrees apart, knots offset to 1e15)
+/// and 3.9e-16 on the batches of `gpu_f64_precision_matches_cpu`. Both
+/// engines stop once `|g| <= tolerance` (`1e-15` by default) with a Newton
+/// step below a quarter of it, so their answers lie within about
+/// `tolerance / lambda_min(H)` of each other.
+const POLISH_BOUND: f64 = 1e-15;
 
 /// `out` (Precision::F64) was polished on the GPU: no sample decided on the
 /// CPU, every converged sample compared, and the polish ran: more

@@ -126,8 +126,9 @@ fn finish_curves(chunks: &mut CurveChunks, cfg: &Config, title: &str) -> CliResu
         .curves
         .as_ref()
         .expect("a curve command has curve settings");
-    let total = chunks.total_samples()?;
-    let runner = Runner::new(&cfg.engine, total)?;
+    // Where the work runs follows the good curves alone: curves that fail
+    // under --keep-going leave the others' bytes unchanged.
+    let runner = Runner::new(&cfg.engine, chunks.work_samples()?)?;
     // The picture first, into a temporary file: a bad --plot path fails the
     // run before any output is written.
     let more = chunks.unread();

@@ -598,6 +598,15 @@ impl CurveChunks {
         }
     }
 
+    /// The samples of the curves not known to fail: what decides where the
+    /// run's work goes (`Runner::new`), so that curves that fail under
+    /// `--keep-going` do not move the good ones to another engine. Chunks
+    /// after the first are not built yet: all their curves count.
+    pub fn work_samples(&self) -> CliResult<usize> {
+        let failed: usize = self.first_failed.iter().map(|f| f.samples).sum();
+        Ok(self.total_samples()?.saturating_sub(failed))
+    }
+
     /// Calls `f(first_curve, jobs, failed)` on every chunk in order, reading
     /// and building each after the previous one is done; `failed` (empty
     /// without `--keep-going`) are the chunk's curves that failed, and
