@@ -110,10 +110,11 @@ pub enum Error {
     #[error(
         "interpolation point {point} (t = {t}): no interpolating curve of degree {degree} with \
          well-defined averages exists for these points: the solver's control points {}; \
-         try centripetal parameters, a lower degree, more points between far-apart ones, \
+         {}try centripetal parameters, a lower degree, more points between far-apart ones, \
          or a fitted curve (`sphspline fit`)",
         if *left { "left every open hemisphere near here".to_string() }
-        else { format!("stalled at the edge of an open hemisphere near here (margin {margin:.1e})") }
+        else { format!("stalled at the edge of an open hemisphere near here (margin {margin:.1e})") },
+        if *refine { "allow refinement (refine auto or always: more control points than points), or " } else { "" }
     )]
     Infeasible {
         /// Degree of the curve.
@@ -127,6 +128,22 @@ pub enum Error {
         margin: f64,
         /// Whether the iterates left the region (else they stalled at its edge).
         left: bool,
+        /// Whether refinement was ruled out (`refine = never`), so that the
+        /// message advises allowing it.
+        refine: bool,
+    },
+
+    /// Two consecutive interpolation points are antipodal (or within
+    /// `ANTIPODAL_ANGLE` of it): no shortest arc joins them, so no
+    /// refined interpolant can be built between them.
+    #[error(
+        "points {index} and {} are antipodal: no shortest arc joins them; add a point between \
+         them (any point of the half great circle the curve should take)",
+        index + 1
+    )]
+    AntipodalPoints {
+        /// Index of the first of the two.
+        index: usize,
     },
 
     /// A parameter (tolerance, iteration cap, sample count, degree...) is invalid.
@@ -149,7 +166,7 @@ pub enum Error {
     },
 
     /// Two consecutive interpolation points coincide.
-    #[error("points {index} and {} coincide: an interpolating curve cannot pass through both at different parameters", index + 1)]
+    #[error("points {index} and {} coincide: chord-length and centripetal parameters give them one parameter; give times (or uniform parameters) for the curve to pass through the point twice", index + 1)]
     DuplicatePoints {
         /// Index of the first of the two.
         index: usize,

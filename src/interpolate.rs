@@ -47,7 +47,7 @@ use crate::curve::{prepare_points, SampleKernel, SampleScratch, SphereBSpline};
 use crate::dim::{dispatch_dim, Dim};
 use crate::location::Location;
 use crate::error::{Error, Result};
-use crate::sphere::{angle, atan2_nonneg, cos_sinc, dot, log_map, norm};
+use crate::sphere::{angle, atan2_nonneg, cos_sinc, dot, log_map, norm, slerp};
 
 /// How the parameters `t_i` of the interpolated points are chosen.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
@@ -87,6 +87,76 @@ pub enum Solver {
     Newton,
 }
 
+/// Whether an interpolation may use more control points than points.
+///
+/// The classic interpolant (one control point per point, knots by
+/// averaging) does not exist for every point sequence: a cubic's four
+/// control points of a span must lie in one open hemisphere, which
+/// neighbours far apart (75 degrees on `S^3`, 150 degrees of rotation) rule
+/// out. A refined interpolant inserts points between the given ones, taken
+/// from an auxiliary smooth curve through them (a spherical Catmull-Rom
+/// curve, see [`interpolate`]), until consecutive points are at most
+/// [`REFINE_STEP`] apart, and interpolates them all classically: still a
+/// B-spline curve of spherical averages (`C^(k-1)`, simple knots), through
+/// every given point to the tolerance, with more control points than points.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
+pub enum Refine {
+    /// The classic interpolant when it exists (and evaluates soundly, see
+    /// [`interpolate`]), else a refined one.
+    #[default]
+    Auto,
+    /// Only the classic interpolant; [`Error::Infeasible`] when it does not
+    /// exist.
+    Never,
+    /// Always a refined interpolant.
+    Always,
+}
+
+impl Refine {
+    /// Lower-case name (`"auto"`, `"never"`, `"always"`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Refine::Auto => "auto",
+            Refine::Never => "never",
+            Refine::Always => "always",
+        }
+    }
+}
+
+/// The construction that built an [`Interpolant`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Construction {
+    /// One control point per interpolated point (Buss & Fillmore's).
+    Classic,
+    /// More control points than points: extra points from an auxiliary
+    /// curve between far-apart ones (see [`Refine`]).
+    Refined,
+}
+
+impl Construction {
+    /// Lower-case name (`"classic"`, `"refined"`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Construction::Classic => "classic",
+            Construction::Refined => "refined",
+        }
+    }
+}
+
+/// Largest angle, in radians, between consecutive points that a refined
+/// interpolation interpolates (the given points and those it inserts):
+/// about 29 degrees, a spacing at which the classic interpolant of a
+/// smooth curve's points exists comfortably (its failures start near 45
+/// degrees on `S^3`).
+pub const REFINE_STEP: f64 = 0.5;
+
+/// Rounds of refinement tried, each halving the spacing of the last.
+const REFINE_ROUNDS: usize = 3;
+
+/// Consecutive points within this many radians of antipodal have no
+/// shortest arc between them ([`Error::AntipodalPoints`]).
+pub const ANTIPODAL_ANGLE: f64 = 1e-9;
+
 /// Default largest miss `max_i theta(s(t_i), c_i)`, in radians.
 pub const DEFAULT_INTERPOLATION_TOLERANCE: f64 = 1e-14;
 
@@ -108,6 +178,8 @@ pub struct InterpolationParams {
     /// A closed curve (a loop back to the first point): periodic knots, the
     /// collocation system cyclic (see [`interpolate`]).
     pub closed: bool,
+    /// Whether more control points than points may be used (see [`Refine`]).
+    pub refine: Refine,
 }
 
 impl Default for InterpolationParams {
@@ -120,6 +192,7 @@ impl Default for InterpolationParams {
             solver: Solver::Newton,
             average: AverageParams::default(),
             closed: false,
+            refine: Refine::Auto,
         }
     }
 }
@@ -140,6 +213,10 @@ pub struct Interpolant {
     pub iterations: usize,
     /// Largest miss `max_i theta(s(t_i), c_i)`, radians.
     pub residual: f64,
+    /// Which construction built the curve (`curve.len()` control points:
+    /// as many as points when [`Construction::Classic`], more when
+    /// [`Construction::Refined`]).
+    pub construction: Construction,
 }
 
 impl Interpolant {
@@ -150,26 +227,34 @@ impl Interpolant {
 }
 
 /// Consecutive interpolation points closer than this many radians are the
-/// same point ([`Error::DuplicatePoints`]): rounding alone (normalising,
-/// then measuring the angle) leaves copies of one point a few `1e-16` apart.
+/// same point: rounding alone (normalising, then measuring the angle)
+/// leaves copies of one point a few `1e-16` apart. Chord-length and
+/// centripetal parameters refuse them ([`Error::DuplicatePoints`]); uniform
+/// parameters and keyframe times take them as a hold.
 pub const DUPLICATE_ANGLE: f64 = 8.0 * f64::EPSILON;
 
 /// The parameters `t_0..t_n` of `points` (unit vectors, flat) under a
 /// parametrisation. Consecutive equal points (less than
-/// [`DUPLICATE_ANGLE`] apart) are an error.
+/// [`DUPLICATE_ANGLE`] apart) are an error for chord-length and
+/// centripetal parameters (they would share one parameter); uniform
+/// parameters take them (the curve passes through the point twice).
 pub fn parameters(points: &[f64], dim: usize, kind: Parametrization) -> Result<Vec<f64>> {
     let pts: Vec<&[f64]> = points.chunks_exact(dim).collect();
     let mut t = Vec::with_capacity(pts.len());
     t.push(0.0);
     for i in 1..pts.len() {
-        let d = angle(pts[i - 1], pts[i]);
-        if d < DUPLICATE_ANGLE {
-            return Err(Error::DuplicatePoints { index: i - 1 });
-        }
         let step = match kind {
             Parametrization::Uniform => 1.0,
-            Parametrization::Chordal => d,
-            Parametrization::Centripetal => d.sqrt(),
+            Parametrization::Chordal | Parametrization::Centripetal => {
+                let d = angle(pts[i - 1], pts[i]);
+                if d < DUPLICATE_ANGLE {
+                    return Err(Error::DuplicatePoints { index: i - 1 });
+                }
+                match kind {
+                    Parametrization::Chordal => d,
+                    _ => d.sqrt(),
+                }
+            }
         };
         t.push(t[i - 1] + step);
     }
@@ -242,48 +327,304 @@ fn interpolate_impl<P: AsRef<[f64]>>(
         )));
     }
     if params.closed {
+        if params.refine == Refine::Always {
+            return Err(Error::InvalidParameter(
+                "refine = always is for open curves: a closed curve is interpolated classically \
+                 (refine auto or never)"
+                    .into(),
+            ));
+        }
         return interpolate_closed(flat, dim, times, params);
     }
     let t = match times {
         Some(ts) => {
-            if ts.len() != count {
-                return Err(Error::TimesMismatch {
-                    points: count,
-                    times: ts.len(),
-                });
-            }
-            if let Some(i) = ts.iter().position(|x| !x.is_finite()) {
-                return Err(Error::InvalidParams { index: i });
-            }
-            if let Some(i) = ts.windows(2).position(|w| !(w[1] > w[0])) {
-                return Err(Error::InvalidParams { index: i + 1 });
-            }
-            // Duplicates are still an error: the curve cannot be at one point
-            // for two parameters without stopping there.
-            parameters(&flat, dim, Parametrization::Uniform)?;
+            check_times(ts, count, count)?;
             ts.to_vec()
         }
         None => parameters(&flat, dim, params.parametrization)?,
     };
+    let keys = || flat.chunks_exact(dim).map(|p| p.to_vec()).collect();
+    if flat.chunks_exact(dim).all(|p| p == &flat[..dim]) {
+        // One point throughout (a constant attitude): every control point is
+        // that point, and the average of copies of one point is that point.
+        let degree = params.degree.min(count - 1);
+        let knots = KnotVector::new(averaged_knots(&t, degree), degree, count)?;
+        let curve = SphereBSpline::from_parts(dim, flat.clone(), knots)
+            .map_err(|e| e.at(Location::InterpolatingCurve))?;
+        return Ok(Interpolant {
+            curve,
+            params: t,
+            points: keys(),
+            requested_degree: params.degree,
+            iterations: 0,
+            residual: 0.0,
+            construction: Construction::Classic,
+        });
+    }
+    let classic = || -> Result<(SphereBSpline, usize, f64)> {
+        let (curve, iterations, residual) = interpolate_open(&flat, dim, &t, params)?;
+        verify_keys(&curve, &flat, &t, params)?;
+        Ok((curve, iterations, residual))
+    };
+    let (curve, iterations, residual, construction) = match params.refine {
+        Refine::Never => {
+            let (c, i, r) = classic().map_err(|e| refinement_advice(e, true))?;
+            (c, i, r, Construction::Classic)
+        }
+        Refine::Always => {
+            let (c, i, r) = interpolate_refined(&flat, dim, &t, params)?;
+            (c, i, r, Construction::Refined)
+        }
+        Refine::Auto => match classic() {
+            Ok((c, i, r)) => (c, i, r, Construction::Classic),
+            Err(e) if refinable(&e) => {
+                let (c, i, r) = interpolate_refined(&flat, dim, &t, params).map_err(|r| {
+                    // The input's own fault (antipodal neighbours) is the
+                    // answer; otherwise the classic failure, which names a
+                    // key (the refined one's points are not the caller's).
+                    if matches!(r.root(), Error::AntipodalPoints { .. }) {
+                        r
+                    } else {
+                        refinement_advice(e, false)
+                    }
+                })?;
+                (c, i, r, Construction::Refined)
+            }
+            Err(e) => return Err(e),
+        },
+    };
+    Ok(Interpolant {
+        curve,
+        params: t,
+        points: keys(),
+        requested_degree: params.degree,
+        iterations,
+        residual,
+        construction,
+    })
+}
+
+/// The classic open interpolant through `flat` (unit points) at `t`: one
+/// control point per point, knots by averaging. Returns the curve, the
+/// solver's iterations and its largest miss.
+fn interpolate_open(
+    flat: &[f64],
+    dim: usize,
+    t: &[f64],
+    params: &InterpolationParams,
+) -> Result<(SphereBSpline, usize, f64)> {
+    let count = t.len();
     let degree = params.degree.min(count - 1);
-    let knots = KnotVector::new(averaged_knots(&t, degree), degree, count)?;
+    let knots = KnotVector::new(averaged_knots(t, degree), degree, count)?;
     let mut ctrl = Vec::new();
     let (iterations, residual) =
-        dispatch_dim!(dim, |d| solve_control_points(d, &flat, &t, &knots, params, &mut ctrl))
-            .map_err(|e| infeasible_or(e, &ctrl, dim, &t, &knots))?;
+        dispatch_dim!(dim, |d| solve_control_points(d, flat, t, &knots, params, &mut ctrl))
+            .map_err(|e| infeasible_or(e, &ctrl, dim, t, &knots))?;
     // The solver only evaluates the curve at the t_i; a span in between can
     // still blend points with no open hemisphere (two antipodal points, for
     // example, interpolated at t = 0 and 1 by weights 1 and 0).
     let curve =
         SphereBSpline::from_parts(dim, ctrl, knots).map_err(|e| e.at(Location::InterpolatingCurve))?;
-    Ok(Interpolant {
-        curve,
-        params: t,
-        points: flat.chunks_exact(dim).map(|p| p.to_vec()).collect(),
-        requested_degree: params.degree,
-        iterations,
-        residual,
-    })
+    Ok((curve, iterations, residual))
+}
+
+/// Whether a failure of the classic interpolant is one that refinement
+/// can mend: the curve does not exist, or the solver did not find it.
+fn refinable(e: &Error) -> bool {
+    matches!(
+        e.root(),
+        Error::Infeasible { .. }
+            | Error::IllPosed { .. }
+            | Error::NoConvergence { .. }
+            | Error::SingularHessian
+    )
+}
+
+/// `e` with [`Error::Infeasible`]'s advice to allow refinement set as
+/// `refinable` says (the other errors unchanged).
+fn refinement_advice(e: Error, refinable: bool) -> Error {
+    match e {
+        Error::At { location, source } => refinement_advice(*source, refinable).at(location),
+        Error::Infeasible {
+            degree,
+            point,
+            t,
+            margin,
+            left,
+            ..
+        } => Error::Infeasible {
+            degree,
+            point,
+            t,
+            margin,
+            left,
+            refine: refinable,
+        },
+        e => e,
+    }
+}
+
+/// Checks that `curve`, evaluated afresh (cold, with the caller's average
+/// parameters, as a user evaluates it) at each parameter `t_i`, is within
+/// the tolerance of point `i`: the solver's own evaluations start warm, and
+/// a curve whose spans come close to the edge of a hemisphere can pass
+/// there and yet fail (or miss) when evaluated alone. Such a curve counts
+/// as not existing: [`Error::Infeasible`], at the point.
+fn verify_keys(
+    curve: &SphereBSpline,
+    flat: &[f64],
+    t: &[f64],
+    params: &InterpolationParams,
+) -> Result<()> {
+    let dim = curve.dim();
+    for (i, (&ti, key)) in t.iter().zip(flat.chunks_exact(dim)).enumerate() {
+        let sound = curve
+            .eval_with(ti, None, &params.average)
+            .is_ok_and(|s| angle(&s.point, key) <= params.tolerance);
+        if !sound {
+            let k = curve.degree();
+            let span = curve.knots().span(ti)?;
+            let pts: Vec<f64> = (span - k..=span)
+                .flat_map(|j| curve.control_point(j).to_vec())
+                .collect();
+            let margin = match crate::hemisphere::find_hemisphere(&pts, dim, |_| true, None) {
+                crate::hemisphere::Hemisphere::Open { margin, .. } => margin,
+                crate::hemisphere::Hemisphere::None { .. } => 0.0,
+            };
+            return Err(Error::Infeasible {
+                degree: k,
+                point: i,
+                t: ti,
+                margin,
+                left: false,
+                refine: false,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// The refined interpolant through `flat` at `t` (see [`Refine`]): interval
+/// `i` is split into `m_i = ceil(theta(c_i, c_(i+1)) / REFINE_STEP)` equal
+/// parts of time (at least 2 in every interval when no interval is wider),
+/// the points at the new times taken from [`auxiliary_point`]'s curve, and
+/// all of them interpolated classically; if that fails, each `m_i` is
+/// doubled, up to [`REFINE_ROUNDS`] rounds. Consecutive points
+/// (nearly) antipodal have no shortest arc: [`Error::AntipodalPoints`].
+fn interpolate_refined(
+    flat: &[f64],
+    dim: usize,
+    t: &[f64],
+    params: &InterpolationParams,
+) -> Result<(SphereBSpline, usize, f64)> {
+    let keys: Vec<&[f64]> = flat.chunks_exact(dim).collect();
+    let gaps: Vec<f64> = keys.windows(2).map(|w| angle(w[0], w[1])).collect();
+    if let Some(i) = gaps
+        .iter()
+        .position(|&g| g >= std::f64::consts::PI - ANTIPODAL_ANGLE)
+    {
+        return Err(Error::AntipodalPoints { index: i });
+    }
+    let mut parts: Vec<usize> = gaps
+        .iter()
+        .map(|&g| ((g / REFINE_STEP).ceil() as usize).max(1))
+        .collect();
+    if parts.iter().all(|&m| m == 1) {
+        parts.iter_mut().for_each(|m| *m = 2);
+    }
+    let mut failure = None;
+    for _ in 0..REFINE_ROUNDS {
+        let mut dense = Vec::new();
+        let mut dense_t = Vec::new();
+        let mut at_key = Vec::with_capacity(keys.len());
+        let mut p = vec![0.0; dim];
+        for (i, &m) in parts.iter().enumerate() {
+            at_key.push(dense_t.len());
+            dense.extend_from_slice(keys[i]);
+            dense_t.push(t[i]);
+            for j in 1..m {
+                let s = t[i] + (t[i + 1] - t[i]) * (j as f64 / m as f64);
+                auxiliary_point(&keys, t, i, s, &mut p);
+                dense.extend_from_slice(&p);
+                dense_t.push(s);
+            }
+        }
+        at_key.push(dense_t.len());
+        dense.extend_from_slice(keys[keys.len() - 1]);
+        dense_t.push(t[t.len() - 1]);
+        let built = interpolate_open(&dense, dim, &dense_t, params).and_then(|(c, it, _)| {
+            verify_keys(&c, &dense, &dense_t, params)?;
+            // The miss at the caller's points (the others are the curve's
+            // own choice).
+            let miss = at_key.iter().enumerate().try_fold(0.0f64, |m, (i, &j)| {
+                let s = c.eval_with(dense_t[j], None, &params.average)?;
+                Ok::<f64, Error>(m.max(angle(&s.point, keys[i])))
+            })?;
+            Ok((c, it, miss))
+        });
+        match built {
+            Ok(b) => return Ok(b),
+            Err(e) => failure = Some(e),
+        }
+        parts.iter_mut().for_each(|m| *m *= 2);
+    }
+    Err(failure.unwrap_or(Error::Empty))
+}
+
+/// The point at time `s` of interval `i` (`t_i <= s <= t_(i+1)`) of the
+/// auxiliary curve a refined interpolation takes its extra points from: a
+/// spherical Catmull-Rom curve (Barry & Goldman's pyramid, with slerp for
+/// the linear interpolations and extrapolations and the keys' own times),
+/// through `c_(i-1)..c_(i+2)` where they exist (quadratic in the first and
+/// last interval, the geodesic when there are two points). It passes
+/// through `c_i` at `t_i` and `c_(i+1)` at `t_(i+1)`. Where a level of the
+/// pyramid would slerp between near-antipodal points, or the point strays
+/// further from the geodesic than the interval is long, the geodesic's
+/// point is taken instead.
+fn auxiliary_point(keys: &[&[f64]], t: &[f64], i: usize, s: f64, out: &mut [f64]) {
+    let dim = out.len();
+    // slerp at time s between a (at time ta) and b (at tb), extrapolating.
+    let lerp = |a: &[f64], ta: f64, b: &[f64], tb: f64, o: &mut [f64]| -> bool {
+        angle(a, b) < 2.5 && slerp(a, b, (s - ta) / (tb - ta), o) && {
+            let l = norm(o);
+            o.iter_mut().for_each(|x| *x /= l);
+            true
+        }
+    };
+    let mut geodesic = vec![0.0; dim];
+    if !slerp(keys[i], keys[i + 1], (s - t[i]) / (t[i + 1] - t[i]), &mut geodesic) {
+        // Unreachable: the caller refuses antipodal neighbours.
+        geodesic.copy_from_slice(keys[i]);
+    }
+    let (t1, t2) = (t[i], t[i + 1]);
+    let (p1, p2) = (keys[i], keys[i + 1]);
+    let mut a1 = vec![0.0; dim];
+    let mut a3 = vec![0.0; dim];
+    let mut b1 = vec![0.0; dim];
+    let mut b2 = vec![0.0; dim];
+    let left = i > 0 && lerp(keys[i - 1], t[i - 1], p1, t1, &mut a1) && {
+        let ok = lerp(&a1, t[i - 1], &geodesic, t2, &mut b1);
+        ok
+    };
+    let right = i + 2 < keys.len() && lerp(p2, t2, keys[i + 2], t[i + 2], &mut a3) && {
+        let ok = lerp(&geodesic, t1, &a3, t[i + 2], &mut b2);
+        ok
+    };
+    let ok = match (left, right) {
+        (true, true) => lerp(&b1, t1, &b2, t2, out),
+        (true, false) => {
+            out.copy_from_slice(&b1);
+            true
+        }
+        (false, true) => {
+            out.copy_from_slice(&b2);
+            true
+        }
+        (false, false) => false,
+    };
+    if !ok || angle(out, &geodesic) > angle(p1, p2) {
+        out.copy_from_slice(&geodesic);
+    }
 }
 
 /// Checks keyframe times: `want` of them, finite, strictly increasing.
@@ -323,7 +664,6 @@ fn interpolate_closed(
     let t = match times {
         Some(ts) => {
             check_times(ts, count, count + 1)?;
-            parameters(&looped, dim, Parametrization::Uniform)?;
             ts.to_vec()
         }
         None => parameters(&looped, dim, params.parametrization)?,
@@ -373,6 +713,7 @@ fn interpolate_closed(
         requested_degree: params.degree,
         iterations,
         residual,
+        construction: Construction::Classic,
     })
 }
 
@@ -673,6 +1014,7 @@ fn infeasible_or(e: Error, ctrl: &[f64], dim: usize, t: &[f64], knots: &KnotVect
         t: t[point],
         margin: margin.max(0.0),
         left,
+        refine: false,
     }
 }
 

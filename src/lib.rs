@@ -90,8 +90,8 @@ pub use fit::{
 pub use gpu::{compute_instance, DEFAULT_GPU_TOLERANCE, MAX_GPU_DEGREE};
 pub use hemisphere::{find_hemisphere, Hemisphere};
 pub use interpolate::{
-    interpolate, interpolate_at, Interpolant, InterpolationParams, Parametrization, Solver,
-    DEFAULT_INTERPOLATION_TOLERANCE,
+    interpolate, interpolate_at, Construction, Interpolant, InterpolationParams, Parametrization,
+    Refine, Solver, ANTIPODAL_ANGLE, DEFAULT_INTERPOLATION_TOLERANCE, REFINE_STEP,
 };
 pub use location::Location;
 pub use many::{interpolate_each, interpolate_many, InterpolationSpec, ParamSpec};

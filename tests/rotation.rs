@@ -14,7 +14,7 @@ mod support;
 
 use curve_support as cs;
 use glam::{DQuat, DVec3};
-use sphspline::{InterpolationParams, RotationSpline};
+use sphspline::{Construction, InterpolationParams, RotationSpline};
 use support::reference::Reference;
 use support::Gen;
 
@@ -335,4 +335,87 @@ fn two_keys_give_slerp() {
             "{w:?} vs {omega:?}"
         );
     }
+}
+
+/// 10 keys, times 0..9: uniformly random rotations (`step = None`), or a
+/// rotation by exactly `step` rad about a random axis from each key to the
+/// next, with random signs.
+fn path(g: &mut Gen, step: Option<f64>) -> Vec<DQuat> {
+    let mut q = DQuat::from_axis_angle(random_axis(g), g.uniform(0.0, 3.0));
+    (0..10)
+        .map(|i| {
+            match step {
+                None => {
+                    let v = g.unit(4);
+                    q = DQuat::from_xyzw(v[0], v[1], v[2], v[3]);
+                }
+                Some(a) if i > 0 => q = (DQuat::from_axis_angle(random_axis(g), a) * q).normalize(),
+                Some(_) => {}
+            }
+            if g.uniform(0.0, 1.0) < 0.5 {
+                -q
+            } else {
+                q
+            }
+        })
+        .collect()
+}
+
+/// Issue 21: 1,000 paths of 10 keys (uniformly random rotations, and 90,
+/// 120, 150 and 170 degrees of rotation per step; the classic interpolant
+/// fails for 33%, 0.5%, 21%, 59% and 88% of them) all give a spline: every
+/// key hit to 1e-14 rad on S^3 (measured here, evaluating afresh), and the
+/// angular velocity and acceleration continuous at every interior knot
+/// (one-sided values, 4 units of rounding either side, agree to 1e-9 relative).
+#[test]
+fn every_rotation_path_is_interpolated() {
+    let mut g = Gen::new(2100);
+    let times: Vec<f64> = (0..10).map(f64::from).collect();
+    let params = InterpolationParams::default();
+    let (mut refined, mut worst_key, mut worst_jump) = (0, 0.0f64, 0.0f64);
+    for step in [None, Some(90.0), Some(120.0), Some(150.0), Some(170.0)] {
+        for _ in 0..200 {
+            let keys = path(&mut g, step.map(f64::to_radians));
+            let s = RotationSpline::interpolate(&keys, Some(&times), &params)
+                .unwrap_or_else(|e| panic!("step {step:?}, keys {keys:?}: {e}"));
+            let interp = s.interpolant();
+            if interp.construction == Construction::Refined {
+                refined += 1;
+                assert!(s.curve().len() > keys.len());
+            } else {
+                assert_eq!(s.curve().len(), keys.len());
+            }
+            for (&q, &t) in keys.iter().zip(&times) {
+                // The S^3 angle: half the rotation's.
+                let d = 0.5 * rotation_distance(s.eval(t).unwrap(), q);
+                assert!(d <= 1.1e-14, "step {step:?}, t {t}: key missed by {d:e}");
+                worst_key = worst_key.max(d);
+            }
+            let knots = s.curve().knots().knots();
+            let k = s.curve().degree();
+            let mut inner: Vec<f64> = knots[k + 1..knots.len() - k - 1].to_vec();
+            inner.dedup();
+            for u in inner {
+                let h = 4.0 * EPS * u.abs().max(1.0);
+                let (w0, w1) = (
+                    s.angular_velocity(u - h).unwrap(),
+                    s.angular_velocity(u + h).unwrap(),
+                );
+                let (a0, a1) = (
+                    s.angular_acceleration(u - h).unwrap(),
+                    s.angular_acceleration(u + h).unwrap(),
+                );
+                let jw = (w0 - w1).length() / w0.length().max(1.0);
+                let ja = (a0 - a1).length() / a0.length().max(1.0);
+                assert!(
+                    jw <= 1e-9 && ja <= 1e-9,
+                    "step {step:?}, knot {u}: velocity {w0:?} / {w1:?}, acceleration {a0:?} / {a1:?}"
+                );
+                worst_jump = worst_jump.max(jw).max(ja);
+            }
+        }
+    }
+    println!(
+        "1000 paths: {refined} refined, worst key miss {worst_key:.2e} rad, worst relative jump {worst_jump:.2e}"
+    );
 }
