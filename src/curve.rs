@@ -728,11 +728,16 @@ impl<D: Dim> SampleKernel<D> {
         // second copy to compare against.
         let m = degree + 1;
         let mut same = scratch.points.len() == m * n;
+        // Whether every blended point is the first (a constant stretch, a
+        // hold): their average is that point, exactly.
+        let mut alike = true;
+        let first = &point(span - degree)[..n];
         scratch.points.resize(m * n, 0.0);
         for (j, dst) in (span - degree..=span).zip(scratch.points.chunks_exact_mut(n)) {
             let src = &point(j)[..n];
             for k in 0..n {
                 same &= dst[k] == src[k];
+                alike &= first[k] == src[k];
                 dst[k] = src[k];
             }
         }
@@ -740,9 +745,18 @@ impl<D: Dim> SampleKernel<D> {
             scratch.carry.invalidate();
         }
         scratch.first = span - degree;
+        let mut q = self.d.vector();
+        if alike {
+            q.as_mut().copy_from_slice(first);
+            return Ok(Solved {
+                point: q,
+                iterations: 0,
+                residual: 0.0,
+                converged: true,
+            });
+        }
         let pts = &scratch.points[..m * n];
         let ws = &scratch.weights[..m];
-        let mut q = self.d.vector();
         let qm = q.as_mut();
         for (i, &w) in ws.iter().enumerate() {
             let p = &pts[i * n..][..n];

@@ -464,9 +464,14 @@ fn refinement_advice(e: Error, refinable: bool) -> Error {
     }
 }
 
+/// How far a fresh evaluation at `t_i` may miss beyond the solver's
+/// tolerance: the rounding by which a cold-started average differs from the
+/// solver's warm-started one (a few `1e-16`).
+const VERIFY_ROUNDING: f64 = 8.0 * f64::EPSILON;
+
 /// Checks that `curve`, evaluated afresh (cold, with the caller's average
 /// parameters, as a user evaluates it) at each parameter `t_i`, is within
-/// the tolerance of point `i`: the solver's own evaluations start warm, and
+/// the tolerance of point `i` (plus [`VERIFY_ROUNDING`]): the solver's own evaluations start warm, and
 /// a curve whose spans come close to the edge of a hemisphere can pass
 /// there and yet fail (or miss) when evaluated alone. Such a curve counts
 /// as not existing: [`Error::Infeasible`], at the point.
@@ -480,7 +485,7 @@ fn verify_keys(
     for (i, (&ti, key)) in t.iter().zip(flat.chunks_exact(dim)).enumerate() {
         let sound = curve
             .eval_with(ti, None, &params.average)
-            .is_ok_and(|s| angle(&s.point, key) <= params.tolerance);
+            .is_ok_and(|s| angle(&s.point, key) <= params.tolerance + VERIFY_ROUNDING);
         if !sound {
             let k = curve.degree();
             let span = curve.knots().span(ti)?;

@@ -12,8 +12,9 @@ mod support;
 use curve_support as cs;
 use sphspline::interpolate::{averaged_knots, parameters};
 use sphspline::{
-    interpolate, interpolate_at, Error, Interpolant, InterpolationParams, Parametrization, Solver,
-    SphereBSpline,
+    interpolate, interpolate_at, interpolate_each, interpolate_many, Construction, Error,
+    Interpolant, InterpolationParams, InterpolationSpec, ParamSpec, Parametrization, Refine,
+    Solver, SphereBSpline,
 };
 use support::{angle, unit, Gen};
 
@@ -25,10 +26,13 @@ const PARAMETRIZATIONS: [Parametrization; 3] = [
 
 const SOLVERS: [Solver; 3] = [Solver::FixedPoint, Solver::Collocation, Solver::Newton];
 
+/// The classic interpolant by `solver` (`refine = never`: most tests here
+/// are of the classic solvers; those of refinement say `refine`).
 fn params(solver: Solver, parametrization: Parametrization) -> InterpolationParams {
     InterpolationParams {
         solver,
         parametrization,
+        refine: Refine::Never,
         ..InterpolationParams::default()
     }
 }
@@ -502,12 +506,14 @@ fn flat_limit_is_the_euclidean_interpolant() {
 }
 
 #[test]
-fn consecutive_duplicates_are_rejected() {
+fn consecutive_duplicates_need_times_or_uniform_parameters() {
     let mut g = Gen::new(47);
     let pts = walk_points(&mut g, 3, 5);
     let mut dup = pts.clone();
     dup[2] = dup[1].clone();
-    for kind in PARAMETRIZATIONS {
+    // Chord length and centripetal parameters give the two one parameter:
+    // an error that says to give times.
+    for kind in [Parametrization::Chordal, Parametrization::Centripetal] {
         for solver in SOLVERS {
             let e = interpolate(&dup, &params(solver, kind)).unwrap_err();
             assert_eq!(
@@ -515,19 +521,34 @@ fn consecutive_duplicates_are_rejected() {
                 &Error::DuplicatePoints { index: 1 },
                 "{kind:?} {solver:?}: {e:?}"
             );
+            assert!(e.to_string().contains("give times"), "{e}");
         }
     }
-    let e = interpolate_at(
-        &dup,
-        &[0.0, 1.0, 2.0, 3.0, 4.0],
-        &InterpolationParams::default(),
-    )
-    .unwrap_err();
-    assert_eq!(e.root(), &Error::DuplicatePoints { index: 1 });
     // The same direction at another length is the same point.
     let scaled = vec![pts[0].clone(), pts[0].iter().map(|x| 3.0 * x).collect()];
     let e = interpolate(&scaled, &InterpolationParams::default()).unwrap_err();
     assert_eq!(e.root(), &Error::DuplicatePoints { index: 0 });
+    // A hold: with times (or uniform parameters) the curve passes through
+    // the point at both, measured afresh, and leaves it in between.
+    let times = [0.0, 1.0, 2.0, 3.0, 4.0];
+    for solver in SOLVERS {
+        let auto = |kind| InterpolationParams {
+            refine: Refine::Auto,
+            ..params(solver, kind)
+        };
+        let r = interpolate_at(&dup, &times, &auto(Parametrization::Chordal)).unwrap();
+        assert!(miss(&r, &dup, &times) <= 1.1e-14, "{solver:?}");
+        let u = interpolate(&dup, &auto(Parametrization::Uniform)).unwrap();
+        assert!(miss(&u, &dup, &u.params) <= 1.1e-14, "{solver:?}");
+    }
+    // Newton's classic interpolant exists for this hold.
+    let r = interpolate_at(
+        &dup,
+        &times,
+        &params(Solver::Newton, Parametrization::Chordal),
+    )
+    .unwrap();
+    assert_eq!(r.construction, Construction::Classic);
     // Returning to an earlier point (not consecutive) is fine.
     let looped = vec![
         pts[0].clone(),
@@ -537,6 +558,35 @@ fn consecutive_duplicates_are_rejected() {
     ];
     let r = interpolate(&looped, &InterpolationParams::default()).unwrap();
     assert!(miss(&r, &looped, &r.params) <= 1.1e-14);
+}
+
+/// Ten equal keys (at times, or uniform parameters) give the constant
+/// curve: every sample is the key, bit for bit, at any parameter; and a
+/// key held over three times inside a path is passed at each.
+#[test]
+fn constant_and_held_keys() {
+    let mut g = Gen::new(2101);
+    for dim in [3, 4] {
+        let c = g.unit(dim);
+        let same = vec![c.clone(); 10];
+        let times: Vec<f64> = (0..10).map(|i| 0.5 * i as f64).collect();
+        for r in [
+            interpolate_at(&same, &times, &InterpolationParams::default()).unwrap(),
+            interpolate(&same, &params(Solver::Newton, Parametrization::Uniform)).unwrap(),
+        ] {
+            let (lo, hi) = r.curve.domain();
+            for i in 0..=50 {
+                let t = lo + (hi - lo) * i as f64 / 50.0;
+                assert_eq!(r.curve.eval(t).unwrap(), c, "t {t}");
+            }
+        }
+        let mut held = walk_points(&mut g, dim, 8);
+        held[4] = held[3].clone();
+        held[5] = held[3].clone();
+        let times: Vec<f64> = (0..8).map(f64::from).collect();
+        let r = interpolate_at(&held, &times, &InterpolationParams::default()).unwrap();
+        assert!(miss(&r, &held, &times) <= 1.1e-14);
+    }
 }
 
 #[test]
@@ -568,7 +618,7 @@ fn bad_keyframe_times_are_rejected() {
 }
 
 #[test]
-fn antipodal_neighbours_are_ill_posed() {
+fn antipodal_neighbours_are_refused() {
     let mut g = Gen::new(49);
     for &dim in &[3, 4, 6] {
         let a = g.unit(dim);
@@ -591,7 +641,20 @@ fn antipodal_neighbours_are_ill_posed() {
             for kind in PARAMETRIZATIONS {
                 for solver in SOLVERS {
                     let ctx = format!("S^{} {} points {kind:?} {solver:?}", dim - 1, pts.len());
-                    match interpolate(&pts, &params(solver, kind)) {
+                    let classic = params(solver, kind);
+                    let auto = InterpolationParams {
+                        refine: Refine::Auto,
+                        ..params(solver, kind)
+                    };
+                    // Refinement has no shortest arc to refine along: an
+                    // error saying so.
+                    let e = interpolate(&pts, &auto).unwrap_err();
+                    assert!(
+                        matches!(e.root(), Error::AntipodalPoints { .. }),
+                        "{ctx}: {e:?}"
+                    );
+                    assert!(e.to_string().contains("antipodal"), "{e}");
+                    match interpolate(&pts, &classic) {
                         // The solver's iterates leave every open hemisphere
                         // (named Infeasible), or the curve built from them
                         // has a span without one.
@@ -807,6 +870,7 @@ fn miss_history(points: &[Vec<f64>], solver: Solver, degree: usize, iterations: 
                 solver,
                 tolerance: 1e-300,
                 max_iterations: m,
+                refine: Refine::Never,
                 ..InterpolationParams::default()
             };
             match interpolate(points, &p) {
@@ -954,5 +1018,141 @@ fn reused_buffers_leave_no_trace_between_curves() {
             fresh,
             "case {i}, after the cases after it"
         );
+    }
+}
+
+/// The inputs the classic interpolant cannot take: three points on
+/// S^2 at parameters 0, 1, 3 (no convergence), and rough loops of 12 keys
+/// on S^3 at uniform parameters (no interpolant exists). With refinement
+/// (the default) each is a curve with more control points than points,
+/// through every point (measured afresh), `C^2` (the B-spline of degree 3
+/// on simple knots); `never` keeps the classic answer, an error advising
+/// refinement when it is Infeasible.
+#[test]
+fn refinement_answers_what_the_classic_interpolant_cannot() {
+    let never = InterpolationParams {
+        refine: Refine::Never,
+        ..InterpolationParams::default()
+    };
+    let corner = vec![
+        vec![1.0, 0.0, 0.0],
+        vec![0.0, 1.0, 0.0],
+        vec![0.0, 0.0, 1.0],
+    ];
+    let times = [0.0, 1.0, 3.0];
+    assert!(interpolate_at(&corner, &times, &never).is_err());
+    let r = interpolate_at(&corner, &times, &InterpolationParams::default()).unwrap();
+    assert_eq!(r.construction, Construction::Refined);
+    assert_eq!(r.params, times);
+    assert!(r.curve.len() > 3 && r.curve.degree() == 3);
+    assert!(miss(&r, &corner, &times) <= 1.1e-14);
+    let mut g = Gen::new(2102);
+    let uniform = |refine| InterpolationParams {
+        parametrization: Parametrization::Uniform,
+        refine,
+        ..InterpolationParams::default()
+    };
+    let (mut refined, mut advised) = (0, 0);
+    for _ in 0..60 {
+        let c = g.unit(4);
+        let mut pts: Vec<(f64, Vec<f64>)> = (0..12)
+            .map(|_| {
+                let p = g.near(&c, 60f64.to_radians());
+                let d: f64 = p.iter().zip(&c).map(|(a, b)| a * b).sum();
+                let tang: Vec<f64> = p.iter().zip(&c).map(|(a, b)| a - d * b).collect();
+                (tang[0].atan2(tang[1]), p)
+            })
+            .collect();
+        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let pts: Vec<Vec<f64>> = pts.into_iter().map(|x| x.1).collect();
+        let auto = interpolate(&pts, &uniform(Refine::Auto)).unwrap();
+        assert!(miss(&auto, &pts, &auto.params) <= 1.1e-14);
+        match interpolate(&pts, &uniform(Refine::Never)) {
+            Ok(classic) => {
+                // Bit for bit the classic interpolant when it exists.
+                assert_eq!(auto, classic);
+                assert_eq!(auto.construction, Construction::Classic);
+                assert_eq!(auto.curve.len(), 12);
+            }
+            Err(e) => {
+                refined += 1;
+                assert_eq!(auto.construction, Construction::Refined);
+                assert!(auto.curve.len() > 12);
+                if matches!(e.root(), Error::Infeasible { .. }) {
+                    advised += 1;
+                    assert!(e.to_string().contains("allow refinement"), "{e}");
+                }
+            }
+        }
+        let always = interpolate(&pts, &uniform(Refine::Always)).unwrap();
+        assert_eq!(always.construction, Construction::Refined);
+        assert!(always.curve.len() > 12);
+        assert!(miss(&always, &pts, &always.params) <= 1.1e-14);
+    }
+    println!("rough loops: {refined} of 60 refined, {advised} advised");
+    assert!(
+        refined >= 3 && advised >= 2,
+        "{refined} refined, {advised} advised"
+    );
+}
+
+/// Two keys: the classic interpolant is the geodesic (degree 1), and
+/// `always` a cubic through both; one key is an error, as for scipy.
+#[test]
+fn two_keys_and_one_key() {
+    let mut g = Gen::new(2103);
+    let (a, b) = (g.unit(4), g.unit(4));
+    let r = interpolate(&[a.clone(), b.clone()], &InterpolationParams::default()).unwrap();
+    assert_eq!(
+        (r.curve.degree(), r.construction),
+        (1, Construction::Classic)
+    );
+    let always = InterpolationParams {
+        refine: Refine::Always,
+        ..InterpolationParams::default()
+    };
+    let r = interpolate(&[a.clone(), b.clone()], &always).unwrap();
+    assert_eq!(r.construction, Construction::Refined);
+    assert!(miss(&r, &[a.clone(), b], &r.params) <= 1.1e-14);
+    let e = interpolate(&[a], &InterpolationParams::default()).unwrap_err();
+    assert!(e.to_string().contains("at least 2 points"), "{e}");
+}
+
+/// `interpolate_many` and `interpolate_each` take the refine setting and
+/// give the curves `interpolate` gives, bit for bit.
+#[test]
+fn many_and_each_refine_as_interpolate() {
+    let corner = [
+        [1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [0.0, 0.0, 1.0],
+        [0.6, 0.0, 0.8],
+    ];
+    let times = [0.0, 1.0, 3.0, 3.5];
+    for refine in [Refine::Auto, Refine::Never, Refine::Always] {
+        let opts = InterpolationParams {
+            refine,
+            ..InterpolationParams::default()
+        };
+        let one = interpolate_at(&corner, &times, &opts);
+        let flat: Vec<f64> = corner.iter().flatten().copied().collect();
+        let many = interpolate_many(&flat, 1, 4, 3, ParamSpec::Times(&times), &opts);
+        let spec = [InterpolationSpec {
+            points: &corner[..],
+            times: Some(&times[..]),
+            params: opts.clone(),
+        }];
+        let each = interpolate_each(&spec);
+        match one {
+            Ok(one) => {
+                assert_eq!(many[0].as_ref().unwrap(), &one, "{refine:?}");
+                assert_eq!(each[0].as_ref().unwrap(), &one, "{refine:?}");
+            }
+            Err(e) => {
+                assert_eq!(refine, Refine::Never, "{e}");
+                assert_eq!(many[0].as_ref().unwrap_err().root(), e.root());
+                assert_eq!(each[0].as_ref().unwrap_err().root(), e.root());
+            }
+        }
     }
 }

@@ -4,7 +4,7 @@
 
 use rand::Rng;
 use sphspline::random::{points_around, rng, unit};
-use sphspline::{interpolate, Error, InterpolationParams, Parametrization};
+use sphspline::{interpolate, Error, InterpolationParams, Parametrization, Refine};
 
 /// The generator: 12 keyframes on S^3 within 60 degrees of a random
 /// centre, in order of their angle around it (a rough loop).
@@ -22,10 +22,13 @@ pub fn rough_loop(r: &mut impl Rng) -> Vec<Vec<f64>> {
     pts.into_iter().map(|x| x.1).collect()
 }
 
+/// The classic interpolant only (`refine = never`: the default refines
+/// these loops into curves).
 fn uniform() -> InterpolationParams {
     InterpolationParams {
         parametrization: Parametrization::Uniform,
         max_iterations: 2000,
+        refine: Refine::Never,
         ..Default::default()
     }
 }
@@ -55,6 +58,7 @@ fn rough_loops_that_fail_are_infeasible() {
                         "centripetal",
                         "lower degree",
                         "sphspline fit",
+                        "allow refinement",
                     ] {
                         assert!(msg.contains(w), "{msg}");
                     }
