@@ -108,6 +108,18 @@ pub enum ParametrizationArg {
     Centripetal,
 }
 
+/// `--refine`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum RefineArg {
+    /// The classic interpolant (a control point per point) when it exists
+    /// and evaluates soundly, else a refined one.
+    Auto,
+    /// Only the classic interpolant: exit 2 when none exists.
+    Never,
+    /// Always a refined interpolant (more control points than points).
+    Always,
+}
+
 /// `--format`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum FormatArg {
@@ -290,6 +302,10 @@ pub struct InterpolateArgs {
     /// How the parameters of the points are chosen when not given.
     #[arg(long, value_enum, default_value_t = ParametrizationArg::Chordal)]
     pub parametrization: ParametrizationArg,
+    /// Whether a curve may have more control points than points: auto
+    /// refines where the classic interpolant does not exist (see --help).
+    #[arg(long, value_enum, default_value_t = RefineArg::Auto)]
+    pub refine: RefineArg,
     #[command(flatten)]
     #[allow(missing_docs)]
     pub curve: CurveArgs,
@@ -545,8 +561,24 @@ parameter of each point, strictly increasing: keyframe times), and "degree"
   {"curves": [{"points": [[0, 0], [10, 20], [0, 40], [-15, 80]], "params": [0, 1, 2, 4]}]}
 (the second with --latlon: points are [lat, lon] in degrees).
 
+Refinement (--refine): the classic interpolant has one control point per
+point. It does not exist for every input (a cubic's four control points of a
+span must lie in one open hemisphere; neighbours far apart, such as rotation
+keys 150 degrees apart, rule that out), and one whose spans come so close to
+a hemisphere's edge that a point, evaluated afresh, is missed by more than the
+tolerance counts as not existing. Then --refine auto (the default) builds a
+refined interpolant: points of a smooth auxiliary curve (spherical
+Catmull-Rom) are inserted between the given ones until neighbours are at most
+0.5 rad apart, and all are interpolated; the curve still passes through every
+given point, is C^2 for cubics, and has more control points (and knots) than
+points. --refine never exits 2 instead; --refine always refines every curve.
+Closed curves are interpolated classically. Neighbours that are antipodal, and
+equal neighbours under chordal or centripetal parameters, are errors (exit 2);
+equal neighbours with "params" or uniform parameters are a hold.
+
 Output (JSON): as for eval, plus per curve the points passed through with their
-parameters, the solver's iterations and its residual (largest miss, radians);
+parameters, the solver's iterations and its residual (largest miss, radians),
+and "construction" ("classic" or "refined");
 with --latlon, for [[0, 0], [10, 20], [0, 40], [-15, 80]] and 3 samples:
   {"backend": "cpu", "curves": [{"degree": 3, "knots": [0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0],
     "control_points": [[0.0, 0.0], [32.177178474912154, 28.773734211544834], ...],
@@ -554,7 +586,7 @@ with --latlon, for [[0, 0], [10, 20], [0, 40], [-15, 80]] and 3 samples:
                 {"t": 0.5, "point": [0.7320444330686852, 39.005276819563804]}, ...],
     "interpolated": [{"t": 0.0, "point": [0.0, 0.0]},
                      {"t": 0.25651983471331424, "point": [10.0, 20.0]}, ...],
-    "iterations": 16, "residual": 2.073404094338102e-15}]}
+    "iterations": 16, "residual": 2.073404094338102e-15, "construction": "classic"}]}
 CSV and NPY as for eval.
 
 The control points are solved on the CPU in f64; the samples are evaluated by

@@ -9,12 +9,12 @@ use std::path::{Path, PathBuf};
 
 use sphspline::{
     Algorithm, AverageParams, Backend, FitParams, InterpolationParams, Parametrization, Precision,
-    Settings,
+    Refine, Settings,
 };
 
 use super::args::{
     AlgorithmArg, AverageArgs, BackendArg, CurveArgs, EngineArgs, EvalArgs, FitArgs,
-    InterpolateArgs, ParametrizationArg, PrecisionArg, ValidateArgs,
+    InterpolateArgs, ParametrizationArg, PrecisionArg, RefineArg, ValidateArgs,
 };
 use super::curves::{self, Derivs};
 use super::error::{CliError, CliResult};
@@ -266,13 +266,14 @@ impl Config {
             "--points P.npy",
             a.points.is_some(),
         )?;
-        cfg.curves = Some(curve_settings(
-            &a.curve,
-            &a.engine,
-            a.parametrization,
-            true,
-            a.keep_going,
-        )?);
+        let mut curves =
+            curve_settings(&a.curve, &a.engine, a.parametrization, true, a.keep_going)?;
+        curves.interpolation.refine = match a.refine {
+            RefineArg::Auto => Refine::Auto,
+            RefineArg::Never => Refine::Never,
+            RefineArg::Always => Refine::Always,
+        };
+        cfg.curves = Some(curves);
         cfg.plot = a.curve.plot.clone();
         Ok(cfg)
     }

@@ -13,9 +13,9 @@ use std::ops::Range;
 use rayon::prelude::*;
 
 use sphspline::{
-    interpolate_each, interpolate_many, AverageParams, CurveBatch, CurveDerivatives, CurveRequest,
-    Error, InterpolationParams, InterpolationSpec, Location, ParamSpec, Parametrization,
-    Samples as LibSamples, SphereBSpline, UsedBackend,
+    interpolate_each, interpolate_many, AverageParams, Construction, CurveBatch, CurveDerivatives,
+    CurveRequest, Error, InterpolationParams, InterpolationSpec, Location, ParamSpec,
+    Parametrization, Samples as LibSamples, SphereBSpline, UsedBackend,
 };
 
 use super::backend::Runner;
@@ -67,6 +67,8 @@ pub struct Interp {
     pub iterations: usize,
     /// Largest miss, radians.
     pub residual: f64,
+    /// The construction that built it.
+    pub construction: Construction,
 }
 
 /// One checked curve and the samples wanted of it.
@@ -192,7 +194,14 @@ fn closed_of(doc: &Doc, m: &Map, at: &str, default: bool) -> CliResult<bool> {
 
 /// Fields of an output curve, accepted and ignored on input so that the
 /// output of `eval`/`interpolate` can be fed back to `eval`.
-const OUTPUT_CURVE_FIELDS: &[&str] = &["interpolated", "iterations", "residual", "data", "fit"];
+const OUTPUT_CURVE_FIELDS: &[&str] = &[
+    "interpolated",
+    "iterations",
+    "residual",
+    "construction",
+    "data",
+    "fit",
+];
 
 pub fn parse_parametrization(doc: &Doc, v: &Value, at: &str) -> CliResult<Parametrization> {
     match v.as_str() {
@@ -940,6 +949,7 @@ impl NpyChunk<'_> {
                     given,
                     iterations: r.iterations,
                     residual: r.residual,
+                    construction: r.construction,
                 }),
                 fit: None,
             });
@@ -1173,6 +1183,7 @@ fn build_interpolated(
                             given: sp.given,
                             iterations: r.iterations,
                             residual: r.residual,
+                            construction: r.construction,
                         }),
                         fit: None,
                     },
@@ -1976,6 +1987,7 @@ fn curve_tail(j: &Job, latlon: bool) -> Vec<(&'static str, Out)> {
         ));
         fields.push(("iterations", Out::Int(ip.iterations as u64)));
         fields.push(("residual", Out::Num(ip.residual)));
+        fields.push(("construction", Out::Str(ip.construction.name().to_string())));
     }
     if let Some(f) = &j.fit {
         fields.extend(f.json_fields(latlon));
