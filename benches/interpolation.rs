@@ -6,7 +6,11 @@
 //! solver beside the default Newton solver, which is how the default was chosen.
 
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion};
-use sphspline::{interpolate, AverageParams, InterpolationParams, Parametrization, Solver};
+use glam::{DQuat, DVec3};
+use sphspline::{
+    interpolate, AverageParams, InterpolationParams, Parametrization, Refine, RotationSpline,
+    Solver,
+};
 
 mod support;
 
@@ -26,6 +30,7 @@ fn table2(c: &mut Criterion) {
                 all.iter().all(|&solver| {
                     let params = InterpolationParams {
                         solver,
+                        refine: Refine::Never,
                         ..Default::default()
                     };
                     interpolate(p, &params).is_ok()
@@ -36,6 +41,7 @@ fn table2(c: &mut Criterion) {
             for solver in [Solver::Newton, Solver::Collocation, Solver::FixedPoint] {
                 let params = InterpolationParams {
                     solver,
+                    refine: Refine::Never,
                     ..Default::default()
                 };
                 let name = match solver {
@@ -82,6 +88,7 @@ fn authors(c: &mut Criterion) {
             .collect();
         let params = InterpolationParams {
             parametrization: Parametrization::Uniform,
+            refine: Refine::Never,
             ..Default::default()
         };
         let mut k = 0;
@@ -96,5 +103,57 @@ fn authors(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, table2, authors);
+/// Issue 21: rotation splines through 10 keys at times 0..9, each key a
+/// rotation by `step` degrees about a random axis from the one before.
+/// `classic` and `refined` (`refine` never and always) on the same 32
+/// paths of 90-degree steps, where the classic spline exists; `auto` on
+/// 32 paths of 150-degree steps (the classic spline exists for about 40%
+/// of them: the others pay for the failed classic attempt, then refine).
+fn refined(c: &mut Criterion) {
+    let mut g = c.benchmark_group("interpolate-rotations");
+    let mut rng = support::rng(2100);
+    let times: Vec<f64> = (0..10).map(f64::from).collect();
+    let mut path = |step: f64| -> Vec<DQuat> {
+        let p = support::path_around(&mut rng, 4, 11, 1.0);
+        let mut q = DQuat::from_xyzw(p[0][0], p[0][1], p[0][2], p[0][3]).normalize();
+        (0..10)
+            .map(|i| {
+                if i > 0 {
+                    let a = DVec3::new(p[i][0], p[i][1], p[i][2]).normalize();
+                    q = (DQuat::from_axis_angle(a, step.to_radians()) * q).normalize();
+                }
+                q
+            })
+            .collect()
+    };
+    let opts = |refine| InterpolationParams {
+        refine,
+        ..Default::default()
+    };
+    let feasible: Vec<Vec<DQuat>> = std::iter::repeat_with(|| path(90.0))
+        .filter(|k| RotationSpline::interpolate(k, Some(&times), &opts(Refine::Never)).is_ok())
+        .take(32)
+        .collect();
+    let wide: Vec<Vec<DQuat>> = (0..32).map(|_| path(150.0)).collect();
+    for (id, inputs, refine) in [
+        ("classic/90deg", &feasible, Refine::Never),
+        ("refined/90deg", &feasible, Refine::Always),
+        ("auto/150deg", &wide, Refine::Auto),
+    ] {
+        let params = opts(refine);
+        let mut k = 0;
+        g.bench_function(BenchmarkId::from_parameter(id), |b| {
+            b.iter(|| {
+                k = (k + 1) % inputs.len();
+                black_box(
+                    RotationSpline::interpolate(black_box(&inputs[k]), Some(&times), &params)
+                        .unwrap(),
+                )
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, table2, authors, refined);
 criterion_main!(benches);

@@ -215,13 +215,13 @@ impl CurveBatch {
             ))
         })?;
         let (lo, hi) = self.domain(desc);
-        if !(t >= lo && t <= hi) {
-            return Err(Error::OutOfDomain { t, lo, hi }
-                .at(Location::BatchSample {
-                    index: self.pairs.len(),
-                    curve: curve as usize,
-                }));
-        }
+        // Rounding outside an end is the end (see `clamp_to_domain`).
+        let t = crate::bspline::clamp_to_domain(t, lo, hi).map_err(|e| {
+            e.at(Location::BatchSample {
+                index: self.pairs.len(),
+                curve: curve as usize,
+            })
+        })?;
         if self.len() >= MAX_INDEX {
             return Err(too_large("the sample count"));
         }

@@ -162,11 +162,12 @@ impl KnotVector {
     /// The knot span `s` (with `k <= s <= n` and `u_s < u_(s+1)`) holding `t`:
     /// `u_s <= t < u_(s+1)`, or the last non-empty span when `t` is the end of
     /// the domain.
+    ///
+    /// A `t` within [`END_SLACK`] of an end counts as that end (see
+    /// [`clamp_to_domain`]); further outside is [`Error::OutOfDomain`].
     pub fn span(&self, t: f64) -> Result<usize> {
         let (lo, hi) = self.domain();
-        if !(t >= lo && t <= hi) {
-            return Err(Error::OutOfDomain { t, lo, hi });
-        }
+        let t = clamp_to_domain(t, lo, hi)?;
         Ok(find_span(
             &self.knots,
             self.degree,
@@ -233,6 +234,27 @@ fn knot_count(control_points: usize, degree: usize) -> Result<usize> {
         })
 }
 
+/// Parameters this many units of rounding (relative to the larger end of
+/// the domain) outside `[lo, hi]` are taken as the end: a time computed as
+/// `t0 + i * dt`, or read back from text, can land there.
+pub const END_SLACK: f64 = 4.0 * f64::EPSILON;
+
+/// `t` clamped to `[lo, hi]` when it lies within [`END_SLACK`] (times the
+/// larger of `|lo|`, `|hi|`) outside; [`Error::OutOfDomain`] when further
+/// (or NaN).
+pub fn clamp_to_domain(t: f64, lo: f64, hi: f64) -> Result<f64> {
+    let slack = END_SLACK * lo.abs().max(hi.abs());
+    if t >= lo && t <= hi {
+        Ok(t)
+    } else if t >= lo - slack && t < lo {
+        Ok(lo)
+    } else if t > hi && t <= hi + slack {
+        Ok(hi)
+    } else {
+        Err(Error::OutOfDomain { t, lo, hi })
+    }
+}
+
 /// Span search on raw knots (`count` = `n + 1` control points), `t` already
 /// known to be in the domain. See [`KnotVector::span`].
 #[inline]
@@ -245,8 +267,11 @@ pub(crate) fn find_span(knots: &[f64], degree: usize, count: usize, t: f64) -> u
         }
         return s;
     }
-    // Largest s with u_s <= t; u_k <= t < u_(n+1) puts it in [k, n].
-    let s = knots[..=n + 1].partition_point(|&u| u <= t) - 1;
+    // Largest s with u_s <= t; u_k <= t < u_(n+1) puts it in [k, n]. A t
+    // rounding below u_k (see `clamp_to_domain`) takes the first span.
+    let s = knots[..=n + 1]
+        .partition_point(|&u| u <= t)
+        .saturating_sub(1);
     s.clamp(degree, n)
 }
 

@@ -419,13 +419,43 @@ fn interpolate_open(
     let mut ctrl = Vec::new();
     let (iterations, residual) =
         dispatch_dim!(dim, |d| solve_control_points(d, flat, t, &knots, params, &mut ctrl))
-            .map_err(|e| infeasible_or(e, &ctrl, dim, t, &knots))?;
+            .map_err(|e| infeasible_or(e, &ctrl, dim, t, &knots))
+            .map_err(|e| locate_miss(e, flat, &ctrl, t, &knots))?;
     // The solver only evaluates the curve at the t_i; a span in between can
     // still blend points with no open hemisphere (two antipodal points, for
     // example, interpolated at t = 0 and 1 by weights 1 and 0).
     let curve =
         SphereBSpline::from_parts(dim, ctrl, knots).map_err(|e| e.at(Location::InterpolatingCurve))?;
     Ok((curve, iterations, residual))
+}
+
+/// A bare [`Error::NoConvergence`] of the solver (the iteration cap) located
+/// at the point its last control points miss most (the first point whose
+/// average fails, if one does), so that the error names its item; other
+/// errors unchanged.
+fn locate_miss(e: Error, flat: &[f64], ctrl: &[f64], t: &[f64], knots: &KnotVector) -> Error {
+    let Error::NoConvergence { iterations, .. } = e else {
+        return e;
+    };
+    let dim = flat.len() / t.len();
+    let Ok(curve) = SphereBSpline::from_parts(dim, ctrl.to_vec(), knots.clone()) else {
+        return e;
+    };
+    let mut worst = (0, -1.0);
+    for (i, (&ti, key)) in t.iter().zip(flat.chunks_exact(dim)).enumerate() {
+        let miss = curve.eval(ti).map_or(f64::INFINITY, |p| angle(&p, key));
+        if miss > worst.1 {
+            worst = (i, miss);
+        }
+        if miss.is_infinite() {
+            break;
+        }
+    }
+    e.at(Location::InterpolationPoint {
+        index: worst.0,
+        t: t[worst.0],
+        iteration: iterations,
+    })
 }
 
 /// Whether a failure of the classic interpolant is one that refinement
@@ -573,7 +603,7 @@ fn interpolate_refined(
         }
         parts.iter_mut().for_each(|m| *m *= 2);
     }
-    Err(failure.unwrap_or(Error::Empty))
+    Err(failure.unwrap_or_else(|| Error::InvalidParameter("no refinement round ran".into())))
 }
 
 /// The point at time `s` of interval `i` (`t_i <= s <= t_(i+1)`) of the
@@ -607,14 +637,14 @@ fn auxiliary_point(keys: &[&[f64]], t: &[f64], i: usize, s: f64, out: &mut [f64]
     let mut a3 = vec![0.0; dim];
     let mut b1 = vec![0.0; dim];
     let mut b2 = vec![0.0; dim];
-    let left = i > 0 && lerp(keys[i - 1], t[i - 1], p1, t1, &mut a1) && {
-        let ok = lerp(&a1, t[i - 1], &geodesic, t2, &mut b1);
-        ok
-    };
-    let right = i + 2 < keys.len() && lerp(p2, t2, keys[i + 2], t[i + 2], &mut a3) && {
-        let ok = lerp(&geodesic, t1, &a3, t[i + 2], &mut b2);
-        ok
-    };
+    // The pyramid's levels: a1, geodesic, a3 (the keys' own arcs), then b1
+    // and b2 (over two intervals), then their blend over this one.
+    let left = i > 0
+        && lerp(keys[i - 1], t[i - 1], p1, t1, &mut a1)
+        && lerp(&a1, t[i - 1], &geodesic, t2, &mut b1);
+    let right = i + 2 < keys.len()
+        && lerp(p2, t2, keys[i + 2], t[i + 2], &mut a3)
+        && lerp(&geodesic, t1, &a3, t[i + 2], &mut b2);
     let ok = match (left, right) {
         (true, true) => lerp(&b1, t1, &b2, t2, out),
         (true, false) => {

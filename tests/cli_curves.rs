@@ -5,7 +5,7 @@
 use rand::Rng;
 use serde_json::Value;
 use sphspline::random::{points_around, rng, unit};
-use sphspline::{interpolate, Error, InterpolationParams, Parametrization, SphereBSpline};
+use sphspline::{interpolate, Error, InterpolationParams, Parametrization, Refine, SphereBSpline};
 
 mod cli_support;
 use cli_support::{Cli, Run};
@@ -258,6 +258,7 @@ fn interpolate_infeasible_exits_2_and_unconverged_exits_1() {
     let opts = InterpolationParams {
         parametrization: Parametrization::Uniform,
         max_iterations: 2000,
+        refine: Refine::Never,
         ..Default::default()
     };
     let (mut bad, mut good) = (None, None);
@@ -276,7 +277,17 @@ fn interpolate_infeasible_exits_2_and_unconverged_exits_1() {
         "uniform",
         "--max-iterations",
         "2000",
+        "--refine",
+        "never",
     ];
+    // Refinement (the default) answers it, and says so.
+    let r = run(&args[..6], &curve_json(bad.as_ref().unwrap()));
+    assert_eq!(r.code, 0, "{}", r.stderr);
+    assert!(
+        r.stdout.contains("\"construction\": \"refined\""),
+        "{}",
+        r.stdout
+    );
     let r = run(&args, &curve_json(bad.as_ref().unwrap()));
     assert_eq!(r.code, 2, "{}", r.stderr);
     for w in [
@@ -286,6 +297,7 @@ fn interpolate_infeasible_exits_2_and_unconverged_exits_1() {
         "centripetal",
         "lower degree",
         "sphspline fit",
+        "allow refinement",
     ] {
         assert!(r.stderr.contains(w), "missing {w:?}: {}", r.stderr);
     }

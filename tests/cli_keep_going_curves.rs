@@ -16,7 +16,7 @@ use serde_json::Value;
 use sphspline::random::{path_around, points_around, rng, unit};
 use sphspline::{
     evaluate_curves, interpolate, Backend, CurveBatch, Error, InterpolationParams, Parametrization,
-    Settings, Status,
+    Refine, Settings, Status,
 };
 
 mod cli_support;
@@ -60,6 +60,9 @@ fn interpolation_batch() -> (usize, Vec<Vec<Vec<f64>>>) {
         let opts = InterpolationParams {
             parametrization: Parametrization::Uniform,
             max_iterations: cap,
+            // The classic interpolant: refinement would answer the
+            // infeasible ones.
+            refine: Refine::Never,
             ..Default::default()
         };
         let fates: Vec<Fate> = loops
@@ -282,11 +285,31 @@ fn interpolate_keep_going_writes_the_good_curves_and_marks_the_rest() {
         &cap,
         "--samples",
         "5",
+        "--refine",
+        "never",
     ];
     let all = points_json(&loops.iter().collect::<Vec<_>>());
     let good_only = points_json(&[&loops[0], &loops[2], &loops[4]]);
     // Curve 1 is infeasible (input, 2), curve 3 unconverged (runtime, 1).
     check_keep_going(dir, &args, &all, &good_only, 5, &[(1, 2), (3, 1)]);
+}
+
+/// Writes loops of 12 points on S^3 as one NPY array `[m, 12, 4]`.
+fn write_loops_npy(path: &Path, loops: &[Vec<Vec<f64>>]) {
+    let flat: Vec<f64> = loops.iter().flatten().flatten().copied().collect();
+    let mut h = format!(
+        "{{'descr': '<f8', 'fortran_order': False, 'shape': ({}, 12, 4), }}",
+        loops.len()
+    );
+    while !(10 + h.len() + 1).is_multiple_of(64) {
+        h.push(' ');
+    }
+    h.push('\n');
+    let mut b = b"\x93NUMPY\x01\x00".to_vec();
+    b.extend((h.len() as u16).to_le_bytes());
+    b.extend(h.as_bytes());
+    b.extend(flat.iter().flat_map(|x| x.to_le_bytes()));
+    std::fs::write(path, b).unwrap();
 }
 
 #[test]
@@ -296,17 +319,7 @@ fn interpolate_npy_keep_going_in_chunks() {
     let d = tempfile::tempdir().unwrap();
     let dir = d.path();
     let (cap, loops) = interpolation_batch();
-    let flat: Vec<f64> = loops.iter().flatten().flatten().copied().collect();
-    let mut h = "{'descr': '<f8', 'fortran_order': False, 'shape': (5, 12, 4), }".to_string();
-    while !(10 + h.len() + 1).is_multiple_of(64) {
-        h.push(' ');
-    }
-    h.push('\n');
-    let mut b = b"\x93NUMPY\x01\x00".to_vec();
-    b.extend((h.len() as u16).to_le_bytes());
-    b.extend(h.as_bytes());
-    b.extend(flat.iter().flat_map(|x| x.to_le_bytes()));
-    std::fs::write(dir.join("P.npy"), b).unwrap();
+    write_loops_npy(&dir.join("P.npy"), &loops);
     let cap = cap.to_string();
     let common = [
         "--parametrization",
@@ -314,6 +327,8 @@ fn interpolate_npy_keep_going_in_chunks() {
         "--max-iterations",
         &cap,
         "--keep-going",
+        "--refine",
+        "never",
     ];
     let mut a = vec!["interpolate", "-", "-o", "J.npy"];
     a.extend(common);
@@ -387,4 +402,71 @@ fn eval_keep_going_writes_the_good_curves_and_marks_the_rest() {
     let cap = cap.to_string();
     let args = ["eval", "-", "--max-iterations", &cap, "--samples", "9"];
     check_keep_going(dir, &args, &all, &good_only, 5, &[(1, 2), (3, 1)]);
+}
+
+/// With refinement (the default), JSON and NPY inputs, with and without
+/// `--keep-going`, give the same curves as the library's `interpolate` of
+/// each: the loops the classic interpolant cannot take are refined.
+#[test]
+fn interpolate_refines_alike_from_json_and_npy() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    let mut r = rng(12);
+    let loops: Vec<Vec<Vec<f64>>> = (0..6).map(|_| rough_loop(&mut r)).collect();
+    let opts = InterpolationParams {
+        parametrization: Parametrization::Uniform,
+        ..Default::default()
+    };
+    let lib: Vec<_> = loops
+        .iter()
+        .map(|p| interpolate(p, &opts).unwrap())
+        .collect();
+    assert!(lib
+        .iter()
+        .any(|i| i.construction == sphspline::Construction::Refined));
+    write_loops_npy(&dir.join("P.npy"), &loops);
+    let common = ["--parametrization", "uniform", "--samples", "7"];
+    let mut a = vec!["interpolate", "-"];
+    a.extend(common);
+    let json = run(dir, &a, &points_json(&loops.iter().collect::<Vec<_>>()));
+    assert_eq!(json.code, 0, "{}", json.stderr);
+    let v: serde_json::Value = serde_json::from_str(&json.stdout).unwrap();
+    for (c, want) in v["curves"].as_array().unwrap().iter().zip(&lib) {
+        assert_eq!(c["construction"], want.construction.name());
+        let got: Vec<Vec<f64>> = serde_json::from_value(c["control_points"].clone()).unwrap();
+        let want_pts: Vec<Vec<f64>> = want.curve.control_points().map(|p| p.to_vec()).collect();
+        assert_eq!(got, want_pts);
+    }
+    let mut outs = Vec::new();
+    for keep in [false, true] {
+        let mut a = vec!["interpolate", "--points", "P.npy", "-o", "N.npy"];
+        a.extend(common);
+        if keep {
+            a.push("--keep-going");
+        }
+        let out = Cli::cpu()
+            .dir(dir)
+            .env("SPHSPLINE_CHUNK_CURVES", "2")
+            .run(&a, "");
+        assert_eq!(out.code, 0, "{}", out.stderr);
+        outs.push(std::fs::read(dir.join("N.npy")).unwrap());
+    }
+    assert_eq!(outs[0], outs[1]);
+    // The NPY samples are the library curves' samples.
+    let (_, data) = read_npy(&dir.join("N.npy"));
+    for (i, want) in lib.iter().enumerate() {
+        let s = want
+            .curve
+            .sample(7, &sphspline::AverageParams::default())
+            .unwrap();
+        for (j, (_, p)) in s.iter().enumerate() {
+            let row = &data[(i * 7 + j) * 4..(i * 7 + j + 1) * 4];
+            let d = p
+                .iter()
+                .zip(row)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            assert!(d <= 1e-15, "curve {i} sample {j}: {d:e}");
+        }
+    }
 }

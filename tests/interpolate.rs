@@ -756,6 +756,12 @@ fn iteration_cap_gives_no_convergence_with_the_residual() {
                 }
                 e => panic!("{solver:?} cap {cap}: expected NoConvergence, got {e:?}"),
             }
+            // Named at a point (issue 21: every failure names its item).
+            let e = interpolate(&pts, &p).unwrap_err();
+            assert!(
+                matches!(e.locations()[..], [sphspline::Location::InterpolationPoint { iteration, .. }] if *iteration == cap),
+                "{e:?}"
+            );
         }
         println!(
             "{solver:?}: {} iterations; residual one before the end {last:e}",
@@ -841,7 +847,10 @@ fn newton_converges_where_the_collocation_step_stalls() {
         .collect();
     // The collocation step does stall here: no convergence in the default
     // 500 iterations, a miss still above 1e-3 rad.
-    match interpolate(&pts, &params(Solver::Collocation, Parametrization::Uniform)) {
+    // (Located at the point missed most.)
+    match interpolate(&pts, &params(Solver::Collocation, Parametrization::Uniform))
+        .map_err(|e| e.root().clone())
+    {
         Err(Error::NoConvergence { residual, .. }) => {
             assert!(residual > 1e-3, "collocation miss {residual:e}")
         }
@@ -873,7 +882,7 @@ fn miss_history(points: &[Vec<f64>], solver: Solver, degree: usize, iterations: 
                 refine: Refine::Never,
                 ..InterpolationParams::default()
             };
-            match interpolate(points, &p) {
+            match interpolate(points, &p).map_err(|e| e.root().clone()) {
                 Err(Error::NoConvergence {
                     iterations,
                     residual,

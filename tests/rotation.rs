@@ -419,3 +419,31 @@ fn every_rotation_path_is_interpolated() {
         "1000 paths: {refined} refined, worst key miss {worst_key:.2e} rad, worst relative jump {worst_jump:.2e}"
     );
 }
+
+/// Times a few units of rounding outside the keys are the end keys (a
+/// time computed as `t0 + i * dt` can land there); further out is still a
+/// domain error (there is no extrapolation yet).
+#[test]
+fn times_rounding_outside_the_keys_are_the_ends() {
+    let mut g = Gen::new(2104);
+    let keys = path(&mut g, Some(1.0));
+    let times: Vec<f64> = (0..10).map(f64::from).collect();
+    let s =
+        RotationSpline::interpolate(&keys, Some(&times), &InterpolationParams::default()).unwrap();
+    let (lo, hi) = (s.eval(0.0).unwrap(), s.eval(9.0).unwrap());
+    for t in [-1e-15, -2.0 * EPS] {
+        assert_eq!(s.eval(t).unwrap(), lo, "t {t:e}");
+        assert!(s.angular_velocity(t).is_ok());
+    }
+    for t in [9.0 + 4.0 * EPS, 9.0 + 16.0 * EPS] {
+        assert_eq!(s.eval(t).unwrap(), hi, "t {t:e}");
+        assert!(s.angular_acceleration(t).is_ok());
+    }
+    for t in [-1e-8, -1.0, 11.0] {
+        let e = s.eval(t).unwrap_err();
+        assert!(
+            matches!(e.root(), sphspline::Error::OutOfDomain { .. }),
+            "t {t}: {e:?}"
+        );
+    }
+}

@@ -159,7 +159,7 @@ def average(
     return avg, AverageInfo(int(its[0]), float(res[0]), used)
 
 
-def interpolate(points: Any, params: Any = None, degree: int = 3) -> Any:
+def interpolate(points: Any, params: Any = None, degree: int = 3, refine: str = "auto") -> Any:
     """The B-spline curve on the sphere through ``points``.
 
     ``points`` of shape ``(n, d+1)`` gives one :class:`SphereBSpline`;
@@ -169,11 +169,20 @@ def interpolate(points: Any, params: Any = None, degree: int = 3) -> Any:
     increasing; shape ``(n,)``, or ``(m, n)`` for a batch), which become the
     curve's parameters: ``curve(params[i]) == points[i]`` to about
     ``1e-14`` rad. ``degree`` is lowered to ``n - 1`` for fewer points.
-    The curve's ``params``, ``iterations`` and ``residual`` (largest miss,
-    radians) say how it was found.
+    The curve's ``params``, ``iterations``, ``residual`` (largest miss,
+    radians) and ``construction`` say how it was found.
 
-    Consecutive equal points raise ``InvalidInputError``, a span whose
-    control points lie in no open hemisphere ``IllPosedError``.
+    ``refine``: ``"auto"`` (default) gives the classic interpolant (one
+    control point per point) when it exists, else a refined one: points of
+    an auxiliary smooth curve are inserted between far-apart neighbours
+    (until they are at most 0.5 rad apart) and all are interpolated, so the
+    curve has more control points than points (``construction ==
+    "refined"``); ``"never"`` raises instead, ``"always"`` always refines.
+
+    Consecutive equal points with chordal or centripetal parameters raise
+    ``InvalidInputError`` (with times or ``"uniform"`` they are a hold), as
+    do antipodal neighbours; a failure names the curve (``index``) and, for
+    the solver, the point (``key``).
 
     >>> import numpy as np, sphspline
     >>> c = sphspline.interpolate([[1, 0, 0], [0.6, 0.8, 0], [0, 0.8, 0.6]], params=[0.0, 1.0, 3.0])
@@ -198,7 +207,7 @@ def interpolate(points: Any, params: Any = None, degree: int = 3) -> Any:
         elif t.shape != (m, n):
             raise InvalidInputError(f"params: expected shape ({n},) or ({m}, {n}), got {t.shape}")
         times = t
-    curves = _native._interpolate(p3, times, rule, degree, not single)
+    curves = _native._interpolate(p3, times, rule, degree, not single, refine)
     return curves[0] if single else curves
 
 
@@ -305,7 +314,10 @@ class RotationSpline:
     ``rotations``: a scipy ``Rotation`` holding ``N >= 2`` rotations, or an
     ``(N, 4)`` array of quaternions ``[x, y, z, w]`` (scipy's order;
     ``scalar_first=True`` for ``[w, x, y, z]``); ``times`` strictly
-    increasing, shape ``(N,)``. Like scipy's ``RotationSpline``, the keys are
+    increasing, shape ``(N,)``. Any keys are taken (a hold: the same key
+    twice; keys far apart, where the classic spline with one control point
+    per key does not exist, give a refined one, see ``refine`` of
+    :func:`interpolate` and ``construction``). Like scipy's ``RotationSpline``, the keys are
     reproduced exactly (to about ``1e-14`` rad) and a rotation at a constant
     rate about a fixed axis is reproduced at every time.
 
@@ -321,7 +333,7 @@ class RotationSpline:
     [[0.0, 0.0, 0.5]]
     """
 
-    def __init__(self, times: Any, rotations: Any, *, scalar_first: bool = False) -> None:
+    def __init__(self, times: Any, rotations: Any, *, scalar_first: bool = False, refine: str = "auto") -> None:
         rot = _scipy_rotation()
         if rot is not None and isinstance(rotations, rot):
             if rotations.single:
@@ -340,7 +352,8 @@ class RotationSpline:
             raise InvalidInputError(f"times: expected shape ({quats.shape[0]},) to match the rotations, got {t.shape}")
         self._keys = np.ascontiguousarray(quats)
         self._scalar_first = bool(scalar_first)
-        self._native = _native._RotationSpline(t, self._keys)
+        self._native = _native._RotationSpline(t, self._keys, refine)
+        self._refine = refine
 
     @property
     def times(self) -> np.ndarray:
@@ -357,6 +370,13 @@ class RotationSpline:
     def curve(self) -> SphereBSpline:
         """The underlying curve on ``S^3`` (quaternions ``[x, y, z, w]``)."""
         return self._native.curve
+
+    @property
+    def construction(self) -> str:
+        """``"classic"`` (one control point per key) or ``"refined"`` (more
+        control points than keys: keys far apart, see ``refine``);
+        ``len(self.curve)`` is the number of control points."""
+        return self._native.construction
 
     def __call__(self, times: Any, order: int = 0, *, frame: str = "body") -> Any:
         """Orientations (``order=0``), angular rates (``order=1``, rad per
@@ -387,17 +407,19 @@ class RotationSpline:
         raise InvalidInputError(f"order must be 0, 1 or 2, got {order!r}")
 
     def __reduce__(self) -> Any:
-        return (_rotation_spline_from_keys, (self.times, self._keys, self._scalar_first))
+        return (_rotation_spline_from_keys, (self.times, self._keys, self._scalar_first, self._refine))
 
     def __repr__(self) -> str:
         lo, hi = self.domain
         return f"RotationSpline({len(self._keys)} keys, times [{lo}, {hi}])"
 
 
-def _rotation_spline_from_keys(times: np.ndarray, keys: np.ndarray, scalar_first: bool) -> RotationSpline:
+def _rotation_spline_from_keys(
+    times: np.ndarray, keys: np.ndarray, scalar_first: bool, refine: str = "auto"
+) -> RotationSpline:
     """Unpickles a RotationSpline: the same keys interpolated again (the
     solver is deterministic, so the curve is the same to the bit)."""
-    s = RotationSpline(times, keys)
+    s = RotationSpline(times, keys, refine=refine)
     s._scalar_first = scalar_first
     return s
 

@@ -3,8 +3,9 @@
 Bad input raises a ``ValueError`` subclass, a computation that fails raises a
 ``RuntimeError`` subclass; all of them derive from :class:`SphsplineError`.
 Each message is the library's, naming the item (``average 12``, ``curve 3,
-sample 7``) and the reason; ``index`` is the item's index in a batch call
-(``None`` otherwise).
+sample 7``) and the reason; ``index`` (and ``curve``, for curves) is the
+item's index in a batch call (``None`` otherwise), and ``key`` the point an
+interpolation failed at (``None`` otherwise).
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ class SphsplineError(Exception):
     """Base class of every sphspline exception."""
 
     index: int | None = None
+    curve: int | None = None
+    key: int | None = None
 
 
 class InvalidInputError(SphsplineError, ValueError):

@@ -15,7 +15,7 @@ use rayon::prelude::*;
 use sphspline::{
     interpolate_many, weighted_average, Algorithm, AverageBatch, AverageParams, Backend,
     BatchOutput, CurveBatch, Engine, Error, Interpolant, InterpolationParams, Location, ParamSpec,
-    Parametrization, Precision, Samples, Settings, SphereBSpline, AUTO_GPU_MIN_WORK,
+    Parametrization, Precision, Refine, Samples, Settings, SphereBSpline, AUTO_GPU_MIN_WORK,
     DEFAULT_GPU_TOLERANCE,
 };
 
@@ -493,6 +493,7 @@ pub fn interpolate(
     dim: usize,
     params: &Params<'_>,
     degree: usize,
+    refine: Refine,
     batch: bool,
 ) -> Outcome<Vec<Interpolant>> {
     let spec = match params {
@@ -501,6 +502,7 @@ pub fn interpolate(
     };
     let opts = InterpolationParams {
         degree,
+        refine,
         ..InterpolationParams::default()
     };
     interpolate_many(points, m, n, dim, spec, &opts)

@@ -14,7 +14,8 @@ use pyo3::types::{PyDict, PyList, PyTuple};
 
 use glam::{DQuat, DVec3};
 use sphspline::{
-    Algorithm, Backend, Error, Frame, InterpolationParams, Parametrization, Precision,
+    Algorithm, Backend, Construction, Error, Frame, InterpolationParams, Parametrization,
+    Precision, Refine,
 };
 
 mod api;
@@ -48,8 +49,23 @@ fn raise(py: Python<'_>, name: &str, message: String, index: Option<usize>) -> P
     build().unwrap_or_else(|e| e)
 }
 
+/// The exception for `f`, with the item as `index` and `curve` (its index
+/// in a batch, else `None`) and, for interpolation, the point it failed at
+/// as `key` (else `None`).
 fn failure(py: Python<'_>, f: Failure) -> PyErr {
-    raise(py, class_name(&f.error), f.message(), f.index)
+    let key = f.error.locations().iter().find_map(|l| match l {
+        sphspline::Location::InterpolationPoint { index, .. } => Some(*index),
+        _ => None,
+    });
+    let e = raise(py, class_name(&f.error), f.message(), f.index);
+    let v = e.value(py);
+    if v.setattr("key", key)
+        .and(v.setattr("curve", f.index))
+        .is_err()
+    {
+        return invalid(py, f.message());
+    }
+    e
 }
 
 fn lib_err(py: Python<'_>, e: Error) -> PyErr {
@@ -271,6 +287,7 @@ struct Fit {
     params: Vec<f64>,
     iterations: usize,
     residual: f64,
+    construction: Construction,
 }
 
 /// A B-spline curve on the sphere: `s(t)` is the spherical weighted average
@@ -467,6 +484,13 @@ impl PySpline {
         self.fit.as_ref().map(|f| f.iterations)
     }
 
+    /// For a curve from `interpolate`: `"classic"` (one control point per
+    /// point) or `"refined"` (more control points than points), else `None`.
+    #[getter]
+    fn construction(&self) -> Option<&'static str> {
+        self.fit.as_ref().map(|f| f.construction.name())
+    }
+
     fn __len__(&self) -> usize {
         self.curve.len()
     }
@@ -493,10 +517,14 @@ impl PySpline {
     fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyTuple>> {
         let py = slf.py();
         let me = slf.get();
-        let fit = me
-            .fit
-            .as_ref()
-            .map(|f| (f.params.clone(), f.iterations, f.residual));
+        let fit = me.fit.as_ref().map(|f| {
+            (
+                f.params.clone(),
+                f.iterations,
+                f.residual,
+                f.construction.name(),
+            )
+        });
         let args = (
             me.control_points(py)?,
             me.curve.degree(),
@@ -517,7 +545,7 @@ fn _spline_from_state(
     control_points: &Bound<'_, PyAny>,
     degree: usize,
     knots: &Bound<'_, PyAny>,
-    fit: Option<(Vec<f64>, usize, f64)>,
+    fit: Option<(Vec<f64>, usize, f64, String)>,
 ) -> PyResult<PySpline> {
     let (p, dim) = control_point_array(py, control_points)?;
     let k = array(knots, "knots")?;
@@ -526,10 +554,15 @@ fn _spline_from_state(
     // their last bits, and the unpickled curve would differ.
     let curve = api::spline_exact(ps, dim, degree, ks).map_err(|e| lib_err(py, e))?;
     let mut s = PySpline { curve, fit: None };
-    s.fit = fit.map(|(params, iterations, residual)| Fit {
+    s.fit = fit.map(|(params, iterations, residual, construction)| Fit {
         params,
         iterations,
         residual,
+        construction: if construction == "refined" {
+            Construction::Refined
+        } else {
+            Construction::Classic
+        },
     });
     Ok(s)
 }
@@ -540,15 +573,16 @@ fn from_interpolant(i: sphspline::Interpolant) -> PySpline {
             params: i.params,
             iterations: i.iterations,
             residual: i.residual,
+            construction: i.construction,
         }),
         curve: i.curve,
     }
 }
 
-/// `_interpolate(points (m, n, d+1), times (m, n) | None, rule, degree)`:
-/// a list of `m` curves.
+/// `_interpolate(points (m, n, d+1), times (m, n) | None, rule, degree,
+/// batch, refine)`: a list of `m` curves.
 #[pyfunction]
-#[pyo3(signature = (points, times, rule, degree, batch))]
+#[pyo3(signature = (points, times, rule, degree, batch, refine="auto"))]
 fn _interpolate<'py>(
     py: Python<'py>,
     points: &Bound<'py, PyAny>,
@@ -556,7 +590,9 @@ fn _interpolate<'py>(
     rule: &str,
     degree: usize,
     batch: bool,
+    refine: &str,
 ) -> PyResult<Bound<'py, PyList>> {
+    let refine = refine_setting(py, refine)?;
     let p = array(points, "points")?;
     let [m, n, dim] = shape3(py, &p, "points", "(m, n, d+1)")?;
     let t = times.map(|t| array(t, "params")).transpose()?;
@@ -579,9 +615,22 @@ fn _interpolate<'py>(
     };
     let ps = slice(py, &p, "points")?;
     let curves = py
-        .detach(|| api::interpolate(ps, m, n, dim, &params, degree, batch))
+        .detach(|| api::interpolate(ps, m, n, dim, &params, degree, refine, batch))
         .map_err(|f| failure(py, f))?;
     PyList::new(py, curves.into_iter().map(from_interpolant))
+}
+
+/// The library's refine setting for `"auto"`, `"never"` or `"always"`.
+fn refine_setting(py: Python<'_>, name: &str) -> PyResult<Refine> {
+    [Refine::Auto, Refine::Never, Refine::Always]
+        .into_iter()
+        .find(|r| r.name() == name)
+        .ok_or_else(|| {
+            invalid(
+                py,
+                format!("refine: expected \"auto\", \"never\" or \"always\", got {name:?}"),
+            )
+        })
 }
 
 fn rule_or_default(py: Python<'_>, name: &str) -> PyResult<Parametrization> {
@@ -769,7 +818,14 @@ impl PyRotationSpline {
 #[pymethods]
 impl PyRotationSpline {
     #[new]
-    fn new(py: Python<'_>, times: &Bound<'_, PyAny>, quats: &Bound<'_, PyAny>) -> PyResult<Self> {
+    #[pyo3(signature = (times, quats, refine="auto"))]
+    fn new(
+        py: Python<'_>,
+        times: &Bound<'_, PyAny>,
+        quats: &Bound<'_, PyAny>,
+        refine: &str,
+    ) -> PyResult<Self> {
+        let refine = refine_setting(py, refine)?;
         let q = array(quats, "rotations")?;
         let t = array(times, "times")?;
         let qs = slice(py, &q, "rotations")?;
@@ -799,11 +855,20 @@ impl PyRotationSpline {
                 sphspline::RotationSpline::interpolate(
                     &keys,
                     Some(&ts),
-                    &InterpolationParams::default(),
+                    &InterpolationParams {
+                        refine,
+                        ..InterpolationParams::default()
+                    },
                 )
             })
             .map_err(|e| lib_err(py, e))?;
         Ok(PyRotationSpline { spline, times: ts })
+    }
+
+    /// `"classic"` (one control point per key) or `"refined"` (more).
+    #[getter]
+    fn construction(&self) -> &'static str {
+        self.spline.interpolant().construction.name()
     }
 
     /// Orientations `[x, y, z, w]` at `t` (1-d), shape `(k, 4)`.

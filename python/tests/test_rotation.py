@@ -119,3 +119,96 @@ def test_order_three_and_bad_input(rng):
         sphspline.RotationSpline([0, 1], Rotation.random(3, random_state=1))
     with pytest.raises(sphspline.InvalidInputError):
         sphspline.RotationSpline([0, 2, 1], Rotation.random(3, random_state=1))
+
+
+def _paths(step_deg, count, seed):
+    """Issue 21's key sets: 10 keys a path, uniformly random rotations
+    (``step_deg=None``) or ``step_deg`` degrees of rotation per step about
+    random axes."""
+    rng = np.random.default_rng(seed)
+    for i in range(count):
+        if step_deg is None:
+            yield Rotation.random(10, random_state=seed + i)
+            continue
+        axes = rng.normal(size=(9, 3))
+        axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+        steps = Rotation.from_rotvec(axes * np.radians(step_deg))
+        r = [Rotation.random(random_state=seed + i)]
+        for s in steps:
+            r.append(s * r[-1])
+        yield Rotation.concatenate(r)
+
+
+def test_every_rotation_path_interpolates_and_stays_near_scipy():
+    """Issue 21: every path gives a spline (the classic one failed for 33%,
+    0.5%, 21%, 59% and 88% of these), through every key to 1e-14 rad on
+    S^3; the largest angle from scipy's RotationSpline on the same keys is
+    reported, not required."""
+    times = np.arange(10.0)
+    t = np.linspace(0, 9, 451)
+    worst = {}
+    for step in (None, 90, 120, 150, 170):
+        far = 0.0
+        for keys in _paths(step, 40, 1000):
+            s = sphspline.RotationSpline(times, keys)
+            assert s.construction in ("classic", "refined")
+            # The S^3 angle is half the rotation's.
+            assert 0.5 * (s(times).inv() * keys).magnitude().max() <= 1.1e-14
+            far = max(far, (s(t).inv() * ScipySpline(times, keys)(t)).magnitude().max())
+        worst[step] = far
+    print("largest angle from scipy's RotationSpline (rad):", worst)
+
+
+def test_the_1026_keys_give_a_sound_spline():
+    """Issue 21: the classic spline through Rotation.random(10,
+    random_state=1026) is too close to a hemisphere's edge (key 2 missed,
+    NoConvergenceError evaluated alone at t = 2): refused with refine
+    "never", refined by default, and key 2 is hit when evaluated alone."""
+    keys = Rotation.random(10, random_state=1026)
+    times = np.arange(10.0)
+    with pytest.raises(sphspline.InvalidInputError, match="allow refinement") as e:
+        sphspline.RotationSpline(times, keys, refine="never")
+    assert e.value.key is not None
+    s = sphspline.RotationSpline(times, keys)
+    assert s.construction == "refined" and len(s.curve) > 10
+    assert 0.5 * (s(2.0).inv() * keys[2]).magnitude() <= 1.1e-14
+    assert sphspline.RotationSpline(times, keys, refine="always").construction == "refined"
+    with pytest.raises(sphspline.InvalidInputError, match="refine"):
+        sphspline.RotationSpline(times, keys, refine="sometimes")
+
+
+def test_holds_constant_attitude_q_then_minus_q_two_keys_one_key():
+    hold = Rotation.from_rotvec([[0, 0, 0.3], [0, 0, 0.3], [0, 0.5, 0.3]])
+    s = sphspline.RotationSpline([0, 1, 2], hold)
+    assert (s([0.0, 1.0, 2.0]).inv() * hold).magnitude().max() < 1e-14
+    still = Rotation.from_rotvec(np.tile([0.2, -0.1, 0.4], (10, 1)))
+    s = sphspline.RotationSpline(np.arange(10.0), still)
+    q = s(np.linspace(0, 9, 101)).as_quat()
+    assert np.array_equal(q, np.tile(still[0].as_quat(), (101, 1))) or np.array_equal(
+        q, np.tile(-still[0].as_quat(), (101, 1))
+    )
+    # q then -q: the same rotation, a hold.
+    qa = Rotation.from_rotvec([0.3, 0.2, 0.1]).as_quat()
+    s = sphspline.RotationSpline([0.0, 1.0], np.stack([qa, -qa]))
+    assert s(0.5).magnitude() == pytest.approx(Rotation.from_quat(qa).magnitude(), abs=1e-15)
+    two = Rotation.from_rotvec([[0, 0, 0], [0, 0, 2.0]])
+    s = sphspline.RotationSpline([0.0, 2.0], two)
+    np.testing.assert_allclose(s(1.0).as_rotvec(), [0, 0, 1.0], atol=1e-15)
+    with pytest.raises(sphspline.InvalidInputError):
+        sphspline.RotationSpline([0.0], Rotation.from_rotvec([[0, 0, 1.0]]))
+
+
+def test_interpolate_takes_refine_and_says_how():
+    pts = [[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]]
+    with pytest.raises(sphspline.NoConvergenceError) as e:
+        sphspline.interpolate(pts, params=[0.0, 1.0, 3.0], refine="never")
+    assert e.value.key is not None and "interpolation point" in str(e.value)
+    c = sphspline.interpolate(pts, params=[0.0, 1.0, 3.0])
+    assert c.construction == "refined" and len(c) > 3
+    np.testing.assert_allclose(c(np.array([0.0, 1.0, 3.0])), pts, atol=1e-14)
+    batch = sphspline.interpolate([pts, pts], params=[0.0, 1.0, 3.0], refine="always")
+    assert [b.construction for b in batch] == ["refined", "refined"]
+    assert batch[0] == c
+    classic = sphspline.interpolate([[1, 0, 0], [0.6, 0.8, 0], [0, 0.8, 0.6]])
+    assert classic.construction == "classic"
+    assert pickle.loads(pickle.dumps(c)).construction == "refined"
