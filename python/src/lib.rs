@@ -53,10 +53,19 @@ fn raise(py: Python<'_>, name: &str, message: String, index: Option<usize>) -> P
 /// in a batch, else `None`) and, for interpolation, the point it failed at
 /// as `key` (else `None`).
 fn failure(py: Python<'_>, f: Failure) -> PyErr {
-    let key = f.error.locations().iter().find_map(|l| match l {
-        sphspline::Location::InterpolationPoint { index, .. } => Some(*index),
-        _ => None,
-    });
+    let key = f
+        .error
+        .locations()
+        .iter()
+        .find_map(|l| match l {
+            sphspline::Location::InterpolationPoint { index, .. } => Some(*index),
+            _ => None,
+        })
+        .or(match f.error.root() {
+            Error::Infeasible { point, .. } => Some(*point),
+            Error::DuplicatePoints { index } | Error::AntipodalPoints { index } => Some(*index),
+            _ => None,
+        });
     let e = raise(py, class_name(&f.error), f.message(), f.index);
     let v = e.value(py);
     if v.setattr("key", key)
