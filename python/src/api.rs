@@ -15,7 +15,7 @@ use rayon::prelude::*;
 use sphspline::{
     interpolate_many, weighted_average, Algorithm, AverageBatch, AverageParams, Backend,
     BatchOutput, CurveBatch, Engine, Error, Interpolant, InterpolationParams, Location, ParamSpec,
-    Parametrization, Precision, Refine, Samples, Settings, SphereBSpline, AUTO_GPU_MIN_WORK,
+    Parametrization, Precision, Samples, Settings, SphereBSpline, AUTO_GPU_MIN_WORK,
     DEFAULT_GPU_TOLERANCE,
 };
 
@@ -485,27 +485,22 @@ pub enum Params<'a> {
     Times(&'a [f64]),
 }
 
-/// Interpolating curves through `m` rows of `n` points, in parallel.
+/// Interpolating curves through `m` rows of `n` points, in parallel, with
+/// `opts` (degree, refine) for every curve.
 pub fn interpolate(
     points: &[f64],
     m: usize,
     n: usize,
     dim: usize,
     params: &Params<'_>,
-    degree: usize,
-    refine: Refine,
+    opts: &InterpolationParams,
     batch: bool,
 ) -> Outcome<Vec<Interpolant>> {
     let spec = match params {
         Params::Rule(r) => ParamSpec::Rule(*r),
         Params::Times(t) => ParamSpec::Times(t),
     };
-    let opts = InterpolationParams {
-        degree,
-        refine,
-        ..InterpolationParams::default()
-    };
-    interpolate_many(points, m, n, dim, spec, &opts)
+    interpolate_many(points, m, n, dim, spec, opts)
         .into_iter()
         .map(|r| r.map_err(|e| Failure::located(e, batch)))
         .collect()

@@ -601,7 +601,11 @@ fn _interpolate<'py>(
     batch: bool,
     refine: &str,
 ) -> PyResult<Bound<'py, PyList>> {
-    let refine = refine_setting(py, refine)?;
+    let opts = InterpolationParams {
+        degree,
+        refine: refine_setting(py, refine)?,
+        ..InterpolationParams::default()
+    };
     let p = array(points, "points")?;
     let [m, n, dim] = shape3(py, &p, "points", "(m, n, d+1)")?;
     let t = times.map(|t| array(t, "params")).transpose()?;
@@ -624,7 +628,7 @@ fn _interpolate<'py>(
     };
     let ps = slice(py, &p, "points")?;
     let curves = py
-        .detach(|| api::interpolate(ps, m, n, dim, &params, degree, refine, batch))
+        .detach(|| api::interpolate(ps, m, n, dim, &params, &opts, batch))
         .map_err(|f| failure(py, f))?;
     PyList::new(py, curves.into_iter().map(from_interpolant))
 }
