@@ -485,25 +485,22 @@ pub enum Params<'a> {
     Times(&'a [f64]),
 }
 
-/// Interpolating curves through `m` rows of `n` points, in parallel.
+/// Interpolating curves through `m` rows of `n` points, in parallel, with
+/// `opts` (degree, refine) for every curve.
 pub fn interpolate(
     points: &[f64],
     m: usize,
     n: usize,
     dim: usize,
     params: &Params<'_>,
-    degree: usize,
+    opts: &InterpolationParams,
     batch: bool,
 ) -> Outcome<Vec<Interpolant>> {
     let spec = match params {
         Params::Rule(r) => ParamSpec::Rule(*r),
         Params::Times(t) => ParamSpec::Times(t),
     };
-    let opts = InterpolationParams {
-        degree,
-        ..InterpolationParams::default()
-    };
-    interpolate_many(points, m, n, dim, spec, &opts)
+    interpolate_many(points, m, n, dim, spec, opts)
         .into_iter()
         .map(|r| r.map_err(|e| Failure::located(e, batch)))
         .collect()
