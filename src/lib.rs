@@ -43,6 +43,7 @@ pub(crate) mod dim;
 mod fit;
 mod location;
 mod many;
+mod picture;
 mod route;
 mod settings;
 pub mod sphere;
@@ -95,6 +96,10 @@ pub use interpolate::{
 };
 pub use location::Location;
 pub use many::{interpolate_each, interpolate_many, InterpolationSpec, ParamSpec};
+pub use picture::{
+    body_axes, graticule, limb_runs, orientation_trace, viewer_html, OrientationTrace, View,
+    ViewerCurve, VIEWER_MAX_CURVES, VIEWER_POINTS_PER_CURVE, VIEWER_POINTS_TOTAL,
+};
 pub use rotation::{align_signs, point_to_quat, quat_to_point, Frame, RotationSpline};
 pub use route::{CurveRequest, CurveSample, SampledCurve, SplineOutput, SplineRun};
 pub use settings::{

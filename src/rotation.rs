@@ -164,16 +164,26 @@ impl RotationSpline {
     /// in the same frame. [`Frame::Body`] gives scipy's
     /// `RotationSpline(t, 2)`.
     pub fn angular_acceleration_in(&self, t: f64, frame: Frame) -> Result<DVec3> {
-        let d = self.interp.curve.derivatives(t)?;
-        let q = point_to_quat(&d.point)?;
-        let ddq = point_to_quat(&d.acceleration)?;
-        let a = (ddq * q.conjugate()) * 2.0;
-        let a = DVec3::new(a.x, a.y, a.z);
-        Ok(match frame {
-            Frame::Space => a,
-            Frame::Body => q.conjugate() * a,
-        })
+        Ok(rates_at(&self.interp.curve, t, frame)?.2)
     }
+}
+
+/// The orientation `q(t)` of the path `curve` (on `S^3`), its angular
+/// velocity `vec(2 q' conj(q))` and angular acceleration
+/// `vec(2 q'' conj(q))` (space frame; turned by `conj(q)` into the body
+/// frame), from one call of [`SphereBSpline::derivatives`].
+pub(crate) fn rates_at(curve: &SphereBSpline, t: f64, frame: Frame) -> Result<(DQuat, DVec3, DVec3)> {
+    let d = curve.derivatives(t)?;
+    let q = point_to_quat(&d.point)?;
+    let dq = point_to_quat(&d.velocity)?;
+    let ddq = point_to_quat(&d.acceleration)?;
+    let vec = |p: DQuat| DVec3::new(p.x, p.y, p.z);
+    let w = vec((dq * q.conjugate()) * 2.0);
+    let a = vec((ddq * q.conjugate()) * 2.0);
+    Ok(match frame {
+        Frame::Space => (q, w, a),
+        Frame::Body => (q, q.conjugate() * w, q.conjugate() * a),
+    })
 }
 
 #[cfg(test)]

@@ -129,7 +129,7 @@ fn finish_curves(chunks: &mut CurveChunks, cfg: &Config, title: &str) -> CliResu
     let picture = cfg
         .plot
         .as_deref()
-        .map(|p| curves::plot_jobs(&chunks.first, more, p, title))
+        .map(|p| curves::plot_jobs(&chunks.first, more, p, title, s.derivs))
         .transpose()?;
     let target = &cfg.target;
     let failed = if s.keep_going {

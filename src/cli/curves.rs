@@ -24,7 +24,9 @@ use super::json::{join, xyz_to_latlon, Doc, Map, Out, Value};
 use super::limits;
 use super::npy;
 use super::output::{self, AtomicFile, Format, Target};
-use super::plot::{Figure, Panel, PlotCurve, DEFAULT_PLOT_SAMPLES};
+use super::plot::{
+    Figure, OrientationCurve, OrientationPlot, Panel, PlotCurve, RateFrame, DEFAULT_PLOT_SAMPLES,
+};
 
 /// Samples when neither the input nor `--samples` says.
 pub const DEFAULT_SAMPLES: usize = 64;
@@ -2209,76 +2211,185 @@ fn stream_json(
     out.finish()
 }
 
-/// Draws the curves on `S^2` of `jobs` into a temporary file for `path`,
-/// to be committed once the main output is written; returns it (`None` when
-/// there is nothing to draw) and a line for the user (what was drawn, and
-/// what was not). `more` curves follow `jobs` (the rest of an NPY input
-/// read chunk by chunk, all in the dimension of the first).
+/// Draws the curves of `jobs` into a temporary file for `path`, to be
+/// committed once the main output is written; returns it (`None` when there
+/// is nothing to draw) and a line for the user (what was drawn, and what
+/// was not). `more` curves follow `jobs` (the rest of an NPY input read
+/// chunk by chunk, all in the dimension of the first).
+///
+/// A path ending in `.html` (or `.htm`) gets the interactive viewer
+/// ([`sphspline::viewer_html`]) of the curves on `S^2` and `S^3`; any other
+/// an SVG: the curves on `S^2` as the talk's figures, or, when there are
+/// none, the orientation paths on `S^3` (body axes, and the rates of the
+/// first path in the body frame, the acceleration with `--derivatives 2`).
 pub fn plot_jobs(
     jobs: &[Job],
     more: usize,
     path: &std::path::Path,
     title: &str,
+    derivs: Derivs,
 ) -> CliResult<(Option<AtomicFile>, String)> {
-    let on_s2: Vec<&Job> = jobs.iter().filter(|j| j.curve.dim() == 3).collect();
-    let more_on_s2 = if jobs.first().is_some_and(|j| j.curve.dim() == 3) {
-        more
-    } else {
-        0
+    let count_in = |dim: usize| {
+        let here = jobs.iter().filter(|j| j.curve.dim() == dim).count();
+        here + if jobs.first().is_some_and(|j| j.curve.dim() == dim) {
+            more
+        } else {
+            0
+        }
     };
-    let skipped = jobs.len() + more - on_s2.len() - more_on_s2;
-    let on_s2_count = on_s2.len() + more_on_s2;
+    let (on_s2, on_s3) = (count_in(3), count_in(4));
+    let total = jobs.len() + more;
+    let plural = |n: usize| if n == 1 { "" } else { "s" };
+    let is_are = |n: usize| if n == 1 { "is" } else { "are" };
+    let html = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("html") || e.eq_ignore_ascii_case("htm"));
     let mut notes = Vec::new();
-    if skipped > 0 {
+    let higher = total - on_s2 - on_s3;
+    if higher > 0 {
         notes.push(format!(
-            "only curves on S^2 are drawn: {skipped} curve{} in other dimensions (S^3 included) {} not",
-            if skipped == 1 { "" } else { "s" },
-            if skipped == 1 { "is" } else { "are" }
+            "curves on S^d for d > 3 are not drawn: {higher} curve{} {} not",
+            plural(higher),
+            is_are(higher)
         ));
     }
-    if on_s2.is_empty() {
-        return Ok((
-            None,
-            format!(
-                "no picture written to {}: no curve on S^2 ({})",
-                path.display(),
-                notes.join("; ")
-            ),
-        ));
-    }
-    if on_s2_count > MAX_PLOTTED {
-        notes.push(format!(
-            "the first {MAX_PLOTTED} of {on_s2_count} curves on S^2 are drawn"
-        ));
-    }
-    let mut panel = Panel::new(title);
-    for j in on_s2.iter().take(MAX_PLOTTED) {
-        let mut c = PlotCurve::from_spline(&j.curve, DEFAULT_PLOT_SAMPLES)
+    let (svg, drawn, what) = if html {
+        let drawable: Vec<&Job> = jobs
+            .iter()
+            .filter(|j| matches!(j.curve.dim(), 3 | 4))
+            .take(sphspline::VIEWER_MAX_CURVES)
+            .collect();
+        if drawable.is_empty() {
+            return Ok((None, nothing_drawn(path, "no curve on S^2 or S^3", &notes)));
+        }
+        let known = if drawable.len() < jobs.len() { more } else { 0 };
+        if on_s2 + on_s3 > drawable.len() + known || known > 0 {
+            notes.push(format!(
+                "the first {} of {} curves on S^2 and S^3 are drawn",
+                drawable.len(),
+                on_s2 + on_s3
+            ));
+        }
+        let curves: Vec<sphspline::ViewerCurve> = drawable
+            .iter()
+            .map(|j| {
+                let (keys, key_params) = plotted_keys(j);
+                sphspline::ViewerCurve {
+                    curve: &j.curve,
+                    keys,
+                    key_params,
+                    samples: j.samples.len(),
+                    label: None,
+                }
+            })
+            .collect();
+        let page =
+            sphspline::viewer_html(&curves, title).map_err(|e| CliError::from_lib("plot", &e))?;
+        (page, drawable.len(), "on S^2 and S^3, interactive")
+    } else if on_s2 > 0 {
+        if on_s3 > 0 {
+            notes.push(format!(
+                "only curves on S^2 are drawn: {on_s3} orientation path{} on S^3 {} not (drawn \
+                 when no curve on S^2 is given: plot them apart)",
+                plural(on_s3),
+                is_are(on_s3)
+            ));
+        }
+        let on: Vec<&Job> = jobs.iter().filter(|j| j.curve.dim() == 3).collect();
+        if on_s2 > MAX_PLOTTED {
+            notes.push(format!(
+                "the first {MAX_PLOTTED} of {on_s2} curves on S^2 are drawn"
+            ));
+        }
+        let mut panel = Panel::new(title);
+        for j in on.iter().take(MAX_PLOTTED) {
+            let mut c = PlotCurve::from_spline(&j.curve, DEFAULT_PLOT_SAMPLES)
+                .map_err(|e| CliError::from_lib("plot", &e))?;
+            if let Some(ip) = &j.interp {
+                c.interpolated = ip.points.iter().map(|p| [p[0], p[1], p[2]]).collect();
+            }
+            if let Some(f) = &j.fit {
+                c.interpolated = f.plotted_points();
+            }
+            panel.curves.push(c);
+        }
+        panel.auto_view();
+        (
+            Figure::single(panel).to_svg(),
+            on.len().min(MAX_PLOTTED),
+            "on S^2",
+        )
+    } else if on_s3 > 0 {
+        let on: Vec<&Job> = jobs.iter().filter(|j| j.curve.dim() == 4).collect();
+        if on_s3 > MAX_ORIENTATIONS {
+            notes.push(format!(
+                "the first {MAX_ORIENTATIONS} of {on_s3} orientation paths are drawn"
+            ));
+        }
+        if on.len() > 1 {
+            notes.push("the rates shown are curve 0's".to_string());
+        }
+        let mut plot = OrientationPlot {
+            curves: Vec::new(),
+            title: title.to_string(),
+        };
+        for j in on.iter().take(MAX_ORIENTATIONS) {
+            let (keys, key_times) = plotted_keys(j);
+            let c = OrientationCurve::new(
+                &j.curve,
+                DEFAULT_PLOT_SAMPLES,
+                RateFrame::Body,
+                derivs.acceleration,
+                &keys,
+                &key_times,
+            )
             .map_err(|e| CliError::from_lib("plot", &e))?;
-        if let Some(ip) = &j.interp {
-            c.interpolated = ip.points.iter().map(|p| [p[0], p[1], p[2]]).collect();
+            plot.curves.push(c);
         }
-        if let Some(f) = &j.fit {
-            c.interpolated = f.plotted_points();
-        }
-        panel.curves.push(c);
-    }
-    panel.auto_view();
+        (
+            plot.to_svg(),
+            on.len().min(MAX_ORIENTATIONS),
+            "on S^3, as orientation paths",
+        )
+    } else {
+        return Ok((None, nothing_drawn(path, "no curve on S^2 or S^3", &notes)));
+    };
     let mut file = AtomicFile::create(path)?;
-    std::io::Write::write_all(file.writer(), Figure::single(panel).to_svg().as_bytes())
+    std::io::Write::write_all(file.writer(), svg.as_bytes())
         .map_err(|e| CliError::write(&path.display().to_string(), &e))?;
     // Written out now, so that a failure shows before the result is committed.
     file.flush()?;
-    let drawn = on_s2.len().min(MAX_PLOTTED);
     let mut line = format!(
-        "wrote picture {} ({drawn} curve{} on S^2)",
+        "wrote picture {} ({drawn} curve{} {what})",
         path.display(),
-        if drawn == 1 { "" } else { "s" }
+        plural(drawn)
     );
     if !notes.is_empty() {
         line.push_str(&format!("; {}", notes.join("; ")));
     }
     Ok((Some(file), line))
+}
+
+/// Orientation paths drawn at most in an SVG (three lines each).
+const MAX_ORIENTATIONS: usize = 8;
+
+/// The line for a `--plot` that draws nothing.
+fn nothing_drawn(path: &std::path::Path, why: &str, notes: &[String]) -> String {
+    let mut line = format!("no picture written to {}: {why}", path.display());
+    if !notes.is_empty() {
+        line.push_str(&format!(" ({})", notes.join("; ")));
+    }
+    line
+}
+
+/// The points a picture marks on a curve, with their parameters: the
+/// interpolated points, or a fit's data points (thinned), or none.
+fn plotted_keys(j: &Job) -> (Vec<Vec<f64>>, Vec<f64>) {
+    if let Some(ip) = &j.interp {
+        return (ip.points.clone(), ip.params.clone());
+    }
+    j.fit.as_ref().map(|f| f.plotted_data()).unwrap_or_default()
 }
 
 #[cfg(test)]

@@ -78,12 +78,21 @@ impl FitInfo {
 
     /// The data points to draw (at most [`MAX_PLOTTED_DATA`], evenly thinned).
     pub fn plotted_points(&self) -> Vec<[f64; 3]> {
-        let step = self.points.len().div_ceil(MAX_PLOTTED_DATA).max(1);
-        self.points
+        self.plotted_data()
+            .0
             .iter()
-            .step_by(step)
             .map(|p| [p[0], p[1], p[2]])
             .collect()
+    }
+
+    /// The data points to draw and their times (at most
+    /// [`MAX_PLOTTED_DATA`], evenly thinned), in any dimension.
+    pub fn plotted_data(&self) -> (Vec<Vec<f64>>, Vec<f64>) {
+        let step = self.points.len().div_ceil(MAX_PLOTTED_DATA).max(1);
+        (
+            self.points.iter().step_by(step).cloned().collect(),
+            self.times.iter().step_by(step).copied().collect(),
+        )
     }
 
     /// One line for standard error.

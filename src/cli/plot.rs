@@ -9,6 +9,13 @@
 //! is made of 3-vectors, and [`PlotCurve::from_spline`] refuses curves of
 //! any other dimension.
 //!
+//! Orientation paths (curves on `S^3`) are drawn by [`OrientationPlot`]: the
+//! tips of the rotated body axes on one sphere, and beside it the angular
+//! speed and velocity (and, when asked, acceleration) against time, from
+//! [`sphspline::orientation_trace`]. The projection and the cutting at the
+//! limb are the library's ([`View`], [`sphspline::limb_runs`]), shared with
+//! the Python package and the HTML viewer.
+//!
 //! In the binary (`src/cli/`, so this is not run as a doctest):
 //!
 //! ```ignore
@@ -29,7 +36,11 @@
 
 use std::fmt::Write as _;
 
-use sphspline::{AverageParams, Error, Interpolant, Result, SphereBSpline};
+use sphspline::{
+    graticule, limb_runs, orientation_trace, AverageParams, Error, Interpolant, OrientationTrace,
+    Result, SphereBSpline,
+};
+pub use sphspline::{Frame as RateFrame, View};
 
 /// Default number of samples [`PlotCurve::from_spline`] callers should use:
 /// enough for a smooth line at the default panel size.
@@ -42,72 +53,6 @@ pub const DEFAULT_PANEL_SIZE: f64 = 360.0;
 pub const PALETTE: [&str; 8] = [
     "#1f5fa8", "#c0392b", "#2a8f4a", "#7d3c98", "#d35400", "#6b4f2a", "#c2185b", "#138d90",
 ];
-
-/// An orthographic view of the unit sphere: the viewer looks from far away
-/// along `-direction` toward the centre, with `up` pointing up on the page.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct View {
-    direction: [f64; 3],
-    up: [f64; 3],
-    right: [f64; 3],
-}
-
-impl Default for View {
-    /// A view from above the first octant (longitude 30 degrees east,
-    /// latitude 25 degrees north), `z` up.
-    fn default() -> Self {
-        View::from_lat_lon(25.0, 30.0)
-    }
-}
-
-impl View {
-    /// The view from the direction `direction` (toward the viewer; any
-    /// non-zero length), with `up` (projected onto the picture plane) up
-    /// on the page. Falls back to a default up vector when `up` is
-    /// (nearly) parallel to `direction`, and to [`View::default`] when
-    /// `direction` is zero or not finite.
-    pub fn new(direction: [f64; 3], up: [f64; 3]) -> View {
-        let Some(d) = unit(direction) else {
-            return View::default();
-        };
-        let mut u = None;
-        for cand in [up, [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]] {
-            let c = dot3(cand, d);
-            let p = [cand[0] - c * d[0], cand[1] - c * d[1], cand[2] - c * d[2]];
-            if let Some(pu) = unit(p).filter(|_| norm3(p) > 1e-3 * norm3(cand)) {
-                u = Some(pu);
-                break;
-            }
-        }
-        let u = u.unwrap_or([0.0, 1.0, 0.0]);
-        // right = up x direction, so that (right, up, direction) is right-handed.
-        let r = cross3(u, d);
-        View {
-            direction: d,
-            up: u,
-            right: r,
-        }
-    }
-
-    /// The view from latitude `lat` and longitude `lon` (degrees), `z` up.
-    pub fn from_lat_lon(lat: f64, lon: f64) -> View {
-        let (la, lo) = (lat.to_radians(), lon.to_radians());
-        View::new(
-            [la.cos() * lo.cos(), la.cos() * lo.sin(), la.sin()],
-            [0.0, 0.0, 1.0],
-        )
-    }
-
-    /// Picture coordinates of `p`: `(x, y, depth)` with `x` to the right,
-    /// `y` up and `depth > 0` on the near side of the sphere.
-    pub fn project(&self, p: [f64; 3]) -> (f64, f64, f64) {
-        (
-            dot3(p, self.right),
-            dot3(p, self.up),
-            dot3(p, self.direction),
-        )
-    }
-}
 
 /// One curve to draw: points along it, its control points, and the points it
 /// interpolates (each may be empty). Points are normalised when drawn.
@@ -191,36 +136,15 @@ impl Panel {
     /// sphere reads as a sphere; keeps the current view when the points
     /// balance out around the centre.
     pub fn auto_view(&mut self) {
-        let mut sum = [0.0; 3];
-        let mut count = 0usize;
-        for c in &self.curves {
-            for p in c
-                .samples
+        let points = self.curves.iter().flat_map(|c| {
+            c.samples
                 .iter()
                 .chain(&c.control_points)
                 .chain(&c.interpolated)
-            {
-                if let Some(u) = unit(*p) {
-                    (0..3).for_each(|k| sum[k] += u[k]);
-                    count += 1;
-                }
-            }
+        });
+        if let Some(v) = View::looking_at(points) {
+            self.view = v;
         }
-        if count == 0 || norm3(sum) < 0.05 * count as f64 {
-            return;
-        }
-        let d = unit(sum).unwrap_or([1.0, 0.0, 0.0]);
-        // Tilt the view toward the north pole (toward y on the page when the
-        // mean is near a pole), so that the limb is not the equator.
-        let base = View::new(d, [0.0, 0.0, 1.0]);
-        let tilt = 20f64.to_radians();
-        let (s, c) = tilt.sin_cos();
-        let dir = [
-            c * d[0] + s * base.up[0],
-            c * d[1] + s * base.up[1],
-            c * d[2] + s * base.up[2],
-        ];
-        self.view = View::new(dir, [0.0, 0.0, 1.0]);
     }
 }
 
@@ -288,6 +212,357 @@ impl Figure {
         o.push_str("</svg>\n");
         o
     }
+}
+
+/// Colours of the body axes `x`, `y`, `z` (red, green, blue, as usual).
+pub const AXIS_COLOURS: [&str; 3] = ["#d62728", "#2ca02c", "#1f6fd0"];
+
+/// The colour of the angular speed in the charts.
+const SPEED_COLOUR: &str = "#222222";
+
+/// Width of the charts beside the sphere of an [`OrientationPlot`].
+const CHART_WIDTH: f64 = 480.0;
+
+/// An orientation path to draw: its trace (body axes and rates) and its
+/// keyframes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OrientationCurve {
+    /// The sampled path.
+    pub trace: OrientationTrace,
+    /// The keyframe times (empty when the path has none, e.g. `eval`).
+    pub key_times: Vec<f64>,
+    /// The keyframe attitudes, `[x, y, z, w]` (as many as `key_times`).
+    pub keys: Vec<[f64; 4]>,
+}
+
+impl OrientationCurve {
+    /// The path `curve` (on `S^3`) at `samples` evenly spaced times, its
+    /// rates in `frame`, the acceleration when `acceleration`, and the
+    /// keyframes `keys` at `key_times`.
+    ///
+    /// # Errors
+    /// Those of [`sphspline::orientation_trace`] (a curve not on `S^3`),
+    /// and [`Error::InvalidParameter`] for `samples < 2`.
+    pub fn new(
+        curve: &SphereBSpline,
+        samples: usize,
+        frame: RateFrame,
+        acceleration: bool,
+        keys: &[Vec<f64>],
+        key_times: &[f64],
+    ) -> Result<OrientationCurve> {
+        if samples < 2 {
+            return Err(Error::InvalidParameter(format!(
+                "a plotted curve needs at least 2 samples, got {samples}"
+            )));
+        }
+        let trace = orientation_trace(curve, &curve.even_params(samples), frame, acceleration)?;
+        Ok(OrientationCurve {
+            trace,
+            key_times: key_times.to_vec(),
+            keys: keys.iter().map(|k| [k[0], k[1], k[2], k[3]]).collect(),
+        })
+    }
+}
+
+/// A picture of orientation paths: the sphere with the body axes' traces
+/// (every path's; keyframe attitudes as disks), and beside it the rates of
+/// the first path against time: angular speed and velocity, and the
+/// angular acceleration when the trace has it, keyframe times marked.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OrientationPlot {
+    /// The paths; the charts show the first.
+    pub curves: Vec<OrientationCurve>,
+    /// Caption above the picture (may be empty).
+    pub title: String,
+}
+
+impl OrientationPlot {
+    /// The sphere's panel: one [`PlotCurve`] per body axis and path, keyed
+    /// by the axis colours, keyframe attitudes as interpolated points.
+    pub fn sphere_panel(&self) -> Panel {
+        let mut panel = Panel::new("body axes (tips of x, y, z in the world)");
+        for (i, c) in self.curves.iter().enumerate() {
+            let key_axes: Vec<[[f64; 3]; 3]> = c
+                .keys
+                .iter()
+                .filter_map(|q| sphspline::body_axes(q).ok())
+                .collect();
+            for a in 0..3 {
+                panel.curves.push(PlotCurve {
+                    samples: c.trace.axes[a].clone(),
+                    interpolated: key_axes.iter().map(|k| k[a]).collect(),
+                    colour: Some(AXIS_COLOURS[a].to_string()),
+                    label: (i == 0).then(|| format!("body {}", ["x", "y", "z"][a])),
+                    ..PlotCurve::default()
+                });
+            }
+        }
+        panel.auto_view();
+        panel
+    }
+
+    /// The SVG document (UTF-8 text, self-contained, no scripts).
+    pub fn to_svg(&self) -> String {
+        let s = DEFAULT_PANEL_SIZE;
+        let Some(first) = self.curves.first() else {
+            return Figure::new(Vec::new(), 1).to_svg();
+        };
+        let tr = &first.trace;
+        let top = if self.title.is_empty() { 0.0 } else { 30.0 };
+        let (w, h) = (s + CHART_WIDTH, top + s + 28.0);
+        let mut o = String::new();
+        let _ = writeln!(
+            o,
+            r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w:.0}" height="{h:.0}" viewBox="0 0 {w:.0} {h:.0}" font-family="Helvetica, Arial, sans-serif">"#
+        );
+        let _ = writeln!(o, r#"<rect width="100%" height="100%" fill="white"/>"#);
+        if !self.title.is_empty() {
+            let _ = writeln!(
+                o,
+                r#"<text x="{:.1}" y="21" font-size="16" text-anchor="middle">{}</text>"#,
+                w / 2.0,
+                escape(&self.title)
+            );
+        }
+        draw_panel(&mut o, &self.sphere_panel(), 0.0, top, s);
+        let frame = match tr.frame {
+            RateFrame::Body => "body frame",
+            RateFrame::Space => "world frame",
+        };
+        let which = if self.curves.len() > 1 {
+            "curve 0: "
+        } else {
+            ""
+        };
+        let mut charts = vec![Chart {
+            title: format!("{which}angular velocity ({frame}), rad per unit of t"),
+            times: &tr.times,
+            series: rate_series(&tr.angular_velocity, Some(&tr.angular_speed), "\u{3c9}"),
+            key_times: &first.key_times,
+        }];
+        if !tr.angular_acceleration.is_empty() {
+            let mag: Vec<f64> = tr.angular_acceleration.iter().map(|a| norm3(*a)).collect();
+            charts.push(Chart {
+                title: format!("{which}angular acceleration ({frame}), rad per unit of t\u{b2}"),
+                times: &tr.times,
+                series: rate_series(&tr.angular_acceleration, Some(&mag), "\u{3b1}"),
+                key_times: &first.key_times,
+            });
+        }
+        let ch = s / charts.len() as f64;
+        for (k, c) in charts.iter().enumerate() {
+            c.draw(&mut o, s, top + k as f64 * ch, CHART_WIDTH, ch);
+        }
+        draw_orientation_legend(&mut o, 12.0, h - 10.0);
+        o.push_str("</svg>\n");
+        o
+    }
+}
+
+/// The series of one chart: the magnitude (if any) and the three
+/// components, named `|sym|`, `sym_x`, `sym_y`, `sym_z`.
+fn rate_series(v: &[[f64; 3]], magnitude: Option<&[f64]>, sym: &str) -> Vec<Series> {
+    let mut out = Vec::new();
+    if let Some(m) = magnitude {
+        out.push(Series {
+            name: format!("|{sym}|"),
+            sub: "",
+            colour: SPEED_COLOUR,
+            values: m.to_vec(),
+        });
+    }
+    for a in 0..3 {
+        out.push(Series {
+            name: sym.to_string(),
+            sub: ["x", "y", "z"][a],
+            colour: AXIS_COLOURS[a],
+            values: v.iter().map(|p| p[a]).collect(),
+        });
+    }
+    out
+}
+
+/// One line of a chart.
+struct Series {
+    name: String,
+    /// A subscript after the name (may be empty).
+    sub: &'static str,
+    colour: &'static str,
+    values: Vec<f64>,
+}
+
+/// A chart of series against time, with dashed lines at the key times.
+struct Chart<'a> {
+    title: String,
+    times: &'a [f64],
+    series: Vec<Series>,
+    key_times: &'a [f64],
+}
+
+impl Chart<'_> {
+    /// Draws the chart in the box `(x0, y0, w, h)`: the title and the
+    /// series' names in the top 22 units, tick labels left and below.
+    fn draw(&self, o: &mut String, x0: f64, y0: f64, w: f64, h: f64) {
+        let (l, r, t, b) = (x0 + 58.0, x0 + w - 14.0, y0 + 40.0, y0 + h - 30.0);
+        let finite = |x: &&f64| x.is_finite();
+        let (t0, t1) = (
+            self.times.first().copied().unwrap_or(0.0),
+            self.times.last().copied().unwrap_or(1.0),
+        );
+        let (mut lo, mut hi) = self
+            .series
+            .iter()
+            .flat_map(|s| s.values.iter().filter(finite))
+            .fold((0.0f64, 0.0f64), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+        if hi - lo < 1e-12 * (1.0 + hi.abs()) {
+            (lo, hi) = (lo - 1.0, hi + 1.0);
+        }
+        let pad = 0.06 * (hi - lo);
+        let (lo, hi) = (lo - pad, hi + pad);
+        let span_t = if t1 > t0 { t1 - t0 } else { 1.0 };
+        let px = |tv: f64| l + (tv - t0) / span_t * (r - l);
+        let py = |v: f64| b - (v - lo) / (hi - lo) * (b - t);
+        let _ = writeln!(o, r##"<g font-size="10" fill="#333">"##);
+        let _ = writeln!(
+            o,
+            r#"<text x="{:.1}" y="{:.1}" font-size="12">{}</text>"#,
+            l,
+            y0 + 16.0,
+            escape(&self.title)
+        );
+        // The series' names on their own row, under the title.
+        let mut lx = l;
+        for sr in &self.series {
+            let _ = writeln!(
+                o,
+                r#"<line x1="{lx:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="{}" stroke-width="2"/><text x="{:.1}" y="{:.1}" font-size="11">{}<tspan font-size="8" dy="2">{}</tspan></text>"#,
+                y0 + 27.0,
+                lx + 14.0,
+                y0 + 27.0,
+                sr.colour,
+                lx + 17.0,
+                y0 + 31.0,
+                escape(&sr.name),
+                sr.sub
+            );
+            lx += 52.0;
+        }
+        let _ = writeln!(
+            o,
+            r##"<rect x="{l:.1}" y="{t:.1}" width="{:.1}" height="{:.1}" fill="none" stroke="#888" stroke-width="0.8"/>"##,
+            r - l,
+            b - t
+        );
+        for v in nice_ticks(lo, hi, 5) {
+            let y = py(v);
+            let _ = writeln!(
+                o,
+                r##"<line x1="{l:.1}" y1="{y:.2}" x2="{r:.1}" y2="{y:.2}" stroke="#e3e5ea" stroke-width="0.7"/><text x="{:.1}" y="{:.2}" text-anchor="end">{}</text>"##,
+                l - 4.0,
+                y + 3.5,
+                tick_label(v)
+            );
+        }
+        if lo < 0.0 && hi > 0.0 {
+            let y = py(0.0);
+            let _ = writeln!(
+                o,
+                r##"<line x1="{l:.1}" y1="{y:.2}" x2="{r:.1}" y2="{y:.2}" stroke="#999" stroke-width="0.8"/>"##
+            );
+        }
+        for v in nice_ticks(t0, t0 + span_t, 6) {
+            let x = px(v);
+            let _ = writeln!(
+                o,
+                r#"<text x="{x:.2}" y="{:.1}" text-anchor="middle">{}</text>"#,
+                b + 13.0,
+                tick_label(v)
+            );
+        }
+        let _ = writeln!(
+            o,
+            r#"<text x="{:.1}" y="{:.1}" text-anchor="end">t</text>"#,
+            r,
+            b + 26.0
+        );
+        for &k in self.key_times {
+            let x = px(k);
+            let _ = writeln!(
+                o,
+                r##"<line class="key" x1="{x:.2}" y1="{t:.1}" x2="{x:.2}" y2="{b:.1}" stroke="#7a7f8a" stroke-width="0.8" stroke-dasharray="3 3"/>"##
+            );
+        }
+        for sr in &self.series {
+            let mut d = String::new();
+            for (k, (&tv, &v)) in self.times.iter().zip(&sr.values).enumerate() {
+                let _ = write!(
+                    d,
+                    "{}{:.2},{:.2}",
+                    if k == 0 { "M" } else { " L" },
+                    px(tv),
+                    py(v)
+                );
+            }
+            let _ = writeln!(
+                o,
+                r#"<path class="series" d="{d}" fill="none" stroke="{}" stroke-width="1.5" stroke-linejoin="round"/>"#,
+                sr.colour
+            );
+        }
+        let _ = writeln!(o, "</g>");
+    }
+}
+
+/// About `n` round tick values (1, 2 or 5 times a power of ten) in
+/// `[lo, hi]`.
+fn nice_ticks(lo: f64, hi: f64, n: usize) -> Vec<f64> {
+    let span = hi - lo;
+    if !(span > 0.0 && span.is_finite()) {
+        return Vec::new();
+    }
+    let raw = span / n.max(1) as f64;
+    let p = 10f64.powf(raw.log10().floor());
+    let step = [1.0, 2.0, 5.0, 10.0]
+        .iter()
+        .map(|m| m * p)
+        .find(|s| *s >= raw)
+        .unwrap_or(10.0 * p);
+    let first = (lo / step).ceil() as i64;
+    let last = (hi / step).floor() as i64;
+    (first..=last).map(|k| k as f64 * step).collect()
+}
+
+/// A tick value with no more digits than it needs.
+fn tick_label(v: f64) -> String {
+    let v = if v.abs() < 1e-12 { 0.0 } else { v };
+    let s = format!("{v:.4}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    s.replace('-', "\u{2212}")
+}
+
+fn draw_orientation_legend(o: &mut String, x: f64, y: f64) {
+    let _ = writeln!(
+        o,
+        r##"<g font-size="11" fill="#333"><line x1="{x:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="#333" stroke-width="2"/><text x="{:.1}" y="{y:.1}">axis tip path</text><line x1="{:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="#333" stroke-width="1.5" {DOTTED}/><text x="{:.1}" y="{y:.1}">far side</text><circle cx="{:.1}" cy="{:.1}" r="3.6" fill="#333"/><text x="{:.1}" y="{y:.1}">keyframe attitude</text><line x1="{:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="#7a7f8a" stroke-width="0.8" stroke-dasharray="3 3"/><text x="{:.1}" y="{y:.1}">keyframe time</text></g>"##,
+        y - 4.0,
+        x + 18.0,
+        y - 4.0,
+        x + 22.0,
+        x + 108.0,
+        y - 4.0,
+        x + 126.0,
+        y - 4.0,
+        x + 130.0,
+        x + 196.0,
+        y - 4.0,
+        x + 204.0,
+        x + 322.0,
+        y - 8.0,
+        x + 322.0,
+        y + 2.0,
+        x + 328.0,
+    );
 }
 
 /// Geometry of one panel on the page.
@@ -416,49 +691,16 @@ fn draw_line(
     colour: &str,
     width: f64,
 ) {
-    let mut runs: Vec<Vec<(f64, f64)>> = Vec::new();
-    let mut cur: Vec<(f64, f64)> = Vec::new();
-    let side = |p: [f64; 3]| v.project(p).2 >= 0.0;
-    let put = |cur: &mut Vec<(f64, f64)>, p: [f64; 3]| {
-        let (x, y, _) = v.project(p);
-        cur.push(f.xy(x, y));
-    };
-    for (i, &p) in pts.iter().enumerate() {
-        if i > 0 {
-            let a = pts[i - 1];
-            if side(a) != side(p) {
-                // The limb crossing, on the great circle through a and p.
-                let (da, dp) = (v.project(a).2, v.project(p).2);
-                let s = da / (da - dp);
-                let m = [
-                    a[0] + s * (p[0] - a[0]),
-                    a[1] + s * (p[1] - a[1]),
-                    a[2] + s * (p[2] - a[2]),
-                ];
-                let m = unit(m).unwrap_or(a);
-                if side(a) == near {
-                    put(&mut cur, m);
-                    runs.push(std::mem::take(&mut cur));
-                } else {
-                    put(&mut cur, m);
-                }
-            }
-        }
-        if side(p) == near {
-            put(&mut cur, p);
-        }
-    }
-    if !cur.is_empty() {
-        runs.push(cur);
-    }
+    let runs = limb_runs(v, pts, near);
     let (style, w, op) = if near {
         ("", width, 1.0)
     } else {
         (DOTTED, width * 0.75, 0.8)
     };
-    for run in runs.into_iter().filter(|r| r.len() >= 2) {
+    for run in runs {
         let mut d = String::new();
-        for (k, (x, y)) in run.iter().enumerate() {
+        for (k, &(x, y)) in run.iter().enumerate() {
+            let (x, y) = f.xy(x, y);
             let _ = write!(d, "{}{x:.2},{y:.2}", if k == 0 { "M" } else { " L" });
         }
         let _ = writeln!(
@@ -466,34 +708,6 @@ fn draw_line(
             r#"<path d="{d}" fill="none" stroke="{colour}" stroke-width="{w:.2}" stroke-opacity="{op}" stroke-linejoin="round" {style}/>"#
         );
     }
-}
-
-/// Parallels every 30 degrees and meridians every 30 degrees, as polylines.
-fn graticule() -> Vec<Vec<[f64; 3]>> {
-    let mut lines = Vec::new();
-    for lat in [-60.0f64, -30.0, 0.0, 30.0, 60.0] {
-        let la = lat.to_radians();
-        lines.push(
-            (0..=120)
-                .map(|i| {
-                    let lo = (i as f64 * 3.0).to_radians();
-                    [la.cos() * lo.cos(), la.cos() * lo.sin(), la.sin()]
-                })
-                .collect(),
-        );
-    }
-    for k in 0..6 {
-        let lo = (k as f64 * 30.0).to_radians();
-        lines.push(
-            (0..=120)
-                .map(|i| {
-                    let a = (i as f64 * 3.0).to_radians();
-                    [a.cos() * lo.cos(), a.cos() * lo.sin(), a.sin()]
-                })
-                .collect(),
-        );
-    }
-    lines
 }
 
 fn draw_legend(o: &mut String, x: f64, y: f64) {
@@ -533,14 +747,6 @@ fn norm3(a: [f64; 3]) -> f64 {
     dot3(a, a).sqrt()
 }
 
-fn cross3(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-
 fn unit(a: [f64; 3]) -> Option<[f64; 3]> {
     let n = norm3(a);
     (n > 0.0 && n.is_finite()).then(|| [a[0] / n, a[1] / n, a[2] / n])
@@ -553,24 +759,6 @@ fn to3(p: &[f64]) -> [f64; 3] {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn view_project_is_right_handed_and_orthonormal() {
-        for v in [
-            View::default(),
-            View::from_lat_lon(89.999, 10.0),
-            View::new([0.0, 0.0, 1.0], [0.0, 0.0, 1.0]),
-            View::new([0.0, 0.0, 0.0], [0.0, 0.0, 1.0]),
-        ] {
-            let (r, u, d) = (v.right, v.up, v.direction);
-            for (a, b) in [(r, u), (u, d), (r, d)] {
-                assert!(dot3(a, b).abs() < 1e-12);
-            }
-            let c = cross3(r, u);
-            assert!((0..3).all(|k| (c[k] - d[k]).abs() < 1e-12), "{v:?}");
-            assert!((v.project(d).2 - 1.0).abs() < 1e-12);
-        }
-    }
 
     #[test]
     fn draw_line_splits_at_the_limb() {
