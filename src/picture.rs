@@ -338,8 +338,8 @@ const VIEWER_JS: &str = include_str!("viewer/viewer.js");
 /// orientation paths (on `S^3`), the body axes' traces and a time slider
 /// that shows and plays the body frame.
 ///
-/// Each curve is drawn at `min(samples, VIEWER_POINTS_PER_CURVE,
-/// VIEWER_POINTS_TOTAL / curves)` evenly spaced parameters (at least 16),
+/// Each curve is drawn at `min(max(samples, 400), VIEWER_POINTS_PER_CURVE,
+/// max(VIEWER_POINTS_TOTAL / curves, 16))` evenly spaced parameters,
 /// rounded to 4 decimals (1e-4 of the sphere's radius); the page says how
 /// many it draws of how many written. Curves beyond [`VIEWER_MAX_CURVES`]
 /// are refused: draw the first ones.
@@ -383,7 +383,8 @@ pub fn viewer_html(curves: &[ViewerCurve<'_>], title: &str) -> Result<String> {
                 c.keys[k].len()
             ))));
         }
-        let n = c.samples.clamp(16, per);
+        // Short outputs are drawn smooth, long ones decimated.
+        let n = c.samples.max(400).min(per);
         let ts = c.curve.even_params(n);
         let pts = c.curve.eval_many(&ts, &Default::default()).map_err(at)?;
         drawn_total += n;
@@ -418,12 +419,11 @@ pub fn viewer_html(curves: &[ViewerCurve<'_>], title: &str) -> Result<String> {
     }
     let view = View::looking_at(&all3).unwrap_or_default();
     let _ = write!(data, "],\"view\":");
-    write_points(
-        &mut data,
-        [view.right(), view.up(), view.direction()]
-            .iter()
-            .map(|p| p.as_slice()),
-    );
+    // The view in full precision: the page projects with it exactly as
+    // View::project does.
+    let rows =
+        [view.right(), view.up(), view.direction()].map(|r| r.map(|x| format!("{x:e}")).join(","));
+    let _ = write!(data, "[[{}],[{}],[{}]]", rows[0], rows[1], rows[2]);
     let _ = write!(
         data,
         ",\"drawn\":{drawn_total},\"written\":{written_total}}}"

@@ -162,6 +162,13 @@
     }
   }
 
+  let pending = false;
+  function requestDraw() {
+    if (pending) return;
+    pending = true;
+    requestAnimationFrame(() => { pending = false; draw(); });
+  }
+
   let draws = 0;
   function draw() {
     const dpr = window.devicePixelRatio || 1;
@@ -317,13 +324,6 @@
       playing = requestAnimationFrame(step);
     });
     setTime(t0);
-  }
-
-  let pending = false;
-  function requestDraw() {
-    if (pending) return;
-    pending = true;
-    requestAnimationFrame(() => { pending = false; draw(); });
   }
 
   const legend = document.getElementById("legend");
