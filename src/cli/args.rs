@@ -227,8 +227,13 @@ pub struct CurveArgs {
     /// Points are [latitude, longitude] in degrees (on S^2), in and out.
     #[arg(long)]
     pub latlon: bool,
-    /// Draw the curves on S^2 to an SVG picture.
-    #[arg(long, value_name = "FILE.svg")]
+    /// Draw the curves to FILE: FILE.html writes an interactive viewer (one
+    /// self-contained page: the sphere turns and zooms, orientation paths
+    /// get a time slider); any other name an SVG of the curves on S^2 or,
+    /// without them, of the orientation paths on S^3 (body axes, angular
+    /// velocity; acceleration with --derivatives 2). Curves on S^d, d > 3,
+    /// are not drawn.
+    #[arg(long, value_name = "FILE.svg|FILE.html")]
     pub plot: Option<PathBuf>,
     /// Closed curves (loops: periodic B-splines, C^(k-1) across the seam)
     /// where the input does not say ("closed" in JSON). For eval the knots

@@ -11,7 +11,7 @@
 //! - [`demo`]: the built-in example;
 //! - [`bench`] and [`benchmark`]: short benchmarks on every available
 //!   backend, on seeded inputs from [`random`];
-//! - [`plot`]: SVG pictures of curves;
+//! - [`plot`]: SVG pictures of curves on `S^2` and orientation paths on `S^3`;
 //! - [`backend`]: the engine (GPU or CPU) as the commands use it;
 //! - [`json`], [`npy`], [`output`]: the formats, atomic files, progress;
 //! - [`error`]: messages and exit codes.
