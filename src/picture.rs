@@ -424,15 +424,17 @@ pub fn viewer_html(curves: &[ViewerCurve<'_>], title: &str) -> Result<String> {
     let rows =
         [view.right(), view.up(), view.direction()].map(|r| r.map(|x| format!("{x:e}")).join(","));
     let _ = write!(data, "[[{}],[{}],[{}]]", rows[0], rows[1], rows[2]);
+    // The title goes in as JSON and the script sets it as text, so nothing
+    // in it is read as markup.
+    let title = serde_json::to_string(title).unwrap_or_else(|_| "\"\"".into());
     let _ = write!(
         data,
-        ",\"drawn\":{drawn_total},\"written\":{written_total}}}"
+        ",\"title\":{title},\"drawn\":{drawn_total},\"written\":{written_total}}}"
     );
     // Inside <script>, "</" would end the element: the JSON has no "<" but
-    // in labels, which serde_json leaves as they are.
+    // in the title and labels, which serde_json leaves as they are.
     let data = data.replace('<', "\\u003c");
     Ok(VIEWER_HTML
-        .replacen("{{TITLE}}", &escape_html(title), 2)
         .replacen("{{DATA}}", &data, 1)
         .replacen("{{SCRIPT}}", VIEWER_JS, 1))
 }
@@ -467,13 +469,6 @@ fn write_points<'p>(o: &mut String, pts: impl Iterator<Item = &'p [f64]>) {
         write_numbers(o, p.iter().copied(), false);
     }
     o.push(']');
-}
-
-fn escape_html(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-        .replace('"', "&quot;")
 }
 
 fn dot3(a: [f64; 3], b: [f64; 3]) -> f64 {

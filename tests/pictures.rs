@@ -413,3 +413,122 @@ fn viewer_of_an_orientation_path_has_a_slider_that_moves_the_frame() {
         .collect();
     browser_check(&page, &tips, [0xd6, 0x27, 0x28], true);
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(24))]
+
+    /// The trace's axes are the columns of the rotation matrix of the
+    /// curve's point, and its rates agree with central differences of the
+    /// curve's points: w_space = vec(2 q' conj(q)), w_body = conj(q) w q,
+    /// acceleration the difference quotient of the velocity in each frame.
+    #[test]
+    fn orientation_trace_matches_finite_differences(
+        angles in proptest::collection::vec(-1.2f64..1.2, 12),
+        body in proptest::bool::ANY,
+    ) {
+        // Each key turns from the one before by 0.4 rad about x and up to
+        // 0.5 rad about each axis more: distinct keys, close enough for a
+        // cubic through them to exist.
+        let mut keys = vec![DQuat::from_euler(glam::EulerRot::XYZ, angles[0], angles[1], angles[2])];
+        for i in 1..4 {
+            let a = &angles[3 * i..3 * i + 3];
+            let step = DQuat::from_euler(glam::EulerRot::XYZ, 0.4 + 0.4 * a[0], 0.4 * a[1], 0.4 * a[2]);
+            keys.push(keys[i - 1] * step);
+        }
+        let times = [0.0, 0.7, 1.9, 3.0];
+        let s = RotationSpline::interpolate(&keys, Some(&times), &InterpolationParams::default())
+            .unwrap();
+        let c = s.curve();
+        let frame = if body { sphspline::Frame::Body } else { sphspline::Frame::Space };
+        let ts: Vec<f64> = (1..20).map(|i| 3.0 * i as f64 / 20.0).collect();
+        let tr = sphspline::orientation_trace(c, &ts, frame, true).unwrap();
+        let q_at = |t: f64| sphspline::point_to_quat(&c.eval(t).unwrap()).unwrap();
+        let h = 1e-5;
+        let rate = |t: f64| {
+            let (a, b, q) = (q_at(t - h), q_at(t + h), q_at(t));
+            let b = if a.dot(b) < 0.0 { -b } else { b };
+            let dq = (b - a) * (0.5 / h);
+            let w = (dq * q.conjugate()) * 2.0;
+            let w = DVec3::new(w.x, w.y, w.z);
+            if body { q.conjugate() * w } else { w }
+        };
+        for (i, &t) in ts.iter().enumerate() {
+            let q = c.eval(t).unwrap();
+            for a in 0..3 {
+                let want = axis_tip(&q, a);
+                let got = tr.axes[a][i];
+                for k in 0..3 {
+                    proptest::prop_assert!((want[k] - got[k]).abs() < 1e-12);
+                }
+            }
+            let w = DVec3::from_array(tr.angular_velocity[i]);
+            proptest::prop_assert!((w - rate(t)).length() < 1e-6 * (1.0 + w.length()), "t={t}: {w:?} vs {:?}", rate(t));
+            proptest::prop_assert!((tr.angular_speed[i] - w.length()).abs() < 1e-15);
+            let da = (rate(t + 1e-4) - rate(t - 1e-4)) / 2e-4;
+            let acc = DVec3::from_array(tr.angular_acceleration[i]);
+            proptest::prop_assert!((acc - da).length() < 1e-4 * (1.0 + acc.length()), "t={t}: {acc:?} vs {da:?}");
+        }
+    }
+}
+
+#[test]
+fn viewer_html_refuses_what_it_cannot_draw_naming_the_curve() {
+    let s2 = SphereBSpline::new(&[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], 1, None).unwrap();
+    let s4 = SphereBSpline::new(
+        &[[1.0, 0.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0, 0.0]],
+        1,
+        None,
+    )
+    .unwrap();
+    let item = |c: &'static SphereBSpline| ViewerCurve {
+        curve: c,
+        keys: Vec::new(),
+        key_params: Vec::new(),
+        samples: 10,
+        label: None,
+    };
+    let s2: &'static SphereBSpline = Box::leak(Box::new(s2));
+    let s4: &'static SphereBSpline = Box::leak(Box::new(s4));
+    assert!(sphspline::viewer_html(&[], "x")
+        .unwrap_err()
+        .to_string()
+        .contains("1 to"));
+    let e = sphspline::viewer_html(&[item(s2), item(s4)], "x")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("curve 1") && e.contains("S^2 and S^3"), "{e}");
+    let mut bad = item(s2);
+    bad.keys = vec![vec![1.0, 0.0, 0.0]];
+    bad.key_params = vec![0.0, 1.0];
+    let e = sphspline::viewer_html(&[item(s2), bad], "x")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("curve 1") && e.contains("1 keys but 2 key parameters"),
+        "{e}"
+    );
+    // The page's view is the library's View for the drawn points, and it
+    // draws at least 400 points of a short output.
+    let html = sphspline::viewer_html(&[item(s2)], "x").unwrap();
+    let data = page_data(&html);
+    let drawn: Vec<[f64; 3]> = serde_json::from_value(data["curves"][0]["p"].clone()).unwrap();
+    assert_eq!(drawn.len(), 400);
+    let exact: Vec<[f64; 3]> = s2
+        .even_params(400)
+        .iter()
+        .map(|&t| {
+            let p = s2.eval(t).unwrap();
+            [p[0], p[1], p[2]]
+        })
+        .collect();
+    let v = sphspline::View::looking_at(&exact).unwrap();
+    let rows: Vec<Vec<f64>> = serde_json::from_value(data["view"].clone()).unwrap();
+    // (The drawn points are the same evaluations in another order of
+    // summation: equal to rounding.)
+    for (row, want) in rows.iter().zip([v.right(), v.up(), v.direction()]) {
+        assert!((0..3).all(|k| (row[k] - want[k]).abs() < 1e-12), "{rows:?}");
+    }
+    for (d, e) in drawn.iter().zip(&exact) {
+        assert!((0..3).all(|k| (d[k] - e[k]).abs() <= 5e-5));
+    }
+}

@@ -51,6 +51,7 @@ __all__ = [
     "interpolate",
     "evaluate",
     "RotationSpline",
+    "view",
     "info",
     "validate",
     "SphsplineError",
@@ -386,12 +387,53 @@ class RotationSpline:
             return w[0] if single else w
         raise InvalidInputError(f"order must be 0, 1 or 2, got {order!r}")
 
+    def plot(self, fig: Any = None, samples: int = 400, *, frame: str = "body", acceleration: bool = False) -> Any:
+        """Draws the path with matplotlib (an optional dependency; a clear
+        ``ImportError`` without it) into ``fig`` (a new figure when
+        ``None``) and returns the figure: the tips of the rotated body axes
+        (x, y, z in red, green, blue) on the sphere, far side dotted, key
+        attitudes marked; beside it the angular speed and the angular
+        velocity in ``frame`` ("body" or "world") against time, key times
+        marked, and the angular acceleration when ``acceleration``. The
+        picture of ``sphspline interpolate --plot P.svg`` on quaternions."""
+        from ._plot import plot_rotation
+
+        return plot_rotation(self, fig, samples, frame, acceleration)
+
     def __reduce__(self) -> Any:
         return (_rotation_spline_from_keys, (self.times, self._keys, self._scalar_first))
 
     def __repr__(self) -> str:
         lo, hi = self.domain
         return f"RotationSpline({len(self._keys)} keys, times [{lo}, {hi}])"
+
+
+def view(curves: Any, path: Any, *, title: str = "sphspline", samples: int = 2000) -> str:
+    """Writes the interactive viewer of ``curves`` (a ``SphereBSpline`` or
+    ``RotationSpline``, or a list of them; on ``S^2`` or ``S^3``) to
+    ``path``: one self-contained HTML file (no network) in which the mouse
+    or a finger turns and zooms the sphere, with the curves, control points
+    and interpolated keys, the parameter under the pointer and, for
+    orientation paths, a time slider that shows and plays the body frame.
+    Each curve is drawn at up to ``samples`` points (fewer with many
+    curves, as the page says). The page is the library's
+    (``sphspline interpolate --plot P.html`` writes the same). Returns the
+    path written."""
+    import os
+
+    items = curves if isinstance(curves, (list, tuple)) else [curves]
+    natives = []
+    for i, c in enumerate(items):
+        if isinstance(c, RotationSpline):
+            c = c.curve
+        if not isinstance(c, SphereBSpline):
+            raise InvalidInputError(f"curves[{i}]: expected a SphereBSpline or RotationSpline, got {type(c).__name__}")
+        natives.append(c)
+    html = _native._viewer_html(natives, _count(samples, "samples", 2), str(title))
+    target = os.fspath(path)
+    with open(target, "w", encoding="utf-8") as f:
+        f.write(html)
+    return target
 
 
 def _rotation_spline_from_keys(times: np.ndarray, keys: np.ndarray, scalar_first: bool) -> RotationSpline:

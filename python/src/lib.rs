@@ -408,6 +408,22 @@ impl PySpline {
         PyTuple::new(py, [out(py, ts, &[n])?, out(py, pts, &[n, curve.dim()])?])
     }
 
+    /// Draws the curve with matplotlib (an optional dependency) on `ax`
+    /// (a new figure's when `None`) and returns the axes: a curve on `S^2`
+    /// as the command's `--plot` draws it (far side dotted), an orientation
+    /// path on `S^3` as the tips of its body axes. Curves on `S^d`, `d > 3`,
+    /// are not drawn (`InvalidInputError`).
+    #[pyo3(signature = (ax=None, samples=400))]
+    fn plot<'py>(
+        slf: &Bound<'py, Self>,
+        ax: Option<Bound<'py, PyAny>>,
+        samples: usize,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        slf.py()
+            .import("sphspline._plot")?
+            .call_method1("plot_spline", (slf, ax, samples))
+    }
+
     /// The control points (unit vectors), shape `(n+1, d+1)`.
     #[getter]
     fn control_points<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
@@ -862,6 +878,145 @@ impl PyRotationSpline {
 }
 
 // ----------------------------------------------------------------------------
+// Pictures: the library's geometry (src/picture.rs); sphspline/_plot.py draws
+
+/// `_auto_view(points (n, 3))`: the view rows `(right, up, toward the
+/// viewer)` as a `(3, 3)` array (the default view when the points balance
+/// out).
+#[pyfunction]
+fn _auto_view<'py>(
+    py: Python<'py>,
+    points: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+    let pts = points3(py, points, "points")?;
+    let v = sphspline::View::looking_at(&pts).unwrap_or_default();
+    out(py, [v.right(), v.up(), v.direction()].concat(), &[3, 3])
+}
+
+/// The points of an `(n, 3)` array (any `n`, including 0).
+fn points3(py: Python<'_>, points: &Bound<'_, PyAny>, what: &str) -> PyResult<Vec<[f64; 3]>> {
+    let a = array(points, what)?;
+    let shape = shape_of(&a);
+    if shape.len() != 2 || shape[1] != 3 {
+        return Err(invalid(
+            py,
+            format!("{what}: expected shape (n, 3), got {shape:?}"),
+        ));
+    }
+    Ok(slice(py, &a, what)?
+        .chunks_exact(3)
+        .map(|p| [p[0], p[1], p[2]])
+        .collect())
+}
+
+/// `_limb_runs(points (n, 3), direction (3,), up (3,), near)`: the runs of
+/// the polyline on the near (or far) side of the view, each a `(k, 2)`
+/// array of picture coordinates.
+#[pyfunction]
+fn _limb_runs<'py>(
+    py: Python<'py>,
+    points: &Bound<'py, PyAny>,
+    direction: [f64; 3],
+    up: [f64; 3],
+    near: bool,
+) -> PyResult<Bound<'py, PyList>> {
+    let pts = points3(py, points, "points")?;
+    let view = sphspline::View::new(direction, up);
+    let runs = sphspline::limb_runs(&view, &pts, near)
+        .into_iter()
+        .map(|r| {
+            let n = r.len();
+            out(
+                py,
+                r.into_iter().flat_map(|(x, y)| [x, y]).collect(),
+                &[n, 2],
+            )
+        })
+        .collect::<PyResult<Vec<_>>>()?;
+    PyList::new(py, runs)
+}
+
+/// `_graticule()`: the graticule's polylines, each `(121, 3)`.
+#[pyfunction]
+fn _graticule(py: Python<'_>) -> PyResult<Bound<'_, PyList>> {
+    let lines = sphspline::graticule()
+        .into_iter()
+        .map(|l| {
+            let n = l.len();
+            out(py, l.concat(), &[n, 3])
+        })
+        .collect::<PyResult<Vec<_>>>()?;
+    PyList::new(py, lines)
+}
+
+/// `_orientation_trace(curve, times, body, acceleration)`: a dict of
+/// `quaternions (n, 4)`, `axes (3, n, 3)`, `velocity (n, 3)`, `speed (n,)`
+/// and `acceleration (n, 3)` or `None`.
+#[pyfunction]
+fn _orientation_trace<'py>(
+    py: Python<'py>,
+    curve: &Bound<'py, PySpline>,
+    times: &Bound<'py, PyAny>,
+    body: bool,
+    acceleration: bool,
+) -> PyResult<Bound<'py, PyDict>> {
+    let ta = array(times, "times")?;
+    let ts = slice(py, &ta, "times")?;
+    let frame = if body { Frame::Body } else { Frame::Space };
+    let c = &curve.get().curve;
+    let tr = py
+        .detach(|| sphspline::orientation_trace(c, ts, frame, acceleration))
+        .map_err(|e| lib_err(py, e))?;
+    let n = tr.times.len();
+    let d = PyDict::new(py);
+    d.set_item("quaternions", out(py, tr.quaternions.concat(), &[n, 4])?)?;
+    let axes: Vec<f64> = tr.axes.iter().flat_map(|a| a.concat()).collect();
+    d.set_item("axes", out(py, axes, &[3, n, 3])?)?;
+    d.set_item("velocity", out(py, tr.angular_velocity.concat(), &[n, 3])?)?;
+    d.set_item("speed", out(py, tr.angular_speed, &[n])?)?;
+    if acceleration {
+        d.set_item(
+            "acceleration",
+            out(py, tr.angular_acceleration.concat(), &[n, 3])?,
+        )?;
+    } else {
+        d.set_item("acceleration", py.None())?;
+    }
+    Ok(d)
+}
+
+/// `_viewer_html(curves: list[SphereBSpline], samples: int, title)`: the
+/// viewer page; each interpolated curve's keys are its points at its
+/// parameters.
+#[pyfunction]
+fn _viewer_html(
+    py: Python<'_>,
+    curves: Vec<Bound<'_, PySpline>>,
+    samples: usize,
+    title: &str,
+) -> PyResult<String> {
+    let mut items = Vec::with_capacity(curves.len());
+    for (i, c) in curves.iter().enumerate() {
+        let s = c.get();
+        let key_params = s.fit.as_ref().map(|f| f.params.clone()).unwrap_or_default();
+        let keys = key_params
+            .iter()
+            .map(|&t| s.curve.eval(t))
+            .collect::<sphspline::Result<Vec<_>>>()
+            .map_err(|e| lib_err(py, e.at(format!("curve {i}"))))?;
+        items.push(sphspline::ViewerCurve {
+            curve: &s.curve,
+            keys,
+            key_params,
+            samples,
+            label: None,
+        });
+    }
+    py.detach(|| sphspline::viewer_html(&items, title))
+        .map_err(|e| lib_err(py, e))
+}
+
+// ----------------------------------------------------------------------------
 // Info, validation, benchmarks
 
 /// Adapters, the backend `auto` would use for a large batch, and whether
@@ -944,6 +1099,11 @@ fn _sphspline(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(_evaluate_curves, m)?)?;
     m.add_function(wrap_pyfunction!(_spline_from_state, m)?)?;
     m.add_function(wrap_pyfunction!(_info, m)?)?;
+    m.add_function(wrap_pyfunction!(_auto_view, m)?)?;
+    m.add_function(wrap_pyfunction!(_limb_runs, m)?)?;
+    m.add_function(wrap_pyfunction!(_graticule, m)?)?;
+    m.add_function(wrap_pyfunction!(_orientation_trace, m)?)?;
+    m.add_function(wrap_pyfunction!(_viewer_html, m)?)?;
     m.add_function(wrap_pyfunction!(_validate, m)?)?;
     m.add_function(wrap_pyfunction!(_bench_engine_averages, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

@@ -2263,8 +2263,8 @@ pub fn plot_jobs(
         if drawable.is_empty() {
             return Ok((None, nothing_drawn(path, "no curve on S^2 or S^3", &notes)));
         }
-        let known = if drawable.len() < jobs.len() { more } else { 0 };
-        if on_s2 + on_s3 > drawable.len() + known || known > 0 {
+        // Beyond the cap, and beyond the first chunk of an NPY input.
+        if on_s2 + on_s3 > drawable.len() {
             notes.push(format!(
                 "the first {} of {} curves on S^2 and S^3 are drawn",
                 drawable.len(),

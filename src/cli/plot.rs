@@ -188,20 +188,7 @@ impl Figure {
         let top = if self.title.is_empty() { 0.0 } else { 30.0 };
         let bottom = if self.legend { 28.0 } else { 0.0 };
         let (w, h) = (s * cols as f64, top + s * rows as f64 + bottom);
-        let mut o = String::new();
-        let _ = writeln!(
-            o,
-            r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w:.0}" height="{h:.0}" viewBox="0 0 {w:.0} {h:.0}" font-family="Helvetica, Arial, sans-serif">"#
-        );
-        let _ = writeln!(o, r#"<rect width="100%" height="100%" fill="white"/>"#);
-        if !self.title.is_empty() {
-            let _ = writeln!(
-                o,
-                r#"<text x="{:.1}" y="21" font-size="16" text-anchor="middle">{}</text>"#,
-                w / 2.0,
-                escape(&self.title)
-            );
-        }
+        let mut o = svg_open(w, h, &self.title);
         for (i, panel) in self.panels.iter().enumerate() {
             let (r, c) = (i / cols, i % cols);
             draw_panel(&mut o, panel, c as f64 * s, top + r as f64 * s, s);
@@ -311,20 +298,7 @@ impl OrientationPlot {
         let tr = &first.trace;
         let top = if self.title.is_empty() { 0.0 } else { 30.0 };
         let (w, h) = (s + CHART_WIDTH, top + s + 28.0);
-        let mut o = String::new();
-        let _ = writeln!(
-            o,
-            r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w:.0}" height="{h:.0}" viewBox="0 0 {w:.0} {h:.0}" font-family="Helvetica, Arial, sans-serif">"#
-        );
-        let _ = writeln!(o, r#"<rect width="100%" height="100%" fill="white"/>"#);
-        if !self.title.is_empty() {
-            let _ = writeln!(
-                o,
-                r#"<text x="{:.1}" y="21" font-size="16" text-anchor="middle">{}</text>"#,
-                w / 2.0,
-                escape(&self.title)
-            );
-        }
+        let mut o = svg_open(w, h, &self.title);
         draw_panel(&mut o, &self.sphere_panel(), 0.0, top, s);
         let frame = match tr.frame {
             RateFrame::Body => "body frame",
@@ -342,7 +316,11 @@ impl OrientationPlot {
             key_times: &first.key_times,
         }];
         if !tr.angular_acceleration.is_empty() {
-            let mag: Vec<f64> = tr.angular_acceleration.iter().map(|a| norm3(*a)).collect();
+            let mag: Vec<f64> = tr
+                .angular_acceleration
+                .iter()
+                .map(|a| glam::DVec3::from_array(*a).length())
+                .collect();
             charts.push(Chart {
                 title: format!("{which}angular acceleration ({frame}), rad per unit of t\u{b2}"),
                 times: &tr.times,
@@ -565,6 +543,26 @@ fn draw_orientation_legend(o: &mut String, x: f64, y: f64) {
     );
 }
 
+/// The start of an SVG document of `w` by `h` units: white, with `title`
+/// centred above (when not empty).
+fn svg_open(w: f64, h: f64, title: &str) -> String {
+    let mut o = String::new();
+    let _ = writeln!(
+        o,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w:.0}" height="{h:.0}" viewBox="0 0 {w:.0} {h:.0}" font-family="Helvetica, Arial, sans-serif">"#
+    );
+    let _ = writeln!(o, r#"<rect width="100%" height="100%" fill="white"/>"#);
+    if !title.is_empty() {
+        let _ = writeln!(
+            o,
+            r#"<text x="{:.1}" y="21" font-size="16" text-anchor="middle">{}</text>"#,
+            w / 2.0,
+            escape(title)
+        );
+    }
+    o
+}
+
 /// Geometry of one panel on the page.
 struct Frame {
     cx: f64,
@@ -739,17 +737,11 @@ fn escape(s: &str) -> String {
         .replace('"', "&quot;")
 }
 
-fn dot3(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-fn norm3(a: [f64; 3]) -> f64 {
-    dot3(a, a).sqrt()
-}
-
+/// `a` normalised, or `None` when it is zero or not finite.
 fn unit(a: [f64; 3]) -> Option<[f64; 3]> {
-    let n = norm3(a);
-    (n > 0.0 && n.is_finite()).then(|| [a[0] / n, a[1] / n, a[2] / n])
+    let v = glam::DVec3::from_array(a);
+    let n = v.length();
+    (n > 0.0 && n.is_finite()).then(|| (v / n).to_array())
 }
 
 fn to3(p: &[f64]) -> [f64; 3] {

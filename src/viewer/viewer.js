@@ -9,6 +9,8 @@
   const data = JSON.parse(document.getElementById("data").textContent);
   const canvas = document.getElementById("sphere");
   const ctx = canvas.getContext("2d");
+  document.title = data.title;
+  document.getElementById("title").textContent = data.title;
   const PALETTE = ["#1f5fa8", "#c0392b", "#2a8f4a", "#7d3c98", "#d35400", "#6b4f2a", "#c2185b", "#138d90"];
   // Body axes x, y, z: red, green, blue (the usual convention).
   const AXIS = ["#d62728", "#2ca02c", "#1f6fd0"];

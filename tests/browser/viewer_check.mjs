@@ -200,6 +200,15 @@ try {
 }
 clearTimeout(timer);
 console.log(JSON.stringify(findings));
+// The profile is removed once the browser is gone (it writes there to the end).
+const exited = browser.exitCode !== null || browser.signalCode !== null
+  ? Promise.resolve()
+  : new Promise((r) => browser.once("exit", r));
 browser.kill("SIGKILL");
-rmSync(profile, { recursive: true, force: true });
+await exited;
+try {
+  rmSync(profile, { recursive: true, force: true, maxRetries: 5, retryDelay: 100 });
+} catch (e) {
+  console.error(`left ${profile}: ${e.message}`);
+}
 process.exit(failed ? 1 : 0);
