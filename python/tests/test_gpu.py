@@ -89,3 +89,23 @@ sphspline.average(np.array([[1.0, 0, 0], [0, 1, 0]]), backend="gpu")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env)
     assert r.returncode == 0, r.stderr
     assert r.stderr == "", r.stderr
+
+
+def test_offset_knots_and_large_sets_on_the_gpu_match_the_cpu(rng):
+    """Issue 23: keyframes at Unix times in milliseconds, sampled evenly on
+    ``auto`` (the GPU for this many samples), and one set of 10^5 points
+    with ``backend="gpu"`` agree with the CPU to the f32 bound (before: 1.5e-4
+    rad and 0.06 rad, with no error)."""
+    need_gpu()
+    keys = path(rng, 4, (20, 10), 0.4)
+    times = 1.7e12 + np.arange(10.0)
+    curves = sphspline.interpolate(keys, np.broadcast_to(times, (20, 10)))
+    n = sphspline.AUTO_GPU_MIN_WORK // 20 + 1
+    gpu = sphspline.evaluate(curves, n, backend="auto")
+    cpu = sphspline.evaluate(curves, n, backend="cpu")
+    err = angle(gpu, cpu)
+    assert 0 < err.max() < 1e-6, err.max()
+    pts = path(rng, 3, (1, 100_000), 1e-5)
+    g = sphspline.average(pts, backend="gpu")
+    c = sphspline.average(pts, backend="cpu")
+    assert angle(g, c).max() < 1e-6
