@@ -11,7 +11,10 @@
 //! ```
 //!
 //! with `theta` the geodesic distance (radians) and `R` the roughness penalty
-//! below. `lambda = 0` is the least-squares spline (scipy's
+//! below. The weights are normalised to mean 1 over the points of positive
+//! weight (as the averages normalise theirs to sum 1), so that the fit, its
+//! `lambda` and its report depend only on their ratios: weights `c w` give
+//! the fit of `w` for any `c > 0`. `lambda = 0` is the least-squares spline (scipy's
 //! `make_lsq_spline` on the sphere); `lambda > 0` a smoothing spline
 //! (P-splines, Eilers and Marx 1996), with `lambda` chosen by generalised
 //! cross-validation on request ([`Smoothing::Gcv`]).
@@ -76,9 +79,15 @@
 //! Iteration stops when the largest control-point step is at most
 //! [`FitParams::step_tolerance`] radians, or when an accepted step lowers
 //! `F` by at most [`FitParams::objective_tolerance`] times `F` while the
-//! steps have stopped shrinking (the rounding floor). Very large `lambda`
-//! (past about `10^12` times the balance of [`GCV_DECADES`]) makes the normal
-//! equations singular in double precision, an error that says so.
+//! steps have stopped shrinking (the rounding floor). From `10^10` times the
+//! balance of [`GCV_DECADES`] on ([`LIMIT_DECADES`]), where the normal
+//! equations head for singularity in double precision, `lambda` is solved as
+//! its limit instead, the best constant-speed geodesic, directly in the null
+//! space of the penalty (`solve_limit`): any `lambda` up to `f64::MAX` gives
+//! the geodesic fit. Normal equations that are singular all the same (data
+//! that leave control points undetermined, weights of very different sizes)
+//! are an error that says so; [`Smoothing::Gcv`] skips the values of
+//! `lambda` that fail so and reports an error only when all fail.
 //!
 //! # Effective degrees of freedom and GCV
 //!
@@ -147,6 +156,15 @@ pub const DEFAULT_OBJECTIVE_TOLERANCE: f64 = 1e-14;
 /// [`GCV_LOG_TOLERANCE`] decades.
 pub const GCV_DECADES: std::ops::RangeInclusive<i32> = -10..=3;
 
+/// A smoothing `lambda` of at least `scale * 10^LIMIT_DECADES` (`scale` as
+/// for [`GCV_DECADES`]) is solved as its limit `lambda -> infinity`, the
+/// best constant-speed geodesic, directly (in the null space of the
+/// penalty), for any `lambda` up to `f64::MAX`. The fit at `lambda` differs
+/// from that limit by `O(scale / lambda)` relative, here `1e-10`, while
+/// solving it as it stands would need normal equations of condition about
+/// `lambda / scale`, singular in double precision from about `10^13`.
+pub const LIMIT_DECADES: i32 = 10;
+
 /// Step tolerance (radians) of the solves inside the GCV search; the chosen
 /// `lambda` is then solved to [`FitParams::step_tolerance`].
 pub const GCV_STEP_TOLERANCE: f64 = 1e-7;
@@ -204,9 +222,12 @@ pub struct FitReport {
     pub rms_residual: f64,
     /// Largest angular residual over the points of positive weight, radians.
     pub max_residual: f64,
-    /// `sum_k w_k theta_k^2`, rad^2.
+    /// `sum_k w_k theta_k^2` with the weights normalised to mean 1 (module
+    /// docs), rad^2.
     pub rss: f64,
-    /// The roughness `R` of the fitted curve (see the module docs).
+    /// The roughness `R` of the fitted curve (see the module docs); 0 for
+    /// the large-smoothing limit ([`LIMIT_DECADES`]), whose control points
+    /// lie in the penalty's null space (the formula gives rounding there).
     pub roughness: f64,
     /// The objective `rss + lambda * roughness`.
     pub objective: f64,
@@ -300,10 +321,7 @@ pub fn fit<P: AsRef<[f64]>>(
                     return Err(Error::NegativeWeight { index, value: x });
                 }
             }
-            if !(w.iter().sum::<f64>() > 0.0) {
-                return Err(Error::ZeroTotalWeight);
-            }
-            w.to_vec()
+            normalised_weights(w).ok_or(Error::ZeroTotalWeight)?
         }
         None => vec![1.0; count],
     };
@@ -412,6 +430,21 @@ fn check_params(params: &FitParams) -> Result<()> {
     Ok(())
 }
 
+/// The weights divided by their mean over the points of positive weight
+/// (`None` when none is positive), so that the fit depends only on their
+/// ratios: `c w` fits as `w` for any `c > 0`. Divided by the largest first,
+/// so that no sum overflows (weights up to `f64::MAX`) and weights of 1 stay
+/// exactly 1.
+fn normalised_weights(w: &[f64]) -> Option<Vec<f64>> {
+    let top = w.iter().copied().fold(0.0f64, f64::max);
+    if !(top > 0.0) {
+        return None;
+    }
+    let active = w.iter().filter(|&&x| x > 0.0).count() as f64;
+    let mean = w.iter().map(|x| x / top).sum::<f64>() / active;
+    Some(w.iter().map(|x| x / top / mean).collect())
+}
+
 /// Times on `[0, 1]` from a parametrisation; repeated points get equal times.
 fn data_times(y: &[f64], dim: usize, kind: Parametrization) -> Vec<f64> {
     let pts: Vec<&[f64]> = y.chunks_exact(dim).collect();
@@ -445,13 +478,25 @@ struct PenaltyTerm {
     beta: f64,
 }
 
-fn penalty_terms(knots: &KnotVector) -> Vec<PenaltyTerm> {
+/// The Greville abscissae `xi_j = (u_(j+1) + ... + u_(j+k)) / k` (degree `k >= 1`).
+fn greville(knots: &KnotVector) -> Vec<f64> {
     let k = knots.degree();
     let u = knots.knots();
-    let m = knots.control_points();
-    let xi: Vec<f64> = (0..m)
+    (0..knots.control_points())
         .map(|j| u[j + 1..=j + k].iter().sum::<f64>() / k as f64)
-        .collect();
+        .collect()
+}
+
+impl PenaltyTerm {
+    /// The weights of `p_(j-1), p_j, p_(j+1)` in `D_j` in the flat limit.
+    fn coefficients(&self) -> [f64; 3] {
+        [self.beta, -(self.alpha + self.beta), self.alpha]
+    }
+}
+
+fn penalty_terms(knots: &KnotVector) -> Vec<PenaltyTerm> {
+    let m = knots.control_points();
+    let xi = greville(knots);
     (1..m.saturating_sub(1))
         .filter_map(|j| {
             let (gl, gr) = (xi[j] - xi[j - 1], xi[j + 1] - xi[j]);
@@ -654,10 +699,6 @@ impl Band {
     fn add(&mut self, i: usize, j: usize, x: f64) {
         let at = self.idx(i, j);
         self.v[at] += x;
-    }
-
-    fn diag(&self, i: usize) -> f64 {
-        self.v[self.idx(i, i)]
     }
 
     /// `self = a + b + mu * diag(a + b)`.
@@ -1262,11 +1303,39 @@ fn second_order_correction(problem: &Problem, trial: &mut [f64], work: &mut Work
     retract(trial, &work.trial_bases, &work.soc, n, None);
 }
 
+/// The balance `tr(B^T W B) / tr(Q)` of the data and penalty terms of the
+/// Euclidean problem (`B` the collocation matrix, `W` the normalised
+/// weights, `Q` the penalty at `lambda = 1`; 1 without penalty terms): the
+/// unit of `lambda` for the GCV grid and for [`LIMIT_DECADES`].
+fn penalty_balance(problem: &Problem) -> f64 {
+    let k = problem.knots.degree();
+    let m = problem.control_points();
+    // The diagonals, summed per control point and then over them (the order
+    // of the sums is part of the result: it scales every lambda GCV tries).
+    let (mut gram, mut pen) = (vec![0.0; m], vec![0.0; m]);
+    for i in 0..problem.len() {
+        let b = &problem.basis[i * (k + 1)..(i + 1) * (k + 1)];
+        for (a, x) in b.iter().enumerate() {
+            gram[problem.span[i] - k + a] += problem.w[i] * x * x;
+        }
+    }
+    for pt in &problem.terms {
+        for (a, c) in pt.coefficients().iter().enumerate() {
+            pen[pt.j - 1 + a] += pt.h * c * c;
+        }
+    }
+    let (data, pen) = (gram.iter().sum::<f64>(), pen.iter().sum::<f64>());
+    if pen > 0.0 {
+        data / pen
+    } else {
+        1.0
+    }
+}
+
 /// The Euclidean start: the same problem for tangent coordinates at the
 /// data's spherical mean (`centre`, with tangent basis `e`), solved
-/// exactly, its control points mapped back by the exp map. Also returns the
-/// balance `tr(B^T W B) / tr(Q)` that scales the GCV grid.
-fn euclidean_start(problem: &Problem, centre: &[f64], lambda: f64) -> Result<(Vec<f64>, f64)> {
+/// exactly, its control points mapped back by the exp map.
+fn euclidean_start(problem: &Problem, centre: &[f64], lambda: f64) -> Result<Vec<f64>> {
     let n = problem.dim;
     let dt = n - 1;
     let k = problem.knots.degree();
@@ -1291,17 +1360,14 @@ fn euclidean_start(problem: &Problem, centre: &[f64], lambda: f64) -> Result<(Ve
         }
     }
     for pt in &problem.terms {
-        let coef = [pt.beta, -(pt.alpha + pt.beta), pt.alpha];
+        let coef = pt.coefficients();
         for a in 0..3 {
             for b in 0..=a {
                 pen.add(pt.j - 1 + a, pt.j - 1 + b, pt.h * coef[a] * coef[b]);
             }
         }
     }
-    let tr = |b: &Band| (0..m).map(|i| b.diag(i)).sum::<f64>();
-    let (tg, tp) = (tr(&gram), tr(&pen));
-    let scale = if tp > 0.0 { tg / tp } else { 1.0 };
-    let mut a = gram.clone();
+    let mut a = gram;
     for (o, p) in a.v.iter_mut().zip(&pen.v) {
         *o += lambda * p;
     }
@@ -1325,16 +1391,17 @@ fn euclidean_start(problem: &Problem, centre: &[f64], lambda: f64) -> Result<(Ve
         }
         crate::sphere::exp_map(centre, &v, p);
     }
-    Ok((ctrl, scale))
+    Ok(ctrl)
 }
 
 fn singular(lambda: f64, m: usize) -> Error {
     Error::InvalidParameter(format!(
         "the normal equations of the fit with {m} control points and smoothing {lambda:e} are \
          singular to working precision: either the data leave control points undetermined \
-         (with little smoothing), or the smoothing is so large that the penalty swamps the \
-         data beyond double precision (the curve is then a geodesic to within rounding: \
-         smooth less)"
+         (with little smoothing), or the penalty swamps the data of some control points \
+         beyond double precision (weights of very different sizes, or much smoothing: from \
+         1e{LIMIT_DECADES} times the balance of data and penalty on, the fit is solved as \
+         its limit, the best geodesic)"
     ))
 }
 
@@ -1469,6 +1536,101 @@ fn solve_lambda<D: Dim>(
     })
 }
 
+/// The state at control points `ctrl`, evaluated (warm-started from the data).
+fn start_state<D: Dim>(
+    kernel: &SampleKernel<D>,
+    problem: &Problem,
+    ctrl: Vec<f64>,
+    work: &mut Work,
+) -> Result<State> {
+    let mut s = State {
+        ctrl,
+        on_curve: problem.y.clone(),
+        rss: 0.0,
+        rough: 0.0,
+        rough_noise: 0.0,
+    };
+    evaluate(kernel, problem, &mut s, &mut work.scratch)?;
+    Ok(s)
+}
+
+/// Whether `lambda` is solved as the large-smoothing limit: at least
+/// `10^LIMIT_DECADES` times the balance of data and penalty, and a penalty
+/// whose null space is one constant-speed geodesic (every Greville gap
+/// positive, so no term is left out).
+fn in_limit(problem: &Problem, lambda: f64, scale: f64) -> bool {
+    let m = problem.control_points();
+    lambda > 0.0
+        && m >= 3
+        && problem.terms.len() == m - 2
+        && lambda >= scale * 10f64.powi(LIMIT_DECADES)
+}
+
+/// The large-smoothing limit, solved directly in the null space of the
+/// penalty: the control points on one great circle at angles affine in the
+/// Greville abscissae `xi_j`, which makes the curve the constant-speed
+/// geodesic `s(t) = slerp(a, b, (t - xi_0) / (xi_(m-1) - xi_0))` (module
+/// docs). That curve is itself the spline of degree 1 with the two control
+/// points `a, b` on the knots `[xi_0, xi_0, xi_(m-1), xi_(m-1)]` (the
+/// spherical average of two points is their slerp), so the limit is the
+/// least-squares fit of that spline, its control points then spread to
+/// `p_j = exp_a((xi_j - xi_0) / (xi_(m-1) - xi_0) l_a(b))`. Its effective
+/// degrees of freedom are those of the reduced fit, `2 d`; its roughness is
+/// 0 (what the formula gives on the spread points is rounding).
+fn solve_limit<D: Dim>(
+    d: D,
+    kernel: &SampleKernel<D>,
+    problem: &Problem,
+    params: &FitParams,
+    centre: &[f64],
+    step_tolerance: f64,
+) -> Result<Solved> {
+    let n = d.n();
+    let xi = greville(&problem.knots);
+    let (first, last) = (xi[0], xi[xi.len() - 1]);
+    let ends = KnotVector::new(vec![first, first, last, last], 1, 2)?;
+    let all: Vec<usize> = (0..problem.len()).collect();
+    let reduced = Problem::new(n, &problem.y, &problem.t, &problem.w, &all, ends);
+    let mut work = Work::new(&reduced);
+    let ctrl = euclidean_start(&reduced, centre, 0.0)?;
+    let s0 = start_state(kernel, &reduced, ctrl, &mut work)?;
+    let ends = solve_lambda(
+        d,
+        kernel,
+        &reduced,
+        params,
+        0.0,
+        s0,
+        &mut work,
+        step_tolerance,
+    )
+    .map_err(|e| e.at("fit: the large-smoothing limit (the best constant-speed geodesic)"))?;
+    let (a, b) = ends.state.ctrl.split_at(n);
+    let mut v = vec![0.0; n];
+    log_map(a, b, &mut v);
+    let mut ctrl = vec![0.0; xi.len() * n];
+    let mut step = vec![0.0; n];
+    for (j, p) in ctrl.chunks_exact_mut(n).enumerate() {
+        let f = (xi[j] - first) / (last - first);
+        step.iter_mut().zip(&v).for_each(|(o, x)| *o = f * x);
+        crate::sphere::exp_map(a, &step, p);
+    }
+    let mut state = State {
+        ctrl,
+        on_curve: ends.state.on_curve,
+        rss: 0.0,
+        rough: 0.0,
+        rough_noise: 0.0,
+    };
+    evaluate(kernel, problem, &mut state, &mut work.scratch)?;
+    (state.rough, state.rough_noise) = (0.0, 0.0);
+    Ok(Solved {
+        state,
+        iterations: ends.iterations,
+        edf: (2 * (n - 1)) as f64,
+    })
+}
+
 fn gcv_score(problem: &Problem, solved: &Solved) -> f64 {
     let obs = (problem.len() * (problem.dim - 1)) as f64;
     let free = obs - solved.edf;
@@ -1497,7 +1659,7 @@ type GcvPoint = (f64, f64, State);
 
 impl<D: Dim> GcvSearch<'_, D> {
     /// The GCV score at `scale * 10^e` from `from`, with the iterations spent.
-    fn score(&self, e: f64, from: State, work: &mut Work) -> Option<(f64, State, usize)> {
+    fn score(&self, e: f64, from: State, work: &mut Work) -> Result<(f64, State, usize)> {
         let lambda = self.scale * 10f64.powf(e);
         // The score needs far less than full accuracy: rss is stationary
         // (an error e in the control points changes it by O(e^2)) and edf
@@ -1512,9 +1674,8 @@ impl<D: Dim> GcvSearch<'_, D> {
             from,
             work,
             tol,
-        )
-        .ok()?;
-        Some((
+        )?;
+        Ok((
             gcv_score(self.problem, &solved),
             solved.state,
             solved.iterations,
@@ -1528,9 +1689,19 @@ impl<D: Dim> GcvSearch<'_, D> {
         let mut spent = 0;
         let mut best: Option<GcvPoint> = None;
         let mut from = start;
+        // A value whose solve fails (normal equations singular, no
+        // convergence) is skipped; the last such error is reported only
+        // when no value of the grid could be solved.
+        let failed: std::cell::RefCell<Option<(f64, Error)>> = Default::default();
         let mut consider = |e: f64, from: State, work: &mut Work, best: &mut Option<GcvPoint>| {
             tried += 1;
-            let (score, state, its) = self.score(e, from, work)?;
+            let (score, state, its) = match self.score(e, from, work) {
+                Ok(r) => r,
+                Err(err) => {
+                    *failed.borrow_mut() = Some((self.scale * 10f64.powf(e), err));
+                    return None;
+                }
+            };
             spent += its;
             if best.as_ref().is_none_or(|b| score < b.1) {
                 *best = Some((e, score, state.clone()));
@@ -1543,11 +1714,16 @@ impl<D: Dim> GcvSearch<'_, D> {
             }
         }
         let Some((e_best, _, _)) = best else {
+            let last = failed.take().map_or(String::new(), |(lambda, err)| {
+                format!(" (the last, smoothing {lambda:e}: {err})")
+            });
             return Err(Error::NoConvergence {
                 iterations: spent,
                 residual: f64::INFINITY,
             }
-            .at("fit: no smoothing weight on the GCV grid could be solved"));
+            .at(format!(
+                "fit: no smoothing weight on the GCV grid could be solved{last}"
+            )));
         };
         let (lo, hi) = (*GCV_DECADES.start() as f64, *GCV_DECADES.end() as f64);
         let (mut a, mut b) = ((e_best - 1.0).max(lo), (e_best + 1.0).min(hi));
@@ -1596,25 +1772,19 @@ fn run<D: Dim>(
     .map_err(|e| e.at("spherical mean of the data"))?
     .point;
     let mut work = Work::new(problem);
-    let start = |ctrl: Vec<f64>, work: &mut Work| -> Result<State> {
-        let mut s = State {
-            ctrl,
-            on_curve: problem.y.clone(),
-            rss: 0.0,
-            rough: 0.0,
-            rough_noise: 0.0,
-        };
-        evaluate(&kernel, problem, &mut s, &mut work.scratch)?;
-        Ok(s)
-    };
+    let scale = penalty_balance(problem);
     let mut total_iterations = 0;
     let (lambda, solved, lambdas_tried) = match params.smoothing {
+        Smoothing::Fixed(lambda) if in_limit(problem, lambda, scale) => {
+            let solved = solve_limit(d, &kernel, problem, params, &centre, params.step_tolerance)?;
+            (lambda, solved, 0)
+        }
         Smoothing::Fixed(lambda) => {
             if lambda == 0.0 {
                 problem.check_schoenberg_whitney()?;
             }
-            let (ctrl, _) = euclidean_start(problem, &centre, lambda)?;
-            let s0 = start(ctrl, &mut work)?;
+            let ctrl = euclidean_start(problem, &centre, lambda)?;
+            let s0 = start_state(&kernel, problem, ctrl, &mut work)?;
             let solved = solve_lambda(
                 d,
                 &kernel,
@@ -1628,10 +1798,20 @@ fn run<D: Dim>(
             (lambda, solved, 0)
         }
         Smoothing::Gcv => {
-            let (_, scale) = euclidean_start(problem, &centre, 1.0)?;
             let smoothest = scale * 10f64.powi(*GCV_DECADES.end());
-            let (ctrl, _) = euclidean_start(problem, &centre, smoothest)?;
-            let s0 = start(ctrl, &mut work)?;
+            // Where the Euclidean problem at the smoothest grid value is
+            // singular (weights so uneven that the penalty swamps most of
+            // the data), start from its limit, the best geodesic.
+            let s0 = match euclidean_start(problem, &centre, smoothest) {
+                Ok(ctrl) => start_state(&kernel, problem, ctrl, &mut work)?,
+                Err(singular) => {
+                    let limit =
+                        solve_limit(d, &kernel, problem, params, &centre, GCV_STEP_TOLERANCE)
+                            .map_err(|_| singular)?;
+                    total_iterations += limit.iterations;
+                    limit.state
+                }
+            };
             let search = GcvSearch {
                 d,
                 kernel: &kernel,

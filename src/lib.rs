@@ -85,7 +85,7 @@ pub use error::{Error, Result};
 pub use fit::{
     fit, roughness, ControlPoints, Fit, FitParams, FitReport, Smoothing, DEFAULT_CONTROL_POINTS,
     DEFAULT_OBJECTIVE_TOLERANCE, DEFAULT_STEP_TOLERANCE, GCV_DECADES, GCV_LOG_TOLERANCE,
-    GCV_STEP_TOLERANCE,
+    GCV_STEP_TOLERANCE, LIMIT_DECADES,
 };
 pub use gpu::{compute_instance, DEFAULT_GPU_TOLERANCE, MAX_GPU_DEGREE};
 pub use hemisphere::{find_hemisphere, Hemisphere};

@@ -126,7 +126,9 @@ fn fit_residuals_are_angles_from_the_curve_to_the_data() {
         max = max.max(r);
     }
     let rep = &c["fit"];
-    assert!((f(&rep["rss"]) - rss).abs() < 1e-13 * rss.max(1.0));
+    // The fit's weights are normalised to mean 1 (the mean here is 2).
+    let normalised = rss / (wsum / 40.0);
+    assert!((f(&rep["rss"]) - normalised).abs() < 1e-13 * normalised.max(1.0));
     assert!((f(&rep["rms_residual"]) - (rss / wsum).sqrt()).abs() < 1e-13);
     assert!((f(&rep["max_residual"]) - max).abs() < 1e-14);
     // The objective is rss + lambda R.

@@ -93,8 +93,9 @@ fn roughness_ref(curve: &SphereBSpline) -> f64 {
 
 /// [`roughness_ref`] and a bound on the rounding error of any evaluation of
 /// it: each difference `D_j` cancels terms of size `S_j = |l_p| / gr + |l_m| / gl`
-/// (over `h`), so it is known to about `4 eps S_j / h` and `h |D_j|^2` to
-/// `h (2 |D_j| e + e^2)` with `e` that error.
+/// (over `h`), so it is known to about `4 eps S_j / h` (plus the effect of
+/// the control points' own rounding) and `h |D_j|^2` to `h (2 |D_j| e + e^2)`
+/// with `e` that error.
 fn roughness_and_rounding(curve: &SphereBSpline) -> (f64, f64) {
     let k = curve.degree();
     let u = curve.knots().knots();
@@ -117,19 +118,30 @@ fn roughness_and_rounding(curve: &SphereBSpline) -> (f64, f64) {
             .map(|(a, b)| (a / gr + b / gl) / h)
             .collect();
         let dd = dot(&d, &d);
-        let e = 4.0 * f64::EPSILON * (norm(&lp) / gr + norm(&lm) / gl) / h;
+        // The differences' own rounding, and that of the points (about
+        // eps each: D_j moves by 1 / (h gr) + 1 / (h gl) per unit move).
+        let e = 4.0 * f64::EPSILON * (norm(&lp) / gr + norm(&lm) / gl + 2.0 / gr + 2.0 / gl) / h;
         r += h * dd;
         err += h * (2.0 * dd.sqrt() * e + e * e);
     }
     (r, err)
 }
 
-/// The objective of the docs, from the curve's samples and [`roughness_ref`].
+/// The weights as the fit uses them: over their mean on the points of
+/// positive weight.
+fn normalised(w: &[f64]) -> Vec<f64> {
+    let active = w.iter().filter(|&&x| x > 0.0).count() as f64;
+    let mean = w.iter().sum::<f64>() / active;
+    w.iter().map(|x| x / mean).collect()
+}
+
+/// The objective of the docs, from the curve's samples and [`roughness_ref`]
+/// (with the weights normalised to mean 1).
 fn objective_ref(curve: &SphereBSpline, y: &[Vec<f64>], t: &[f64], w: &[f64], lambda: f64) -> f64 {
     let data: f64 = y
         .iter()
         .zip(t)
-        .zip(w)
+        .zip(normalised(w))
         .map(|((yk, &tk), wk)| wk * angle(&curve.eval(tk).unwrap(), yk).powi(2))
         .sum();
     data + lambda * roughness_ref(curve)
@@ -197,7 +209,7 @@ fn fit_recovers_constant_speed_geodesic_exactly_at_any_lambda() {
         t.sort_by(f64::total_cmp);
         let on = |s: f64| cs::exp_at(&a, &v.iter().map(|x| s * len * x).collect::<Vec<_>>());
         let y: Vec<Vec<f64>> = t.iter().map(|&s| on(s)).collect();
-        for lambda in [0.0, 1e-6, 1e-2, 1.0, 1e3, 1e8] {
+        for lambda in [0.0, 1e-6, 1e-2, 1.0, 1e3, 1e8, 1e12, 1e100, 1e300] {
             let f = fit_at(&y, &t, None, &params(9, lambda));
             assert!(
                 f.report.max_residual < 1e-12,
@@ -229,14 +241,71 @@ fn off_great_circle(c: &SphereBSpline) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// The data part of the objective, `sum_k w_k theta(g(t_k), y_k)^2`, of the
+/// constant-speed geodesic `g(t) = exp_a(t l_a(b))` on `[0, 1]`, computed here
+/// from its closed form.
+fn geodesic_rss(a: &[f64], b: &[f64], y: &[Vec<f64>], t: &[f64], w: &[f64]) -> f64 {
+    let v = cs::log_at(a, b);
+    y.iter()
+        .zip(t)
+        .zip(w)
+        .map(|((yk, &tk), wk)| {
+            let g = cs::exp_at(a, &v.iter().map(|x| tk * x).collect::<Vec<_>>());
+            wk * angle(&g, yk).powi(2)
+        })
+        .sum()
+}
+
+/// Asserts that `curve` (clamped knots on `[0, 1]`) is the constant-speed
+/// geodesic between its end points and that this geodesic minimises the
+/// data term among all constant-speed geodesics: along random tangent moves
+/// of both ends the closed-form [`geodesic_rss`] is stationary and convex.
+fn assert_best_geodesic(
+    g: &mut Gen,
+    curve: &SphereBSpline,
+    y: &[Vec<f64>],
+    t: &[f64],
+    w: &[f64],
+    ctx: &str,
+) {
+    let (a, b) = (curve.eval(0.0).unwrap(), curve.eval(1.0).unwrap());
+    let v = cs::log_at(&a, &b);
+    for i in 0..=100 {
+        let s = i as f64 / 100.0;
+        let want = cs::exp_at(&a, &v.iter().map(|x| s * x).collect::<Vec<_>>());
+        let d = angle(&curve.eval(s).unwrap(), &want);
+        assert!(d < 1e-12, "{ctx}: t {s} is {d:e} rad off the geodesic");
+    }
+    let f0 = geodesic_rss(&a, &b, y, t, w);
+    for _ in 0..4 {
+        let (da, db) = (g.tangent(&a), g.tangent(&b));
+        let moved = |h: f64| {
+            let a1 = cs::exp_at(&a, &da.iter().map(|x| h * x).collect::<Vec<_>>());
+            let b1 = cs::exp_at(&b, &db.iter().map(|x| h * x).collect::<Vec<_>>());
+            geodesic_rss(&a1, &b1, y, t, w)
+        };
+        let h = 1e-4;
+        let (fp, fm) = (moved(h), moved(-h));
+        let slope = (fp - fm) / (2.0 * h);
+        let curv = (fp - 2.0 * f0 + fm) / (h * h);
+        assert!(curv > 0.0, "{ctx}: not a minimum (curvature {curv:e})");
+        assert!(
+            slope.abs() < 1e-6 * curv,
+            "{ctx}: not the best geodesic (slope {slope:e}, curvature {curv:e})"
+        );
+    }
+}
+
 #[test]
 fn fit_roughness_falls_with_lambda_to_a_geodesic() {
     let mut g = Gen::new(21);
     let truth = true_curve(&mut g, 3, 8, 0.4);
     let (t, y) = noisy_samples(&mut g, &truth, 300, 0.03);
+    let ones = vec![1.0; y.len()];
     let mut last_r = f64::INFINITY;
     let mut last_edf = f64::INFINITY;
-    for e in -8..=9 {
+    let decades: Vec<i32> = (-8..=14).chain([20, 50, 100, 200, 300]).collect();
+    for e in decades {
         let lambda = 10f64.powi(e);
         let f = fit_at(&y, &t, None, &params(20, lambda));
         let (r, rounding) = roughness_and_rounding(&f.curve);
@@ -244,12 +313,12 @@ fn fit_roughness_falls_with_lambda_to_a_geodesic() {
         // evaluations of the same cancelling differences).
         assert!(
             (f.report.roughness - r).abs() <= 2.0 * rounding + 1e-14 * r,
-            "{} vs {r}",
+            "lambda {lambda:e}: {} vs {r}",
             f.report.roughness
         );
         // Penalised least squares: R and edf cannot increase with lambda.
         assert!(
-            r <= last_r * (1.0 + 1e-9),
+            r <= last_r * (1.0 + 1e-9) + rounding,
             "lambda {lambda:e}: roughness {r:e} after {last_r:e}"
         );
         // edf is computed in rounding of relative size cond(A) eps, and
@@ -263,22 +332,50 @@ fn fit_roughness_falls_with_lambda_to_a_geodesic() {
         }
         last_r = r;
         last_edf = f.report.effective_dof;
-        if e == 10 {
-            assert!(r < 1e-14, "roughness at lambda 1e10: {r:e}");
+        if e >= 10 {
+            // The geodesic: no roughness beyond the rounding of its formula,
+            // on a great circle, and the best of all constant-speed geodesics.
+            assert!(r <= rounding, "lambda {lambda:e}: roughness {r:e}");
             let off = off_great_circle(&f.curve);
             assert!(
-                off < 1e-6,
-                "fit at lambda 1e10 is {off:e} rad off a great circle"
+                off < 1e-12,
+                "fit at lambda {lambda:e} is {off:e} rad off a great circle"
             );
-            // A constant-speed geodesic on S^2 has 4 degrees of freedom (to the
-            // cond(A) eps rounding of edf, about 1e-4 at this lambda).
-            assert!(
-                (f.report.effective_dof - 4.0).abs() < 1e-3,
-                "edf {}",
-                f.report.effective_dof
+            assert_best_geodesic(
+                &mut g,
+                &f.curve,
+                &y,
+                &t,
+                &ones,
+                &format!("lambda {lambda:e}"),
             );
+            // A constant-speed geodesic on S^2 has 4 degrees of freedom.
+            assert_eq!(f.report.effective_dof, 4.0, "lambda {lambda:e}");
+            // The limit's objective is its data term: R is 0 on the null space.
+            assert_eq!(f.report.objective, f.report.rss, "lambda {lambda:e}");
         }
     }
+}
+
+#[test]
+fn fit_with_large_smoothing_is_continuous_into_the_geodesic_limit() {
+    // Below the limit (10^LIMIT_DECADES times the balance) the fit is solved
+    // as it stands; above, as its limit. The two agree to O(1 / lambda).
+    let mut g = Gen::new(22);
+    let truth = true_curve(&mut g, 3, 8, 0.4);
+    let (t, y) = noisy_samples(&mut g, &truth, 200, 0.03);
+    let limit = fit_at(&y, &t, None, &params(12, 1e300));
+    let mut last = f64::INFINITY;
+    for e in [0, 2, 4, 6] {
+        let f = fit_at(&y, &t, None, &params(12, 10f64.powi(e)));
+        let d = max_distance(&f.curve, &limit.curve);
+        assert!(
+            d < last / 10.0,
+            "lambda 1e{e}: {d:e} rad from the limit, not below {last:e} / 10"
+        );
+        last = d;
+    }
+    assert!(last < 1e-6, "{last:e}");
 }
 
 #[test]
@@ -651,4 +748,55 @@ fn fit_bad_input_is_a_located_error() {
     ));
     // Not one of these left a NaN behind: a good fit still works.
     assert!(fit(&y, Some(&t), None, &p).is_ok());
+}
+
+#[test]
+fn fit_does_not_depend_on_the_scale_of_the_weights() {
+    let mut g = Gen::new(24);
+    let truth = true_curve(&mut g, 3, 6, 0.5);
+    let (t, y) = noisy_samples(&mut g, &truth, 30, 0.03);
+    let even = g.weights(y.len());
+    // One weight 1e12 times the others: the fit is then pinned to that
+    // point, and the other points hardly count (so little that the smallest
+    // smoothings of the GCV grid do not converge: GCV skips them).
+    let mut heavy = even.clone();
+    heavy[11] *= 1e12;
+    let cases = [
+        ("even", &even, Smoothing::Fixed(0.0)),
+        ("even", &even, Smoothing::Fixed(1e-3)),
+        ("even", &even, Smoothing::Fixed(1e12)),
+        ("even", &even, Smoothing::Gcv),
+        ("one 1e12", &heavy, Smoothing::Gcv),
+    ];
+    for (name, w, smoothing) in cases {
+        let p = FitParams {
+            control_points: ControlPoints::Count(8),
+            smoothing,
+            ..FitParams::default()
+        };
+        let base =
+            fit(&y, Some(&t), Some(w), &p).unwrap_or_else(|e| panic!("{name}, {smoothing:?}: {e}"));
+        for c in [1e-12, 1e15, 1e-300, 1e290] {
+            let ctx = format!("{name} weights times {c:e}, {smoothing:?}");
+            let wc: Vec<f64> = w.iter().map(|x| c * x).collect();
+            let f = fit(&y, Some(&t), Some(&wc), &p).unwrap_or_else(|e| panic!("{ctx}: {e}"));
+            let d = max_distance(&f.curve, &base.curve);
+            assert!(d < 1e-12, "{ctx}: {d:e} rad from the fit at scale 1");
+            let rel = |a: f64, b: f64| (a - b).abs() / b.abs().max(1e-300);
+            assert!(rel(f.report.lambda, base.report.lambda) < 1e-12, "{ctx}");
+            assert!(rel(f.report.rss, base.report.rss) < 1e-10, "{ctx}");
+            // edf (and so the GCV score) carries rounding of relative size
+            // cond(A) eps, large with one weight 1e12 times the others.
+            let edf_tol = if name == "even" { 1e-8 } else { 1e-4 };
+            assert!(
+                rel(f.report.effective_dof, base.report.effective_dof) < edf_tol,
+                "{ctx}"
+            );
+            assert!(rel(f.report.gcv, base.report.gcv) < edf_tol, "{ctx}");
+        }
+        if name == "one 1e12" {
+            // Pinned: the curve passes through the heavy point.
+            assert!(base.residuals[11] < 1e-9, "{}", base.residuals[11]);
+        }
+    }
 }

@@ -522,9 +522,11 @@ NPY: --points Y.npy [--times T.npy] [--weights W.npy], shapes [n, d+1], [n], [n]
 (one curve) or [m, n, d+1], [m, n], [m, n].
 
 The fit minimises sum_k w_k theta(s(t_k), y_k)^2 + lambda R over the control
-points, theta the angle in radians and R the roughness (second divided
-differences of the control points by the log map over the Greville abscissae:
-zero exactly for a geodesic at constant speed); see the library's `fit`.
+points, theta the angle in radians, w_k the weights over their mean (only
+their ratios count) and R the roughness (second divided differences of the
+control points by the log map over the Greville abscissae: zero exactly for a
+geodesic at constant speed, the fit at any large lambda); see the library's
+`fit`.
 
 Output: as for eval (the fitted curve's degree, knots, control points and
 samples, which eval can resample), plus per curve "data" (each point's t,
