@@ -1599,3 +1599,43 @@ fn subnormal_and_huge_weights_work() {
     let h = std::f64::consts::FRAC_1_SQRT_2;
     assert_same_direction(&q, &[h, h, 0.0], 4.0 * EPS, "weights 5e-324, 5e-324");
 }
+
+#[test]
+fn sets_either_side_of_min_margin_are_accepted_and_refused() {
+    use sphspline::hemisphere::MIN_MARGIN;
+    use sphspline::{find_hemisphere, Hemisphere};
+    // Two points (d, +-1, 0) (unit to rounding: d^2 is far below eps): their
+    // hull is the segment through (d, 0, 0), so the margin is exactly d, and
+    // so is the exact hemisphere's, centred on (1, 0, 0).
+    for (d, accepted) in [(2e-12, true), (5e-13, false)] {
+        assert_eq!(d > MIN_MARGIN, accepted, "the documented threshold moved");
+        let points = [d, 1.0, 0.0, d, -1.0, 0.0];
+        match find_hemisphere(&points, 3, |_| true, None) {
+            Hemisphere::Open { centre, margin } => {
+                assert!(accepted, "margin {d:e}: accepted (margin {margin:e})");
+                assert!(
+                    (margin - d).abs() <= 1e-3 * d,
+                    "margin {d:e}: reported {margin:e}"
+                );
+                assert!(angle(&centre, &[1.0, 0.0, 0.0]) < 1e-3, "{centre:?}");
+            }
+            Hemisphere::None { margin } => {
+                assert!(!accepted, "margin {d:e}: refused (margin {margin:e})");
+                assert!(margin <= MIN_MARGIN, "{margin:e}");
+            }
+        }
+        let pts = [vec![d, 1.0, 0.0], vec![d, -1.0, 0.0]];
+        let r = weighted_average(&pts, &[1.0, 1.0], &AverageParams::default());
+        if accepted {
+            // The midpoint of the half circle through (1, 0, 0).
+            let a = r.unwrap_or_else(|e| panic!("margin {d:e}: {e}"));
+            assert!(angle(&a.point, &[1.0, 0.0, 0.0]) < 1e-9, "{:?}", a.point);
+        } else {
+            let e = r.unwrap_err();
+            assert!(
+                matches!(e.root(), Error::IllPosed { .. }),
+                "margin {d:e}: {e}"
+            );
+        }
+    }
+}

@@ -5,14 +5,27 @@ in-process call."""
 
 from __future__ import annotations
 
+import importlib
+import os
+
 import numpy as np
 import pytest
 from conftest import angle, near, path, unit
 
 import sphspline
 
-da = pytest.importorskip("dask.array")
-distributed = pytest.importorskip("distributed")
+
+def _require(name: str):
+    """The module, or a skip where it is missing; under any non-empty CI a
+    missing module fails instead (.ci/run installs Dask), so that these tests
+    cannot pass there by not running."""
+    if os.environ.get("CI"):
+        return importlib.import_module(name)
+    return pytest.importorskip(name)
+
+
+da = _require("dask.array")
+distributed = _require("distributed")
 
 
 @pytest.fixture(scope="module")
