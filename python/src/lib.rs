@@ -335,13 +335,22 @@ impl PySpline {
     /// (`nu=2`, in `R^(d+1)`: the second derivative of the curve as a path in
     /// space, its normal part included). `t` a number gives shape `(d+1,)`,
     /// an array of shape `(k,)` gives `(k, d+1)`.
-    #[pyo3(signature = (t, nu=0))]
+    #[pyo3(signature = (t, nu=None))]
     fn __call__<'py>(
         &self,
         py: Python<'py>,
         t: &Bound<'py, PyAny>,
-        nu: usize,
+        nu: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyAny>> {
+        // Taken as any object (`None`: 0) so that a negative or huge `nu` is
+        // the package's error naming it, not pyo3's OverflowError.
+        let nu: i64 = match nu {
+            None => 0,
+            Some(nu) => nu.extract().map_err(|_| {
+                let shown = nu.repr().map(|r| r.to_string()).unwrap_or_default();
+                invalid(py, format!("nu must be 0, 1 or 2, got {shown}"))
+            })?,
+        };
         let ta = array(t, "t")?;
         let scalar = ta.ndim() == 0;
         if ta.ndim() > 1 {

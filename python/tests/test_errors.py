@@ -162,3 +162,12 @@ def test_degenerate_shapes_raise_or_return_empty():
         sphspline.average(np.eye(3), max_iter=2**70)
     with pytest.raises(InvalidInputError, match="degree 7 needs at least 8"):
         sphspline.evaluate(np.eye(3)[None], 5, degree=7)
+
+
+def test_nu_out_of_range_is_a_value_error_naming_nu():
+    c = sphspline.SphereBSpline(np.eye(3)[[0, 1, 2]], degree=2)
+    for nu in (-1, 3, 10**30, 2.5, "x"):
+        # Not pyo3's OverflowError (negative or huge) nor a TypeError.
+        with pytest.raises(InvalidInputError, match="nu must be 0, 1 or 2") as e:
+            c(0.5, nu=nu)
+        assert isinstance(e.value, ValueError)

@@ -1,0 +1,43 @@
+//! The fuzz corpus replayed: every committed input of
+//! `tests/fuzz/corpus/{json_input,npy_input}/` and every regression input
+//! of `tests/fuzz/regressions/` runs through the fuzz target's own body
+//! (`sphspline::cli::fuzz`), so that a finding fixed once stays fixed in
+//! CI without cargo-fuzz. (The `library` target's inputs are `arbitrary`
+//! cases, decoded by the fuzz crate only; they are not replayed here.)
+
+use std::path::Path;
+
+fn inputs(dir: &str) -> Vec<(String, Vec<u8>)> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join(dir);
+    let Ok(entries) = std::fs::read_dir(&dir) else {
+        return Vec::new();
+    };
+    let mut out: Vec<(String, Vec<u8>)> = entries
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.is_file())
+        .map(|p| (p.display().to_string(), std::fs::read(&p).unwrap()))
+        .collect();
+    out.sort();
+    out
+}
+
+#[test]
+fn fuzz_corpus_replays_through_the_targets_without_a_panic() {
+    let json = inputs("tests/fuzz/corpus/json_input");
+    let npy = inputs("tests/fuzz/corpus/npy_input");
+    let regressions: Vec<_> = inputs("tests/fuzz/regressions")
+        .into_iter()
+        .filter(|(name, _)| name.contains("npy_input"))
+        .collect();
+    // The committed seeds are there: a replay of nothing would pass.
+    assert!(!json.is_empty() && !npy.is_empty(), "no corpus found");
+    for (_, data) in &json {
+        sphspline::cli::fuzz::json_input(data);
+    }
+    for (name, data) in npy.iter().chain(&regressions) {
+        let start = std::time::Instant::now();
+        sphspline::cli::fuzz::npy_input(data);
+        // libFuzzer's -timeout=20 of the README, with room for a slow machine.
+        assert!(start.elapsed().as_secs() < 20, "npy_input {name}: a hang");
+    }
+}
