@@ -122,23 +122,64 @@ fn random_batch_spread(
     pairs: usize,
     radius: f64,
 ) -> CurveBatch {
+    let shape = Shape {
+        max_degree: 5,
+        knots: (0.0, 1.0),
+        f32_pairs: true,
+    };
+    shaped_batch(seed, curves, samples, pairs, radius, shape)
+}
+
+/// How [`shaped_batch`] draws its curves.
+#[derive(Clone, Copy)]
+struct Shape {
+    /// Degrees 1 to this (and fewer than the control points).
+    max_degree: usize,
+    /// Knots `offset + scale * u` for the random `u` of [`knots`].
+    knots: (f64, f64),
+    /// Explicit parameters rounded to `f32` (then kept only inside the
+    /// domain), else random `f64` ones.
+    f32_pairs: bool,
+}
+
+/// `curves` random curves on S^2 and S^3 with 2..=16 control points within
+/// `radius` of a centre, random knots, `samples` evenly spaced samples per
+/// curve on average, then `pairs` explicit samples, as `shape` says.
+fn shaped_batch(
+    seed: u64,
+    curves: usize,
+    samples: usize,
+    pairs: usize,
+    radius: f64,
+    shape: Shape,
+) -> CurveBatch {
     let mut rng = StdRng::seed_from_u64(seed);
     let mut b = CurveBatch::new();
+    let (offset, scale) = shape.knots;
     while b.curves.len() < curves {
         let dim = if rng.random_bool(0.5) { 3 } else { 4 };
         let n = rng.random_range(2..=16);
-        let k = rng.random_range(1..=5.min(n - 1));
+        let k = rng.random_range(1..=shape.max_degree.min(n - 1));
         let pts = cap(&mut rng, dim, n, radius);
         let count = rng.random_range(0..=2 * samples);
-        let u = knots(&mut rng, n, k);
+        let u: Vec<f64> = knots(&mut rng, n, k)
+            .iter()
+            .map(|x| offset + scale * x)
+            .collect();
         // Random knots may (rarely) repeat too often or leave an empty
-        // domain; such curves are simply redrawn.
+        // domain, and knots far from 0 may collapse (1e15 + 0.3 is a
+        // multiple of 0.125): such curves are simply redrawn.
         let _ = b.push_curve(&pts, k, Some(u), count);
     }
     for _ in 0..pairs {
         let c = rng.random_range(0..curves as u32);
         let (lo, hi) = b.domain(&b.curves[c as usize]);
-        let t = (rng.random_range(lo..=hi) as f32) as f64;
+        let t = rng.random_range(lo..=hi);
+        let t = if shape.f32_pairs {
+            (t as f32) as f64
+        } else {
+            t
+        };
         if t >= lo && t <= hi {
             b.push_sample(c, t).unwrap();
         }
@@ -1506,41 +1547,6 @@ fn gpu_f64_precision_matches_cpu() {
     println!("f64: worst {worst:.3e} rad from the CPU");
 }
 
-/// A batch of random curves (as [`random_batch_spread`]) moved onto knots
-/// `offset + scale * u`, with `pairs` explicit samples at random `f64`
-/// parameters (not rounded to `f32`) in the domains.
-fn offset_batch(
-    seed: u64,
-    curves: usize,
-    samples: usize,
-    pairs: usize,
-    radius: f64,
-    (offset, scale): (f64, f64),
-) -> CurveBatch {
-    let mut rng = StdRng::seed_from_u64(seed);
-    let mut b = CurveBatch::new();
-    while b.curves.len() < curves {
-        let dim = if rng.random_bool(0.5) { 3 } else { 4 };
-        let n = rng.random_range(2..=16);
-        let k = rng.random_range(1..=7.min(n - 1));
-        let pts = cap(&mut rng, dim, n, radius);
-        let count = rng.random_range(0..=2 * samples);
-        let u: Vec<f64> = knots(&mut rng, n, k)
-            .iter()
-            .map(|x| offset + scale * x)
-            .collect();
-        // Knots that collapse at this magnitude (1e15 + 0.3 is a multiple
-        // of 0.125) may repeat too often: such curves are redrawn.
-        let _ = b.push_curve(&pts, k, Some(u), count);
-    }
-    for _ in 0..pairs {
-        let c = rng.random_range(0..curves as u32);
-        let (lo, hi) = b.domain(&b.curves[c as usize]);
-        b.push_sample(c, rng.random_range(lo..=hi)).unwrap();
-    }
-    b
-}
-
 /// Issue 23 items 1 and 5: a sweep over the knots' magnitude (offsets to
 /// 1e15, scales 1e-6 to 1e6), spreads (1e-6 rad to 80 degrees), degrees 1
 /// to 7, evenly spaced and explicit samples, GPU (f32, and f64 where the
@@ -1577,7 +1583,12 @@ fn gpu_sweep_over_magnitudes_spreads_sizes_and_degrees() {
     ] {
         for radius in [1e-6, 1e-2, std::f64::consts::FRAC_PI_4, 1.4] {
             seed += 1;
-            let batch = offset_batch(seed, 150, 40, 1500, radius, (offset, scale));
+            let shape = Shape {
+                max_degree: 7,
+                knots: (offset, scale),
+                f32_pairs: false,
+            };
+            let batch = shaped_batch(seed, 150, 40, 1500, radius, shape);
             let cpu = cpu::evaluate_curves(&batch, &CpuParams::default());
             gpu.set_algorithm(Algorithm::A2);
             let out = gpu.evaluate_curves(&batch, &GpuParams::default()).unwrap();
