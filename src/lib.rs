@@ -88,7 +88,7 @@ pub use fit::{
     DEFAULT_OBJECTIVE_TOLERANCE, DEFAULT_STEP_TOLERANCE, GCV_DECADES, GCV_LOG_TOLERANCE,
     GCV_STEP_TOLERANCE, LIMIT_DECADES,
 };
-pub use gpu::{compute_instance, DEFAULT_GPU_TOLERANCE, MAX_GPU_DEGREE};
+pub use gpu::{compute_instance, DEFAULT_GPU_TOLERANCE, MAX_GPU_DEGREE, MAX_GPU_SET_POINTS};
 pub use hemisphere::{find_hemisphere, Hemisphere};
 pub use interpolate::{
     interpolate, interpolate_at, Construction, Interpolant, InterpolationParams, Parametrization,

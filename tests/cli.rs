@@ -1060,6 +1060,54 @@ fn gpu_backend_is_used_and_agrees_with_the_cpu() {
     assert!(d.stdout.contains("GPU against CPU"), "{}", d.stdout);
 }
 
+/// Issue 23 item 2: a point set too large for the GPU is averaged on the
+/// CPU and the command says so; the answer is the CPU's. One set of 1,100
+/// points (above `MAX_GPU_SET_POINTS`) and one of 30, in JSON.
+#[test]
+fn gpu_says_it_left_large_sets_to_the_cpu() {
+    if !gpu_available() {
+        return;
+    }
+    let big: Vec<Value> = (0..1100)
+        .map(|i| {
+            let a = i as f64 * 1e-3;
+            json!([a.cos(), a.sin(), 0.3])
+        })
+        .collect();
+    let small: Vec<Value> = big[..30].to_vec();
+    let input = json!({"batch": [{"points": big}, {"points": small}]}).to_string();
+    let g = run_in(
+        cmd(true),
+        &["average", "-", "--backend", "gpu"],
+        &input,
+        None,
+    )
+    .ok();
+    assert!(
+        g.stderr
+            .contains("note: 1 of 2 point sets have more than 1024 points")
+            && g.stderr.contains("averaged them in f64"),
+        "{}",
+        g.stderr
+    );
+    let c = run(&["average", "-"], &input).ok();
+    assert!(!c.stderr.contains("note:"), "{}", c.stderr);
+    let (g, c) = (g.json(), c.json());
+    assert_eq!(g["backend"], "gpu");
+    assert_eq!(
+        g["averages"][0]["average"], c["averages"][0]["average"],
+        "the large set's average is the CPU's"
+    );
+    let small = run_in(
+        cmd(true),
+        &["average", "-", "--backend", "gpu"],
+        &json!({"points": big[..30]}).to_string(),
+        None,
+    )
+    .ok();
+    assert!(!small.stderr.contains("note:"), "{}", small.stderr);
+}
+
 /// On lavapipe (Mesa), without `XDG_RUNTIME_DIR`, the engine used to print
 /// libwayland's `error: XDG_RUNTIME_DIR is invalid ...` twice per instance
 /// (Mesa's device-select layer connects to Wayland when the instance enables

@@ -36,6 +36,24 @@ pub fn run(cli: Cli) -> CliResult {
     }
 }
 
+/// Says on standard error how many point sets the GPU left to the CPU for
+/// their size (more than [`sphspline::MAX_GPU_SET_POINTS`] points), when
+/// the GPU ran: their averages are the CPU's `f64` ones.
+fn large_sets_note(backend: &str, sizes: impl Iterator<Item = usize>) {
+    let (mut large, mut all) = (0usize, 0usize);
+    for n in sizes {
+        all += 1;
+        large += (n > sphspline::MAX_GPU_SET_POINTS as usize) as usize;
+    }
+    if backend == "gpu" && large > 0 {
+        eprintln!(
+            "note: {large} of {all} point sets have more than {} points; the GPU leaves sets that \
+             large to the CPU, which averaged them in f64",
+            sphspline::MAX_GPU_SET_POINTS
+        );
+    }
+}
+
 /// Says on standard error why `--backend auto` computed work meant for the
 /// GPU on the CPU, if it did.
 fn handoff_note(runner: &Runner) {
@@ -62,6 +80,10 @@ fn average(a: &AverageArgs) -> CliResult {
             let (backend, out, errors) =
                 averages::compute_flat(&input, &runner, &name, cfg.keep_going)?;
             handoff_note(&runner);
+            large_sets_note(
+                backend,
+                input.batch.sets.iter().map(|d| d.point_count as usize),
+            );
             let failed = errors.iter().filter(|e| e.is_some()).count();
             if target.format == output::Format::Npy {
                 averages::write_flat_npy(&out, &errors, target, a.latlon, status)?;
@@ -100,6 +122,7 @@ fn average(a: &AverageArgs) -> CliResult {
     };
     let (backend, avgs) = averages::compute(&sets, &runner, files, !batch, cfg.keep_going)?;
     handoff_note(&runner);
+    large_sets_note(backend, sets.iter().map(|s| s.points.len() / s.dim.max(1)));
     let algorithm = if backend == "gpu" {
         runner.algorithm()
     } else {
