@@ -84,11 +84,22 @@ class AverageInfo(NamedTuple):
 
 
 def _floats(x: Any, what: str) -> np.ndarray:
-    """``x`` as a float64 array: the array itself when it is one."""
+    """``x`` as a float64 array: the array itself when it is one. Complex
+    numbers are refused (numpy would drop their imaginary parts)."""
+    if np.iscomplexobj(x):
+        raise InvalidInputError(f"{what}: complex numbers are not accepted (pass real coordinates)")
     try:
         return np.asarray(x, dtype=np.float64)
     except (TypeError, ValueError) as e:
         raise InvalidInputError(f"{what}: cannot be read as an array of float64 numbers ({e})") from None
+
+
+def _real(x: Any, what: str) -> float:
+    """``x`` as a float, refusing what is not a real number (a string,
+    ``True``, a complex number) with a message naming it."""
+    if isinstance(x, bool) or not isinstance(x, (int, float, np.integer, np.floating)):
+        raise InvalidInputError(f"{what}: expected a real number, got {x!r}")
+    return float(x)
 
 
 def _count(x: Any, what: str, least: int = 0) -> int:
@@ -150,7 +161,7 @@ def average(
         w3 = w.reshape(m, n)
     max_iter = _count(max_iter, "max_iter", 1)
     avg, its, res, used = _native._average(
-        pts.reshape(m, n, dim), w3, str(algorithm), float(tol), max_iter, str(backend), bool(return_info), bool(lead), str(precision)
+        pts.reshape(m, n, dim), w3, str(algorithm), _real(tol, "tol"), max_iter, str(backend), bool(return_info), bool(lead), str(precision)
     )
     avg = avg.reshape(lead + (dim,))
     if not return_info:
@@ -254,7 +265,7 @@ def evaluate(
     else:
         t = _floats(samples, "samples")
     max_iter = _count(max_iter, "max_iter", 1)
-    args = (str(algorithm), float(tol), max_iter, str(backend))
+    args = (str(algorithm), _real(tol, "tol"), max_iter, str(backend))
 
     if isinstance(control_points, SphereBSpline) or (
         isinstance(control_points, (list, tuple)) and control_points and isinstance(control_points[0], SphereBSpline)

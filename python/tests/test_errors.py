@@ -171,3 +171,24 @@ def test_nu_out_of_range_is_a_value_error_naming_nu():
         with pytest.raises(InvalidInputError, match="nu must be 0, 1 or 2") as e:
             c(0.5, nu=nu)
         assert isinstance(e.value, ValueError)
+
+
+def test_tol_and_complex_input_are_refused_naming_them():
+    """Issue 24 item 8: ``tol="x"`` was numpy's plain ValueError, and
+    complex points lost their imaginary parts silently."""
+    for tol in ("x", None, 1j, True):
+        with pytest.raises(InvalidInputError, match="tol: expected a real number"):
+            sphspline.average(np.eye(3), tol=tol)
+        with pytest.raises(InvalidInputError, match="tol: expected a real number"):
+            sphspline.evaluate(np.eye(3)[None], 5, degree=2, tol=tol)
+    z = np.eye(3) + 1j * np.eye(3)[::-1]
+    for call in (
+        lambda: sphspline.average(z),
+        lambda: sphspline.average(np.eye(3), weights=np.ones(3) + 0j),
+        lambda: sphspline.interpolate(z),
+        lambda: sphspline.evaluate(z[None], 5, degree=2),
+    ):
+        with pytest.raises(InvalidInputError, match="complex numbers are not accepted"):
+            call()
+    # Real input stays as it was: an int tol, a float32 array.
+    assert sphspline.average(np.eye(3, dtype=np.float32), tol=1).shape == (3,)
