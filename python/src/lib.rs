@@ -66,13 +66,20 @@ fn failure(py: Python<'_>, f: Failure) -> PyErr {
             Error::DuplicatePoints { index } | Error::AntipodalPoints { index } => Some(*index),
             _ => None,
         });
-    let e = raise(py, class_name(&f.error), f.message(), f.index);
+    // The library's advice names the command's `fit`, which this package
+    // does not have: say where it is.
+    let message = f.message().replace(
+        "or a fitted curve (`sphspline fit`)",
+        "or a fitted curve (the command `sphspline fit`; this Python package does not fit \
+         curves)",
+    );
+    let e = raise(py, class_name(&f.error), message.clone(), f.index);
     let v = e.value(py);
     if v.setattr("key", key)
         .and(v.setattr("curve", f.index))
         .is_err()
     {
-        return invalid(py, f.message());
+        return invalid(py, message);
     }
     e
 }

@@ -192,3 +192,16 @@ def test_tol_and_complex_input_are_refused_naming_them():
             call()
     # Real input stays as it was: an int tol, a float32 array.
     assert sphspline.average(np.eye(3, dtype=np.float32), tol=1).shape == (3,)
+
+
+def test_the_infeasibility_advice_does_not_name_a_python_fit():
+    """Issue 24 item 8: the advice pointed Python users to `sphspline fit`
+    as if the package had it."""
+    # Ten points 100 degrees apart around a circle: no classic cubic.
+    a = np.radians(100.0) * np.arange(10)
+    pts = np.stack([np.cos(a), np.sin(a), np.full(10, 0.1)], 1)
+    pts /= np.linalg.norm(pts, axis=1)[:, None]
+    with pytest.raises(InvalidInputError, match="no interpolating curve") as e:
+        sphspline.interpolate(pts, np.arange(10.0), refine="never")
+    msg = str(e.value)
+    assert "the command `sphspline fit`; this Python package does not fit curves" in msg, msg
