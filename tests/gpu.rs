@@ -1414,7 +1414,7 @@ fn gpu_refuses_or_hands_over_what_f32_cannot_represent() {
 /// README). Measured 2026-12-25 on lavapipe: at most 5.4e-16 over the sweep
 /// of `gpu_sweep_over_magnitudes_spreads_sizes_and_degrees` (about 2.4e5
 /// samples, control points up to 160 degrees apart, knots offset to 1e15)
-/// and 3.9e-16 on the batches of `gpu_f64_precision_matches_cpu`. Both
+/// and 3.8e-16 on the batches of `gpu_f64_precision_matches_cpu`. Both
 /// engines stop once `|g| <= tolerance` (`1e-15` by default) with a Newton
 /// step below a quarter of it, so their answers lie within about
 /// `tolerance / lambda_min(H)` of each other.
@@ -1651,7 +1651,7 @@ fn gpu_sweep_over_magnitudes_spreads_sizes_and_degrees() {
 /// `MAX_GPU_SET_POINTS` are the GPU's own answer within 1e-6 rad of the CPU;
 /// larger ones are averaged on the CPU and counted as such; a hull around
 /// the origin is ill-posed however large the set. On the old code a set of
-/// 1e5 points was 0.06 rad off and the 1e6-point hull got an answer (the
+/// 1e5 points was 0.095 rad off and the issue saw the 1e6-point hull get an answer (the
 /// f32 sums, and llvmpipe stopping the kernel's loops after 65,535
 /// iterations).
 #[test]
