@@ -6,7 +6,7 @@
 
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion};
 use sphspline::average::weighted_average_general;
-use sphspline::{weighted_average, Algorithm, AverageParams};
+use sphspline::{weighted_average, Algorithm, Iteration};
 
 mod support;
 
@@ -27,7 +27,7 @@ fn table1(c: &mut Criterion) {
                 })
                 .collect();
             for alg in [Algorithm::A1, Algorithm::A2] {
-                let params = AverageParams::with_algorithm(alg);
+                let params = Iteration::with_algorithm(alg);
                 let id = format!("{}/S{}/{}pts", alg.name(), dim - 1, n);
                 let mut k = 0;
                 g.bench_function(BenchmarkId::from_parameter(&id), |b| {
@@ -38,7 +38,7 @@ fn table1(c: &mut Criterion) {
                     })
                 });
             }
-            let params = AverageParams::default();
+            let params = Iteration::default();
             let mut k = 0;
             g.bench_function(
                 BenchmarkId::from_parameter(format!("a2-general/S{}/{}pts", dim - 1, n)),

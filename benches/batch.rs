@@ -7,9 +7,10 @@
 //! compute and read-back are also timed separately and printed.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion, Throughput};
-use sphspline::cpu::{self, CpuParams};
+use sphspline::cpu;
 use sphspline::gpu::{GpuEngine, GpuParams};
 use sphspline::CurveBatch;
+use sphspline::Iteration;
 
 mod support;
 
@@ -26,7 +27,7 @@ fn throughput(c: &mut Criterion) {
     for dim in [4usize, 3] {
         let batch = cubic_batch(dim, 1000, 1000);
         g.throughput(Throughput::Elements(batch.len() as u64));
-        let params = CpuParams::default();
+        let params = Iteration::default();
         g.bench_function(format!("cpu-f64/S{}", dim - 1), |b| {
             b.iter(|| black_box(cpu::evaluate_curves(black_box(&batch), &params)))
         });

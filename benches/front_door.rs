@@ -15,7 +15,7 @@ use std::time::Duration;
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use npyz::WriterBuilder;
-use sphspline::{AverageBatch, Backend, Engine, Settings};
+use sphspline::{AverageBatch, Backend, Engine, Iteration};
 
 mod support;
 
@@ -62,17 +62,27 @@ fn front_door(c: &mut Criterion) {
     );
     write_npy(&dir.join("W.npy"), &[SETS as u64, POINTS as u64], &w);
 
-    let engine = Engine::new(Settings::with_backend(Backend::Cpu)).expect("CPU engine");
+    let engine = Engine::new(Backend::Cpu).expect("CPU engine");
     let batch = AverageBatch::from_arrays(&p, Some(&w), SETS, POINTS, DIM).expect("batch");
     let mut g = c.benchmark_group("front_door");
     g.sample_size(10).measurement_time(Duration::from_secs(8));
     g.bench_function("engine", |b| {
-        b.iter(|| black_box(engine.evaluate_averages(&batch).expect("averages")))
+        b.iter(|| {
+            black_box(
+                engine
+                    .evaluate_averages(&batch, &Iteration::default())
+                    .expect("averages"),
+            )
+        })
     });
     g.bench_function("from_arrays+engine", |b| {
         b.iter(|| {
             let batch = AverageBatch::from_arrays(&p, Some(&w), SETS, POINTS, DIM).expect("batch");
-            black_box(engine.evaluate_averages(&batch).expect("averages"))
+            black_box(
+                engine
+                    .evaluate_averages(&batch, &Iteration::default())
+                    .expect("averages"),
+            )
         })
     });
     g.finish();

@@ -12,8 +12,9 @@
 
 use std::time::Instant;
 
-use sphspline::cpu::{self, CpuParams};
+use sphspline::cpu;
 use sphspline::gpu::{GpuEngine, GpuParams};
+use sphspline::Iteration;
 use sphspline::{CurveBatch, Precision};
 
 fn arg(name: &str, default: usize) -> usize {
@@ -69,7 +70,7 @@ fn main() {
             per_curve,
         )
         .expect("valid curves");
-        let cpu_out = cpu::evaluate_curves(&small, &CpuParams::default());
+        let cpu_out = cpu::evaluate_curves(&small, &Iteration::default());
         for precision in [Precision::F32, Precision::F64] {
             if precision == Precision::F64 && !gpu.supports_f64() {
                 println!("| S^{} | f64 | (no SHADER_F64) | | | | | |", dim - 1);

@@ -8,8 +8,7 @@
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion};
 use glam::{DQuat, DVec3};
 use sphspline::{
-    interpolate, AverageParams, InterpolationParams, Parametrization, Refine, RotationSpline,
-    Solver,
+    interpolate, InterpolationParams, Iteration, Parametrization, Refine, RotationSpline, Solver,
 };
 
 mod support;
@@ -55,7 +54,7 @@ fn table2(c: &mut Criterion) {
                     }
                     let id = format!("{name}/S{}/{n}pts/{samples}samples", dim - 1);
                     let mut k = 0;
-                    let avg = AverageParams::default();
+                    let avg = Iteration::default();
                     g.bench_function(BenchmarkId::from_parameter(id), |b| {
                         b.iter(|| {
                             k = (k + 1) % inputs.len();

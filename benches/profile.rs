@@ -13,10 +13,8 @@
 //! `samples-s2` (N cubic curves of 12 control points, 1000 samples each,
 //! CPU engine).
 
-use sphspline::cpu::{self, CpuParams};
-use sphspline::{
-    interpolate, weighted_average, AverageParams, InterpolationParams, Parametrization,
-};
+use sphspline::cpu;
+use sphspline::{interpolate, weighted_average, InterpolationParams, Iteration, Parametrization};
 use std::hint::black_box;
 
 mod support;
@@ -76,7 +74,7 @@ fn workload(work: &str, n: usize) {
                 )
             })
             .collect();
-        let params = AverageParams::default();
+        let params = Iteration::default();
         let mut its = 0;
         for k in 0..n {
             let (p, w) = &inputs[k % inputs.len()];
@@ -137,7 +135,7 @@ fn workload(work: &str, n: usize) {
     let samples = |dim: usize| {
         let batch = support::curve_batch(2024 + dim as u64, dim, n.max(1), 12, 3, 1000).unwrap();
         if n > 0 {
-            let out = black_box(cpu::evaluate_curves(&batch, &CpuParams::default()));
+            let out = black_box(cpu::evaluate_curves(&batch, &Iteration::default()));
             let its: u64 = out.iterations.iter().map(|&i| i as u64).sum();
             eprintln!("mean iterations {}", its as f64 / batch.len() as f64);
         }

@@ -70,11 +70,12 @@ impl AverageBatch {
     /// and, inside it, the point or weight.
     ///
     /// ```
-    /// use sphspline::{evaluate_averages, AverageBatch, Settings};
+    /// use sphspline::{AverageBatch, Backend, Engine, Iteration};
     /// // Two sets of two points on S^2.
     /// let points = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 1.0];
     /// let batch = AverageBatch::from_arrays(&points, None, 2, 2, 3).unwrap();
-    /// let out = evaluate_averages(&batch, &Settings::default()).unwrap();
+    /// let engine = Engine::new(Backend::Auto).unwrap();
+    /// let out = engine.evaluate_averages(&batch, &Iteration::default()).unwrap();
     /// out.check().unwrap();
     /// assert_eq!(out.point(1), &[0.0, 0.0, 1.0][..]);
     /// assert_eq!(out.coords().len(), 2 * 3);
@@ -193,11 +194,12 @@ impl CurveBatch {
     /// curve 1's, and so on.
     ///
     /// ```
-    /// use sphspline::{evaluate_curves, CurveBatch, Samples, Settings};
+    /// use sphspline::{Backend, CurveBatch, Engine, Iteration, Samples};
     /// // One quadratic on S^2, sampled at t = 0, 0.5 and 1.
     /// let cps = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
     /// let batch = CurveBatch::from_arrays(&cps, 1, 3, 3, 2, None, Samples::At(&[0.0, 0.5, 1.0])).unwrap();
-    /// let out = evaluate_curves(&batch, &Settings::default()).unwrap();
+    /// let engine = Engine::new(Backend::Auto).unwrap();
+    /// let out = engine.evaluate_curves(&batch, &Iteration::default()).unwrap();
     /// out.check().unwrap();
     /// assert_eq!(out.point(0), &[1.0, 0.0, 0.0][..]);
     /// assert_eq!(out.len(), 3);
@@ -286,11 +288,12 @@ impl CurveBatch {
     /// Adds `curve` with `samples` evenly spaced samples; returns its index.
     ///
     /// ```
-    /// use sphspline::{evaluate_curves, CurveBatch, Settings, SphereBSpline};
+    /// use sphspline::{Backend, CurveBatch, Engine, Iteration, SphereBSpline};
     /// let curve = SphereBSpline::new(&[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], 2, None).unwrap();
     /// let mut batch = CurveBatch::new();
     /// assert_eq!(batch.push_spline(&curve, 9).unwrap(), 0);
-    /// let out = evaluate_curves(&batch, &Settings::default()).unwrap();
+    /// let engine = Engine::new(Backend::Auto).unwrap();
+    /// let out = engine.evaluate_curves(&batch, &Iteration::default()).unwrap();
     /// let direct = curve.eval(0.5).unwrap();
     /// assert!(out.point(4).iter().zip(&direct).all(|(a, b)| (a - b).abs() < 1e-14));
     /// ```

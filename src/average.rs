@@ -31,99 +31,9 @@ use std::any::TypeId;
 use crate::dim::{dispatch_dim, Const, Dim, Dyn};
 use crate::error::{Error, Result};
 use crate::hemisphere::{find_hemisphere, Hemisphere, MIN_MARGIN};
-use crate::sphere::{atan2_nonneg, cos_sinc, dot, norm};
-
-/// The iteration used to find the average.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
-pub enum Algorithm {
-    /// Tangent-plane fixed point `q <- exp_q(sum w_i l_q(p_i))`: cheap
-    /// iterations, linear convergence that slows as the points spread out.
-    A1,
-    /// Newton's method on `g(q) = 0`, safeguarded by A1 steps: quadratic
-    /// convergence, a few iterations to full `f64` accuracy.
-    #[default]
-    A2,
-}
-
-impl Algorithm {
-    /// Lower-case name, as used by the command line and in JSON (`"a1"`, `"a2"`).
-    pub fn name(self) -> &'static str {
-        match self {
-            Algorithm::A1 => "a1",
-            Algorithm::A2 => "a2",
-        }
-    }
-}
-
-/// Default tolerance on the residual `|sum_i w_i l_q(p_i)|` (radians).
-///
-/// Rounding alone makes the residual of the exact answer, computed in `f64`,
-/// a few times `1e-16`; at `1e-15` A2 stops within a few ulps of the true
-/// average.
-pub const DEFAULT_TOLERANCE: f64 = 1e-15;
-
-/// Default cap on iterations. A2 needs 3 to 5; A1 needs tens to hundreds for
-/// widely spread points.
-pub const DEFAULT_MAX_ITERATIONS: usize = 1000;
-
-/// Knobs of the average computation.
-#[derive(Debug, Clone, PartialEq)]
-pub struct AverageParams {
-    /// Which iteration to run.
-    pub algorithm: Algorithm,
-    /// Stop when the residual `|sum_i w_i l_q(p_i)|` is at most this (radians);
-    /// with [`Algorithm::A2`], the Newton step `|H^-1 g|` (the estimated
-    /// distance to the average) must also be at most `NEWTON_STEP_FACTOR`
-    /// times this, unless the cap is reached with the residual below it.
-    /// Because the exact residual is blurred by rounding, the iteration also
-    /// stops when the residual stops falling at a level below
-    /// `NOISE_FLOOR_FACTOR` times this tolerance (it then counts as converged).
-    pub tolerance: f64,
-    /// Give up with [`Error::NoConvergence`] after this many iterations.
-    pub max_iterations: usize,
-    /// Starting point (normalised on use). If `None`: for A1 the normalised
-    /// Euclidean mean (the talk's start), for A2 that mean corrected to
-    /// third order in the spread (see `third_order_start`); either way the
-    /// centre found by Wolfe's algorithm when the mean's hemisphere does not
-    /// hold the points.
-    pub initial: Option<Vec<f64>>,
-}
-
-impl Default for AverageParams {
-    fn default() -> Self {
-        AverageParams {
-            algorithm: Algorithm::A2,
-            tolerance: DEFAULT_TOLERANCE,
-            max_iterations: DEFAULT_MAX_ITERATIONS,
-            initial: None,
-        }
-    }
-}
-
-impl AverageParams {
-    /// Default parameters with the given algorithm.
-    pub fn with_algorithm(algorithm: Algorithm) -> Self {
-        AverageParams {
-            algorithm,
-            ..Self::default()
-        }
-    }
-
-    pub(crate) fn check(&self) -> Result<()> {
-        if !(self.tolerance.is_finite() && self.tolerance > 0.0) {
-            return Err(Error::InvalidParameter(format!(
-                "tolerance must be a positive finite number, got {}",
-                self.tolerance
-            )));
-        }
-        if self.max_iterations == 0 {
-            return Err(Error::InvalidParameter(
-                "max_iterations must be at least 1".into(),
-            ));
-        }
-        Ok(())
-    }
-}
+use crate::iteration::{Algorithm, Iteration};
+use crate::linalg::{cholesky, cholesky_solve};
+use crate::sphere::{atan2_nonneg, dot, exp_map, norm, project_tangent, Angle};
 
 /// When a step fails to lower the residual and the residual is already below
 /// this multiple of the tolerance, the iteration has reached the rounding
@@ -284,14 +194,15 @@ fn average_in<D: Dim, P: AsRef<[f64]>>(
     weights: &[f64],
     flat: &mut [f64],
     w: &mut [f64],
-    params: &AverageParams,
+    params: &Iteration,
+    start: Option<&[f64]>,
 ) -> Result<Average> {
     let n = d.n();
     for (i, p) in points.iter().enumerate() {
         normalize_point_into(p.as_ref(), n, i, &mut flat[i * n..][..n])?;
     }
     normalize_weights_into(weights, w)?;
-    average_prepared(d, flat, w, params)
+    average_prepared(d, flat, w, params, start)
 }
 
 /// Runs [`average_in`] with stack buffers when the input is small.
@@ -299,17 +210,18 @@ fn average_dispatch<D: Dim, P: AsRef<[f64]>>(
     d: D,
     points: &[P],
     weights: &[f64],
-    params: &AverageParams,
+    params: &Iteration,
+    start: Option<&[f64]>,
 ) -> Result<Average> {
     let (m, n) = (points.len(), d.n());
     if m <= SMALL_POINTS && n <= 4 {
         let mut flat = [0.0; 4 * SMALL_POINTS];
         let mut w = [0.0; SMALL_POINTS];
-        average_in(d, points, weights, &mut flat[..m * n], &mut w[..m], params)
+        average_in(d, points, weights, &mut flat[..m * n], &mut w[..m], params, start)
     } else {
         let mut flat = vec![0.0; m * n];
         let mut w = vec![0.0; m];
-        average_in(d, points, weights, &mut flat, &mut w, params)
+        average_in(d, points, weights, &mut flat, &mut w, params, start)
     }
 }
 
@@ -326,25 +238,41 @@ fn average_dispatch<D: Dim, P: AsRef<[f64]>>(
 /// in an open hemisphere; [`Error::NoConvergence`] when the cap is reached.
 ///
 /// ```
-/// use sphspline::{weighted_average, AverageParams};
+/// use sphspline::{weighted_average, Iteration};
 /// let pts = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]];
-/// let avg = weighted_average(&pts, &[1.0, 1.0], &AverageParams::default()).unwrap();
+/// let avg = weighted_average(&pts, &[1.0, 1.0], &Iteration::default()).unwrap();
 /// let h = std::f64::consts::FRAC_1_SQRT_2;
 /// assert!((avg.point[0] - h).abs() < 1e-15 && (avg.point[1] - h).abs() < 1e-15);
 /// ```
 pub fn weighted_average<P: AsRef<[f64]>>(
     points: &[P],
     weights: &[f64],
-    params: &AverageParams,
+    params: &Iteration,
 ) -> Result<Average> {
     params.check()?;
     let dim = check_shape(points, weights)?;
-    dispatch_dim!(dim, |d| average_dispatch(d, points, weights, params))
+    dispatch_dim!(dim, |d| average_dispatch(d, points, weights, params, None))
 }
 
-/// The spherical average with equal weights. See [`weighted_average`].
-pub fn average<P: AsRef<[f64]>>(points: &[P], params: &AverageParams) -> Result<Average> {
-    weighted_average(points, &vec![1.0; points.len()], params)
+/// [`weighted_average`] started from `start` (normalised on use) instead of
+/// the Euclidean mean. `f` has other critical points (on `S^1` a second
+/// minimum the long way round, on `S^d` saddles), and an iteration started
+/// far from the average can end on one: the answer is kept only if it lies
+/// in the open hemisphere of the points, else the iteration is run again
+/// from the usual start.
+///
+/// # Errors
+/// As [`weighted_average`], and [`Error::InvalidParameter`] for a starting
+/// point that is not a non-zero finite vector of the points' dimension.
+pub fn weighted_average_from<P: AsRef<[f64]>>(
+    points: &[P],
+    weights: &[f64],
+    start: &[f64],
+    params: &Iteration,
+) -> Result<Average> {
+    params.check()?;
+    let dim = check_shape(points, weights)?;
+    dispatch_dim!(dim, |d| average_dispatch(d, points, weights, params, Some(start)))
 }
 
 /// [`weighted_average`] forced through the general run-time-dimension code,
@@ -354,18 +282,19 @@ pub fn average<P: AsRef<[f64]>>(points: &[P], params: &AverageParams) -> Result<
 pub fn weighted_average_general<P: AsRef<[f64]>>(
     points: &[P],
     weights: &[f64],
-    params: &AverageParams,
+    params: &Iteration,
 ) -> Result<Average> {
     params.check()?;
     let dim = check_shape(points, weights)?;
-    average_dispatch(Dyn(dim), points, weights, params)
+    average_dispatch(Dyn(dim), points, weights, params, None)
 }
 
 fn average_prepared<D: Dim>(
     d: D,
     points: &[f64],
     w: &[f64],
-    params: &AverageParams,
+    params: &Iteration,
+    start: Option<&[f64]>,
 ) -> Result<Average> {
     let n = d.n();
     let mut centre = d.vector();
@@ -405,7 +334,7 @@ fn average_prepared<D: Dim>(
             None,
         )
     };
-    let Some(init) = &params.initial else {
+    let Some(init) = start else {
         let start = if quick && params.algorithm == Algorithm::A2 {
             third_order_start(d, points, w, &centre)
         } else {
@@ -533,7 +462,7 @@ pub(crate) fn solve_with<D: Dim, const TRACKED: bool>(
     carry: Option<&mut AngleCarry>,
 ) -> Solved<D::Vector> {
     let n = d.n();
-    let mut nonzero = weights.iter().enumerate().filter(|(_, &w)| w != 0.0);
+    let mut nonzero = weights.iter().enumerate().filter(|&(_, &w)| w != 0.0);
     if let (Some((only, _)), None) = (nonzero.next(), nonzero.next()) {
         // One point of non-zero weight (a clamped curve's end, a knot of
         // full multiplicity): the average is that point, exactly.
@@ -626,7 +555,7 @@ pub(crate) fn solve_with<D: Dim, const TRACKED: bool>(
         if !took_newton {
             step.as_mut().copy_from_slice(g.as_ref());
         }
-        exp_step(q.as_ref(), step.as_ref(), q_new.as_mut());
+        exp_map(q.as_ref(), step.as_ref(), q_new.as_mut());
         let step_len = norm(step.as_ref());
         // A step this short ends within rounding of the average whenever
         // the quadratic bound says so; longer ones cannot pass it.
@@ -661,7 +590,7 @@ pub(crate) fn solve_with<D: Dim, const TRACKED: bool>(
                 break;
             }
             iterations += 1;
-            exp_step(q.as_ref(), g.as_ref(), q_new.as_mut());
+            exp_map(q.as_ref(), g.as_ref(), q_new.as_mut());
             let near = norm(g.as_ref()) <= INCREMENTAL_STEP;
             ev_new = evaluate(
                 d,
@@ -809,8 +738,7 @@ pub(crate) fn factor_apply<D: Dim>(d: D, factor: &[f64], q: &[f64], v: &[f64], o
         }
         out[i] = acc;
     }
-    let off = dot(out, q);
-    out.iter_mut().zip(q).for_each(|(o, qk)| *o -= off * qk);
+    project_tangent(out, q);
     out.iter().all(|x| x.is_finite())
 }
 
@@ -895,32 +823,8 @@ pub(crate) fn hessian_apply<D: Dim>(
         }
         out[i] = acc;
     }
-    let off = dot(out, q);
-    out.iter_mut().zip(q).for_each(|(o, qk)| *o -= off * qk);
+    project_tangent(out, q);
     out.iter().all(|x| x.is_finite())
-}
-
-/// `out = exp_q(v)`, renormalised.
-#[inline(always)]
-fn exp_step(q: &[f64], v: &[f64], out: &mut [f64]) {
-    let (c, s) = cos_sinc(norm(v));
-    for ((o, qk), vk) in out.iter_mut().zip(q).zip(v) {
-        *o = c * qk + s * vk;
-    }
-    let inv = 1.0 / norm(out);
-    out.iter_mut().for_each(|o| *o *= inv);
-}
-
-/// The angle from the current iterate to one point, with its sine and
-/// cosine (`s = |p - (p.q) q|`, `c = p.q`), kept from one evaluation to the next.
-#[derive(Debug, Clone, Copy, Default)]
-pub(crate) struct Angle {
-    /// The angle, radians.
-    pub theta: f64,
-    /// Its sine, `|p - (p.q) q|`.
-    pub s: f64,
-    /// Its cosine, `p.q`.
-    pub c: f64,
 }
 
 /// Steps up to this length (radians) update the angles incrementally
@@ -1232,49 +1136,18 @@ impl Evaluated {
 fn newton_step<D: Dim>(d: D, h: &mut D::Matrix, q: &[f64], g: &[f64], step: &mut [f64]) -> bool {
     let n = d.n();
     let a = D::flat(h);
-    // Lower-triangular factor L with L L^T = a, stored in the lower half;
-    // the diagonal holds 1 / L_jj, so that the factorisation and both
-    // triangular solves need n divisions instead of n (n + 3) / 2.
-    for j in 0..n {
-        let mut diag = a[j * n + j];
-        for k in 0..j {
-            diag -= a[j * n + k] * a[j * n + k];
-        }
-        // The GPU's f32 kernels use 1e-6 (`MIN_PIVOT` in
-        // shaders/sphere.wgsl): there the entries of H carry rounding of a
-        // few 1e-7, here of 1e-16.
-        if !(diag > 1e-12) {
-            return false;
-        }
-        let inv = 1.0 / diag.sqrt();
-        a[j * n + j] = inv;
-        for i in j + 1..n {
-            let mut v = a[i * n + j];
-            for k in 0..j {
-                v -= a[i * n + k] * a[j * n + k];
-            }
-            a[i * n + j] = v * inv;
-        }
+    // Lower-triangular factor L with L L^T = a, stored in the lower half
+    // with 1 / L_jj on the diagonal (see `linalg::cholesky`). The GPU's f32
+    // kernels refuse pivots up to 1e-6 (`MIN_PIVOT` in shaders/sphere.wgsl):
+    // there the entries of H carry rounding of a few 1e-7, here of 1e-16.
+    if !cholesky(a, n, 1e-12) {
+        return false;
     }
-    for i in 0..n {
-        let mut v = g[i];
-        for k in 0..i {
-            v -= a[i * n + k] * step[k];
-        }
-        step[i] = v * a[i * n + i];
-    }
-    for i in (0..n).rev() {
-        let mut v = step[i];
-        for k in i + 1..n {
-            v -= a[k * n + i] * step[k];
-        }
-        step[i] = v * a[i * n + i];
-    }
+    let step = &mut step[..n];
+    step.copy_from_slice(&g[..n]);
+    cholesky_solve(a, n, step);
     // The exact step is tangent; remove the rounding in the normal direction.
-    let off = dot(step, q);
-    for k in 0..n {
-        step[k] -= off * q[k];
-    }
+    project_tangent(step, &q[..n]);
     true
 }
 
@@ -1332,7 +1205,7 @@ mod tests {
             &w,
             start,
             Algorithm::A2,
-            DEFAULT_TOLERANCE,
+            crate::DEFAULT_TOLERANCE,
             100,
             Some(&mut carry),
         );
@@ -1452,7 +1325,7 @@ mod tests {
                 })
                 .collect();
             let pv: Vec<&[f64]> = pts.chunks(3).collect();
-            let avg = weighted_average(&pv, &w, &AverageParams::default()).unwrap();
+            let avg = weighted_average(&pv, &w, &Iteration::default()).unwrap();
             let mut m = [0.0; 3];
             for (p, wi) in pts.chunks(3).zip(w) {
                 (0..3).for_each(|k| m[k] += wi * p[k]);

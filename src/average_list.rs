@@ -13,11 +13,12 @@
 use rayon::prelude::*;
 
 use crate::average::{weighted_average, Average};
-use crate::batch::{AverageBatch, BatchOutput, Status};
+use crate::batch::AverageBatch;
 use crate::engine::Engine;
 use crate::error::{Error, Result};
+use crate::iteration::Iteration;
 use crate::location::Location;
-use crate::settings::UsedBackend;
+use crate::policy::UsedBackend;
 
 /// One point set of a list for [`Engine::evaluate_average_list`]:
 /// `points.len() / dim` points of `dim` coordinates each, row after row (not
@@ -47,6 +48,9 @@ pub struct AverageList {
     /// The engine that ran the batch ([`UsedBackend::Cpu`] when no set went
     /// through it); the sets outside it ran on the CPU.
     pub backend: UsedBackend,
+    /// Why the batch, large enough for the GPU, ran on the CPU, if it did
+    /// ([`BatchOutput::handoff`](crate::BatchOutput::handoff)).
+    pub handoff: Option<String>,
 }
 
 /// The points of `r` as rows, or why they are not a point set.
@@ -117,14 +121,13 @@ impl AverageBatch {
 impl Engine {
     /// Averages a list of point sets of any dimension, each with its own
     /// `Result`: the sets on `S^2` and `S^3` go through one
-    /// [`AverageBatch`] on this engine (the GPU when its settings send that
-    /// much work there), the others through [`weighted_average`] on the CPU
-    /// with the engine's [`Settings::average_params`](crate::Settings::average_params),
-    /// in parallel.
+    /// [`AverageBatch`] on this engine (the GPU when its policy sends that
+    /// much work there), the others through [`weighted_average`] on the CPU,
+    /// in parallel; every set is iterated as `it`.
     ///
     /// ```
-    /// use sphspline::{AverageRequest, Backend, Engine, Settings, UsedBackend};
-    /// let engine = Engine::new(Settings::with_backend(Backend::Cpu)).unwrap();
+    /// use sphspline::{AverageRequest, Backend, Engine, Iteration, UsedBackend};
+    /// let engine = Engine::new(Backend::Cpu).unwrap();
     /// let on_s2 = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0];
     /// // Two points on S^4: no batch holds them, the CPU averages them alone.
     /// let on_s4 = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0];
@@ -135,7 +138,7 @@ impl Engine {
     ///         AverageRequest { points: &on_s2, dim: 3, weights: None },
     ///         AverageRequest { points: &on_s4, dim: 5, weights: Some(&[1.0, 1.0]) },
     ///         AverageRequest { points: &antipodal, dim: 3, weights: None },
-    ///     ])
+    ///     ], &Iteration::default())
     ///     .unwrap();
     /// assert_eq!(out.batched, [true, false, true]);
     /// assert_eq!(out.backend, UsedBackend::Cpu);
@@ -148,12 +151,16 @@ impl Engine {
     /// ```
     ///
     /// # Errors
-    /// Only a failure of the whole call: the GPU failing, or a batch beyond
-    /// its limits. A set without an average ([`Error::IllPosed`]), one that
+    /// Only a failure of the whole call: a bad `it`, the GPU failing, or a
+    /// batch beyond its limits. A set without an average ([`Error::IllPosed`]), one that
     /// does not converge ([`Error::NoConvergence`]) or bad input (a zero
     /// point, a weight count that does not match) is that set's error.
-    pub fn evaluate_average_list(&self, sets: &[AverageRequest]) -> Result<AverageList> {
-        self.average_list(sets, false)
+    pub fn evaluate_average_list(
+        &self,
+        sets: &[AverageRequest],
+        it: &Iteration,
+    ) -> Result<AverageList> {
+        self.average_list(sets, it, false)
     }
 
     /// [`Engine::evaluate_average_list`] up to the first set without an
@@ -166,15 +173,16 @@ impl Engine {
     /// of them fails first. For a caller that stops at the first failure.
     ///
     /// ```
-    /// use sphspline::{AverageRequest, Backend, Engine, Settings};
-    /// let engine = Engine::new(Settings::with_backend(Backend::Cpu)).unwrap();
+    /// use sphspline::{AverageRequest, Backend, Engine, Iteration};
+    /// let engine = Engine::new(Backend::Cpu).unwrap();
+    /// let it = Iteration::default();
     /// let zero = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0];
     /// let good = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0];
     /// let mut sets = vec![AverageRequest { points: &zero, dim: 3, weights: None }];
     /// sets.extend([AverageRequest { points: &good, dim: 3, weights: None }; 1000]);
-    /// let out = engine.evaluate_average_list_until_error(&sets).unwrap();
+    /// let out = engine.evaluate_average_list_until_error(&sets, &it).unwrap();
     /// assert_eq!(out.averages.len(), 1);
-    /// let all = engine.evaluate_average_list(&sets).unwrap();
+    /// let all = engine.evaluate_average_list(&sets, &it).unwrap();
     /// assert_eq!(out.averages[0], all.averages[0]);
     /// ```
     ///
@@ -184,13 +192,20 @@ impl Engine {
     pub fn evaluate_average_list_until_error(
         &self,
         sets: &[AverageRequest],
+        it: &Iteration,
     ) -> Result<AverageList> {
-        self.average_list(sets, true)
+        self.average_list(sets, it, true)
     }
 
     /// [`Engine::evaluate_average_list`], or with `until_error`
     /// [`Engine::evaluate_average_list_until_error`].
-    fn average_list(&self, sets: &[AverageRequest], until_error: bool) -> Result<AverageList> {
+    fn average_list(
+        &self,
+        sets: &[AverageRequest],
+        it: &Iteration,
+        until_error: bool,
+    ) -> Result<AverageList> {
+        it.check()?;
         let at = |i: usize, e: Error| e.at(Location::Average { index: i });
         let mut averages: Vec<Option<Result<Average>>> = vec![None; sets.len()];
         let mut batched = vec![false; sets.len()];
@@ -222,13 +237,13 @@ impl Engine {
                 Err(e) => return Err(e),
             }
         }
-        let backend = if in_batch.is_empty() {
-            UsedBackend::Cpu
+        let (backend, handoff) = if in_batch.is_empty() {
+            (UsedBackend::Cpu, None)
         } else {
-            let out = self.evaluate_averages(&batch)?;
+            let out = self.evaluate_averages(&batch, it)?;
             let residuals = out.residuals().unwrap_or_default();
             for (k, &i) in in_batch.iter().enumerate() {
-                averages[i] = Some(match self.average_error(&batch, &out, k) {
+                averages[i] = Some(match batch.error(&out, k, it) {
                     Some(e) => Err(at(i, e.root().clone())),
                     None => Ok(Average {
                         point: out.point(k).to_vec(),
@@ -237,9 +252,8 @@ impl Engine {
                     }),
                 });
             }
-            out.backend()
+            (out.backend(), out.handoff)
         };
-        let params = self.settings().average_params();
         let rest: Vec<(usize, Result<Average>)> = (0..end)
             .into_par_iter()
             .filter(|&i| averages[i].is_none())
@@ -247,7 +261,7 @@ impl Engine {
                 let r = &sets[i];
                 let avg = rows(r).and_then(|pts| {
                     let w = weights_of(r, pts.len());
-                    weighted_average(&pts, &w, &params)
+                    weighted_average(&pts, &w, it)
                 });
                 (i, avg.map_err(|e| at(i, e)))
             })
@@ -270,47 +284,7 @@ impl Engine {
                 .collect(),
             batched,
             backend,
+            handoff,
         })
-    }
-
-    /// Why average `k` of `out` (the output of
-    /// [`Engine::evaluate_averages`] on `batch`) has no result, located at
-    /// [`Location::Average`] `k`; `None` where it converged.
-    /// [`Error::NoConvergence`] with its iterations and residual, or for a
-    /// set without an average the CPU's own reason ([`Error::IllPosed`] with
-    /// the distance to the hemisphere).
-    pub fn average_error(
-        &self,
-        batch: &AverageBatch,
-        out: &BatchOutput,
-        k: usize,
-    ) -> Option<Error> {
-        let e = match out.status().get(k)? {
-            Status::Converged => return None,
-            Status::NotConverged => Error::NoConvergence {
-                iterations: out.iterations()[k] as usize,
-                residual: out.residuals().map_or(f64::NAN, |r| r[k]),
-            },
-            // The CPU says exactly why, with the distance to the hull.
-            _ => {
-                let desc = &batch.sets[k];
-                let range =
-                    desc.point_offset as usize..(desc.point_offset + desc.point_count) as usize;
-                let dim = desc.dim as usize;
-                let pts: Vec<&[f64]> = batch.points[range.clone()]
-                    .iter()
-                    .map(|p| &p[..dim])
-                    .collect();
-                weighted_average(
-                    &pts,
-                    &batch.weights[range],
-                    &self.settings().average_params(),
-                )
-                .err()
-                .map(|e| e.root().clone())
-                .unwrap_or(Error::IllPosed { margin: 0.0 })
-            }
-        };
-        Some(e.at(Location::Average { index: k }))
     }
 }

@@ -24,11 +24,13 @@
 
 use bytemuck::{Pod, Zeroable};
 
-use crate::average::{prepare_point, prepare_weights};
+use crate::average::{prepare_point, prepare_weights, weighted_average};
+pub use crate::bspline::even_param;
 use crate::bspline::KnotVector;
 use crate::location::Location;
 use crate::error::{Error, Result};
-use crate::settings::UsedBackend;
+use crate::iteration::Iteration;
+use crate::policy::UsedBackend;
 
 /// One curve of a batch. WGSL twin: `CurveDesc` in `shaders/layout.wgsl`.
 #[repr(C)]
@@ -314,20 +316,6 @@ impl SampleCursor {
     }
 }
 
-/// `t_j = lo + (hi - lo) j / (count - 1)`, exactly `hi` at the last sample.
-#[inline]
-pub fn even_param((lo, hi): (f64, f64), j: usize, count: u32) -> f64 {
-    if count <= 1 {
-        return lo;
-    }
-    let last = count as usize - 1;
-    if j == last {
-        hi
-    } else {
-        lo + (hi - lo) * (j as f64 / last as f64)
-    }
-}
-
 /// Many independent weighted averages. See the module docs.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct AverageBatch {
@@ -400,6 +388,42 @@ impl AverageBatch {
     }
 }
 
+impl AverageBatch {
+    /// Why average `k` of `out` (the output of
+    /// [`Engine::evaluate_averages`](crate::Engine::evaluate_averages) on this batch, iterated as `it`) has no
+    /// result, located at
+    /// [`Location::Average`] `k`; `None` where it converged.
+    /// [`Error::NoConvergence`] with its iterations and residual, or for a
+    /// set without an average the CPU's own reason ([`Error::IllPosed`] with
+    /// the distance to the hemisphere).
+    pub fn error(&self, out: &BatchOutput, k: usize, it: &Iteration) -> Option<Error> {
+        let batch = self;
+        let e = match out.status().get(k)? {
+            Status::Converged => return None,
+            Status::NotConverged => Error::NoConvergence {
+                iterations: out.iterations()[k] as usize,
+                residual: out.residuals().map_or(f64::NAN, |r| r[k]),
+            },
+            // The CPU says exactly why, with the distance to the hull.
+            _ => {
+                let desc = &batch.sets[k];
+                let range =
+                    desc.point_offset as usize..(desc.point_offset + desc.point_count) as usize;
+                let dim = desc.dim as usize;
+                let pts: Vec<&[f64]> = batch.points[range.clone()]
+                    .iter()
+                    .map(|p| &p[..dim])
+                    .collect();
+                weighted_average(&pts, &batch.weights[range], it)
+                    .err()
+                    .map(|e| e.root().clone())
+                    .unwrap_or(Error::IllPosed { margin: 0.0 })
+            }
+        };
+        Some(e.at(Location::Average { index: k }))
+    }
+}
+
 /// The results of a batch, in output order, from either engine (GPU results
 /// widened to `f64`), so that the two compare sample by sample.
 ///
@@ -428,6 +452,8 @@ pub struct BatchOutput {
     /// for curve batches.
     pub(crate) residuals: Vec<f64>,
     pub(crate) backend: UsedBackend,
+    /// Why work meant for the GPU ran on the CPU, if it did.
+    pub(crate) handoff: Option<String>,
     /// The first item that failed, as a located error.
     pub(crate) failure: Option<Error>,
 }
@@ -499,17 +525,27 @@ impl BatchOutput {
         self.backend
     }
 
+    /// Why [`Backend::Auto`](crate::Backend::Auto) computed on the CPU work
+    /// large enough for the GPU (knots or parameters beyond the `f32` range
+    /// or resolution: "curve 3, knot 5: 1e39 is beyond the f32 range ...",
+    /// a batch beyond the GPU's limits, `f64` precision without
+    /// `SHADER_F64`); `None` if it did not.
+    pub fn handoff(&self) -> Option<&str> {
+        self.handoff.as_deref()
+    }
+
     /// `Ok` when every item converged; else the first failure as an error
     /// located at its average (`average i`) or its curve and sample
     /// (`curve c, sample k (t = ..)`, `k` counted within the curve):
     /// [`Error::NoConvergence`] or [`Error::IllPosed`].
     ///
     /// ```
-    /// use sphspline::{evaluate_averages, AverageBatch, Error, Location, Settings, Backend};
+    /// use sphspline::{AverageBatch, Backend, Engine, Error, Iteration, Location};
     /// // Set 1 is two antipodal points: no average exists.
     /// let points = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0, 0.0, -1.0, 0.0, 0.0];
     /// let batch = AverageBatch::from_arrays(&points, None, 2, 2, 3).unwrap();
-    /// let out = evaluate_averages(&batch, &Settings::with_backend(Backend::Cpu)).unwrap();
+    /// let engine = Engine::new(Backend::Cpu).unwrap();
+    /// let out = engine.evaluate_averages(&batch, &Iteration::default()).unwrap();
     /// let e = out.check().unwrap_err();
     /// assert_eq!(e.locations(), [&Location::Average { index: 1 }]);
     /// assert!(matches!(e.root(), Error::IllPosed { .. }));
@@ -621,12 +657,5 @@ mod tests {
                 }
             }
         }
-    }
-
-    #[test]
-    fn even_param_hits_both_ends_exactly() {
-        assert_eq!(even_param((0.1, 0.7), 0, 5), 0.1);
-        assert_eq!(even_param((0.1, 0.7), 4, 5), 0.7);
-        assert_eq!(even_param((0.1, 0.7), 0, 1), 0.1);
     }
 }

@@ -163,8 +163,9 @@ impl KnotVector {
     /// `u_s <= t < u_(s+1)`, or the last non-empty span when `t` is the end of
     /// the domain.
     ///
-    /// A `t` within [`END_SLACK`] of an end counts as that end (see
-    /// [`clamp_to_domain`]); further outside is [`Error::OutOfDomain`].
+    /// A `t` within `4 eps` times the larger end's magnitude outside the
+    /// domain counts as that end (`END_SLACK`, `clamp_to_domain`); further
+    /// outside is [`Error::OutOfDomain`].
     pub fn span(&self, t: f64) -> Result<usize> {
         let (lo, hi) = self.domain();
         let t = clamp_to_domain(t, lo, hi)?;
@@ -174,6 +175,29 @@ impl KnotVector {
             self.control_points(),
             t,
         ))
+    }
+
+    /// The span whose polynomial pieces hold `t` when they are continued
+    /// past the ends (extrapolation): [`KnotVector::span`] in the domain
+    /// (and within its rounding slack), the first non-empty span below it,
+    /// the last above it. Its `k + 1` basis polynomials still sum to 1 at
+    /// any `t`, but some are negative outside the domain.
+    ///
+    /// # Errors
+    /// [`Error::OutOfDomain`] for a `t` that is not finite.
+    pub fn span_extended(&self, t: f64) -> Result<usize> {
+        let (lo, hi) = self.domain();
+        if !t.is_finite() || clamp_to_domain(t, lo, hi).is_ok() {
+            return self.span(t);
+        }
+        let mut spans = self.spans();
+        let end = if t < lo {
+            spans.next()
+        } else {
+            spans.last()
+        };
+        // A validated knot vector has a non-empty domain, so a span.
+        end.ok_or(Error::OutOfDomain { t, lo, hi })
     }
 
     /// The `k + 1` non-zero basis values `N_(s-k)(t)..N_s(t)` at `t` in span
@@ -252,6 +276,24 @@ pub fn clamp_to_domain(t: f64, lo: f64, hi: f64) -> Result<f64> {
         Ok(hi)
     } else {
         Err(Error::OutOfDomain { t, lo, hi })
+    }
+}
+
+/// The `j`-th of `count` parameters evenly spaced over the domain
+/// `[lo, hi]`, both ends included: `t_j = lo + (hi - lo) j / (count - 1)`,
+/// exactly `hi` at the last sample (`lo` when `count <= 1`). The one rule
+/// for evenly spaced samples: the batch engines and
+/// [`crate::SphereBSpline::even_params`] both sample by it.
+#[inline]
+pub fn even_param((lo, hi): (f64, f64), j: usize, count: u32) -> f64 {
+    if count <= 1 {
+        return lo;
+    }
+    let last = count as usize - 1;
+    if j == last {
+        hi
+    } else {
+        lo + (hi - lo) * (j as f64 / last as f64)
     }
 }
 
@@ -438,6 +480,13 @@ fn ders_basis_funs_table(knots: &[f64], p: usize, span: usize, t: f64, order: us
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn even_param_hits_both_ends_exactly() {
+        assert_eq!(even_param((0.1, 0.7), 0, 5), 0.1);
+        assert_eq!(even_param((0.1, 0.7), 4, 5), 0.7);
+        assert_eq!(even_param((0.1, 0.7), 0, 1), 0.1);
+    }
 
     /// Cox-de Boor recursion written out directly, as an independent reference.
     fn cox_de_boor(knots: &[f64], i: usize, k: usize, t: f64, last: bool) -> f64 {

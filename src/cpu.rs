@@ -15,7 +15,8 @@
 
 use rayon::prelude::*;
 
-use crate::average::{solve, Algorithm, AverageParams, DEFAULT_MAX_ITERATIONS, DEFAULT_TOLERANCE};
+use crate::average::solve;
+use crate::iteration::Iteration;
 use crate::batch::{AverageBatch, BatchOutput, CurveBatch, SampleCursor, Status};
 use crate::curve::{SampleKernel, SampleScratch};
 use crate::dim::{Const, Dim};
@@ -25,40 +26,8 @@ use crate::hemisphere::{find_hemisphere, Hemisphere};
 /// Samples per parallel work item.
 pub const CHUNK: usize = 2048;
 
-/// Knobs of the CPU engine.
-#[derive(Debug, Clone, PartialEq)]
-pub struct CpuParams {
-    /// Iteration per sample.
-    pub algorithm: Algorithm,
-    /// Residual tolerance per sample (radians).
-    pub tolerance: f64,
-    /// Iteration cap per sample.
-    pub max_iterations: usize,
-}
-
-impl Default for CpuParams {
-    fn default() -> Self {
-        CpuParams {
-            algorithm: Algorithm::A2,
-            tolerance: DEFAULT_TOLERANCE,
-            max_iterations: DEFAULT_MAX_ITERATIONS,
-        }
-    }
-}
-
-impl CpuParams {
-    fn average_params(&self) -> AverageParams {
-        AverageParams {
-            algorithm: self.algorithm,
-            tolerance: self.tolerance,
-            max_iterations: self.max_iterations,
-            initial: None,
-        }
-    }
-}
-
 /// Evaluates every sample of `batch`.
-pub fn evaluate_curves(batch: &CurveBatch, params: &CpuParams) -> BatchOutput {
+pub fn evaluate_curves(batch: &CurveBatch, params: &Iteration) -> BatchOutput {
     evaluate_curve_range(batch, 0..batch.len(), params)
 }
 
@@ -67,7 +36,7 @@ pub fn evaluate_curves(batch: &CurveBatch, params: &CpuParams) -> BatchOutput {
 pub fn evaluate_curve_range(
     batch: &CurveBatch,
     range: std::ops::Range<usize>,
-    params: &CpuParams,
+    params: &Iteration,
 ) -> BatchOutput {
     let mut out = BatchOutput::with_len(range.len());
     let start = range.start;
@@ -156,7 +125,7 @@ pub fn evaluate_sample(
     batch: &CurveBatch,
     i: usize,
     warm: Option<&[f64; 4]>,
-    params: &CpuParams,
+    params: &Iteration,
 ) -> ([f64; 4], Status, u32) {
     sample_with(
         batch,
@@ -171,18 +140,17 @@ fn sample_with(
     batch: &CurveBatch,
     (c, t): (u32, f64),
     warm: Option<&[f64; 4]>,
-    params: &CpuParams,
+    params: &Iteration,
     scratch: &mut SampleScratch,
 ) -> ([f64; 4], Status, u32) {
     let desc = &batch.curves[c as usize];
     let knots = batch.curve_knots(desc);
     let pts = &batch.points[desc.point_offset as usize..][..desc.point_count as usize];
-    let ap = params.average_params();
     let count = desc.point_count as usize;
     let degree = desc.degree as usize;
     macro_rules! run {
         ($n:literal) => {{
-            let kernel = SampleKernel::new(Const::<$n>, &ap);
+            let kernel = SampleKernel::new(Const::<$n>, params);
             let w = warm.map(|w| &w[..$n]);
             let r = kernel.eval(scratch, knots, degree, count, |j| &pts[j][..$n], t, w, true);
             finish(r.map(|s| (pad(&s.point), s.converged, s.iterations)))
@@ -210,7 +178,7 @@ fn finish(r: Result<([f64; 4], bool, usize), Error>) -> ([f64; 4], Status, u32) 
 }
 
 /// Evaluates every average of `batch`, one output per point set.
-pub fn evaluate_averages(batch: &AverageBatch, params: &CpuParams) -> BatchOutput {
+pub fn evaluate_averages(batch: &AverageBatch, params: &Iteration) -> BatchOutput {
     let mut out = BatchOutput::with_len(batch.len());
     out.points
         .par_iter_mut()
@@ -228,7 +196,7 @@ pub fn evaluate_averages(batch: &AverageBatch, params: &CpuParams) -> BatchOutpu
 pub fn evaluate_average_set(
     batch: &AverageBatch,
     set: usize,
-    params: &CpuParams,
+    params: &Iteration,
 ) -> ([f64; 4], Status, u32) {
     let desc = &batch.sets[set];
     let range = desc.point_offset as usize..(desc.point_offset + desc.point_count) as usize;

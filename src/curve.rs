@@ -11,13 +11,14 @@
 //! vector ([`SphereBSpline::bezier`]) its weights are the Bernstein
 //! polynomials.
 
-use crate::average::{solve, solve_with, Algorithm, AngleCarry, Average, AverageParams, Solved};
-use crate::bspline::{basis_funs, find_span, KnotVector};
+use crate::average::{solve, solve_with, AngleCarry, Average, Solved};
+use crate::bspline::{basis_funs, clamp_to_domain, even_param, find_span, KnotVector};
+use crate::iteration::{Algorithm, Iteration};
 use crate::dim::{dispatch_dim, Dim};
 use crate::location::Location;
 use crate::error::{Error, Result};
 use crate::hemisphere::{find_hemisphere, Hemisphere};
-use crate::sphere::dot;
+use crate::sphere::{dot, project_tangent};
 
 /// A B-spline curve on `S^d`: control points (unit vectors, `d + 1`
 /// coordinates each) and a knot vector.
@@ -31,6 +32,9 @@ pub struct SphereBSpline {
     points: Vec<f64>,
     knots: KnotVector,
     closed: bool,
+    /// Whether parameters outside the domain continue the end spans'
+    /// polynomials ([`SphereBSpline::with_extrapolation`]).
+    extrapolate: bool,
 }
 
 impl SphereBSpline {
@@ -103,6 +107,7 @@ impl SphereBSpline {
             points,
             knots,
             closed: false,
+            extrapolate: false,
         };
         curve.check_spans()?;
         Ok(curve)
@@ -164,6 +169,7 @@ impl SphereBSpline {
             points,
             knots,
             closed: false,
+            extrapolate: false,
         };
         curve.check_spans()?;
         Ok(curve)
@@ -249,9 +255,179 @@ impl SphereBSpline {
         self.knots.domain()
     }
 
+    /// The same curve, continued outside its domain when `on` (as scipy's
+    /// `BSpline(..., extrapolate=True)`); off, as built, a parameter
+    /// outside the domain (further than its rounding slack, see
+    /// [`KnotVector::span`]) is [`Error::OutOfDomain`].
+    ///
+    /// Extrapolated, `s(t)` for `t` below (above) the domain is the average
+    /// of the first (last) non-empty span's `k + 1` control points with
+    /// that span's basis polynomials continued to `t`
+    /// ([`KnotVector::span_extended`]): the weights still sum to 1, but
+    /// some are negative (for a cubic with clamped knots, one below the
+    /// domain at `N_(k+1)` for `t` just outside, more further out), so the
+    /// "average" is no longer a minimum over the sphere. It is the critical
+    /// point `q` of `f(q) = sum_i w_i(t) theta_i(q)^2 / 2` followed from the
+    /// end of the domain: Newton's method (the call's [`Iteration`]) along
+    /// parameters from the end to `t`, a quarter of the end span's width
+    /// apart (at most [`MAX_EXTRAPOLATION_STEPS`] of them), each step
+    /// started from the last. Each point of the path must converge, with
+    /// the residual `|sum_i w_i l_q(p_i)|` recomputed at most `16` times the
+    /// tolerance (the tolerance times `sum_i |w_i|`, the size of the
+    /// weights, which is 1 in the domain and sets the residual's rounding)
+    /// and the Hessian of `f` at `q` positive definite (a strict
+    /// local minimum of `f`, so `q` is unique near the path and varies
+    /// smoothly with `t`); the curve is then `C^(k-1)` (with the end span's
+    /// polynomials, `C^infinity`) across the end, and its velocity and
+    /// acceleration ([`SphereBSpline::derivatives`]) are those of the same
+    /// implicit function. Where the path fails (the critical point meets
+    /// another and vanishes, the Hessian turns singular: far enough out,
+    /// the negative weights win), or `t` is more than
+    /// [`MAX_EXTRAPOLATION_STEPS`] quarter widths out, the sample is
+    /// [`Error::NoExtrapolation`], never a NaN.
+    ///
+    /// A closed curve's period has no end to continue: its parameters
+    /// outside the period stay [`Error::OutOfDomain`]. The GPU batch never
+    /// extrapolates: [`crate::Engine::evaluate_splines`] hands a curve with
+    /// samples outside its domain to this per-curve path.
+    ///
+    /// ```
+    /// use sphspline::SphereBSpline;
+    /// let h = 0.5f64.sqrt();
+    /// let c = SphereBSpline::new(&[[1.0, 0.0, 0.0], [h, h, 0.0], [0.0, 1.0, 0.0]], 2, None).unwrap();
+    /// assert!(c.eval(1.1).is_err());
+    /// let c = c.with_extrapolation(true);
+    /// // This curve is the great-circle arc at constant speed, continued.
+    /// let p = c.eval(1.1).unwrap();
+    /// let a = 1.1 * std::f64::consts::FRAC_PI_2;
+    /// assert!((p[0] - a.cos()).abs() < 1e-14 && (p[1] - a.sin()).abs() < 1e-14);
+    /// ```
+    pub fn with_extrapolation(mut self, on: bool) -> Self {
+        self.set_extrapolation(on);
+        self
+    }
+
+    /// [`SphereBSpline::with_extrapolation`] in place.
+    pub fn set_extrapolation(&mut self, on: bool) {
+        self.extrapolate = on;
+    }
+
+    /// Whether the curve is continued outside its domain
+    /// ([`SphereBSpline::with_extrapolation`]).
+    pub fn extrapolates(&self) -> bool {
+        self.extrapolate
+    }
+
+    /// The knot span whose basis gives the weights at `t`: in the domain
+    /// (or its rounding slack) the span holding `t`; outside, the end span
+    /// when the curve extrapolates, else [`Error::OutOfDomain`].
+    fn span_at(&self, t: f64) -> Result<usize> {
+        if self.extrapolate && !self.closed {
+            self.knots.span_extended(t)
+        } else {
+            self.knots.span(t)
+        }
+    }
+
+    /// Whether `t` is a sample to extrapolate: outside the domain's
+    /// rounding slack of a curve that extrapolates.
+    fn extrapolated_at(&self, t: f64) -> bool {
+        let (lo, hi) = self.domain();
+        self.extrapolate && !self.closed && clamp_to_domain(t, lo, hi).is_err()
+    }
+
+    /// `s(t)` at `t` outside the domain (finite), by the continuation of
+    /// [`SphereBSpline::with_extrapolation`]: the end's average, then
+    /// Newton along the end span's continued weights to `t`.
+    fn extrapolated<D: Dim>(&self, d: D, kernel: &SampleKernel<D>, t: f64, params: &Iteration) -> Result<Average> {
+        let (lo, hi) = self.domain();
+        let end = if t < lo { lo } else { hi };
+        let no = |near: f64| Error::NoExtrapolation { t, end, near };
+        let span = self.knots.span_extended(t)?;
+        let k = self.degree();
+        let n = self.dim;
+        let u = self.knots.knots();
+        let width = u[span + 1] - u[span];
+        let steps = ((t - end).abs() / (0.25 * width)).ceil().max(1.0);
+        if !(steps <= MAX_EXTRAPOLATION_STEPS as f64) {
+            return Err(no(end + (t - end) * MAX_EXTRAPOLATION_STEPS as f64 / steps));
+        }
+        let steps = steps as usize;
+        let start = kernel
+            .eval(
+                &mut SampleScratch::default(),
+                u,
+                k,
+                self.len(),
+                |j| self.control_point(j),
+                end,
+                None,
+                false,
+            )?
+            .into_average()?;
+        let pts = &self.points[(span - k) * n..(span + 1) * n];
+        let mut q = d.vector();
+        q.as_mut().copy_from_slice(&start.point);
+        let mut w = vec![0.0; k + 1];
+        let mut g = vec![0.0; n];
+        let mut l = vec![0.0; n];
+        let mut out = vec![0.0; n];
+        let mut iterations = start.iterations;
+        let mut residual = start.residual;
+        for j in 1..=steps {
+            let tj = if j == steps {
+                t
+            } else {
+                end + (t - end) * (j as f64 / steps as f64)
+            };
+            self.knots.basis(span, tj, &mut w);
+            let total: f64 = w.iter().sum();
+            w.iter_mut().for_each(|x| *x /= total);
+            // The residual's rounding grows with the weights' size
+            // `sum |w_i|` (1 in the domain), and so does its tolerance.
+            let tolerance = params.tolerance * w.iter().map(|x| x.abs()).sum::<f64>();
+            let solved = solve(
+                d,
+                pts,
+                &w,
+                q,
+                params.algorithm,
+                tolerance,
+                params.max_iterations,
+                None,
+            );
+            iterations += solved.iterations;
+            q = solved.point;
+            // The solver's bounds assume non-negative weights: check the
+            // answer on its own terms, the residual and the Hessian.
+            g.iter_mut().for_each(|x| *x = 0.0);
+            for (p, wi) in pts.chunks_exact(n).zip(&w) {
+                crate::sphere::log_map(q.as_ref(), p, &mut l);
+                g.iter_mut().zip(&l).for_each(|(gk, lk)| *gk += wi * lk);
+            }
+            residual = dot(&g, &g).sqrt();
+            let minimum = dispatch_dim!(n, |e| crate::average::hessian_solve(
+                e,
+                pts,
+                &w,
+                q.as_ref(),
+                &g,
+                &mut out
+            ));
+            if !(solved.converged && residual <= 16.0 * tolerance && minimum) {
+                return Err(no(tj));
+            }
+        }
+        Ok(Average {
+            point: q.as_ref().to_vec(),
+            iterations,
+            residual,
+        })
+    }
+
     /// `s(t)`, with default parameters (A2 to full `f64` accuracy).
     pub fn eval(&self, t: f64) -> Result<Vec<f64>> {
-        Ok(self.eval_with(t, None, &AverageParams::default())?.point)
+        Ok(self.eval_with(t, None, &Iteration::default())?.point)
     }
 
     /// `s(t)` with explicit parameters and an optional warm start (for
@@ -261,10 +437,10 @@ impl SphereBSpline {
         &self,
         t: f64,
         warm: Option<&[f64]>,
-        params: &AverageParams,
+        params: &Iteration,
     ) -> Result<Average> {
         params.check()?;
-        self.knots.span(t)?;
+        self.span_at(t)?;
         if let Some(w) = warm {
             if w.len() != self.dim || w.iter().any(|x| !x.is_finite()) || dot(w, w) == 0.0 {
                 return Err(Error::InvalidParameter(format!(
@@ -281,10 +457,10 @@ impl SphereBSpline {
 
     /// `s(t)` at every `t` of `ts`, each average warm-started from the
     /// previous sample (so sweeps in increasing `t` take few iterations).
-    pub fn eval_many(&self, ts: &[f64], params: &AverageParams) -> Result<Vec<Vec<f64>>> {
+    pub fn eval_many(&self, ts: &[f64], params: &Iteration) -> Result<Vec<Vec<f64>>> {
         params.check()?;
         for &t in ts {
-            self.knots.span(t)?;
+            self.span_at(t)?;
         }
         match self.eval_sweep(ts, None, params) {
             (out, None) => Ok(out.into_iter().map(|a| a.point).collect()),
@@ -304,7 +480,7 @@ impl SphereBSpline {
     pub(crate) fn eval_prefix(
         &self,
         ts: &[f64],
-        params: &AverageParams,
+        params: &Iteration,
     ) -> (Vec<Vec<f64>>, Option<Error>) {
         if let Err(e) = params.check() {
             return (Vec::new(), Some(e));
@@ -315,8 +491,8 @@ impl SphereBSpline {
                 t: Some(ts[i]),
             })
         };
-        let (valid, bad) = match ts.iter().position(|&t| self.knots.span(t).is_err()) {
-            Some(b) => (b, self.knots.span(ts[b]).err().map(|e| at(b, e))),
+        let (valid, bad) = match ts.iter().position(|&t| self.span_at(t).is_err()) {
+            Some(b) => (b, self.span_at(ts[b]).err().map(|e| at(b, e))),
             None => (ts.len(), None),
         };
         let (out, failed) = self.eval_sweep(&ts[..valid], None, params);
@@ -332,7 +508,7 @@ impl SphereBSpline {
         &self,
         ts: &[f64],
         first_warm: Option<Option<&[f64]>>,
-        params: &AverageParams,
+        params: &Iteration,
     ) -> (Vec<Average>, Option<(usize, Error)>) {
         let mut scratch = SampleScratch::default();
         dispatch_dim!(self.dim, |d| {
@@ -359,6 +535,13 @@ impl SphereBSpline {
                     }
                     _ => out.last().map(|a| a.point.as_slice()),
                 };
+                if self.extrapolated_at(t) {
+                    match self.extrapolated(d, &kernel, t, params) {
+                        Ok(s) => out.push(s),
+                        Err(e) => return (out, Some((i, e))),
+                    }
+                    continue;
+                }
                 let s = kernel
                     .eval(
                         &mut scratch,
@@ -390,7 +573,7 @@ impl SphereBSpline {
     /// of the domain).
     pub fn velocity(&self, t: f64) -> Result<Vec<f64>> {
         let q = self.eval(t)?;
-        let span = self.knots.span(t)?;
+        let span = self.span_at(t)?;
         let k = self.degree();
         let ders = self.knots.basis_derivatives(span, t, 1);
         let n = self.dim;
@@ -448,7 +631,7 @@ impl SphereBSpline {
     /// end of the domain), as for [`SphereBSpline::velocity`].
     pub fn derivatives(&self, t: f64) -> Result<CurveDerivatives> {
         let q = self.eval(t)?;
-        let span = self.knots.span(t)?;
+        let span = self.span_at(t)?;
         let k = self.degree();
         let ders = self.knots.basis_derivatives(span, t, 2);
         let n = self.dim;
@@ -456,7 +639,7 @@ impl SphereBSpline {
         let weights: Vec<f64> = ders[0].iter().map(|w| w / total).collect();
         let pts = &self.points[(span - k) * n..(span + 1) * n];
         let solve = |rhs: &mut Vec<f64>, at: Location| -> Result<Vec<f64>> {
-            project(rhs, &q);
+            project_tangent(rhs, &q);
             let mut out = vec![0.0; n];
             let ok = dispatch_dim!(n, |d| crate::average::hessian_solve(
                 d, pts, &weights, &q, rhs, &mut out
@@ -464,7 +647,7 @@ impl SphereBSpline {
             if !ok || out.iter().any(|x| !x.is_finite()) {
                 return Err(Error::SingularHessian.at(at));
             }
-            project(&mut out, &q);
+            project_tangent(&mut out, &q);
             Ok(out)
         };
         // Per control point: c, phi, phi', phi'' and g = phi (p - c q).
@@ -512,21 +695,27 @@ impl SphereBSpline {
 
     /// `count` samples evenly spaced over the domain, both ends included:
     /// `(t_j, s(t_j))`.
-    pub fn sample(&self, count: usize, params: &AverageParams) -> Result<Vec<(f64, Vec<f64>)>> {
+    pub fn sample(&self, count: usize, params: &Iteration) -> Result<Vec<(f64, Vec<f64>)>> {
         let ts = self.even_params(count);
         let pts = self.eval_many(&ts, params)?;
         Ok(ts.into_iter().zip(pts).collect())
     }
 
     /// `count` parameters evenly spaced over the domain, both ends included
-    /// (the same rule as the batch engine, `batch::even_param`).
+    /// (the same rule as the batch engine, `bspline::even_param`).
     pub fn even_params(&self, count: usize) -> Vec<f64> {
         let count32 = u32::try_from(count).unwrap_or(u32::MAX);
         (0..count)
-            .map(|j| crate::batch::even_param(self.domain(), j, count32))
+            .map(|j| even_param(self.domain(), j, count32))
             .collect()
     }
 }
+
+/// The most continuation steps (each a quarter of the end span's width)
+/// an extrapolated sample may take ([`SphereBSpline::with_extrapolation`]):
+/// 256 end-span widths out, far past where the negative weights of a
+/// cubic's continued basis leave any average.
+pub const MAX_EXTRAPOLATION_STEPS: usize = 1024;
 
 /// A curve's point and derivatives at one parameter, from
 /// [`SphereBSpline::derivatives`]. Units: radians per unit of `t` (and per
@@ -543,12 +732,6 @@ pub struct CurveDerivatives {
     /// at `s(t)`; zero exactly when the curve runs along a great circle at
     /// constant speed.
     pub tangential_acceleration: Vec<f64>,
-}
-
-/// Removes from `v` its component along the unit vector `q`.
-fn project(v: &mut [f64], q: &[f64]) {
-    let off = dot(v, q);
-    v.iter_mut().zip(q).for_each(|(x, qk)| *x -= off * qk);
 }
 
 /// `phi(c) = theta / sin(theta)` and its first two derivatives in
@@ -669,7 +852,7 @@ pub(crate) struct SampleKernel<D: Dim> {
 }
 
 impl<D: Dim> SampleKernel<D> {
-    pub(crate) fn new(d: D, params: &AverageParams) -> Self {
+    pub(crate) fn new(d: D, params: &Iteration) -> Self {
         SampleKernel {
             d,
             algorithm: params.algorithm,
@@ -840,7 +1023,7 @@ mod tests {
         let c = SphereBSpline::new(&pts, 2, None).unwrap();
         assert_eq!(c.eval(0.0).unwrap(), pts[0].to_vec());
         assert_eq!(c.eval(1.0).unwrap(), pts[3].to_vec());
-        let s = c.sample(5, &AverageParams::default()).unwrap();
+        let s = c.sample(5, &Iteration::default()).unwrap();
         assert_eq!(s[4].1, pts[3].to_vec());
     }
 }

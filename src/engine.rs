@@ -1,15 +1,20 @@
-//! The engine: one entry point that evaluates a batch on the CPU or the GPU
-//! as [`Settings`] ask, and the GPU-against-CPU validation.
+//! The engine: a GPU device (or none) and the [`Policy`] that says where
+//! work runs; the numerical knobs ([`Iteration`]) go with each call, so one
+//! engine (and one device per process) serves any mix of them. Here also
+//! the GPU-against-CPU validation.
 //!
-//! [`Backend::Cpu`] never touches the GPU. [`Backend::Gpu`] opens a device
-//! when the [`Engine`] is made (an error without an adapter).
-//! [`Backend::Auto`] runs batches smaller than
-//! [`Settings::auto_gpu_min_work`] on the CPU and opens a device the first
-//! time a batch is big enough, keeping it for later batches; without an
-//! adapter it uses the CPU and records why ([`Engine::fallback_reason`]).
-//! The environment variable [`BACKEND_ENV`](crate::BACKEND_ENV) (`SPHSPLINE_BACKEND`) overrides
-//! the backend requested in code. Every output says which engine ran it
-//! ([`BatchOutput::backend`]), and the first failed item is kept as a located
+//! [`Backend::Cpu`] never touches the GPU. [`Backend::Gpu`] opens the
+//! process's device when the [`Engine`] is made (an error without an
+//! adapter). [`Backend::Auto`] runs calls smaller than
+//! [`Policy::auto_gpu_min_work`] on the CPU and opens the device the first
+//! time a call is big enough; without an adapter it uses the CPU
+//! ([`Engine::fallback_reason`] says why). The device is opened once per
+//! process and shared by every engine made with [`Engine::new`]
+//! ([`Engine::from_device`] uses a caller's). The environment variable
+//! [`BACKEND_ENV`](crate::BACKEND_ENV) (`SPHSPLINE_BACKEND`) overrides the
+//! backend requested in code. Every output says which engine ran it
+//! ([`BatchOutput::backend`]) and why work meant for the GPU ran on the CPU
+//! ([`BatchOutput::handoff`]), and keeps the first failed item as a located
 //! error ([`BatchOutput::check`]).
 
 use std::fmt;
@@ -18,41 +23,55 @@ use std::time::{Duration, Instant};
 
 use crate::batch::{AverageBatch, BatchOutput, CurveBatch, SampleCursor, Status};
 use crate::bspline::{basis_funs, find_span};
-use crate::cpu::{self, CpuParams};
+use crate::cpu;
 use crate::error::{Error, Result};
 use crate::gpu::{GpuEngine, GpuParams, MAX_GPU_DEGREE};
+use crate::iteration::{Iteration, Precision};
 use crate::location::Location;
-use crate::settings::{Backend, Settings, UsedBackend};
+use crate::policy::{Backend, Policy, UsedBackend};
 use crate::sphere::{angle_between, log_map, norm};
 
-/// A ready engine: the settings, and the GPU engine once one is needed
-/// (device and pipelines built once, then reused for every batch).
+/// The process's GPU engine (device and pipelines), or why none opened:
+/// opened on the first call that wants it and kept, so that every
+/// [`Engine::new`] shares one device whatever its policy or the calls'
+/// iterations.
+static PROCESS_GPU: OnceLock<Result<GpuEngine>> = OnceLock::new();
+
+/// How a call ran: the engine that ran its batch, and why work meant for the
+/// GPU ran on the CPU, if it did (what `f32` cannot represent, a batch
+/// beyond the GPU's limits, `f64` precision without `SHADER_F64`).
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct Ran {
+    /// The engine that ran the batch.
+    pub backend: UsedBackend,
+    /// Why [`Backend::Auto`] handed the call's GPU work to the CPU.
+    pub handoff: Option<String>,
+}
+
+/// A ready engine: the [`Policy`], and the GPU engine once one is needed.
 ///
 /// ```
-/// use sphspline::{AverageBatch, Backend, Engine, Settings, UsedBackend};
+/// use sphspline::{AverageBatch, Backend, Engine, Iteration, UsedBackend};
 /// // Constructing an engine for CPU work opens no device.
-/// let engine = Engine::new(Settings::with_backend(Backend::Cpu)).unwrap();
+/// let engine = Engine::new(Backend::Cpu).unwrap();
 /// let points = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0];
 /// let batch = AverageBatch::from_arrays(&points, None, 1, 2, 3).unwrap();
-/// let out = engine.evaluate_averages(&batch).unwrap();
+/// let out = engine.evaluate_averages(&batch, &Iteration::default()).unwrap();
 /// out.check().unwrap();
 /// let h = 0.5f64.sqrt();
 /// assert!((out.point(0)[0] - h).abs() < 1e-15 && (out.point(0)[1] - h).abs() < 1e-15);
 /// assert_eq!(out.backend(), UsedBackend::Cpu);
 /// ```
 pub struct Engine {
-    settings: Settings,
-    /// The GPU engine, or why none could be made; filled on first need.
-    gpu: OnceLock<std::result::Result<GpuEngine, String>>,
-    /// Why [`Backend::Auto`] last handed a batch meant for the GPU to the
-    /// CPU (what `f32` cannot represent), if it did.
-    handoff: std::sync::Mutex<Option<String>>,
+    policy: Policy,
+    /// A caller's device ([`Engine::from_device`]); `None`: the process's.
+    own: Option<GpuEngine>,
 }
 
 impl fmt::Debug for Engine {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.debug_struct("Engine")
-            .field("settings", &self.settings)
+            .field("policy", &self.policy)
             .field("adapter", &self.adapter())
             .field("fallback", &self.fallback_reason())
             .finish()
@@ -60,80 +79,67 @@ impl fmt::Debug for Engine {
 }
 
 impl Engine {
-    /// An engine with `settings` (after the [`BACKEND_ENV`](crate::BACKEND_ENV) override). Only
-    /// [`Backend::Gpu`] opens a device here; [`Backend::Auto`] opens one on
-    /// the first batch worth it.
+    /// An engine with `policy` (after the [`BACKEND_ENV`](crate::BACKEND_ENV)
+    /// override; a [`Backend`] converts). Only [`Backend::Gpu`] opens the
+    /// device here; [`Backend::Auto`] opens it on the first call worth it.
     ///
     /// # Errors
-    /// [`Error::InvalidParameter`] for bad settings or an invalid
-    /// [`BACKEND_ENV`](crate::BACKEND_ENV) value; [`Error::NoAdapter`] or [`Error::Gpu`] for
-    /// [`Backend::Gpu`] without a working adapter.
-    pub fn new(settings: Settings) -> Result<Engine> {
-        settings.check()?;
-        let settings = Settings {
-            backend: settings.backend.with_env_override()?,
-            ..settings
-        };
+    /// [`Error::InvalidParameter`] for an invalid
+    /// [`BACKEND_ENV`](crate::BACKEND_ENV) value; [`Error::NoAdapter`] or
+    /// [`Error::Gpu`] for [`Backend::Gpu`] without a working adapter.
+    pub fn new(policy: impl Into<Policy>) -> Result<Engine> {
+        let policy = policy.into();
         let engine = Engine {
-            settings,
-            gpu: OnceLock::new(),
-            handoff: Default::default(),
+            policy: Policy {
+                backend: policy.backend.with_env_override()?,
+                ..policy
+            },
+            own: None,
         };
-        if engine.settings.backend == Backend::Gpu {
-            let gpu = engine.open_gpu()?;
-            let _ = engine.gpu.set(Ok(gpu));
+        if engine.policy.backend == Backend::Gpu {
+            if let Err(e) = PROCESS_GPU.get_or_init(GpuEngine::new) {
+                return Err(e.clone());
+            }
         }
         Ok(engine)
     }
 
     /// An engine on a device the application already has (a renderer's,
-    /// say): the GPU engine builds its pipelines on it, and batches that go
-    /// to the GPU run there. `settings.backend` still decides what runs
-    /// where ([`Backend::Cpu`] uses the CPU alone).
+    /// say): the GPU engine builds its pipelines on it, and calls that go
+    /// to the GPU run there. `policy` still decides what runs where
+    /// ([`Backend::Cpu`] uses the CPU alone).
     ///
     /// # Errors
     /// As [`Engine::new`]; [`Error::Gpu`] when the pipelines cannot be built.
     pub fn from_device(
         device: wgpu::Device,
         queue: wgpu::Queue,
-        settings: Settings,
+        policy: impl Into<Policy>,
     ) -> Result<Engine> {
-        settings.check()?;
-        let mut gpu = GpuEngine::from_device(device, queue)?;
-        gpu.set_algorithm(settings.algorithm);
-        let settings = Settings {
-            backend: settings.backend.with_env_override()?,
-            ..settings
-        };
-        let engine = Engine {
-            settings,
-            gpu: OnceLock::new(),
-            handoff: Default::default(),
-        };
-        let _ = engine.gpu.set(Ok(gpu));
-        Ok(engine)
+        let policy = policy.into();
+        Ok(Engine {
+            own: Some(GpuEngine::from_device(device, queue)?),
+            policy: Policy {
+                backend: policy.backend.with_env_override()?,
+                ..policy
+            },
+        })
     }
 
-    fn open_gpu(&self) -> Result<GpuEngine> {
-        let mut gpu = GpuEngine::new()?;
-        gpu.set_algorithm(self.settings.algorithm);
-        Ok(gpu)
-    }
-
-    /// The GPU engine, opening it on first call (for [`Backend::Auto`] and
-    /// [`Backend::Gpu`]); `None` for [`Backend::Cpu`] or when no adapter
-    /// works.
+    /// The GPU engine, opening the process's on first call (for
+    /// [`Backend::Auto`] and [`Backend::Gpu`]); `None` for [`Backend::Cpu`]
+    /// or when no adapter works.
     pub(crate) fn gpu(&self) -> Option<&GpuEngine> {
-        if self.settings.backend == Backend::Cpu {
+        if self.policy.backend == Backend::Cpu {
             return None;
         }
-        self.gpu
-            .get_or_init(|| self.open_gpu().map_err(|e| e.to_string()))
-            .as_ref()
-            .ok()
+        match &self.own {
+            Some(g) => Some(g),
+            None => PROCESS_GPU.get_or_init(GpuEngine::new).as_ref().ok(),
+        }
     }
 
-    /// The GPU adapter batches go to, opening the device if none is open yet
+    /// The GPU adapter calls go to, opening the device if none is open yet
     /// (for [`Backend::Auto`] and [`Backend::Gpu`]); `None` for
     /// [`Backend::Cpu`] or when no adapter works (see
     /// [`Engine::fallback_reason`]).
@@ -150,97 +156,117 @@ impl Engine {
         }
     }
 
-    /// The settings in force (the backend after the environment override).
-    pub fn settings(&self) -> &Settings {
-        &self.settings
+    /// The policy in force (the backend after the environment override).
+    pub fn policy(&self) -> &Policy {
+        &self.policy
     }
 
-    /// Why [`Backend::Auto`] used the CPU for lack of a GPU, once it tried
+    /// Why [`Backend::Auto`] uses the CPU for lack of a GPU, once it tried
     /// one; `None` otherwise.
-    pub fn fallback_reason(&self) -> Option<&str> {
-        match self.gpu.get() {
-            Some(Err(e)) => Some(e),
+    pub fn fallback_reason(&self) -> Option<String> {
+        if self.own.is_some() || self.policy.backend == Backend::Cpu {
+            return None;
+        }
+        match PROCESS_GPU.get() {
+            Some(Err(e)) => Some(e.to_string()),
             _ => None,
         }
     }
 
-    /// The engine that a batch of `work` samples (or averages) goes to:
-    /// [`Backend::Auto`] sends work below [`Settings::auto_gpu_min_work`]
-    /// to the CPU, and larger work to the GPU if one opens (opened here on
-    /// first need).
+    /// The engine that a call of `work` samples (or averages) iterated as
+    /// `it` goes to: [`Backend::Auto`] sends work below
+    /// [`Policy::auto_gpu_min_work`] to the CPU, and larger work to the GPU
+    /// if one opens (opened here on first need).
     ///
-    /// With [`Precision::F64`](crate::Precision::F64) on an adapter without
-    /// `SHADER_F64`, [`Backend::Auto`] uses the CPU and says why
-    /// ([`Engine::cpu_handoff_reason`]); [`Backend::Gpu`] goes to the GPU,
-    /// which refuses the batch with that reason.
-    pub fn backend_for(&self, work: usize) -> UsedBackend {
-        match self.settings.backend {
-            Backend::Cpu => UsedBackend::Cpu,
-            Backend::Auto if work < self.settings.auto_gpu_min_work => UsedBackend::Cpu,
-            Backend::Auto
-                if self.settings.precision == crate::Precision::F64
-                    && self.gpu().is_some_and(|g| !g.supports_f64()) =>
-            {
-                self.hand_off(format!(
-                    "precision f64 needs SHADER_F64, which the adapter {} lacks",
-                    self.gpu().map_or("", |g| g.adapter_info().name.as_str())
-                ));
-                UsedBackend::Cpu
+    /// With [`Precision::F64`] on an adapter without `SHADER_F64`,
+    /// [`Backend::Auto`] uses the CPU (the outputs say why);
+    /// [`Backend::Gpu`] goes to the GPU, which refuses the batch with that
+    /// reason.
+    pub fn backend_for(&self, work: usize, it: &Iteration) -> UsedBackend {
+        self.decide(work, it).backend
+    }
+
+    /// [`Engine::backend_for`], with the reason for a hand-over.
+    fn decide(&self, work: usize, it: &Iteration) -> Ran {
+        let cpu = |handoff| Ran {
+            backend: UsedBackend::Cpu,
+            handoff,
+        };
+        match self.policy.backend {
+            Backend::Cpu => cpu(None),
+            Backend::Auto if work < self.policy.auto_gpu_min_work => cpu(None),
+            _ => match self.gpu() {
+                Some(g) if self.policy.backend == Backend::Auto
+                    && it.precision == Precision::F64
+                    && !g.supports_f64() =>
+                {
+                    cpu(Some(format!(
+                        "precision f64 needs SHADER_F64, which the adapter {} lacks",
+                        g.adapter_info().name
+                    )))
+                }
+                Some(_) => Ran {
+                    backend: UsedBackend::Gpu,
+                    handoff: None,
+                },
+                None => cpu(None),
+            },
+        }
+    }
+
+    /// Why [`Backend::Auto`] computes on the CPU a batch the GPU refused
+    /// with `e`: one beyond the GPU's limits ([`Error::BatchTooLarge`], an
+    /// input array larger than one storage binding); `None` when `e` is the
+    /// call's failure (only [`Backend::Gpu`] fails for the GPU's limits).
+    fn hands_over(&self, e: &Error) -> Option<String> {
+        (self.policy.backend == Backend::Auto && matches!(e.root(), Error::BatchTooLarge(_)))
+            .then(|| e.to_string())
+    }
+
+    /// The GPU's result, or, when there was none (`gpu` is `None`: the CPU
+    /// was chosen) or the GPU refused work [`Engine::hands_over`] moves to
+    /// the CPU, `cpu()`, with `ran` saying so; any other GPU error is the
+    /// call's.
+    fn or_on_the_cpu<T>(
+        &self,
+        gpu: Option<Result<T>>,
+        ran: &mut Ran,
+        cpu: impl FnOnce() -> T,
+    ) -> Result<T> {
+        match gpu {
+            Some(Ok(out)) => Ok(out),
+            Some(Err(e)) => {
+                let why = self.hands_over(&e).ok_or(e)?;
+                *ran = Ran {
+                    backend: UsedBackend::Cpu,
+                    handoff: Some(why),
+                };
+                Ok(cpu())
             }
-            _ if self.gpu().is_some() => UsedBackend::Gpu,
-            _ => UsedBackend::Cpu,
-        }
-    }
-
-    /// Whether [`Backend::Auto`] computes on the CPU a batch the GPU
-    /// refused with `e`: one beyond the GPU's limits
-    /// ([`Error::BatchTooLarge`], an input array larger than one storage
-    /// binding), saying why in [`Engine::cpu_handoff_reason`]. Only
-    /// [`Backend::Gpu`] fails for the GPU's limits.
-    fn hands_over(&self, e: &Error) -> bool {
-        if self.settings.backend != Backend::Auto || !matches!(e.root(), Error::BatchTooLarge(_)) {
-            return false;
-        }
-        self.hand_off(e.to_string());
-        true
-    }
-
-    fn hand_off(&self, why: String) {
-        if let Ok(mut h) = self.handoff.lock() {
-            *h = Some(why);
+            None => Ok(cpu()),
         }
     }
 
     /// The engine for `batch`: as [`Engine::backend_for`], except that
     /// [`Backend::Auto`] keeps curves of degree above the GPU's maximum on
-    /// the CPU.
-    ///
-    /// It also keeps on the CPU batches whose knots or parameters the GPU's
-    /// `f32` cannot represent ([`crate::gpu::check_representable`]), saying
-    /// why in [`Engine::cpu_handoff_reason`]; [`Backend::Gpu`] then fails
-    /// with that reason instead.
-    fn curve_backend(&self, batch: &CurveBatch) -> UsedBackend {
+    /// the CPU, and batches whose knots or parameters the GPU's `f32`
+    /// cannot represent ([`crate::gpu::check_representable`], saying why);
+    /// [`Backend::Gpu`] then fails with that reason instead.
+    fn curve_backend(&self, batch: &CurveBatch, it: &Iteration) -> Ran {
         let too_high = batch.curves.iter().any(|c| c.degree > MAX_GPU_DEGREE);
-        let auto = self.settings.backend == Backend::Auto;
-        match self.backend_for(batch.len()) {
-            UsedBackend::Gpu if too_high && auto => UsedBackend::Cpu,
+        let auto = self.policy.backend == Backend::Auto;
+        let ran = self.decide(batch.len(), it);
+        match ran.backend {
+            UsedBackend::Gpu if too_high && auto => Ran::default(),
             UsedBackend::Gpu if auto => match crate::gpu::check_representable(batch) {
-                Ok(()) => UsedBackend::Gpu,
-                Err(e) => {
-                    self.hand_off(e.to_string());
-                    UsedBackend::Cpu
-                }
+                Ok(()) => ran,
+                Err(e) => Ran {
+                    backend: UsedBackend::Cpu,
+                    handoff: Some(e.to_string()),
+                },
             },
-            b => b,
+            _ => ran,
         }
-    }
-
-    /// Why [`Backend::Auto`] evaluated the last batch it handed to the CPU
-    /// although it was large enough for the GPU (knots or parameters beyond
-    /// the `f32` range or resolution: "curve 3, knot 5: 1e39 is beyond the
-    /// f32 range ..."); `None` if it never did.
-    pub fn cpu_handoff_reason(&self) -> Option<String> {
-        self.handoff.lock().ok().and_then(|h| h.clone())
     }
 
     /// Whether the GPU (if used) can evaluate curves of `degree`.
@@ -251,181 +277,175 @@ impl Engine {
     /// A one-line description of what runs large batches: the GPU adapter's
     /// name and driver once one is open, else the CPU with its thread count.
     pub fn adapter(&self) -> String {
-        match self.gpu.get() {
-            Some(Ok(g)) => {
+        let open = match &self.own {
+            Some(g) => Some(g),
+            None => PROCESS_GPU.get().and_then(|g| g.as_ref().ok()),
+        };
+        match open.filter(|_| self.policy.backend != Backend::Cpu) {
+            Some(g) => {
                 let i = g.adapter_info();
                 format!(
                     "{} ({:?}, {:?}, {})",
                     i.name, i.backend, i.device_type, i.driver
                 )
             }
-            _ => format!("CPU, {} threads", rayon::current_num_threads()),
+            None => format!("CPU, {} threads", rayon::current_num_threads()),
         }
     }
 
-    fn cpu_params(&self) -> CpuParams {
-        self.settings.cpu_params()
-    }
-
-    fn gpu_params(&self) -> GpuParams {
-        self.settings.gpu_params()
-    }
-
-    /// Evaluates every sample of `batch`.
+    /// Evaluates every sample of `batch`, each iterated as `it`.
     ///
     /// ```
-    /// use sphspline::{Backend, CurveBatch, Engine, Samples, Settings};
+    /// use sphspline::{Backend, CurveBatch, Engine, Iteration, Samples};
     /// let cps = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
     /// let batch = CurveBatch::from_arrays(&cps, 1, 3, 3, 2, None, Samples::Even(5)).unwrap();
-    /// let engine = Engine::new(Settings::with_backend(Backend::Cpu)).unwrap();
-    /// let out = engine.evaluate_curves(&batch).unwrap();
+    /// let engine = Engine::new(Backend::Cpu).unwrap();
+    /// let out = engine.evaluate_curves(&batch, &Iteration::default()).unwrap();
     /// out.check().unwrap();
     /// assert_eq!(out.coords().len(), 5 * 3);
     /// assert_eq!(out.point(4), &[0.0, 0.0, 1.0][..]);
     /// ```
     ///
     /// # Errors
-    /// GPU failures ([`Error::Gpu`]; [`Error::BatchTooLarge`] with
-    /// [`Backend::Gpu`], where [`Backend::Auto`] computes such a batch on the
-    /// CPU and says why in [`Engine::cpu_handoff_reason`]) and, on the GPU,
-    /// curves above its maximum degree. Items that do not converge are
-    /// not errors here: see [`BatchOutput::check`].
-    pub fn evaluate_curves(&self, batch: &CurveBatch) -> Result<BatchOutput> {
-        let mut used = self.curve_backend(batch);
-        // `used` is Gpu only when the GPU engine opened.
+    /// [`Error::InvalidParameter`] for a bad `it`; GPU failures
+    /// ([`Error::Gpu`]; [`Error::BatchTooLarge`] with [`Backend::Gpu`],
+    /// where [`Backend::Auto`] computes such a batch on the CPU and says why
+    /// in [`BatchOutput::handoff`]) and, on the GPU, curves above its maximum
+    /// degree. Items that do not converge are not errors here: see
+    /// [`BatchOutput::check`].
+    pub fn evaluate_curves(&self, batch: &CurveBatch, it: &Iteration) -> Result<BatchOutput> {
+        it.check()?;
+        let mut ran = self.curve_backend(batch, it);
+        // `ran.backend` is Gpu only when the GPU engine opened.
         let gpu = self
-            .gpu_if(used)
-            .map(|g| g.evaluate_curves(batch, &self.gpu_params()));
-        let mut out = match gpu {
-            Some(Err(e)) if self.hands_over(&e) => {
-                used = UsedBackend::Cpu;
-                cpu::evaluate_curves(batch, &self.cpu_params())
-            }
-            Some(r) => r?,
-            None => cpu::evaluate_curves(batch, &self.cpu_params()),
-        };
-        self.finish_curves(batch, 0, &mut out, used);
+            .gpu_if(ran.backend)
+            .map(|g| g.evaluate_curves(batch, &GpuParams::from(it)));
+        let mut out = self.or_on_the_cpu(gpu, &mut ran, || cpu::evaluate_curves(batch, it))?;
+        finish_curves(batch, 0, &mut out, &ran);
         Ok(out)
     }
 
     /// Evaluates `batch` in pieces, calling `sink(first_sample, piece)` in
     /// order, so that a batch far larger than memory can be streamed to a
     /// file (pieces of `piece` samples on the CPU; the GPU engine cuts its
-    /// own chunks). Returns the engine that ran.
+    /// own chunks). Returns how the call ran.
+    ///
+    /// # Errors
+    /// As [`Engine::evaluate_curves`], and the first error of `sink`.
     pub fn evaluate_curves_streaming(
         &self,
         batch: &CurveBatch,
+        it: &Iteration,
         piece: usize,
         sink: &mut dyn FnMut(usize, &BatchOutput) -> Result<()>,
-    ) -> Result<UsedBackend> {
-        let mut used = self.curve_backend(batch);
-        let gpu = self.gpu_if(used).map(|g| {
+    ) -> Result<Ran> {
+        it.check()?;
+        let mut ran = self.curve_backend(batch, it);
+        let gpu = self.gpu_if(ran.backend).map(|g| {
             let mut started = false;
-            let r = g.evaluate_curves_streaming(batch, &self.gpu_params(), &mut |first, out| {
+            let r = g.evaluate_curves_streaming(batch, &GpuParams::from(it), &mut |first, out| {
                 started = true;
                 let mut out = out.clone();
-                self.finish_curves(batch, first, &mut out, used);
+                finish_curves(batch, first, &mut out, &ran);
                 sink(first, &out)
             });
             (r, started)
         });
         match gpu {
-            Some((Err(e), false)) if self.hands_over(&e) => used = UsedBackend::Cpu,
+            // Nothing was handed to the sink yet: the CPU can still take it all.
+            Some((Err(e), false)) => self.or_on_the_cpu(Some(Err(e)), &mut ran, || ())?,
             Some((r, _)) => {
                 r?;
-                return Ok(used);
+                return Ok(ran);
             }
             None => {}
         }
         let piece = piece.max(1);
-        let params = self.cpu_params();
         let mut start = 0;
         while start < batch.len() {
             let end = (start + piece).min(batch.len());
-            let mut out = cpu::evaluate_curve_range(batch, start..end, &params);
-            self.finish_curves(batch, start, &mut out, used);
+            let mut out = cpu::evaluate_curve_range(batch, start..end, it);
+            finish_curves(batch, start, &mut out, &ran);
             sink(start, &out)?;
             start = end;
         }
-        Ok(used)
+        Ok(ran)
     }
 
-    /// Evaluates every average of `batch`, with the residual of each in `f64`.
+    /// Evaluates every average of `batch`, iterated as `it`, with the
+    /// residual of each in `f64`.
     ///
     /// # Errors
-    /// GPU failures. Averages that do not converge or do not exist are not
-    /// errors here: see [`BatchOutput::check`].
-    pub fn evaluate_averages(&self, batch: &AverageBatch) -> Result<BatchOutput> {
-        let mut used = self.backend_for(batch.len());
+    /// [`Error::InvalidParameter`] for a bad `it`; GPU failures. Averages
+    /// that do not converge or do not exist are not errors here: see
+    /// [`BatchOutput::check`].
+    pub fn evaluate_averages(&self, batch: &AverageBatch, it: &Iteration) -> Result<BatchOutput> {
+        it.check()?;
+        let mut ran = self.decide(batch.len(), it);
         let gpu = self
-            .gpu_if(used)
-            .map(|g| g.evaluate_averages(batch, &self.gpu_params()));
-        let mut out = match gpu {
-            Some(Err(e)) if self.hands_over(&e) => {
-                used = UsedBackend::Cpu;
-                cpu::evaluate_averages(batch, &self.cpu_params())
-            }
-            Some(r) => r?,
-            None => cpu::evaluate_averages(batch, &self.cpu_params()),
-        };
-        out.backend = used;
+            .gpu_if(ran.backend)
+            .map(|g| g.evaluate_averages(batch, &GpuParams::from(it)));
+        let mut out = self.or_on_the_cpu(gpu, &mut ran, || cpu::evaluate_averages(batch, it))?;
+        out.backend = ran.backend;
+        out.handoff = ran.handoff;
         out.dims = batch.sets.iter().map(|d| d.dim as u8).collect();
         out.residuals = average_residuals(batch, &out);
         out.failure = out
             .status
             .iter()
             .position(|&s| s != Status::Converged)
-            .and_then(|i| self.average_error(batch, &out, i));
+            .and_then(|i| batch.error(&out, i, it));
         Ok(out)
     }
 
-    /// Fills the dims, backend and first failure of a piece of curve output
-    /// starting at sample `first`.
-    fn finish_curves(
-        &self,
-        batch: &CurveBatch,
-        first: usize,
-        out: &mut BatchOutput,
-        used: UsedBackend,
-    ) {
-        out.backend = used;
-        let mut cursor = SampleCursor::default();
-        out.dims = (first..first + out.len())
-            .map(|i| batch.curves[cursor.sample(batch, i).0 as usize].dim as u8)
-            .collect();
-        out.failure = out
-            .status
-            .iter()
-            .position(|&s| s != Status::Converged)
-            .map(|k| curve_failure(batch, first + k, out, k));
-    }
-
-    /// Runs `batch` on the GPU engine and on the CPU engine and compares them.
+    /// Runs `batch` on the GPU engine and on the CPU engine, both iterated
+    /// as `it`, and compares them.
     ///
     /// # Errors
     /// [`Error::NoAdapter`] without a GPU (or with [`Backend::Cpu`]); GPU
     /// failures.
-    pub fn validate_curves(&self, batch: &CurveBatch) -> Result<ValidationReport> {
-        validate_curves(self.require_gpu()?, batch, &self.gpu_params(), &self.cpu_params())
+    pub fn validate_curves(&self, batch: &CurveBatch, it: &Iteration) -> Result<ValidationReport> {
+        it.check()?;
+        validate_curves(self.require_gpu()?, batch, &GpuParams::from(it), it)
     }
 
     /// Runs the averages of `batch` on both engines and compares them.
     ///
     /// # Errors
     /// As [`Engine::validate_curves`].
-    pub fn validate_averages(&self, batch: &AverageBatch) -> Result<ValidationReport> {
-        validate_averages(self.require_gpu()?, batch, &self.gpu_params(), &self.cpu_params())
+    pub fn validate_averages(
+        &self,
+        batch: &AverageBatch,
+        it: &Iteration,
+    ) -> Result<ValidationReport> {
+        it.check()?;
+        validate_averages(self.require_gpu()?, batch, &GpuParams::from(it), it)
     }
 
     fn require_gpu(&self) -> Result<&GpuEngine> {
         self.gpu().ok_or_else(|| {
             Error::NoAdapter(
                 self.fallback_reason()
-                    .unwrap_or("the CPU backend was asked for")
-                    .to_string(),
+                    .unwrap_or_else(|| "the CPU backend was asked for".to_string()),
             )
         })
     }
+}
+
+/// Fills the dims, backend, hand-over and first failure of a piece of curve
+/// output starting at sample `first`.
+fn finish_curves(batch: &CurveBatch, first: usize, out: &mut BatchOutput, ran: &Ran) {
+    out.backend = ran.backend;
+    out.handoff.clone_from(&ran.handoff);
+    let mut cursor = SampleCursor::default();
+    out.dims = (first..first + out.len())
+        .map(|i| batch.curves[cursor.sample(batch, i).0 as usize].dim as u8)
+        .collect();
+    out.failure = out
+        .status
+        .iter()
+        .position(|&s| s != Status::Converged)
+        .map(|k| curve_failure(batch, first + k, out, k));
 }
 
 /// Sample `i` of `batch` (at `out[k]`) as a located error: its curve, its
@@ -544,41 +564,6 @@ fn average_residuals(batch: &AverageBatch, out: &BatchOutput) -> Vec<f64> {
             )
         })
         .collect()
-}
-
-/// Evaluates the samples of `batch` with `settings` (a one-off [`Engine`]).
-///
-/// ```
-/// use sphspline::{evaluate_curves, Backend, CurveBatch, Settings, UsedBackend};
-/// let mut batch = CurveBatch::new();
-/// batch.push_curve(&[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], 2, None, 5).unwrap();
-/// let out = evaluate_curves(&batch, &Settings::with_backend(Backend::Cpu)).unwrap();
-/// assert_eq!(out.len(), 5);
-/// assert_eq!(out.backend(), UsedBackend::Cpu);
-/// ```
-///
-/// # Errors
-/// As [`Engine::new`] and [`Engine::evaluate_curves`].
-pub fn evaluate_curves(batch: &CurveBatch, settings: &Settings) -> Result<BatchOutput> {
-    Engine::new(settings.clone())?.evaluate_curves(batch)
-}
-
-/// Evaluates the averages of `batch` with `settings` (a one-off [`Engine`]).
-///
-/// ```
-/// use sphspline::{evaluate_averages, AverageBatch, Settings};
-/// let points = [0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0];
-/// let batch = AverageBatch::from_arrays(&points, Some(&[1.0, 0.0, 1.0, 3.0]), 2, 2, 3).unwrap();
-/// let out = evaluate_averages(&batch, &Settings::default()).unwrap();
-/// out.check().unwrap();
-/// assert_eq!(out.point(0), &[0.0, 0.0, 1.0][..]); // all weight on the first point
-/// assert!(out.residuals().unwrap()[1] < 1e-14);
-/// ```
-///
-/// # Errors
-/// As [`Engine::new`] and [`Engine::evaluate_averages`].
-pub fn evaluate_averages(batch: &AverageBatch, settings: &Settings) -> Result<BatchOutput> {
-    Engine::new(settings.clone())?.evaluate_averages(batch)
 }
 
 /// GPU-against-CPU comparison of one batch.
@@ -715,7 +700,7 @@ pub(crate) fn validate_curves(
     gpu: &GpuEngine,
     batch: &CurveBatch,
     gpu_params: &GpuParams,
-    cpu_params: &CpuParams,
+    cpu_params: &Iteration,
 ) -> Result<ValidationReport> {
     let t0 = Instant::now();
     let g = gpu.evaluate_curves(batch, gpu_params)?;
@@ -730,7 +715,7 @@ pub(crate) fn validate_averages(
     gpu: &GpuEngine,
     batch: &AverageBatch,
     gpu_params: &GpuParams,
-    cpu_params: &CpuParams,
+    cpu_params: &Iteration,
 ) -> Result<ValidationReport> {
     let t0 = Instant::now();
     let g = gpu.evaluate_averages(batch, gpu_params)?;

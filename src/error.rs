@@ -165,6 +165,26 @@ pub enum Error {
         hi: f64,
     },
 
+    /// An extrapolated sample ([`crate::SphereBSpline::with_extrapolation`])
+    /// has no value: the critical point of `sum_i w_i theta_i^2 / 2`
+    /// (the end span's weights continued to `t`, some negative), followed
+    /// from the end of the domain, stops being a strict local minimum, or
+    /// the solver loses it, near `near`.
+    #[error(
+        "parameter t = {t} lies too far outside the curve's domain to extrapolate: continued \
+         from its end t = {end}, the end span's weights (some negative) have no average \
+         (no strict local minimum of the averaging energy) from about t = {near} on; \
+         evaluate nearer the domain"
+    )]
+    NoExtrapolation {
+        /// The parameter asked for.
+        t: f64,
+        /// The end of the domain it was continued from.
+        end: f64,
+        /// Where the continuation failed (between `end` and `t`).
+        near: f64,
+    },
+
     /// Two consecutive interpolation points coincide.
     #[error("points {index} and {} coincide: chord-length and centripetal parameters give them one parameter; give times (or uniform parameters) for the curve to pass through the point twice", index + 1)]
     DuplicatePoints {

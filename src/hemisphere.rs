@@ -246,7 +246,7 @@ fn min_norm_point_in<T: Real>(pts: &[&[f64]], dim: usize) -> Vec<T> {
             let theta = lam
                 .iter()
                 .zip(&alpha)
-                .filter(|(_, &a)| !(a > z2))
+                .filter(|&(_, &a)| !(a > z2))
                 .map(|(&l, &a)| l / (l - a))
                 .fold(T::ONE, |m, v| if v < m { v } else { m });
             for (l, &a) in lam.iter_mut().zip(&alpha) {

@@ -1,24 +1,21 @@
-#![doc = include_str!("../README.md")]
+#![doc = include_str!("lib.md")]
 
-// The library's surface is the re-exports below; the modules are private
-// (one concept each, see ARCHITECTURE.md). The `test-support` feature, which
-// the crate's own tests and benches enable, opens the engines' internals to
-// them; it is not a stable API.
+// The library's surface is the re-exports below. The engines' internals are
+// hidden public modules (`internal!`), for the crate's own integration tests
+// and benches: not an API. They are not behind a feature, because cargo
+// features are per package: a feature the tests turned on would also be
+// compiled into the library and the binary that `cargo test` builds (and
+// copies to target/release/sphspline).
 
-// Lets `sphspline::` paths resolve inside the crate, for the files shared
-// with the binary (`src/cli/random.rs`).
+// Lets `sphspline::` paths resolve inside the crate, for the command line's
+// modules (`src/cli/`).
 extern crate self as sphspline;
 
 macro_rules! internal {
     ($($(#[$m:meta])* $name:ident),* $(,)?) => {$(
         $(#[$m])*
-        #[cfg(feature = "test-support")]
         #[doc(hidden)]
         pub mod $name;
-        $(#[$m])*
-        #[cfg(not(feature = "test-support"))]
-        #[allow(dead_code)]
-        mod $name;
     )*};
 }
 
@@ -31,79 +28,87 @@ internal!(
     curve,
     engine,
     error,
+    fit,
     gpu,
     hemisphere,
     interpolate,
+    iteration,
+    picture,
     rotation
 );
 
 mod arrays;
 mod average_list;
 pub(crate) mod dim;
-mod fit;
+mod linalg;
 mod location;
 mod many;
-mod picture;
+mod policy;
 mod route;
-mod settings;
 pub mod sphere;
+
+// The command line (`sphspline`'s modules: flags, formats, readers,
+// writers), compiled once here for the binary (`src/main.rs`), its unit
+// tests, the tests in `tests/cli/` and the fuzz targets in `tests/fuzz/`.
+// Not an API. Its doc comments are also clap's help texts (`[n]` is a
+// placeholder there, not a link), and they may name its private items.
+#[cfg(feature = "cli")]
+#[doc(hidden)]
+#[allow(
+    missing_docs,
+    clippy::len_without_is_empty,
+    rustdoc::broken_intra_doc_links,
+    rustdoc::private_intra_doc_links
+)]
+pub mod cli;
 
 /// Seeded random inputs for the crate's tests and benches (the same
 /// generators `sphspline bench` uses).
-#[cfg(feature = "test-support")]
+#[cfg(feature = "cli")]
 #[doc(hidden)]
-#[path = "cli/random.rs"]
-pub mod random;
+pub use cli::random;
 
-/// The command line's modules (formats, parsers, writers), compiled into
-/// the library only for the fuzz targets in `tests/fuzz/`. Not an API.
-#[cfg(feature = "fuzzing")]
-#[doc(hidden)]
-// `cli/random.rs` is also `random` above (test-support); the CLI items
-// made public here are the binary's, whose lints are checked there.
-#[allow(
-    missing_docs,
-    dead_code,
-    clippy::duplicate_mod,
-    clippy::len_without_is_empty
-)]
-#[path = "cli/mod.rs"]
-pub mod cli;
-
-pub use arrays::Samples;
-pub use average::{
-    average, weighted_average, Algorithm, Average, AverageParams, DEFAULT_MAX_ITERATIONS,
-    DEFAULT_TOLERANCE,
-};
-pub use average_list::{AverageList, AverageRequest};
-pub use batch::{
-    AverageBatch, AverageDesc, BatchOutput, CurveBatch, CurveDesc, SamplePair, Status,
-};
+// Single objects, in f64: the mathematics.
+pub use average::{weighted_average, Average};
 pub use bspline::KnotVector;
-pub use curve::{CurveDerivatives, SphereBSpline};
-pub use engine::{evaluate_averages, evaluate_curves, Engine, ValidationReport};
-pub use error::{Error, Result};
-pub use fit::{
-    fit, roughness, ControlPoints, Fit, FitParams, FitReport, Smoothing, DEFAULT_CONTROL_POINTS,
-    DEFAULT_OBJECTIVE_TOLERANCE, DEFAULT_STEP_TOLERANCE, GCV_DECADES, GCV_LOG_TOLERANCE,
-    GCV_STEP_TOLERANCE, LIMIT_DECADES,
-};
-pub use gpu::{compute_instance, DEFAULT_GPU_TOLERANCE, MAX_GPU_DEGREE, MAX_GPU_SET_POINTS};
-pub use hemisphere::{find_hemisphere, Hemisphere};
+pub use curve::{CurveDerivatives, SphereBSpline, MAX_EXTRAPOLATION_STEPS};
+pub use fit::{fit, ControlPoints, Fit, FitParams, FitReport, Smoothing, DEFAULT_CONTROL_POINTS};
 pub use interpolate::{
     interpolate, interpolate_at, Construction, Interpolant, InterpolationParams, Parametrization,
-    Refine, Solver, ANTIPODAL_ANGLE, DEFAULT_INTERPOLATION_TOLERANCE, REFINE_STEP,
+    Refine, Solver, DEFAULT_INTERPOLATION_TOLERANCE,
 };
-pub use location::Location;
+pub use iteration::{Algorithm, Iteration, Precision, DEFAULT_MAX_ITERATIONS, DEFAULT_TOLERANCE};
+pub use rotation::{align_signs, point_to_quat, quat_to_point, Frame, RotationSpline};
+
+// Many at once: the engine, its requests and outputs.
+pub use arrays::Samples;
+pub use average_list::{AverageList, AverageRequest};
+pub use batch::{AverageBatch, BatchOutput, CurveBatch, Status};
+pub use engine::{Engine, Ran, ValidationReport};
+pub use gpu::{enumerate_adapters, MAX_GPU_DEGREE, MAX_GPU_SET_POINTS};
 pub use many::{interpolate_each, interpolate_many, InterpolationSpec, ParamSpec};
+pub use policy::{Backend, Policy, UsedBackend, ADAPTER_ENV, BACKEND_ENV};
+pub use route::{CurveRequest, CurveSample, SampledCurve, SplineOutput, SplineRun};
+
+// Errors, and where they are.
+pub use error::{Error, Result};
+pub use location::Location;
+
+// Pictures: the geometry of drawing curves on the sphere, and the viewer.
 pub use picture::{
     body_axes, graticule, limb_runs, orientation_trace, viewer_html, OrientationTrace, View,
-    ViewerCurve, VIEWER_MAX_CURVES, VIEWER_POINTS_PER_CURVE, VIEWER_POINTS_TOTAL,
+    ViewerCurve, VIEWER_MAX_CURVES,
 };
-pub use rotation::{align_signs, point_to_quat, quat_to_point, Frame, RotationSpline};
-pub use route::{CurveRequest, CurveSample, SampledCurve, SplineOutput, SplineRun};
-pub use settings::{
-    Backend, Precision, Settings, UsedBackend, ADAPTER_ENV, AUTO_GPU_MIN_WORK, BACKEND_ENV,
-};
+
 /// The `wgpu` this crate is built on, for [`Engine::from_device`].
 pub use wgpu;
+
+/// The Rust examples of the front pages, compiled and run as doctests by
+/// `cargo test` (the crate's own docs are `src/lib.md`).
+#[cfg(doctest)]
+mod front_pages {
+    #[doc = include_str!("../README.md")]
+    struct Readme;
+    #[doc = include_str!("../docs/library.md")]
+    struct LibraryGuide;
+}

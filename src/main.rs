@@ -12,9 +12,8 @@ use std::process::ExitCode;
 
 use clap::Parser;
 
-mod cli;
-
-use cli::error::{CliResult, Kind};
+use sphspline::cli;
+use sphspline::cli::error::{CliResult, Kind};
 
 fn main() -> ExitCode {
     cli::output::ignore_file_size_signal();

@@ -392,8 +392,7 @@ pub fn viewer_html(curves: &[ViewerCurve<'_>], title: &str) -> Result<String> {
         if i > 0 {
             data.push(',');
         }
-        let label = serde_json::to_string(c.label.as_deref().unwrap_or(""))
-            .unwrap_or_else(|_| "\"\"".into());
+        let label = json_string(c.label.as_deref().unwrap_or(""));
         let _ = write!(
             data,
             "{{\"dim\":{dim},\"label\":{label},\"samples\":{},\"t\":",
@@ -426,17 +425,44 @@ pub fn viewer_html(curves: &[ViewerCurve<'_>], title: &str) -> Result<String> {
     let _ = write!(data, "[[{}],[{}],[{}]]", rows[0], rows[1], rows[2]);
     // The title goes in as JSON and the script sets it as text, so nothing
     // in it is read as markup.
-    let title = serde_json::to_string(title).unwrap_or_else(|_| "\"\"".into());
+    let title = json_string(title);
     let _ = write!(
         data,
         ",\"title\":{title},\"drawn\":{drawn_total},\"written\":{written_total}}}"
     );
     // Inside <script>, "</" would end the element: the JSON has no "<" but
-    // in the title and labels, which serde_json leaves as they are.
+    // in the title and labels, which json_string leaves as they are.
     let data = data.replace('<', "\\u003c");
     Ok(VIEWER_HTML
         .replacen("{{DATA}}", &data, 1)
         .replacen("{{SCRIPT}}", VIEWER_JS, 1))
+}
+
+/// `s` as a JSON string literal, escaped as `serde_json` escapes it (so the
+/// page is byte for byte what it was when serde_json wrote it): `"` and `\`
+/// with a backslash, the control characters below U+0020 as `\b \t \n \f
+/// \r` or `\u00xx` (lowercase hex), everything else as it is. Here rather
+/// than through serde_json so that the library does not depend on it.
+fn json_string(s: &str) -> String {
+    let mut o = String::with_capacity(s.len() + 2);
+    o.push('"');
+    for c in s.chars() {
+        match c {
+            '"' => o.push_str("\\\""),
+            '\\' => o.push_str("\\\\"),
+            '\u{08}' => o.push_str("\\b"),
+            '\t' => o.push_str("\\t"),
+            '\n' => o.push_str("\\n"),
+            '\u{0c}' => o.push_str("\\f"),
+            '\r' => o.push_str("\\r"),
+            c if c < ' ' => {
+                let _ = write!(o, "\\u{:04x}", u32::from(c));
+            }
+            c => o.push(c),
+        }
+    }
+    o.push('"');
+    o
 }
 
 /// Numbers as a JSON array: parameters with 7 significant digits
@@ -495,6 +521,21 @@ fn unit(a: [f64; 3]) -> Option<[f64; 3]> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// The escaping is serde_json's (the page's bytes were written by
+        /// it before), on any string, and on it followed by each ASCII
+        /// character (every control character among them).
+        #[test]
+        fn json_string_is_serde_jsons(s in any::<String>()) {
+            prop_assert_eq!(json_string(&s), serde_json::to_string(&s).unwrap());
+            for c in (0u8..0x80).map(char::from) {
+                let t = format!("{s}{c}");
+                prop_assert_eq!(json_string(&t), serde_json::to_string(&t).unwrap());
+            }
+        }
+    }
 
     #[test]
     fn view_project_is_right_handed_and_orthonormal() {

@@ -111,6 +111,16 @@ impl RotationSpline {
         Ok(RotationSpline { interp })
     }
 
+    /// The same spline, continued outside its key times when `on` (as
+    /// scipy's `RotationSpline` always is): see
+    /// [`SphereBSpline::with_extrapolation`] for the weights there and
+    /// where the orientation is no longer defined. Off, as built, a time
+    /// outside the keys is [`Error::OutOfDomain`].
+    pub fn with_extrapolation(mut self, on: bool) -> Self {
+        self.interp.curve.set_extrapolation(on);
+        self
+    }
+
     /// The underlying curve on `S^3`.
     pub fn curve(&self) -> &SphereBSpline {
         &self.interp.curve

@@ -19,8 +19,9 @@ use crate::batch::{BatchOutput, CurveBatch, SampleCursor, Status};
 use crate::curve::SphereBSpline;
 use crate::engine::{sample_error, Engine};
 use crate::error::{Error, Result};
+use crate::iteration::Iteration;
 use crate::location::Location;
-use crate::settings::UsedBackend;
+use crate::policy::UsedBackend;
 
 /// Samples per piece when the CPU engine streams the batch.
 const PIECE: usize = 1 << 16;
@@ -57,6 +58,9 @@ pub struct CurveSample<'a> {
     /// The engine that ran the batch of this call ([`UsedBackend::Cpu`]
     /// when no curve went through it): the same for every sample.
     pub backend: UsedBackend,
+    /// Why the batch, large enough for the GPU, ran on the CPU, if it did:
+    /// the same for every sample.
+    pub handoff: Option<&'a str>,
 }
 
 /// The samples of one curve from [`Engine::evaluate_splines`].
@@ -103,6 +107,9 @@ pub struct SplineOutput {
     /// The engine that ran the batch ([`UsedBackend::Cpu`] when no curve
     /// went through it); the curves outside it ran on the CPU.
     pub backend: UsedBackend,
+    /// Why the batch, large enough for the GPU, ran on the CPU, if it did
+    /// ([`BatchOutput::handoff`]).
+    pub handoff: Option<String>,
 }
 
 /// How a call of [`Engine::evaluate_splines_streaming`] ran.
@@ -111,6 +118,8 @@ pub struct SplineRun {
     /// The engine that ran the batch ([`UsedBackend::Cpu`] when no curve
     /// went through it).
     pub backend: UsedBackend,
+    /// Why the batch, large enough for the GPU, ran on the CPU, if it did.
+    pub handoff: Option<String>,
     /// Whether each curve went through the batch.
     pub batched: Vec<bool>,
 }
@@ -130,7 +139,7 @@ fn emit_cpu(
     cpu: &[CpuCurve],
     next: &mut usize,
     before: usize,
-    backend: UsedBackend,
+    (backend, handoff): (UsedBackend, Option<&str>),
     sink: &mut dyn FnMut(&CurveSample) -> Result<()>,
 ) -> Result<()> {
     while let Some(c) = cpu.get(*next).filter(|c| c.curve < before) {
@@ -143,6 +152,7 @@ fn emit_cpu(
                 point: Ok(p),
                 batched: false,
                 backend,
+                handoff,
             })?;
         }
         if let Some(e) = &c.failure {
@@ -154,6 +164,7 @@ fn emit_cpu(
                 point: Err(e),
                 batched: false,
                 backend,
+                handoff,
             })?;
         }
     }
@@ -177,16 +188,16 @@ impl Engine {
     /// [`Engine::evaluate_splines_streaming`] for the rules.
     ///
     /// ```
-    /// use sphspline::{Backend, CurveRequest, Engine, Samples, Settings, SphereBSpline, UsedBackend};
+    /// use sphspline::{Backend, CurveRequest, Engine, Iteration, Samples, SphereBSpline, UsedBackend};
     /// let s2 = SphereBSpline::new(&[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], 2, None).unwrap();
     /// // A curve on S^4: no batch holds it, the CPU evaluates it on its own.
     /// let s4 = SphereBSpline::new(&[[1.0, 0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, 1.0]], 1, None).unwrap();
-    /// let engine = Engine::new(Settings::with_backend(Backend::Cpu)).unwrap();
+    /// let engine = Engine::new(Backend::Cpu).unwrap();
     /// let out = engine
     ///     .evaluate_splines(&[
     ///         CurveRequest { curve: &s2, samples: Samples::Even(5) },
     ///         CurveRequest { curve: &s4, samples: Samples::At(&[0.5]) },
-    ///     ])
+    ///     ], &Iteration::default())
     ///     .unwrap();
     /// assert_eq!(out.batched, [true, false]);
     /// assert_eq!(out.backend, UsedBackend::Cpu);
@@ -201,7 +212,11 @@ impl Engine {
     /// # Errors
     /// As [`Engine::evaluate_curves`] (the GPU failing, a batch too large);
     /// a sample that fails is its curve's error, not the call's.
-    pub fn evaluate_splines(&self, curves: &[CurveRequest]) -> Result<SplineOutput> {
+    pub fn evaluate_splines(
+        &self,
+        curves: &[CurveRequest],
+        it: &Iteration,
+    ) -> Result<SplineOutput> {
         let mut out: Vec<Result<SampledCurve>> = curves
             .iter()
             .map(|r| {
@@ -212,7 +227,7 @@ impl Engine {
                 })
             })
             .collect();
-        let run = self.evaluate_splines_streaming(curves, &mut |s| {
+        let run = self.evaluate_splines_streaming(curves, it, &mut |s| {
             let slot = &mut out[s.curve];
             match s.point {
                 Ok(p) => {
@@ -229,6 +244,7 @@ impl Engine {
             curves: out,
             batched: run.batched,
             backend: run.backend,
+            handoff: run.handoff,
         })
     }
 
@@ -258,8 +274,10 @@ impl Engine {
     pub fn evaluate_splines_streaming(
         &self,
         curves: &[CurveRequest],
+        it: &Iteration,
         sink: &mut dyn FnMut(&CurveSample) -> Result<()>,
     ) -> Result<SplineRun> {
+        it.check()?;
         let on_s2_s3 = |r: &CurveRequest| matches!(r.curve.dim(), 3 | 4);
         let in_domain = |r: &CurveRequest| match r.samples {
             Samples::Even(_) => true,
@@ -274,7 +292,7 @@ impl Engine {
             .iter()
             .filter(|r| on_s2_s3(r) && in_domain(r))
             .fold(0usize, |w, r| w.saturating_add(sample_count(&r.samples)));
-        let gpu = curves.iter().any(on_s2_s3) && self.backend_for(work) == UsedBackend::Gpu;
+        let gpu = curves.iter().any(on_s2_s3) && self.backend_for(work, it) == UsedBackend::Gpu;
         let batched: Vec<bool> = curves
             .iter()
             .map(|r| {
@@ -283,9 +301,6 @@ impl Engine {
                     && (!gpu || Engine::gpu_supports_degree(r.curve.degree()))
             })
             .collect();
-        // The per-curve path averages as the engine's CPU does.
-        let params = self.settings().average_params();
-        params.check()?;
         let cpu: Vec<CpuCurve> = curves
             .par_iter()
             .enumerate()
@@ -295,7 +310,7 @@ impl Engine {
                     Samples::Even(n) => r.curve.even_params(n),
                     Samples::At(ts) => ts.to_vec(),
                 };
-                let (points, failure) = r.curve.eval_prefix(&ts, &params);
+                let (points, failure) = r.curve.eval_prefix(&ts, it);
                 CpuCurve {
                     curve: c,
                     params: ts,
@@ -307,9 +322,10 @@ impl Engine {
         let in_batch: Vec<usize> = (0..curves.len()).filter(|&c| batched[c]).collect();
         let mut next = 0;
         if in_batch.is_empty() {
-            emit_cpu(&cpu, &mut next, usize::MAX, UsedBackend::Cpu, sink)?;
+            emit_cpu(&cpu, &mut next, usize::MAX, (UsedBackend::Cpu, None), sink)?;
             return Ok(SplineRun {
                 backend: UsedBackend::Cpu,
+                handoff: None,
                 batched,
             });
         }
@@ -319,9 +335,9 @@ impl Engine {
         let mut seen = vec![0usize; in_batch.len()];
         let mut failed = vec![false; in_batch.len()];
         let mut cursor = SampleCursor::default();
-        let used =
-            self.evaluate_curves_streaming(&batch, PIECE, &mut |first, out: &BatchOutput| {
-                let backend = out.backend();
+        let ran =
+            self.evaluate_curves_streaming(&batch, it, PIECE, &mut |first, out: &BatchOutput| {
+                let ran = (out.backend(), out.handoff());
                 for k in 0..out.len() {
                     let (b, t) = cursor.sample(&batch, first + k);
                     let b = b as usize;
@@ -329,7 +345,7 @@ impl Engine {
                     // Per-curve results due before this curve (checked here, not
                     // in a call per sample).
                     if cpu.get(next).is_some_and(|p| p.curve < c) {
-                        emit_cpu(&cpu, &mut next, c, backend, sink)?;
+                        emit_cpu(&cpu, &mut next, c, ran, sink)?;
                     }
                     if failed[b] {
                         continue;
@@ -352,14 +368,22 @@ impl Engine {
                         t,
                         point,
                         batched: true,
-                        backend,
+                        backend: ran.0,
+                        handoff: ran.1,
                     })?;
                 }
                 Ok(())
             })?;
-        emit_cpu(&cpu, &mut next, usize::MAX, used, sink)?;
+        emit_cpu(
+            &cpu,
+            &mut next,
+            usize::MAX,
+            (ran.backend, ran.handoff.as_deref()),
+            sink,
+        )?;
         Ok(SplineRun {
-            backend: used,
+            backend: ran.backend,
+            handoff: ran.handoff,
             batched,
         })
     }

@@ -329,7 +329,11 @@ class RotationSpline:
     increasing, shape ``(N,)``. Any keys are taken (a hold: the same key
     twice; keys far apart, where the classic spline with one control point
     per key does not exist, give a refined one, see ``refine`` of
-    :func:`interpolate` and ``construction``). Like scipy's ``RotationSpline``, the keys are
+    :func:`interpolate` and ``construction``). ``extrapolate=True`` (the
+    default, as scipy's ``RotationSpline``) continues the end pieces at
+    times outside the keys (their weights sum to 1, some negative;
+    ``DomainError`` far out, where they have no average); ``False`` refuses
+    those times with ``DomainError``. Like scipy's ``RotationSpline``, the keys are
     reproduced exactly (to about ``1e-14`` rad) and a rotation at a constant
     rate about a fixed axis is reproduced at every time.
 
@@ -345,7 +349,9 @@ class RotationSpline:
     [[0.0, 0.0, 0.5]]
     """
 
-    def __init__(self, times: Any, rotations: Any, *, scalar_first: bool = False, refine: str = "auto") -> None:
+    def __init__(
+        self, times: Any, rotations: Any, *, scalar_first: bool = False, refine: str = "auto", extrapolate: bool = True
+    ) -> None:
         rot = _scipy_rotation()
         if rot is not None and isinstance(rotations, rot):
             if rotations.single:
@@ -364,8 +370,9 @@ class RotationSpline:
             raise InvalidInputError(f"times: expected shape ({quats.shape[0]},) to match the rotations, got {t.shape}")
         self._keys = np.ascontiguousarray(quats)
         self._scalar_first = bool(scalar_first)
-        self._native = _native._RotationSpline(t, self._keys, refine)
+        self._native = _native._RotationSpline(t, self._keys, refine, bool(extrapolate))
         self._refine = refine
+        self._extrapolate = bool(extrapolate)
 
     @property
     def times(self) -> np.ndarray:
@@ -393,7 +400,8 @@ class RotationSpline:
     def __call__(self, times: Any, order: int = 0, *, frame: str = "body") -> Any:
         """Orientations (``order=0``), angular rates (``order=1``, rad per
         unit time) or angular accelerations (``order=2``, rad per unit time
-        squared) at ``times`` (a number or a 1-d array, inside the domain).
+        squared) at ``times`` (a number or a 1-d array; outside the domain
+        with ``extrapolate``).
         ``frame="body"`` (default) is the frame scipy's ``RotationSpline``
         uses; ``"world"`` the fixed frame (body = R(t)^T world, for both
         orders)."""
@@ -432,7 +440,10 @@ class RotationSpline:
         return plot_rotation(self, fig, samples, frame, acceleration)
 
     def __reduce__(self) -> Any:
-        return (_rotation_spline_from_keys, (self.times, self._keys, self._scalar_first, self._refine))
+        return (
+            _rotation_spline_from_keys,
+            (self.times, self._keys, self._scalar_first, self._refine, self._extrapolate),
+        )
 
     def __repr__(self) -> str:
         lo, hi = self.domain
@@ -468,11 +479,11 @@ def view(curves: Any, path: Any, *, title: str = "sphspline", samples: int = 200
 
 
 def _rotation_spline_from_keys(
-    times: np.ndarray, keys: np.ndarray, scalar_first: bool, refine: str = "auto"
+    times: np.ndarray, keys: np.ndarray, scalar_first: bool, refine: str = "auto", extrapolate: bool = True
 ) -> RotationSpline:
     """Unpickles a RotationSpline: the same keys interpolated again (the
     solver is deterministic, so the curve is the same to the bit)."""
-    s = RotationSpline(times, keys, refine=refine)
+    s = RotationSpline(times, keys, refine=refine, extrapolate=extrapolate)
     s._scalar_first = scalar_first
     return s
 

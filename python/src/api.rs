@@ -3,20 +3,16 @@
 //! The Python module only converts arrays and exceptions; what is computed,
 //! and on which engine, is decided by the library's front door: flat arrays
 //! in ([`AverageBatch::from_arrays`], [`CurveBatch::from_arrays`],
-//! [`interpolate_many`]), an [`Engine`] built from [`Settings`], a
+//! [`interpolate_many`]), an [`Engine`] for the call's [`Backend`] and the
+//! call's [`Iteration`], a
 //! [`BatchOutput`] out whose [`BatchOutput::check`] gives the located error.
 
-use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
-
-use rayon::prelude::*;
 
 use sphspline::{
-    interpolate_many, weighted_average, Algorithm, AverageBatch, AverageParams, Backend,
-    BatchOutput, CurveBatch, Engine, Error, Interpolant, InterpolationParams, Location, ParamSpec,
-    Parametrization, Precision, Samples, Settings, SphereBSpline, AUTO_GPU_MIN_WORK,
-    DEFAULT_GPU_TOLERANCE,
+    interpolate_many, AverageBatch, AverageRequest, Backend, BatchOutput, CurveBatch, CurveRequest,
+    Engine, Error, Interpolant, InterpolationParams, Iteration, Location, ParamSpec,
+    Parametrization, Precision, Samples, SphereBSpline, UsedBackend,
 };
 
 /// An error and, for batch calls, the index of the item it belongs to.
@@ -85,40 +81,15 @@ pub type Outcome<T> = std::result::Result<T, Failure>;
 pub struct Knobs {
     /// `cpu`, `gpu` or `auto` (`SPHSPLINE_BACKEND` overrides it).
     pub backend: Backend,
-    /// A1 or A2.
-    pub algorithm: Algorithm,
-    /// Residual tolerance of each average (radians).
-    pub tolerance: f64,
-    /// Iteration cap of each average.
-    pub max_iterations: usize,
-    /// The GPU's arithmetic (`f32`, or `f32` polished in `f64`).
-    pub precision: Precision,
+    /// Each average's iteration: algorithm, tolerance, cap, the GPU's
+    /// arithmetic.
+    pub iteration: Iteration,
 }
 
 impl Knobs {
-    fn settings(&self, backend: Backend) -> Settings {
-        Settings {
-            backend,
-            algorithm: self.algorithm,
-            tolerance: self.tolerance,
-            max_iterations: self.max_iterations,
-            // Routing is decided in `engine` below, by the same rule.
-            auto_gpu_min_work: 0,
-            precision: self.precision,
-        }
-    }
-
-    fn average(&self) -> AverageParams {
-        AverageParams {
-            algorithm: self.algorithm,
-            tolerance: self.tolerance,
-            max_iterations: self.max_iterations,
-            initial: None,
-        }
-    }
-
+    /// Checks the iteration, naming the knobs as Python spells them.
     fn check(&self) -> Outcome<()> {
-        self.settings(Backend::Cpu).check().map_err(|e| {
+        self.iteration.check().map_err(|e| {
             Failure::from(match e {
                 Error::InvalidParameter(m) => Error::InvalidParameter(
                     m.replace("tolerance", "tol")
@@ -130,12 +101,8 @@ impl Knobs {
     }
 }
 
-/// The engines that hold a GPU device, by what the GPU kernels are given
-/// (algorithm, `f32` tolerance, iteration cap): in practice one, so one
-/// device per process, opened on the first batch that wants the GPU, never
-/// at import.
-type GpuKey = (Algorithm, u32, usize, Precision);
-static GPU_ENGINES: Mutex<Option<HashMap<GpuKey, Arc<Engine>>>> = Mutex::new(None);
+/// Set once a call has run on the GPU (the library opens one device per
+/// process, on the first call that wants it, never at import).
 static GPU_OPENED: AtomicBool = AtomicBool::new(false);
 
 /// Whether this process has opened a GPU device.
@@ -143,47 +110,21 @@ pub fn gpu_created() -> bool {
     GPU_OPENED.load(Ordering::Relaxed)
 }
 
-/// The engine for a batch of `work` items: the CPU engine with exactly the
-/// call's settings, or the process's GPU engine for them (`None` reason when
-/// `auto` finds no adapter and falls back).
-fn engine(knobs: &Knobs, work: usize) -> Outcome<Arc<Engine>> {
-    let backend = knobs.backend.with_env_override()?;
-    let cpu =
-        || -> Outcome<Arc<Engine>> { Ok(Arc::new(Engine::new(knobs.settings(Backend::Cpu))?)) };
-    if backend == Backend::Cpu || (backend == Backend::Auto && work < AUTO_GPU_MIN_WORK) {
-        return cpu();
-    }
-    let key = (
-        knobs.algorithm,
-        (knobs.tolerance as f32)
-            .max(DEFAULT_GPU_TOLERANCE)
-            .to_bits(),
-        knobs.max_iterations,
-        knobs.precision,
-    );
-    let gpu = {
-        let mut slot = GPU_ENGINES.lock().unwrap_or_else(|e| e.into_inner());
-        let map = slot.get_or_insert_with(HashMap::new);
-        match map.get(&key) {
-            Some(e) => e.clone(),
-            None => {
-                let e = Arc::new(Engine::new(knobs.settings(Backend::Auto))?);
-                map.insert(key, e.clone());
-                e
-            }
-        }
-    };
-    // Opens the device the first time (lazily, inside the engine).
-    if gpu.gpu_adapter_info().is_some() {
+/// Notes that `used` ran a call.
+fn ran(used: UsedBackend) -> &'static str {
+    if used == UsedBackend::Gpu {
         GPU_OPENED.store(true, Ordering::Relaxed);
-        return Ok(gpu);
     }
-    match backend {
-        Backend::Gpu => {
-            Err(Error::NoAdapter(gpu.fallback_reason().unwrap_or("no adapter").to_string()).into())
-        }
-        _ => cpu(),
+    used.name()
+}
+
+/// The engine for the call's backend: the library decides what runs where.
+fn engine(knobs: &Knobs) -> Outcome<Engine> {
+    let engine = Engine::new(knobs.backend)?;
+    if engine.policy().backend == Backend::Gpu {
+        GPU_OPENED.store(true, Ordering::Relaxed);
     }
+    Ok(engine)
 }
 
 /// One line per GPU adapter wgpu can see (no device is opened).
@@ -191,8 +132,7 @@ pub fn adapters() -> Vec<String> {
     // The library's compute-only instance: no window-system extensions, so
     // Mesa's device-select layer does not look for a Wayland display (and
     // print `XDG_RUNTIME_DIR is invalid` on standard error).
-    let instance = sphspline::compute_instance();
-    pollster::block_on(instance.enumerate_adapters(sphspline::wgpu::Backends::all()))
+    sphspline::enumerate_adapters()
         .iter()
         .map(|a| {
             let i = a.get_info();
@@ -219,12 +159,12 @@ pub fn validate(
         CurveBatch::from_arrays(control_points, m, n, dim, 3, None, Samples::Even(samples))?;
     let knobs = Knobs {
         backend: Backend::Gpu,
-        algorithm: Algorithm::A2,
-        tolerance: sphspline::DEFAULT_TOLERANCE,
-        max_iterations: sphspline::DEFAULT_MAX_ITERATIONS,
-        precision,
+        iteration: Iteration {
+            precision,
+            ..Iteration::default()
+        },
     };
-    Ok(engine(&knobs, usize::MAX)?.validate_curves(&batch)?)
+    Ok(engine(&knobs)?.validate_curves(&batch, &knobs.iteration)?)
 }
 
 /// The points of one item as rows (slices into the caller's array); no rows
@@ -273,41 +213,36 @@ pub fn averages(
     if dim == 3 || dim == 4 {
         let b = AverageBatch::from_arrays(points, weights, m, n, dim)
             .map_err(|e| Failure::located(e, batch))?;
-        let out: BatchOutput = engine(knobs, m)?.evaluate_averages(&b)?;
+        let out: BatchOutput = engine(knobs)?.evaluate_averages(&b, &knobs.iteration)?;
         out.check().map_err(|e| Failure::located(e, batch))?;
         return Ok(Averages {
             points: out.coords(),
             iterations: out.iterations().to_vec(),
             residuals: out.residuals().map_or_else(Vec::new, <[f64]>::to_vec),
-            backend: out.backend().name(),
+            backend: ran(out.backend()),
         });
     }
-    // The batch engines hold S^2 and S^3; other spheres go set by set
-    // through the library's general average, in parallel.
+    // Other spheres: the library's list of point sets, which averages them
+    // set by set on the CPU, in parallel; the first failure in order.
     if n == 0 {
         return Err(Failure::item(average_at, 0, batch, Error::Empty));
     }
-    let ones = vec![1.0; n];
-    let params = knobs.average();
-    let results: Vec<_> = (0..m)
-        .into_par_iter()
-        .map(|i| {
-            let w = weights.map_or(&ones[..], |w| &w[i * n..(i + 1) * n]);
-            weighted_average(
-                &rows(&points[i * n * dim..(i + 1) * n * dim], dim),
-                w,
-                &params,
-            )
+    let sets: Vec<AverageRequest> = (0..m)
+        .map(|i| AverageRequest {
+            points: &points[i * n * dim..(i + 1) * n * dim],
+            dim,
+            weights: weights.map(|w| &w[i * n..(i + 1) * n]),
         })
         .collect();
+    let list = engine(knobs)?.evaluate_average_list_until_error(&sets, &knobs.iteration)?;
     let mut out = Averages {
         points: Vec::with_capacity(m * dim),
         iterations: Vec::with_capacity(m),
         residuals: Vec::with_capacity(m),
-        backend: "cpu",
+        backend: ran(list.backend),
     };
-    for (i, r) in results.into_iter().enumerate() {
-        let a = r.map_err(|e| Failure::item(average_at, i, batch, e))?;
+    for r in list.averages {
+        let a = r.map_err(|e| Failure::located(e, batch))?;
         out.points.extend_from_slice(&a.point);
         out.iterations
             .push(u32::try_from(a.iterations).unwrap_or(u32::MAX));
@@ -349,11 +284,11 @@ pub struct Sampled {
 }
 
 fn run_curves(b: &CurveBatch, knobs: &Knobs, batch: bool) -> Outcome<Sampled> {
-    let out = engine(knobs, b.len())?.evaluate_curves(b)?;
+    let out = engine(knobs)?.evaluate_curves(b, &knobs.iteration)?;
     out.check().map_err(|e| Failure::located(e, batch))?;
     Ok(Sampled {
         points: out.coords(),
-        backend: out.backend().name(),
+        backend: ran(out.backend()),
     })
 }
 
@@ -423,28 +358,27 @@ pub fn evaluate_splines(
         }
         return run_curves(&b, knobs, batch);
     }
-    // Other spheres: curve by curve through the library's curve type.
-    let params = knobs.average();
-    let results: Vec<_> = curves
-        .par_iter()
+    // Other spheres: the library's list of curves, which evaluates them
+    // curve by curve on the CPU, in parallel; the first failure in order.
+    let requests: Vec<CurveRequest> = curves
+        .iter()
         .enumerate()
-        .map(|(i, c)| {
-            let ts = match want {
-                Want::Even(k) => c.even_params(*k),
-                Want::At(t, k) => t[i * k..(i + 1) * k].to_vec(),
-            };
-            c.eval_many(&ts, &params)
+        .map(|(i, c)| CurveRequest {
+            curve: c,
+            samples: match want {
+                Want::Even(k) => Samples::Even(*k),
+                Want::At(t, k) => Samples::At(&t[i * k..(i + 1) * k]),
+            },
         })
         .collect();
+    let out = engine(knobs)?.evaluate_splines(&requests, &knobs.iteration)?;
     let mut flat = Vec::with_capacity(curves.len() * k * dim);
-    for (i, r) in results.into_iter().enumerate() {
-        for p in r.map_err(|e| Failure::item(curve_at, i, batch, e))? {
-            flat.extend_from_slice(&p);
-        }
+    for r in out.curves {
+        flat.extend_from_slice(&r.map_err(|e| Failure::located(e, batch))?.points);
     }
     Ok(Sampled {
         points: flat,
-        backend: "cpu",
+        backend: ran(out.backend),
     })
 }
 
@@ -517,7 +451,7 @@ pub fn bench_engine_averages(
     dim: usize,
     repeats: usize,
 ) -> Outcome<(f64, f64)> {
-    let engine = Engine::new(Settings::with_backend(Backend::Cpu))?;
+    let engine = Engine::new(Backend::Cpu)?;
     let median = |mut v: Vec<f64>| {
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]
@@ -527,7 +461,7 @@ pub fn bench_engine_averages(
         let t0 = std::time::Instant::now();
         let b = AverageBatch::from_arrays(points, None, m, n, dim)?;
         let t1 = std::time::Instant::now();
-        let out = engine.evaluate_averages(&b)?;
+        let out = engine.evaluate_averages(&b, &Iteration::default())?;
         let t2 = std::time::Instant::now();
         std::hint::black_box(out);
         build.push((t1 - t0).as_secs_f64());

@@ -32,7 +32,7 @@ fn class_name(e: &Error) -> &'static str {
         Error::NoConvergence { .. } => "NoConvergenceError",
         Error::NoAdapter(_) => "NoAdapterError",
         Error::Gpu(_) | Error::BatchTooLarge(_) => "GpuError",
-        Error::OutOfDomain { .. } => "DomainError",
+        Error::OutOfDomain { .. } | Error::NoExtrapolation { .. } => "DomainError",
         _ => "InvalidInputError",
     }
 }
@@ -211,10 +211,12 @@ fn knobs(
     };
     Ok(Knobs {
         backend,
-        algorithm,
-        tolerance: tol,
-        max_iterations: max_iter,
-        precision,
+        iteration: sphspline::Iteration {
+            algorithm,
+            tolerance: tol,
+            max_iterations: max_iter,
+            precision,
+        },
     })
 }
 
@@ -309,12 +311,16 @@ struct Fit {
 /// A B-spline curve on the sphere: `s(t)` is the spherical weighted average
 /// of the control points, weighted by the B-spline basis functions.
 ///
-/// SphereBSpline(control_points, degree=3, knots=None)
+/// SphereBSpline(control_points, degree=3, knots=None, *, extrapolate=False)
 ///
 /// `control_points` of shape `(n+1, d+1)` (normalised on input), `knots` the
 /// full knot vector of `n + degree + 2` non-decreasing numbers (default:
 /// clamped uniform on [0, 1]). Every knot span's control points must lie in
 /// an open hemisphere (else `IllPosedError`, naming the span).
+/// `extrapolate=True` continues the end spans' basis polynomials outside
+/// the domain (weights summing to 1, some negative; `DomainError` where
+/// they no longer have an average); `False` (default) refuses `t` outside
+/// it (`DomainError`), within a few units of rounding of an end excepted.
 ///
 /// >>> import sphspline
 /// >>> c = sphspline.SphereBSpline([[1, 0, 0], [0, 1, 0], [0, 0, 1]], degree=2)
@@ -335,12 +341,13 @@ impl PySpline {
 #[pymethods]
 impl PySpline {
     #[new]
-    #[pyo3(signature = (control_points, degree=3, knots=None))]
+    #[pyo3(signature = (control_points, degree=3, knots=None, *, extrapolate=false))]
     fn new(
         py: Python<'_>,
         control_points: &Bound<'_, PyAny>,
         degree: usize,
         knots: Option<&Bound<'_, PyAny>>,
+        extrapolate: bool,
     ) -> PyResult<Self> {
         let (p, dim) = control_point_array(py, control_points)?;
         let k = knots.map(|k| array(k, "knots")).transpose()?;
@@ -360,7 +367,25 @@ impl PySpline {
         let curve = py
             .detach(|| api::spline(ps, dim, degree, ks))
             .map_err(|e| lib_err(py, e))?;
-        Ok(PySpline { curve, fit: None })
+        Ok(PySpline {
+            curve: curve.with_extrapolation(extrapolate),
+            fit: None,
+        })
+    }
+
+    /// Whether `t` outside the domain continues the end spans' polynomials.
+    #[getter]
+    fn extrapolate(&self) -> bool {
+        self.curve.extrapolates()
+    }
+
+    /// The same curve, extrapolating outside its domain or not (for the
+    /// curves `interpolate` and `fit` return).
+    fn with_extrapolation(&self, extrapolate: bool) -> PySpline {
+        PySpline {
+            curve: self.curve.clone().with_extrapolation(extrapolate),
+            fit: self.fit.clone(),
+        }
     }
 
     /// `s(t)` (`nu=0`), the velocity `s'(t)` (`nu=1`, a tangent vector at
@@ -400,7 +425,7 @@ impl PySpline {
         let curve = &self.curve;
         let flat: Vec<f64> = match nu {
             0 => py
-                .detach(|| curve.eval_many(ts, &sphspline::AverageParams::default()))
+                .detach(|| curve.eval_many(ts, &sphspline::Iteration::default()))
                 .map_err(|e| lib_err(py, e))?
                 .concat(),
             1 => py
@@ -443,7 +468,7 @@ impl PySpline {
         let curve = &self.curve;
         let ts = curve.even_params(count);
         let pts = py
-            .detach(|| curve.eval_many(&ts, &sphspline::AverageParams::default()))
+            .detach(|| curve.eval_many(&ts, &sphspline::Iteration::default()))
             .map_err(|e| lib_err(py, e))?
             .concat();
         let n = ts.len();
@@ -571,6 +596,7 @@ impl PySpline {
             me.curve.degree(),
             me.knots(py)?,
             fit,
+            me.curve.extrapolates(),
         );
         let rebuild = py.import("sphspline")?.getattr("_spline_from_state")?;
         PyTuple::new(py, [rebuild, args.into_pyobject(py)?.into_any()])
@@ -580,13 +606,14 @@ impl PySpline {
 /// Rebuilds a pickled curve from its unit control points, degree and knots
 /// (and how it was found); the pickling test checks it is the same curve.
 #[pyfunction]
-#[pyo3(signature = (control_points, degree, knots, fit=None))]
+#[pyo3(signature = (control_points, degree, knots, fit=None, extrapolate=false))]
 fn _spline_from_state(
     py: Python<'_>,
     control_points: &Bound<'_, PyAny>,
     degree: usize,
     knots: &Bound<'_, PyAny>,
     fit: Option<(Vec<f64>, usize, f64, String)>,
+    extrapolate: bool,
 ) -> PyResult<PySpline> {
     let (p, dim) = control_point_array(py, control_points)?;
     let k = array(knots, "knots")?;
@@ -594,7 +621,10 @@ fn _spline_from_state(
     // Bit for bit: normalising the unit control points again could move
     // their last bits, and the unpickled curve would differ.
     let curve = api::spline_exact(ps, dim, degree, ks).map_err(|e| lib_err(py, e))?;
-    let mut s = PySpline { curve, fit: None };
+    let mut s = PySpline {
+        curve: curve.with_extrapolation(extrapolate),
+        fit: None,
+    };
     s.fit = fit.map(|(params, iterations, residual, construction)| Fit {
         params,
         iterations,
@@ -863,12 +893,13 @@ impl PyRotationSpline {
 #[pymethods]
 impl PyRotationSpline {
     #[new]
-    #[pyo3(signature = (times, quats, refine="auto"))]
+    #[pyo3(signature = (times, quats, refine="auto", extrapolate=true))]
     fn new(
         py: Python<'_>,
         times: &Bound<'_, PyAny>,
         quats: &Bound<'_, PyAny>,
         refine: &str,
+        extrapolate: bool,
     ) -> PyResult<Self> {
         let refine = refine_setting(py, refine)?;
         let q = array(quats, "rotations")?;
@@ -906,7 +937,8 @@ impl PyRotationSpline {
                     },
                 )
             })
-            .map_err(|e| lib_err(py, e))?;
+            .map_err(|e| lib_err(py, e))?
+            .with_extrapolation(extrapolate);
         Ok(PyRotationSpline { spline, times: ts })
     }
 
@@ -926,7 +958,7 @@ impl PyRotationSpline {
         let ts = slice(py, &ta, "times")?;
         let c = self.spline.curve();
         let pts = py
-            .detach(|| c.eval_many(ts, &sphspline::AverageParams::default()))
+            .detach(|| c.eval_many(ts, &sphspline::Iteration::default()))
             .map_err(|e| lib_err(py, e))?;
         out(py, pts.concat(), &[ts.len(), 4])
     }
@@ -1122,7 +1154,10 @@ fn _info<'py>(py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
     d.set_item("version", env!("CARGO_PKG_VERSION"))?;
     d.set_item("cpu_threads", rayon::current_num_threads())?;
     d.set_item("backend_env", std::env::var(sphspline::BACKEND_ENV).ok())?;
-    d.set_item("auto_gpu_min_work", sphspline::AUTO_GPU_MIN_WORK)?;
+    d.set_item(
+        "auto_gpu_min_work",
+        sphspline::Policy::default().auto_gpu_min_work,
+    )?;
     // What a large batch with backend="auto" runs on (SPHSPLINE_BACKEND wins).
     let would_use = match Backend::Auto.with_env_override() {
         Ok(Backend::Cpu) => "cpu".to_string(),
@@ -1203,6 +1238,9 @@ fn _sphspline(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("DEFAULT_TOLERANCE", sphspline::DEFAULT_TOLERANCE)?;
     m.add("DEFAULT_MAX_ITERATIONS", sphspline::DEFAULT_MAX_ITERATIONS)?;
-    m.add("AUTO_GPU_MIN_WORK", sphspline::AUTO_GPU_MIN_WORK)?;
+    m.add(
+        "AUTO_GPU_MIN_WORK",
+        sphspline::Policy::default().auto_gpu_min_work,
+    )?;
     Ok(())
 }

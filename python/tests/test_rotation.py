@@ -113,8 +113,11 @@ def test_order_three_and_bad_input(rng):
     s = sphspline.RotationSpline([0, 1, 2], Rotation.random(3, random_state=1))
     with pytest.raises(ValueError, match="order must be"):
         s(0.5, 3)
+    # Outside the keys: continued by default (as scipy's), refused on request.
+    assert np.isfinite(s(2.5).as_quat()).all()
+    strict = sphspline.RotationSpline([0, 1, 2], Rotation.random(3, random_state=1), extrapolate=False)
     with pytest.raises(sphspline.DomainError):
-        s(2.5)
+        strict(2.5)
     with pytest.raises(sphspline.InvalidInputError, match="times"):
         sphspline.RotationSpline([0, 1], Rotation.random(3, random_state=1))
     with pytest.raises(sphspline.InvalidInputError):
@@ -212,3 +215,57 @@ def test_interpolate_takes_refine_and_says_how():
     classic = sphspline.interpolate([[1, 0, 0], [0.6, 0.8, 0], [0, 0.8, 0.6]])
     assert classic.construction == "classic"
     assert pickle.loads(pickle.dumps(c)).construction == "refined"
+
+
+def test_extrapolates_by_default_as_scipy(rng):
+    """Times outside the keys (scipy's own test times: ``t0 - 1e-8``, and
+    ``-1`` and ``t_end + 2``) continue the end pieces by default, as
+    scipy's RotationSpline: a constant rate about a fixed axis stays exact
+    outside (the closed form), and random keys stay near scipy's (the
+    curves differ; the largest angle is printed, not required)."""
+    for _ in range(3):
+        r0, w, times, exact = constant_rate(rng)
+        s = sphspline.RotationSpline(times, exact(times))
+        outside = np.array([times[0] - 1e-8, times[0] - 1.0, times[-1] + 2.0])
+        err = (s(outside) * exact(outside).inv()).magnitude()
+        assert err.max() < 1e-12, err
+        rate = s(outside, 1)
+        assert np.abs(rate - w).max() < 1e-9
+        with pytest.raises(sphspline.DomainError):
+            sphspline.RotationSpline(times, exact(times), extrapolate=False)(outside[1])
+        again = pickle.loads(pickle.dumps(sphspline.RotationSpline(times, exact(times), extrapolate=False)))
+        with pytest.raises(sphspline.DomainError):
+            again(outside[1])
+    worst = 0.0
+    for i in range(20):
+        keys = Rotation.from_rotvec(np.cumsum(rng.normal(scale=0.3, size=(11, 3)), axis=0))
+        t = np.linspace(0.0, 10.0, 11)
+        ours = sphspline.RotationSpline(t, keys)
+        theirs = ScipySpline(t, keys)
+        probe = np.array([-1e-8, -1.0, 12.0])
+        try:
+            got = ours(probe)
+        except sphspline.DomainError:
+            continue
+        worst = max(worst, float((got * theirs(probe).inv()).magnitude().max()))
+        assert ours(-1e-8).approx_equal(ours(0.0), atol=1e-7)
+    print(f"largest angle to scipy's RotationSpline at -1e-8, -1, 12: {worst:.3g} rad")
+
+
+def test_curves_take_extrapolate(rng):
+    """``SphereBSpline(..., extrapolate=True)`` continues the curve; the
+    default refuses outside the domain; the flag survives pickling and
+    ``with_extrapolation``."""
+    pts = [[1, 0, 0], [0.9, 0.4, 0.1], [0.7, 0.7, 0.2], [0.3, 0.9, 0.3]]
+    c = sphspline.SphereBSpline(pts)
+    assert not c.extrapolate
+    with pytest.raises(sphspline.DomainError):
+        c(1.5)
+    e = sphspline.SphereBSpline(pts, extrapolate=True)
+    assert e.extrapolate and c.with_extrapolation(True) == e
+    # Continuity at the end: value and velocity from inside and outside.
+    assert np.abs(e(1.0 + 1e-10) - e(1.0)).max() < 1e-9
+    assert np.abs(e(1.0 + 1e-10, 1) - e(1.0, 1)).max() < 1e-8
+    assert pickle.loads(pickle.dumps(e)).extrapolate
+    with pytest.raises(sphspline.DomainError, match="too far outside"):
+        e(40.0)

@@ -255,6 +255,16 @@ pub struct CurveArgs {
     /// number n+1, the last when the loop is back at the first point.
     #[arg(long)]
     pub closed: bool,
+    /// Samples outside a curve's domain ("sample_params" in JSON) continue
+    /// its end spans' basis polynomials (as scipy's extrapolate=True),
+    /// where the input does not say ("extrapolate" in JSON); without it
+    /// they are refused (within a few units of rounding of an end they are
+    /// that end). The weights there sum to 1 but some are negative: the
+    /// sample is the critical point of the averaging energy followed from
+    /// the domain's end, refused (exit 2) where it no longer is a strict
+    /// minimum. Not for closed curves. Always computed on the CPU.
+    #[arg(long)]
+    pub extrapolate: bool,
     /// Derivatives written with each sample, as comma-separated orders:
     /// 0 the point (always written), 1 the velocity s'(t), 2 the
     /// acceleration s''(t), both in R^(d+1) (radians per unit of t, and
@@ -516,6 +526,8 @@ evenly spaced over the knot domain ("samples", default 64), or explicit
   {"curves": [{"control_points": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "degree": 2,
                "knots": [0, 0, 0, 2, 2, 2], "sample_params": [0, 0.5, 2]}]}
 The output of eval and interpolate is itself valid eval input (to resample).
+"sample_params" outside the domain are refused unless the curve extrapolates
+(--extrapolate, or "extrapolate": true per curve, also for interpolate and fit).
 
 Output (JSON), for the first example:
   {"backend": "cpu", "curves": [{"degree": 2, "knots": [0.0, 0.0, 0.0, 1.0, 1.0, 1.0],

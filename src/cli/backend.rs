@@ -1,32 +1,33 @@
 //! The engine as the command line sees it: the [`sphspline::Engine`] built
-//! from the command's resolved [`sphspline::Settings`] (`config.rs` maps the
-//! flags onto them), what was asked and what ran. Every
+//! from the command's resolved [`sphspline::Policy`] and
+//! [`sphspline::Iteration`] (`config.rs` maps the flags onto them), what was asked and what ran. Every
 //! numerical decision (the `auto` threshold, the `f32` tolerance, routing
 //! curves between the batch and the per-curve CPU path) is the library's.
 
+use std::cell::RefCell;
+
 use sphspline::{
-    Algorithm, AverageBatch, AverageList, AverageRequest, Backend, BatchOutput, CurveBatch,
-    CurveRequest, CurveSample, Engine, Result, Settings, SplineRun, UsedBackend, ValidationReport,
+    AverageBatch, AverageList, AverageRequest, Backend, BatchOutput, CurveBatch, CurveRequest,
+    CurveSample, Engine, Iteration, Policy, Result, SplineRun, UsedBackend, ValidationReport,
     BACKEND_ENV,
 };
 
 use super::error::{CliError, CliResult};
 
-/// A ready engine, the engine the command's work is meant for (what was
-/// asked), and what ran it (what is reported). The library routes each
-/// list of curves from what was asked ([`Engine::evaluate_splines`]); a
-/// hand-over to the CPU changes only what is reported.
+/// A ready engine with the command's iteration, the engine the command's
+/// work is meant for (what was asked), and what ran it (what is reported).
+/// The library routes each list of curves from what was asked
+/// ([`Engine::evaluate_splines`]); a hand-over to the CPU changes only what
+/// is reported.
 pub struct Runner {
     engine: Engine,
+    /// Each average's (or sample's) iteration.
+    iteration: Iteration,
     /// The engine the run's work goes to, decided once for all of it.
     asked: UsedBackend,
-    /// Some batch ran on the CPU although `asked` is the GPU (the library
-    /// handed it over), so the run reports `"cpu"`.
-    ran_cpu: std::cell::Cell<bool>,
-    /// `--backend auto` (after the environment override): the library
-    /// computes a batch beyond the GPU's limits on the CPU instead of
-    /// failing, and the command says why.
-    auto: bool,
+    /// Why some call, meant for the GPU, ran on the CPU (the library handed
+    /// it over, and says why in its output), so the run reports `"cpu"`.
+    handoff: RefCell<Option<String>>,
 }
 
 impl std::fmt::Debug for Runner {
@@ -36,39 +37,40 @@ impl std::fmt::Debug for Runner {
 }
 
 impl Runner {
-    /// The engine for `settings` (the command's [`Config`](super::config::Config);
+    /// The engine for `policy` (the command's [`Config`](super::config::Config);
     /// the backend after the environment override), for `work` samples (or
-    /// averages) in all: the library decides where that much work runs.
+    /// averages) in all, each iterated as `iteration`: the library decides
+    /// where that much work runs.
     ///
     /// # Errors
     /// A bad `SPHSPLINE_BACKEND` is a usage error (exit 2); `gpu` without an
     /// adapter, or a GPU that fails to start, a runtime failure (exit 1).
-    pub fn new(settings: &Settings, work: usize) -> CliResult<Runner> {
-        let engine =
-            Engine::new(settings.for_work(work)).map_err(|e| CliError::from_lib("", &e))?;
-        let asked = engine.backend_for(work);
+    pub fn new(policy: &Policy, iteration: &Iteration, work: usize) -> CliResult<Runner> {
+        let engine = Engine::new(policy.for_work(work)).map_err(|e| CliError::from_lib("", &e))?;
+        let asked = engine.backend_for(work, iteration);
         Ok(Runner {
-            auto: engine.settings().backend == Backend::Auto,
             engine,
+            iteration: *iteration,
             asked,
-            ran_cpu: std::cell::Cell::new(false),
+            handoff: RefCell::new(None),
         })
     }
 
-    /// After a batch meant for the GPU ran on the CPU (`used`) because
-    /// `--backend auto` handed it over (beyond the GPU's limits, or values
-    /// `f32` cannot represent: [`Runner::cpu_handoff_reason`], which the
-    /// commands print), the CPU is what ran.
-    fn note_handoff(&self, used: UsedBackend) {
-        if self.auto && used == UsedBackend::Cpu && self.engine.cpu_handoff_reason().is_some() {
-            self.ran_cpu.set(true);
+    /// After a call meant for the GPU ran on the CPU because `--backend auto`
+    /// handed it over (beyond the GPU's limits, or values `f32` cannot
+    /// represent: `why`, which the commands print), the CPU is what ran.
+    fn note_handoff(&self, used: UsedBackend, why: Option<&str>) {
+        if self.engine.policy().backend == Backend::Auto && used == UsedBackend::Cpu {
+            if let Some(why) = why {
+                *self.handoff.borrow_mut() = Some(why.to_string());
+            }
         }
     }
 
     /// `"gpu"` or `"cpu"`: what ran the batches so far (a writer that
     /// asks at its first sample gets the engine of that sample's batch).
     pub fn name(&self) -> &'static str {
-        if self.ran_cpu.get() {
+        if self.handoff.borrow().is_some() {
             UsedBackend::Cpu.name()
         } else {
             self.asked.name()
@@ -87,7 +89,7 @@ impl Runner {
     }
 
     /// Why `auto` fell back to the CPU, if it did.
-    pub fn fallback_reason(&self) -> Option<&str> {
+    pub fn fallback_reason(&self) -> Option<String> {
         self.engine.fallback_reason()
     }
 
@@ -95,7 +97,7 @@ impl Runner {
     /// the GPU's `f32` cannot represent, or `f64` precision without
     /// `SHADER_F64`), if it did.
     pub fn cpu_handoff_reason(&self) -> Option<String> {
-        self.engine.cpu_handoff_reason()
+        self.handoff.borrow().clone()
     }
 
     /// Whether `SPHSPLINE_BACKEND` chose the backend.
@@ -106,8 +108,8 @@ impl Runner {
     }
 
     /// The algorithm each sample runs.
-    pub fn algorithm(&self) -> Algorithm {
-        self.engine.settings().algorithm
+    pub fn algorithm(&self) -> sphspline::Algorithm {
+        self.iteration.algorithm
     }
 
     /// Evaluates `batch` in pieces, in order (pieces of `piece` samples on
@@ -118,18 +120,19 @@ impl Runner {
         piece: usize,
         sink: &mut dyn FnMut(usize, &BatchOutput) -> Result<()>,
     ) -> Result<UsedBackend> {
-        let r = self
-            .engine
-            .evaluate_curves_streaming(batch, piece, &mut |first, out| {
+        let r = self.engine.evaluate_curves_streaming(
+            batch,
+            &self.iteration,
+            piece,
+            &mut |first, out| {
                 // Before the sink: a writer names the backend at its first
                 // sample.
-                self.note_handoff(out.backend());
+                self.note_handoff(out.backend(), out.handoff());
                 sink(first, out)
-            });
-        if let Ok(used) = &r {
-            self.note_handoff(*used);
-        }
-        r
+            },
+        )?;
+        self.note_handoff(r.backend, r.handoff.as_deref());
+        Ok(r.backend)
     }
 
     /// Evaluates a list of curves in curve order, routed by the library
@@ -140,26 +143,28 @@ impl Runner {
         sink: &mut dyn FnMut(&CurveSample) -> Result<()>,
     ) -> Result<SplineRun> {
         let mut noted = false;
-        let r = self.engine.evaluate_splines_streaming(curves, &mut |s| {
-            // Before the sink: a writer names the backend at its first
-            // sample.
-            if !noted {
-                self.note_handoff(s.backend);
-                noted = true;
-            }
-            sink(s)
-        });
+        let r = self
+            .engine
+            .evaluate_splines_streaming(curves, &self.iteration, &mut |s| {
+                // Before the sink: a writer names the backend at its first
+                // sample.
+                if !noted {
+                    self.note_handoff(s.backend, s.handoff);
+                    noted = true;
+                }
+                sink(s)
+            });
         if let Ok(run) = &r {
-            self.note_handoff(run.backend);
+            self.note_handoff(run.backend, run.handoff.as_deref());
         }
         r
     }
 
     /// Evaluates every average of `batch`.
     pub fn evaluate_averages(&self, batch: &AverageBatch) -> Result<BatchOutput> {
-        let r = self.engine.evaluate_averages(batch);
+        let r = self.engine.evaluate_averages(batch, &self.iteration);
         if let Ok(out) = &r {
-            self.note_handoff(out.backend());
+            self.note_handoff(out.backend(), out.handoff());
         }
         r
     }
@@ -167,9 +172,9 @@ impl Runner {
     /// Averages a list of point sets, routed by the library
     /// ([`Engine::evaluate_average_list`]).
     pub fn evaluate_average_list(&self, sets: &[AverageRequest]) -> Result<AverageList> {
-        let r = self.engine.evaluate_average_list(sets);
+        let r = self.engine.evaluate_average_list(sets, &self.iteration);
         if let Ok(out) = &r {
-            self.note_handoff(out.backend);
+            self.note_handoff(out.backend, out.handoff.as_deref());
         }
         r
     }
@@ -180,32 +185,36 @@ impl Runner {
         &self,
         sets: &[AverageRequest],
     ) -> Result<AverageList> {
-        let r = self.engine.evaluate_average_list_until_error(sets);
+        let r = self
+            .engine
+            .evaluate_average_list_until_error(sets, &self.iteration);
         if let Ok(out) = &r {
-            self.note_handoff(out.backend);
+            self.note_handoff(out.backend, out.handoff.as_deref());
         }
         r
     }
 
-    /// Why average `k` of `out` has no result ([`Engine::average_error`]).
+    /// Why average `k` of `out` has no result ([`AverageBatch::error`]).
     pub fn average_error(
         &self,
         batch: &AverageBatch,
         out: &BatchOutput,
         k: usize,
     ) -> Option<sphspline::Error> {
-        self.engine.average_error(batch, out, k)
+        batch.error(out, k, &self.iteration)
     }
 
     /// Runs `batch` on the GPU and on the CPU and compares them; `None`
     /// without a GPU.
     pub fn validate_curves(&self, batch: &CurveBatch) -> Option<Result<ValidationReport>> {
-        self.is_gpu().then(|| self.engine.validate_curves(batch))
+        self.is_gpu()
+            .then(|| self.engine.validate_curves(batch, &self.iteration))
     }
 
     /// Runs the averages of `batch` on both engines and compares them;
     /// `None` without a GPU.
     pub fn validate_averages(&self, batch: &AverageBatch) -> Option<Result<ValidationReport>> {
-        self.is_gpu().then(|| self.engine.validate_averages(batch))
+        self.is_gpu()
+            .then(|| self.engine.validate_averages(batch, &self.iteration))
     }
 }

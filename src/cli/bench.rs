@@ -5,7 +5,7 @@
 use std::io::{self, IsTerminal};
 use std::time::Instant;
 
-use sphspline::{Backend, Engine, Settings, BACKEND_ENV};
+use sphspline::{Backend, Engine, BACKEND_ENV};
 
 use super::benchmark::{self, BenchRow, BenchSize};
 
@@ -42,7 +42,7 @@ pub fn run(a: &BenchArgs) -> CliResult {
     };
     let (gpu, skipped) = match chosen {
         Backend::Cpu => (None, Some(why_cpu())),
-        Backend::Gpu => match Engine::new(Settings::with_backend(Backend::Gpu)) {
+        Backend::Gpu => match Engine::new(Backend::Gpu) {
             Ok(g) => (Some(g), None),
             Err(e) => {
                 return Err(CliError::runtime(format!(
@@ -50,7 +50,7 @@ pub fn run(a: &BenchArgs) -> CliResult {
                 )))
             }
         },
-        Backend::Auto => match Engine::new(Settings::with_backend(Backend::Gpu)) {
+        Backend::Auto => match Engine::new(Backend::Gpu) {
             Ok(g) => (Some(g), None),
             Err(e) => (
                 None,

@@ -10,8 +10,8 @@ use std::time::{Duration, Instant};
 use serde::Serialize;
 
 use sphspline::{
-    interpolate, weighted_average, Algorithm, AverageBatch, AverageParams, Backend, Engine,
-    InterpolationParams, Parametrization, Result, Settings,
+    interpolate, weighted_average, Algorithm, AverageBatch, Backend, Engine, InterpolationParams,
+    Iteration, Parametrization, Result,
 };
 
 use super::random;
@@ -149,7 +149,7 @@ pub fn run(
     let runs = plan.runs;
     let cpu_name = format!("CPU, {} threads", rayon::current_num_threads());
     let cpu_one = "CPU, 1 thread";
-    let cpu = Engine::new(Settings::with_backend(Backend::Cpu))?;
+    let cpu = Engine::new(Backend::Cpu)?;
     let mut rows = Vec::new();
     let mut push = |r: BenchRow, rows: &mut Vec<BenchRow>| {
         progress(&r);
@@ -174,7 +174,7 @@ pub fn run(
                 )
             })
             .collect();
-        let params = AverageParams::with_algorithm(alg);
+        let params = Iteration::with_algorithm(alg);
         let reps = plan.average_reps;
         let times = time_runs(runs, || {
             for _ in 0..reps {
@@ -245,13 +245,13 @@ pub fn run(
         let batch = random::curve_batch(2024 + dim as u64, dim, curves, 12, 3, per)?;
         let name = format!("curve samples, cubic, 12 control points, S^{}", dim - 1);
         let times = time_runs(runs, || {
-            std::hint::black_box(cpu.evaluate_curves(&batch)?);
+            std::hint::black_box(cpu.evaluate_curves(&batch, &Iteration::default())?);
             Ok(())
         })?;
         push(row(&name, "cpu", &cpu_name, batch.len(), times), &mut rows);
         if let Some(g) = gpu {
             let times = time_runs(runs, || {
-                std::hint::black_box(g.evaluate_curves(&batch)?);
+                std::hint::black_box(g.evaluate_curves(&batch, &Iteration::default())?);
                 Ok(())
             })?;
             push(
@@ -270,13 +270,13 @@ pub fn run(
     }
     let name = "independent averages, 4 points, S^3";
     let times = time_runs(runs, || {
-        std::hint::black_box(cpu.evaluate_averages(&batch)?);
+        std::hint::black_box(cpu.evaluate_averages(&batch, &Iteration::default())?);
         Ok(())
     })?;
     push(row(name, "cpu", &cpu_name, batch.len(), times), &mut rows);
     if let Some(g) = gpu {
         let times = time_runs(runs, || {
-            std::hint::black_box(g.evaluate_averages(&batch)?);
+            std::hint::black_box(g.evaluate_averages(&batch, &Iteration::default())?);
             Ok(())
         })?;
         push(

@@ -3,9 +3,7 @@
 
 use std::io::Write as _;
 
-use sphspline::{
-    AverageBatch, Engine, Settings as EngineSettings, ValidationReport, ADAPTER_ENV, BACKEND_ENV,
-};
+use sphspline::{AverageBatch, Backend, Engine, ValidationReport, ADAPTER_ENV, BACKEND_ENV};
 
 use super::args::{
     AverageArgs, Cli, Command, EvalArgs, FitArgs, InfoArgs, InterpolateArgs, ReportFormat,
@@ -65,7 +63,7 @@ fn handoff_note(runner: &Runner) {
 fn average(a: &AverageArgs) -> CliResult {
     let cfg = Config::average(a)?;
     let target = &cfg.target;
-    let params = &cfg.average;
+    let params = &cfg.iteration;
     let status = cfg.status.as_deref();
     let outcome = |failed: usize, total: usize| {
         let what = if total == 1 { "average" } else { "averages" };
@@ -76,7 +74,7 @@ fn average(a: &AverageArgs) -> CliResult {
         let flat = averages::flat_from_npy(p, a.weights.as_deref(), a.latlon)?;
         if let Some(input) = flat {
             let name = p.display().to_string();
-            let runner = Runner::new(&cfg.engine, input.batch.len())?;
+            let runner = Runner::new(&cfg.policy, &cfg.iteration, input.batch.len())?;
             let (backend, out, errors) =
                 averages::compute_flat(&input, &runner, &name, cfg.keep_going)?;
             handoff_note(&runner);
@@ -115,7 +113,7 @@ fn average(a: &AverageArgs) -> CliResult {
             averages::parse_json(&json_doc, a.latlon)?
         }
     };
-    let runner = Runner::new(&cfg.engine, sets.len())?;
+    let runner = Runner::new(&cfg.policy, &cfg.iteration, sets.len())?;
     let files = Files {
         weights: wname.as_deref(),
         ..Files::one(&name)
@@ -151,7 +149,7 @@ fn finish_curves(chunks: &mut CurveChunks, cfg: &Config, title: &str) -> CliResu
         .expect("a curve command has curve settings");
     // Where the work runs follows the good curves alone: curves that fail
     // under --keep-going leave the others' bytes unchanged.
-    let runner = Runner::new(&cfg.engine, chunks.work_samples()?)?;
+    let runner = Runner::new(&cfg.policy, &cfg.iteration, chunks.work_samples()?)?;
     // The picture first, into a temporary file: a bad --plot path fails the
     // run before any output is written.
     let more = chunks.unread();
@@ -283,7 +281,7 @@ fn validate(a: &ValidateArgs) -> CliResult {
             }
         }
     };
-    let runner = Runner::new(&cfg.engine, usize::MAX)
+    let runner = Runner::new(&cfg.policy, &cfg.iteration, usize::MAX)
         .map_err(|e| CliError::runtime(format!("validate needs a GPU, and there is none: {e}")))?;
     if !runner.is_gpu() {
         return Err(CliError::runtime(format!(
@@ -293,11 +291,14 @@ fn validate(a: &ValidateArgs) -> CliResult {
     }
     // Items without an answer (points not in an open hemisphere, say)
     // compare equal on both engines and would pass: refuse them first.
-    let oracle = Engine::new(EngineSettings::with_backend(sphspline::Backend::Cpu))
-        .map_err(|e| CliError::from_lib("", &e))?;
+    let oracle = Engine::new(Backend::Cpu).map_err(|e| CliError::from_lib("", &e))?;
     let undefined = match &work {
-        Work::Curves(b) => oracle.evaluate_curves(b).and_then(|o| o.check()),
-        Work::Averages(b) => oracle.evaluate_averages(b).and_then(|o| o.check()),
+        Work::Curves(b) => oracle
+            .evaluate_curves(b, &cfg.iteration)
+            .and_then(|o| o.check()),
+        Work::Averages(b) => oracle
+            .evaluate_averages(b, &cfg.iteration)
+            .and_then(|o| o.check()),
     };
     if let Err(e) = undefined {
         let mut e = CliError::from_lib(
@@ -423,9 +424,8 @@ fn report_text(r: &ValidationReport, worst: Option<&str>, allowed: f64, pass: bo
 }
 
 fn info(a: &InfoArgs) -> CliResult {
-    let instance = sphspline::compute_instance();
-    let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
-    let engine = Engine::new(EngineSettings::default());
+    let adapters = sphspline::enumerate_adapters();
+    let engine = Engine::new(Backend::Auto);
     let used = engine.as_ref().ok().and_then(|e| e.gpu_adapter_info());
     let used_index = used.as_ref().and_then(|u| {
         adapters.iter().position(|ad| {

@@ -8,8 +8,8 @@
 use std::path::{Path, PathBuf};
 
 use sphspline::{
-    Algorithm, AverageParams, Backend, FitParams, InterpolationParams, Parametrization, Precision,
-    Refine, Settings,
+    Algorithm, Backend, FitParams, InterpolationParams, Iteration, Parametrization, Policy,
+    Precision, Refine,
 };
 
 use super::args::{
@@ -32,14 +32,14 @@ pub struct Config {
     pub status: Option<PathBuf>,
     /// `--keep-going`.
     pub keep_going: bool,
-    /// The engine's settings: the backend as asked (`SPHSPLINE_BACKEND`
-    /// overrides it when the engine is made), the algorithm, the precision,
-    /// and the tolerance and cap of each average where they are the
-    /// averages' (`average`, `eval`; for `interpolate` and `fit` they are
-    /// the solver's, and the engine keeps its defaults).
-    pub engine: Settings,
-    /// One average on the CPU, outside a batch (`average`).
-    pub average: AverageParams,
+    /// The backend as asked (`SPHSPLINE_BACKEND` overrides it when the
+    /// engine is made).
+    pub policy: Policy,
+    /// Each average's iteration: the algorithm, the precision, and the
+    /// tolerance and cap where they are the averages' (`average`, `eval`;
+    /// for `interpolate` and `fit` they are the solver's, and the averages
+    /// keep the defaults).
+    pub iteration: Iteration,
     /// The curve flags (`eval`, `interpolate`, `fit`, `validate`).
     pub curves: Option<curves::Settings>,
     /// `--plot`.
@@ -85,37 +85,35 @@ fn cap(m: u64) -> usize {
     usize::try_from(m).unwrap_or(usize::MAX)
 }
 
-/// The engine's settings for the engine flags; `--tolerance` and
+/// The averages' iteration for the engine flags; `--tolerance` and
 /// `--max-iterations` are the averages' when `averages` (else the
 /// defaults).
-fn engine_settings(e: &EngineArgs, averages: bool) -> Settings {
-    let d = Settings::default();
+fn iteration(e: &EngineArgs, averages: bool) -> Iteration {
+    let d = Iteration::default();
     let (tolerance, max_iterations) = if averages {
         (e.tolerance, e.max_iterations)
     } else {
         (None, None)
     };
-    Settings {
-        backend: backend(e.backend),
+    Iteration {
         algorithm: algorithm(e.algorithm).unwrap_or(d.algorithm),
         tolerance: tolerance.unwrap_or(d.tolerance),
         max_iterations: max_iterations.map_or(d.max_iterations, cap),
         precision: precision(e.precision).unwrap_or(d.precision),
-        ..d
     }
 }
 
-/// The engine's settings for the engine flags of a command (see
-/// [`engine_settings`]), refusing `--precision` beside `--backend cpu`: the
+/// The averages' iteration for the engine flags of a command (see
+/// [`iteration`]), refusing `--precision` beside `--backend cpu`: the
 /// CPU computes in `f64` whatever it says, so the flag would be ignored.
-fn engine_flags(e: &EngineArgs, averages: bool) -> CliResult<Settings> {
+fn engine_flags(e: &EngineArgs, averages: bool) -> CliResult<Iteration> {
     if e.precision.is_some() && e.backend == BackendArg::Cpu {
         return Err(CliError::input(
             "--precision sets the arithmetic of the GPU's answers; with --backend cpu it would \
              be ignored (the CPU always computes in f64)",
         ));
     }
-    Ok(engine_settings(e, averages))
+    Ok(iteration(e, averages))
 }
 
 /// A flag that only goes with an NPY input, given beside a JSON input,
@@ -139,7 +137,7 @@ fn curve_settings(
     interpolating: bool,
     keep_going: bool,
 ) -> CliResult<curves::Settings> {
-    let algorithm = algorithm(e.algorithm).unwrap_or(Settings::default().algorithm);
+    let algorithm = algorithm(e.algorithm).unwrap_or_default();
     let mut interpolation = InterpolationParams::default();
     interpolation.average.algorithm = algorithm;
     if interpolating {
@@ -161,6 +159,7 @@ fn curve_settings(
             .transpose()?,
         latlon: c.latlon,
         closed: c.closed,
+        extrapolate: c.extrapolate,
         derivs: Derivs {
             velocity: c.derivatives.contains(&1),
             acceleration: c.derivatives.contains(&2),
@@ -168,7 +167,7 @@ fn curve_settings(
         parametrization: parametrization(par),
         keep_going,
         interpolation,
-        average: engine_settings(e, !interpolating).average_params(),
+        average: iteration(e, !interpolating),
     })
 }
 
@@ -209,13 +208,13 @@ fn check_paths(
 }
 
 impl Config {
-    fn new(target: Target, keep_going: bool, engine: Settings) -> Config {
+    fn new(target: Target, keep_going: bool, backend: Backend, iteration: Iteration) -> Config {
         Config {
             status: output::status_output(&target, keep_going),
             target,
             keep_going,
-            average: engine.average_params(),
-            engine,
+            policy: Policy::from(backend),
+            iteration,
             curves: None,
             plot: None,
             fit: None,
@@ -227,6 +226,7 @@ impl Config {
         let cfg = Config::new(
             Target::resolve(&a.out)?,
             a.keep_going,
+            backend(a.engine.backend),
             engine_flags(&a.engine, true)?,
         );
         check_paths(
@@ -253,6 +253,7 @@ impl Config {
         let mut cfg = Config::new(
             Target::resolve(&a.out)?,
             a.keep_going,
+            backend(a.engine.backend),
             engine_flags(&a.engine, true)?,
         );
         check_paths(
@@ -288,6 +289,7 @@ impl Config {
         let mut cfg = Config::new(
             Target::resolve(&a.out)?,
             a.keep_going,
+            backend(a.engine.backend),
             engine_flags(&a.engine, false)?,
         );
         check_paths(
@@ -327,6 +329,7 @@ impl Config {
             latlon: a.latlon,
             plot: None,
             closed: false,
+            extrapolate: false,
             derivatives: Vec::new(),
         };
         let engine = EngineArgs {
@@ -341,7 +344,12 @@ impl Config {
             path: None,
             format: Format::Json,
         };
-        let mut cfg = Config::new(stdout, false, engine_settings(&engine, true));
+        let mut cfg = Config::new(
+            stdout,
+            false,
+            backend(engine.backend),
+            iteration(&engine, true),
+        );
         // Without --tolerance and --max-iterations, curves to evaluate and
         // curves to interpolate read alike.
         cfg.curves = Some(curve_settings(
@@ -360,6 +368,7 @@ impl Config {
         let mut cfg = Config::new(
             Target::resolve(&a.out)?,
             a.keep_going,
+            backend(a.engine.backend),
             engine_flags(&a.engine, false)?,
         );
         check_paths(
@@ -413,9 +422,9 @@ impl Config {
         // The fit is read with the averages' flags, the curves sampled with
         // the defaults.
         cfg.plot = a.curve.plot.clone();
-        s.average = AverageParams {
+        s.average = Iteration {
             algorithm: s.average.algorithm,
-            ..AverageParams::default()
+            ..Iteration::default()
         };
         cfg.curves = Some(s);
         Ok(cfg)

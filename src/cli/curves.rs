@@ -13,9 +13,9 @@ use std::ops::Range;
 use rayon::prelude::*;
 
 use sphspline::{
-    interpolate_each, interpolate_many, AverageParams, Construction, CurveBatch, CurveDerivatives,
-    CurveRequest, Error, InterpolationParams, InterpolationSpec, Location, ParamSpec,
-    Parametrization, Samples as LibSamples, SphereBSpline, UsedBackend,
+    interpolate_each, interpolate_many, Construction, CurveBatch, CurveDerivatives, CurveRequest,
+    Error, InterpolationParams, InterpolationSpec, Iteration, Location, ParamSpec, Parametrization,
+    Samples as LibSamples, SphereBSpline, UsedBackend,
 };
 
 use super::backend::Runner;
@@ -100,9 +100,11 @@ pub struct Settings {
     /// Interpolation knobs (tolerance, iteration cap, average parameters).
     pub interpolation: InterpolationParams,
     /// Parameters of averages computed on the CPU outside the batch.
-    pub average: AverageParams,
+    pub average: Iteration,
     /// `--closed`: curves that do not say are closed.
     pub closed: bool,
+    /// `--extrapolate`: curves that do not say extrapolate.
+    pub extrapolate: bool,
     /// `--derivatives`.
     pub derivs: Derivs,
     /// `--keep-going`: a curve that fails is reported and marked, the
@@ -172,6 +174,7 @@ struct Spec {
     knots: Option<Vec<f64>>,
     samples: Samples,
     closed: bool,
+    extrapolate: bool,
 }
 
 /// A curve of `interpolate` as read, before it is solved.
@@ -183,14 +186,16 @@ struct InterpSpec {
     times: Option<Vec<f64>>,
     samples: Samples,
     closed: bool,
+    extrapolate: bool,
 }
 
-/// A curve's `"closed"` (a boolean), else `default` (`--closed`).
-fn closed_of(doc: &Doc, m: &Map, at: &str, default: bool) -> CliResult<bool> {
-    match m.get("closed") {
+/// A curve's boolean field `name` (`"closed"`, `"extrapolate"`), else
+/// `default` (its flag).
+pub fn flag_of(doc: &Doc, m: &Map, at: &str, name: &str, default: bool) -> CliResult<bool> {
+    match m.get(name) {
         None => Ok(default),
         Some(Value::Bool(b)) => Ok(*b),
-        Some(v) => Err(doc.err(at, format!("\"closed\" must be true or false, found {v}"))),
+        Some(v) => Err(doc.err(at, format!("\"{name}\" must be true or false, found {v}"))),
     }
 }
 
@@ -352,6 +357,7 @@ fn eval_specs(doc: &Doc, s: &Settings, range: Range<usize>) -> CliResult<Vec<Spe
                 "samples",
                 "sample_params",
                 "closed",
+                "extrapolate",
             ],
             OUTPUT_CURVE_FIELDS,
         )?;
@@ -377,7 +383,8 @@ fn eval_specs(doc: &Doc, s: &Settings, range: Range<usize>) -> CliResult<Vec<Spe
             degree: degree.or(s.degree),
             knots,
             samples: parse_samples(doc, m, top, &at, s.samples)?,
-            closed: closed_of(doc, m, &at, s.closed)?,
+            closed: flag_of(doc, m, &at, "closed", s.closed)?,
+            extrapolate: flag_of(doc, m, &at, "extrapolate", s.extrapolate)?,
         });
     }
     Ok(specs)
@@ -402,6 +409,7 @@ fn interpolate_specs(doc: &Doc, s: &Settings, range: Range<usize>) -> CliResult<
                 "samples",
                 "sample_params",
                 "closed",
+                "extrapolate",
             ],
             &[],
         )?;
@@ -438,7 +446,8 @@ fn interpolate_specs(doc: &Doc, s: &Settings, range: Range<usize>) -> CliResult<
             parametrization,
             times,
             samples: parse_samples(doc, m, top, &at, s.samples)?,
-            closed: closed_of(doc, m, &at, s.closed)?,
+            closed: flag_of(doc, m, &at, "closed", s.closed)?,
+            extrapolate: flag_of(doc, m, &at, "extrapolate", s.extrapolate)?,
         });
     }
     Ok(specs)
@@ -881,6 +890,7 @@ impl NpyChunk<'_> {
                 knots: knots.as_mut().and_then(|k| k.next()),
                 samples: Samples::Even(s.samples.unwrap_or(DEFAULT_SAMPLES)),
                 closed: s.closed,
+                extrapolate: s.extrapolate,
             })
             .collect();
         build(self.name, self.aux_name, self.start, specs, s)
@@ -944,7 +954,7 @@ impl NpyChunk<'_> {
                 }
             };
             jobs.push(Job {
-                curve: r.curve,
+                curve: r.curve.with_extrapolation(s.extrapolate),
                 samples: Samples::Even(per),
                 interp: Some(Interp {
                     params: r.params,
@@ -1090,6 +1100,7 @@ fn build_curve(name: &str, aux: Option<&str>, i: usize, spec: Spec) -> CliResult
         knots,
         samples,
         closed,
+        extrapolate,
     } = spec;
     let n = points.len();
     if closed {
@@ -1102,6 +1113,7 @@ fn build_curve(name: &str, aux: Option<&str>, i: usize, spec: Spec) -> CliResult
         };
         return Ok(Job {
             curve: SphereBSpline::closed(&points.rows(), degree, knots).map_err(lib)?,
+            // A closed curve has no end to continue (`with_extrapolation`).
             samples,
             interp: None,
             fit: None,
@@ -1134,7 +1146,7 @@ fn build_curve(name: &str, aux: Option<&str>, i: usize, spec: Spec) -> CliResult
         None => lib(e),
     })?;
     Ok(Job {
-        curve,
+        curve: curve.with_extrapolation(extrapolate),
         samples,
         interp: None,
         fit: None,
@@ -1178,7 +1190,7 @@ fn build_interpolated(
                     name,
                     i,
                     Job {
-                        curve: r.curve,
+                        curve: r.curve.with_extrapolation(sp.extrapolate),
                         samples: sp.samples,
                         interp: Some(Interp {
                             params: r.params,
@@ -1215,7 +1227,9 @@ pub fn check_samples(name: &str, i: usize, job: Job) -> CliResult<Job> {
                     "{name}: curve {i}, sample {j}: t is not a finite number"
                 )));
             }
-            if !(t >= lo && t <= hi) {
+            // Within the rounding slack of an end it is that end; an
+            // extrapolating curve takes any finite t.
+            if !job.curve.extrapolates() && job.curve.knots().span(t).is_err() {
                 return Err(CliError::input(format!(
                     "{name}: curve {i}, sample {j}: t = {t} lies outside the curve's domain [{lo}, {hi}]"
                 )));
@@ -1942,6 +1956,9 @@ fn curve_head(j: &Job, latlon: bool) -> Vec<(&'static str, Out)> {
     if j.curve.is_closed() {
         fields.push(("closed", Out::Bool(true)));
     }
+    if j.curve.extrapolates() {
+        fields.push(("extrapolate", Out::Bool(true)));
+    }
     fields.push(("knots", Out::nums(knots)));
     fields.push(("control_points", Out::Arr(cps)));
     fields
@@ -2416,8 +2433,9 @@ mod tests {
             latlon: false,
             parametrization: Parametrization::Chordal,
             interpolation: InterpolationParams::default(),
-            average: AverageParams::default(),
+            average: Iteration::default(),
             closed: false,
+            extrapolate: false,
             derivs: Derivs::default(),
             keep_going: false,
         }
@@ -2430,7 +2448,8 @@ mod tests {
     #[test]
     fn json_stream_matches_the_document() {
         let runner = Runner::new(
-            &sphspline::Settings::with_backend(sphspline::Backend::Cpu),
+            &sphspline::Backend::Cpu.into(),
+            &sphspline::Iteration::default(),
             1,
         )
         .unwrap();

@@ -161,14 +161,15 @@ pub fn run(a: &DemoArgs) -> CliResult {
 
     // The demo shows the GPU whenever there is one, whatever the batch size.
     let runner = Runner::new(
-        &sphspline::Settings::with_backend(super::config::backend(a.backend)),
+        &super::config::backend(a.backend).into(),
+        &sphspline::Iteration::default(),
         usize::MAX,
     )?;
     let backend_line = match (runner.is_gpu(), runner.fallback_reason()) {
         (true, _) => "gpu".to_string(),
         (false, Some(r)) => format!(
             "cpu (falling back to the CPU: {}; `sphspline info` says more)",
-            r.split(';').next().unwrap_or(r).trim()
+            r.split(';').next().unwrap_or(&r).trim()
         ),
         (false, None) => match Runner::env_override() {
             Some(v) => format!("cpu (chosen by SPHSPLINE_BACKEND={v})"),

@@ -8,8 +8,8 @@ use rayon::prelude::*;
 use sphspline::{fit, ControlPoints, FitParams, FitReport, Smoothing, DEFAULT_CONTROL_POINTS};
 
 use super::curves::{
-    check_samples, degree_of, out_point, parse_parametrization, parse_samples, top_and_curves,
-    CurveChunks, Failed, Job, Samples, Settings, DEFAULT_SAMPLES,
+    check_samples, degree_of, flag_of, out_point, parse_parametrization, parse_samples,
+    top_and_curves, CurveChunks, Failed, Job, Samples, Settings, DEFAULT_SAMPLES,
 };
 use super::error::{CliError, CliResult, Files};
 use super::json::{join, latlon_to_xyz, Doc, Out, Value};
@@ -131,6 +131,7 @@ struct Spec {
     weights: Option<Vec<f64>>,
     params: FitParams,
     samples: Samples,
+    extrapolate: bool,
 }
 
 /// `--smoothing`: `auto` or a number `>= 0`.
@@ -166,6 +167,7 @@ pub fn parse_json(doc: &Doc, s: &Settings, f: &FitSettings) -> CliResult<Fitted>
                 "smoothing",
                 "parametrization",
                 "closed",
+                "extrapolate",
                 "samples",
                 "sample_params",
             ],
@@ -267,6 +269,7 @@ pub fn parse_json(doc: &Doc, s: &Settings, f: &FitSettings) -> CliResult<Fitted>
             weights,
             params,
             samples: parse_samples(doc, m, top, &at, s.samples)?,
+            extrapolate: flag_of(doc, m, &at, "extrapolate", s.extrapolate)?,
         });
     }
     build(Files::one(&doc.name), specs, s.keep_going)
@@ -377,6 +380,7 @@ pub fn from_npy(
             weights: weights.as_ref().map(|w| w[i].clone()),
             params: params.clone(),
             samples: Samples::Even(s.samples.unwrap_or(DEFAULT_SAMPLES)),
+            extrapolate: s.extrapolate,
         })
         .collect();
     let tname = times_path.map(|p| p.display().to_string());
@@ -456,7 +460,7 @@ fn build_one(files: Files, i: usize, spec: Spec) -> CliResult<Job> {
     )
     .map_err(|e| files.error(&e.at(format!("curve {i}"))))?;
     let job = Job {
-        curve: r.curve,
+        curve: r.curve.with_extrapolation(spec.extrapolate),
         samples: spec.samples,
         interp: None,
         fit: Some(FitInfo {

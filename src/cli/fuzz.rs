@@ -1,11 +1,11 @@
 //! The bodies of the fuzz targets over the command line's readers
 //! (`tests/fuzz/fuzz_targets/json_input.rs` and `npy_input.rs` call these),
 //! here so that `cargo test` replays the committed corpus through the very
-//! same code (`tests/fuzz_corpus.rs`). Errors are fine; a panic, an abort
+//! same code (`tests/cli/fuzz_corpus.rs`). Errors are fine; a panic, an abort
 //! or a hang is a finding.
 
 use super::{averages, curves, json::Doc, npy};
-use sphspline::{AverageParams, InterpolationParams, Parametrization};
+use sphspline::{InterpolationParams, Iteration, Parametrization};
 
 /// Any bytes (first byte: flags for `--latlon`, `--samples`, `--degree`,
 /// `--closed`, velocities) as the JSON input of `average`, `eval` and
@@ -32,8 +32,10 @@ pub fn json_input(data: &[u8]) {
         latlon,
         parametrization: Parametrization::Chordal,
         interpolation,
-        average: AverageParams::default(),
+        average: Iteration::default(),
         closed: flags & 8 != 0,
+        // The inputs' own "extrapolate" fields reach it; no flag bit is free.
+        extrapolate: false,
         derivs: curves::Derivs {
             velocity: flags & 16 != 0,
             acceleration: false,

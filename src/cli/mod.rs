@@ -27,9 +27,8 @@ pub mod curves;
 pub mod demo;
 pub mod error;
 pub mod fit;
-// The fuzz targets' bodies: used by the fuzz crate and tests/fuzz_corpus.rs,
-// not by the command.
-#[allow(dead_code)]
+// The fuzz targets' bodies: used by the fuzz crate and
+// tests/cli/fuzz_corpus.rs, not by the command.
 pub mod fuzz;
 pub mod json;
 pub mod limits;

@@ -37,7 +37,7 @@
 use std::fmt::Write as _;
 
 use sphspline::{
-    graticule, limb_runs, orientation_trace, AverageParams, Error, Interpolant, OrientationTrace,
+    graticule, limb_runs, orientation_trace, Error, Interpolant, Iteration, OrientationTrace,
     Result, SphereBSpline,
 };
 pub use sphspline::{Frame as RateFrame, View};
@@ -90,7 +90,7 @@ impl PlotCurve {
             )));
         }
         let ts = curve.even_params(samples);
-        let pts = curve.eval_many(&ts, &AverageParams::default())?;
+        let pts = curve.eval_many(&ts, &Iteration::default())?;
         Ok(PlotCurve {
             samples: pts.iter().map(|p| to3(p)).collect(),
             control_points: curve.control_points().map(to3).collect(),

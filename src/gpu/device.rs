@@ -60,13 +60,11 @@ fn vulkan_compute_instance(desc: &wgpu::InstanceDescriptor) -> Option<wgpu::Inst
     Some(unsafe { wgpu::Instance::from_hal::<hal::api::Vulkan>(hal_instance) })
 }
 
-/// Information on every adapter wgpu can see, for an `info` command.
-pub fn enumerate_adapters() -> Vec<wgpu::AdapterInfo> {
-    let instance = compute_instance();
-    pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()))
-        .iter()
-        .map(|a| a.get_info())
-        .collect()
+/// Every adapter wgpu can see through the engine's compute-only instance
+/// (no window-system extensions, so nothing contacts a display server), for
+/// an `info` command: names, features and limits.
+pub fn enumerate_adapters() -> Vec<wgpu::Adapter> {
+    pollster::block_on(compute_instance().enumerate_adapters(wgpu::Backends::all()))
 }
 
 /// The first adapter whose name contains `want` (case-insensitive), or an
@@ -274,17 +272,16 @@ impl GpuEngine {
             average,
             polish,
             chunk_limits,
-            algorithm: Algorithm::A2,
             poison: false,
             timeout: DEFAULT_TIMEOUT,
             health,
         };
         // Compile the default pipelines now, so that a broken shader or
         // device shows up when the engine is made.
-        engine.pipeline(&engine.curve, engine.variant(0))?;
-        engine.pipeline(&engine.average, engine.variant(0))?;
+        engine.pipeline(&engine.curve, GpuEngine::variant(Algorithm::A2, 0))?;
+        engine.pipeline(&engine.average, GpuEngine::variant(Algorithm::A2, 0))?;
         if let Some(polish) = &engine.polish {
-            engine.pipeline(polish, engine.variant(0))?;
+            engine.pipeline(polish, GpuEngine::variant(Algorithm::A2, 0))?;
         }
         engine.health_check()?;
         Ok(engine)
@@ -334,22 +331,6 @@ impl GpuEngine {
             workgroup_size: WORKGROUP_SIZE,
             max_input_bytes: limits.max_input_bytes.min(max_bytes),
         };
-    }
-
-    /// The iteration the kernels run: [`Algorithm::A2`] (default: Newton,
-    /// safeguarded by A1; about 1 to 1.3 iterations per sample from the
-    /// Euclidean mean; on lavapipe about as fast as A1 end to end, see
-    /// `gpu_throughput_probe_issue_batches` in tests/gpu.rs) or [`Algorithm::A1`] (the
-    /// tangent-plane fixed point: cheaper iterations, about 3.4 per sample,
-    /// and a little less accurate where the points are widely spread, since
-    /// its error is about `tolerance / lambda_min(H)`).
-    pub fn algorithm(&self) -> Algorithm {
-        self.algorithm
-    }
-
-    /// Chooses the kernels' iteration. See [`GpuEngine::algorithm`].
-    pub fn set_algorithm(&mut self, algorithm: Algorithm) {
-        self.algorithm = algorithm;
     }
 
     /// Debugging aid: with `true`, every chunk's output buffer is filled with

@@ -105,7 +105,7 @@ impl GpuEngine {
             layout: &kernel.layout,
             entries: &entries,
         });
-        let pipeline = self.pipeline(kernel, self.variant(0))?;
+        let pipeline = self.pipeline(kernel, GpuEngine::variant(Algorithm::A2, 0))?;
         Ok(PolishIo {
             params,
             items,
@@ -595,7 +595,7 @@ impl GpuEngine {
             }
             _ => 0,
         };
-        let pipeline = self.pipeline(&self.curve, self.variant(degree))?;
+        let pipeline = self.pipeline(&self.curve, Self::variant(params.algorithm, degree))?;
         timings.upload = upload;
         timings.chunks = chunks.len();
         let cpu_params = params.cpu();
@@ -608,7 +608,7 @@ impl GpuEngine {
                 desc_count: batch.curves.len() as u32,
                 max_iterations: params.max_iterations,
                 tolerance: params.tolerance,
-                flags: self.flags(),
+                flags: Self::flags(params.algorithm),
             };
             let polish_chunk = polish.as_ref().map(|p| {
                 let (items, weights) =
@@ -684,7 +684,7 @@ impl GpuEngine {
         })?;
         let cpu_params = params.cpu();
         let mut timings = GpuTimings::default();
-        let pipeline = self.pipeline(&self.average, self.variant(0))?;
+        let pipeline = self.pipeline(&self.average, Self::variant(params.algorithm, 0))?;
         for chunk in &chunks {
             let uniform = GpuChunkParams {
                 chunk_base: chunk.first as u32,
@@ -694,7 +694,7 @@ impl GpuEngine {
                 desc_count: batch.sets.len() as u32,
                 max_iterations: params.max_iterations,
                 tolerance: params.tolerance,
-                flags: self.flags(),
+                flags: Self::flags(params.algorithm),
             };
             let polish_chunk = polish.as_ref().map(|p| {
                 let items = average_polish_items(batch, chunk.first..chunk.first + chunk.count);

@@ -194,15 +194,15 @@ impl GpuEngine {
         Ok(pipeline)
     }
 
-    pub(super) fn variant(&self, degree: u32) -> Variant {
+    pub(super) fn variant(algorithm: Algorithm, degree: u32) -> Variant {
         Variant {
-            newton: self.algorithm == Algorithm::A2,
+            newton: algorithm == Algorithm::A2,
             degree,
         }
     }
 
-    pub(super) fn flags(&self) -> u32 {
-        match self.algorithm {
+    pub(super) fn flags(algorithm: Algorithm) -> u32 {
+        match algorithm {
             Algorithm::A1 => 0,
             Algorithm::A2 => FLAG_NEWTON,
         }

@@ -98,14 +98,13 @@ use std::time::{Duration, Instant};
 use bytemuck::{Pod, Zeroable};
 use rayon::prelude::*;
 
-use crate::average::Algorithm;
+use crate::iteration::{check_tolerance, Algorithm, Iteration, Precision};
 use crate::batch::{
     even_param, AverageBatch, AverageDesc, BatchOutput, CurveBatch, CurveDesc, Status,
 };
 use crate::chunking::{check_input, plan_chunks, Chunk, ChunkLimits};
-use crate::cpu::{self, CpuParams};
+use crate::cpu;
 use crate::error::{Error, Result};
-use crate::settings::Precision;
 
 mod device;
 mod dispatch;
@@ -113,7 +112,7 @@ mod kernels;
 mod layout;
 mod prepare;
 
-// Used by the tests and `test-support`; unused in the library itself.
+// Used by the tests and benches; unused in the library itself.
 #[allow(unused_imports)]
 pub use device::{compute_instance, enumerate_adapters};
 #[allow(unused_imports)]
@@ -208,11 +207,18 @@ pub const DEFAULT_TIMEOUT: Duration = Duration::from_secs(120);
 
 /// Environment variable choosing an adapter: a case-insensitive substring of
 /// the adapter's name (as listed by [`enumerate_adapters`]).
-pub const ADAPTER_ENV: &str = "SPHSPLINE_ADAPTER";
+pub use crate::policy::ADAPTER_ENV;
 
-/// Knobs of the GPU kernels.
+/// Knobs of the GPU kernels: an [`Iteration`] in the kernels' terms
+/// ([`GpuParams::from`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GpuParams {
+    /// The iteration the kernels run: [`Algorithm::A2`] (Newton, safeguarded
+    /// by A1; about 1 to 1.3 iterations per sample from the Euclidean mean)
+    /// or [`Algorithm::A1`] (cheaper iterations, about 3.4 per sample, and a
+    /// little less accurate where the points are widely spread, since its
+    /// error is about `tolerance / lambda_min(H)`).
+    pub algorithm: Algorithm,
     /// Iteration cap per sample (at least 1); a sample that reaches it is
     /// [`Status::NotConverged`] with its last iterate.
     pub max_iterations: u32,
@@ -228,43 +234,50 @@ pub struct GpuParams {
 impl Default for GpuParams {
     fn default() -> Self {
         GpuParams {
+            algorithm: Algorithm::A2,
             max_iterations: DEFAULT_GPU_MAX_ITERATIONS,
             tolerance: DEFAULT_GPU_TOLERANCE,
             precision: Precision::F32,
-            tolerance_f64: crate::average::DEFAULT_TOLERANCE,
+            tolerance_f64: crate::iteration::DEFAULT_TOLERANCE,
+        }
+    }
+}
+
+impl From<&Iteration> for GpuParams {
+    /// The kernels' parameters for `it`: the tolerance in `f32`, no tighter
+    /// than [`DEFAULT_GPU_TOLERANCE`] (the GPU is asked no more than `f32`
+    /// gives), the cap saturated to `u32`, the polish at `it`'s tolerance.
+    fn from(it: &Iteration) -> Self {
+        GpuParams {
+            algorithm: it.algorithm,
+            max_iterations: u32::try_from(it.max_iterations).unwrap_or(u32::MAX),
+            tolerance: (it.tolerance as f32).max(DEFAULT_GPU_TOLERANCE),
+            precision: it.precision,
+            tolerance_f64: it.tolerance,
         }
     }
 }
 
 impl GpuParams {
+    /// Checks parameters made by hand (those [`From`] an [`Iteration`] are
+    /// checked with it).
     fn check(&self) -> Result<()> {
-        if !(self.tolerance.is_finite() && self.tolerance > 0.0) {
-            return Err(Error::InvalidParameter(format!(
-                "GPU tolerance must be a positive finite number, got {}",
-                self.tolerance
-            )));
-        }
+        check_tolerance("GPU tolerance", f64::from(self.tolerance))?;
         if self.max_iterations == 0 {
             return Err(Error::InvalidParameter(
                 "GPU max_iterations must be at least 1".into(),
             ));
         }
-        if !(self.tolerance_f64.is_finite() && self.tolerance_f64 > 0.0) {
-            return Err(Error::InvalidParameter(format!(
-                "GPU f64 tolerance must be a positive finite number, got {}",
-                self.tolerance_f64
-            )));
-        }
-        Ok(())
+        check_tolerance("GPU f64 tolerance", self.tolerance_f64)
     }
 
-    /// The parameters for samples the host decides on the CPU: `f64`
+    /// The iteration of samples the host decides on the CPU: `f64`
     /// tolerance and A2, under the same iteration cap.
-    fn cpu(&self) -> CpuParams {
-        CpuParams {
+    fn cpu(&self) -> Iteration {
+        Iteration {
             max_iterations: self.max_iterations as usize,
             tolerance: self.tolerance_f64,
-            ..CpuParams::default()
+            ..Iteration::default()
         }
     }
 }
@@ -352,7 +365,6 @@ pub struct GpuEngine {
     /// The `f64` polish, when the device has `SHADER_F64`.
     polish: Option<Kernel>,
     chunk_limits: ChunkLimits,
-    algorithm: Algorithm,
     poison: bool,
     timeout: Duration,
     health: Arc<Health>,

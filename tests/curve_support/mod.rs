@@ -280,7 +280,7 @@ pub fn basis_derivative(knots: &[f64], j: usize, k: usize, t: f64) -> f64 {
 /// Condition numbers of a curve's velocity `s' = H^(-1) sum_j N_j' l_s(p_j)`
 /// at `t` (span from [`span_of`]), from quantities computed here: `kappa =
 /// 1 / sum_j N_j min(1, theta_j cot theta_j)` (a bound on `|H^(-1)|`, see
-/// tests/average.rs) and `drive = sum_j |N_j'| theta_j`, the size of the
+/// tests/numerics/average.rs) and `drive = sum_j |N_j'| theta_j`, the size of the
 /// right-hand side before cancellation. An `f64` evaluation errs by a few
 /// ulps of each term: about `eps kappa (drive + |s'|)` from the right-hand
 /// side and `H`, times `kappa` again through the position error.

@@ -8,9 +8,8 @@
 use arbitrary::Arbitrary;
 use libfuzzer_sys::fuzz_target;
 use sphspline::{
-    evaluate_averages, evaluate_curves, interpolate, interpolate_at, weighted_average,
-    AverageBatch, AverageParams, Backend, CurveBatch, InterpolationParams, Parametrization,
-    Samples, Settings, SphereBSpline,
+    interpolate, interpolate_at, weighted_average, AverageBatch, Backend, CurveBatch, Engine,
+    InterpolationParams, Iteration, Parametrization, Samples, SphereBSpline,
 };
 
 #[derive(Debug, Arbitrary)]
@@ -56,8 +55,8 @@ fn finite(p: &[f64]) {
 }
 
 fuzz_target!(|case: Case| {
-    let avg = AverageParams::default();
-    let cpu = Settings::with_backend(Backend::Cpu);
+    let avg = Iteration::default();
+    let cpu = Engine::new(Backend::Cpu).expect("the CPU engine");
     match case {
         Case::Average {
             dim,
@@ -132,7 +131,7 @@ fuzz_target!(|case: Case| {
         } => {
             let (m, n, dim) = (usize::from(m % 5), usize::from(n % 7), usize::from(dim % 6));
             if let Ok(b) = AverageBatch::from_arrays(&values, None, m, n, dim) {
-                if let Ok(out) = evaluate_averages(&b, &cpu) {
+                if let Ok(out) = cpu.evaluate_averages(&b, &avg) {
                     let _ = out.check();
                 }
             }
@@ -146,7 +145,7 @@ fuzz_target!(|case: Case| {
                 knots.as_deref(),
                 samples,
             ) {
-                if let Ok(out) = evaluate_curves(&b, &cpu) {
+                if let Ok(out) = cpu.evaluate_curves(&b, &avg) {
                     if out.check().is_ok() {
                         finite(&out.coords());
                     }

@@ -1,0 +1,212 @@
+//! Interpolating B-spline curves on the sphere: control points chosen so that
+//! the curve passes through given points `c_0..c_n` at parameters
+//! `t_0 < ... < t_n`.
+//!
+//! - Parameters: uniform (`t_i = i / n`), chord length (cumulative geodesic
+//!   distance, normalised to `[0, 1]`), centripetal (cumulative square root of
+//!   the distance), or given by the caller (keyframe times).
+//! - Knots by averaging (Piegl & Tiller eq. 9.8): clamped ends and
+//!   `u_(j+k) = (t_j + ... + t_(j+k-1)) / k`, which keeps the collocation
+//!   matrix `A_ij = N_j(t_i)` non-singular (Schoenberg-Whitney) for every
+//!   parametrisation.
+//! - Solve `s(t_i) = c_i`. Both iterations evaluate `s(t_i)` and the tangent
+//!   residuals `e_i = l_(s(t_i))(c_i)`, then move the control points along
+//!   their tangent planes:
+//!   - [`Solver::FixedPoint`], the talk's linear-rate iteration,
+//!     `p_i <- exp_(p_i)(e_i)`;
+//!   - [`Solver::Collocation`], `p_j <- exp_(p_j)(x_j)` with `A x = e`
+//!     solved by banded LU (`A_ij = N_j(t_i)`): exact in the flat limit, a
+//!     linear rate set by the curvature elsewhere;
+//!   - [`Solver::Newton`] (default), Newton's method with the exact Jacobian
+//!     of the averages (see `newton_step`), block banded and solved by block
+//!     LU on fixed-size `(d+1) x (d+1)` blocks: quadratic convergence, about
+//!     3 iterations where the collocation step takes 13 to 22 and the fixed
+//!     point about 130, and the fastest of the three (measured in
+//!     `benches/interpolation.rs`; `BENCHMARKS.md`). Its first steps
+//!     (`direct_newton`) solve the interpolation conditions themselves,
+//!     `F_i = sum_j N_j(t_i) l_(c_i)(p_j) = 0` (each target a critical point
+//!     of its averaged squared distance), with the same matrix evaluated at
+//!     the targets: no average is solved until one round of them verifies
+//!     the last step. Where that round finds a miss, the steps go on from
+//!     the curve points it computed; when the last two misses multiply to
+//!     far below the tolerance, the next step reuses the last factored
+//!     Jacobian (a chord step, `chord_step`).
+//!
+//!   The collocation and Newton iterations start from the normalised
+//!   Euclidean interpolant `A^(-1) c` (or from the points themselves where
+//!   that start has a span with no open hemisphere). On wide curves a full
+//!   step can overshoot, even cycle: a step that does not lower the largest
+//!   miss is retried at half length (each try counts as an iteration).
+//!
+//! The residual reported is the largest miss `max_i theta(s(t_i), c_i)` in
+//! radians.
+//!
+//! # Files
+//!
+//! `options.rs` (what a call asks for and returns), `params.rs`
+//! (parametrisations, the times check, averaged knots, the collocation
+//! matrix), `classic.rs` (the open solver loop, verification, failures
+//! named), `newton.rs` (the Newton and chord steps), `closed.rs` (closed
+//! curves), `refine.rs` (refined interpolation).
+
+mod classic;
+mod closed;
+mod newton;
+mod options;
+mod params;
+mod refine;
+
+// The paths the `test-support` feature opens (`sphspline::interpolate::..`),
+// as before the split; the crate itself uses only some of them.
+#[allow(unused_imports)]
+pub use classic::EDGE_MARGIN;
+pub use options::{
+    Construction, Interpolant, InterpolationParams, Refine, Solver, ANTIPODAL_ANGLE,
+    DEFAULT_INTERPOLATION_TOLERANCE, REFINE_STEP,
+};
+#[allow(unused_imports)]
+pub use params::{averaged_knots, parameters, Parametrization, DUPLICATE_ANGLE};
+pub(crate) use params::{check_times, parameters_with_repeats, TimeOrder};
+
+use classic::{interpolate_open, refinable, refinement_advice, verify_keys};
+use closed::interpolate_closed;
+use refine::interpolate_refined;
+
+use crate::bspline::KnotVector;
+use crate::curve::{prepare_points, SphereBSpline};
+use crate::error::{Error, Result};
+use crate::location::Location;
+
+/// The curve through `points` with parameters from `params.parametrization`.
+/// See the module docs.
+///
+/// With `params.closed` the curve is a loop through the points and back to
+/// the first (a closed [`SphereBSpline`], see [`SphereBSpline::closed`]):
+/// the parametrization includes the closing segment, the knots are
+/// periodic (at the parameters for odd degree, half-way between them for
+/// even degree, so the domain then starts half a step before `t_0`), and
+/// the collocation system is cyclic, solved densely (`O(n^3)` per step).
+pub fn interpolate<P: AsRef<[f64]>>(
+    points: &[P],
+    params: &InterpolationParams,
+) -> Result<Interpolant> {
+    interpolate_impl(points, None, params)
+}
+
+/// The curve through `points[i]` at the given parameters `times[i]` (finite,
+/// strictly increasing; for example keyframe times). With `params.closed`,
+/// `times` has one more entry than `points`: the time the loop is back at
+/// the first point (the period is `times[n] - times[0]`).
+pub fn interpolate_at<P: AsRef<[f64]>>(
+    points: &[P],
+    times: &[f64],
+    params: &InterpolationParams,
+) -> Result<Interpolant> {
+    interpolate_impl(points, Some(times), params)
+}
+
+fn interpolate_impl<P: AsRef<[f64]>>(
+    points: &[P],
+    times: Option<&[f64]>,
+    params: &InterpolationParams,
+) -> Result<Interpolant> {
+    params.average.check()?;
+    if !(params.tolerance.is_finite() && params.tolerance > 0.0) || params.max_iterations == 0 {
+        return Err(Error::InvalidParameter(format!(
+            "interpolation tolerance must be positive and finite (got {}) and max_iterations at least 1",
+            params.tolerance
+        )));
+    }
+    if params.degree == 0 {
+        // The averaged knots of degree 0 divide by the degree (0/0): refused
+        // here with the reason, not as a knot that is not a number.
+        return Err(Error::InvalidParameter(
+            "interpolation needs degree 1 or more (a curve of degree 0 is a step function: it \
+             jumps between its control points and passes through none of the points between)"
+                .into(),
+        ));
+    }
+    let (dim, flat) = prepare_points(points)?;
+    let count = flat.len() / dim;
+    if count < 2 {
+        return Err(Error::InvalidParameter(format!(
+            "interpolation needs at least 2 points, got {count}"
+        )));
+    }
+    if params.closed {
+        if params.refine == Refine::Always {
+            return Err(Error::InvalidParameter(
+                "refine = always is for open curves: a closed curve is interpolated classically \
+                 (refine auto or never)"
+                    .into(),
+            ));
+        }
+        return interpolate_closed(flat, dim, times, params);
+    }
+    let t = match times {
+        Some(ts) => {
+            check_times(ts, count, count, TimeOrder::Increasing)?;
+            ts.to_vec()
+        }
+        None => parameters(&flat, dim, params.parametrization)?,
+    };
+    let keys = || flat.chunks_exact(dim).map(|p| p.to_vec()).collect();
+    if flat.chunks_exact(dim).all(|p| p == &flat[..dim]) {
+        // One point throughout (a constant attitude): every control point is
+        // that point, and the average of copies of one point is that point.
+        let degree = params.degree.min(count - 1);
+        let knots = KnotVector::new(averaged_knots(&t, degree), degree, count)?;
+        let curve = SphereBSpline::from_parts(dim, flat.clone(), knots)
+            .map_err(|e| e.at(Location::InterpolatingCurve))?;
+        return Ok(Interpolant {
+            curve,
+            params: t,
+            points: keys(),
+            requested_degree: params.degree,
+            iterations: 0,
+            residual: 0.0,
+            construction: Construction::Classic,
+        });
+    }
+    let classic = || -> Result<(SphereBSpline, usize, f64)> {
+        let (curve, iterations, residual) = interpolate_open(&flat, dim, &t, params)?;
+        verify_keys(&curve, &flat, &t, params)?;
+        Ok((curve, iterations, residual))
+    };
+    let (curve, iterations, residual, construction) = match params.refine {
+        Refine::Never => {
+            let (c, i, r) = classic().map_err(|e| refinement_advice(e, true))?;
+            (c, i, r, Construction::Classic)
+        }
+        Refine::Always => {
+            let (c, i, r) = interpolate_refined(&flat, dim, &t, params)?;
+            (c, i, r, Construction::Refined)
+        }
+        Refine::Auto => match classic() {
+            Ok((c, i, r)) => (c, i, r, Construction::Classic),
+            Err(e) if refinable(&e) => {
+                let (c, i, r) = interpolate_refined(&flat, dim, &t, params).map_err(|r| {
+                    // The input's own fault (antipodal neighbours) is the
+                    // answer; otherwise the classic failure, which names a
+                    // key (the refined one's points are not the caller's).
+                    if matches!(r.root(), Error::AntipodalPoints { .. }) {
+                        r
+                    } else {
+                        refinement_advice(e, false)
+                    }
+                })?;
+                (c, i, r, Construction::Refined)
+            }
+            Err(e) => return Err(e),
+        },
+    };
+    Ok(Interpolant {
+        curve,
+        params: t,
+        points: keys(),
+        requested_degree: params.degree,
+        iterations,
+        residual,
+        construction,
+    })
+}

@@ -1,0 +1,158 @@
+//! What an interpolation is asked for and what it returns: the solvers,
+//! refinement, the parameters of a call and the interpolant.
+
+use crate::iteration::Iteration;
+use crate::curve::SphereBSpline;
+
+use super::params::Parametrization;
+
+/// The iteration that solves for the control points.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
+pub enum Solver {
+    /// Buss & Fillmore's iteration: each control point moves by its own
+    /// point's residual. Linear rate, set by the diagonal dominance of `A`.
+    FixedPoint,
+    /// Residuals pulled back through the collocation matrix (banded LU):
+    /// a quasi-Newton step exact in the flat limit.
+    Collocation,
+    /// Newton's method on `s(t_i) = c_i`, with the exact Jacobian of the
+    /// averages (implicit function theorem) in block-banded form.
+    #[default]
+    Newton,
+}
+
+/// Whether an interpolation may use more control points than points.
+///
+/// The classic interpolant (one control point per point, knots by
+/// averaging) does not exist for every point sequence: a cubic's four
+/// control points of a span must lie in one open hemisphere, which
+/// neighbours far apart (75 degrees on `S^3`, 150 degrees of rotation) rule
+/// out. A refined interpolant inserts points between the given ones, taken
+/// from an auxiliary smooth curve through them (a spherical Catmull-Rom
+/// curve, see [`interpolate`](super::interpolate)), until consecutive points are at most
+/// [`REFINE_STEP`] apart, and interpolates them all classically: still a
+/// B-spline curve of spherical averages (`C^(k-1)`, simple knots), through
+/// every given point to the tolerance, with more control points than points.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
+pub enum Refine {
+    /// The classic interpolant when it exists (and evaluates soundly, see
+    /// [`interpolate`](super::interpolate)), else a refined one.
+    #[default]
+    Auto,
+    /// Only the classic interpolant; [`Error::Infeasible`](crate::Error::Infeasible) when it does not
+    /// exist.
+    Never,
+    /// Always a refined interpolant.
+    Always,
+}
+
+impl Refine {
+    /// Lower-case name (`"auto"`, `"never"`, `"always"`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Refine::Auto => "auto",
+            Refine::Never => "never",
+            Refine::Always => "always",
+        }
+    }
+}
+
+/// The construction that built an [`Interpolant`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Construction {
+    /// One control point per interpolated point (Buss & Fillmore's).
+    Classic,
+    /// More control points than points: extra points from an auxiliary
+    /// curve between far-apart ones (see [`Refine`]).
+    Refined,
+}
+
+impl Construction {
+    /// Lower-case name (`"classic"`, `"refined"`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Construction::Classic => "classic",
+            Construction::Refined => "refined",
+        }
+    }
+}
+
+/// Largest angle, in radians, between consecutive points that a refined
+/// interpolation interpolates (the given points and those it inserts):
+/// about 29 degrees, a spacing at which the classic interpolant of a
+/// smooth curve's points exists comfortably (its failures start near 45
+/// degrees on `S^3`).
+pub const REFINE_STEP: f64 = 0.5;
+
+/// Consecutive points within this many radians of antipodal have no
+/// shortest arc between them ([`Error::AntipodalPoints`](crate::Error::AntipodalPoints)).
+pub const ANTIPODAL_ANGLE: f64 = 1e-9;
+
+/// Default largest miss `max_i theta(s(t_i), c_i)`, in radians.
+pub const DEFAULT_INTERPOLATION_TOLERANCE: f64 = 1e-14;
+
+/// Knobs of the interpolation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InterpolationParams {
+    /// Degree wanted (lowered to `n` when there are only `n + 1` points).
+    pub degree: usize,
+    /// How parameters are chosen when none are given.
+    pub parametrization: Parametrization,
+    /// Stop when every point is missed by at most this many radians.
+    pub tolerance: f64,
+    /// Give up after this many solver iterations.
+    pub max_iterations: usize,
+    /// The iteration used.
+    pub solver: Solver,
+    /// Parameters of the averages evaluated inside (tolerance, algorithm).
+    pub average: Iteration,
+    /// A closed curve (a loop back to the first point): periodic knots, the
+    /// collocation system cyclic (see [`interpolate`](super::interpolate)).
+    pub closed: bool,
+    /// Whether more control points than points may be used (see [`Refine`]).
+    pub refine: Refine,
+}
+
+impl Default for InterpolationParams {
+    fn default() -> Self {
+        InterpolationParams {
+            degree: 3,
+            parametrization: Parametrization::Chordal,
+            tolerance: DEFAULT_INTERPOLATION_TOLERANCE,
+            max_iterations: 500,
+            solver: Solver::Newton,
+            average: Iteration::default(),
+            closed: false,
+            refine: Refine::Auto,
+        }
+    }
+}
+
+/// An interpolating curve and how it was found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Interpolant {
+    /// The curve; `curve.eval(params[i])` is `points[i]` to within `residual`.
+    pub curve: SphereBSpline,
+    /// The parameter `t_i` of each interpolated point.
+    pub params: Vec<f64>,
+    /// The interpolated points, normalised.
+    pub points: Vec<Vec<f64>>,
+    /// The degree asked for; `curve.degree()` is lower when there were too
+    /// few points for it.
+    pub requested_degree: usize,
+    /// Solver iterations taken.
+    pub iterations: usize,
+    /// Largest miss `max_i theta(s(t_i), c_i)`, radians.
+    pub residual: f64,
+    /// Which construction built the curve (`curve.len()` control points:
+    /// as many as points when [`Construction::Classic`], more when
+    /// [`Construction::Refined`]).
+    pub construction: Construction,
+}
+
+impl Interpolant {
+    /// Whether the degree was lowered because there were too few points.
+    pub fn degree_lowered(&self) -> bool {
+        self.curve.degree() < self.requested_degree
+    }
+}

@@ -1,0 +1,238 @@
+//! Closed curves (periodic B-splines): the seam is as smooth as any other
+//! knot, interpolating loops pass through their points, and a loop of a
+//! constant-rate rotation is reproduced exactly.
+
+use glam::{DQuat, DVec3};
+use sphspline::random::{path_around, rng};
+use sphspline::{interpolate, InterpolationParams, Parametrization, RotationSpline, SphereBSpline};
+
+fn dist(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y) * (x - y))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// One-sided derivatives: from the left just below `u` (by Taylor, two
+/// terms, from `u - h`) and from the right at `u`; their gap relative to
+/// the same gap at interior simple knots.
+fn gaps(c: &SphereBSpline, u: f64, lo: f64, hi: f64) -> [f64; 3] {
+    let h = 1e-6;
+    let left = c.derivatives(if u == lo { hi } else { u } - h).unwrap();
+    let right = c.derivatives(if u == hi { lo } else { u }).unwrap();
+    let (a, b) = (&left, &right);
+    let pos: Vec<f64> = a
+        .point
+        .iter()
+        .zip(&a.velocity)
+        .zip(&a.acceleration)
+        .map(|((p, v), acc)| p + h * v + 0.5 * h * h * acc)
+        .collect();
+    let vel: Vec<f64> = a
+        .velocity
+        .iter()
+        .zip(&a.acceleration)
+        .map(|(v, acc)| v + h * acc)
+        .collect();
+    [
+        dist(&pos, &b.point),
+        dist(&vel, &b.velocity),
+        dist(&a.acceleration, &b.acceleration),
+    ]
+}
+
+#[test]
+fn closed_curve_seam_is_as_smooth_as_interior_knots() {
+    let mut r = rng(17);
+    for (dim, degree) in [(3, 3), (4, 3), (3, 2), (4, 4), (3, 5)] {
+        let pts = path_around(&mut r, dim, 9, 50f64.to_radians());
+        let breaks = vec![0.0, 0.1, 0.3, 0.35, 0.5, 0.62, 0.7, 0.85, 0.9, 1.0];
+        let c = SphereBSpline::closed(&pts, degree, Some(breaks.clone())).unwrap();
+        assert!(c.is_closed());
+        assert_eq!(c.len(), 9 + degree);
+        assert_eq!(c.domain(), (0.0, 1.0));
+        assert!(dist(&c.eval(0.0).unwrap(), &c.eval(1.0).unwrap()) < 1e-15);
+        let seam = gaps(&c, 0.0, 0.0, 1.0);
+        eprintln!("degree {degree} S^{}: seam {seam:?}", dim - 1);
+        let mut interior = [0.0f64; 3];
+        for &u in &breaks[1..9] {
+            let g = gaps(&c, u, 0.0, 1.0);
+            for m in 0..3 {
+                interior[m] = interior[m].max(g[m]);
+            }
+        }
+        // Position and velocity continuous for every degree >= 2, the
+        // acceleration for degree >= 3, at the seam as inside.
+        let orders = if degree >= 3 { 3 } else { 2 };
+        for m in 0..orders {
+            assert!(
+                seam[m] <= 10.0 * interior[m] + 1e-9,
+                "degree {degree} S^{} derivative {m}: seam gap {:e}, interior {:e}",
+                dim - 1,
+                seam[m],
+                interior[m]
+            );
+            // The one-sided values are h = 1e-6 apart: O(h^3), O(h^2) and
+            // O(h) times the next derivative for position, velocity and
+            // acceleration.
+            let bound = [1e-12, 1e-8, 1e-2][m];
+            assert!(
+                seam[m] < bound,
+                "degree {degree}: derivative {m} jumps by {:e} at the seam",
+                seam[m]
+            );
+        }
+        if degree == 2 {
+            // The second derivative of a quadratic jumps at every knot,
+            // the seam included: the check sees jumps where there are some.
+            assert!(seam[2] > 0.1 && interior[2] > 0.1, "{seam:?} {interior:?}");
+        }
+    }
+}
+
+#[test]
+fn closed_interpolation_passes_through_a_loop_of_points() {
+    let mut r = rng(23);
+    for (dim, degree, kind) in [
+        (3, 3, Parametrization::Chordal),
+        (4, 3, Parametrization::Centripetal),
+        (3, 2, Parametrization::Uniform),
+        (4, 4, Parametrization::Chordal),
+        (3, 1, Parametrization::Chordal),
+    ] {
+        // Points around a circle of radius 40 degrees, jittered.
+        let pts: Vec<Vec<f64>> = {
+            let base = path_around(&mut r, dim, 10, 10f64.to_radians());
+            (0..10)
+                .map(|i| {
+                    let a = i as f64 / 10.0 * std::f64::consts::TAU;
+                    let mut p = vec![0.0; dim];
+                    p[0] = 40f64.to_radians().cos();
+                    p[1] = 40f64.to_radians().sin() * a.cos();
+                    p[2] = 40f64.to_radians().sin() * a.sin();
+                    p.iter().zip(&base[i]).map(|(x, y)| x + 0.1 * y).collect()
+                })
+                .collect()
+        };
+        let opts = InterpolationParams {
+            degree,
+            parametrization: kind,
+            closed: true,
+            ..Default::default()
+        };
+        let it = interpolate(&pts, &opts).unwrap();
+        assert!(it.curve.is_closed());
+        assert!(it.residual <= 1e-14, "{}", it.residual);
+        for (p, &t) in it.points.iter().zip(&it.params) {
+            assert!(
+                dist(&it.curve.eval(t).unwrap(), p) < 1e-13,
+                "degree {degree} t={t}"
+            );
+        }
+        let (lo, hi) = it.curve.domain();
+        assert!(dist(&it.curve.eval(lo).unwrap(), &it.curve.eval(hi).unwrap()) < 1e-14);
+        if degree >= 2 {
+            let g = gaps(&it.curve, lo, lo, hi);
+            assert!(
+                g[1] < 1e-6,
+                "degree {degree}: velocity jumps {:e} at the seam",
+                g[1]
+            );
+        }
+    }
+}
+
+/// A constant-rate rotation over whole turns of S^3 (two turns of the body:
+/// `q(T) = q(0)`), keys at uneven times: the closed spline through them is
+/// the rotation itself, to `f64` rounding, with constant angular velocity.
+#[test]
+fn closed_rotation_loop_of_constant_rate_is_exact() {
+    let axis = DVec3::new(0.2, -0.5, 0.8).normalize();
+    let q0 = DQuat::from_axis_angle(DVec3::new(1.0, 0.3, 0.0).normalize(), 0.7);
+    let period = 3.0;
+    let rate = 2.0 * std::f64::consts::TAU / period;
+    let q = |t: f64| DQuat::from_axis_angle(axis, rate * t) * q0;
+    let times = [
+        0.0, 0.2, 0.45, 0.7, 1.0, 1.1, 1.4, 1.75, 2.0, 2.2, 2.5, 2.8, 3.0,
+    ];
+    let keys: Vec<DQuat> = times[..12].iter().map(|&t| q(t)).collect();
+    for degree in [2, 3, 4] {
+        let opts = InterpolationParams {
+            degree,
+            closed: true,
+            ..Default::default()
+        };
+        let s = RotationSpline::interpolate(&keys, Some(&times), &opts).unwrap();
+        let (lo, hi) = s.domain();
+        for i in 0..=60 {
+            let t = lo + (hi - lo) * i as f64 / 60.0;
+            let got = s.eval(t).unwrap();
+            assert!(got.dot(q(t)).abs() > 1.0 - 1e-15, "degree {degree} t={t}");
+            let w = s.angular_velocity(t).unwrap();
+            assert!(
+                (w - axis * rate).length() < 1e-11,
+                "degree {degree} t={t}: {w}"
+            );
+            assert!(s.angular_acceleration(t).unwrap().length() < 1e-10);
+        }
+    }
+}
+
+/// One full turn is a loop on SO(3) but ends at -q(0) on S^3: refused with
+/// a clear message rather than a seam the long way round.
+#[test]
+fn closed_rotation_loop_of_one_turn_is_refused() {
+    let keys: Vec<DQuat> = (0..8)
+        .map(|i| DQuat::from_rotation_z(std::f64::consts::TAU * i as f64 / 8.0))
+        .collect();
+    let times: Vec<f64> = (0..=8).map(|i| i as f64).collect();
+    let opts = InterpolationParams {
+        closed: true,
+        ..Default::default()
+    };
+    let e = RotationSpline::interpolate(&keys, Some(&times), &opts).unwrap_err();
+    assert!(e.to_string().contains("odd number of full turns"), "{e}");
+}
+
+/// Closed curves go through the ordinary batch layout (stored control
+/// points and knots): the CPU engine and the GPU engine (f32; skipped with a
+/// reason without an adapter, except under CI) give the library's samples.
+#[test]
+fn closed_curves_run_on_both_engines_unchanged() {
+    use sphspline::{Backend, CurveBatch, Engine, Iteration};
+    let mut r = rng(29);
+    let mut batch = CurveBatch::new();
+    let mut curves = Vec::new();
+    for (dim, degree) in [(3, 3), (4, 3), (3, 2), (4, 4)] {
+        let pts = path_around(&mut r, dim, 7, 60f64.to_radians());
+        let c = SphereBSpline::closed(&pts, degree, None).unwrap();
+        let cps: Vec<&[f64]> = c.control_points().collect();
+        batch
+            .push_curve(&cps, degree, Some(c.knots().knots().to_vec()), 33)
+            .unwrap();
+        curves.push(c);
+    }
+    let out = Engine::new(Backend::Cpu)
+        .unwrap()
+        .evaluate_curves(&batch, &Iteration::default())
+        .unwrap();
+    out.check().unwrap();
+    let mut k = 0;
+    for c in &curves {
+        for t in c.even_params(33) {
+            assert!(dist(out.point(k), &c.eval(t).unwrap()) < 1e-14, "t={t}");
+            k += 1;
+        }
+    }
+    let Some(gpu) = sphspline::gpu::engine_for_tests() else {
+        return;
+    };
+    let g = gpu
+        .evaluate_curves(&batch, &sphspline::gpu::GpuParams::default())
+        .unwrap();
+    for i in 0..out.len() {
+        let d = dist(g.point(i), out.point(i));
+        assert!(d < 2e-6, "sample {i}: GPU differs from the CPU by {d:e}");
+    }
+}
