@@ -1,10 +1,14 @@
 //! Closed curves (periodic B-splines): the seam is as smooth as any other
-//! knot, interpolating loops pass through their points, and a loop of a
-//! constant-rate rotation is reproduced exactly.
+//! knot (to the second derivative with the library's derivatives, and to
+//! the order `k - 1` the docs claim with 192-bit differences of the pieces,
+//! `support::reference`), interpolating loops pass through their points,
+//! and a loop of a constant-rate rotation is reproduced exactly.
 
 use glam::{DQuat, DVec3};
 use sphspline::random::{path_around, rng};
 use sphspline::{interpolate, InterpolationParams, Parametrization, RotationSpline, SphereBSpline};
+
+use crate::support::reference::Reference;
 
 fn dist(a: &[f64], b: &[f64]) -> f64 {
     a.iter()
@@ -234,5 +238,174 @@ fn closed_curves_run_on_both_engines_unchanged() {
     for i in 0..out.len() {
         let d = dist(g.point(i), out.point(i));
         assert!(d < 2e-6, "sample {i}: GPU differs from the CPU by {d:e}");
+    }
+}
+
+/// Step of the 192-bit differences of the seam tests: small enough that
+/// the truncation `h^2 |s^(r+2)| / 3` is below `1e-16` of `|s^(r)|` on these
+/// curves (gaps of at least 0.05), large enough that the points' error
+/// (`|g| < 1e-50`), amplified by at most `2^5 / h^5`, stays below `1e-10`
+/// of the fifth derivative's size.
+const SEAM_STEP: f64 = 1e-9;
+
+/// At a knot between the pieces of span `left` (evaluated at `t_left`) and
+/// span `right` (at `t_right`), for each order `r = 0..=order`: the jump
+/// `|D_r(left) - D_r(right)|` of the one-sided derivatives (192-bit central
+/// differences of each piece, `support::reference`), over `scale[r]`.
+#[allow(clippy::too_many_arguments)]
+fn relative_jumps(
+    refc: &mut Reference,
+    c: &SphereBSpline,
+    left: usize,
+    t_left: f64,
+    right: usize,
+    t_right: f64,
+    order: usize,
+) -> (Vec<f64>, Vec<f64>) {
+    let ctrl: Vec<Vec<f64>> = c.control_points().map(|p| p.to_vec()).collect();
+    let (u, k) = (c.knots().knots(), c.degree());
+    let a = refc.piece_derivatives(&ctrl, u, k, left, t_left, order, SEAM_STEP);
+    let b = refc.piece_derivatives(&ctrl, u, k, right, t_right, order, SEAM_STEP);
+    let jumps = (0..=order).map(|r| refc.distance(&a[r], &b[r])).collect();
+    let sizes = (0..=order)
+        .map(|r| refc.length(&a[r]).max(refc.length(&b[r])))
+        .collect();
+    (jumps, sizes)
+}
+
+/// `[1.2e-3, ...]`.
+fn show(v: &[f64]) -> String {
+    let s: Vec<String> = v.iter().map(|x| format!("{x:.1e}")).collect();
+    format!("[{}]", s.join(", "))
+}
+
+/// The non-empty spans `s` (`u_s < u_(s+1)`) of the domain, in order.
+fn spans(c: &SphereBSpline) -> Vec<usize> {
+    let (u, k) = (c.knots().knots(), c.degree());
+    (k..c.len()).filter(|&s| u[s] < u[s + 1]).collect()
+}
+
+/// Jumps of the one-sided derivatives of orders `0..=order` at the seam (the
+/// last span at the domain's end against the first at its start) and at
+/// every interior knot (`(knot, jumps)`), each over the largest size of that
+/// order seen on the curve.
+fn seam_and_knot_jumps(
+    refc: &mut Reference,
+    c: &SphereBSpline,
+    order: usize,
+) -> (Vec<f64>, Vec<(f64, Vec<f64>)>) {
+    let (lo, hi) = c.domain();
+    let u = c.knots().knots();
+    let s = spans(c);
+    let mut scale = vec![0.0f64; order + 1];
+    let (seam, sizes) = relative_jumps(refc, c, s[s.len() - 1], hi, s[0], lo, order);
+    scale
+        .iter_mut()
+        .zip(&sizes)
+        .for_each(|(a, b)| *a = a.max(*b));
+    let mut inner = Vec::new();
+    for w in s.windows(2) {
+        let knot = u[w[1]];
+        let (j, sizes) = relative_jumps(refc, c, w[0], knot, w[1], knot, order);
+        scale
+            .iter_mut()
+            .zip(&sizes)
+            .for_each(|(a, b)| *a = a.max(*b));
+        inner.push((knot, j));
+    }
+    let rel = |j: &[f64]| -> Vec<f64> { j.iter().zip(&scale).map(|(x, s)| x / s).collect() };
+    let seam = rel(&seam);
+    let inner = inner.into_iter().map(|(u, j)| (u, rel(&j))).collect();
+    (seam, inner)
+}
+
+/// Largest jump, relative to the size of its order on the curve, of a
+/// derivative that is continuous: the differences' truncation (up to
+/// `5e-16` at interior knots here, where continuity holds exactly for any
+/// knots) and, at the seam, the rounding of the periodic knots (the copies
+/// `u_j +- T` are rounded to `f64`, about `1e-16` relative). A break of
+/// continuity shows as a jump of `1e-2` or more here.
+const CONTINUOUS: f64 = 1e-14;
+
+/// Issue 24: the seam of a closed curve of degree `k` is `C^(k-1)` as the
+/// docs claim, checked to the order `k - 1` (beyond the second derivative,
+/// which the library does not expose) by 192-bit differences of the two
+/// pieces that meet there; so is every interior simple knot. The same check
+/// sees the jump of order `k` at the seam and the knots, of order `k - 1`
+/// at a double knot (inside, and at the seam), and a seam whose stored
+/// knots are off by `1e-10`.
+#[test]
+fn closed_curve_seam_is_c_k_minus_1_to_192_bit_differences() {
+    let mut refc = Reference::new();
+    let mut r = rng(24);
+    for (dim, degree) in [(3, 4), (4, 4), (3, 5), (4, 5)] {
+        let ctx = format!("degree {degree} on S^{}", dim - 1);
+        let pts = path_around(&mut r, dim, 9, 50f64.to_radians());
+        let breaks = vec![0.0, 0.1, 0.3, 0.35, 0.5, 0.62, 0.7, 0.85, 0.9, 1.0];
+        let c = SphereBSpline::closed(&pts, degree, Some(breaks.clone())).unwrap();
+        let (seam, inner) = seam_and_knot_jumps(&mut refc, &c, degree);
+        eprintln!("{ctx}: seam {}", show(&seam));
+        for order in 0..degree {
+            assert!(
+                seam[order] <= CONTINUOUS,
+                "{ctx}: derivative {order} jumps at the seam by {:e} relative",
+                seam[order]
+            );
+            for (u, j) in &inner {
+                assert!(
+                    j[order] <= CONTINUOUS,
+                    "{ctx}: derivative {order} jumps at knot {u} by {:e}",
+                    j[order]
+                );
+            }
+        }
+        // Order k jumps at every simple knot, the seam included.
+        let most = inner.iter().map(|(_, j)| j[degree]).fold(0.0, f64::max);
+        assert!(
+            seam[degree] > 1e-2 && most > 1e-2,
+            "{ctx}: {seam:?} {most:e}"
+        );
+
+        // A double knot (one more control point): C^(k-2) there, inside
+        // (at 0.5) and at the seam (0 = 1).
+        for doubled in [4usize, 0] {
+            let mut b = breaks.clone();
+            b.insert(doubled, breaks[doubled]);
+            let mut p = pts.clone();
+            p.push(path_around(&mut r, dim, 1, 50f64.to_radians())[0].clone());
+            let c = SphereBSpline::closed(&p, degree, Some(b)).unwrap();
+            let (seam, inner) = seam_and_knot_jumps(&mut refc, &c, degree);
+            let at = if doubled == 0 {
+                seam
+            } else {
+                inner.iter().find(|(u, _)| *u == 0.5).unwrap().1.clone()
+            };
+            eprintln!("{ctx}, knot {} doubled: {}", breaks[doubled], show(&at));
+            assert!(
+                at[degree - 1] > 1e-2,
+                "{ctx}, knot {} doubled: no jump of order {}: {at:?}",
+                breaks[doubled],
+                degree - 1
+            );
+            assert!(
+                at[..degree - 1].iter().all(|&j| j <= CONTINUOUS),
+                "{ctx}, knot {} doubled: {at:?}",
+                breaks[doubled]
+            );
+        }
+
+        // The stored curve with its last knot that the domain uses (the
+        // last lies past every span's reach) off by 1e-10: the seam is no
+        // longer smooth, and the check says so (all orders from 1 on).
+        let mut u = c.knots().knots().to_vec();
+        let last_used = u.len() - 2;
+        u[last_used] += 1e-10;
+        let ctrl: Vec<&[f64]> = c.control_points().collect();
+        let off = SphereBSpline::new(&ctrl, degree, Some(u)).unwrap();
+        let (seam, _) = seam_and_knot_jumps(&mut refc, &off, degree);
+        assert!(
+            seam[1..degree].iter().all(|&j| j > 100.0 * CONTINUOUS),
+            "{ctx}, a knot off by 1e-10: seam {seam:?}"
+        );
     }
 }

@@ -15,6 +15,9 @@
 //! derivative of the piece chosen. With 58 digits, the difference has a
 //! truncation error of order `h^2 = 1e-40` and a rounding error of order
 //! `1e-57 / h`, both far below `f64` rounding.
+//! Higher derivatives ([`Reference::piece_derivatives`], up to the
+//! fourth), the acceleration and the angular acceleration take central
+//! differences of larger steps; their errors are stated there.
 
 pub use astro_float::BigFloat;
 use astro_float::{Consts, Radix, RoundingMode};
@@ -374,6 +377,200 @@ impl Reference {
         }
         out
     }
+
+    /// The derivatives of orders `0..=order` (`order <= 5`) of the
+    /// polynomial piece of span `span` at `t`, in 192 bits: central
+    /// differences of step `h` on the piece at `t + j h` (`|j| <= 3`; the
+    /// piece is continued past its span where `t` is at a knot, so at a
+    /// knot this is the one-sided derivative of that side),
+    ///
+    /// ```text
+    /// D1 = (f_1 - f_-1) / 2h             D2 = (f_1 - 2 f_0 + f_-1) / h^2
+    /// D3 = (f_2 - 2 f_1 + 2 f_-1 - f_-2) / 2h^3
+    /// D4 = (f_2 - 4 f_1 + 6 f_0 - 4 f_-1 + f_-2) / h^4
+    /// D5 = (f_3 - 4 f_2 + 5 f_1 - 5 f_-1 + 4 f_-2 - f_-3) / 2h^5.
+    /// ```
+    ///
+    /// `D_r` errs by truncation `c_r h^2 |s^(r+2)|` (`c_r = 1/6, 1/12, 1/4,
+    /// 1/6, 1/3`) and by `2^r e / h^r` from an error `e` of the points (the
+    /// averages are solved to `|g| < 1e-50`, so `e` is about `1e-50` or
+    /// less). No derivative formula enters.
+    #[allow(clippy::too_many_arguments)]
+    pub fn piece_derivatives(
+        &mut self,
+        ctrl: &[Vec<f64>],
+        knots: &[f64],
+        k: usize,
+        span: usize,
+        t: f64,
+        order: usize,
+        h: f64,
+    ) -> Vec<Vec<BigFloat>> {
+        assert!(order <= 5, "differences up to the fifth derivative");
+        let reach: i32 = match order {
+            0..=2 => 1,
+            3 | 4 => 2,
+            _ => 3,
+        };
+        let (tb, hb) = (num(t), num(h));
+        let f0 = self.curve_piece(ctrl, knots, k, span, &tb, None);
+        // f[j + 3] = s(t + j h).
+        let mut f: Vec<Vec<BigFloat>> = vec![Vec::new(); 7];
+        for j in -reach..=reach {
+            f[(j + 3) as usize] = if j == 0 {
+                f0.clone()
+            } else {
+                let at = add(&tb, &mul(&num(j as f64), &hb));
+                self.curve_piece(ctrl, knots, k, span, &at, Some(&f0))
+            };
+        }
+        let stencils: [&[(i32, f64)]; 6] = [
+            &[(0, 1.0)],
+            &[(1, 0.5), (-1, -0.5)],
+            &[(1, 1.0), (0, -2.0), (-1, 1.0)],
+            &[(2, 0.5), (1, -1.0), (-1, 1.0), (-2, -0.5)],
+            &[(2, 1.0), (1, -4.0), (0, 6.0), (-1, -4.0), (-2, 1.0)],
+            &[
+                (3, 0.5),
+                (2, -2.0),
+                (1, 2.5),
+                (-1, -2.5),
+                (-2, 2.0),
+                (-3, -0.5),
+            ],
+        ];
+        let n = f0.len();
+        let mut hr = num(1.0);
+        let mut out = Vec::with_capacity(order + 1);
+        for (r, stencil) in stencils.iter().enumerate().take(order + 1) {
+            let d: Vec<BigFloat> = (0..n)
+                .map(|i| {
+                    let sum = stencil.iter().fold(num(0.0), |acc, &(j, c)| {
+                        add(&acc, &mul(&num(c), &f[(j + 3) as usize][i]))
+                    });
+                    div(&sum, &hr)
+                })
+                .collect();
+            out.push(d);
+            if r < order {
+                hr = mul(&hr, &hb);
+            }
+        }
+        out
+    }
+
+    /// `|a|`, rounded to `f64`.
+    pub fn length(&mut self, a: &[BigFloat]) -> f64 {
+        let l = norm(a);
+        self.round_to_f64(&l)
+    }
+
+    /// `|a - b|`, rounded to `f64`.
+    pub fn distance(&mut self, a: &[BigFloat], b: &[BigFloat]) -> f64 {
+        let d: Vec<BigFloat> = a.iter().zip(b).map(|(x, y)| sub(x, y)).collect();
+        self.length(&d)
+    }
+
+    /// `a`, each coordinate rounded to `f64`.
+    pub fn rounded(&mut self, a: &[BigFloat]) -> Vec<f64> {
+        a.iter().map(|x| self.round_to_f64(x)).collect()
+    }
+
+    /// The acceleration `s''(t)` of the piece of span `span`: the central
+    /// second difference `(s(t + h) - 2 s(t) + s(t - h)) / h^2` with `h =
+    /// 1e-12` ([`Reference::piece_derivatives`]: truncation `1e-24 |s^(4)| /
+    /// 12`, rounding about `4e-50 / 1e-24`, both far below `f64` rounding),
+    /// rounded to `f64`.
+    pub fn acceleration(
+        &mut self,
+        ctrl: &[Vec<f64>],
+        knots: &[f64],
+        k: usize,
+        span: usize,
+        t: f64,
+    ) -> Vec<f64> {
+        let d = self.piece_derivatives(ctrl, knots, k, span, t, 2, 1e-12);
+        self.rounded(&d[2])
+    }
+
+    /// The angular acceleration of the orientation curve with quaternion
+    /// control points `[x, y, z, w]` on the piece of span `span`, in the
+    /// space frame (`body` false) or the body frame, from the orientations
+    /// alone: with `r(a)` the rotation vector of the unit quaternion `a`
+    /// (`2 atan2(|vec a|, a_w)` along `vec a`),
+    ///
+    /// ```text
+    /// space: (r(q(t + h) conj q(t)) - r(q(t) conj q(t - h))) / h^2
+    /// body:  (r(conj q(t) q(t + h)) - r(conj q(t - h) q(t))) / h^2
+    /// ```
+    ///
+    /// with `h = 1e-12`. Each rotation vector is `h w + h^2 w' / 2 + h^3
+    /// c_3 + O(h^4)` (the second's series is the first's at `-h`, negated),
+    /// so the difference is `h^2 w' + O(h^4)`: a central second difference
+    /// of the orientation, truncation about `1e-24`, rounding about `1e-50 /
+    /// 1e-24`. No derivative formula enters.
+    pub fn angular_acceleration(
+        &mut self,
+        ctrl: &[Vec<f64>],
+        knots: &[f64],
+        k: usize,
+        span: usize,
+        t: f64,
+        body: bool,
+    ) -> [f64; 3] {
+        let h = num(1e-12);
+        let tb = num(t);
+        let q0 = self.curve_piece(ctrl, knots, k, span, &tb, None);
+        let qp = self.curve_piece(ctrl, knots, k, span, &add(&tb, &h), Some(&q0));
+        let qm = self.curve_piece(ctrl, knots, k, span, &sub(&tb, &h), Some(&q0));
+        let (plus, minus) = if body {
+            (quat_mul(&conj(&q0), &qp), quat_mul(&conj(&qm), &q0))
+        } else {
+            (quat_mul(&qp, &conj(&q0)), quat_mul(&q0, &conj(&qm)))
+        };
+        let (rp, rm) = (self.rotation_vector(&plus), self.rotation_vector(&minus));
+        let h2 = mul(&h, &h);
+        let mut out = [0.0; 3];
+        for i in 0..3 {
+            out[i] = self.round_to_f64(&div(&sub(&rp[i], &rm[i]), &h2));
+        }
+        out
+    }
+
+    /// The rotation vector `2 atan2(|v|, w) v / |v|` of the unit quaternion
+    /// `[v, w]` (`w > 0` here: the rotations are near the identity).
+    fn rotation_vector(&mut self, a: &[BigFloat]) -> Vec<BigFloat> {
+        let v = &a[..3];
+        let l = norm(v);
+        if l.is_zero() {
+            return vec![num(0.0); 3];
+        }
+        let angle = mul(&num(2.0), &self.atan2(&l, &a[3]));
+        v.iter().map(|x| div(&mul(&angle, x), &l)).collect()
+    }
+}
+
+/// The quaternion product `a b` of `[x, y, z, w]` quaternions:
+/// `(a_w b_v + b_w a_v + a_v x b_v, a_w b_w - a_v . b_v)`.
+fn quat_mul(a: &[BigFloat], b: &[BigFloat]) -> Vec<BigFloat> {
+    let (av, aw, bv, bw) = (&a[..3], &a[3], &b[..3], &b[3]);
+    let cross = [
+        sub(&mul(&av[1], &bv[2]), &mul(&av[2], &bv[1])),
+        sub(&mul(&av[2], &bv[0]), &mul(&av[0], &bv[2])),
+        sub(&mul(&av[0], &bv[1]), &mul(&av[1], &bv[0])),
+    ];
+    let mut out: Vec<BigFloat> = (0..3)
+        .map(|i| add(&add(&mul(aw, &bv[i]), &mul(bw, &av[i])), &cross[i]))
+        .collect();
+    out.push(sub(&mul(aw, bw), &dot(av, bv)));
+    out
+}
+
+/// The conjugate `[-v, w]` of the quaternion `[v, w]`.
+fn conj(a: &[BigFloat]) -> Vec<BigFloat> {
+    let mut out: Vec<BigFloat> = a[..3].iter().map(|x| x.neg()).collect();
+    out.push(a[3].clone());
+    out
 }
 
 /// `p / |p|` in 192 bits.
