@@ -4,6 +4,11 @@
 //! (closed forms), continuity across simple knots, and scipy's recorded
 //! `RotationSpline` values (tests/data/scipy_rotation_reference.py).
 
+use crate::curve_support as cs;
+use crate::support::reference::Reference;
+use crate::support::{self, Gen};
+use crate::velocity;
+
 use glam::{DQuat, DVec3};
 use sphspline::random::{path_around, rng};
 use sphspline::{
@@ -379,4 +384,126 @@ fn interpolated_curve_acceleration_matches_finite_differences() {
         let got = it.curve.acceleration(t).unwrap();
         assert!(dist(&got, &want) < 1e-7 * norm(&want).max(1.0), "t={t}");
     }
+}
+
+/// `N_(j,k)^(r)(t)`, the `r`-th derivative of the basis function's
+/// polynomial piece on the span of `t` (`span_of(knots, degree, t)`), by
+/// the derivative recursion `N_(j,k)' = k N_(j,k-1) / (u_(j+k) - u_j) - k
+/// N_(j+1,k-1) / (u_(j+k+1) - u_(j+1))` down to [`cs::cox_de_boor`] (terms
+/// with a zero denominator dropped).
+fn basis_derivative(knots: &[f64], j: usize, k: usize, r: usize, degree: usize, t: f64) -> f64 {
+    if r == 0 {
+        return cs::cox_de_boor(knots, j, k, degree, t);
+    }
+    if k == 0 {
+        return 0.0;
+    }
+    let kf = k as f64;
+    let mut v = 0.0;
+    let d1 = knots[j + k] - knots[j];
+    if d1 > 0.0 {
+        v += kf * basis_derivative(knots, j, k - 1, r - 1, degree, t) / d1;
+    }
+    let d2 = knots[j + k + 1] - knots[j + 1];
+    if d2 > 0.0 {
+        v -= kf * basis_derivative(knots, j + 1, k - 1, r - 1, degree, t) / d2;
+    }
+    v
+}
+
+/// Tolerance for an `f64` acceleration `s'' = a - |s'|^2 s` at `t` (`s`,
+/// `v`: the reference's position and velocity, `want` its acceleration),
+/// from quantities computed here. The covariant part solves `H a = P
+/// sum_j (N_j'' g_j + 2 N_j' g_j' + N_j g_j'')` with `g_j = l_s(p_j)`, of
+/// size `theta_j`; `g_j'` and `g_j''` are of sizes about `phi_j |s'|` and
+/// `phi_j |s'|^2` (`phi_j = max(1, theta_j / sin theta_j)`). So the
+/// right-hand side is built from terms of total size
+/// `drive2 = sum_j (|N_j''| theta_j + 2 |N_j'| phi_j |s'| + N_j phi_j |s'|^2)`;
+/// each moves by a few ulps, and by the errors of `s` and `s'` (the
+/// velocity's tolerance, `kappa^2` times its drive), all through `H^(-1)`
+/// (at most `kappa`): `C eps kappa^3 (drive2 + |s''| + drive |s'|)`, with
+/// `kappa` and `drive` of [`cs::velocity_conditioning`], `C = 4` as there.
+pub(crate) fn acceleration_tolerance(
+    ctrl: &[Vec<f64>],
+    knots: &[f64],
+    k: usize,
+    t: f64,
+    s: &[f64],
+    v: &[f64],
+    want: &[f64],
+) -> f64 {
+    let (kappa, drive) = cs::velocity_conditioning(ctrl, knots, k, t, s);
+    let span = cs::span_of(knots, k, t);
+    let speed = norm(v);
+    let mut drive2 = 0.0;
+    for (j, p) in ctrl.iter().enumerate().take(span + 1).skip(span - k) {
+        let theta = support::angle(p, s);
+        let phi = if theta == 0.0 {
+            1.0
+        } else {
+            (theta / theta.sin()).max(1.0)
+        };
+        drive2 += basis_derivative(knots, j, k, 2, k, t).abs() * theta
+            + 2.0 * basis_derivative(knots, j, k, 1, k, t).abs() * phi * speed
+            + cs::cox_de_boor(knots, j, k, k, t) * phi * speed * speed;
+    }
+    4.0 * f64::EPSILON * kappa.powi(3) * (drive2 + norm(want) + drive * speed)
+}
+
+/// Issue 24: `s''` ([`SphereBSpline::acceleration`]) against central second
+/// differences of positions in 192-bit arithmetic (`support::reference`,
+/// step `1e-12`: truncation and rounding far below `f64` rounding), on the
+/// generic curves of tests/numerics/velocity.rs: inside spans, at knots
+/// from the right (the side the crate returns) and, where `s''` is
+/// continuous (multiplicity below `k - 1`), from the left too, and at the
+/// end of the domain from the left.
+#[test]
+fn acceleration_matches_192_bit_second_differences() {
+    let mut refc = Reference::new();
+    let mut g = Gen::new(2402);
+    let (mut worst_rel, mut worst_ratio, mut checks) = (0.0f64, 0.0f64, 0);
+    for c in velocity::cases(2401) {
+        let curve = SphereBSpline::new(&c.points, c.degree, Some(c.knots.clone())).unwrap();
+        let k = c.degree;
+        let ctrl: Vec<Vec<f64>> = curve.control_points().map(|p| p.to_vec()).collect();
+        let (lo, hi) = cs::domain(&c.knots, k);
+        let spans: Vec<usize> = (k..c.knots.len() - k - 1)
+            .filter(|&s| c.knots[s] < c.knots[s + 1])
+            .collect();
+        let mut at: Vec<(f64, usize, &str)> = (0..3)
+            .map(|_| {
+                let t = g.uniform(lo, hi);
+                (t, cs::span_of(&c.knots, k, t), "inside a span")
+            })
+            .collect();
+        for (i, &s) in spans.iter().enumerate() {
+            let u = c.knots[s];
+            at.push((u, s, "at a knot, right piece"));
+            if i > 0 && velocity::multiplicity(&c.knots, u) + 1 < k {
+                at.push((u, spans[i - 1], "at a knot, left piece"));
+            }
+        }
+        at.push((hi, *spans.last().unwrap(), "at the end, left piece"));
+        for (t, span, what) in at {
+            let got = curve.acceleration(t).unwrap();
+            let want = refc.acceleration(&ctrl, &c.knots, k, span, t);
+            let s = refc.curve_point(&ctrl, &c.knots, k, span, t);
+            let v = refc.velocity(&ctrl, &c.knots, k, span, t);
+            let tol = acceleration_tolerance(&ctrl, &c.knots, k, t, &s, &v, &want);
+            let err = dist(&got, &want);
+            assert!(
+                err <= tol,
+                "{what} at t = {t} (span {span}), {}\n  crate     {got:?}\n  reference {want:?}\n  \
+                 error {err:e}, tolerance {tol:e}",
+                c.label
+            );
+            worst_rel = worst_rel.max(err / norm(&want));
+            worst_ratio = worst_ratio.max(err / tol);
+            checks += 1;
+        }
+    }
+    println!(
+        "acceleration: {checks} checks, max relative error {worst_rel:.3e}, \
+         max error/tolerance {worst_ratio:.3}"
+    );
 }

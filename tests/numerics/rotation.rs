@@ -4,7 +4,8 @@
 //! velocity against a 192-bit reference (central differences of the
 //! orientation, `q(t + h) conj(q(t - h))`, see `support::reference`) on
 //! rotations that do not stay about one axis, continuous across keyframes
-//! and knots.
+//! and knots, and the angular acceleration against 192-bit second
+//! differences of the orientation.
 //!
 //! Rotation distances are `4 atan2(|a - b|, |a + b|)` after aligning the
 //! signs (the angle of the rotation `a conj(b)`), accurate to rounding.
@@ -255,6 +256,64 @@ fn angular_velocity_matches_192_bit_differences_of_orientation() {
         }
     }
     println!("angular velocity: {checks} checks, max relative error {worst:.3e}");
+}
+
+/// Issue 24: the angular acceleration, in the space and the body frame,
+/// against central second differences of the orientation in 192-bit
+/// arithmetic (`Reference::angular_acceleration`: rotation vectors of
+/// `q(t + h) conj q(t)` and `q(t) conj q(t - h)`, or `conj q(t) q(t + h)`
+/// and `conj q(t - h) q(t)`, step `1e-12`), not against the crate's own
+/// velocity. The crate's `vec(2 q'' conj(q))` (turned by `conj(q)` for the
+/// body frame) errs by twice the error of `q''` (the tolerance of
+/// tests/numerics/derivatives.rs) plus `2 |q''|` times that of `q`, and
+/// the rounding of the products.
+#[test]
+fn angular_acceleration_matches_192_bit_second_differences_of_orientation() {
+    use sphspline::Frame;
+    let mut refc = Reference::new();
+    let mut g = Gen::new(2403);
+    let (mut worst, mut worst_ratio, mut checks) = (0.0f64, 0.0f64, 0);
+    for degree in [2, 3, 4, 5] {
+        for _ in 0..4 {
+            let count = g.int(degree + 2, 9);
+            let (keys, times) = random_keys(&mut g, count, step_for(degree));
+            let s = spline(&keys, &times, degree);
+            let (ctrl, knots, k) = parts(&s);
+            let mut ts: Vec<f64> = (0..4)
+                .map(|_| g.uniform(times[0], *times.last().unwrap()))
+                .collect();
+            ts.extend_from_slice(&times);
+            for t in ts {
+                let span = cs::span_of(&knots, k, t);
+                let q = refc.curve_point(&ctrl, &knots, k, span, t);
+                let v = refc.velocity(&ctrl, &knots, k, span, t);
+                let acc = refc.acceleration(&ctrl, &knots, k, span, t);
+                let tol_acc =
+                    crate::derivatives::acceleration_tolerance(&ctrl, &knots, k, t, &q, &v, &acc);
+                for (frame, body) in [(Frame::Space, false), (Frame::Body, true)] {
+                    let got = s.angular_acceleration_in(t, frame).unwrap();
+                    let w = refc.angular_acceleration(&ctrl, &knots, k, span, t, body);
+                    let want = DVec3::new(w[0], w[1], w[2]);
+                    let tol = 2.0 * tol_acc
+                        + 2.0 * support::norm(&acc) * 4.0 * EPS
+                        + 8.0 * EPS * want.length();
+                    let err = (got - want).length();
+                    assert!(
+                        err <= tol,
+                        "degree {degree}, {frame:?}, t {t}: {got:?} vs reference {want:?}, \
+                         error {err:e}, tol {tol:e}"
+                    );
+                    worst = worst.max(err / want.length());
+                    worst_ratio = worst_ratio.max(err / tol);
+                    checks += 1;
+                }
+            }
+        }
+    }
+    println!(
+        "angular acceleration: {checks} checks, max relative error {worst:.3e}, \
+         max error/tolerance {worst_ratio:.3}"
+    );
 }
 
 #[test]

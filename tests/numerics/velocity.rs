@@ -29,14 +29,18 @@ use support::{norm, Gen};
 const EPS: f64 = f64::EPSILON;
 const C: f64 = 4.0;
 
-struct Case {
-    label: String,
-    points: Vec<Vec<f64>>,
-    knots: Vec<f64>,
-    degree: usize,
+/// A generic curve of the tests (also those of the acceleration,
+/// tests/numerics/derivatives.rs).
+pub(crate) struct Case {
+    pub(crate) label: String,
+    pub(crate) points: Vec<Vec<f64>>,
+    pub(crate) knots: Vec<f64>,
+    pub(crate) degree: usize,
 }
 
-fn cases(seed: u64) -> Vec<Case> {
+/// On `S^2` and `S^3`, degrees 2, 3 and 5, control points spread over 20,
+/// 60 and 90 degrees, clamped and unclamped random knots.
+pub(crate) fn cases(seed: u64) -> Vec<Case> {
     let mut g = Gen::new(seed);
     let mut out = Vec::new();
     for &dim in &[3usize, 4] {
@@ -67,7 +71,7 @@ fn cases(seed: u64) -> Vec<Case> {
 }
 
 /// Knot multiplicity of `u`.
-fn multiplicity(knots: &[f64], u: f64) -> usize {
+pub(crate) fn multiplicity(knots: &[f64], u: f64) -> usize {
     knots.iter().filter(|&&x| x == u).count()
 }
 
