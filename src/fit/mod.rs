@@ -97,6 +97,11 @@
 //! tr(A^(-1) P)` (the entries of `A^(-1)` needed are computed within the band,
 //! Takahashi's recurrence). It counts scalar degrees of freedom: `m d` for
 //! `lambda = 0`, 4 for a geodesic on `S^2` (its 2 end points' 2 coordinates each).
+//! Where the data residuals and the penalty's residuals vanish (data on a
+//! constant-speed geodesic, fitted exactly at every `lambda`), `A` is the
+//! objective's Hessian and edf the exact trace of the derivative of the
+//! fitted points with respect to the data; elsewhere that derivative also
+//! has the residuals' second-order terms, which Gauss-Newton leaves out.
 //! GCV (Craven and Wahba 1979) scores `V(lambda) = n RSS / (n - edf)^2` with
 //! `n = d *` (number of points of positive weight) scalar observations and
 //! `RSS = sum_k w_k theta_k^2`; [`Smoothing::Gcv`] evaluates it on a grid of

@@ -801,3 +801,199 @@ fn fit_does_not_depend_on_the_scale_of_the_weights() {
         }
     }
 }
+
+/// The GCV score of the docs, `V = n RSS / (n - edf)^2`, computed here:
+/// `n = d` times the number of points of positive weight (`d + 1`
+/// coordinates each), `RSS = sum_k w_k theta(s(t_k), y_k)^2` from the
+/// returned curve and the data, the weights normalised to mean 1 over the
+/// points of positive weight. Returns `(V, RSS)`.
+fn gcv_ref(f: &Fit, y: &[Vec<f64>], t: &[f64], w: &[f64], edf: f64) -> (f64, f64) {
+    let rss: f64 = y
+        .iter()
+        .zip(t)
+        .zip(normalised(w))
+        .map(|((yk, &tk), wk)| wk * angle(&f.curve.eval(tk).unwrap(), yk).powi(2))
+        .sum();
+    let d = (y[0].len() - 1) as f64;
+    let n = d * w.iter().filter(|&&x| x > 0.0).count() as f64;
+    (n * rss / ((n - edf) * (n - edf)), rss)
+}
+
+/// Issue 24: the report's GCV score and RSS are the formula of the docs
+/// ([`gcv_ref`]), recomputed from the returned curve and the data, at fixed
+/// smoothings across the range (least squares, between, the geodesic limit)
+/// and at the one GCV chooses; and the chosen one scores, by that formula,
+/// no worse than fits half a decade and a decade either side.
+///
+/// Tolerance: the RSS here comes from fresh `f64` evaluations of the curve,
+/// each angle `theta_k` (of size 0.03) accurate to a few `eps`, so its
+/// square to about `1e-14` relative; the score inherits that.
+#[test]
+fn fit_gcv_score_is_its_formula_at_every_lambda() {
+    for dim in [3usize, 4] {
+        let mut g = Gen::new(2404 + dim as u64);
+        let truth = true_curve(&mut g, dim, 7, 0.4);
+        let (t, y) = noisy_samples(&mut g, &truth, 60, 0.03);
+        let mut w = g.weights(y.len());
+        for i in [5, 17, 40] {
+            w[i] = 0.0;
+        }
+        let fixed = [0.0, 1e-7, 1e-5, 1e-3, 1e-1, 1e14];
+        let smoothings = fixed
+            .iter()
+            .map(|&l| Smoothing::Fixed(l))
+            .chain([Smoothing::Gcv]);
+        for smoothing in smoothings {
+            let p = FitParams {
+                control_points: ControlPoints::Count(12),
+                smoothing,
+                ..FitParams::default()
+            };
+            let f = fit_at(&y, &t, Some(&w), &p);
+            let ctx = format!("S^{}, {smoothing:?}, lambda {:e}", dim - 1, f.report.lambda);
+            let (v, rss) = gcv_ref(&f, &y, &t, &w, f.report.effective_dof);
+            assert!(
+                (f.report.rss - rss).abs() <= 1e-12 * rss,
+                "{ctx}: rss {:e}, here {rss:e}",
+                f.report.rss
+            );
+            assert!(
+                (f.report.gcv - v).abs() <= 1e-12 * v,
+                "{ctx}: gcv {:e}, here {v:e}",
+                f.report.gcv
+            );
+            if smoothing == Smoothing::Gcv {
+                for e in [-1.0, -0.5, 0.5, 1.0] {
+                    let lambda = f.report.lambda * 10f64.powf(e);
+                    let other = fit_at(&y, &t, Some(&w), &{
+                        let mut q = p.clone();
+                        q.smoothing = Smoothing::Fixed(lambda);
+                        q
+                    });
+                    let (vo, _) = gcv_ref(&other, &y, &t, &w, other.report.effective_dof);
+                    assert!(
+                        v <= vo,
+                        "{ctx}: lambda {lambda:e} scores {vo:e}, better than the chosen {v:e}"
+                    );
+                }
+            }
+        }
+    }
+}
+
+/// The trace of the hat matrix by central differences of step `h`: each
+/// data point `y_k` moved by `+-h` along each vector `e` of `bases[k]` (an
+/// orthonormal basis of its tangent plane), the data refitted with `p`,
+/// and `e . (s+(t_k) - s-(t_k)) / 2h` (the fitted point's response along
+/// the same direction) summed over all points and directions.
+fn hat_trace(
+    y: &[Vec<f64>],
+    t: &[f64],
+    w: &[f64],
+    p: &FitParams,
+    bases: &[Vec<Vec<f64>>],
+    h: f64,
+) -> f64 {
+    let mut sum = 0.0;
+    for (k, basis) in bases.iter().enumerate() {
+        for e in basis {
+            let moved = |sign: f64| {
+                let mut yk = y.to_vec();
+                let step: Vec<f64> = e.iter().map(|x| sign * h * x).collect();
+                yk[k] = cs::exp_at(&y[k], &step);
+                fit_at(&yk, t, Some(w), p).curve.eval(t[k]).unwrap()
+            };
+            let (plus, minus) = (moved(1.0), moved(-1.0));
+            let along: f64 = plus
+                .iter()
+                .zip(&minus)
+                .zip(e)
+                .map(|((a, b), ek)| ek * (a - b))
+                .sum();
+            sum += along / (2.0 * h);
+        }
+    }
+    sum
+}
+
+/// A random orthonormal basis of the tangent plane at each point.
+fn tangent_bases(g: &mut Gen, y: &[Vec<f64>]) -> Vec<Vec<Vec<f64>>> {
+    y.iter()
+        .map(|yk| {
+            let mut basis: Vec<Vec<f64>> = Vec::new();
+            for _ in 0..yk.len() - 1 {
+                let mut e = g.tangent(yk);
+                for b in &basis {
+                    let c = dot(&e, b);
+                    e.iter_mut().zip(b).for_each(|(x, bk)| *x -= c * bk);
+                }
+                basis.push(unit(&e));
+            }
+            basis
+        })
+        .collect()
+}
+
+/// Issue 24: the effective degrees of freedom are the trace of the hat
+/// matrix, measured by finite differences ([`hat_trace`]), at smoothings
+/// from least squares (`m d`) through the range where edf falls to the
+/// geodesic limit (`2 d`, solved directly), on `S^2` and `S^3`, 15
+/// weighted points.
+///
+/// The data lie on a constant-speed geodesic, which every `lambda` fits
+/// exactly (module docs of `sphspline::fit`): there the residuals and the
+/// penalty's residuals vanish, so the Gauss-Newton matrix `A` of the edf
+/// is the Hessian of the objective and the linearised hat matrix the exact
+/// derivative of the fit; the finite-difference trace `T(h)` differs from
+/// edf only by the differences' error. That is `c h^2` of truncation,
+/// estimated by `(T(2h) - T(h)) / 3` (allowed three times over), plus the
+/// refits' own error, at most their step tolerance `1e-14` rad per fit,
+/// over `2h` per entry.
+#[test]
+fn fit_effective_dof_is_a_finite_difference_trace_of_the_hat_matrix() {
+    let mut g = Gen::new(2405);
+    let h = 1e-4;
+    let mut worst: f64 = 0.0;
+    for dim in [3usize, 4] {
+        let a = g.unit(dim);
+        let v = g.tangent(&a);
+        let mut t: Vec<f64> = (0..13).map(|_| g.uniform(0.0, 1.0)).collect();
+        t.extend([0.0, 1.0]);
+        t.sort_by(f64::total_cmp);
+        let y: Vec<Vec<f64>> = t
+            .iter()
+            .map(|&s| cs::exp_at(&a, &v.iter().map(|x| s * 1.2 * x).collect::<Vec<_>>()))
+            .collect();
+        let w = g.weights(y.len());
+        let bases = tangent_bases(&mut g, &y);
+        let entries = (y.len() * (dim - 1)) as f64;
+        let mut seen = Vec::new();
+        for lambda in [0.0, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 1e12] {
+            let p = FitParams {
+                step_tolerance: 1e-14,
+                ..params(6, lambda)
+            };
+            let edf = fit_at(&y, &t, Some(&w), &p).report.effective_dof;
+            let (t1, t2) = (
+                hat_trace(&y, &t, &w, &p, &bases, h),
+                hat_trace(&y, &t, &w, &p, &bases, 2.0 * h),
+            );
+            let tol = (t2 - t1).abs() + entries * 2.0 * 1e-14 / (2.0 * h);
+            let err = (t1 - edf).abs();
+            assert!(
+                err <= tol,
+                "S^{}, lambda {lambda:e}: edf {edf}, trace {t1} (step 2h: {t2}), \
+                 difference {err:e}, tolerance {tol:e}",
+                dim - 1
+            );
+            worst = worst.max(err / tol);
+            seen.push(edf);
+        }
+        // The range is covered: from m d down to the geodesic's 2 d.
+        let d = (dim - 1) as f64;
+        assert_eq!(seen[0], 6.0 * d);
+        assert_eq!(*seen.last().unwrap(), 2.0 * d);
+        assert!(seen.windows(2).all(|p| p[1] < p[0]), "{seen:?}");
+    }
+    println!("edf against the trace of the hat matrix: worst difference/tolerance {worst:.3}");
+}
