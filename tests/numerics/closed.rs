@@ -242,10 +242,11 @@ fn closed_curves_run_on_both_engines_unchanged() {
 }
 
 /// Step of the 192-bit differences of the seam tests: small enough that
-/// the truncation `h^2 |s^(r+2)| / 3` is below `1e-16` of `|s^(r)|` on these
-/// curves (gaps of at least 0.05), large enough that the points' error
-/// (`|g| < 1e-50`), amplified by at most `2^5 / h^5`, stays below `1e-10`
-/// of the fifth derivative's size.
+/// the truncation, at most `h^2 |s^(r+2)| / 3`, stays about `1e-15` of
+/// `|s^(r)|` or below on these curves (gaps of at least 0.05; the interior
+/// knots show up to `5e-16`), large enough that the points' error (`|g| <
+/// 1e-50`), amplified by at most `2^5 / h^5`, stays near `1e-10` of the
+/// fifth derivative's size or below.
 const SEAM_STEP: f64 = 1e-9;
 
 /// At a knot between the pieces of span `left` (evaluated at `t_left`) and
