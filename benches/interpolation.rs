@@ -32,7 +32,7 @@ fn table2(c: &mut Criterion) {
                         refine: Refine::Never,
                         ..Default::default()
                     };
-                    interpolate(p, &params).is_ok()
+                    interpolate(p, None, &params).is_ok()
                 })
             })
             .take(32)
@@ -58,7 +58,7 @@ fn table2(c: &mut Criterion) {
                     g.bench_function(BenchmarkId::from_parameter(id), |b| {
                         b.iter(|| {
                             k = (k + 1) % inputs.len();
-                            let it = interpolate(black_box(&inputs[k]), &params).unwrap();
+                            let it = interpolate(black_box(&inputs[k]), None, &params).unwrap();
                             if samples > 0 {
                                 black_box(it.curve.sample(samples, &avg).unwrap());
                             }
@@ -95,7 +95,7 @@ fn authors(c: &mut Criterion) {
         g.bench_function(BenchmarkId::from_parameter(id), |b| {
             b.iter(|| {
                 k = (k + 1) % inputs.len();
-                black_box(interpolate(black_box(&inputs[k]), &params).unwrap())
+                black_box(interpolate(black_box(&inputs[k]), None, &params).unwrap())
             })
         });
     }

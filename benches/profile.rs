@@ -98,7 +98,8 @@ fn workload(work: &str, n: usize) {
         };
         let mut its = 0;
         for k in 0..n {
-            its += black_box(interpolate(&inputs[k % inputs.len()], &params).unwrap()).iterations;
+            its += black_box(interpolate(&inputs[k % inputs.len()], None, &params).unwrap())
+                .iterations;
         }
         eprintln!("mean iterations {}", its as f64 / n.max(1) as f64);
     };
@@ -120,7 +121,7 @@ fn workload(work: &str, n: usize) {
                         max_iterations: cap,
                         ..Default::default()
                     };
-                    match interpolate(&p, &params) {
+                    match interpolate(&p, None, &params) {
                         Ok(it) => format!("done {:.1e}", it.residual),
                         Err(sphspline::Error::NoConvergence { residual, .. }) => {
                             format!("{residual:.1e}")

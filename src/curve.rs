@@ -802,6 +802,27 @@ pub(crate) fn prepare_points<P: AsRef<[f64]>>(points: &[P]) -> Result<(usize, Ve
     Ok((dim, flat))
 }
 
+/// [`prepare_points`] of one row-major array of `dim` coordinates a point.
+pub(crate) fn prepare_flat_points(points: &[f64], dim: usize) -> Result<(usize, Vec<f64>)> {
+    if dim < 2 {
+        return Err(Error::DimensionTooSmall { found: dim });
+    }
+    if points.is_empty() {
+        return Err(Error::Empty);
+    }
+    if !points.len().is_multiple_of(dim) {
+        return Err(Error::InvalidParameter(format!(
+            "points: {} numbers is not a whole number of points of {dim} coordinates",
+            points.len()
+        )));
+    }
+    let mut flat = Vec::with_capacity(points.len());
+    for (i, p) in points.chunks_exact(dim).enumerate() {
+        crate::average::prepare_point(p, dim, i, &mut flat)?;
+    }
+    Ok((dim, flat))
+}
+
 /// [`solve`], or [`solve_with`] for a tracked carry.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]

@@ -74,8 +74,8 @@ pub use bspline::KnotVector;
 pub use curve::{CurveDerivatives, SphereBSpline, MAX_EXTRAPOLATION_STEPS};
 pub use fit::{fit, ControlPoints, Fit, FitParams, FitReport, Smoothing, DEFAULT_CONTROL_POINTS};
 pub use interpolate::{
-    interpolate, interpolate_at, Construction, Interpolant, InterpolationParams, Parametrization,
-    Refine, Solver, DEFAULT_INTERPOLATION_TOLERANCE,
+    interpolate, Construction, Interpolant, InterpolationParams, Parametrization, Refine, Solver,
+    DEFAULT_INTERPOLATION_TOLERANCE,
 };
 pub use iteration::{Algorithm, Iteration, Precision, DEFAULT_MAX_ITERATIONS, DEFAULT_TOLERANCE};
 pub use rotation::{align_signs, point_to_quat, quat_to_point, Frame, RotationSpline};
@@ -86,7 +86,7 @@ pub use average_list::{AverageList, AverageRequest};
 pub use batch::{AverageBatch, BatchOutput, CurveBatch, Status};
 pub use engine::{Engine, Ran, ValidationReport};
 pub use gpu::{enumerate_adapters, MAX_GPU_DEGREE, MAX_GPU_SET_POINTS};
-pub use many::{interpolate_each, interpolate_many, InterpolationSpec, ParamSpec};
+pub use many::{interpolate_each, InterpolationSpec};
 pub use policy::{Backend, Policy, UsedBackend, ADAPTER_ENV, BACKEND_ENV};
 pub use route::{CurveRequest, CurveSample, SampledCurve, SplineOutput, SplineRun};
 

@@ -15,7 +15,7 @@
 use glam::{DQuat, DVec3};
 
 use crate::error::{Error, Result};
-use crate::interpolate::{interpolate, interpolate_at, Interpolant, InterpolationParams};
+use crate::interpolate::{interpolate, Interpolant, InterpolationParams};
 use crate::SphereBSpline;
 
 /// The point `[x, y, z, w]` of `S^3` for a quaternion.
@@ -104,10 +104,7 @@ impl RotationSpline {
                 )));
             }
         }
-        let interp = match times {
-            Some(t) => interpolate_at(&pts, t, params)?,
-            None => interpolate(&pts, params)?,
-        };
+        let interp = interpolate(&pts, times, params)?;
         Ok(RotationSpline { interp })
     }
 

@@ -435,27 +435,19 @@ fn graphs(
 
 /// The circles still in the code, each the sorted members of one strongly
 /// connected set, and why they are still there; the test fails on any other
-/// circle, and on a listed one that is gone (so the list stays true). Both
-/// are issue 22's to remove: the command's writer resolves clap flags
-/// (`cli::output` -> `cli::args`) and `cli::fit` borrows `cli::curves`' job
-/// type (step 5), and `src/gpu/`'s files `use super::*` the types that
-/// `gpu/mod.rs` declares while it re-exports theirs.
-const KNOWN_CIRCLES: &[(&str, &[&str])] = &[
-    (
-        "cli",
-        &["cli::args", "cli::curves", "cli::fit", "cli::output"],
-    ),
-    (
+/// circle, and on a listed one that is gone (so the list stays true). One is
+/// left: `src/gpu/`'s files `use super::*` the types that `gpu/mod.rs`
+/// declares while it re-exports theirs.
+const KNOWN_CIRCLES: &[(&str, &[&str])] = &[(
+    "gpu",
+    &[
         "gpu",
-        &[
-            "gpu",
-            "gpu::device",
-            "gpu::kernels",
-            "gpu::layout",
-            "gpu::prepare",
-        ],
-    ),
-];
+        "gpu::device",
+        "gpu::kernels",
+        "gpu::layout",
+        "gpu::prepare",
+    ],
+)];
 
 #[test]
 fn no_module_imports_one_that_imports_it_back() {

@@ -3,16 +3,16 @@
 //! The Python module only converts arrays and exceptions; what is computed,
 //! and on which engine, is decided by the library's front door: flat arrays
 //! in ([`AverageBatch::from_arrays`], [`CurveBatch::from_arrays`],
-//! [`interpolate_many`]), an [`Engine`] for the call's [`Backend`] and the
+//! [`InterpolationSpec::from_arrays`]), an [`Engine`] for the call's [`Backend`] and the
 //! call's [`Iteration`], a
 //! [`BatchOutput`] out whose [`BatchOutput::check`] gives the located error.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use sphspline::{
-    interpolate_many, AverageBatch, AverageRequest, Backend, BatchOutput, CurveBatch, CurveRequest,
-    Engine, Error, Interpolant, InterpolationParams, Iteration, Location, ParamSpec,
-    Parametrization, Precision, Samples, SphereBSpline, UsedBackend,
+    interpolate_each, AverageBatch, AverageRequest, Backend, BatchOutput, CurveBatch, CurveRequest,
+    Engine, Error, Interpolant, InterpolationParams, InterpolationSpec, Iteration, Location,
+    Precision, Samples, SphereBSpline, UsedBackend,
 };
 
 /// An error and, for batch calls, the index of the item it belongs to.
@@ -411,30 +411,20 @@ pub fn spline_exact(
     SphereBSpline::from_unit_points(&rows, kv)
 }
 
-/// How interpolation parameters are chosen.
-pub enum Params<'a> {
-    /// A rule.
-    Rule(Parametrization),
-    /// `m * n` keyframe times, row `i` for curve `i`.
-    Times(&'a [f64]),
-}
-
 /// Interpolating curves through `m` rows of `n` points, in parallel, with
-/// `opts` (degree, refine) for every curve.
+/// `opts` (degree, refine, parametrization) for every curve, at `m * n`
+/// keyframe `times` (row `i` for curve `i`) when given.
 pub fn interpolate(
     points: &[f64],
     m: usize,
     n: usize,
     dim: usize,
-    params: &Params<'_>,
+    times: Option<&[f64]>,
     opts: &InterpolationParams,
     batch: bool,
 ) -> Outcome<Vec<Interpolant>> {
-    let spec = match params {
-        Params::Rule(r) => ParamSpec::Rule(*r),
-        Params::Times(t) => ParamSpec::Times(t),
-    };
-    interpolate_many(points, m, n, dim, spec, opts)
+    let specs = InterpolationSpec::from_arrays(points, m, n, dim, times, opts)?;
+    interpolate_each(&specs)
         .into_iter()
         .map(|r| r.map_err(|e| Failure::located(e, batch)))
         .collect()

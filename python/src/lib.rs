@@ -663,7 +663,7 @@ fn _interpolate<'py>(
     batch: bool,
     refine: &str,
 ) -> PyResult<Bound<'py, PyList>> {
-    let opts = InterpolationParams {
+    let mut opts = InterpolationParams {
         degree,
         refine: refine_setting(py, refine)?,
         ..InterpolationParams::default()
@@ -684,13 +684,16 @@ fn _interpolate<'py>(
                     ),
                 ));
             }
-            api::Params::Times(slice(py, t, "params")?)
+            Some(slice(py, t, "params")?)
         }
-        None => api::Params::Rule(rule_or_default(py, rule)?),
+        None => {
+            opts.parametrization = rule_or_default(py, rule)?;
+            None
+        }
     };
     let ps = slice(py, &p, "points")?;
     let curves = py
-        .detach(|| api::interpolate(ps, m, n, dim, &params, &opts, batch))
+        .detach(|| api::interpolate(ps, m, n, dim, params, &opts, batch))
         .map_err(|f| failure(py, f))?;
     PyList::new(py, curves.into_iter().map(from_interpolant))
 }

@@ -362,7 +362,7 @@ pub struct FitArgs {
     /// Smoothing weight lambda >= 0, or "auto" to choose it by generalised
     /// cross-validation (sets or overrides the input's "smoothing")
     /// [default: auto].
-    #[arg(long, value_name = "LAMBDA|auto", value_parser = super::fit::parse_smoothing)]
+    #[arg(long, value_name = "LAMBDA|auto", value_parser = parse_smoothing)]
     pub smoothing: Option<sphspline::Smoothing>,
     /// How the times of the data are chosen when not given.
     #[arg(long, value_enum, default_value_t = ParametrizationArg::Chordal)]
@@ -687,3 +687,16 @@ Lists every GPU adapter wgpu finds, which one `--backend auto` would use
 
 Example:
   sphspline info";
+
+/// `--smoothing`: `auto` or a number `>= 0`.
+pub fn parse_smoothing(s: &str) -> Result<sphspline::Smoothing, String> {
+    if s.eq_ignore_ascii_case("auto") {
+        return Ok(sphspline::Smoothing::Gcv);
+    }
+    match s.parse::<f64>() {
+        Ok(l) if l >= 0.0 && l.is_finite() => Ok(sphspline::Smoothing::Fixed(l)),
+        _ => Err(format!(
+            "expected \"auto\" or a finite number >= 0, got \"{s}\""
+        )),
+    }
+}

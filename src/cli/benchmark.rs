@@ -218,7 +218,7 @@ pub fn run(
         };
         let times = time_runs(runs, || {
             for p in &inputs {
-                let it = interpolate(p, &params)?;
+                let it = interpolate(p, None, &params)?;
                 if samples > 0 {
                     std::hint::black_box(it.curve.sample(samples, &params.average)?);
                 }

@@ -13,8 +13,8 @@ use sphspline::{
 };
 
 use super::args::{
-    AlgorithmArg, AverageArgs, BackendArg, CurveArgs, EngineArgs, EvalArgs, FitArgs,
-    InterpolateArgs, ParametrizationArg, PrecisionArg, RefineArg, ValidateArgs,
+    AlgorithmArg, AverageArgs, BackendArg, CurveArgs, EngineArgs, EvalArgs, FitArgs, FormatArg,
+    InterpolateArgs, OutputArgs, ParametrizationArg, PrecisionArg, RefineArg, ValidateArgs,
 };
 use super::curves::{self, Derivs};
 use super::error::{CliError, CliResult};
@@ -224,7 +224,7 @@ impl Config {
     /// `sphspline average`.
     pub fn average(a: &AverageArgs) -> CliResult<Config> {
         let cfg = Config::new(
-            Target::resolve(&a.out)?,
+            target(&a.out)?,
             a.keep_going,
             backend(a.engine.backend),
             engine_flags(&a.engine, true)?,
@@ -251,7 +251,7 @@ impl Config {
     /// `sphspline eval`.
     pub fn eval(a: &EvalArgs) -> CliResult<Config> {
         let mut cfg = Config::new(
-            Target::resolve(&a.out)?,
+            target(&a.out)?,
             a.keep_going,
             backend(a.engine.backend),
             engine_flags(&a.engine, true)?,
@@ -287,7 +287,7 @@ impl Config {
     /// the solver's, not the samples'.
     pub fn interpolate(a: &InterpolateArgs) -> CliResult<Config> {
         let mut cfg = Config::new(
-            Target::resolve(&a.out)?,
+            target(&a.out)?,
             a.keep_going,
             backend(a.engine.backend),
             engine_flags(&a.engine, false)?,
@@ -366,7 +366,7 @@ impl Config {
     /// step tolerance and cap, not the samples'.
     pub fn fit(a: &FitArgs) -> CliResult<Config> {
         let mut cfg = Config::new(
-            Target::resolve(&a.out)?,
+            target(&a.out)?,
             a.keep_going,
             backend(a.engine.backend),
             engine_flags(&a.engine, false)?,
@@ -429,4 +429,40 @@ impl Config {
         cfg.curves = Some(s);
         Ok(cfg)
     }
+}
+
+/// Resolves `--output` and `--format`: an explicit format wins, else the
+/// extension of the output file (`.json`, `.csv`, `.npy`), else JSON.
+fn target(args: &OutputArgs) -> CliResult<Target> {
+    let from_ext = |p: &Path| -> CliResult<Format> {
+        let ext = p
+            .extension()
+            .map(|e| e.to_string_lossy().to_ascii_lowercase());
+        match ext.as_deref() {
+            Some("json") => Ok(Format::Json),
+            Some("csv") => Ok(Format::Csv),
+            Some("npy") => Ok(Format::Npy),
+            _ => Err(CliError::input(format!(
+                "cannot tell the output format from the name {}: use a .json, .csv or .npy \
+                 extension, or give --format",
+                p.display()
+            ))),
+        }
+    };
+    let format = match (args.format, &args.output) {
+        (Some(FormatArg::Json), _) => Format::Json,
+        (Some(FormatArg::Csv), _) => Format::Csv,
+        (Some(FormatArg::Npy), _) => Format::Npy,
+        (None, Some(p)) => from_ext(p)?,
+        (None, None) => Format::Json,
+    };
+    if format == Format::Npy && args.output.is_none() {
+        return Err(CliError::input(
+            "NPY output is binary and needs a file: give --output FILE.npy",
+        ));
+    }
+    Ok(Target {
+        path: args.output.clone(),
+        format,
+    })
 }

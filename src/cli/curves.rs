@@ -13,8 +13,8 @@ use std::ops::Range;
 use rayon::prelude::*;
 
 use sphspline::{
-    interpolate_each, interpolate_many, Construction, CurveBatch, CurveDerivatives, CurveRequest,
-    Error, InterpolationParams, InterpolationSpec, Iteration, Location, ParamSpec, Parametrization,
+    interpolate_each, Construction, CurveBatch, CurveDerivatives, CurveRequest, Error, FitReport,
+    InterpolationParams, InterpolationSpec, Iteration, Location, Parametrization, Result,
     Samples as LibSamples, SphereBSpline, UsedBackend,
 };
 
@@ -33,6 +33,9 @@ pub const DEFAULT_SAMPLES: usize = 64;
 
 /// Curves drawn at most by `--plot`.
 const MAX_PLOTTED: usize = 24;
+
+/// Data points drawn at most by `--plot` (evenly thinned beyond).
+const MAX_PLOTTED_DATA: usize = 2000;
 
 /// The samples of one curve: `(t, point)` in order.
 pub type CurveSamples = Vec<(f64, Vec<f64>)>;
@@ -83,7 +86,7 @@ pub struct Job {
     /// For interpolated curves, how they were found.
     pub interp: Option<Interp>,
     /// For fitted curves, the data and how well the curve fits it.
-    pub fit: Option<super::fit::FitInfo>,
+    pub fit: Option<FitInfo>,
 }
 
 /// The flags that shape curves, resolved.
@@ -163,6 +166,99 @@ impl Points {
             Points::Flat { data, dim } => data.len() / (*dim).max(1),
             Points::Rows(rows) => rows.len(),
         }
+    }
+}
+
+/// The data of a fitted curve and how well the curve fits them.
+#[derive(Debug, Clone)]
+pub struct FitInfo {
+    /// The time of each data point.
+    pub times: Vec<f64>,
+    /// The data points (unit vectors).
+    pub points: Vec<Vec<f64>>,
+    /// With `--latlon`, the points as given (`[lat, lon]`).
+    pub given: Option<Vec<Vec<f64>>>,
+    /// The weights (all 1 when none were given).
+    pub weights: Vec<f64>,
+    /// Angular residual of each point, radians.
+    pub residuals: Vec<f64>,
+    /// Whether `lambda` was chosen by GCV.
+    pub auto: bool,
+    /// The library's report.
+    pub report: FitReport,
+}
+
+impl FitInfo {
+    /// The output fields: `"data"` (time, point, weight, residual of each
+    /// data point) and `"fit"` (the report).
+    pub fn json_fields(&self, latlon: bool) -> Vec<(&'static str, Out)> {
+        let data = (0..self.times.len())
+            .map(|k| {
+                let point = match &self.given {
+                    Some(g) if latlon => Out::nums(&g[k]),
+                    _ => out_point(&self.points[k], latlon),
+                };
+                Out::Obj(vec![
+                    ("t", Out::Num(self.times[k])),
+                    ("point", point),
+                    ("weight", Out::Num(self.weights[k])),
+                    ("residual", Out::Num(self.residuals[k])),
+                ])
+            })
+            .collect();
+        let r = &self.report;
+        let report = Out::Obj(vec![
+            (
+                "smoothing",
+                Out::Str(if self.auto { "auto" } else { "fixed" }.into()),
+            ),
+            ("lambda", Out::Num(r.lambda)),
+            ("iterations", Out::Int(r.iterations as u64)),
+            ("total_iterations", Out::Int(r.total_iterations as u64)),
+            ("lambdas_tried", Out::Int(r.lambdas_tried as u64)),
+            ("rms_residual", Out::Num(r.rms_residual)),
+            ("max_residual", Out::Num(r.max_residual)),
+            ("rss", Out::Num(r.rss)),
+            ("roughness", Out::Num(r.roughness)),
+            ("objective", Out::Num(r.objective)),
+            ("effective_dof", Out::Num(r.effective_dof)),
+            ("gcv", Out::Num(r.gcv)),
+        ]);
+        vec![("data", Out::Arr(data)), ("fit", report)]
+    }
+
+    /// The data points to draw (at most [`MAX_PLOTTED_DATA`], evenly thinned).
+    pub fn plotted_points(&self) -> Vec<[f64; 3]> {
+        self.plotted_data()
+            .0
+            .iter()
+            .map(|p| [p[0], p[1], p[2]])
+            .collect()
+    }
+
+    /// The data points to draw and their times (at most
+    /// [`MAX_PLOTTED_DATA`], evenly thinned), in any dimension.
+    pub fn plotted_data(&self) -> (Vec<Vec<f64>>, Vec<f64>) {
+        let step = self.points.len().div_ceil(MAX_PLOTTED_DATA).max(1);
+        (
+            self.points.iter().step_by(step).cloned().collect(),
+            self.times.iter().step_by(step).copied().collect(),
+        )
+    }
+
+    /// One line for standard error.
+    pub fn summary(&self, i: usize) -> String {
+        let r = &self.report;
+        format!(
+            "curve {i}: lambda {:.3e}{}, rms residual {:.3e} rad, max {:.3e} rad, \
+             effective dof {:.2}, {} iterations",
+            r.lambda,
+            if self.auto { " (GCV)" } else { "" },
+            r.rms_residual,
+            r.max_residual,
+            r.effective_dof,
+            r.total_iterations
+        )
     }
 }
 
@@ -897,7 +993,7 @@ impl NpyChunk<'_> {
     }
 
     /// Interpolates the curves of a chunk with the library's
-    /// [`interpolate_many`] (one flat array, in parallel, a `Result` per
+    /// [`interpolate_each`] (one flat array, in parallel, a `Result` per
     /// curve); the error reported is that of the first bad curve.
     fn interpolate(
         &self,
@@ -927,11 +1023,10 @@ impl NpyChunk<'_> {
             ..s.interpolation.clone()
         };
         let flat_times: Option<Vec<f64>> = times.map(|t| t.concat());
-        let spec = match &flat_times {
-            Some(ts) => ParamSpec::Times(ts),
-            None => ParamSpec::Rule(s.parametrization),
-        };
-        let results = interpolate_many(&flat, k, n, dim, spec, &params);
+        let specs =
+            InterpolationSpec::from_arrays(&flat, k, n, dim, flat_times.as_deref(), &params)
+                .map_err(|e| located(self.name, self.aux_name, start, e))?;
+        let results = interpolate_each(&specs);
         let mut given = given.map(|g| g.into_iter());
         let mut jobs = Vec::with_capacity(results.len());
         let mut failed = Vec::new();
@@ -1153,6 +1248,21 @@ fn build_curve(name: &str, aux: Option<&str>, i: usize, spec: Spec) -> CliResult
     })
 }
 
+/// One JSON curve's points as one row-major array and their dimension; no
+/// points is [`Error::Empty`], points of unequal lengths the library's
+/// [`Error::DimensionMismatch`] at the first that differs from the first.
+fn flat_rows(rows: &[Vec<f64>]) -> Result<(Vec<f64>, usize)> {
+    let dim = rows.first().ok_or(Error::Empty)?.len();
+    if let Some((index, r)) = rows.iter().enumerate().find(|(_, r)| r.len() != dim) {
+        return Err(Error::DimensionMismatch {
+            index,
+            expected: dim,
+            found: r.len(),
+        });
+    }
+    Ok((rows.concat(), dim))
+}
+
 /// Solves every interpolation of a JSON input with the library's
 /// [`interpolate_each`] (in parallel, a `Result` per curve) and checks the
 /// samples each curve asks for; the error reported is that of the first
@@ -1163,21 +1273,37 @@ fn build_interpolated(
     specs: Vec<InterpSpec>,
     s: &Settings,
 ) -> CliResult<(Vec<Job>, Vec<Failed>)> {
-    let each: Vec<InterpolationSpec<Vec<f64>>> = specs
+    // The library takes each curve's points as one row-major array; points
+    // of unequal lengths are refused here with the library's own error.
+    let flat: Vec<Result<(Vec<f64>, usize)>> =
+        specs.iter().map(|sp| flat_rows(&sp.points)).collect();
+    let each: Vec<InterpolationSpec> = specs
         .iter()
-        .map(|sp| InterpolationSpec {
-            points: &sp.points,
-            times: sp.times.as_deref(),
-            params: InterpolationParams {
-                degree: sp.degree,
-                parametrization: sp.parametrization,
-                closed: sp.closed,
-                ..s.interpolation.clone()
-            },
+        .zip(&flat)
+        .filter_map(|(sp, f)| {
+            let (points, dim) = f.as_ref().ok()?;
+            Some(InterpolationSpec {
+                points,
+                dim: *dim,
+                times: sp.times.as_deref(),
+                params: InterpolationParams {
+                    degree: sp.degree,
+                    parametrization: sp.parametrization,
+                    closed: sp.closed,
+                    ..s.interpolation.clone()
+                },
+            })
         })
         .collect();
-    let results = interpolate_each(&each);
+    let mut solved = interpolate_each(&each).into_iter();
     drop(each);
+    let results: Vec<Result<_>> = flat
+        .into_iter()
+        .map(|f| match f {
+            Ok(_) => solved.next().expect("one result a spec"),
+            Err(e) => Err(e),
+        })
+        .collect();
     let mut jobs = Vec::with_capacity(results.len());
     let mut failed = Vec::new();
     for (i, (sp, r)) in specs.into_iter().zip(results).enumerate() {

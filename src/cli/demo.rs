@@ -65,7 +65,7 @@ pub fn small_curves() -> CliResult<Vec<(String, Interpolant)>> {
                 parametrization: par,
                 ..InterpolationParams::default()
             };
-            let r = interpolate(&xyz, &params).map_err(|e| CliError::from_lib("demo", &e))?;
+            let r = interpolate(&xyz, None, &params).map_err(|e| CliError::from_lib("demo", &e))?;
             out.push((format!("Fig. {fig}{sub}: {} points, {what}", pts.len()), r));
         }
     }

@@ -5,112 +5,17 @@
 
 use rayon::prelude::*;
 
-use sphspline::{fit, ControlPoints, FitParams, FitReport, Smoothing, DEFAULT_CONTROL_POINTS};
+use sphspline::{fit, ControlPoints, FitParams, Smoothing, DEFAULT_CONTROL_POINTS};
 
+use super::args::parse_smoothing;
 use super::curves::{
-    check_samples, degree_of, flag_of, out_point, parse_parametrization, parse_samples,
-    top_and_curves, CurveChunks, Failed, Job, Samples, Settings, DEFAULT_SAMPLES,
+    check_samples, degree_of, flag_of, parse_parametrization, parse_samples, top_and_curves,
+    CurveChunks, Failed, FitInfo, Job, Samples, Settings, DEFAULT_SAMPLES,
 };
 use super::error::{CliError, CliResult, Files};
-use super::json::{join, latlon_to_xyz, Doc, Out, Value};
+use super::json::{join, latlon_to_xyz, Doc, Value};
 use super::limits;
 use super::npy::{self, Array};
-
-/// Data points drawn at most by `--plot` (evenly thinned beyond).
-const MAX_PLOTTED_DATA: usize = 2000;
-
-/// The data of a fitted curve and how well the curve fits them.
-#[derive(Debug, Clone)]
-pub struct FitInfo {
-    /// The time of each data point.
-    pub times: Vec<f64>,
-    /// The data points (unit vectors).
-    pub points: Vec<Vec<f64>>,
-    /// With `--latlon`, the points as given (`[lat, lon]`).
-    pub given: Option<Vec<Vec<f64>>>,
-    /// The weights (all 1 when none were given).
-    pub weights: Vec<f64>,
-    /// Angular residual of each point, radians.
-    pub residuals: Vec<f64>,
-    /// Whether `lambda` was chosen by GCV.
-    pub auto: bool,
-    /// The library's report.
-    pub report: FitReport,
-}
-
-impl FitInfo {
-    /// The output fields: `"data"` (time, point, weight, residual of each
-    /// data point) and `"fit"` (the report).
-    pub fn json_fields(&self, latlon: bool) -> Vec<(&'static str, Out)> {
-        let data = (0..self.times.len())
-            .map(|k| {
-                let point = match &self.given {
-                    Some(g) if latlon => Out::nums(&g[k]),
-                    _ => out_point(&self.points[k], latlon),
-                };
-                Out::Obj(vec![
-                    ("t", Out::Num(self.times[k])),
-                    ("point", point),
-                    ("weight", Out::Num(self.weights[k])),
-                    ("residual", Out::Num(self.residuals[k])),
-                ])
-            })
-            .collect();
-        let r = &self.report;
-        let report = Out::Obj(vec![
-            (
-                "smoothing",
-                Out::Str(if self.auto { "auto" } else { "fixed" }.into()),
-            ),
-            ("lambda", Out::Num(r.lambda)),
-            ("iterations", Out::Int(r.iterations as u64)),
-            ("total_iterations", Out::Int(r.total_iterations as u64)),
-            ("lambdas_tried", Out::Int(r.lambdas_tried as u64)),
-            ("rms_residual", Out::Num(r.rms_residual)),
-            ("max_residual", Out::Num(r.max_residual)),
-            ("rss", Out::Num(r.rss)),
-            ("roughness", Out::Num(r.roughness)),
-            ("objective", Out::Num(r.objective)),
-            ("effective_dof", Out::Num(r.effective_dof)),
-            ("gcv", Out::Num(r.gcv)),
-        ]);
-        vec![("data", Out::Arr(data)), ("fit", report)]
-    }
-
-    /// The data points to draw (at most [`MAX_PLOTTED_DATA`], evenly thinned).
-    pub fn plotted_points(&self) -> Vec<[f64; 3]> {
-        self.plotted_data()
-            .0
-            .iter()
-            .map(|p| [p[0], p[1], p[2]])
-            .collect()
-    }
-
-    /// The data points to draw and their times (at most
-    /// [`MAX_PLOTTED_DATA`], evenly thinned), in any dimension.
-    pub fn plotted_data(&self) -> (Vec<Vec<f64>>, Vec<f64>) {
-        let step = self.points.len().div_ceil(MAX_PLOTTED_DATA).max(1);
-        (
-            self.points.iter().step_by(step).cloned().collect(),
-            self.times.iter().step_by(step).copied().collect(),
-        )
-    }
-
-    /// One line for standard error.
-    pub fn summary(&self, i: usize) -> String {
-        let r = &self.report;
-        format!(
-            "curve {i}: lambda {:.3e}{}, rms residual {:.3e} rad, max {:.3e} rad, \
-             effective dof {:.2}, {} iterations",
-            r.lambda,
-            if self.auto { " (GCV)" } else { "" },
-            r.rms_residual,
-            r.max_residual,
-            r.effective_dof,
-            r.total_iterations
-        )
-    }
-}
 
 /// The flags of `fit` beyond those of every curve command, resolved.
 #[derive(Debug, Clone)]
@@ -132,19 +37,6 @@ struct Spec {
     params: FitParams,
     samples: Samples,
     extrapolate: bool,
-}
-
-/// `--smoothing`: `auto` or a number `>= 0`.
-pub fn parse_smoothing(s: &str) -> Result<Smoothing, String> {
-    if s.eq_ignore_ascii_case("auto") {
-        return Ok(Smoothing::Gcv);
-    }
-    match s.parse::<f64>() {
-        Ok(l) if l >= 0.0 && l.is_finite() => Ok(Smoothing::Fixed(l)),
-        _ => Err(format!(
-            "expected \"auto\" or a finite number >= 0, got \"{s}\""
-        )),
-    }
 }
 
 /// Reads `fit` input (see the command's help for the format).

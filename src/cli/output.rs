@@ -9,7 +9,6 @@ use std::path::{Path, PathBuf};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::sync::Mutex;
 
-use super::args::{FormatArg, OutputArgs};
 use super::error::{CliError, CliResult, Kind};
 use super::json::Out;
 
@@ -34,42 +33,6 @@ pub struct Target {
 }
 
 impl Target {
-    /// Resolves `--output` and `--format`: an explicit format wins, else the
-    /// extension of the output file (`.json`, `.csv`, `.npy`), else JSON.
-    pub fn resolve(args: &OutputArgs) -> CliResult<Target> {
-        let from_ext = |p: &Path| -> CliResult<Format> {
-            let ext = p
-                .extension()
-                .map(|e| e.to_string_lossy().to_ascii_lowercase());
-            match ext.as_deref() {
-                Some("json") => Ok(Format::Json),
-                Some("csv") => Ok(Format::Csv),
-                Some("npy") => Ok(Format::Npy),
-                _ => Err(CliError::input(format!(
-                    "cannot tell the output format from the name {}: use a .json, .csv or .npy \
-                     extension, or give --format",
-                    p.display()
-                ))),
-            }
-        };
-        let format = match (args.format, &args.output) {
-            (Some(FormatArg::Json), _) => Format::Json,
-            (Some(FormatArg::Csv), _) => Format::Csv,
-            (Some(FormatArg::Npy), _) => Format::Npy,
-            (None, Some(p)) => from_ext(p)?,
-            (None, None) => Format::Json,
-        };
-        if format == Format::Npy && args.output.is_none() {
-            return Err(CliError::input(
-                "NPY output is binary and needs a file: give --output FILE.npy",
-            ));
-        }
-        Ok(Target {
-            path: args.output.clone(),
-            format,
-        })
-    }
-
     /// Opens the file or standard output for text written as a stream.
     pub fn open(&self) -> CliResult<TextOut> {
         Ok(match &self.path {

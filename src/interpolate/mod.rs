@@ -77,39 +77,63 @@ use crate::curve::{prepare_points, SphereBSpline};
 use crate::error::{Error, Result};
 use crate::location::Location;
 
-/// The curve through `points` with parameters from `params.parametrization`.
-/// See the module docs.
+/// The curve through `points[i]` at parameters `t_i`: the given `times`
+/// (finite, strictly increasing; keyframe times, say) or, without them,
+/// parameters from `params.parametrization`. See the module docs. (The same
+/// shape as [`fit`](crate::fit): points, optional times, options.)
 ///
 /// With `params.closed` the curve is a loop through the points and back to
 /// the first (a closed [`SphereBSpline`], see [`SphereBSpline::closed`]):
-/// the parametrization includes the closing segment, the knots are
-/// periodic (at the parameters for odd degree, half-way between them for
-/// even degree, so the domain then starts half a step before `t_0`), and
-/// the collocation system is cyclic, solved densely (`O(n^3)` per step).
+/// the parametrization includes the closing segment, and `times` has one
+/// more entry than `points`, the time the loop is back at the first point
+/// (the period is `times[n] - times[0]`). The knots are periodic (at the
+/// parameters for odd degree, half-way between them for even degree, so
+/// the domain then starts half a step before `t_0`), and the collocation
+/// system is cyclic, solved densely (`O(n^3)` per step).
+///
+/// For many curves in parallel, each with its own `Result`, see
+/// [`interpolate_each`](crate::interpolate_each).
+///
+/// ```
+/// use sphspline::{interpolate, InterpolationParams};
+/// let h = 0.5f64.sqrt();
+/// let keys = [[1.0, 0.0, 0.0], [h, h, 0.0], [0.0, 1.0, 0.0], [0.0, h, h]];
+/// // Chord-length parameters (the default rule), then keyframe times.
+/// let by_rule = interpolate(&keys, None, &InterpolationParams::default()).unwrap();
+/// let at_times = interpolate(&keys, Some(&[0.0, 1.0, 2.5, 3.0]), &InterpolationParams::default()).unwrap();
+/// assert_eq!(at_times.params, [0.0, 1.0, 2.5, 3.0]);
+/// for (c, t) in [(&by_rule, 0.0), (&at_times, 2.5)] {
+///     let k = if t == 0.0 { 0 } else { 2 };
+///     let p = c.curve.eval(t).unwrap();
+///     let miss: f64 = p.iter().zip(&keys[k]).map(|(a, b)| (a - b).powi(2)).sum();
+///     assert!(miss.sqrt() < 1e-13);
+/// }
+/// ```
 pub fn interpolate<P: AsRef<[f64]>>(
-    points: &[P],
-    params: &InterpolationParams,
-) -> Result<Interpolant> {
-    interpolate_impl(points, None, params)
-}
-
-/// The curve through `points[i]` at the given parameters `times[i]` (finite,
-/// strictly increasing; for example keyframe times). With `params.closed`,
-/// `times` has one more entry than `points`: the time the loop is back at
-/// the first point (the period is `times[n] - times[0]`).
-pub fn interpolate_at<P: AsRef<[f64]>>(
-    points: &[P],
-    times: &[f64],
-    params: &InterpolationParams,
-) -> Result<Interpolant> {
-    interpolate_impl(points, Some(times), params)
-}
-
-fn interpolate_impl<P: AsRef<[f64]>>(
     points: &[P],
     times: Option<&[f64]>,
     params: &InterpolationParams,
 ) -> Result<Interpolant> {
+    check_params(params)?;
+    let (dim, flat) = prepare_points(points)?;
+    interpolate_prepared(dim, flat, times, params)
+}
+
+/// [`interpolate`] of points given as one row-major array of `dim`
+/// coordinates each (normalised and checked here as there).
+pub(crate) fn interpolate_flat(
+    points: &[f64],
+    dim: usize,
+    times: Option<&[f64]>,
+    params: &InterpolationParams,
+) -> Result<Interpolant> {
+    check_params(params)?;
+    let (dim, flat) = crate::curve::prepare_flat_points(points, dim)?;
+    interpolate_prepared(dim, flat, times, params)
+}
+
+/// The options' own checks, made before the points are read.
+fn check_params(params: &InterpolationParams) -> Result<()> {
     params.average.check()?;
     if !(params.tolerance.is_finite() && params.tolerance > 0.0) || params.max_iterations == 0 {
         return Err(Error::InvalidParameter(format!(
@@ -126,7 +150,16 @@ fn interpolate_impl<P: AsRef<[f64]>>(
                 .into(),
         ));
     }
-    let (dim, flat) = prepare_points(points)?;
+    Ok(())
+}
+
+/// [`interpolate`] of points already normalised (`flat`, `dim` each).
+fn interpolate_prepared(
+    dim: usize,
+    flat: Vec<f64>,
+    times: Option<&[f64]>,
+    params: &InterpolationParams,
+) -> Result<Interpolant> {
     let count = flat.len() / dim;
     if count < 2 {
         return Err(Error::InvalidParameter(format!(

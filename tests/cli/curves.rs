@@ -264,7 +264,7 @@ fn interpolate_infeasible_exits_2_and_unconverged_exits_1() {
     let (mut bad, mut good) = (None, None);
     while bad.is_none() || good.is_none() {
         let pts = rough_loop(&mut r);
-        match interpolate(&pts, &opts) {
+        match interpolate(&pts, None, &opts) {
             Err(e) if matches!(e.root(), Error::Infeasible { .. }) => bad = bad.or(Some(pts)),
             Ok(_) => good = good.or(Some(pts)),
             _ => {}
@@ -335,10 +335,14 @@ fn extra_curve() -> SphereBSpline {
         [0.7, 0.7, 0.2],
         [0.3, 0.9, 0.3],
     ];
-    sphspline::interpolate_at(&pts, &[0.0, 1.0, 2.0, 3.0], &InterpolationParams::default())
-        .unwrap()
-        .curve
-        .with_extrapolation(true)
+    sphspline::interpolate(
+        &pts,
+        Some(&[0.0, 1.0, 2.0, 3.0]),
+        &InterpolationParams::default(),
+    )
+    .unwrap()
+    .curve
+    .with_extrapolation(true)
 }
 
 /// `--extrapolate` (and `"extrapolate": true` per curve) continue the

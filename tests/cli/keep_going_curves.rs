@@ -67,7 +67,7 @@ fn interpolation_batch() -> (usize, Vec<Vec<Vec<f64>>>) {
         };
         let fates: Vec<Fate> = loops
             .iter()
-            .map(|p| match interpolate(p, &opts) {
+            .map(|p| match interpolate(p, None, &opts) {
                 Ok(_) => Fate::Good,
                 Err(e) if matches!(e.root(), Error::Infeasible { .. }) => Fate::Infeasible,
                 Err(e) if matches!(e.root(), Error::NoConvergence { .. }) => Fate::Unconverged,
@@ -473,7 +473,7 @@ fn interpolate_refines_alike_from_json_and_npy() {
     };
     let lib: Vec<_> = loops
         .iter()
-        .map(|p| interpolate(p, &opts).unwrap())
+        .map(|p| interpolate(p, None, &opts).unwrap())
         .collect();
     assert!(lib
         .iter()

@@ -417,7 +417,7 @@ fn viewer_of_curves_on_s2_loads_draws_and_turns_in_a_browser() {
     assert_eq!(data["written"], 1000);
     // Samples on the curve, from the library's own interpolation of the
     // same points, away from the ends.
-    let curve = sphspline::interpolate(&pts, &InterpolationParams::default())
+    let curve = sphspline::interpolate(&pts, None, &InterpolationParams::default())
         .unwrap()
         .curve;
     let on: Vec<[f64; 3]> = (1..12)

@@ -1,14 +1,15 @@
 //! The front door: batches from flat arrays against the per-item path,
-//! `interpolate_many` against per-curve `interpolate`, located failures from
+//! `interpolate_each` of specs from one flat array against per-curve
+//! `interpolate`, located failures from
 //! `BatchOutput::check`, and the engine's routing (lazy GPU, `from_device`).
 //! GPU tests skip locally without an adapter (saying so) and fail when `CI` is
 //! set to anything non-empty.
 
 use sphspline::random::{points_around, rng, unit, weights};
 use sphspline::{
-    interpolate, interpolate_at, interpolate_many, Algorithm, AverageBatch, Backend, CurveBatch,
-    Engine, Error, InterpolationParams, Iteration, Location, ParamSpec, Parametrization, Policy,
-    Samples, SphereBSpline, Status, UsedBackend,
+    interpolate, interpolate_each, Algorithm, AverageBatch, Backend, CurveBatch, Engine, Error,
+    InterpolationParams, InterpolationSpec, Iteration, Location, Parametrization, Policy, Samples,
+    SphereBSpline, Status, UsedBackend,
 };
 
 fn cpu() -> Engine {
@@ -234,7 +235,7 @@ fn push_spline_samples_match_the_curve() {
 }
 
 #[test]
-fn interpolate_many_matches_per_curve_interpolate_and_keeps_good_curves() {
+fn interpolate_each_from_arrays_matches_per_curve_interpolate_and_keeps_good_curves() {
     let (m, n, dim) = (9, 6, 4);
     let mut r = rng(31);
     let mut pts: Vec<f64> = (0..m)
@@ -247,17 +248,17 @@ fn interpolate_many_matches_per_curve_interpolate_and_keeps_good_curves() {
     pts[b..b + dim].copy_from_slice(&copy);
     let opts = InterpolationParams::default();
     for spec in [Parametrization::Uniform, Parametrization::Centripetal] {
-        let all = interpolate_many(&pts, m, n, dim, ParamSpec::Rule(spec), &opts);
+        let rule = InterpolationParams {
+            parametrization: spec,
+            ..opts.clone()
+        };
+        let all = interpolate_each(
+            &InterpolationSpec::from_arrays(&pts, m, n, dim, None, &rule).unwrap(),
+        );
         assert_eq!(all.len(), m);
         for (i, r) in all.iter().enumerate() {
             let rows: Vec<&[f64]> = pts[i * n * dim..(i + 1) * n * dim].chunks(dim).collect();
-            let one = interpolate(
-                &rows,
-                &InterpolationParams {
-                    parametrization: spec,
-                    ..opts.clone()
-                },
-            );
+            let one = interpolate(&rows, None, &rule);
             match (r, one) {
                 (Ok(x), Ok(y)) => assert_eq!(x, &y, "curve {i}"),
                 (Err(e), Err(f)) => {
@@ -273,27 +274,32 @@ fn interpolate_many_matches_per_curve_interpolate_and_keeps_good_curves() {
     let times: Vec<f64> = (0..m * n)
         .map(|j| (j % n) as f64 * 0.5 + (j % 3) as f64 * 0.01 * ((j % n) > 0) as u8 as f64)
         .collect();
-    let all = interpolate_many(&pts, m, n, dim, ParamSpec::Times(&times), &opts);
+    let all = interpolate_each(
+        &InterpolationSpec::from_arrays(&pts, m, n, dim, Some(&times), &opts).unwrap(),
+    );
     for (i, r) in all.iter().enumerate().filter(|(i, _)| *i != 4) {
         let rows: Vec<&[f64]> = pts[i * n * dim..(i + 1) * n * dim].chunks(dim).collect();
-        let y = interpolate_at(&rows, &times[i * n..(i + 1) * n], &opts).unwrap();
+        let y = interpolate(&rows, Some(&times[i * n..(i + 1) * n]), &opts).unwrap();
         assert_eq!(r.as_ref().unwrap(), &y, "curve {i}");
     }
-    // A shape that does not match fails every curve, located.
-    let all = interpolate_many(
-        &pts[1..],
-        m,
-        n,
-        dim,
-        ParamSpec::Rule(Parametrization::Chordal),
-        &opts,
+    // A shape that does not match is an error naming the array.
+    let e = InterpolationSpec::from_arrays(&pts[1..], m, n, dim, None, &opts).unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        format!(
+            "invalid parameter: points (m * n * dim): {} numbers, expected {}",
+            m * n * dim - 1,
+            m * n * dim
+        )
     );
-    assert!(all
-        .iter()
-        .enumerate()
-        .all(|(i, r)| matches!(r, Err(e) if e.locations() == [&Location::Curve { index: i }])));
-    let all = interpolate_many(&pts, m, n, dim, ParamSpec::Times(&times[1..]), &opts);
-    assert!(all.iter().all(|r| r.is_err()));
+    let e = InterpolationSpec::from_arrays(&pts, m, n, dim, Some(&times[1..]), &opts).unwrap_err();
+    assert!(
+        e.to_string()
+            .starts_with("invalid parameter: times (m * n): "),
+        "{e}"
+    );
+    let e = InterpolationSpec::from_arrays(&pts, usize::MAX, 2, dim, None, &opts).unwrap_err();
+    assert!(e.to_string().contains("overflows"), "{e}");
 }
 
 #[test]

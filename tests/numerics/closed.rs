@@ -121,7 +121,7 @@ fn closed_interpolation_passes_through_a_loop_of_points() {
             closed: true,
             ..Default::default()
         };
-        let it = interpolate(&pts, &opts).unwrap();
+        let it = interpolate(&pts, None, &opts).unwrap();
         assert!(it.curve.is_closed());
         assert!(it.residual <= 1e-14, "{}", it.residual);
         for (p, &t) in it.points.iter().zip(&it.params) {

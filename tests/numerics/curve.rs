@@ -1178,7 +1178,7 @@ fn sphere_bspline_from_unit_points_rebuilds_exactly() {
     for case in 0..200 {
         let dim = DIMS[case % DIMS.len()];
         let pts = random_points(&mut g, dim, 6, 3);
-        let c = match sphspline::interpolate(&pts, &Default::default()) {
+        let c = match sphspline::interpolate(&pts, None, &Default::default()) {
             Ok(i) => i.curve,
             Err(_) => continue,
         };

@@ -372,7 +372,7 @@ fn interpolated_curve_acceleration_matches_finite_differences() {
         parametrization: Parametrization::Centripetal,
         ..Default::default()
     };
-    let it = interpolate(&pts, &opts).unwrap();
+    let it = interpolate(&pts, None, &opts).unwrap();
     for w in it.params.windows(2) {
         let t = 0.5 * (w[0] + w[1]);
         let want = richardson_acceleration(&it.curve, t, 1e-4);

@@ -12,7 +12,7 @@ use crate::curve_support::cox_de_boor;
 use crate::support::reference::Reference;
 use crate::support::{angle, norm, Gen};
 use proptest::prelude::*;
-use sphspline::{interpolate_at, Error, InterpolationParams, Iteration, SphereBSpline};
+use sphspline::{interpolate, Error, InterpolationParams, Iteration, SphereBSpline};
 
 /// The weights `N_(s-k..=s)` of span `s`'s polynomial piece at any `t`:
 /// each is a polynomial of degree `k` on the span, so its values at the
@@ -84,7 +84,7 @@ fn keys_curve(seed: u64) -> SphereBSpline {
         pts.push(p.clone());
     }
     let times: Vec<f64> = (0..10).map(f64::from).collect();
-    interpolate_at(&pts, &times, &InterpolationParams::default())
+    interpolate(&pts, Some(&times), &InterpolationParams::default())
         .unwrap()
         .curve
 }

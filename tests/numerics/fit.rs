@@ -178,7 +178,7 @@ fn fit_without_smoothing_on_interpolation_knots_is_interpolate() {
     let mut g = Gen::new(7);
     for (dim, count) in [(3, 12), (4, 9), (3, 30)] {
         let pts = cs::walk(&mut g, dim, count, 0.4);
-        let interp = interpolate(&pts, &InterpolationParams::default()).unwrap();
+        let interp = interpolate(&pts, None, &InterpolationParams::default()).unwrap();
         let p = FitParams {
             control_points: ControlPoints::Knots(interp.curve.knots().knots().to_vec()),
             degree: interp.curve.degree(),

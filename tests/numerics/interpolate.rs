@@ -1,5 +1,5 @@
 //! Integration tests of spherical spline interpolation
-//! ([`sphspline::interpolate`], [`sphspline::interpolate_at`]): the curve
+//! ([`sphspline::interpolate`], by rule or at given times): the curve
 //! passes through its points (measured by evaluating it independently),
 //! both solvers find the same curve, the parameters and averaged knots
 //! follow their formulas (computed here from the angles), the flat limit is
@@ -12,9 +12,8 @@ use crate::support;
 use curve_support as cs;
 use sphspline::interpolate::{averaged_knots, parameters};
 use sphspline::{
-    interpolate, interpolate_at, interpolate_each, interpolate_many, Construction, Error,
-    Interpolant, InterpolationParams, InterpolationSpec, ParamSpec, Parametrization, Refine,
-    Solver, SphereBSpline,
+    interpolate, interpolate_each, Construction, Error, Interpolant, InterpolationParams,
+    InterpolationSpec, Parametrization, Refine, Solver, SphereBSpline,
 };
 use support::{angle, unit, Gen};
 
@@ -126,7 +125,7 @@ fn interpolants_pass_through_their_points_with_both_solvers() {
                 let want_u = own_averaged_knots(&want_t, 3.min(count - 1));
                 let mut curves = Vec::new();
                 for (s, solver) in SOLVERS.into_iter().enumerate() {
-                    let r = interpolate(&pts, &params(solver, kind))
+                    let r = interpolate(&pts, None, &params(solver, kind))
                         .unwrap_or_else(|e| panic!("{ctx} {solver:?}: {e}"));
                     assert_eq!(r.curve.degree(), 3.min(count - 1), "{ctx}");
                     assert_eq!(r.curve.domain(), (0.0, 1.0), "{ctx}");
@@ -210,7 +209,7 @@ fn interpolate_at_keyframe_times() {
             let mut curves = Vec::new();
             for solver in SOLVERS {
                 let p = params(solver, Parametrization::Uniform);
-                let r = interpolate_at(&pts, &times, &p)
+                let r = interpolate(&pts, Some(&times), &p)
                     .unwrap_or_else(|e| panic!("{ctx} {solver:?}: {e}"));
                 assert_eq!(
                     r.params, times,
@@ -350,7 +349,7 @@ fn few_points_lower_the_degree() {
                 degree: requested,
                 ..InterpolationParams::default()
             };
-            let r = interpolate(&pts, &p).unwrap();
+            let r = interpolate(&pts, None, &p).unwrap();
             let ctx = format!("S^{} {count} points, degree {requested} asked", dim - 1);
             assert_eq!(r.curve.degree(), degree, "{ctx}");
             assert_eq!(r.requested_degree, requested, "{ctx}");
@@ -372,6 +371,7 @@ fn few_points_lower_the_degree() {
         let pts = walk_points(&mut g, dim, 9);
         let r = interpolate(
             &pts,
+            None,
             &InterpolationParams {
                 degree: 1,
                 ..InterpolationParams::default()
@@ -415,7 +415,7 @@ fn seed_talk_examples_converge() {
         for kind in [Parametrization::Uniform, Parametrization::Chordal] {
             let mut curves = Vec::new();
             for solver in SOLVERS {
-                let r = interpolate(pts, &params(solver, kind))
+                let r = interpolate(pts, None, &params(solver, kind))
                     .unwrap_or_else(|e| panic!("{name} points {kind:?} {solver:?}: {e}"));
                 let e = miss(&r, pts, &r.params);
                 println!(
@@ -470,7 +470,7 @@ fn flat_limit_is_the_euclidean_interpolant() {
                     .iter()
                     .map(|v| cs::exp_at(&c, &v.iter().map(|x| eps * x).collect::<Vec<_>>()))
                     .collect();
-                let r = interpolate(&pts, &InterpolationParams::default()).unwrap();
+                let r = interpolate(&pts, None, &InterpolationParams::default()).unwrap();
                 let u = r.curve.knots().knots().to_vec();
                 let a: Vec<Vec<f64>> = r.params.iter().map(|&t| cs::basis_all(&u, 3, t)).collect();
                 let mut worst = 0.0f64;
@@ -515,7 +515,7 @@ fn consecutive_duplicates_need_times_or_uniform_parameters() {
     // an error that says to give times.
     for kind in [Parametrization::Chordal, Parametrization::Centripetal] {
         for solver in SOLVERS {
-            let e = interpolate(&dup, &params(solver, kind)).unwrap_err();
+            let e = interpolate(&dup, None, &params(solver, kind)).unwrap_err();
             assert_eq!(
                 e.root(),
                 &Error::DuplicatePoints { index: 1 },
@@ -526,7 +526,7 @@ fn consecutive_duplicates_need_times_or_uniform_parameters() {
     }
     // The same direction at another length is the same point.
     let scaled = vec![pts[0].clone(), pts[0].iter().map(|x| 3.0 * x).collect()];
-    let e = interpolate(&scaled, &InterpolationParams::default()).unwrap_err();
+    let e = interpolate(&scaled, None, &InterpolationParams::default()).unwrap_err();
     assert_eq!(e.root(), &Error::DuplicatePoints { index: 0 });
     // A hold: with times (or uniform parameters) the curve passes through
     // the point at both, measured afresh, and leaves it in between.
@@ -536,15 +536,15 @@ fn consecutive_duplicates_need_times_or_uniform_parameters() {
             refine: Refine::Auto,
             ..params(solver, kind)
         };
-        let r = interpolate_at(&dup, &times, &auto(Parametrization::Chordal)).unwrap();
+        let r = interpolate(&dup, Some(&times), &auto(Parametrization::Chordal)).unwrap();
         assert!(miss(&r, &dup, &times) <= 1.1e-14, "{solver:?}");
-        let u = interpolate(&dup, &auto(Parametrization::Uniform)).unwrap();
+        let u = interpolate(&dup, None, &auto(Parametrization::Uniform)).unwrap();
         assert!(miss(&u, &dup, &u.params) <= 1.1e-14, "{solver:?}");
     }
     // Newton's classic interpolant exists for this hold.
-    let r = interpolate_at(
+    let r = interpolate(
         &dup,
-        &times,
+        Some(&times),
         &params(Solver::Newton, Parametrization::Chordal),
     )
     .unwrap();
@@ -556,7 +556,7 @@ fn consecutive_duplicates_need_times_or_uniform_parameters() {
         pts[2].clone(),
         pts[0].clone(),
     ];
-    let r = interpolate(&looped, &InterpolationParams::default()).unwrap();
+    let r = interpolate(&looped, None, &InterpolationParams::default()).unwrap();
     assert!(miss(&r, &looped, &r.params) <= 1.1e-14);
 }
 
@@ -571,8 +571,13 @@ fn constant_and_held_keys() {
         let same = vec![c.clone(); 10];
         let times: Vec<f64> = (0..10).map(|i| 0.5 * i as f64).collect();
         for r in [
-            interpolate_at(&same, &times, &InterpolationParams::default()).unwrap(),
-            interpolate(&same, &params(Solver::Newton, Parametrization::Uniform)).unwrap(),
+            interpolate(&same, Some(&times), &InterpolationParams::default()).unwrap(),
+            interpolate(
+                &same,
+                None,
+                &params(Solver::Newton, Parametrization::Uniform),
+            )
+            .unwrap(),
         ] {
             let (lo, hi) = r.curve.domain();
             for i in 0..=50 {
@@ -584,7 +589,7 @@ fn constant_and_held_keys() {
         held[4] = held[3].clone();
         held[5] = held[3].clone();
         let times: Vec<f64> = (0..8).map(f64::from).collect();
-        let r = interpolate_at(&held, &times, &InterpolationParams::default()).unwrap();
+        let r = interpolate(&held, Some(&times), &InterpolationParams::default()).unwrap();
         assert!(miss(&r, &held, &times) <= 1.1e-14);
     }
 }
@@ -602,11 +607,11 @@ fn bad_keyframe_times_are_rejected() {
         (vec![f64::NEG_INFINITY, 1.0, 2.0, 3.0], 0),
     ];
     for (times, index) in cases {
-        let e = interpolate_at(&pts, &times, &p).unwrap_err();
+        let e = interpolate(&pts, Some(&times), &p).unwrap_err();
         assert_eq!(e.root(), &Error::InvalidParams { index }, "{times:?}");
     }
     // Times, not weights: its own variant (issue 8).
-    let e = interpolate_at(&pts, &[0.0, 1.0, 2.0], &p).unwrap_err();
+    let e = interpolate(&pts, Some(&[0.0, 1.0, 2.0]), &p).unwrap_err();
     assert_eq!(
         e.root(),
         &Error::TimesMismatch {
@@ -648,13 +653,13 @@ fn antipodal_neighbours_are_refused() {
                     };
                     // Refinement has no shortest arc to refine along: an
                     // error saying so.
-                    let e = interpolate(&pts, &auto).unwrap_err();
+                    let e = interpolate(&pts, None, &auto).unwrap_err();
                     assert!(
                         matches!(e.root(), Error::AntipodalPoints { .. }),
                         "{ctx}: {e:?}"
                     );
                     assert!(e.to_string().contains("antipodal"), "{e}");
-                    match interpolate(&pts, &classic) {
+                    match interpolate(&pts, None, &classic) {
                         // The solver's iterates leave every open hemisphere
                         // (named Infeasible), or the curve built from them
                         // has a span without one.
@@ -690,7 +695,7 @@ fn wide_curves_converge_with_both_solvers() {
             let ctx = format!("S^{} {count} points", dim - 1);
             let mut curves = Vec::new();
             for solver in SOLVERS {
-                let r = interpolate(&pts, &params(solver, Parametrization::Chordal))
+                let r = interpolate(&pts, None, &params(solver, Parametrization::Chordal))
                     .unwrap_or_else(|e| panic!("{ctx} {solver:?}: {e}"));
                 let e = miss(&r, &pts, &r.params);
                 assert!(
@@ -721,7 +726,7 @@ fn iteration_cap_gives_no_convergence_with_the_residual() {
     let mut g = Gen::new(50);
     let pts = cs::walk(&mut g, 3, 10, 60f64.to_radians());
     for solver in SOLVERS {
-        let full = interpolate(&pts, &params(solver, Parametrization::Chordal)).unwrap();
+        let full = interpolate(&pts, None, &params(solver, Parametrization::Chordal)).unwrap();
         assert!(
             full.iterations >= 2,
             "{solver:?}: {} iterations",
@@ -736,7 +741,7 @@ fn iteration_cap_gives_no_convergence_with_the_residual() {
                 max_iterations: cap,
                 ..params(solver, Parametrization::Chordal)
             };
-            match interpolate(&pts, &p).unwrap_err().root() {
+            match interpolate(&pts, None, &p).unwrap_err().root() {
                 Error::NoConvergence {
                     iterations,
                     residual,
@@ -757,7 +762,7 @@ fn iteration_cap_gives_no_convergence_with_the_residual() {
                 e => panic!("{solver:?} cap {cap}: expected NoConvergence, got {e:?}"),
             }
             // Named at a point (issue 21: every failure names its item).
-            let e = interpolate(&pts, &p).unwrap_err();
+            let e = interpolate(&pts, None, &p).unwrap_err();
             assert!(
                 matches!(e.locations()[..], [sphspline::Location::InterpolationPoint { iteration, .. }] if *iteration == cap),
                 "{e:?}"
@@ -771,20 +776,20 @@ fn iteration_cap_gives_no_convergence_with_the_residual() {
             max_iterations: full.iterations,
             ..params(solver, Parametrization::Chordal)
         };
-        assert_eq!(interpolate(&pts, &p).unwrap(), full);
+        assert_eq!(interpolate(&pts, None, &p).unwrap(), full);
     }
 }
 
 #[test]
 fn too_few_points_and_bad_parameters_are_rejected() {
     let one = vec![vec![0.0, 0.0, 1.0]];
-    let e = interpolate(&one, &InterpolationParams::default()).unwrap_err();
+    let e = interpolate(&one, None, &InterpolationParams::default()).unwrap_err();
     assert!(matches!(e.root(), Error::InvalidParameter(_)), "{e:?}");
-    let e = interpolate_at(&one, &[0.0], &InterpolationParams::default()).unwrap_err();
+    let e = interpolate(&one, Some(&[0.0]), &InterpolationParams::default()).unwrap_err();
     assert!(matches!(e.root(), Error::InvalidParameter(_)), "{e:?}");
     let none: Vec<Vec<f64>> = vec![];
     assert_eq!(
-        interpolate(&none, &InterpolationParams::default())
+        interpolate(&none, None, &InterpolationParams::default())
             .unwrap_err()
             .root(),
         &Error::Empty
@@ -808,7 +813,7 @@ fn too_few_points_and_bad_parameters_are_rejected() {
             ..InterpolationParams::default()
         },
     ] {
-        let e = interpolate(&pts, &p).unwrap_err();
+        let e = interpolate(&pts, None, &p).unwrap_err();
         assert!(
             matches!(e.root(), Error::InvalidParameter(_)),
             "{p:?}: {e:?}"
@@ -817,14 +822,14 @@ fn too_few_points_and_bad_parameters_are_rejected() {
     let mut bad = pts.clone();
     bad[3][1] = f64::NAN;
     assert_eq!(
-        interpolate(&bad, &InterpolationParams::default())
+        interpolate(&bad, None, &InterpolationParams::default())
             .unwrap_err()
             .root(),
         &Error::NonFinitePoint { index: 3 }
     );
     bad[3] = vec![0.0; 3];
     assert_eq!(
-        interpolate(&bad, &InterpolationParams::default())
+        interpolate(&bad, None, &InterpolationParams::default())
             .unwrap_err()
             .root(),
         &Error::ZeroVector { index: 3 }
@@ -848,19 +853,33 @@ fn newton_converges_where_the_collocation_step_stalls() {
     // The collocation step does stall here: no convergence in the default
     // 500 iterations, a miss still above 1e-3 rad.
     // (Located at the point missed most.)
-    match interpolate(&pts, &params(Solver::Collocation, Parametrization::Uniform))
-        .map_err(|e| e.root().clone())
+    match interpolate(
+        &pts,
+        None,
+        &params(Solver::Collocation, Parametrization::Uniform),
+    )
+    .map_err(|e| e.root().clone())
     {
         Err(Error::NoConvergence { residual, .. }) => {
             assert!(residual > 1e-3, "collocation miss {residual:e}")
         }
         other => panic!("the collocation step should stall: {other:?}"),
     }
-    let newton = interpolate(&pts, &params(Solver::Newton, Parametrization::Uniform)).unwrap();
+    let newton = interpolate(
+        &pts,
+        None,
+        &params(Solver::Newton, Parametrization::Uniform),
+    )
+    .unwrap();
     assert!(newton.iterations <= 10, "{} iterations", newton.iterations);
     let e = miss(&newton, &pts, &newton.params);
     assert!(e <= 1.1e-14, "misses a point by {e:e} rad");
-    let fixed = interpolate(&pts, &params(Solver::FixedPoint, Parametrization::Uniform)).unwrap();
+    let fixed = interpolate(
+        &pts,
+        None,
+        &params(Solver::FixedPoint, Parametrization::Uniform),
+    )
+    .unwrap();
     let gap = control_gap(&newton.curve, &fixed.curve);
     assert!(
         gap <= 1e-13,
@@ -882,7 +901,7 @@ fn miss_history(points: &[Vec<f64>], solver: Solver, degree: usize, iterations: 
                 refine: Refine::Never,
                 ..InterpolationParams::default()
             };
-            match interpolate(points, &p).map_err(|e| e.root().clone()) {
+            match interpolate(points, None, &p).map_err(|e| e.root().clone()) {
                 Err(Error::NoConvergence {
                     iterations,
                     residual,
@@ -1009,16 +1028,19 @@ fn reused_buffers_leave_no_trace_between_curves() {
         cases.push((pts, p.clone()));
         cases.push((nudged, p));
     }
-    let here: Vec<_> = cases.iter().map(|(pts, p)| interpolate(pts, p)).collect();
+    let here: Vec<_> = cases
+        .iter()
+        .map(|(pts, p)| interpolate(pts, None, p))
+        .collect();
     // Again in reverse order, still on this thread.
     let back: Vec<_> = cases
         .iter()
         .rev()
-        .map(|(pts, p)| interpolate(pts, p))
+        .map(|(pts, p)| interpolate(pts, None, p))
         .collect();
     for (i, (pts, p)) in cases.iter().enumerate() {
         let (pts, p) = (pts.clone(), p.clone());
-        let fresh = std::thread::spawn(move || interpolate(&pts, &p))
+        let fresh = std::thread::spawn(move || interpolate(&pts, None, &p))
             .join()
             .unwrap();
         assert_eq!(here[i], fresh, "case {i}, after the cases before it");
@@ -1049,8 +1071,8 @@ fn refinement_answers_what_the_classic_interpolant_cannot() {
         vec![0.0, 0.0, 1.0],
     ];
     let times = [0.0, 1.0, 3.0];
-    assert!(interpolate_at(&corner, &times, &never).is_err());
-    let r = interpolate_at(&corner, &times, &InterpolationParams::default()).unwrap();
+    assert!(interpolate(&corner, Some(&times), &never).is_err());
+    let r = interpolate(&corner, Some(&times), &InterpolationParams::default()).unwrap();
     assert_eq!(r.construction, Construction::Refined);
     assert_eq!(r.params, times);
     assert!(r.curve.len() > 3 && r.curve.degree() == 3);
@@ -1074,9 +1096,9 @@ fn refinement_answers_what_the_classic_interpolant_cannot() {
             .collect();
         pts.sort_by(|a, b| a.0.total_cmp(&b.0));
         let pts: Vec<Vec<f64>> = pts.into_iter().map(|x| x.1).collect();
-        let auto = interpolate(&pts, &uniform(Refine::Auto)).unwrap();
+        let auto = interpolate(&pts, None, &uniform(Refine::Auto)).unwrap();
         assert!(miss(&auto, &pts, &auto.params) <= 1.1e-14);
-        match interpolate(&pts, &uniform(Refine::Never)) {
+        match interpolate(&pts, None, &uniform(Refine::Never)) {
             Ok(classic) => {
                 // Bit for bit the classic interpolant when it exists.
                 assert_eq!(auto, classic);
@@ -1093,7 +1115,7 @@ fn refinement_answers_what_the_classic_interpolant_cannot() {
                 }
             }
         }
-        let always = interpolate(&pts, &uniform(Refine::Always)).unwrap();
+        let always = interpolate(&pts, None, &uniform(Refine::Always)).unwrap();
         assert_eq!(always.construction, Construction::Refined);
         assert!(always.curve.len() > 12);
         assert!(miss(&always, &pts, &always.params) <= 1.1e-14);
@@ -1111,7 +1133,12 @@ fn refinement_answers_what_the_classic_interpolant_cannot() {
 fn two_keys_and_one_key() {
     let mut g = Gen::new(2103);
     let (a, b) = (g.unit(4), g.unit(4));
-    let r = interpolate(&[a.clone(), b.clone()], &InterpolationParams::default()).unwrap();
+    let r = interpolate(
+        &[a.clone(), b.clone()],
+        None,
+        &InterpolationParams::default(),
+    )
+    .unwrap();
     assert_eq!(
         (r.curve.degree(), r.construction),
         (1, Construction::Classic)
@@ -1120,14 +1147,14 @@ fn two_keys_and_one_key() {
         refine: Refine::Always,
         ..InterpolationParams::default()
     };
-    let r = interpolate(&[a.clone(), b.clone()], &always).unwrap();
+    let r = interpolate(&[a.clone(), b.clone()], None, &always).unwrap();
     assert_eq!(r.construction, Construction::Refined);
     assert!(miss(&r, &[a.clone(), b], &r.params) <= 1.1e-14);
-    let e = interpolate(&[a], &InterpolationParams::default()).unwrap_err();
+    let e = interpolate(&[a], None, &InterpolationParams::default()).unwrap_err();
     assert!(e.to_string().contains("at least 2 points"), "{e}");
 }
 
-/// `interpolate_many` and `interpolate_each` take the refine setting and
+/// `interpolate_each` (specs one by one or from one flat array) takes the refine setting and
 /// give the curves `interpolate` gives, bit for bit.
 #[test]
 fn many_and_each_refine_as_interpolate() {
@@ -1143,11 +1170,14 @@ fn many_and_each_refine_as_interpolate() {
             refine,
             ..InterpolationParams::default()
         };
-        let one = interpolate_at(&corner, &times, &opts);
+        let one = interpolate(&corner, Some(&times), &opts);
         let flat: Vec<f64> = corner.iter().flatten().copied().collect();
-        let many = interpolate_many(&flat, 1, 4, 3, ParamSpec::Times(&times), &opts);
+        let many = interpolate_each(
+            &InterpolationSpec::from_arrays(&flat, 1, 4, 3, Some(&times), &opts).unwrap(),
+        );
         let spec = [InterpolationSpec {
-            points: &corner[..],
+            points: corner.as_flattened(),
+            dim: 3,
             times: Some(&times[..]),
             params: opts.clone(),
         }];

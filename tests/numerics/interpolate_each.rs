@@ -1,19 +1,32 @@
 //! `interpolate_each` (curves of their own lengths, dimensions, degrees,
 //! parameter rules, times and closedness, solved in parallel) against
-//! calling `interpolate` / `interpolate_at` on each curve alone.
+//! calling `interpolate` on each curve alone.
 
 use proptest::prelude::*;
 use sphspline::random::{path_around, rng};
 use sphspline::{
-    interpolate, interpolate_at, interpolate_each, InterpolationParams, InterpolationSpec,
-    Location, Parametrization,
+    interpolate, interpolate_each, InterpolationParams, InterpolationSpec, Location,
+    Parametrization,
 };
 
 /// One curve's data, owned: points, times (if any) and options.
 struct Data {
     points: Vec<Vec<f64>>,
+    /// `points` as one row-major array, as a spec takes them.
+    flat: Vec<f64>,
     times: Option<Vec<f64>>,
     params: InterpolationParams,
+}
+
+impl Data {
+    fn spec(&self) -> InterpolationSpec<'_> {
+        InterpolationSpec {
+            points: &self.flat,
+            dim: self.points[0].len(),
+            times: self.times.as_deref(),
+            params: self.params.clone(),
+        }
+    }
 }
 
 /// A curve of `n` points on `S^(dim-1)` along a path within 60 degrees,
@@ -53,6 +66,7 @@ fn data(
             .collect()
     });
     Data {
+        flat: points.concat(),
         points,
         times,
         params: InterpolationParams {
@@ -65,21 +79,11 @@ fn data(
 }
 
 fn check(list: &[Data]) {
-    let specs: Vec<InterpolationSpec<Vec<f64>>> = list
-        .iter()
-        .map(|d| InterpolationSpec {
-            points: &d.points,
-            times: d.times.as_deref(),
-            params: d.params.clone(),
-        })
-        .collect();
+    let specs: Vec<InterpolationSpec> = list.iter().map(Data::spec).collect();
     let all = interpolate_each(&specs);
     assert_eq!(all.len(), list.len());
     for (i, (d, r)) in list.iter().zip(&all).enumerate() {
-        let alone = match &d.times {
-            Some(ts) => interpolate_at(&d.points, ts, &d.params),
-            None => interpolate(&d.points, &d.params),
-        };
+        let alone = interpolate(&d.points, d.times.as_deref(), &d.params);
         match (r, alone) {
             (Ok(x), Ok(y)) => assert_eq!(x, &y, "curve {i}"),
             (Err(e), Err(f)) => {
@@ -107,19 +111,10 @@ fn each_curve_is_its_own_interpolation() {
         data(8, 3, 2, 3, 1, false, None),
     ];
     check(&list);
-    let all = interpolate_each(
-        &list
-            .iter()
-            .map(|d| InterpolationSpec {
-                points: &d.points,
-                times: d.times.as_deref(),
-                params: d.params.clone(),
-            })
-            .collect::<Vec<_>>(),
-    );
+    let all = interpolate_each(&list.iter().map(Data::spec).collect::<Vec<_>>());
     let failed: Vec<usize> = (0..list.len()).filter(|&i| all[i].is_err()).collect();
     assert_eq!(failed, [2, 6]);
-    assert!(interpolate_each::<Vec<f64>>(&[]).is_empty());
+    assert!(interpolate_each(&[]).is_empty());
 }
 
 proptest! {

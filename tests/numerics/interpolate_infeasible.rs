@@ -43,7 +43,7 @@ fn rough_loops_that_fail_are_infeasible() {
     let (mut infeasible, mut unconverged, mut ok, mut rescued) = (0, 0, 0, 0);
     for _ in 0..200 {
         let pts = rough_loop(&mut r);
-        match interpolate(&pts, &uniform()) {
+        match interpolate(&pts, None, &uniform()) {
             Ok(_) => ok += 1,
             Err(e) => match e.root() {
                 Error::Infeasible {
@@ -66,7 +66,7 @@ fn rough_loops_that_fail_are_infeasible() {
                         degree: 1,
                         ..uniform()
                     };
-                    if interpolate(&pts, &lower).is_ok() {
+                    if interpolate(&pts, None, &lower).is_ok() {
                         rescued += 1;
                     }
                 }
@@ -91,14 +91,14 @@ fn capped_solver_is_no_convergence_not_infeasible() {
     let mut checked = 0;
     for _ in 0..40 {
         let pts = rough_loop(&mut r);
-        if interpolate(&pts, &uniform()).is_err() {
+        if interpolate(&pts, None, &uniform()).is_err() {
             continue;
         }
         let capped = InterpolationParams {
             max_iterations: 1,
             ..uniform()
         };
-        let e = interpolate(&pts, &capped).unwrap_err();
+        let e = interpolate(&pts, None, &capped).unwrap_err();
         assert!(
             matches!(e.root(), Error::NoConvergence { iterations: 1, .. }),
             "{e}"

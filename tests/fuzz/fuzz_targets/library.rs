@@ -8,7 +8,7 @@
 use arbitrary::Arbitrary;
 use libfuzzer_sys::fuzz_target;
 use sphspline::{
-    interpolate, interpolate_at, weighted_average, AverageBatch, Backend, CurveBatch, Engine,
+    interpolate, weighted_average, AverageBatch, Backend, CurveBatch, Engine,
     InterpolationParams, Iteration, Parametrization, Samples, SphereBSpline,
 };
 
@@ -112,10 +112,7 @@ fuzz_target!(|case: Case| {
                 max_iterations: 20,
                 ..InterpolationParams::default()
             };
-            let r = match &times {
-                Some(ts) => interpolate_at(&pts, ts, &params),
-                None => interpolate(&pts, &params),
-            };
+            let r = interpolate(&pts, times.as_deref(), &params);
             if let Ok(r) = r {
                 r.curve.control_points().for_each(finite);
             }
