@@ -1,41 +1,47 @@
 #![doc = include_str!("lib.md")]
 
 // The library's surface is the re-exports below. The engines' internals are
-// hidden public modules (`internal!`), for the crate's own integration tests
-// and benches: not an API. They are not behind a feature, because cargo
+// hidden public modules (`#[doc(hidden)] pub mod`), for the crate's own
+// integration tests and benches: not an API. They are not behind a feature, because cargo
 // features are per package: a feature the tests turned on would also be
 // compiled into the library and the binary that `cargo test` builds (and
-// copies to target/release/sphspline).
+// copies to target/release/sphspline). They are declared one by one, not
+// by a macro, so that `cargo fmt` reaches their files.
 
 // Lets `sphspline::` paths resolve inside the crate, for the command line's
 // modules (`src/cli/`).
 extern crate self as sphspline;
 
-macro_rules! internal {
-    ($($(#[$m:meta])* $name:ident),* $(,)?) => {$(
-        $(#[$m])*
-        #[doc(hidden)]
-        pub mod $name;
-    )*};
-}
-
-internal!(
-    average,
-    batch,
-    bspline,
-    chunking,
-    cpu,
-    curve,
-    engine,
-    error,
-    fit,
-    gpu,
-    hemisphere,
-    interpolate,
-    iteration,
-    picture,
-    rotation
-);
+#[doc(hidden)]
+pub mod average;
+#[doc(hidden)]
+pub mod batch;
+#[doc(hidden)]
+pub mod bspline;
+#[doc(hidden)]
+pub mod chunking;
+#[doc(hidden)]
+pub mod cpu;
+#[doc(hidden)]
+pub mod curve;
+#[doc(hidden)]
+pub mod engine;
+#[doc(hidden)]
+pub mod error;
+#[doc(hidden)]
+pub mod fit;
+#[doc(hidden)]
+pub mod gpu;
+#[doc(hidden)]
+pub mod hemisphere;
+#[doc(hidden)]
+pub mod interpolate;
+#[doc(hidden)]
+pub mod iteration;
+#[doc(hidden)]
+pub mod picture;
+#[doc(hidden)]
+pub mod rotation;
 
 mod arrays;
 mod average_list;
