@@ -269,11 +269,6 @@ impl Engine {
         }
     }
 
-    /// Whether the GPU (if used) can evaluate curves of `degree`.
-    pub fn gpu_supports_degree(degree: usize) -> bool {
-        degree <= MAX_GPU_DEGREE as usize
-    }
-
     /// A one-line description of what runs large batches: the GPU adapter's
     /// name and driver once one is open, else the CPU with its thread count.
     pub fn adapter(&self) -> String {

@@ -38,7 +38,6 @@ pub mod hemisphere;
 pub mod interpolate;
 #[doc(hidden)]
 pub mod iteration;
-#[doc(hidden)]
 pub mod picture;
 #[doc(hidden)]
 pub mod rotation;
@@ -94,17 +93,13 @@ pub use engine::{Engine, Ran, ValidationReport};
 pub use gpu::{enumerate_adapters, MAX_GPU_DEGREE, MAX_GPU_SET_POINTS};
 pub use many::{interpolate_each, InterpolationSpec};
 pub use policy::{Backend, Policy, UsedBackend, ADAPTER_ENV, BACKEND_ENV};
-pub use route::{CurveRequest, CurveSample, SampledCurve, SplineOutput, SplineRun};
+pub use route::{CurveRequest, CurveSample, SampledCurve, SplineOutput};
 
 // Errors, and where they are.
 pub use error::{Error, Result};
 pub use location::Location;
 
 // Pictures: the geometry of drawing curves on the sphere, and the viewer.
-pub use picture::{
-    body_axes, graticule, limb_runs, orientation_trace, viewer_html, OrientationTrace, View,
-    ViewerCurve, VIEWER_MAX_CURVES,
-};
 
 /// The `wgpu` this crate is built on, for [`Engine::from_device`].
 pub use wgpu;

@@ -6,7 +6,7 @@
 //! The routing rule: a curve goes through the batch when it lies on `S^2`
 //! or `S^3` (the batch layout's 3 or 4 coordinates), its parameters lie in
 //! its domain, and, when the engine sends the batch to the GPU, its degree
-//! is one the GPU kernels support ([`Engine::gpu_supports_degree`]). The
+//! is one the GPU kernels support (up to [`MAX_GPU_DEGREE`]). The
 //! decision follows the backend asked for (and the work of the call), not
 //! what ran an earlier batch: a curve of a degree the GPU lacks never goes
 //! into a GPU batch, and one unsupported curve does not send the others to
@@ -17,7 +17,8 @@ use rayon::prelude::*;
 use crate::arrays::Samples;
 use crate::batch::{BatchOutput, CurveBatch, SampleCursor, Status};
 use crate::curve::SphereBSpline;
-use crate::engine::{sample_error, Engine};
+use crate::engine::{sample_error, Engine, Ran};
+use crate::gpu::MAX_GPU_DEGREE;
 use crate::error::{Error, Result};
 use crate::iteration::Iteration;
 use crate::location::Location;
@@ -110,18 +111,6 @@ pub struct SplineOutput {
     /// Why the batch, large enough for the GPU, ran on the CPU, if it did
     /// ([`BatchOutput::handoff`]).
     pub handoff: Option<String>,
-}
-
-/// How a call of [`Engine::evaluate_splines_streaming`] ran.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct SplineRun {
-    /// The engine that ran the batch ([`UsedBackend::Cpu`] when no curve
-    /// went through it).
-    pub backend: UsedBackend,
-    /// Why the batch, large enough for the GPU, ran on the CPU, if it did.
-    pub handoff: Option<String>,
-    /// Whether each curve went through the batch.
-    pub batched: Vec<bool>,
 }
 
 /// A curve evaluated on the per-curve CPU path: its index in the list, its
@@ -227,7 +216,7 @@ impl Engine {
                 })
             })
             .collect();
-        let run = self.evaluate_splines_streaming(curves, it, &mut |s| {
+        let (run, batched) = self.route_splines(curves, it, &mut |s| {
             let slot = &mut out[s.curve];
             match s.point {
                 Ok(p) => {
@@ -242,7 +231,7 @@ impl Engine {
         })?;
         Ok(SplineOutput {
             curves: out,
-            batched: run.batched,
+            batched,
             backend: run.backend,
             handoff: run.handoff,
         })
@@ -250,7 +239,10 @@ impl Engine {
 
     /// Evaluates a list of curves as [`Engine::evaluate_splines`] does,
     /// handing every sample to `sink` in curve order, sample order, and
-    /// returns the engine that ran the batch with the curves it held.
+    /// returns how the call ran ([`Ran`]: the engine that ran the batch,
+    /// and why work meant for the GPU ran on the CPU, if it did; whether a
+    /// curve went through the batch is each sample's
+    /// [`CurveSample::batched`]).
     ///
     /// - Routing: a curve goes through the batch when it has 3 or 4
     ///   coordinates, every parameter it asks for lies in its domain, and,
@@ -276,7 +268,18 @@ impl Engine {
         curves: &[CurveRequest],
         it: &Iteration,
         sink: &mut dyn FnMut(&CurveSample) -> Result<()>,
-    ) -> Result<SplineRun> {
+    ) -> Result<Ran> {
+        self.route_splines(curves, it, sink).map(|(ran, _)| ran)
+    }
+
+    /// [`Engine::evaluate_splines_streaming`], with whether each curve went
+    /// through the batch.
+    fn route_splines(
+        &self,
+        curves: &[CurveRequest],
+        it: &Iteration,
+        sink: &mut dyn FnMut(&CurveSample) -> Result<()>,
+    ) -> Result<(Ran, Vec<bool>)> {
         it.check()?;
         let on_s2_s3 = |r: &CurveRequest| matches!(r.curve.dim(), 3 | 4);
         let in_domain = |r: &CurveRequest| match r.samples {
@@ -298,7 +301,7 @@ impl Engine {
             .map(|r| {
                 on_s2_s3(r)
                     && in_domain(r)
-                    && (!gpu || Engine::gpu_supports_degree(r.curve.degree()))
+                    && (!gpu || r.curve.degree() <= MAX_GPU_DEGREE as usize)
             })
             .collect();
         let cpu: Vec<CpuCurve> = curves
@@ -323,11 +326,13 @@ impl Engine {
         let mut next = 0;
         if in_batch.is_empty() {
             emit_cpu(&cpu, &mut next, usize::MAX, (UsedBackend::Cpu, None), sink)?;
-            return Ok(SplineRun {
-                backend: UsedBackend::Cpu,
-                handoff: None,
+            return Ok((
+                Ran {
+                    backend: UsedBackend::Cpu,
+                    handoff: None,
+                },
                 batched,
-            });
+            ));
         }
         let batch = batch_of(curves, &in_batch)?;
         // Samples arrive in curve order: the count so far is a sample's
@@ -381,11 +386,7 @@ impl Engine {
             (ran.backend, ran.handoff.as_deref()),
             sink,
         )?;
-        Ok(SplineRun {
-            backend: ran.backend,
-            handoff: ran.handoff,
-            batched,
-        })
+        Ok((ran, batched))
     }
 }
 

@@ -1018,7 +1018,7 @@ fn _auto_view<'py>(
     points: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
     let pts = points3(py, points, "points")?;
-    let v = sphspline::View::looking_at(&pts).unwrap_or_default();
+    let v = sphspline::picture::View::looking_at(&pts).unwrap_or_default();
     out(py, [v.right(), v.up(), v.direction()].concat(), &[3, 3])
 }
 
@@ -1050,8 +1050,8 @@ fn _limb_runs<'py>(
     near: bool,
 ) -> PyResult<Bound<'py, PyList>> {
     let pts = points3(py, points, "points")?;
-    let view = sphspline::View::new(direction, up);
-    let runs = sphspline::limb_runs(&view, &pts, near)
+    let view = sphspline::picture::View::new(direction, up);
+    let runs = sphspline::picture::limb_runs(&view, &pts, near)
         .into_iter()
         .map(|r| {
             let n = r.len();
@@ -1068,7 +1068,7 @@ fn _limb_runs<'py>(
 /// `_graticule()`: the graticule's polylines, each `(121, 3)`.
 #[pyfunction]
 fn _graticule(py: Python<'_>) -> PyResult<Bound<'_, PyList>> {
-    let lines = sphspline::graticule()
+    let lines = sphspline::picture::graticule()
         .into_iter()
         .map(|l| {
             let n = l.len();
@@ -1094,7 +1094,7 @@ fn _orientation_trace<'py>(
     let frame = if body { Frame::Body } else { Frame::Space };
     let c = &curve.get().curve;
     let tr = py
-        .detach(|| sphspline::orientation_trace(c, ts, frame, acceleration))
+        .detach(|| sphspline::picture::orientation_trace(c, ts, frame, acceleration))
         .map_err(|e| lib_err(py, e))?;
     let n = tr.times.len();
     let d = PyDict::new(py);
@@ -1133,7 +1133,7 @@ fn _viewer_html(
             .map(|&t| s.curve.eval(t))
             .collect::<sphspline::Result<Vec<_>>>()
             .map_err(|e| lib_err(py, e.at(format!("curve {i}"))))?;
-        items.push(sphspline::ViewerCurve {
+        items.push(sphspline::picture::ViewerCurve {
             curve: &s.curve,
             keys,
             key_params,
@@ -1141,7 +1141,7 @@ fn _viewer_html(
             label: None,
         });
     }
-    py.detach(|| sphspline::viewer_html(&items, title))
+    py.detach(|| sphspline::picture::viewer_html(&items, title))
         .map_err(|e| lib_err(py, e))
 }
 

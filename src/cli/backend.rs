@@ -8,7 +8,7 @@ use std::cell::RefCell;
 
 use sphspline::{
     AverageBatch, AverageList, AverageRequest, Backend, BatchOutput, CurveBatch, CurveRequest,
-    CurveSample, Engine, Iteration, Policy, Result, SplineRun, UsedBackend, ValidationReport,
+    CurveSample, Engine, Iteration, Policy, Ran, Result, UsedBackend, ValidationReport,
     BACKEND_ENV,
 };
 
@@ -141,7 +141,7 @@ impl Runner {
         &self,
         curves: &[CurveRequest],
         sink: &mut dyn FnMut(&CurveSample) -> Result<()>,
-    ) -> Result<SplineRun> {
+    ) -> Result<Ran> {
         let mut noted = false;
         let r = self
             .engine

@@ -2374,7 +2374,7 @@ fn stream_json(
 /// chunk by chunk, all in the dimension of the first).
 ///
 /// A path ending in `.html` (or `.htm`) gets the interactive viewer
-/// ([`sphspline::viewer_html`]) of the curves on `S^2` and `S^3`; any other
+/// ([`sphspline::picture::viewer_html`]) of the curves on `S^2` and `S^3`; any other
 /// an SVG: the curves on `S^2` as the talk's figures, or, when there are
 /// none, the orientation paths on `S^3` (body axes, and the rates of the
 /// first path in the body frame, the acceleration with `--derivatives 2`).
@@ -2414,7 +2414,7 @@ pub fn plot_jobs(
         let drawable: Vec<&Job> = jobs
             .iter()
             .filter(|j| matches!(j.curve.dim(), 3 | 4))
-            .take(sphspline::VIEWER_MAX_CURVES)
+            .take(sphspline::picture::VIEWER_MAX_CURVES)
             .collect();
         if drawable.is_empty() {
             return Ok((None, nothing_drawn(path, "no curve on S^2 or S^3", &notes)));
@@ -2427,11 +2427,11 @@ pub fn plot_jobs(
                 on_s2 + on_s3
             ));
         }
-        let curves: Vec<sphspline::ViewerCurve> = drawable
+        let curves: Vec<sphspline::picture::ViewerCurve> = drawable
             .iter()
             .map(|j| {
                 let (keys, key_params) = plotted_keys(j);
-                sphspline::ViewerCurve {
+                sphspline::picture::ViewerCurve {
                     curve: &j.curve,
                     keys,
                     key_params,
@@ -2441,7 +2441,7 @@ pub fn plot_jobs(
             })
             .collect();
         let page =
-            sphspline::viewer_html(&curves, title).map_err(|e| CliError::from_lib("plot", &e))?;
+            sphspline::picture::viewer_html(&curves, title).map_err(|e| CliError::from_lib("plot", &e))?;
         (page, drawable.len(), "on S^2 and S^3, interactive")
     } else if on_s2 > 0 {
         if on_s3 > 0 {

@@ -12,8 +12,8 @@
 //! Orientation paths (curves on `S^3`) are drawn by [`OrientationPlot`]: the
 //! tips of the rotated body axes on one sphere, and beside it the angular
 //! speed and velocity (and, when asked, acceleration) against time, from
-//! [`sphspline::orientation_trace`]. The projection and the cutting at the
-//! limb are the library's ([`View`], [`sphspline::limb_runs`]), shared with
+//! [`sphspline::picture::orientation_trace`]. The projection and the cutting at the
+//! limb are the library's ([`View`], [`sphspline::picture::limb_runs`]), shared with
 //! the Python package and the HTML viewer.
 //!
 //! In the binary (`src/cli/`, so this is not run as a doctest):
@@ -36,11 +36,10 @@
 
 use std::fmt::Write as _;
 
-use sphspline::{
-    graticule, limb_runs, orientation_trace, Error, Interpolant, Iteration, OrientationTrace,
-    Result, SphereBSpline,
-};
-pub use sphspline::{Frame as RateFrame, View};
+use sphspline::picture::{graticule, limb_runs, orientation_trace, OrientationTrace};
+pub use sphspline::picture::View;
+use sphspline::{Error, Interpolant, Iteration, Result, SphereBSpline};
+pub use sphspline::Frame as RateFrame;
 
 /// Default number of samples [`PlotCurve::from_spline`] callers should use:
 /// enough for a smooth line at the default panel size.
@@ -228,7 +227,7 @@ impl OrientationCurve {
     /// keyframes `keys` at `key_times`.
     ///
     /// # Errors
-    /// Those of [`sphspline::orientation_trace`] (a curve not on `S^3`),
+    /// Those of [`sphspline::picture::orientation_trace`] (a curve not on `S^3`),
     /// and [`Error::InvalidParameter`] for `samples < 2`.
     pub fn new(
         curve: &SphereBSpline,
@@ -273,7 +272,7 @@ impl OrientationPlot {
             let key_axes: Vec<[[f64; 3]; 3]> = c
                 .keys
                 .iter()
-                .filter_map(|q| sphspline::body_axes(q).ok())
+                .filter_map(|q| sphspline::picture::body_axes(q).ok())
                 .collect();
             for a in 0..3 {
                 panel.curves.push(PlotCurve {

@@ -2,7 +2,7 @@
 // quaternions [x, y, z, w], drawn as the tips of the rotated body axes) on a
 // sphere in orthographic view that the pointer turns and zooms. Plain
 // canvas 2D, no libraries, no network; the data is the JSON in #data,
-// written by sphspline::viewer_html (src/picture.rs), whose View this
+// written by sphspline::picture::viewer_html (src/picture.rs), whose View this
 // projection follows: x = right . p, y = up . p, depth = direction . p.
 "use strict";
 (function () {

@@ -16,7 +16,8 @@ use std::time::{Duration, Instant};
 
 use glam::{DQuat, DVec3};
 use serde_json::{json, Value};
-use sphspline::{InterpolationParams, RotationSpline, SphereBSpline, ViewerCurve};
+use sphspline::picture::ViewerCurve;
+use sphspline::{InterpolationParams, RotationSpline, SphereBSpline};
 
 use crate::cli_support;
 use cli_support::{run_command, s, tmp};
@@ -229,7 +230,7 @@ fn orientation_svg_has_axes_keyframes_and_rates_where_they_belong() {
                 .flat_map(|q| (0..3).map(move |a| axis_tip(&q.to_array(), a))),
         )
         .collect();
-    let view = sphspline::View::looking_at(&trace_pts).unwrap();
+    let view = sphspline::picture::View::looking_at(&trace_pts).unwrap();
     let mut near = 0;
     for q in &keys {
         for a in 0..3 {
@@ -435,7 +436,7 @@ fn viewer_of_an_orientation_path_has_a_slider_that_moves_the_frame() {
     let spline =
         RotationSpline::interpolate(&keys, Some(&times), &InterpolationParams::default()).unwrap();
     let key_pts: Vec<Vec<f64>> = keys.iter().map(|q| q.to_array().to_vec()).collect();
-    let html = sphspline::viewer_html(
+    let html = sphspline::picture::viewer_html(
         &[ViewerCurve {
             curve: spline.curve(),
             keys: key_pts,
@@ -488,7 +489,7 @@ proptest::proptest! {
         let c = s.curve();
         let frame = if body { sphspline::Frame::Body } else { sphspline::Frame::Space };
         let ts: Vec<f64> = (1..20).map(|i| 3.0 * i as f64 / 20.0).collect();
-        let tr = sphspline::orientation_trace(c, &ts, frame, true).unwrap();
+        let tr = sphspline::picture::orientation_trace(c, &ts, frame, true).unwrap();
         let q_at = |t: f64| sphspline::point_to_quat(&c.eval(t).unwrap()).unwrap();
         let h = 1e-5;
         let rate = |t: f64| {
@@ -536,18 +537,18 @@ fn viewer_html_refuses_what_it_cannot_draw_naming_the_curve() {
     };
     let s2: &'static SphereBSpline = Box::leak(Box::new(s2));
     let s4: &'static SphereBSpline = Box::leak(Box::new(s4));
-    assert!(sphspline::viewer_html(&[], "x")
+    assert!(sphspline::picture::viewer_html(&[], "x")
         .unwrap_err()
         .to_string()
         .contains("1 to"));
-    let e = sphspline::viewer_html(&[item(s2), item(s4)], "x")
+    let e = sphspline::picture::viewer_html(&[item(s2), item(s4)], "x")
         .unwrap_err()
         .to_string();
     assert!(e.contains("curve 1") && e.contains("S^2 and S^3"), "{e}");
     let mut bad = item(s2);
     bad.keys = vec![vec![1.0, 0.0, 0.0]];
     bad.key_params = vec![0.0, 1.0];
-    let e = sphspline::viewer_html(&[item(s2), bad], "x")
+    let e = sphspline::picture::viewer_html(&[item(s2), bad], "x")
         .unwrap_err()
         .to_string();
     assert!(
@@ -556,7 +557,7 @@ fn viewer_html_refuses_what_it_cannot_draw_naming_the_curve() {
     );
     // The page's view is the library's View for the drawn points, and it
     // draws at least 400 points of a short output.
-    let html = sphspline::viewer_html(&[item(s2)], "x").unwrap();
+    let html = sphspline::picture::viewer_html(&[item(s2)], "x").unwrap();
     let data = page_data(&html);
     let drawn: Vec<[f64; 3]> = serde_json::from_value(data["curves"][0]["p"].clone()).unwrap();
     assert_eq!(drawn.len(), 400);
@@ -568,7 +569,7 @@ fn viewer_html_refuses_what_it_cannot_draw_naming_the_curve() {
             [p[0], p[1], p[2]]
         })
         .collect();
-    let v = sphspline::View::looking_at(&exact).unwrap();
+    let v = sphspline::picture::View::looking_at(&exact).unwrap();
     let rows: Vec<Vec<f64>> = serde_json::from_value(data["view"].clone()).unwrap();
     // (The drawn points are the same evaluations in another order of
     // summation: equal to rounding.)

@@ -121,11 +121,11 @@ fn check_list(engine: &Engine, list: &[Owned], tol: f64) -> Vec<bool> {
     let run = engine
         .evaluate_splines_streaming(&reqs, &Iteration::default(), &mut |s| {
             assert_eq!(s.backend, out.backend);
+            assert_eq!(s.batched, out.batched[s.curve], "curve {}", s.curve);
             seen.push((s.curve, s.index, s.point.is_ok()));
             Ok(())
         })
         .unwrap();
-    assert_eq!(run.batched, out.batched);
     assert_eq!(run.backend, out.backend);
     let mut want = Vec::new();
     for (c, o) in list.iter().enumerate() {
@@ -197,7 +197,7 @@ fn failed_samples_are_located_at_their_curve() {
     ];
     let reqs: Vec<CurveRequest> = list.iter().map(Owned::request).collect();
     let mut seen = Vec::new();
-    let run = engine
+    engine
         .evaluate_splines_streaming(&reqs, &capped, &mut |s| {
             seen.push((
                 s.curve,
@@ -209,7 +209,10 @@ fn failed_samples_are_located_at_their_curve() {
             Ok(())
         })
         .unwrap();
-    assert_eq!(run.batched, [true, false, true]);
+    for (c, want) in [true, false, true].into_iter().enumerate() {
+        let mine: Vec<bool> = seen.iter().filter(|s| s.0 == c).map(|s| s.4).collect();
+        assert!(!mine.is_empty() && mine.iter().all(|&b| b == want), "curve {c}: {mine:?}");
+    }
     for (c, o) in list.iter().enumerate() {
         let ts = o.params();
         let mine: Vec<_> = seen.iter().filter(|s| s.0 == c).collect();
