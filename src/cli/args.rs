@@ -590,17 +590,19 @@ parameter of each point, strictly increasing: keyframe times), and "degree"
 Refinement (--refine): the classic interpolant has one control point per
 point. It does not exist for every input (a cubic's four control points of a
 span must lie in one open hemisphere; neighbours far apart, such as rotation
-keys 150 degrees apart, rule that out), and one whose spans come so close to
-a hemisphere's edge that a point, evaluated afresh, is missed by more than the
-tolerance counts as not existing. Then --refine auto (the default) builds a
+keys 150 degrees apart, rule that out), and one that does not evaluate soundly
+everywhere (a point, evaluated afresh, missed by more than the tolerance, or a
+span whose control points come too close to a hemisphere's edge for its
+averages) counts as not existing. Then --refine auto (the default) builds a
 refined interpolant: points of a smooth auxiliary curve (spherical
 Catmull-Rom) are inserted between the given ones until neighbours are at most
 0.5 rad apart, and all are interpolated; the curve still passes through every
 given point, is C^2 for cubics, and has more control points (and knots) than
 points. --refine never exits 2 instead; --refine always refines every curve.
-Closed curves are interpolated classically. Neighbours that are antipodal, and
-equal neighbours under chordal or centripetal parameters, are errors (exit 2);
-equal neighbours with "params" or uniform parameters are a hold.
+Closed curves are refined alike (the closing interval too). Neighbours that
+are antipodal, and equal neighbours under chordal or centripetal parameters,
+are errors (exit 2); equal neighbours with "params" or uniform parameters are
+a hold.
 
 Output (JSON): as for eval, plus per curve the points passed through with their
 parameters, the solver's iterations and its residual (largest miss, radians),

@@ -10,7 +10,7 @@ use crate::curve::{SampleKernel, SampleScratch, SphereBSpline};
 use crate::dim::{dispatch_dim, Dim};
 use crate::error::{Error, Result};
 use crate::location::Location;
-use crate::sphere::{angle, exp_step_all, log_map_fast, norm};
+use crate::sphere::{angle, dot, exp_step_all, log_map_fast, norm};
 
 use super::newton::{
     chord_step, direct_newton, newton_step, BlockWork, Linearise, Row, CHORD_PRODUCT,
@@ -36,12 +36,48 @@ pub(super) fn interpolate_open(
     ))
     .map_err(|e| infeasible_or(e, &ctrl, dim, t, &knots))
     .map_err(|e| locate_miss(e, flat, &ctrl, t, &knots))?;
-    // The solver only evaluates the curve at the t_i; a span in between can
-    // still blend points with no open hemisphere (two antipodal points, for
-    // example, interpolated at t = 0 and 1 by weights 1 and 0).
-    let curve = SphereBSpline::from_parts(dim, ctrl, knots)
-        .map_err(|e| e.at(Location::InterpolatingCurve))?;
+    let curve = assemble(dim, ctrl, knots, t)?;
     Ok((curve, iterations, residual))
+}
+
+/// The curve of the solver's control points `ctrl` (flat) on `knots`,
+/// through the points at `t`. The solver only evaluates the curve at the
+/// `t_i`; a span in between can still blend points with no open
+/// hemisphere (two antipodal points, for example, interpolated at `t = 0`
+/// and `1` by weights 1 and 0), and then the curve has no average there:
+/// such a curve does not exist, [`Error::Infeasible`] (`left`) at the point
+/// nearest the span's middle. Other errors are located at the curve.
+pub(super) fn assemble(
+    dim: usize,
+    ctrl: Vec<f64>,
+    knots: KnotVector,
+    t: &[f64],
+) -> Result<SphereBSpline> {
+    let degree = knots.degree();
+    SphereBSpline::from_parts(dim, ctrl, knots).map_err(|e| match &e {
+        Error::At {
+            location: Location::Span { lo, hi, .. },
+            source,
+        } if matches!(**source, Error::IllPosed { .. }) => {
+            let point = nearest(t, 0.5 * (lo + hi));
+            Error::Infeasible {
+                degree,
+                point,
+                t: t[point],
+                margin: 0.0,
+                left: true,
+                refine: false,
+            }
+        }
+        _ => e.at(Location::InterpolatingCurve),
+    })
+}
+
+/// The index of the parameter of `t` nearest `x` (the first of two as near).
+fn nearest(t: &[f64], x: f64) -> usize {
+    (0..t.len())
+        .min_by(|&a, &b| (t[a] - x).abs().total_cmp(&(t[b] - x).abs()))
+        .unwrap_or(0)
 }
 
 /// A bare [`Error::NoConvergence`] of the solver (the iteration cap) located
@@ -114,13 +150,28 @@ pub(super) fn refinement_advice(e: Error, refinable: bool) -> Error {
 /// solver's warm-started one (a few `1e-16`).
 const VERIFY_ROUNDING: f64 = 8.0 * f64::EPSILON;
 
-/// Checks that `curve`, evaluated afresh (cold, with the caller's average
-/// parameters, as a user evaluates it) at each parameter `t_i`, is within
-/// the tolerance of point `i` (plus [`VERIFY_ROUNDING`]): the solver's own evaluations start warm, and
-/// a curve whose spans come close to the edge of a hemisphere can pass
-/// there and yet fail (or miss) when evaluated alone. Such a curve counts
-/// as not existing: [`Error::Infeasible`], at the point.
-pub(super) fn verify_keys(
+/// Checks that `curve` evaluates soundly wherever a user may evaluate it:
+/// at each parameter `t_i`, evaluated afresh (cold, with the caller's
+/// average parameters), within the tolerance of point `i` (plus
+/// [`VERIFY_ROUNDING`]), and between the points, every average of its
+/// domain defined and found ([`verify_spans`]). The solver's own
+/// evaluations start warm and see only the `t_i`: a curve whose spans come
+/// close to the edge of a hemisphere can pass there and yet fail (or miss)
+/// when evaluated alone, at a point or between points. Such a curve counts
+/// as not existing: [`Error::Infeasible`], at the point (the one nearest
+/// the failing parameter).
+pub(super) fn verify(
+    curve: &SphereBSpline,
+    flat: &[f64],
+    t: &[f64],
+    params: &InterpolationParams,
+) -> Result<()> {
+    verify_keys(curve, flat, t, params)?;
+    verify_spans(curve, t, params)
+}
+
+/// The key check of [`verify`].
+fn verify_keys(
     curve: &SphereBSpline,
     flat: &[f64],
     t: &[f64],
@@ -147,6 +198,94 @@ pub(super) fn verify_keys(
                 t: ti,
                 margin,
                 left: false,
+                refine: false,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Control points of a knot span that clear every open hemisphere's edge
+/// by less than this (the distance from the origin to their convex hull)
+/// make the curve unsound there, whether or not an evaluation happens to
+/// fail: the averages of such a span are conditioned by about the inverse
+/// of the margin, and the average solver fails to converge on parts of
+/// such spans (of 28 spans of accepted classic curves of random rotation
+/// paths and rough loops below this margin, 3 failed at some of 255
+/// evenly spaced parameters, where none of 287 spans between this and
+/// [`EDGE_MARGIN`] did; the failing parts were 2% to 5% of the span, too
+/// narrow for a few probes to find).
+const SOUND_MARGIN: f64 = EDGE_MARGIN / 10.0;
+
+/// Evenly spaced interior parameters of a span at which [`verify_spans`]
+/// evaluates a span whose control points clear every open hemisphere's
+/// edge by more than [`SOUND_MARGIN`] but less than [`EDGE_MARGIN`].
+const SPAN_PROBES: usize = 8;
+
+/// The check between the points of [`verify`]. Inside knot span
+/// `[u_s, u_(s+1))` the curve blends control points `p_(s-k)..p_s` with
+/// positive weights (non-negative at the ends), so its averages there are
+/// all defined (unique, Buss & Fillmore) when those points lie in an open
+/// hemisphere, and well conditioned when they clear its boundary plane by
+/// a margin (the Hessian's smallest eigenvalue is of its order). So, with
+/// the margin first tried on the hemisphere centred on the points' mean
+/// (a lower bound), then computed exactly (the distance from the origin to
+/// their convex hull):
+/// - a span whose margin is [`EDGE_MARGIN`] or more is sound;
+/// - a span whose points lie in no open hemisphere (it fails at every
+///   interior parameter), or whose margin is below [`SOUND_MARGIN`], is
+///   [`Error::Infeasible`], at the point nearest the span's middle;
+/// - a span in between is evaluated afresh at [`SPAN_PROBES`] evenly
+///   spaced interior parameters; an average there that fails (no
+///   convergence) is [`Error::Infeasible`] at the point nearest it.
+///
+/// Most spans of most curves pass the first test: the check then costs a
+/// few dot products a span.
+fn verify_spans(curve: &SphereBSpline, t: &[f64], params: &InterpolationParams) -> Result<()> {
+    let (dim, k) = (curve.dim(), curve.degree());
+    let knots = curve.knots();
+    let u = knots.knots();
+    let mut pts = Vec::with_capacity((k + 1) * dim);
+    let mut mean = vec![0.0; dim];
+    for s in knots.spans() {
+        pts.clear();
+        mean.fill(0.0);
+        for j in s - k..=s {
+            let p = curve.control_point(j);
+            pts.extend_from_slice(p);
+            mean.iter_mut().zip(p).for_each(|(m, x)| *m += x);
+        }
+        let len = norm(&mean);
+        if len > 0.0
+            && pts
+                .chunks_exact(dim)
+                .all(|p| dot(p, &mean) >= EDGE_MARGIN * len)
+        {
+            continue;
+        }
+        let margin = match crate::hemisphere::find_hemisphere(&pts, dim, |_| true, None) {
+            crate::hemisphere::Hemisphere::Open { margin, .. } => margin,
+            crate::hemisphere::Hemisphere::None { .. } => 0.0,
+        };
+        if margin >= EDGE_MARGIN {
+            continue;
+        }
+        let (lo, hi) = (u[s], u[s + 1]);
+        let failed = if margin < SOUND_MARGIN {
+            Some(0.5 * (lo + hi))
+        } else {
+            (1..=SPAN_PROBES)
+                .map(|j| lo + (hi - lo) * (j as f64 / (SPAN_PROBES + 1) as f64))
+                .find(|&x| curve.eval_with(x, None, &params.average).is_err())
+        };
+        if let Some(x) = failed {
+            let point = nearest(t, x);
+            return Err(Error::Infeasible {
+                degree: k,
+                point,
+                t: t[point],
+                margin,
+                left: margin == 0.0,
                 refine: false,
             });
         }
@@ -208,9 +347,7 @@ pub(super) fn infeasible_or(
     }
     // The interpolation point nearest the middle of that span.
     let mid = 0.5 * (u[s] + u[s + 1]);
-    let point = (0..t.len())
-        .min_by(|&a, &b| (t[a] - mid).abs().total_cmp(&(t[b] - mid).abs()))
-        .unwrap_or(0);
+    let point = nearest(t, mid);
     Error::Infeasible {
         degree: k,
         point,

@@ -11,38 +11,53 @@ use crate::linalg::dense_solve;
 use crate::location::Location;
 use crate::sphere::{exp_step_all, log_derivative_add, log_map, norm, Angle};
 
-use super::classic::{infeasible_or, settle, worse_than_accepted, MIN_STEP};
-use super::options::{Construction, Interpolant, InterpolationParams, Solver};
+use super::classic::{assemble, infeasible_or, settle, worse_than_accepted, MIN_STEP};
+use super::options::{InterpolationParams, Solver};
 use super::params::{check_times, parameters, TimeOrder};
 
-/// The closed curve through `flat` (`n` unit points): parameters
-/// `t_0..t_n` around the loop (`t_n` when it is back at the first point;
-/// keyframe times then number `n + 1`), periodic knots of one period
+/// The parameters `t_0..t_n` of a closed curve through `flat` (`n` unit
+/// points) around the loop: the caller's `times` (`n + 1` of them, `t_n`
+/// when the loop is back at the first point), or those of
+/// `params.parametrization` on the points with the first appended.
+pub(super) fn closed_times(
+    flat: &[f64],
+    dim: usize,
+    times: Option<&[f64]>,
+    params: &InterpolationParams,
+) -> Result<Vec<f64>> {
+    let count = flat.len() / dim;
+    match times {
+        Some(ts) => {
+            check_times(ts, count, count + 1, TimeOrder::Increasing)?;
+            Ok(ts.to_vec())
+        }
+        None => {
+            let mut looped = flat.to_vec();
+            looped.extend_from_within(..dim);
+            parameters(&looped, dim, params.parametrization)
+        }
+    }
+}
+
+/// The classic closed curve through `flat` (`n` unit points) at the
+/// parameters `t_0..t_n` of [`closed_times`]: periodic knots of one period
 /// `T = t_n - t_0` at the parameters (odd degree) or half-way between them
 /// (even degree, which keeps the cyclic collocation matrix non-singular),
 /// and the cyclic system `s(t_i) = c_i` solved as in the open case, with
 /// dense elimination (partial pivoting) in place of the banded one: `O(n^3)`
-/// per step, meant for loops of up to a few hundred points.
+/// per step, meant for loops of up to a few hundred points. Returns the
+/// curve, the solver's iterations and its largest miss.
 pub(super) fn interpolate_closed(
-    flat: Vec<f64>,
+    flat: &[f64],
     dim: usize,
-    times: Option<&[f64]>,
+    t: &[f64],
     params: &InterpolationParams,
-) -> Result<Interpolant> {
+) -> Result<(SphereBSpline, usize, f64)> {
     let count = flat.len() / dim;
-    let mut looped = flat.clone();
-    looped.extend_from_within(..dim);
-    let t = match times {
-        Some(ts) => {
-            check_times(ts, count, count + 1, TimeOrder::Increasing)?;
-            ts.to_vec()
-        }
-        None => parameters(&looped, dim, params.parametrization)?,
-    };
     let degree = params.degree.min(count - 1).max(1);
     let period = t[count] - t[0];
     let breaks: Vec<f64> = if degree % 2 == 1 {
-        t.clone()
+        t.to_vec()
     } else {
         let mut b: Vec<f64> = (0..count)
             .map(|i| {
@@ -70,7 +85,7 @@ pub(super) fn interpolate_closed(
     };
     let (iterations, residual) = dispatch_dim!(dim, |d| solve_closed(
         d,
-        &flat,
+        flat,
         &t[..count],
         &knots,
         shift,
@@ -78,18 +93,8 @@ pub(super) fn interpolate_closed(
         &mut ctrl
     ))
     .map_err(|e| infeasible_or(e, &stored(&ctrl), dim, &t[..count], &knots))?;
-    let curve = SphereBSpline::from_parts(dim, stored(&ctrl), knots)
-        .map_err(|e| e.at(Location::InterpolatingCurve))?
-        .into_closed();
-    Ok(Interpolant {
-        curve,
-        params: t[..count].to_vec(),
-        points: flat.chunks_exact(dim).map(|p| p.to_vec()).collect(),
-        requested_degree: params.degree,
-        iterations,
-        residual,
-        construction: Construction::Classic,
-    })
+    let curve = assemble(dim, stored(&ctrl), knots, &t[..count])?.into_closed();
+    Ok((curve, iterations, residual))
 }
 
 /// The cyclic solver of [`interpolate_closed`]: distinct control point `c`

@@ -41,6 +41,16 @@
 //! The residual reported is the largest miss `max_i theta(s(t_i), c_i)` in
 //! radians.
 //!
+//! Every curve returned has been checked as a user evaluates it
+//! (`classic::verify`): evaluated afresh at each `t_i`, within the
+//! tolerance of `c_i`; and between the points, each knot span's `k + 1`
+//! control points clear the edge of an open hemisphere by [`EDGE_MARGIN`]
+//! (so every average of the span is defined and well conditioned), or by
+//! a tenth of it and the span, evaluated alone at 8 interior parameters,
+//! converges at each. A classic curve that fails the check counts as not
+//! existing ([`Error::Infeasible`] at the point nearest the failure):
+//! `refine = never` reports it, `auto` refines.
+//!
 //! # Files
 //!
 //! `options.rs` (what a call asks for and returns), `params.rs`
@@ -68,8 +78,8 @@ pub use options::{
 pub use params::{averaged_knots, parameters, Parametrization, DUPLICATE_ANGLE};
 pub(crate) use params::{check_times, parameters_with_repeats, TimeOrder};
 
-use classic::{interpolate_open, refinable, refinement_advice, verify_keys};
-use closed::interpolate_closed;
+use classic::{interpolate_open, refinable, refinement_advice, verify};
+use closed::{closed_times, interpolate_closed};
 use refine::interpolate_refined;
 
 use crate::bspline::KnotVector;
@@ -86,6 +96,10 @@ use crate::location::Location;
 /// periodic (at the parameters for odd degree, half-way between them for
 /// even degree, so the domain then starts half a step before `t_0`), and
 /// the collocation system is cyclic, solved densely (`O(n^3)` per step).
+/// Refinement ([`Refine`]) works on loops as on open curves: points of the
+/// auxiliary curve (continued around the loop) go into every wide
+/// interval, the closing one included, and the closed solver interpolates
+/// them all, so the refined loop is as smooth at the seam as elsewhere.
 pub fn interpolate<P: AsRef<[f64]>>(
     points: &[P],
     params: &InterpolationParams,
@@ -133,25 +147,19 @@ fn interpolate_impl<P: AsRef<[f64]>>(
             "interpolation needs at least 2 points, got {count}"
         )));
     }
-    if params.closed {
-        if params.refine == Refine::Always {
-            return Err(Error::InvalidParameter(
-                "refine = always is for open curves: a closed curve is interpolated classically \
-                 (refine auto or never)"
-                    .into(),
-            ));
-        }
-        return interpolate_closed(flat, dim, times, params);
-    }
-    let t = match times {
-        Some(ts) => {
-            check_times(ts, count, count, TimeOrder::Increasing)?;
-            ts.to_vec()
-        }
-        None => parameters(&flat, dim, params.parametrization)?,
-    };
     let keys = || flat.chunks_exact(dim).map(|p| p.to_vec()).collect();
-    if flat.chunks_exact(dim).all(|p| p == &flat[..dim]) {
+    let mut t = if params.closed {
+        closed_times(&flat, dim, times, params)?
+    } else {
+        match times {
+            Some(ts) => {
+                check_times(ts, count, count, TimeOrder::Increasing)?;
+                ts.to_vec()
+            }
+            None => parameters(&flat, dim, params.parametrization)?,
+        }
+    };
+    if !params.closed && flat.chunks_exact(dim).all(|p| p == &flat[..dim]) {
         // One point throughout (a constant attitude): every control point is
         // that point, and the average of copies of one point is that point.
         let degree = params.degree.min(count - 1);
@@ -168,38 +176,21 @@ fn interpolate_impl<P: AsRef<[f64]>>(
             construction: Construction::Classic,
         });
     }
-    let classic = || -> Result<(SphereBSpline, usize, f64)> {
-        let (curve, iterations, residual) = interpolate_open(&flat, dim, &t, params)?;
-        verify_keys(&curve, &flat, &t, params)?;
-        Ok((curve, iterations, residual))
-    };
-    let (curve, iterations, residual, construction) = match params.refine {
-        Refine::Never => {
-            let (c, i, r) = classic().map_err(|e| refinement_advice(e, true))?;
-            (c, i, r, Construction::Classic)
-        }
-        Refine::Always => {
-            let (c, i, r) = interpolate_refined(&flat, dim, &t, params)?;
-            (c, i, r, Construction::Refined)
-        }
-        Refine::Auto => match classic() {
-            Ok((c, i, r)) => (c, i, r, Construction::Classic),
-            Err(e) if refinable(&e) => {
-                let (c, i, r) = interpolate_refined(&flat, dim, &t, params).map_err(|r| {
-                    // The input's own fault (antipodal neighbours) is the
-                    // answer; otherwise the classic failure, which names a
-                    // key (the refined one's points are not the caller's).
-                    if matches!(r.root(), Error::AntipodalPoints { .. }) {
-                        r
-                    } else {
-                        refinement_advice(e, false)
-                    }
-                })?;
-                (c, i, r, Construction::Refined)
-            }
-            Err(e) => return Err(e),
+    let ((curve, iterations, residual), construction) = construct(
+        params.refine,
+        || {
+            let built = if params.closed {
+                interpolate_closed(&flat, dim, &t, params)?
+            } else {
+                interpolate_open(&flat, dim, &t, params)?
+            };
+            verify(&built.0, &flat, &t[..count], params)?;
+            Ok(built)
         },
-    };
+        || interpolate_refined(&flat, dim, &t, params.closed, params),
+    )?;
+    // A loop's last time (back at the first point) is not a point's.
+    t.truncate(count);
     Ok(Interpolant {
         curve,
         params: t,
@@ -209,4 +200,46 @@ fn interpolate_impl<P: AsRef<[f64]>>(
         residual,
         construction,
     })
+}
+
+/// A curve, the solver's iterations and its largest miss.
+type Built = (SphereBSpline, usize, f64);
+
+/// The curve `refine` asks for, open or closed alike: `classic` (the
+/// classic interpolant, verified), `refined` (the refined one), or with
+/// [`Refine::Auto`] the classic one where it exists and the refined one
+/// where its failure is one refinement mends ([`refinable`]).
+fn construct(
+    refine: Refine,
+    classic: impl FnOnce() -> Result<Built>,
+    refined: impl FnOnce() -> Result<Built>,
+) -> Result<(Built, Construction)> {
+    match refine {
+        Refine::Never => Ok((
+            classic().map_err(|e| refinement_advice(e, true))?,
+            Construction::Classic,
+        )),
+        Refine::Always => Ok((refined()?, Construction::Refined)),
+        Refine::Auto => match classic() {
+            Ok(built) => Ok((built, Construction::Classic)),
+            Err(e) if refinable(&e) => {
+                let built = refined().map_err(|r| {
+                    // The input's own fault (antipodal neighbours, the
+                    // closing pair of a loop included, or parameters too
+                    // uneven to subdivide) is the answer; otherwise the
+                    // classic failure, which names a key (the refined
+                    // one's points are not the caller's).
+                    if matches!(r.root(), Error::AntipodalPoints { .. })
+                        || matches!(r, Error::InvalidParameter(_))
+                    {
+                        r
+                    } else {
+                        refinement_advice(e, false)
+                    }
+                })?;
+                Ok((built, Construction::Refined))
+            }
+            Err(e) => Err(e),
+        },
+    }
 }

@@ -33,6 +33,8 @@ pub enum Solver {
 /// [`REFINE_STEP`] apart, and interpolates them all classically: still a
 /// B-spline curve of spherical averages (`C^(k-1)`, simple knots), through
 /// every given point to the tolerance, with more control points than points.
+/// Closed curves are refined alike (the closing interval too, by the
+/// closed solver).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
 pub enum Refine {
     /// The classic interpolant when it exists (and evaluates soundly, see

@@ -3,6 +3,7 @@
 //! constant-rate rotation is reproduced exactly.
 
 use glam::{DQuat, DVec3};
+use rand::Rng;
 use sphspline::random::{path_around, rng};
 use sphspline::{interpolate, InterpolationParams, Parametrization, RotationSpline, SphereBSpline};
 
@@ -235,4 +236,132 @@ fn closed_curves_run_on_both_engines_unchanged() {
         let d = dist(g.point(i), out.point(i));
         assert!(d < 2e-6, "sample {i}: GPU differs from the CPU by {d:e}");
     }
+}
+
+/// A loop of `n` points that steps `2 pi m / n` round a circle of angular
+/// radius `radius` (a star polygon: neighbours far apart), each point moved
+/// by a random vector of length up to 0.15 and normalised, the circle in
+/// a random plane of `R^dim`.
+fn star_loop(r: &mut impl Rng, dim: usize, n: usize, m: usize, radius: f64) -> Vec<Vec<f64>> {
+    use sphspline::random::unit;
+    // A random orthonormal frame c, e1, e2 (Gram-Schmidt).
+    let mut frame: Vec<Vec<f64>> = Vec::new();
+    while frame.len() < 3 {
+        let mut v = unit(r, dim);
+        for f in &frame {
+            let d: f64 = v.iter().zip(f).map(|(a, b)| a * b).sum();
+            v.iter_mut().zip(f).for_each(|(a, b)| *a -= d * b);
+        }
+        let l = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        if l > 0.1 {
+            frame.push(v.iter().map(|x| x / l).collect());
+        }
+    }
+    (0..n)
+        .map(|i| {
+            let phi = std::f64::consts::TAU * (i * m) as f64 / n as f64;
+            let jitter = unit(r, dim);
+            let size = 0.15 * r.random::<f64>();
+            let p: Vec<f64> = (0..dim)
+                .map(|k| {
+                    radius.cos() * frame[0][k]
+                        + radius.sin() * (phi.cos() * frame[1][k] + phi.sin() * frame[2][k])
+                        + size * jitter[k]
+                })
+                .collect();
+            let l = p.iter().map(|x| x * x).sum::<f64>().sqrt();
+            p.iter().map(|x| x / l).collect()
+        })
+        .collect()
+}
+
+/// Issue 21: loops whose neighbours are far apart (star polygons on `S^2`
+/// and `S^3`, 80 to 160 degrees a step, the closing step as wide) that the
+/// classic closed solver refuses are refined (`refine` auto, the default,
+/// and always): more control points than points, every point passed to the
+/// interpolation tolerance (evaluated afresh), and closed, `C^2` at the
+/// seam as at any knot: `s(t_n) = s(t_0)`, and the velocity and
+/// acceleration just before `t_n` (4 units of rounding) are those at `t_0`
+/// to 1e-9 relative.
+#[test]
+fn wide_loops_the_classic_solver_refuses_are_refined() {
+    use sphspline::{interpolate_at, Construction, Refine};
+    let mut r = rng(2105);
+    let mut refused = [0usize; 2];
+    for (which, dim) in [3usize, 4].into_iter().enumerate() {
+        for &(n, m) in &[(5, 2), (7, 3), (7, 2), (8, 3), (9, 4), (9, 2)] {
+            for _ in 0..4 {
+                let radius = (70.0 + 20.0 * r.random::<f64>()).to_radians();
+                let pts = star_loop(&mut r, dim, n, m, radius);
+                let times: Vec<f64> = (0..=n)
+                    .map(|i| i as f64 + 0.3 * r.random::<f64>())
+                    .collect();
+                let opts = |refine| InterpolationParams {
+                    closed: true,
+                    refine,
+                    ..Default::default()
+                };
+                let classic = interpolate_at(&pts, &times, &opts(Refine::Never));
+                for (refine, with_times) in [
+                    (Refine::Auto, true),
+                    (Refine::Always, true),
+                    (Refine::Auto, false),
+                ] {
+                    let it = if with_times {
+                        interpolate_at(&pts, &times, &opts(refine))
+                    } else {
+                        interpolate(&pts, &opts(refine))
+                    }
+                    .unwrap_or_else(|e| panic!("S^{} {n}/{m} {refine:?}: {e}", dim - 1));
+                    let case = format!("S^{} {n}/{m} {refine:?} times {with_times}", dim - 1);
+                    if refine == Refine::Auto {
+                        if let (Ok(c), true) = (&classic, with_times) {
+                            assert_eq!(&it, c, "{case}: auto is the classic curve");
+                        }
+                        if it.construction == Construction::Classic {
+                            continue;
+                        }
+                    }
+                    assert_eq!(it.construction, Construction::Refined, "{case}");
+                    assert!(it.curve.is_closed() && it.curve.degree() == 3, "{case}");
+                    assert!(
+                        it.curve.len() > n + 3,
+                        "{case}: {} control points",
+                        it.curve.len()
+                    );
+                    for (p, &t) in it.points.iter().zip(&it.params) {
+                        let miss = dist(&it.curve.eval(t).unwrap(), p);
+                        assert!(miss <= 1.1e-14, "{case}, t {t}: missed by {miss:e}");
+                    }
+                    let (lo, hi) = it.curve.domain();
+                    let (a, b) = (
+                        it.curve
+                            .derivatives(hi - 4.0 * f64::EPSILON * hi.abs().max(1.0))
+                            .unwrap(),
+                        it.curve.derivatives(lo).unwrap(),
+                    );
+                    assert!(
+                        dist(&it.curve.eval(hi).unwrap(), &b.point) <= 1e-14,
+                        "{case}"
+                    );
+                    let rel = |x: &[f64], y: &[f64]| {
+                        dist(x, y) / y.iter().map(|v| v * v).sum::<f64>().sqrt().max(1.0)
+                    };
+                    let (jv, ja) = (
+                        rel(&a.velocity, &b.velocity),
+                        rel(&a.acceleration, &b.acceleration),
+                    );
+                    assert!(
+                        jv <= 1e-9 && ja <= 1e-9,
+                        "{case}: the seam jumps by {jv:e} (velocity), {ja:e} (acceleration)"
+                    );
+                }
+                if classic.is_err() {
+                    refused[which] += 1;
+                }
+            }
+        }
+    }
+    eprintln!("classic refused: {refused:?} of 24 loops on S^2, S^3");
+    assert!(refused.iter().all(|&c| c >= 6), "{refused:?}");
 }

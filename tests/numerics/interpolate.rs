@@ -1105,6 +1105,107 @@ fn refinement_answers_what_the_classic_interpolant_cannot() {
     );
 }
 
+/// Issue 21: a classic curve that passes through its keys but not soundly
+/// between them is not returned. Ten random rotation keys (a path of
+/// `tests/numerics/rotation.rs`'s kind, signs aligned) at times 0..9: the
+/// classic interpolant passes every key evaluated afresh (the check the
+/// library made before), but the control points of its last two spans
+/// clear a hemisphere's edge by only 4.8e-5 and 2.3e-4, and evaluated
+/// alone the curve failed (no convergence) at 12 of 255 evenly spaced
+/// parameters of `[7, 9]` (measured before this check existed). So
+/// `never` refuses it as infeasible (advising refinement), and `auto`
+/// refines: a curve with more control points, through every key to the
+/// tolerance, that evaluates alone at 2049 parameters across its domain.
+#[test]
+fn classic_curve_unsound_between_keys_is_refused_and_refined() {
+    let keys: Vec<Vec<f64>> = [
+        [
+            0.8755032163189099,
+            -0.13581112948177657,
+            0.12378939470297924,
+            -0.4469067476366833,
+        ],
+        [
+            0.3922907719160083,
+            0.11797789233206318,
+            -0.830573319173945,
+            -0.37727593173538454,
+        ],
+        [
+            -0.2910960052272139,
+            0.22059870087527497,
+            -0.707879188938532,
+            0.6045712387970711,
+        ],
+        [
+            -0.3078491743164669,
+            -0.4945801433400745,
+            -0.7454409225114651,
+            0.3239401159653385,
+        ],
+        [
+            -0.11709014582190316,
+            -0.9145878193849811,
+            0.09232424472484785,
+            -0.3758926072963088,
+        ],
+        [
+            0.6116321143417817,
+            -0.31239583259591436,
+            -0.7142698214520519,
+            -0.13466114007151866,
+        ],
+        [
+            0.43150904417611513,
+            -0.5027169124075663,
+            -0.4919991784218057,
+            -0.56481187948368,
+        ],
+        [
+            0.8646476954413174,
+            0.3860686851265989,
+            0.28249118052277045,
+            -0.15340816816418085,
+        ],
+        [
+            -0.3611315309585502,
+            0.18804489844106043,
+            0.8128542107540694,
+            -0.4165227071567694,
+        ],
+        [
+            0.4772179282290807,
+            0.7400760734469458,
+            0.2660413783881405,
+            0.3921382912614286,
+        ],
+    ]
+    .iter()
+    .map(|k| k.to_vec())
+    .collect();
+    let times: Vec<f64> = (0..10).map(f64::from).collect();
+    let never = InterpolationParams {
+        refine: Refine::Never,
+        ..InterpolationParams::default()
+    };
+    let e = interpolate_at(&keys, &times, &never).unwrap_err();
+    match e.root() {
+        Error::Infeasible { point, margin, .. } => {
+            assert!(*point >= 6 && *margin < 1e-3, "{e}");
+        }
+        other => panic!("not infeasible: {other}"),
+    }
+    assert!(e.to_string().contains("allow refinement"), "{e}");
+    let auto = interpolate_at(&keys, &times, &InterpolationParams::default()).unwrap();
+    assert_eq!(auto.construction, Construction::Refined);
+    assert!(auto.curve.len() > keys.len());
+    assert!(miss(&auto, &keys, &times) <= 1.1e-14);
+    for i in 0..=2048 {
+        let t = 9.0 * i as f64 / 2048.0;
+        assert!(auto.curve.eval(t).is_ok(), "t {t}");
+    }
+}
+
 /// Two keys: the classic interpolant is the geodesic (degree 1), and
 /// `always` a cubic through both; one key is an error, as for scipy.
 #[test]
@@ -1162,6 +1263,80 @@ fn many_and_each_refine_as_interpolate() {
                 assert_eq!(many[0].as_ref().unwrap_err().root(), e.root());
                 assert_eq!(each[0].as_ref().unwrap_err().root(), e.root());
             }
+        }
+    }
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(96))]
+
+    /// Issue 21: every curve `interpolate` returns evaluates, alone and
+    /// cold (as a user evaluates it), at 257 evenly spaced parameters
+    /// across its domain, at every knot and at every point's parameter,
+    /// and passes within the tolerance of each point (evaluated afresh).
+    /// Keys: random walks on `S^2` and `S^3` of 2 to 9 points, each step up
+    /// to 166 degrees (and, for loops, the closing one as well), open or
+    /// closed, at chord-length parameters or uneven times; every `refine`.
+    /// With refinement allowed every such walk has a curve (an error is a
+    /// failure of the test); `never` may refuse, and then only as
+    /// infeasible or unconverged.
+    #[test]
+    fn every_returned_curve_evaluates_everywhere(
+        seed in 0u64..1 << 32,
+        dim in 3usize..5,
+        count in 2usize..10,
+        step in 0.1f64..2.9,
+        closed: bool,
+        timed: bool,
+        refine in 0usize..3,
+    ) {
+        let mut g = Gen::new(seed);
+        let mut pts = vec![g.unit(dim)];
+        while pts.len() < count {
+            let last = pts.last().unwrap().clone();
+            pts.push(g.near(&last, step));
+        }
+        if closed {
+            proptest::prop_assume!(angle(&pts[count - 1], &pts[0]) < 2.9);
+        }
+        let times: Vec<f64> = std::iter::successors(Some(g.uniform(-1.0, 1.0)), |t| {
+            Some(t + g.uniform(0.5, 1.5))
+        })
+        .take(count + usize::from(closed))
+        .collect();
+        let refine = [Refine::Auto, Refine::Never, Refine::Always][refine];
+        let opts = InterpolationParams {
+            closed,
+            refine,
+            ..InterpolationParams::default()
+        };
+        let got = if timed {
+            interpolate_at(&pts, &times, &opts)
+        } else {
+            interpolate(&pts, &opts)
+        };
+        let it = match got {
+            Ok(it) => it,
+            Err(e) => {
+                proptest::prop_assert!(
+                    refine == Refine::Never
+                        && matches!(e.root(), Error::Infeasible { .. } | Error::NoConvergence { .. }),
+                    "{refine:?}: {e}"
+                );
+                return Ok(());
+            }
+        };
+        let (lo, hi) = it.curve.domain();
+        let mut ts: Vec<f64> = (0..=256).map(|i| lo + (hi - lo) * i as f64 / 256.0).collect();
+        ts.extend(it.curve.knots().knots().iter().filter(|&&u| (lo..=hi).contains(&u)));
+        ts.extend(&it.params);
+        for t in ts {
+            let e = it.curve.eval(t);
+            proptest::prop_assert!(e.is_ok(), "{refine:?} t {t}: {e:?}");
+        }
+        for (p, &t) in pts.iter().zip(&it.params) {
+            let d = angle(&it.curve.eval(t).unwrap(), &unit(p));
+            proptest::prop_assert!(d <= opts.tolerance + 8.0 * f64::EPSILON, "t {t}: missed by {d:e}");
         }
     }
 }
