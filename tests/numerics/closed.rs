@@ -278,11 +278,11 @@ fn star_loop(r: &mut impl Rng, dim: usize, n: usize, m: usize, radius: f64) -> V
 /// Issue 21: loops whose neighbours are far apart (star polygons on `S^2`
 /// and `S^3`, 80 to 160 degrees a step, the closing step as wide) that the
 /// classic closed solver refuses are refined (`refine` auto, the default,
-/// and always): more control points than points, every point passed to the
-/// interpolation tolerance (evaluated afresh), and closed, `C^2` at the
-/// seam as at any knot: `s(t_n) = s(t_0)`, and the velocity and
-/// acceleration just before `t_n` (4 units of rounding) are those at `t_0`
-/// to 1e-9 relative.
+/// and always), at degrees 2, 3 and 4: more control points than points,
+/// every point passed to the interpolation tolerance (evaluated afresh),
+/// and closed, `C^(k-1)` at the seam: the curve at the domain's end is its
+/// start, and the velocity (and for `k >= 3` the acceleration) just before
+/// the end (4 units of rounding) is that at the start to 1e-9 relative.
 #[test]
 fn wide_loops_the_classic_solver_refuses_are_refined() {
     use sphspline::{interpolate_at, Construction, Refine};
@@ -290,13 +290,14 @@ fn wide_loops_the_classic_solver_refuses_are_refined() {
     let mut refused = [0usize; 2];
     for (which, dim) in [3usize, 4].into_iter().enumerate() {
         for &(n, m) in &[(5, 2), (7, 3), (7, 2), (8, 3), (9, 4), (9, 2)] {
-            for _ in 0..4 {
+            for degree in [3, 2, 4, 3] {
                 let radius = (70.0 + 20.0 * r.random::<f64>()).to_radians();
                 let pts = star_loop(&mut r, dim, n, m, radius);
                 let times: Vec<f64> = (0..=n)
                     .map(|i| i as f64 + 0.3 * r.random::<f64>())
                     .collect();
                 let opts = |refine| InterpolationParams {
+                    degree,
                     closed: true,
                     refine,
                     ..Default::default()
@@ -313,7 +314,10 @@ fn wide_loops_the_classic_solver_refuses_are_refined() {
                         interpolate(&pts, &opts(refine))
                     }
                     .unwrap_or_else(|e| panic!("S^{} {n}/{m} {refine:?}: {e}", dim - 1));
-                    let case = format!("S^{} {n}/{m} {refine:?} times {with_times}", dim - 1);
+                    let case = format!(
+                        "S^{} {n}/{m} degree {degree} {refine:?} times {with_times}",
+                        dim - 1
+                    );
                     if refine == Refine::Auto {
                         if let (Ok(c), true) = (&classic, with_times) {
                             assert_eq!(&it, c, "{case}: auto is the classic curve");
@@ -323,9 +327,12 @@ fn wide_loops_the_classic_solver_refuses_are_refined() {
                         }
                     }
                     assert_eq!(it.construction, Construction::Refined, "{case}");
-                    assert!(it.curve.is_closed() && it.curve.degree() == 3, "{case}");
                     assert!(
-                        it.curve.len() > n + 3,
+                        it.curve.is_closed() && it.curve.degree() == degree,
+                        "{case}"
+                    );
+                    assert!(
+                        it.curve.len() > n + degree,
                         "{case}: {} control points",
                         it.curve.len()
                     );
@@ -351,6 +358,8 @@ fn wide_loops_the_classic_solver_refuses_are_refined() {
                         rel(&a.velocity, &b.velocity),
                         rel(&a.acceleration, &b.acceleration),
                     );
+                    // A quadratic's acceleration jumps at every knot.
+                    let ja = if degree >= 3 { ja } else { 0.0 };
                     assert!(
                         jv <= 1e-9 && ja <= 1e-9,
                         "{case}: the seam jumps by {jv:e} (velocity), {ja:e} (acceleration)"
