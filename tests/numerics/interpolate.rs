@@ -1268,7 +1268,7 @@ fn many_and_each_refine_as_interpolate() {
 }
 
 proptest::proptest! {
-    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(96))]
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(256))]
 
     /// Issue 21: every curve `interpolate` returns evaluates, alone and
     /// cold (as a user evaluates it), at 257 evenly spaced parameters
