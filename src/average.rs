@@ -217,7 +217,15 @@ fn average_dispatch<D: Dim, P: AsRef<[f64]>>(
     if m <= SMALL_POINTS && n <= 4 {
         let mut flat = [0.0; 4 * SMALL_POINTS];
         let mut w = [0.0; SMALL_POINTS];
-        average_in(d, points, weights, &mut flat[..m * n], &mut w[..m], params, start)
+        average_in(
+            d,
+            points,
+            weights,
+            &mut flat[..m * n],
+            &mut w[..m],
+            params,
+            start,
+        )
     } else {
         let mut flat = vec![0.0; m * n];
         let mut w = vec![0.0; m];
@@ -272,7 +280,13 @@ pub fn weighted_average_from<P: AsRef<[f64]>>(
 ) -> Result<Average> {
     params.check()?;
     let dim = check_shape(points, weights)?;
-    dispatch_dim!(dim, |d| average_dispatch(d, points, weights, params, Some(start)))
+    dispatch_dim!(dim, |d| average_dispatch(
+        d,
+        points,
+        weights,
+        params,
+        Some(start)
+    ))
 }
 
 /// [`weighted_average`] forced through the general run-time-dimension code,
@@ -441,7 +455,16 @@ pub(crate) fn solve<D: Dim>(
     max_iterations: usize,
     carry: Option<&mut AngleCarry>,
 ) -> Solved<D::Vector> {
-    solve_with::<D, false>(d, points, weights, q, algorithm, tolerance, max_iterations, carry)
+    solve_with::<D, false>(
+        d,
+        points,
+        weights,
+        q,
+        algorithm,
+        tolerance,
+        max_iterations,
+        carry,
+    )
 }
 
 /// [`solve`], and with `TRACKED` for a carry whose points move between
@@ -706,8 +729,7 @@ impl AngleCarry {
     /// points (`theta` NaN where the weight was zero), and the Cholesky
     /// factor of `H + q q^T` at `q`. `None` unless the solve kept them.
     pub(crate) fn linearisation(&self) -> Option<(&[f64], &[Angle], &[f64])> {
-        (self.valid && self.factored)
-            .then(|| (&self.point[..], &self.angles[..], &self.factor[..]))
+        (self.valid && self.factored).then(|| (&self.point[..], &self.angles[..], &self.factor[..]))
     }
 }
 
@@ -717,7 +739,13 @@ impl AngleCarry {
 /// tangent vectors up to rounding, is projected out. The same product as
 /// [`hessian_apply`] up to the rounding of the factorisation, without
 /// evaluating the Hessian again. Returns `false` if the result is not finite.
-pub(crate) fn factor_apply<D: Dim>(d: D, factor: &[f64], q: &[f64], v: &[f64], out: &mut [f64]) -> bool {
+pub(crate) fn factor_apply<D: Dim>(
+    d: D,
+    factor: &[f64],
+    q: &[f64],
+    v: &[f64],
+    out: &mut [f64],
+) -> bool {
     let n = d.n();
     let l = &factor[..n * n];
     let (q, v, out) = (&q[..n], &v[..n], &mut out[..n]);
@@ -1269,8 +1297,16 @@ mod tests {
     /// the tangent plane by 9.5e-14.
     #[test]
     fn kept_factor_on_a_tight_pair_on_the_circle() {
-        let (angle, hv) = kept_linearisation(Const::<2>, 2982171918845429348, 2, 10f64.powf(-6.251424654379453));
-        assert!(angle <= 8.0 * f64::EPSILON * std::f64::consts::PI, "angle {angle:e}");
+        let (angle, hv) = kept_linearisation(
+            Const::<2>,
+            2982171918845429348,
+            2,
+            10f64.powf(-6.251424654379453),
+        );
+        assert!(
+            angle <= 8.0 * f64::EPSILON * std::f64::consts::PI,
+            "angle {angle:e}"
+        );
         assert!(hv <= 64.0 * f64::EPSILON, "H v {hv:e}");
     }
 

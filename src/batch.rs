@@ -27,9 +27,9 @@ use bytemuck::{Pod, Zeroable};
 use crate::average::{prepare_point, prepare_weights, weighted_average};
 pub use crate::bspline::even_param;
 use crate::bspline::KnotVector;
-use crate::location::Location;
 use crate::error::{Error, Result};
 use crate::iteration::Iteration;
+use crate::location::Location;
 use crate::policy::UsedBackend;
 
 /// One curve of a batch. WGSL twin: `CurveDesc` in `shaders/layout.wgsl`.

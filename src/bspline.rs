@@ -191,11 +191,7 @@ impl KnotVector {
             return self.span(t);
         }
         let mut spans = self.spans();
-        let end = if t < lo {
-            spans.next()
-        } else {
-            spans.last()
-        };
+        let end = if t < lo { spans.next() } else { spans.last() };
         // A validated knot vector has a non-empty domain, so a span.
         end.ok_or(Error::OutOfDomain { t, lo, hi })
     }
@@ -353,7 +349,9 @@ pub(crate) fn basis_funs(knots: &[f64], degree: usize, span: usize, t: f64, out:
 /// skipped, as in A2.3; the knot differences of the others contain
 /// `[u_s, u_(s+1)]`, so no division is by zero. Time `O(k^2 + k top^2)`.
 fn ders_basis_funs(knots: &[f64], p: usize, span: usize, t: f64, order: usize) -> Vec<Vec<f64>> {
-    let rows = order.checked_add(1).expect("derivative order below usize::MAX");
+    let rows = order
+        .checked_add(1)
+        .expect("derivative order below usize::MAX");
     let top = order.min(p);
     // stages[top - r][m] = N_(s-q+m, q)(t), q = p - r, m = 0..=q.
     let mut stages: Vec<Vec<f64>> = Vec::with_capacity(top + 1);
@@ -415,7 +413,13 @@ fn ders_basis_funs(knots: &[f64], p: usize, span: usize, t: f64, order: usize) -
 /// Algorithm A2.3 with its full `(k + 1)^2` table, kept as the reference
 /// for [`ders_basis_funs`].
 #[cfg(test)]
-fn ders_basis_funs_table(knots: &[f64], p: usize, span: usize, t: f64, order: usize) -> Vec<Vec<f64>> {
+fn ders_basis_funs_table(
+    knots: &[f64],
+    p: usize,
+    span: usize,
+    t: f64,
+    order: usize,
+) -> Vec<Vec<f64>> {
     let mut ndu = vec![vec![0.0; p + 1]; p + 1];
     let mut left = vec![0.0; p + 1];
     let mut right = vec![0.0; p + 1];
@@ -432,7 +436,9 @@ fn ders_basis_funs_table(knots: &[f64], p: usize, span: usize, t: f64, order: us
         }
         ndu[j][j] = saved;
     }
-    let rows = order.checked_add(1).expect("derivative order below usize::MAX");
+    let rows = order
+        .checked_add(1)
+        .expect("derivative order below usize::MAX");
     let mut ders = vec![vec![0.0; p + 1]; rows];
     for j in 0..=p {
         ders[0][j] = ndu[j][p];
@@ -565,7 +571,11 @@ mod tests {
         let mut knots = vec![0.0];
         let mut run = 1;
         for &g in gaps.iter().take(control_points + degree) {
-            let g = if g == 0.0 && run == degree + 1 { 0.5 } else { g };
+            let g = if g == 0.0 && run == degree + 1 {
+                0.5
+            } else {
+                g
+            };
             run = if g == 0.0 { run + 1 } else { 1 };
             knots.push(knots.last().unwrap() + g);
         }

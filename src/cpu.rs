@@ -16,12 +16,12 @@
 use rayon::prelude::*;
 
 use crate::average::solve;
-use crate::iteration::Iteration;
 use crate::batch::{AverageBatch, BatchOutput, CurveBatch, SampleCursor, Status};
 use crate::curve::{SampleKernel, SampleScratch};
 use crate::dim::{Const, Dim};
 use crate::error::Error;
 use crate::hemisphere::{find_hemisphere, Hemisphere};
+use crate::iteration::Iteration;
 
 /// Samples per parallel work item.
 pub const CHUNK: usize = 2048;

@@ -13,11 +13,11 @@
 
 use crate::average::{solve, solve_with, AngleCarry, Average, Solved};
 use crate::bspline::{basis_funs, clamp_to_domain, even_param, find_span, KnotVector};
-use crate::iteration::{Algorithm, Iteration};
 use crate::dim::{dispatch_dim, Dim};
-use crate::location::Location;
 use crate::error::{Error, Result};
 use crate::hemisphere::{find_hemisphere, Hemisphere};
+use crate::iteration::{Algorithm, Iteration};
+use crate::location::Location;
 use crate::sphere::{dot, project_tangent};
 
 /// A B-spline curve on `S^d`: control points (unit vectors, `d + 1`
@@ -339,7 +339,13 @@ impl SphereBSpline {
     /// `s(t)` at `t` outside the domain (finite), by the continuation of
     /// [`SphereBSpline::with_extrapolation`]: the end's average, then
     /// Newton along the end span's continued weights to `t`.
-    fn extrapolated<D: Dim>(&self, d: D, kernel: &SampleKernel<D>, t: f64, params: &Iteration) -> Result<Average> {
+    fn extrapolated<D: Dim>(
+        &self,
+        d: D,
+        kernel: &SampleKernel<D>,
+        t: f64,
+        params: &Iteration,
+    ) -> Result<Average> {
         let (lo, hi) = self.domain();
         let end = if t < lo { lo } else { hi };
         let no = |near: f64| Error::NoExtrapolation { t, end, near };
@@ -433,12 +439,7 @@ impl SphereBSpline {
     /// `s(t)` with explicit parameters and an optional warm start (for
     /// example the previous sample of a sweep), reporting iterations and
     /// residual.
-    pub fn eval_with(
-        &self,
-        t: f64,
-        warm: Option<&[f64]>,
-        params: &Iteration,
-    ) -> Result<Average> {
+    pub fn eval_with(&self, t: f64, warm: Option<&[f64]>, params: &Iteration) -> Result<Average> {
         params.check()?;
         self.span_at(t)?;
         if let Some(w) = warm {
@@ -838,9 +839,27 @@ fn solve_as<D: Dim>(
     carry: Option<&mut AngleCarry>,
 ) -> Solved<D::Vector> {
     if tracked {
-        solve_with::<D, true>(d, points, weights, q, algorithm, tolerance, max_iterations, carry)
+        solve_with::<D, true>(
+            d,
+            points,
+            weights,
+            q,
+            algorithm,
+            tolerance,
+            max_iterations,
+            carry,
+        )
     } else {
-        solve(d, points, weights, q, algorithm, tolerance, max_iterations, carry)
+        solve(
+            d,
+            points,
+            weights,
+            q,
+            algorithm,
+            tolerance,
+            max_iterations,
+            carry,
+        )
     }
 }
 

@@ -196,9 +196,10 @@ impl Engine {
             Backend::Cpu => cpu(None),
             Backend::Auto if work < self.policy.auto_gpu_min_work => cpu(None),
             _ => match self.gpu() {
-                Some(g) if self.policy.backend == Backend::Auto
-                    && it.precision == Precision::F64
-                    && !g.supports_f64() =>
+                Some(g)
+                    if self.policy.backend == Backend::Auto
+                        && it.precision == Precision::F64
+                        && !g.supports_f64() =>
                 {
                     cpu(Some(format!(
                         "precision f64 needs SHADER_F64, which the adapter {} lacks",
@@ -458,10 +459,10 @@ fn curve_failure(batch: &CurveBatch, i: usize, out: &BatchOutput, k: usize) -> E
     };
     sample_error(batch, c as usize, t, out, k)
         .at(Location::Sample {
-        index: within,
-        t: Some(t),
-    })
-    .at(Location::Curve { index: c as usize })
+            index: within,
+            t: Some(t),
+        })
+        .at(Location::Curve { index: c as usize })
 }
 
 /// Why the sample of curve `c` at `t` (at `out[k]`, not converged) failed,
@@ -503,7 +504,9 @@ fn blend(batch: &CurveBatch, c: usize, t: f64) -> (usize, Vec<f64>) {
 fn curve_residual(batch: &CurveBatch, c: usize, t: f64, q: &[f64; 4]) -> f64 {
     let dim = batch.curves[c].dim as usize;
     let (first, w) = blend(batch, c, t);
-    let pts = batch.points[first..first + w.len()].iter().map(|p| &p[..dim]);
+    let pts = batch.points[first..first + w.len()]
+        .iter()
+        .map(|p| &p[..dim]);
     residual(pts, &w, &q[..dim])
 }
 

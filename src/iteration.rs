@@ -191,4 +191,3 @@ impl fmt::Display for Precision {
         f.write_str(self.name())
     }
 }
-

@@ -179,7 +179,11 @@ impl RotationSpline {
 /// velocity `vec(2 q' conj(q))` and angular acceleration
 /// `vec(2 q'' conj(q))` (space frame; turned by `conj(q)` into the body
 /// frame), from one call of [`SphereBSpline::derivatives`].
-pub(crate) fn rates_at(curve: &SphereBSpline, t: f64, frame: Frame) -> Result<(DQuat, DVec3, DVec3)> {
+pub(crate) fn rates_at(
+    curve: &SphereBSpline,
+    t: f64,
+    frame: Frame,
+) -> Result<(DQuat, DVec3, DVec3)> {
     let d = curve.derivatives(t)?;
     let q = point_to_quat(&d.point)?;
     let dq = point_to_quat(&d.velocity)?;

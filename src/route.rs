@@ -18,8 +18,8 @@ use crate::arrays::Samples;
 use crate::batch::{BatchOutput, CurveBatch, SampleCursor, Status};
 use crate::curve::SphereBSpline;
 use crate::engine::{sample_error, Engine, Ran};
-use crate::gpu::MAX_GPU_DEGREE;
 use crate::error::{Error, Result};
+use crate::gpu::MAX_GPU_DEGREE;
 use crate::iteration::Iteration;
 use crate::location::Location;
 use crate::policy::UsedBackend;
@@ -299,9 +299,7 @@ impl Engine {
         let batched: Vec<bool> = curves
             .iter()
             .map(|r| {
-                on_s2_s3(r)
-                    && in_domain(r)
-                    && (!gpu || r.curve.degree() <= MAX_GPU_DEGREE as usize)
+                on_s2_s3(r) && in_domain(r) && (!gpu || r.curve.degree() <= MAX_GPU_DEGREE as usize)
             })
             .collect();
         let cpu: Vec<CpuCurve> = curves

@@ -2440,8 +2440,8 @@ pub fn plot_jobs(
                 }
             })
             .collect();
-        let page =
-            sphspline::picture::viewer_html(&curves, title).map_err(|e| CliError::from_lib("plot", &e))?;
+        let page = sphspline::picture::viewer_html(&curves, title)
+            .map_err(|e| CliError::from_lib("plot", &e))?;
         (page, drawable.len(), "on S^2 and S^3, interactive")
     } else if on_s2 > 0 {
         if on_s3 > 0 {

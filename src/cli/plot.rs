@@ -36,10 +36,10 @@
 
 use std::fmt::Write as _;
 
-use sphspline::picture::{graticule, limb_runs, orientation_trace, OrientationTrace};
 pub use sphspline::picture::View;
-use sphspline::{Error, Interpolant, Iteration, Result, SphereBSpline};
+use sphspline::picture::{graticule, limb_runs, orientation_trace, OrientationTrace};
 pub use sphspline::Frame as RateFrame;
+use sphspline::{Error, Interpolant, Iteration, Result, SphereBSpline};
 
 /// Default number of samples [`PlotCurve::from_spline`] callers should use:
 /// enough for a smooth line at the default panel size.

@@ -1,8 +1,8 @@
 //! What a fit is asked for and what it returns.
 
-use crate::iteration::Iteration;
 use crate::curve::SphereBSpline;
 use crate::interpolate::Parametrization;
+use crate::iteration::Iteration;
 
 /// The control points of the fitted curve: how many, or the knots.
 #[derive(Debug, Clone, PartialEq)]

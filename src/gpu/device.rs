@@ -56,7 +56,8 @@ fn vulkan_compute_instance(desc: &wgpu::InstanceDescriptor) -> Option<wgpu::Inst
     // needs only to create surfaces (`create_surface_from_*` check for them
     // and fail cleanly), and this instance is never asked for a surface.
     // `from_hal` takes ownership of a valid Vulkan instance, as required.
-    let hal_instance = unsafe { hal::vulkan::Instance::init_with_callback(&hal_desc, Some(callback)) }.ok()?;
+    let hal_instance =
+        unsafe { hal::vulkan::Instance::init_with_callback(&hal_desc, Some(callback)) }.ok()?;
     Some(unsafe { wgpu::Instance::from_hal::<hal::api::Vulkan>(hal_instance) })
 }
 
@@ -172,7 +173,10 @@ impl GpuEngine {
         Self::with_adapter(instance, adapter)
     }
 
-    pub(super) fn with_adapter(instance: wgpu::Instance, adapter: wgpu::Adapter) -> Result<GpuEngine> {
+    pub(super) fn with_adapter(
+        instance: wgpu::Instance,
+        adapter: wgpu::Adapter,
+    ) -> Result<GpuEngine> {
         let info = adapter.get_info();
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("sphspline device"),
@@ -225,7 +229,6 @@ impl GpuEngine {
         queue: wgpu::Queue,
         health: Arc<Health>,
     ) -> Result<GpuEngine> {
-
         let scopes = Scopes::push(&device);
         let curve = Self::kernel(
             &device,

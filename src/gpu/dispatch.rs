@@ -68,14 +68,22 @@ impl GpuEngine {
         let points = self.input("f64 points", bytemuck::cast_slice(points))?;
         let weights = match weights {
             Some(w) => self.input("f64 weights", bytemuck::cast_slice(w))?,
-            None => storage("sphspline f64 weights", max_count * stride * 8, wgpu::BufferUsages::COPY_DST),
+            None => storage(
+                "sphspline f64 weights",
+                max_count * stride * 8,
+                wgpu::BufferUsages::COPY_DST,
+            ),
         };
         let items = storage(
             "sphspline polish supports",
             max_count * std::mem::size_of::<GpuPolishItem>(),
             wgpu::BufferUsages::COPY_DST,
         );
-        let out = storage("sphspline f64 output", max_count * 32, wgpu::BufferUsages::COPY_SRC);
+        let out = storage(
+            "sphspline f64 output",
+            max_count * 32,
+            wgpu::BufferUsages::COPY_SRC,
+        );
         let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("sphspline f64 staging"),
             size: (max_count * 32).max(32) as u64,
@@ -228,7 +236,11 @@ impl GpuEngine {
 
     /// Uploads with `upload` (buffers, bind group), waits until the device
     /// holds everything, and times it.
-    pub(super) fn upload<T>(&self, what: &str, upload: impl FnOnce() -> Result<T>) -> Result<(T, Duration)> {
+    pub(super) fn upload<T>(
+        &self,
+        what: &str,
+        upload: impl FnOnce() -> Result<T>,
+    ) -> Result<(T, Duration)> {
         let start = Instant::now();
         self.health_check()?;
         let scopes = Scopes::push(&self.device);
@@ -269,11 +281,13 @@ impl GpuEngine {
                 row_width: params.row_width,
                 tolerance: data.tolerance,
             };
-            self.queue.write_buffer(&p.params, 0, bytemuck::bytes_of(&pp));
+            self.queue
+                .write_buffer(&p.params, 0, bytemuck::bytes_of(&pp));
             self.queue
                 .write_buffer(&p.items, 0, bytemuck::cast_slice(&data.items));
             if let Some(w) = &data.weights {
-                self.queue.write_buffer(&p.weights, 0, bytemuck::cast_slice(w));
+                self.queue
+                    .write_buffer(&p.weights, 0, bytemuck::cast_slice(w));
             }
         }
         if self.poison {
@@ -557,7 +571,12 @@ impl GpuEngine {
         if batch.is_empty() {
             return Ok(timings);
         }
-        let stride = batch.curves.iter().map(|c| c.degree as usize + 1).max().unwrap_or(1);
+        let stride = batch
+            .curves
+            .iter()
+            .map(|c| c.degree as usize + 1)
+            .max()
+            .unwrap_or(1);
         let limits = if f64 {
             self.polish_limits(stride)
         } else {

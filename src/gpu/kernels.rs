@@ -159,7 +159,11 @@ impl GpuEngine {
     }
 
     /// The pipeline of `kernel` for `variant`, compiled on first use.
-    pub(super) fn pipeline(&self, kernel: &Kernel, variant: Variant) -> Result<wgpu::ComputePipeline> {
+    pub(super) fn pipeline(
+        &self,
+        kernel: &Kernel,
+        variant: Variant,
+    ) -> Result<wgpu::ComputePipeline> {
         let mut cache = kernel
             .pipelines
             .lock()

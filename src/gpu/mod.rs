@@ -98,13 +98,13 @@ use std::time::{Duration, Instant};
 use bytemuck::{Pod, Zeroable};
 use rayon::prelude::*;
 
-use crate::iteration::{check_tolerance, Algorithm, Iteration, Precision};
 use crate::batch::{
     even_param, AverageBatch, AverageDesc, BatchOutput, CurveBatch, CurveDesc, Status,
 };
 use crate::chunking::{check_input, plan_chunks, Chunk, ChunkLimits};
 use crate::cpu;
 use crate::error::{Error, Result};
+use crate::iteration::{check_tolerance, Algorithm, Iteration, Precision};
 
 mod device;
 mod dispatch;
@@ -114,24 +114,24 @@ mod prepare;
 
 // Used by the tests and benches; unused in the library itself.
 #[allow(unused_imports)]
+use device::*;
+#[allow(unused_imports)]
 pub use device::{compute_instance, enumerate_adapters};
 #[allow(unused_imports)]
+use kernels::*;
+#[allow(unused_imports)]
 pub use kernels::{
-    f64_shader_sources, kernel_bindings, BindingKind, shader_sources, AVERAGE_SHADER, CURVE_SHADER, MATH64_SHADER, MATH_SHADER,
-    POLISH_SHADER,
+    f64_shader_sources, kernel_bindings, shader_sources, BindingKind, AVERAGE_SHADER, CURVE_SHADER,
+    MATH64_SHADER, MATH_SHADER, POLISH_SHADER,
 };
 pub use layout::*;
+#[allow(unused_imports)]
+use prepare::*;
 #[allow(unused_imports)]
 pub use prepare::{
     check_representable, even_blocks, even_grid_holds, prepare_curves, PreparedCurves,
     KNOT_RESOLUTION,
 };
-#[allow(unused_imports)]
-use device::*;
-#[allow(unused_imports)]
-use kernels::*;
-#[allow(unused_imports)]
-use prepare::*;
 
 /// Invocations per workgroup. WGSL twin: `WORKGROUP_SIZE` in `shaders/layout.wgsl`.
 pub const WORKGROUP_SIZE: u32 = 64;
@@ -490,18 +490,31 @@ mod tests {
         };
         // Ordinary knots, also scaled: fine.
         for s in [1.0, 1e-20, 1e6, 1e30] {
-            let k: Vec<f64> = [0.0, 0.0, 0.0, 0.5, 1.0, 1.0, 1.0].iter().map(|u| u * s).collect();
-            assert!(check_representable(&batch(&k, &[0.3 * s])).is_ok(), "scale {s}");
+            let k: Vec<f64> = [0.0, 0.0, 0.0, 0.5, 1.0, 1.0, 1.0]
+                .iter()
+                .map(|u| u * s)
+                .collect();
+            assert!(
+                check_representable(&batch(&k, &[0.3 * s])).is_ok(),
+                "scale {s}"
+            );
         }
         // Beyond the f32 range (the 1e39: samples 0.14 rad off):
         // knot 3 is 5e38 past the domain start.
         let k = [1e39, 1e39, 1e39, 1.5e39, 2e39, 2e39, 2e39];
-        let e = check_representable(&batch(&k, &[])).unwrap_err().to_string();
-        assert!(e.contains("curve 0, knot 3") && e.contains("f32 range"), "{e}");
+        let e = check_representable(&batch(&k, &[]))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("curve 0, knot 3") && e.contains("f32 range"),
+            "{e}"
+        );
         // A curve 1e17 times longer than its shortest interval: the (hi, lo)
         // pair carries about 48 bits, not resolved.
         let k = [0.0, 0.0, 0.0, 1e-9, 1e8 + 0.3, 1e8 + 0.3, 1e8 + 0.3];
-        let e = check_representable(&batch(&k, &[])).unwrap_err().to_string();
+        let e = check_representable(&batch(&k, &[]))
+            .unwrap_err()
+            .to_string();
         assert!(
             e.contains("curve 0, knot 4") && e.contains("not resolved in f32 against"),
             "{e}"
@@ -510,7 +523,15 @@ mod tests {
         // milliseconds): resolved, since knots and parameters go up relative
         // to the domain start; the evenly spaced parameters (rounded to
         // ulp(1e12) = 1.2e-4 in f64) go up as a table.
-        let k = [1e12, 1e12, 1e12, 1e12 + 0.1, 1e12 + 0.2, 1e12 + 0.2, 1e12 + 0.2];
+        let k = [
+            1e12,
+            1e12,
+            1e12,
+            1e12 + 0.1,
+            1e12 + 0.2,
+            1e12 + 0.2,
+            1e12 + 0.2,
+        ];
         let b = batch(&k, &[1e12 + 0.15, 1e12 + 0.05]);
         assert!(check_representable(&b).is_ok());
         assert!(!even_grid_holds((1e12, 1e12 + 0.2), 0.1));

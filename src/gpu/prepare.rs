@@ -76,7 +76,11 @@ const RESOLUTION: &str = "not resolved in f32";
 /// resolved in f32"), and saying to use the CPU engine.
 pub fn check_representable(batch: &CurveBatch) -> Result<()> {
     let refuse = |what: String, v: f64, why: &str, scale: f64, against: &str| {
-        let against = if why == RESOLUTION { format!(" against {against}") } else { String::new() };
+        let against = if why == RESOLUTION {
+            format!(" against {against}")
+        } else {
+            String::new()
+        };
         Error::InvalidParameter(format!(
             "{what} {v:e} is {why}{against} ({scale:e}); the GPU engine computes in f32: use \
              the CPU engine"
@@ -110,13 +114,21 @@ pub fn check_representable(batch: &CurveBatch) -> Result<()> {
         }
         if !grid {
             // The table's parameters, checked as the knots are.
-            let bad = (0..desc.even_count as usize).into_par_iter().find_first(|&j| {
-                unrepresentable(even_param((lo, hi), j, desc.even_count) - lo, h).is_some()
-            });
+            let bad = (0..desc.even_count as usize)
+                .into_par_iter()
+                .find_first(|&j| {
+                    unrepresentable(even_param((lo, hi), j, desc.even_count) - lo, h).is_some()
+                });
             if let Some(j) = bad {
                 let t = even_param((lo, hi), j, desc.even_count);
                 let why = unrepresentable(t - lo, h).unwrap_or_default();
-                return Err(refuse(format!("curve {c}, sample {j}: t ="), t, why, h, shortest));
+                return Err(refuse(
+                    format!("curve {c}, sample {j}: t ="),
+                    t,
+                    why,
+                    h,
+                    shortest,
+                ));
             }
         }
     }
@@ -215,11 +227,19 @@ pub fn prepare_curves(batch: &CurveBatch) -> Result<PreparedCurves> {
     let mut pairs: Vec<GpuSamplePair> = batch
         .pairs
         .par_iter()
-        .map(|p| pair(p.curve, p.t, batch.domain(&batch.curves[p.curve as usize]).0))
+        .map(|p| {
+            pair(
+                p.curve,
+                p.t,
+                batch.domain(&batch.curves[p.curve as usize]).0,
+            )
+        })
         .collect();
     for (c, desc) in batch.curves.iter().enumerate() {
         let domain = batch.domain(desc);
-        if desc.even_count == 0 || even_grid_holds(domain, shortest_interval(batch.curve_knots(desc))) {
+        if desc.even_count == 0
+            || even_grid_holds(domain, shortest_interval(batch.curve_knots(desc)))
+        {
             continue;
         }
         // 1 + the index of the table's first entry (0: no table); the

@@ -656,9 +656,9 @@ struct NewtonWork {
 mod tests {
     use super::super::params::{averaged_knots, collocation, parameters, Parametrization};
     use super::*;
-    use crate::iteration::Iteration;
     use crate::bspline::KnotVector;
     use crate::dim::dispatch_dim;
+    use crate::iteration::Iteration;
     use crate::linalg::dense_solve;
     use crate::sphere::{angle, log_map};
     use proptest::prelude::*;

@@ -211,7 +211,10 @@ fn failed_samples_are_located_at_their_curve() {
         .unwrap();
     for (c, want) in [true, false, true].into_iter().enumerate() {
         let mine: Vec<bool> = seen.iter().filter(|s| s.0 == c).map(|s| s.4).collect();
-        assert!(!mine.is_empty() && mine.iter().all(|&b| b == want), "curve {c}: {mine:?}");
+        assert!(
+            !mine.is_empty() && mine.iter().all(|&b| b == want),
+            "curve {c}: {mine:?}"
+        );
     }
     for (c, o) in list.iter().enumerate() {
         let ts = o.params();
@@ -305,7 +308,7 @@ fn mixed_list_on_the_gpu_keeps_the_supported_curves_on_the_gpu() {
                 .enumerate()
                 .map(|(c, o)| {
                     matches!(o.curve.dim(), 3 | 4)
-                        && Engine::gpu_supports_degree(o.curve.degree())
+                        && o.curve.degree() <= sphspline::MAX_GPU_DEGREE as usize
                         && !(explicit && c == 6)
                 })
                 .collect();
