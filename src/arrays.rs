@@ -16,7 +16,7 @@ use crate::location::Location;
 use rayon::prelude::*;
 
 /// The largest index any array of a batch may reach (kernels index with `u32`).
-const MAX_INDEX: usize = u32::MAX as usize - 1;
+use crate::limits::MAX_SAMPLES as MAX_INDEX;
 
 /// The samples wanted of each curve of [`CurveBatch::from_arrays`] (or of
 /// one curve, [`CurveRequest`](crate::CurveRequest)).

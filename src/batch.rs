@@ -135,7 +135,7 @@ pub struct CurveBatch {
 }
 
 /// The largest index any array of a batch may reach (kernels index with `u32`).
-const MAX_INDEX: usize = u32::MAX as usize - 1;
+use crate::limits::MAX_SAMPLES as MAX_INDEX;
 
 fn too_large(what: &str) -> Error {
     Error::InvalidParameter(format!(

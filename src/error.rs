@@ -247,6 +247,13 @@ pub enum Error {
     #[error("GPU error: {0}")]
     Gpu(String),
 
+    /// A request (a count of samples, a size) is more than the library's
+    /// limit ([`crate::MAX_SAMPLES`]) or than the memory this process can
+    /// allocate ([`crate::check_samples`]); checked before anything is
+    /// allocated.
+    #[error("too large: {0}")]
+    TooLarge(String),
+
     /// A batch exceeds what the device can hold even when split into chunks.
     #[error("batch too large for the GPU: {0}")]
     BatchTooLarge(String),

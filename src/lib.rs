@@ -40,6 +40,7 @@ internal!(
 mod arrays;
 mod average_list;
 pub(crate) mod dim;
+mod limits;
 mod linalg;
 mod location;
 mod many;
@@ -78,6 +79,7 @@ pub use interpolate::{
     Refine, Solver, DEFAULT_INTERPOLATION_TOLERANCE,
 };
 pub use iteration::{Algorithm, Iteration, Precision, DEFAULT_MAX_ITERATIONS, DEFAULT_TOLERANCE};
+pub use limits::{check_room, check_samples, MAX_SAMPLES};
 pub use rotation::{align_signs, point_to_quat, quat_to_point, Frame, RotationSpline};
 
 // Many at once: the engine, its requests and outputs.

@@ -9,8 +9,10 @@ Everything numerical runs in the Rust library ``sphspline``: averages in
 ``f64`` to a few units of rounding (CPU), or large batches on the GPU
 (``f32``, about ``1e-7`` rad) when one is asked for and present. Heavy calls
 release the GIL. Bad input raises a ``ValueError`` subclass naming the item
-and the reason, a failed computation a ``RuntimeError`` subclass; no result
-ever holds a NaN.
+and the reason, a failed computation a ``RuntimeError`` subclass; a request
+too large to compute (more samples than ``MAX_SAMPLES``, or results beyond
+the memory the process may allocate) a ``SizeLimitError``, which is also a
+``MemoryError``, before anything is allocated. No result ever holds a NaN.
 
 >>> import numpy as np, sphspline
 >>> sphspline.average([[1, 0, 0], [0, 1, 0]]).round(6).tolist()
@@ -33,12 +35,14 @@ from ._errors import (
     InvalidInputError,
     NoAdapterError,
     NoConvergenceError,
+    SizeLimitError,
     SphsplineError,
 )
 from ._sphspline import (
     AUTO_GPU_MIN_WORK,
     DEFAULT_MAX_ITERATIONS,
     DEFAULT_TOLERANCE,
+    MAX_SAMPLES,
     SphereBSpline,
     __version__,
     _spline_from_state,
@@ -56,6 +60,7 @@ __all__ = [
     "validate",
     "SphsplineError",
     "InvalidInputError",
+    "SizeLimitError",
     "IllPosedError",
     "DomainError",
     "ComputeError",
@@ -65,6 +70,7 @@ __all__ = [
     "DEFAULT_TOLERANCE",
     "DEFAULT_MAX_ITERATIONS",
     "AUTO_GPU_MIN_WORK",
+    "MAX_SAMPLES",
     "__version__",
 ]
 
@@ -102,9 +108,13 @@ def _real(x: Any, what: str) -> float:
     return float(x)
 
 
-def _count(x: Any, what: str, least: int = 0) -> int:
-    if isinstance(x, bool) or not isinstance(x, (int, np.integer)) or not least <= x < 2**63:
-        raise InvalidInputError(f"{what}: expected an integer >= {least} (below 2**63), got {x!r}")
+def _count(x: Any, what: str, least: int = 0, below: int | None = 2**63) -> int:
+    """``x`` as an integer of at least ``least`` (and below ``below``;
+    ``None`` for counts of samples, which the library checks against its
+    own limit, ``MAX_SAMPLES``, raising :class:`SizeLimitError`)."""
+    if isinstance(x, bool) or not isinstance(x, (int, np.integer)) or x < least or (below is not None and x >= below):
+        bound = "" if below is None else " (below 2**63)"
+        raise InvalidInputError(f"{what}: expected an integer >= {least}{bound}, got {x!r}")
     return int(x)
 
 
@@ -261,7 +271,8 @@ def evaluate(
     count: int | None = None
     t = None
     if isinstance(samples, (int, np.integer)) and not isinstance(samples, bool):
-        count = _count(samples, "samples")
+        # Any size: the library checks it against its limit (SizeLimitError).
+        count = _count(samples, "samples", below=None)
     else:
         t = _floats(samples, "samples")
     max_iter = _count(max_iter, "max_iter", 1)
@@ -533,7 +544,7 @@ def validate(
     True
     """
     curves = _count(curves, "curves", 1)
-    samples = _count(samples, "samples", 1)
+    samples = _count(samples, "samples", 1, below=None)
     r = dict(_native._validate(_random_paths(np.random.default_rng(7), curves, 12, 4, 0.3), samples, str(precision)))
     r["passed"] = bool(r["max_error"] <= max_error and r["status_mismatches"] == 0)
     return r

@@ -2,6 +2,10 @@
 
 Bad input raises a ``ValueError`` subclass, a computation that fails raises a
 ``RuntimeError`` subclass; all of them derive from :class:`SphsplineError`.
+A request too large to compute (more samples than the library's limit
+``MAX_SAMPLES``, or results that do not fit in the memory the process may
+allocate) raises :class:`SizeLimitError`, both an ``InvalidInputError`` and
+a ``MemoryError``, before anything is allocated.
 Each message is the library's, naming the item (``average 12``, ``curve 3,
 sample 7``) and the reason; ``index`` (and ``curve``, for curves) is the
 item's index in a batch call (``None`` otherwise), and ``key`` the point an
@@ -22,6 +26,15 @@ class SphsplineError(Exception):
 class InvalidInputError(SphsplineError, ValueError):
     """Bad input: wrong shape, non-finite number, zero vector, negative weight,
     bad knots or parameters. The message names the item and the reason."""
+
+
+class SizeLimitError(InvalidInputError, MemoryError):
+    """A request too large to compute, refused before anything is allocated:
+    more samples than ``sphspline.MAX_SAMPLES`` (the library's limit per
+    call), a count beyond any integer the library reads, or results larger
+    than the memory this process can allocate (under ``ulimit -v``, say).
+    The message names the argument, the figure and the limit. Being a
+    ``MemoryError`` too, it is caught where running out of memory is."""
 
 
 class IllPosedError(InvalidInputError):
@@ -53,6 +66,7 @@ class NoAdapterError(GpuError):
 __all__ = [
     "SphsplineError",
     "InvalidInputError",
+    "SizeLimitError",
     "IllPosedError",
     "DomainError",
     "ComputeError",

@@ -33,6 +33,7 @@ fn class_name(e: &Error) -> &'static str {
         Error::NoAdapter(_) => "NoAdapterError",
         Error::Gpu(_) | Error::BatchTooLarge(_) => "GpuError",
         Error::OutOfDomain { .. } | Error::NoExtrapolation { .. } => "DomainError",
+        Error::TooLarge(_) => "SizeLimitError",
         _ => "InvalidInputError",
     }
 }
@@ -90,6 +91,65 @@ fn lib_err(py: Python<'_>, e: Error) -> PyErr {
 
 fn invalid(py: Python<'_>, message: String) -> PyErr {
     raise(py, "InvalidInputError", message, None)
+}
+
+// ----------------------------------------------------------------------------
+// Sizes: checked by the library before anything is allocated
+
+/// Bytes one sample of `dim` coordinates holds at the peak of an
+/// evaluation, over-counted: its parameter, the library's vector a sample
+/// twice over (header, heap block and the allocator's rounding: the sweep's
+/// results and the points they become) and the row of the output array.
+/// (A batch holds less: a padded point, a status and a count a sample.)
+fn sample_bytes(dim: usize) -> usize {
+    8 + 2 * (24 + 16 + 8 * dim) + 8 * dim
+}
+
+/// `count` samples of `dim` coordinates asked for by `what`, checked by the
+/// library ([`sphspline::check_samples`]): more than
+/// [`sphspline::MAX_SAMPLES`], or more than this process can allocate, is a
+/// `SizeLimitError` instead of an abort half way through.
+fn check_samples(py: Python<'_>, what: &str, count: usize, bytes_each: usize) -> PyResult<()> {
+    sphspline::check_samples(what, count, bytes_each).map_err(|e| lib_err(py, e))
+}
+
+/// `m` curves of `k` samples each: `m * k` samples, checked as
+/// [`check_samples`] does (a product beyond `usize` is beyond the limit).
+fn check_batch(py: Python<'_>, what: &str, m: usize, k: usize, dim: usize) -> PyResult<()> {
+    let total = m.saturating_mul(k);
+    check_samples(py, what, total, sample_bytes(dim))
+}
+
+/// A count of samples given by Python (any `int`): a negative or non-integer
+/// one is an `InvalidInputError`, one beyond `usize` a `SizeLimitError`
+/// naming the library's limit (not pyo3's `OverflowError`).
+fn count_arg(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<usize> {
+    let py = obj.py();
+    if let Ok(n) = obj.extract::<usize>() {
+        if !obj.is_instance_of::<pyo3::types::PyBool>() {
+            return Ok(n);
+        }
+    }
+    let shown = obj.repr().map(|r| r.to_string()).unwrap_or_default();
+    let is_int = (obj.is_instance_of::<pyo3::types::PyInt>()
+        && !obj.is_instance_of::<pyo3::types::PyBool>())
+        || py
+            .import("numpy")
+            .and_then(|np| obj.is_instance(&np.getattr("integer")?))
+            .unwrap_or(false);
+    if is_int && obj.gt(0).unwrap_or(false) {
+        return Err(lib_err(
+            py,
+            Error::TooLarge(format!(
+                "{what}: {shown} samples is more than the limit of {} samples per call",
+                sphspline::MAX_SAMPLES
+            )),
+        ));
+    }
+    Err(invalid(
+        py,
+        format!("{what}: expected a non-negative integer count, got {shown}"),
+    ))
 }
 
 // ----------------------------------------------------------------------------
@@ -422,6 +482,9 @@ impl PySpline {
         }
         let ts = slice(py, &ta, "t")?;
         let dim = self.curve.dim();
+        if (0..=2).contains(&nu) {
+            check_samples(py, "t", ts.len(), sample_bytes(dim))?;
+        }
         let curve = &self.curve;
         let flat: Vec<f64> = match nu {
             0 => py
@@ -463,9 +526,16 @@ impl PySpline {
     }
 
     /// `count` samples evenly spaced over the domain, both ends included:
-    /// returns `(t, points)` of shapes `(count,)` and `(count, d+1)`.
-    fn sample<'py>(&self, py: Python<'py>, count: usize) -> PyResult<Bound<'py, PyTuple>> {
+    /// returns `(t, points)` of shapes `(count,)` and `(count, d+1)`. More
+    /// than `MAX_SAMPLES`, or more than fit in memory, is a `SizeLimitError`.
+    fn sample<'py>(
+        &self,
+        py: Python<'py>,
+        count: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyTuple>> {
+        let count = count_arg(count, "count")?;
         let curve = &self.curve;
+        check_samples(py, "count", count, sample_bytes(curve.dim()))?;
         let ts = curve.even_params(count);
         let pts = py
             .detach(|| curve.eval_many(&ts, &sphspline::Iteration::default()))
@@ -720,12 +790,12 @@ fn rule_or_default(py: Python<'_>, name: &str) -> PyResult<Parametrization> {
 /// `(m, k)`.
 fn samples<'a>(
     py: Python<'_>,
-    count: Option<usize>,
+    count: Option<&Bound<'_, PyAny>>,
     t: Option<&'a PyReadonlyArrayDyn<'_, f64>>,
     m: usize,
 ) -> PyResult<Want<'a>> {
     match (count, t) {
-        (Some(k), None) => Ok(Want::Even(k)),
+        (Some(k), None) => Ok(Want::Even(count_arg(k, "samples")?)),
         (None, Some(t)) => {
             let shape = t.shape();
             if shape.len() != 2 || shape[0] != m {
@@ -769,7 +839,7 @@ fn _evaluate_arrays<'py>(
     control_points: &Bound<'py, PyAny>,
     degree: usize,
     knots: Option<&Bound<'py, PyAny>>,
-    samples: Option<usize>,
+    samples: Option<&Bound<'py, PyAny>>,
     t: Option<&Bound<'py, PyAny>>,
     algorithm: &str,
     tol: f64,
@@ -802,6 +872,7 @@ fn _evaluate_arrays<'py>(
     let ta = t.map(|t| array(t, "t")).transpose()?;
     let want = self::samples(py, samples, ta.as_ref(), m)?;
     let kk = want.per_curve();
+    check_batch(py, "samples", m, kk, dim)?;
     let r = py
         .detach(|| api::evaluate_arrays(ps, m, n, dim, degree, ks, &want, &knobs, batch))
         .map_err(|f| failure(py, f))?;
@@ -816,7 +887,7 @@ fn _evaluate_arrays<'py>(
 fn _evaluate_curves<'py>(
     py: Python<'py>,
     curves: Vec<Bound<'py, PySpline>>,
-    samples: Option<usize>,
+    samples: Option<&Bound<'py, PyAny>>,
     t: Option<&Bound<'py, PyAny>>,
     algorithm: &str,
     tol: f64,
@@ -842,6 +913,7 @@ fn _evaluate_curves<'py>(
     let ta = t.map(|t| array(t, "t")).transpose()?;
     let want = self::samples(py, samples, ta.as_ref(), m)?;
     let kk = want.per_curve();
+    check_batch(py, "samples", m, kk, dim)?;
     let r = py
         .detach(|| api::evaluate_splines(&refs, &want, &knobs, batch))
         .map_err(|f| failure(py, f))?;
@@ -871,6 +943,7 @@ impl PyRotationSpline {
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
         let ta = array(t, "times")?;
         let ts = slice(py, &ta, "times")?;
+        check_samples(py, "times", ts.len(), sample_bytes(3))?;
         let s = &self.spline;
         let frame = if body { Frame::Body } else { Frame::Space };
         let v = py
@@ -956,6 +1029,7 @@ impl PyRotationSpline {
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
         let ta = array(t, "times")?;
         let ts = slice(py, &ta, "times")?;
+        check_samples(py, "times", ts.len(), sample_bytes(4))?;
         let c = self.spline.curve();
         let pts = py
             .detach(|| c.eval_many(ts, &sphspline::Iteration::default()))
@@ -1088,6 +1162,9 @@ fn _orientation_trace<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let ta = array(times, "times")?;
     let ts = slice(py, &ta, "times")?;
+    // A quaternion, three axes, a velocity, a speed and an acceleration a
+    // time, each twice (the trace and the arrays made of it).
+    check_samples(py, "times", ts.len(), 2 * 8 * (4 + 9 + 3 + 1 + 3) + 8)?;
     let frame = if body { Frame::Body } else { Frame::Space };
     let c = &curve.get().curve;
     let tr = py
@@ -1179,12 +1256,20 @@ fn _info<'py>(py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
 fn _validate<'py>(
     py: Python<'py>,
     control_points: &Bound<'py, PyAny>,
-    samples: usize,
+    samples: &Bound<'py, PyAny>,
     precision: &str,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let samples = count_arg(samples, "samples")?;
     let precision = parse_precision(py, precision)?;
     let p = array(control_points, "control_points")?;
     let [m, n, dim] = shape3(py, &p, "control_points", "(m, n, d+1)")?;
+    // The GPU's samples and the CPU's.
+    check_samples(
+        py,
+        "samples",
+        m.saturating_mul(samples),
+        2 * sample_bytes(dim),
+    )?;
     let ps = slice(py, &p, "control_points")?;
     let r = py
         .detach(|| api::validate(ps, m, n, dim, samples, precision))
@@ -1238,6 +1323,7 @@ fn _sphspline(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("DEFAULT_TOLERANCE", sphspline::DEFAULT_TOLERANCE)?;
     m.add("DEFAULT_MAX_ITERATIONS", sphspline::DEFAULT_MAX_ITERATIONS)?;
+    m.add("MAX_SAMPLES", sphspline::MAX_SAMPLES)?;
     m.add(
         "AUTO_GPU_MIN_WORK",
         sphspline::Policy::default().auto_gpu_min_work,

@@ -205,3 +205,73 @@ def test_the_infeasibility_advice_does_not_name_a_python_fit():
         sphspline.interpolate(pts, np.arange(10.0), refine="never")
     msg = str(e.value)
     assert "the command `sphspline fit`; this Python package does not fit curves" in msg, msg
+
+
+def test_size_limit_error_is_both_a_value_error_and_a_memory_error():
+    assert issubclass(sphspline.SizeLimitError, InvalidInputError)
+    assert issubclass(sphspline.SizeLimitError, MemoryError)
+    assert sphspline.MAX_SAMPLES == 2**32 - 2
+
+
+def test_counts_beyond_the_library_limit_are_refused_naming_it():
+    """Issue 24 item 1: counts past the library's limit are a SizeLimitError
+    naming the limit, never pyo3's OverflowError; negative ones an
+    InvalidInputError."""
+    c = sphspline.SphereBSpline(np.eye(3), degree=2)
+    limit = str(sphspline.MAX_SAMPLES)
+    for count in (sphspline.MAX_SAMPLES + 1, 10**12, 2**64, 10**30, np.uint64(2**63)):
+        with pytest.raises(sphspline.SizeLimitError, match=f"more than the limit of {limit} samples"):
+            c.sample(count)
+        with pytest.raises(sphspline.SizeLimitError, match=f"more than the limit of {limit} samples"):
+            sphspline.evaluate(np.eye(3)[None], count, degree=2)
+        with pytest.raises(sphspline.SizeLimitError, match=f"more than the limit of {limit} samples"):
+            sphspline.evaluate(c, count)
+    # m curves of k samples: m * k counts.
+    with pytest.raises(sphspline.SizeLimitError, match=limit):
+        sphspline.evaluate(np.stack([np.eye(3)] * 3), 2**31, degree=2)
+    for count in (-1, 2.0, "5", True):
+        with pytest.raises(InvalidInputError, match="count") as e:
+            c.sample(count)
+        assert not isinstance(e.value, MemoryError)
+    # At the limit's scale nothing is refused that fits: small counts work.
+    t, p = c.sample(5)
+    assert t.shape == (5,) and p.shape == (5, 3)
+
+
+# Each call under a 3 GiB address-space limit asks for more than fits (but
+# fewer samples than MAX_SAMPLES): a SizeLimitError, where the interpreter
+# used to end with "memory allocation of ... bytes failed" (an abort).
+_UNDER_A_MEMORY_LIMIT = """
+import resource, sys
+import numpy as np, sphspline
+resource.setrlimit(resource.RLIMIT_AS, (3 << 30, 3 << 30))
+c = sphspline.interpolate(np.array([[1.0, 0, 0], [0.6, 0.8, 0], [0, 0.6, 0.8], [0, 0, 1]]))
+r = sphspline.RotationSpline([0.0, 1.0, 2.0], np.array([[0, 0, 0, 1.0], [0, 0, 0.6, 0.8], [0, 0.6, 0, 0.8]]))
+t = np.full(2 * 10**8, 0.5)  # 1.6 GB: fits; its samples do not
+calls = {
+    "sample": lambda: c.sample(10**9),
+    "evaluate": lambda: sphspline.evaluate(c, 10**9),
+    "evaluate arrays": lambda: sphspline.evaluate(np.stack([np.eye(3)] * 2), 10**9, degree=2, backend="cpu"),
+    "call": lambda: c(t),
+    "call nu=1": lambda: c(t, nu=1),
+    "rotation": lambda: r(t),
+    "rotation rates": lambda: r(t, 1),
+}
+for name, call in calls.items():
+    try:
+        call()
+        print(name, "returned")
+    except sphspline.SizeLimitError as e:
+        assert isinstance(e, MemoryError) and isinstance(e, ValueError)
+        print(name, "refused:", e)
+"""
+
+
+def test_calls_larger_than_memory_are_a_size_limit_error_not_an_abort():
+    r = _run(_UNDER_A_MEMORY_LIMIT, SPHSPLINE_BACKEND="cpu", RAYON_NUM_THREADS="2")
+    assert r.returncode == 0, f"exit {r.returncode}: {r.stderr[-2000:]}"
+    lines = r.stdout.splitlines()
+    for name in ("sample", "evaluate", "evaluate arrays", "call", "call nu=1", "rotation", "rotation rates"):
+        line = next((x for x in lines if x.startswith(name + " ")), None)
+        assert line is not None and line.startswith(f"{name} refused:"), r.stdout
+        assert "more than this process can allocate" in line, line

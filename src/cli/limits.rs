@@ -5,9 +5,9 @@
 
 use super::error::{CliError, CliResult};
 
-/// Most samples one run may ask for, over all curves (the batch engine
-/// indexes samples with `u32`).
-pub const MAX_SAMPLES: u64 = u32::MAX as u64 - 1;
+/// Most samples one run may ask for, over all curves: the library's
+/// [`sphspline::MAX_SAMPLES`] (the batch engine indexes samples with `u32`).
+pub const MAX_SAMPLES: u64 = sphspline::MAX_SAMPLES as u64;
 
 /// Most random samples `demo --size` may ask for: the demo keeps its whole
 /// batch of curves (about 3 bytes a sample) and, with a GPU, compares every
