@@ -11,9 +11,9 @@ use sphspline::{Average, AverageBatch, AverageRequest, BatchOutput, Error, Locat
 
 use super::backend::Runner;
 use super::error::{CliError, CliResult, Files};
-use super::json::{fmt_f64, xyz_to_latlon, Doc, Out, Value};
+use super::json::{fmt_f64, xyz_to_latlon, ArrayDoc, Doc, Out, Value};
 use super::npy;
-use super::output::{self, AtomicFile, Format, Target};
+use super::output::{self, AtomicFile, Format, Target, TextOut};
 
 /// One point set as read: its points flat (borrowed from the parsed input
 /// where it is flat already), and its weights.
@@ -87,90 +87,392 @@ pub fn parse_json(doc: &Doc, latlon: bool) -> CliResult<(bool, Vec<Set<'_>>)> {
     Ok((false, vec![parse_set(doc, &doc.root, "", latlon)?]))
 }
 
-/// The points (and weights) of `--points P.npy [--weights W.npy]` as read,
-/// `[m, n, d]` and `[m, n]`, for [`from_npy`] to split into sets.
-pub struct NpySets {
-    points: Vec<f64>,
-    weights: Option<Vec<f64>>,
-    m: usize,
-    n: usize,
-    d: usize,
-}
-
-/// Reads `--points P.npy [--weights W.npy]` (see [`NpySets::new`]).
-pub fn read_npy(
-    p: &std::path::Path,
-    w: Option<&std::path::Path>,
+/// A JSON input of `average` after its first passes ([`read_json`]): one
+/// set (a document that is not a batch, parsed whole), or a batch whose
+/// sets are read again a chunk at a time ([`JsonSets::stream`]), so that
+/// neither the text nor a tree of the batch is ever held (issue 24 item 5).
+pub struct JsonSets {
+    input: super::json::Input,
     latlon: bool,
-) -> CliResult<NpySets> {
-    let weights = match w {
-        Some(w) => Some((npy::read(w)?, w.display().to_string())),
-        None => None,
-    };
-    NpySets::new(npy::read(p)?, &p.display().to_string(), weights, latlon)
+    /// The document of one set, parsed whole; `None` for a batch.
+    pub single: Option<Doc>,
+    /// Sets in the batch.
+    pub count: usize,
+    /// Coordinates of the first set, and the first set with others (its
+    /// index and coordinates), for CSV's and NPY's one width.
+    pub dims: (Option<usize>, Option<(usize, usize)>),
+    /// Sets of more than [`sphspline::MAX_GPU_SET_POINTS`] points.
+    pub large: usize,
 }
 
-/// The `[lat, lon]` pairs of an NPY input (`n` points a set, read from the
-/// file `name`) as unit vectors, or why one is not a place, located as the
-/// JSON input locates it: `name: average k, point p: ...`.
-fn latlon_rows_to_xyz(data: &[f64], n: usize, name: &str) -> CliResult<Vec<f64>> {
+/// Reads `average`'s JSON input (a path, or standard input) through: the
+/// checks and messages of [`Doc::parse`] and [`parse_json`] (the first
+/// error in the same order: the text, the JSON, a key twice, the document's
+/// fields, then the first set that is not one), keeping nothing of a batch
+/// but its count and dimensions.
+pub fn read_json(path: Option<&std::path::Path>, latlon: bool) -> CliResult<JsonSets> {
+    let input = super::json::Input::open(path)?;
+    let doc = input.doc();
+    let mut first_err: Option<CliError> = None;
+    let (mut count, mut large) = (0usize, 0usize);
+    let mut dims: (Option<usize>, Option<(usize, usize)>) = (None, None);
+    let streamed = super::json::stream_field(input.pass()?, "batch", true, &mut |v| {
+        let i = count;
+        count += 1;
+        if first_err.is_some() {
+            return Ok(());
+        }
+        match parse_set(&doc, &v, &format!("average {i}"), latlon) {
+            Ok(s) => {
+                match dims {
+                    (None, _) => dims.0 = Some(s.dim),
+                    (Some(d), None) if d != s.dim => dims.1 = Some((i, s.dim)),
+                    _ => {}
+                }
+                let n = s.points.len() / s.dim.max(1);
+                large += usize::from(n > sphspline::MAX_GPU_SET_POINTS as usize);
+            }
+            Err(e) => first_err = Some(e),
+        }
+        Ok(())
+    })
+    .map_err(|e| input.parse_error(e))?;
+    if let Some(v) = &streamed.not_object {
+        doc.object(v, "")?;
+    }
+    let top = super::json::Map::from_fields(streamed.fields);
+    let single = if top.contains_key("batch") {
+        doc.check_fields(&top, "", &["batch"], &[])?;
+        if !streamed.streamed {
+            doc.objects(top.get("batch").expect("a batch"), "\"batch\"", "average")?;
+        }
+        if let Some(e) = first_err {
+            return Err(e);
+        }
+        None
+    } else {
+        // One set: the document, as parse_json reads it.
+        let one = doc.with_root(Value::Object(top));
+        parse_json(&one, latlon)?;
+        Some(one)
+    };
+    Ok(JsonSets {
+        input,
+        latlon,
+        single,
+        count,
+        dims,
+        large,
+    })
+}
+
+impl JsonSets {
+    /// The input's name in messages.
+    pub fn input_name(&self) -> &str {
+        &self.input.name
+    }
+
+    /// Reads the batch's sets again, handing them to `send` a chunk at a
+    /// time (at most 16,384 sets and about 2^20 points; `SPHSPLINE_CHUNK_SETS`
+    /// sets the sets per chunk): the index of its first set and its sets
+    /// (one empty chunk for no sets). An `Err` from `send` stops the
+    /// reading.
+    pub fn stream(
+        &self,
+        send: &mut dyn FnMut(usize, Vec<Set<'static>>) -> Result<(), ()>,
+    ) -> CliResult {
+        let doc = self.input.doc();
+        let size = chunk_sets(1, JSON_CHUNK_SETS);
+        let (mut chunk, mut points, mut i, mut first) = (Vec::new(), 0usize, 0usize, 0usize);
+        let mut stopped = false;
+        let mut failed: Option<CliError> = None;
+        let r = super::json::stream_field(self.input.pass()?, "batch", false, &mut |v| {
+            let s = parse_set(&doc, &v, &format!("average {i}"), self.latlon).map_err(|e| {
+                let m = e.message.clone();
+                failed = Some(e);
+                m
+            })?;
+            points += s.points.len() / s.dim.max(1);
+            chunk.push(Set {
+                points: Cow::Owned(s.points.into_owned()),
+                dim: s.dim,
+                weights: s.weights.map(|w| Cow::Owned(w.into_owned())),
+                ragged: s.ragged,
+            });
+            i += 1;
+            if chunk.len() >= size || points >= CHUNK_POINTS {
+                points = 0;
+                if send(first, std::mem::take(&mut chunk)).is_err() {
+                    stopped = true;
+                    return Err("stopped".into());
+                }
+                first = i;
+            }
+            Ok(())
+        });
+        if stopped {
+            return Ok(());
+        }
+        if let Some(e) = failed {
+            return Err(e);
+        }
+        r.map_err(|e| self.input.parse_error(e))?;
+        if !chunk.is_empty() || first == 0 {
+            let _ = send(first, chunk);
+        }
+        Ok(())
+    }
+}
+
+/// The `[lat, lon]` pairs of an NPY input (`n` points a set, the first of
+/// them in set `first`, read from the file `name`) as unit vectors, or why
+/// one is not a place, located as the JSON input locates it:
+/// `name: average k, point p: ...`.
+fn latlon_rows_to_xyz(data: &[f64], n: usize, first: usize, name: &str) -> CliResult<Vec<f64>> {
     let n = n.max(1);
     let mut xyz = Vec::with_capacity(data.len() / 2 * 3);
     for (k, x) in data.chunks_exact(2).enumerate() {
         let p = super::json::checked_latlon(x[0], x[1]).map_err(|e| {
-            CliError::input(format!("{name}: average {}, point {}: {e}", k / n, k % n))
+            CliError::input(format!(
+                "{name}: average {}, point {}: {e}",
+                first + k / n,
+                k % n
+            ))
         })?;
         xyz.extend(p);
     }
     Ok(xyz)
 }
 
-impl NpySets {
-    /// The point sets of `points` (`[m, n, d]`, read from the file `name`),
-    /// with `latlon` `[lat, lon]` pairs converted to unit vectors, and their
-    /// weights (`[m, n]`, from the file named beside them).
-    pub fn new(
-        points: npy::Array,
-        name: &str,
-        weights: Option<(npy::Array, String)>,
-        latlon: bool,
-    ) -> CliResult<NpySets> {
-        let (m, n, d) = super::curves::point_shape(&points.shape, name, latlon)?;
-        let data = if latlon {
-            latlon_rows_to_xyz(&points.data, n, name)?
-        } else {
-            points.data
-        };
-        let weights = match weights {
-            Some((wa, wname)) => {
-                super::curves::check_rows(&wa.shape, &wname, m, Some(n), "weights")?;
-                Some(wa.data)
-            }
-            None => None,
-        };
-        Ok(NpySets {
-            points: data,
-            weights,
-            m,
-            n,
-            d: if latlon { 3 } else { d },
-        })
-    }
+/// Sets per chunk of an NPY input: at most 65,536 sets (each average holds
+/// about 200 bytes until written) and 2^20 points (sets of `n` points:
+/// `2^20 / n` sets, at least one). Each chunk is read, averaged and written
+/// before the next is read, so that memory stays bounded however many sets
+/// the input holds (issue 24 item 5). `SPHSPLINE_CHUNK_SETS` sets the sets
+/// per chunk, for tests of the chunk boundaries.
+const CHUNK_SETS: usize = 1 << 16;
+
+/// Points per chunk of an NPY input (see [`CHUNK_SETS`]).
+const CHUNK_POINTS: usize = 1 << 20;
+
+/// Sets per chunk of a JSON batch: fewer than for NPY, as a chunk is held
+/// three times over (read on one thread, in the channel, averaged on the
+/// other) and each set read from JSON is a few vectors.
+const JSON_CHUNK_SETS: usize = 1 << 14;
+
+/// Sets per chunk of sets of `n` points, at most `most`.
+fn chunk_sets(n: usize, most: usize) -> usize {
+    std::env::var("SPHSPLINE_CHUNK_SETS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .filter(|&k| k > 0)
+        .unwrap_or((CHUNK_POINTS / n.max(1)).clamp(1, most))
 }
 
-/// The sets of an NPY input, borrowed from it.
-pub fn from_npy(a: &NpySets) -> Vec<Set<'_>> {
-    (0..a.m)
-        .map(|i| Set {
-            points: Cow::Borrowed(&a.points[i * a.n * a.d..(i + 1) * a.n * a.d]),
-            dim: a.d,
-            weights: a
-                .weights
-                .as_ref()
-                .map(|w| Cow::Borrowed(&w[i * a.n..(i + 1) * a.n])),
-            ragged: None,
+/// `--points P.npy [--weights W.npy]` (`[m, n, d]` and `[m, n]`), read a
+/// chunk of sets at a time ([`NpyChunks::next_chunk`]). Sets on `S^2` and
+/// `S^3` go straight into a flat batch ([`AverageBatch::from_arrays`]);
+/// other spheres, and a chunk holding a set the batch refuses (a zero
+/// point, negative weights), go through the library's list
+/// ([`compute`]), so that the first failure in input order is the one
+/// reported, or each failed set is marked alone (`--keep-going`).
+pub struct NpyChunks<'r> {
+    points: npy::Rows<'r>,
+    weights: Option<npy::Rows<'r>>,
+    pname: String,
+    wname: Option<String>,
+    m: usize,
+    n: usize,
+    /// Coordinates a point, after `--latlon`.
+    dim: usize,
+    latlon: bool,
+    /// Whether the sets go into a flat batch (points on `S^2` or `S^3`).
+    flat: bool,
+    size: usize,
+    done: usize,
+    started: bool,
+}
+
+/// The averages of one chunk of sets.
+pub struct Chunk {
+    /// Each average in order, or why the set has none (`--keep-going`).
+    pub items: Vec<Item>,
+    /// The backend that ran the chunk (`"cpu"` when no set went through a
+    /// batch).
+    pub backend: &'static str,
+}
+
+impl<'r> NpyChunks<'r> {
+    /// Opens the points (and weights) and checks their headers, and with
+    /// `latlon` every `[lat, lon]` pair (a pass over the file, a chunk at a
+    /// time), so that bad input is exit 2 before any work, wherever it is.
+    pub fn open(
+        p: &std::path::Path,
+        w: Option<&std::path::Path>,
+        latlon: bool,
+    ) -> CliResult<NpyChunks<'static>> {
+        let weights = match w {
+            Some(w) => Some((npy::open_rows(w)?, w.display().to_string())),
+            None => None,
+        };
+        let pname = p.display().to_string();
+        NpyChunks::from_rows(&pname, &mut || npy::open_rows(p), weights, latlon)
+    }
+
+    /// As [`NpyChunks::open`], the points from `open` (called once more for
+    /// the pass over `[lat, lon]` pairs) named `pname`, and the weights with
+    /// their file's name.
+    pub fn from_rows(
+        pname: &str,
+        open: &mut dyn FnMut() -> CliResult<npy::Rows<'r>>,
+        weights: Option<(npy::Rows<'r>, String)>,
+        latlon: bool,
+    ) -> CliResult<NpyChunks<'r>> {
+        let points = open()?;
+        let [m, n, d] = points.shape[..] else {
+            return Err(CliError::input(format!(
+                "{pname}: expected an array of shape [m, n, d+1] (m sets of n points), got shape {:?}",
+                points.shape
+            )));
+        };
+        if latlon && d != 2 {
+            return Err(CliError::input(format!(
+                "{pname}: with --latlon the last axis holds [latitude, longitude], so it must have length 2, got {d}"
+            )));
+        }
+        let size = chunk_sets(n, CHUNK_SETS);
+        if latlon {
+            let mut scan = open()?;
+            let mut first = 0;
+            while first < m {
+                let data = scan.next_rows(size)?;
+                latlon_rows_to_xyz(&data, n, first, pname)?;
+                first += size;
+            }
+        }
+        super::curves::point_shape(&points.shape, pname, latlon)?;
+        let dim = if latlon { 3 } else { d };
+        let flat = (dim == 3 || dim == 4) && n > 0;
+        let (weights, wname) = match weights {
+            Some((wr, wname)) => {
+                if !flat {
+                    super::curves::check_rows(&wr.shape, &wname, m, Some(n), "weights")?;
+                } else if wr.shape != [m, n] {
+                    return Err(CliError::input(format!(
+                        "{wname}: expected weights of shape [{m}, {n}], got shape {:?}",
+                        wr.shape
+                    )));
+                }
+                (Some(wr), Some(wname))
+            }
+            None => (None, None),
+        };
+        Ok(NpyChunks {
+            points,
+            weights,
+            pname: pname.to_string(),
+            wname,
+            m,
+            n,
+            dim,
+            latlon,
+            flat,
+            size,
+            done: 0,
+            started: false,
         })
-        .collect()
+    }
+
+    /// Sets in all.
+    pub fn len(&self) -> usize {
+        self.m
+    }
+
+    /// Whether there are no sets.
+    pub fn is_empty(&self) -> bool {
+        self.m == 0
+    }
+
+    /// Points a set.
+    pub fn points_per_set(&self) -> usize {
+        self.n
+    }
+
+    /// Coordinates of each output row: 2 with `--latlon`, else those of
+    /// the points (3 for no sets, as for JSON).
+    pub fn width(&self) -> usize {
+        match (self.latlon, self.m) {
+            (true, _) => 2,
+            (false, 0) => 3,
+            (false, _) => self.dim,
+        }
+    }
+
+    /// The next chunk of sets as read: the index of its first set, its
+    /// sets, their points (unit vectors with `--latlon`) and weights, or
+    /// `None` after the last (an input of no sets is one empty chunk).
+    #[allow(clippy::type_complexity)]
+    pub fn next_data(&mut self) -> CliResult<Option<(usize, usize, Vec<f64>, Option<Vec<f64>>)>> {
+        if self.started && self.done >= self.m {
+            return Ok(None);
+        }
+        self.started = true;
+        let first = self.done;
+        let k = self.size.min(self.m - first);
+        let raw = self.points.next_rows(k)?;
+        let data = if self.latlon {
+            latlon_rows_to_xyz(&raw, self.n, first, &self.pname)?
+        } else {
+            raw
+        };
+        let weights = match &mut self.weights {
+            Some(r) => Some(r.next_rows(k)?),
+            None => None,
+        };
+        self.done += k;
+        Ok(Some((first, k, data, weights)))
+    }
+
+    /// The averages of the next chunk of sets, or `None` after the last
+    /// (an input of no sets is one empty chunk). Without `keep_going` the
+    /// first failure is the error.
+    pub fn next_chunk(&mut self, runner: &Runner, keep_going: bool) -> CliResult<Option<Chunk>> {
+        let Some((first, k, data, weights)) = self.next_data()? else {
+            return Ok(None);
+        };
+        let files = Files {
+            weights: self.wname.as_deref(),
+            ..Files::one(&self.pname)
+        };
+        let (n, dim) = (self.n, self.dim);
+        if self.flat {
+            match AverageBatch::from_arrays(&data, weights.as_deref(), k, n, dim) {
+                Ok(batch) => {
+                    let (backend, out, errors) =
+                        compute_flat(&batch, runner, &self.pname, keep_going, first)?;
+                    return Ok(Some(Chunk {
+                        items: avgs_of(&out, errors),
+                        backend,
+                    }));
+                }
+                // A set the batch refuses: the chunk goes set by set.
+                Err(e) if matches!(e.locations().first(), Some(Location::Average { .. })) => {}
+                Err(e) => return Err(files.error(&e)),
+            }
+        }
+        let sets: Vec<Set> = (0..k)
+            .map(|i| Set {
+                points: Cow::Borrowed(&data[i * n * dim..(i + 1) * n * dim]),
+                dim,
+                weights: weights
+                    .as_ref()
+                    .map(|w| Cow::Borrowed(&w[i * n..(i + 1) * n])),
+                ragged: None,
+            })
+            .collect();
+        let (backend, items) = compute(&sets, runner, files, false, keep_going, first)?;
+        Ok(Some(Chunk { items, backend }))
+    }
 }
 
 /// A library error about average `k` as the command line reports it:
@@ -210,13 +512,15 @@ pub type Item = CliResult<Average>;
 /// one the batch refuses) are not evaluated
 /// ([`Runner::evaluate_average_list_until_error`]); with it each set that
 /// has no average (or does not converge) is its own `Err`, and only a
-/// failure of the whole run (the GPU, say) is the error.
+/// failure of the whole run (the GPU, say) is the error. `first` is the
+/// index in the input of `sets[0]` (a chunk's first set), for messages.
 pub fn compute(
     sets: &[Set],
     runner: &Runner,
     files: Files,
     single: bool,
     keep_going: bool,
+    first: usize,
 ) -> CliResult<(&'static str, Vec<Item>)> {
     let name = files.main;
     // Sets that are not point sets (points of different lengths) are
@@ -233,7 +537,7 @@ pub fn compute(
             Err(e) => {
                 out[i] = Some(Err(failure(
                     &e.at(Location::Average { index: i }),
-                    |k| k,
+                    |k| first + k,
                     name,
                     single,
                 )));
@@ -250,7 +554,7 @@ pub fn compute(
     }
     .map_err(|e| CliError::from_lib(name, &e))?;
     for (r, &i) in list.averages.into_iter().zip(&good) {
-        out[i] = Some(r.map_err(|e| failure(&e, |k| good[k], files.of(&e), single)));
+        out[i] = Some(r.map_err(|e| failure(&e, |k| first + good[k], files.of(&e), single)));
     }
     if !keep_going {
         // The sets not evaluated (`None`) all come after the first failure.
@@ -270,94 +574,29 @@ pub fn compute(
     Ok((backend, items))
 }
 
-/// `--points P.npy [--weights W.npy]` read straight into one flat batch
-/// (the path for large inputs): `None` when the points are not on `S^2` or
-/// `S^3`, which [`from_npy`] and [`compute`] handle.
-pub struct FlatInput {
-    /// The batch, built from the flat arrays.
-    pub batch: AverageBatch,
-}
-
-/// Reads `--points P.npy [--weights W.npy]` into a batch when the points
-/// have 3 or 4 coordinates (after `--latlon`); `Ok(None)` otherwise. A set
-/// the batch refuses (a zero point, negative weights) gives `Ok(None)` too,
-/// so that [`from_npy`] and [`compute`] mark that set alone (`--keep-going`)
-/// or report the first failure in input order, which may be an earlier set
-/// that has no average (without it).
-pub fn flat_from_npy(
-    p: &std::path::Path,
-    w: Option<&std::path::Path>,
-    latlon: bool,
-) -> CliResult<Option<FlatInput>> {
-    let pname = p.display().to_string();
-    let a = npy::read(p)?;
-    let [m, n, d] = a.shape[..] else {
-        return Err(CliError::input(format!(
-            "{pname}: expected an array of shape [m, n, d+1] (m sets of n points), got shape {:?}",
-            a.shape
-        )));
-    };
-    if latlon && d != 2 {
-        return Err(CliError::input(format!(
-            "{pname}: with --latlon the last axis holds [latitude, longitude], so it must have length 2, got {d}"
-        )));
-    }
-    let (points, dim) = if latlon {
-        (latlon_rows_to_xyz(&a.data, n, &pname)?, 3)
-    } else {
-        (a.data, d)
-    };
-    if !(dim == 3 || dim == 4) || n == 0 {
-        return Ok(None);
-    }
-    let weights = match w {
-        Some(w) => {
-            let wname = w.display().to_string();
-            let wa = npy::read(w)?;
-            if wa.shape != [m, n] {
-                return Err(CliError::input(format!(
-                    "{wname}: expected weights of shape [{m}, {n}], got shape {:?}",
-                    wa.shape
-                )));
-            }
-            Some(wa.data)
-        }
-        None => None,
-    };
-    match AverageBatch::from_arrays(&points, weights.as_deref(), m, n, dim) {
-        Ok(batch) => Ok(Some(FlatInput { batch })),
-        Err(e) if matches!(e.locations().first(), Some(Location::Average { .. })) => Ok(None),
-        Err(e) => {
-            let wname = w.map(|w| w.display().to_string());
-            let files = Files {
-                weights: wname.as_deref(),
-                ..Files::one(&pname)
-            };
-            Err(files.error(&e))
-        }
-    }
-}
-
-/// Computes the averages of a flat batch; returns the backend name, the
-/// output and the error of each average (`None` where it converged).
-/// Without `keep_going` the first failure is the error.
-pub fn compute_flat(
-    input: &FlatInput,
+/// Computes the averages of a flat batch (whose first set is set `first`
+/// of the input); returns the backend name, the output and the error of
+/// each average (`None` where it converged). Without `keep_going` the first
+/// failure is the error.
+fn compute_flat(
+    batch: &AverageBatch,
     runner: &Runner,
     name: &str,
     keep_going: bool,
+    first: usize,
 ) -> CliResult<(&'static str, BatchOutput, Vec<Option<CliError>>)> {
     let res = runner
-        .evaluate_averages(&input.batch)
+        .evaluate_averages(batch)
         .map_err(|e| CliError::from_lib(name, &e))?;
     if !keep_going {
-        res.check().map_err(|e| failure(&e, |k| k, name, false))?;
+        res.check()
+            .map_err(|e| failure(&e, |k| first + k, name, false))?;
     }
     let errors = (0..res.len())
         .map(|k| {
             runner
-                .average_error(&input.batch, &res, k)
-                .map(|e| failure(&e, |k| k, name, false))
+                .average_error(batch, &res, k)
+                .map(|e| failure(&e, |k| first + k, name, false))
         })
         .collect();
     Ok((res.backend().name(), res, errors))
@@ -409,85 +648,173 @@ fn commit(f: AtomicFile, status: Option<AtomicFile>) -> CliResult {
     output::commit_all(std::iter::once(f).chain(status).collect())
 }
 
-/// Writes a flat output as NPY (`[m, dim]`, or `[m, 2]` with `latlon`)
-/// without a vector per average; the rows of failed items (`errors`) are
-/// all zeros. `status`: the status file to write beside it.
-pub fn write_flat_npy(
-    out: &BatchOutput,
-    errors: &[Option<CliError>],
-    target: &Target,
-    latlon: bool,
-    status: Option<&std::path::Path>,
-) -> CliResult {
-    let path = target.path.as_ref().expect("NPY output has a path");
-    let dim = if out.is_empty() { 3 } else { out.dim(0) };
-    let failed = |k: usize| errors.get(k).is_some_and(|e| e.is_some());
-    let (codes, _) = report(&errors.iter().map(|e| e.as_ref()).collect::<Vec<_>>());
-    let mut f = AtomicFile::create(path)?;
-    let werr = |e: std::io::Error| CliError::write(&path.display().to_string(), &e);
-    let zeros = [0.0; 4];
-    if latlon && dim == 3 {
-        let data: Vec<f64> = (0..out.len())
-            .flat_map(|k| {
-                if failed(k) {
-                    [0.0, 0.0]
-                } else {
-                    xyz_to_latlon(out.point(k))
-                }
-            })
-            .collect();
-        npy::write_all(f.writer(), &[out.len(), 2], &data).map_err(werr)?;
-    } else {
-        let mut npy_out = npy::writer(f.writer(), &[out.len(), dim]).map_err(werr)?;
-        for k in 0..out.len() {
-            let row = if failed(k) {
-                &zeros[..dim]
-            } else {
-                out.point(k)
-            };
-            npy_out.extend(row.iter().copied()).map_err(werr)?;
-        }
-        npy_out.finish().map_err(werr)?;
-    }
-    let status = status_file(status, &codes)?;
-    commit(f, status)
+/// How a run's averages are written: whether the input was a batch, the
+/// algorithm's name, `[lat, lon]` output, and the status file beside an
+/// output (`--keep-going`, CSV and NPY).
+pub struct Layout<'a> {
+    /// A batch (`{"averages": [...]}`), or one average.
+    pub batch: bool,
+    /// The algorithm, as each JSON average names it.
+    pub algorithm: &'a str,
+    /// `[lat, lon]` output.
+    pub latlon: bool,
+    /// The status file to write beside the output.
+    pub status: Option<&'a std::path::Path>,
 }
 
-/// Writes the averages to `target`: `dims[i]` is the number of
-/// coordinates of set `i` (for the rows of a failed item), `status` the
-/// status file to write beside it. Failed items (with `--keep-going`) are
-/// reported on standard error: in JSON an `"error"` object takes the place
-/// of their result, in CSV they have no rows, in NPY their rows are zeros.
-#[allow(clippy::too_many_arguments)]
-pub fn write(
-    avgs: &[Item],
-    dims: &[usize],
-    batch: bool,
-    backend: &str,
-    algorithm: &str,
-    target: &Target,
-    latlon: bool,
-    status: Option<&std::path::Path>,
-) -> CliResult {
-    let point = |p: &[f64]| -> Vec<f64> {
-        if latlon && p.len() == 3 {
-            xyz_to_latlon(p).to_vec()
-        } else {
-            p.to_vec()
-        }
-    };
-    let one = |a: &Item| match a {
+/// An average's point as written: `[lat, lon]` with `latlon` (points on
+/// `S^2`), else its coordinates.
+fn shown(p: &[f64], latlon: bool) -> Vec<f64> {
+    if latlon && p.len() == 3 {
+        xyz_to_latlon(p).to_vec()
+    } else {
+        p.to_vec()
+    }
+}
+
+/// One average's JSON fields: the result, or an `"error"` object.
+fn json_fields(a: &Item, layout: &Layout) -> Vec<(&'static str, Out)> {
+    let algorithm = Out::Str(layout.algorithm.to_string());
+    match a {
         Ok(a) => vec![
-            ("average", Out::nums(&point(&a.point))),
+            ("average", Out::nums(&shown(&a.point, layout.latlon))),
             ("iterations", Out::Int(a.iterations as u64)),
             ("residual", Out::Num(a.residual)),
-            ("algorithm", Out::Str(algorithm.to_string())),
+            ("algorithm", algorithm),
         ],
-        Err(e) => vec![
-            ("error", output::error_object(e)),
-            ("algorithm", Out::Str(algorithm.to_string())),
-        ],
+        Err(e) => vec![("error", output::error_object(e)), ("algorithm", algorithm)],
+    }
+}
+
+/// The CSV header for rows of `d` coordinates.
+fn csv_header(d: usize, latlon: bool) -> String {
+    let names: Vec<String> = match (d, latlon) {
+        (2, true) => vec!["lat".into(), "lon".into()],
+        (3, _) => ["x", "y", "z"].map(String::from).to_vec(),
+        (4, _) => ["x", "y", "z", "w"].map(String::from).to_vec(),
+        _ => (0..d).map(|k| format!("x{k}")).collect(),
     };
+    format!("average,{},iterations,residual\n", names.join(","))
+}
+
+/// Writes the averages of a run to `target` as their chunks come from
+/// `next` (each chunk's failures reported on standard error first, in
+/// order), `total` averages of `width` coordinates a row in all (for NPY's
+/// header; CSV's columns), never holding more than a chunk. `noted` is
+/// called once, with the backend of the first chunk, before anything is
+/// reported (for the notes on standard error). Failed items (with
+/// `--keep-going`): in JSON an `"error"` object takes the place of their
+/// result, in CSV they have no rows, in NPY their rows are zeros. Returns
+/// how many failed.
+pub fn write_chunks(
+    next: &mut dyn FnMut() -> CliResult<Option<Chunk>>,
+    total: usize,
+    width: usize,
+    target: &Target,
+    layout: &Layout,
+    noted: &mut dyn FnMut(&'static str),
+) -> CliResult<usize> {
+    let mut codes: Vec<i32> = Vec::new();
+    let mut backend: Option<&'static str> = None;
+    let mut failed = 0usize;
+    // The next chunk, its failures reported and their status codes kept.
+    let mut pull = |codes: &mut Vec<i32>| -> CliResult<Option<Vec<Item>>> {
+        let Some(chunk) = next()? else {
+            return Ok(None);
+        };
+        if backend.is_none() {
+            noted(chunk.backend);
+        }
+        if backend != Some("gpu") {
+            backend = Some(chunk.backend);
+        }
+        let errors: Vec<Option<&CliError>> = chunk.items.iter().map(|a| a.as_ref().err()).collect();
+        let (c, f) = report(&errors);
+        codes.extend(c);
+        failed += f;
+        Ok(Some(chunk.items))
+    };
+    let latlon = layout.latlon;
+    match target.format {
+        Format::Json => {
+            let mut out = target.open()?;
+            let name = out.name();
+            let werr = |e: std::io::Error| CliError::write(&name, &e);
+            let mut doc = ArrayDoc::new(out.writer(), "averages");
+            while let Some(items) = pull(&mut codes)? {
+                for a in &items {
+                    doc.push(Out::Obj(json_fields(a, layout))).map_err(werr)?;
+                }
+            }
+            let backend = backend.unwrap_or("cpu");
+            doc.finish(vec![("backend", Out::Str(backend.to_string()))])
+                .map_err(werr)?;
+            out.finish()?;
+        }
+        Format::Csv => {
+            let mut out = target.open()?;
+            let name = out.name();
+            let werr = |e: std::io::Error| CliError::write(&name, &e);
+            let mut o = csv_header(width, latlon);
+            let mut i = 0usize;
+            while let Some(items) = pull(&mut codes)? {
+                for a in &items {
+                    if let Ok(a) = a {
+                        o.push_str(&i.to_string());
+                        for x in shown(&a.point, latlon) {
+                            o.push(',');
+                            o.push_str(&fmt_f64(x));
+                        }
+                        o.push_str(&format!(",{},{}\n", a.iterations, fmt_f64(a.residual)));
+                    }
+                    i += 1;
+                }
+                out.writer().write_all(o.as_bytes()).map_err(werr)?;
+                o.clear();
+            }
+            out.writer().write_all(o.as_bytes()).map_err(werr)?;
+            match out {
+                TextOut::File(f, _) => {
+                    let status = status_file(layout.status, &codes)?;
+                    commit(f, status)?;
+                }
+                stdout => stdout.finish()?,
+            }
+        }
+        Format::Npy => {
+            let path = target.path.as_ref().expect("NPY output has a path");
+            let werr = |e: std::io::Error| CliError::write(&path.display().to_string(), &e);
+            let mut f = AtomicFile::create(path)?;
+            let mut npy_out = npy::writer(f.writer(), &[total, width]).map_err(werr)?;
+            let zeros = vec![0.0; width];
+            while let Some(items) = pull(&mut codes)? {
+                for a in &items {
+                    match a {
+                        Ok(a) => npy_out.extend(shown(&a.point, latlon)),
+                        Err(_) => npy_out.extend(zeros.iter().copied()),
+                    }
+                    .map_err(werr)?;
+                }
+            }
+            npy_out.finish().map_err(werr)?;
+            let status = status_file(layout.status, &codes)?;
+            commit(f, status)?;
+        }
+    }
+    Ok(failed)
+}
+
+/// Writes the averages to `target` (see [`write_chunks`]), all of them at
+/// hand: `dims[i]` is the number of coordinates of set `i` (CSV and NPY
+/// need one for all), `backend` the one that ran them. One average (not a
+/// batch) is written as one JSON object.
+pub fn write(
+    avgs: Vec<Item>,
+    dims: &[usize],
+    backend: &'static str,
+    target: &Target,
+    layout: &Layout,
+) -> CliResult {
     let dims_check = || -> CliResult<usize> {
         let d = dims.first().copied().unwrap_or(3);
         match dims.iter().position(|&x| x != d) {
@@ -496,99 +823,57 @@ pub fn write(
                  coordinates, average {i} has {} (use JSON)",
                 dims[i]
             ))),
-            None => Ok(if latlon { 2 } else { d }),
+            None => Ok(if layout.latlon { 2 } else { d }),
         }
     };
-    let errors: Vec<Option<&CliError>> = avgs.iter().map(|a| a.as_ref().err()).collect();
-    match target.format {
-        Format::Json if batch => {
-            report(&errors);
-            // Streamed an average at a time: a tree of millions of
-            // averages would hold several times the input.
-            let mut out = target.open()?;
-            let name = out.name();
-            Out::write_array_doc(
-                out.writer(),
-                "averages",
-                avgs.len(),
-                &mut |i| Out::Obj(one(&avgs[i])),
-                vec![("backend", Out::Str(backend.to_string()))],
-            )
-            .map_err(|e| CliError::write(&name, &e))?;
-            out.finish()
-        }
-        Format::Json => {
-            let mut f = one(&avgs[0]);
-            f.push(("backend", Out::Str(backend.to_string())));
-            report(&errors);
-            target.write_text(&Out::Obj(f).to_text())
-        }
-        Format::Csv => {
-            let d = dims_check()?;
-            let names: Vec<String> = match (d, latlon) {
-                (2, true) => vec!["lat".into(), "lon".into()],
-                (3, _) => ["x", "y", "z"].map(String::from).to_vec(),
-                (4, _) => ["x", "y", "z", "w"].map(String::from).to_vec(),
-                _ => (0..d).map(|k| format!("x{k}")).collect(),
-            };
-            let mut o = format!("average,{},iterations,residual\n", names.join(","));
-            for (i, a) in avgs.iter().enumerate() {
-                let Ok(a) = a else { continue };
-                o.push_str(&i.to_string());
-                for x in point(&a.point) {
-                    o.push(',');
-                    o.push_str(&fmt_f64(x));
-                }
-                o.push_str(&format!(",{},{}\n", a.iterations, fmt_f64(a.residual)));
-            }
-            let (codes, _) = report(&errors);
-            let Some(path) = &target.path else {
-                return output::write_stdout(o.as_bytes());
-            };
-            let mut f = AtomicFile::create(path)?;
-            std::io::Write::write_all(f.writer(), o.as_bytes())
-                .map_err(|e| CliError::write(&path.display().to_string(), &e))?;
-            let status = status_file(status, &codes)?;
-            commit(f, status)
-        }
-        Format::Npy => {
-            let d = dims_check()?;
-            let path = target.path.as_ref().expect("NPY output has a path");
-            let data: Vec<f64> = avgs
-                .iter()
-                .flat_map(|a| match a {
-                    Ok(a) => point(&a.point),
-                    Err(_) => vec![0.0; d],
-                })
-                .collect();
-            let (codes, _) = report(&errors);
-            let mut f = AtomicFile::create(path)?;
-            npy::write_all(f.writer(), &[avgs.len(), d], &data)
-                .map_err(|e| CliError::write(&path.display().to_string(), &e))?;
-            let status = status_file(status, &codes)?;
-            commit(f, status)
-        }
+    if target.format == Format::Json && !layout.batch {
+        let mut f = json_fields(&avgs[0], layout);
+        f.push(("backend", Out::Str(backend.to_string())));
+        let errors: Vec<Option<&CliError>> = avgs.iter().map(|a| a.as_ref().err()).collect();
+        report(&errors);
+        return target.write_text(&Out::Obj(f).to_text());
     }
+    let width = match target.format {
+        Format::Json => 0,
+        _ => dims_check()?,
+    };
+    let total = avgs.len();
+    let mut chunk = Some(Chunk {
+        items: avgs,
+        backend,
+    });
+    write_chunks(
+        &mut || Ok(chunk.take()),
+        total,
+        width,
+        target,
+        layout,
+        &mut |_| {},
+    )?;
+    Ok(())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    /// The general NPY path (`NpySets::new`, for inputs the flat batch does
-    /// not take) locates a bad `[lat, lon]` pair as the flat path and the
-    /// JSON input do: `average k, point p`.
+    /// A bad `[lat, lon]` pair of an NPY input is located as the JSON
+    /// input locates it, `average k, point p`, counting from the chunk's
+    /// first set.
     #[test]
-    fn npy_sets_locate_a_bad_latitude_by_average_and_point() {
-        let points = npy::Array {
-            shape: vec![2, 2, 2],
-            data: vec![0.0, 0.0, 0.0, 10.0, 0.0, 20.0, -90.5, 0.0],
-        };
-        let e = NpySets::new(points, "P.npy", None, true).err().unwrap();
+    fn npy_latlon_locates_a_bad_latitude_by_average_and_point() {
+        let data = [0.0, 0.0, 0.0, 10.0, 0.0, 20.0, -90.5, 0.0];
+        let e = latlon_rows_to_xyz(&data, 2, 0, "P.npy").err().unwrap();
         assert_eq!(e.kind, crate::cli::error::Kind::Input);
         assert_eq!(
             e.message,
             "P.npy: average 1, point 1: latitude -90.5 lies outside [-90, 90] degrees"
+        );
+        let e = latlon_rows_to_xyz(&data, 2, 7, "P.npy").err().unwrap();
+        assert!(
+            e.message.starts_with("P.npy: average 8, point 1: "),
+            "{}",
+            e.message
         );
     }
 }

@@ -69,75 +69,106 @@ fn average(a: &AverageArgs) -> CliResult {
         let what = if total == 1 { "average" } else { "averages" };
         output::keep_going_outcome(failed, total, what)
     };
-    if let Some(p) = &a.points {
-        // Large inputs: the NPY arrays go straight into one flat batch.
-        let flat = averages::flat_from_npy(p, a.weights.as_deref(), a.latlon)?;
-        if let Some(input) = flat {
-            let name = p.display().to_string();
-            let runner = Runner::new(&cfg.policy, &cfg.iteration, input.batch.len())?;
-            let (backend, out, errors) =
-                averages::compute_flat(&input, &runner, &name, cfg.keep_going)?;
-            handoff_note(&runner);
-            large_sets_note(
-                backend,
-                input.batch.sets.iter().map(|d| d.point_count as usize),
-            );
-            let failed = errors.iter().filter(|e| e.is_some()).count();
-            if target.format == output::Format::Npy {
-                averages::write_flat_npy(&out, &errors, target, a.latlon, status)?;
-                return outcome(failed, out.len());
-            }
-            let algorithm = runner.algorithm().name();
-            let dims: Vec<usize> = (0..out.len()).map(|k| out.dim(k)).collect();
-            let avgs = averages::avgs_of(&out, errors);
-            averages::write(
-                &avgs, &dims, true, backend, algorithm, target, a.latlon, status,
-            )?;
-            return outcome(failed, avgs.len());
-        }
-    }
-    // Inputs the flat path does not take: JSON, and NPY sets in other
-    // dimensions (or, with --keep-going, sets the batch refuses).
-    let (npy_sets, json_doc, name);
-    let wname = a.weights.as_ref().map(|w| w.display().to_string());
-    let (batch, sets) = match &a.points {
-        Some(p) => {
-            name = p.display().to_string();
-            npy_sets = averages::read_npy(p, a.weights.as_deref(), a.latlon)?;
-            (true, averages::from_npy(&npy_sets))
-        }
-        None => {
-            let (n, text) = output::read_input(a.input.as_deref())?;
-            name = n;
-            json_doc = Doc::parse(&name, text)?;
-            averages::parse_json(&json_doc, a.latlon)?
-        }
-    };
-    let runner = Runner::new(&cfg.policy, &cfg.iteration, sets.len())?;
-    let files = Files {
-        weights: wname.as_deref(),
-        ..Files::one(&name)
-    };
-    let (backend, avgs) = averages::compute(&sets, &runner, files, !batch, cfg.keep_going)?;
-    handoff_note(&runner);
-    large_sets_note(backend, sets.iter().map(|s| s.points.len() / s.dim.max(1)));
-    let algorithm = if backend == "gpu" {
-        runner.algorithm()
-    } else {
-        params.algorithm
-    };
-    let dims: Vec<usize> = sets.iter().map(|s| s.dim).collect();
-    averages::write(
-        &avgs,
-        &dims,
-        batch,
-        backend,
-        algorithm.name(),
-        target,
-        a.latlon,
+    let layout = averages::Layout {
+        batch: true,
+        algorithm: params.algorithm.name(),
+        latlon: a.latlon,
         status,
-    )?;
-    outcome(avgs.iter().filter(|a| a.is_err()).count(), avgs.len())
+    };
+    if let Some(p) = &a.points {
+        // NPY inputs of any size: read, averaged and written a chunk of
+        // sets at a time.
+        let mut chunks = averages::NpyChunks::open(p, a.weights.as_deref(), a.latlon)?;
+        let runner = Runner::new(&cfg.policy, &cfg.iteration, chunks.len())?;
+        let (total, n, width) = (chunks.len(), chunks.points_per_set(), chunks.width());
+        let failed = averages::write_chunks(
+            &mut || chunks.next_chunk(&runner, cfg.keep_going),
+            total,
+            width,
+            target,
+            &layout,
+            &mut |backend| {
+                handoff_note(&runner);
+                large_sets_note(backend, std::iter::repeat_n(n, total));
+            },
+        )?;
+        return outcome(failed, total);
+    }
+    // JSON input: one set parsed whole, or a batch read again a chunk of
+    // sets at a time, each averaged and written before the next is read.
+    let json = averages::read_json(a.input.as_deref(), a.latlon)?;
+    let name = json.input_name().to_string();
+    let files = Files::one(&name);
+    if let Some(doc) = &json.single {
+        let (batch, sets) = averages::parse_json(doc, a.latlon)?;
+        let runner = Runner::new(&cfg.policy, &cfg.iteration, sets.len())?;
+        let (backend, avgs) = averages::compute(&sets, &runner, files, !batch, cfg.keep_going, 0)?;
+        handoff_note(&runner);
+        large_sets_note(backend, sets.iter().map(|s| s.points.len() / s.dim.max(1)));
+        let dims: Vec<usize> = sets.iter().map(|s| s.dim).collect();
+        let (failed, total) = (avgs.iter().filter(|a| a.is_err()).count(), avgs.len());
+        averages::write(
+            avgs,
+            &dims,
+            backend,
+            target,
+            &averages::Layout { batch, ..layout },
+        )?;
+        return outcome(failed, total);
+    }
+    let total = json.count;
+    let runner = Runner::new(&cfg.policy, &cfg.iteration, total)?;
+    let large = json.large;
+    let failed = std::thread::scope(|s| -> CliResult<usize> {
+        // The sets are read on another thread, a chunk ahead.
+        let (tx, rx) = std::sync::mpsc::sync_channel(1);
+        let json = &json;
+        let reader =
+            s.spawn(move || json.stream(&mut |first, sets| tx.send((first, sets)).map_err(|_| ())));
+        let mut next = || -> CliResult<Option<averages::Chunk>> {
+            let Ok((first, sets)) = rx.recv() else {
+                return Ok(None);
+            };
+            let (backend, items) =
+                averages::compute(&sets, &runner, files, false, cfg.keep_going, first)?;
+            Ok(Some(averages::Chunk { items, backend }))
+        };
+        let r = match (target.format, json.dims) {
+            // CSV and NPY need one width: as before, the averages' own
+            // failures come first, then this.
+            (output::Format::Csv | output::Format::Npy, (Some(d), Some((i, other)))) => {
+                while next()?.is_some() {}
+                Err(CliError::input(format!(
+                    "CSV and NPY output need every average in one dimension: average 0 has {d} \
+                     coordinates, average {i} has {other} (use JSON)"
+                )))
+            }
+            (_, (d, _)) => {
+                let d = d.unwrap_or(3);
+                averages::write_chunks(
+                    &mut next,
+                    total,
+                    if a.latlon { 2 } else { d },
+                    target,
+                    &layout,
+                    &mut |backend| {
+                        handoff_note(&runner);
+                        let sizes =
+                            std::iter::repeat_n(sphspline::MAX_GPU_SET_POINTS as usize + 1, large)
+                                .chain(std::iter::repeat_n(1, total - large));
+                        large_sets_note(backend, sizes);
+                    },
+                )
+            }
+        };
+        // A reader a chunk ahead stops at its next chunk.
+        drop(rx);
+        let read = reader.join().expect("the reader thread does not panic");
+        let failed = r?;
+        read?;
+        Ok(failed)
+    })?;
+    outcome(failed, total)
 }
 
 /// Samples and writes the curves of `chunks` as `cfg` says (the picture

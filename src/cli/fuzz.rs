@@ -57,9 +57,12 @@ pub fn npy_input(data: &[u8]) {
     let Ok(a) = npy::read_from("fuzz.npy", data, data.len() as u64) else {
         return;
     };
+    let len = data.len() as u64;
     for latlon in [false, true] {
-        if let Ok(sets) = averages::NpySets::new(a.clone(), "fuzz.npy", None, latlon) {
-            let _ = averages::from_npy(&sets);
+        let mut open = || npy::rows_from("fuzz.npy", data, len);
+        if let Ok(mut chunks) = averages::NpyChunks::from_rows("fuzz.npy", &mut open, None, latlon)
+        {
+            while let Ok(Some(_)) = chunks.next_data() {}
         }
     }
     if let Some(&m) = a.shape.first() {

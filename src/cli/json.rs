@@ -58,7 +58,7 @@ pub struct Map(Vec<(String, Value)>);
 impl Map {
     /// The fields given, the last of a repeated key kept (as serde_json
     /// does; [`Doc::parse`] refuses repeated keys anyway).
-    fn from_fields(mut fields: Vec<(String, Value)>) -> Map {
+    pub fn from_fields(mut fields: Vec<(String, Value)>) -> Map {
         // Stable: among equal keys the last given stays last.
         fields.sort_by(|a, b| a.0.cmp(&b.0));
         let mut out: Vec<(String, Value)> = Vec::with_capacity(fields.len());
@@ -180,11 +180,35 @@ impl serde::Serialize for Value {
 
 impl<'de> serde::Deserialize<'de> for Value {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        d.deserialize_any(ValueVisitor)
+        d.deserialize_any(ValueVisitor { unique: false })
     }
 }
 
-struct ValueVisitor;
+/// A [`Value`] read with `unique`: an object with a key twice is then the
+/// error [`Doc::parse`]'s second pass gives, raised where it gives it
+/// (after the repeated key).
+#[derive(Clone, Copy)]
+struct ValueSeed {
+    unique: bool,
+}
+
+impl<'de> serde::de::DeserializeSeed<'de> for ValueSeed {
+    type Value = Value;
+    fn deserialize<D: serde::Deserializer<'de>>(self, d: D) -> Result<Value, D::Error> {
+        d.deserialize_any(ValueVisitor {
+            unique: self.unique,
+        })
+    }
+}
+
+/// The error for a key given twice in an object.
+fn duplicate_key<E: serde::de::Error>(k: &str) -> E {
+    E::custom(format!("duplicate key \"{k}\""))
+}
+
+struct ValueVisitor {
+    unique: bool,
+}
 
 /// The entries of an array read so far: flat while they allow it.
 enum Entries {
@@ -290,15 +314,36 @@ impl<'de> serde::de::Visitor<'de> for ValueVisitor {
     }
     fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut a: A) -> Result<Value, A::Error> {
         let mut entries = Entries::Empty;
-        while let Some(v) = a.next_element::<Value>()? {
+        let seed = ValueSeed {
+            unique: self.unique,
+        };
+        while let Some(v) = a.next_element_seed(seed)? {
             entries = entries.push(v);
         }
         Ok(entries.into_value())
     }
     fn visit_map<A: serde::de::MapAccess<'de>>(self, mut m: A) -> Result<Value, A::Error> {
-        let mut fields = Vec::new();
-        while let Some(field) = m.next_entry::<String, Value>()? {
-            fields.push(field);
+        let mut fields: Vec<(String, Value)> = Vec::new();
+        let seed = ValueSeed {
+            unique: self.unique,
+        };
+        // Objects of many keys are checked through a set.
+        let mut seen: Option<std::collections::HashSet<String>> = None;
+        while let Some(k) = m.next_key::<String>()? {
+            if self.unique {
+                if seen.is_none() && fields.len() >= 16 {
+                    seen = Some(fields.iter().map(|(f, _)| f.clone()).collect());
+                }
+                let repeated = match &mut seen {
+                    Some(set) => !set.insert(k.clone()),
+                    None => fields.iter().any(|(f, _)| *f == k),
+                };
+                if repeated {
+                    return Err(duplicate_key(&k));
+                }
+            }
+            let v = m.next_value_seed(seed)?;
+            fields.push((k, v));
         }
         Ok(Value::Object(Map::from_fields(fields)))
     }
@@ -326,53 +371,166 @@ fn mark_nonfinite(text: &mut String) -> bool {
     // Same-length ASCII replacements: done in place, without a second copy
     // of the text.
     let mut bytes = std::mem::take(text).into_bytes();
-    let mut marked = false;
-    let mut in_string = false;
-    let mut escaped = false;
-    let mut i = 0;
-    while i < bytes.len() {
-        let b = bytes[i];
-        if in_string {
-            if escaped {
-                escaped = false;
-            } else if b == b'\\' {
-                escaped = true;
-            } else if b == b'"' {
-                in_string = false;
-            }
-            i += 1;
-            continue;
-        }
-        if b == b'"' {
-            in_string = true;
-            i += 1;
-            continue;
-        }
-        let rest = &bytes[i..];
-        let hit = [
-            ("-Infinity", NEG_INF_MARK),
-            ("Infinity", INF_MARK),
-            ("NaN", NAN_MARK),
-        ]
-        .into_iter()
-        .find(|(tok, _)| {
-            rest.starts_with(tok.as_bytes())
-                && rest
-                    .get(tok.len())
-                    .is_none_or(|c| !c.is_ascii_alphanumeric())
-                && (i == 0 || !bytes[i - 1].is_ascii_alphanumeric())
-        });
-        if let Some((tok, mark)) = hit {
-            bytes[i..i + tok.len()].copy_from_slice(mark.as_bytes());
-            i += tok.len();
-            marked = true;
-        } else {
-            i += 1;
-        }
-    }
+    let mut marker = Marker::default();
+    let end = bytes.len();
+    marker.run(&mut bytes, 0, end);
     // Only ASCII was replaced by ASCII, so the text stays UTF-8.
     *text = String::from_utf8(bytes).expect("ASCII replacement keeps UTF-8");
-    marked
+    marker.marked
+}
+
+/// The state of [`mark_nonfinite`] between two pieces of a text read a
+/// block at a time ([`Marked`]).
+#[derive(Debug, Default)]
+struct Marker {
+    in_string: bool,
+    escaped: bool,
+    /// The byte before the next one (as replaced; 0 at the start).
+    prev: u8,
+    /// Whether anything was replaced.
+    marked: bool,
+}
+
+/// The longest token replaced, and the byte after it that is looked at.
+const MARK_LOOKAHEAD: usize = "-Infinity".len() + 1;
+
+impl Marker {
+    /// Marks the tokens starting in `bytes[from..limit]`, looking at most
+    /// [`MARK_LOOKAHEAD`] bytes past each (the caller keeps that many
+    /// bytes past `limit` unless `bytes` ends the text); returns where the
+    /// next call starts (`limit`, or past a token that crosses it).
+    fn run(&mut self, bytes: &mut [u8], from: usize, limit: usize) -> usize {
+        let mut i = from;
+        while i < limit {
+            let b = bytes[i];
+            if self.in_string {
+                if self.escaped {
+                    self.escaped = false;
+                } else if b == b'\\' {
+                    self.escaped = true;
+                } else if b == b'"' {
+                    self.in_string = false;
+                }
+                self.prev = b;
+                i += 1;
+                continue;
+            }
+            if b == b'"' {
+                self.in_string = true;
+                self.prev = b;
+                i += 1;
+                continue;
+            }
+            let rest = &bytes[i..];
+            let prev = self.prev;
+            let hit = [
+                ("-Infinity", NEG_INF_MARK),
+                ("Infinity", INF_MARK),
+                ("NaN", NAN_MARK),
+            ]
+            .into_iter()
+            .find(|(tok, _)| {
+                rest.starts_with(tok.as_bytes())
+                    && rest
+                        .get(tok.len())
+                        .is_none_or(|c| !c.is_ascii_alphanumeric())
+                    && !prev.is_ascii_alphanumeric()
+            });
+            if let Some((tok, mark)) = hit {
+                bytes[i..i + tok.len()].copy_from_slice(mark.as_bytes());
+                i += tok.len();
+                self.prev = b'"';
+                self.marked = true;
+            } else {
+                self.prev = b;
+                i += 1;
+            }
+        }
+        i
+    }
+}
+
+/// A JSON text read a block at a time as [`Doc::parse`] sees it: a leading
+/// UTF-8 byte order mark dropped, `NaN` and the infinities marked
+/// ([`mark_nonfinite`]), without the whole text in memory.
+pub struct Marked<R> {
+    inner: R,
+    buf: Vec<u8>,
+    /// `buf[start..ready]` is marked and not yet handed out; `buf[ready..end]`
+    /// read and not yet marked.
+    start: usize,
+    ready: usize,
+    end: usize,
+    eof: bool,
+    bom_checked: bool,
+    marker: Marker,
+}
+
+impl<R: std::io::Read> Marked<R> {
+    /// The text of `inner`, marked.
+    pub fn new(inner: R) -> Self {
+        Marked {
+            inner,
+            buf: vec![0; 1 << 16],
+            start: 0,
+            ready: 0,
+            end: 0,
+            eof: false,
+            bom_checked: false,
+            marker: Marker::default(),
+        }
+    }
+
+    /// Whether a `NaN` or an infinity was marked so far (all of them once
+    /// the text is read to its end).
+    pub fn marked(&self) -> bool {
+        self.marker.marked
+    }
+}
+
+impl<R: std::io::Read> std::io::Read for Marked<R> {
+    fn read(&mut self, out: &mut [u8]) -> std::io::Result<usize> {
+        loop {
+            if self.start < self.ready {
+                let n = out.len().min(self.ready - self.start);
+                out[..n].copy_from_slice(&self.buf[self.start..self.start + n]);
+                self.start += n;
+                return Ok(n);
+            }
+            if self.eof && self.ready >= self.end {
+                return Ok(0);
+            }
+            self.buf.copy_within(self.start..self.end, 0);
+            self.end -= self.start;
+            self.ready -= self.start;
+            self.start = 0;
+            if !self.eof {
+                let n = self.inner.read(&mut self.buf[self.end..])?;
+                self.end += n;
+                self.eof = n == 0;
+            }
+            if !self.bom_checked {
+                if self.end < 3 && !self.eof {
+                    continue;
+                }
+                self.bom_checked = true;
+                if self.buf[..self.end].starts_with("\u{feff}".as_bytes()) {
+                    self.start = 3;
+                    self.ready = 3;
+                }
+            }
+            let limit = if self.eof {
+                self.end
+            } else {
+                self.end.saturating_sub(MARK_LOOKAHEAD)
+            };
+            if limit > self.ready {
+                self.ready = self
+                    .marker
+                    .run(&mut self.buf[..self.end], self.ready, limit);
+            }
+        }
+    }
 }
 
 impl Doc {
@@ -412,6 +570,11 @@ impl Doc {
             root,
             nonfinite_markers: marked,
         })
+    }
+
+    /// This document's messages about another value (`root`).
+    pub fn with_root(self, root: Value) -> Doc {
+        Doc { root, ..self }
     }
 
     /// An error about this document at `at` (e.g. `curve 3`).
@@ -675,6 +838,390 @@ impl Doc {
     }
 }
 
+/// A JSON input read in passes, never held whole (`average`'s, issue 24
+/// item 5): a file, opened again for each pass; standard input redirected
+/// from a file, read again from where it started; a pipe (or any input
+/// that is not a regular file), copied on the first pass into an unlinked
+/// temporary file, so that nothing is left behind. The first pass
+/// ([`Input::open`]) checks what [`super::output::read_input`] and
+/// [`Doc::parse`] check first, with their messages: UTF-8 text, not only
+/// white space; and notes whether `NaN` or an infinity occurs.
+pub struct Input {
+    /// The name used in messages: the path, or `<stdin>`.
+    pub name: String,
+    file: std::fs::File,
+    /// Where the text starts in `file`.
+    start: u64,
+    marked: bool,
+}
+
+/// The UTF-8 check and the white-space check of [`Input::open`] over a
+/// text read a block at a time.
+#[derive(Default)]
+struct TextCheck {
+    /// Bytes checked before `carry`.
+    offset: usize,
+    /// The start of a character split across two blocks.
+    carry: Vec<u8>,
+    /// Whether a character other than white space was seen.
+    content: bool,
+}
+
+impl TextCheck {
+    /// Checks the next `block` (`None`: the end); the error is
+    /// [`std::str::Utf8Error`]'s message, counted from the text's start.
+    fn feed(&mut self, block: Option<&[u8]>) -> Result<(), String> {
+        let mut v = std::mem::take(&mut self.carry);
+        v.extend_from_slice(block.unwrap_or_default());
+        let valid = match std::str::from_utf8(&v) {
+            Ok(t) => {
+                self.content |= t.chars().any(|c| !c.is_whitespace());
+                v.len()
+            }
+            Err(e) => {
+                let ok = e.valid_up_to();
+                let t = std::str::from_utf8(&v[..ok]).expect("valid up to here");
+                self.content |= t.chars().any(|c| !c.is_whitespace());
+                match (e.error_len(), block) {
+                    (Some(n), _) => {
+                        return Err(format!(
+                            "invalid utf-8 sequence of {n} bytes from index {}",
+                            self.offset + ok
+                        ))
+                    }
+                    (None, None) => {
+                        return Err(format!(
+                            "incomplete utf-8 byte sequence from index {}",
+                            self.offset + ok
+                        ))
+                    }
+                    (None, Some(_)) => ok,
+                }
+            }
+        };
+        self.carry = v[valid..].to_vec();
+        self.offset += valid;
+        Ok(())
+    }
+}
+
+impl Input {
+    /// Opens `path` (`-` or `None`: standard input, refused when it is a
+    /// terminal) and reads it through once (see [`Input`]).
+    pub fn open(path: Option<&std::path::Path>) -> CliResult<Input> {
+        use std::io::{IsTerminal, Read, Seek};
+        let stdin = match path {
+            None => {
+                if std::io::stdin().is_terminal() {
+                    return Err(CliError::input(
+                        "no input: give a file, or - for standard input (see --help for the format)",
+                    ));
+                }
+                true
+            }
+            Some(p) => p.as_os_str() == "-",
+        };
+        let name = match path {
+            Some(p) if !stdin => p.display().to_string(),
+            _ => "<stdin>".to_string(),
+        };
+        let cannot = |e: std::io::Error| CliError::input(format!("{name}: cannot read: {e}"));
+        let mut file = if stdin {
+            use std::os::fd::AsFd;
+            std::fs::File::from(
+                std::io::stdin()
+                    .as_fd()
+                    .try_clone_to_owned()
+                    .map_err(cannot)?,
+            )
+        } else {
+            std::fs::File::open(path.expect("a path")).map_err(cannot)?
+        };
+        let regular = file.metadata().is_ok_and(|m| m.is_file());
+        let start = if regular {
+            file.stream_position().unwrap_or(0)
+        } else {
+            0
+        };
+        let mut spool = if regular {
+            None
+        } else {
+            Some(std::io::BufWriter::new(tempfile::tempfile().map_err(
+                |e| CliError::runtime(format!("{name}: cannot make a temporary copy: {e}")),
+            )?))
+        };
+        let mut check = TextCheck::default();
+        let mut buf = vec![0u8; 1 << 16];
+        let not_utf8 = |m: String| {
+            if stdin {
+                CliError::input(format!(
+                    "{name}: cannot read: stream did not contain valid UTF-8"
+                ))
+            } else {
+                CliError::input(format!("{name}: not UTF-8 text: {m}"))
+            }
+        };
+        loop {
+            let n = match file.read(&mut buf) {
+                Ok(n) => n,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                Err(e) => return Err(cannot(e)),
+            };
+            if n == 0 {
+                check.feed(None).map_err(not_utf8)?;
+                break;
+            }
+            check.feed(Some(&buf[..n])).map_err(not_utf8)?;
+            if let Some(s) = &mut spool {
+                std::io::Write::write_all(s, &buf[..n]).map_err(|e| {
+                    CliError::runtime(format!("{name}: cannot make a temporary copy: {e}"))
+                })?;
+            }
+        }
+        if !check.content {
+            return Err(CliError::input(format!(
+                "{name}: empty input, expected JSON"
+            )));
+        }
+        if let Some(s) = spool {
+            file = s.into_inner().map_err(|e| {
+                CliError::runtime(format!("{name}: cannot make a temporary copy: {e}"))
+            })?;
+        }
+        let mut input = Input {
+            name: name.clone(),
+            file,
+            start,
+            marked: false,
+        };
+        let mut text = input.pass()?;
+        std::io::copy(&mut text, &mut std::io::sink()).map_err(cannot)?;
+        input.marked = text.marked();
+        Ok(input)
+    }
+
+    /// The text from its start, as [`Doc::parse`] reads it ([`Marked`]).
+    pub fn pass(&self) -> CliResult<Marked<std::io::BufReader<std::fs::File>>> {
+        use std::io::Seek;
+        let cannot =
+            |e: std::io::Error| CliError::input(format!("{}: cannot read: {e}", self.name));
+        let mut f = self.file.try_clone().map_err(cannot)?;
+        f.seek(std::io::SeekFrom::Start(self.start))
+            .map_err(cannot)?;
+        Ok(Marked::new(std::io::BufReader::with_capacity(1 << 16, f)))
+    }
+
+    /// A document of no value that words messages about this input as
+    /// [`Doc::parse`]'s would (`NaN` read as a number where it occurs).
+    pub fn doc(&self) -> Doc {
+        Doc {
+            name: self.name.clone(),
+            root: Value::Null,
+            nonfinite_markers: self.marked,
+        }
+    }
+
+    /// The message of [`Doc::parse`] for the error `e` of a pass that
+    /// refuses a key given twice: a syntax error anywhere in the text wins
+    /// over a repeated key (`Doc::parse` finds those first), so the text is
+    /// read once more for it.
+    pub fn parse_error(&self, e: serde_json::Error) -> CliError {
+        let name = &self.name;
+        let syntax = |e: &serde_json::Error| {
+            CliError::input(format!(
+                "{name}: invalid JSON at line {} column {}: {}",
+                e.line(),
+                e.column(),
+                strip_position(&e.to_string())
+            ))
+        };
+        if e.is_io() {
+            return CliError::input(format!("{name}: cannot read: {e}"));
+        }
+        if !e.is_data() {
+            return syntax(&e);
+        }
+        if let Ok(text) = self.pass() {
+            if let Err(s) = serde_json::from_reader::<_, serde::de::IgnoredAny>(text) {
+                if !s.is_data() && !s.is_io() {
+                    return syntax(&s);
+                }
+            }
+        }
+        CliError::input(format!(
+            "{name}: invalid JSON at line {} column {}: {} (each key may appear once in an object)",
+            e.line(),
+            e.column(),
+            strip_position(&e.to_string())
+        ))
+    }
+}
+
+/// What [`stream_field`] read around the streamed array.
+#[derive(Debug, Default)]
+pub struct Streamed {
+    /// The document's value when it is not an object.
+    pub not_object: Option<Value>,
+    /// The top-level fields in order: the streamed field as `null` when it
+    /// was an array, as its value when it was not.
+    pub fields: Vec<(String, Value)>,
+    /// Whether the field was an array, streamed.
+    pub streamed: bool,
+}
+
+/// Reads a JSON document from `r` whose top-level object's field `key`
+/// is an array, handing each entry of that array to `each` as it is read
+/// (so the array is never held); the other fields are kept. With `unique`,
+/// an object with a key twice is an error (see [`Input::parse_error`]). An
+/// `Err` from `each` stops the reading.
+pub fn stream_field<R: std::io::Read>(
+    r: R,
+    key: &str,
+    unique: bool,
+    each: &mut dyn FnMut(Value) -> Result<(), String>,
+) -> Result<Streamed, serde_json::Error> {
+    use serde::de::DeserializeSeed;
+    let mut de = serde_json::Deserializer::from_reader(r);
+    let top = TopSeed { key, unique, each }.deserialize(&mut de)?;
+    de.end()?;
+    Ok(top)
+}
+
+struct TopSeed<'a, 'f> {
+    key: &'a str,
+    unique: bool,
+    each: &'f mut dyn FnMut(Value) -> Result<(), String>,
+}
+
+impl<'de> serde::de::DeserializeSeed<'de> for TopSeed<'_, '_> {
+    type Value = Streamed;
+    fn deserialize<D: serde::Deserializer<'de>>(self, d: D) -> Result<Streamed, D::Error> {
+        d.deserialize_any(self)
+    }
+}
+
+/// A document that is not an object: its value, read as [`Value`].
+fn not_object(v: Value) -> Streamed {
+    Streamed {
+        not_object: Some(v),
+        ..Streamed::default()
+    }
+}
+
+impl<'de> serde::de::Visitor<'de> for TopSeed<'_, '_> {
+    type Value = Streamed;
+
+    fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str("any valid JSON value")
+    }
+    fn visit_bool<E>(self, b: bool) -> Result<Streamed, E> {
+        Ok(not_object(Value::Bool(b)))
+    }
+    fn visit_i64<E>(self, n: i64) -> Result<Streamed, E> {
+        Ok(not_object(Value::Number(n.into())))
+    }
+    fn visit_u64<E>(self, n: u64) -> Result<Streamed, E> {
+        Ok(not_object(Value::Number(n.into())))
+    }
+    fn visit_f64<E>(self, x: f64) -> Result<Streamed, E> {
+        Ok(not_object(
+            serde_json::Number::from_f64(x).map_or(Value::Null, Value::Number),
+        ))
+    }
+    fn visit_str<E>(self, s: &str) -> Result<Streamed, E> {
+        Ok(not_object(Value::String(s.to_string())))
+    }
+    fn visit_unit<E>(self) -> Result<Streamed, E> {
+        Ok(not_object(Value::Null))
+    }
+    fn visit_seq<A: serde::de::SeqAccess<'de>>(self, a: A) -> Result<Streamed, A::Error> {
+        let v = ValueVisitor {
+            unique: self.unique,
+        };
+        Ok(not_object(serde::de::Visitor::visit_seq(v, a)?))
+    }
+    fn visit_map<A: serde::de::MapAccess<'de>>(self, mut m: A) -> Result<Streamed, A::Error> {
+        let mut out = Streamed::default();
+        let seed = ValueSeed {
+            unique: self.unique,
+        };
+        while let Some(k) = m.next_key::<String>()? {
+            if self.unique && out.fields.iter().any(|(f, _)| *f == k) {
+                return Err(duplicate_key(&k));
+            }
+            if k == self.key {
+                let v = m.next_value_seed(FieldSeed {
+                    unique: self.unique,
+                    each: &mut *self.each,
+                })?;
+                out.streamed = v.is_none();
+                out.fields.push((k, v.unwrap_or(Value::Null)));
+            } else {
+                let v = m.next_value_seed(seed)?;
+                out.fields.push((k, v));
+            }
+        }
+        Ok(out)
+    }
+}
+
+/// The streamed field: `None` when it was an array (each entry handed
+/// over), else its value.
+struct FieldSeed<'f> {
+    unique: bool,
+    each: &'f mut dyn FnMut(Value) -> Result<(), String>,
+}
+
+impl<'de> serde::de::DeserializeSeed<'de> for FieldSeed<'_> {
+    type Value = Option<Value>;
+    fn deserialize<D: serde::Deserializer<'de>>(self, d: D) -> Result<Option<Value>, D::Error> {
+        d.deserialize_any(self)
+    }
+}
+
+impl<'de> serde::de::Visitor<'de> for FieldSeed<'_> {
+    type Value = Option<Value>;
+
+    fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str("any valid JSON value")
+    }
+    fn visit_bool<E>(self, b: bool) -> Result<Option<Value>, E> {
+        Ok(Some(Value::Bool(b)))
+    }
+    fn visit_i64<E>(self, n: i64) -> Result<Option<Value>, E> {
+        Ok(Some(Value::Number(n.into())))
+    }
+    fn visit_u64<E>(self, n: u64) -> Result<Option<Value>, E> {
+        Ok(Some(Value::Number(n.into())))
+    }
+    fn visit_f64<E>(self, x: f64) -> Result<Option<Value>, E> {
+        Ok(Some(
+            serde_json::Number::from_f64(x).map_or(Value::Null, Value::Number),
+        ))
+    }
+    fn visit_str<E>(self, s: &str) -> Result<Option<Value>, E> {
+        Ok(Some(Value::String(s.to_string())))
+    }
+    fn visit_unit<E>(self) -> Result<Option<Value>, E> {
+        Ok(Some(Value::Null))
+    }
+    fn visit_map<A: serde::de::MapAccess<'de>>(self, m: A) -> Result<Option<Value>, A::Error> {
+        let v = ValueVisitor {
+            unique: self.unique,
+        };
+        Ok(Some(serde::de::Visitor::visit_map(v, m)?))
+    }
+    fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut a: A) -> Result<Option<Value>, A::Error> {
+        let seed = ValueSeed {
+            unique: self.unique,
+        };
+        while let Some(v) = a.next_element_seed(seed)? {
+            (self.each)(v).map_err(serde::de::Error::custom)?;
+        }
+        Ok(None)
+    }
+}
+
 /// An array of points read flat by [`Doc::point_rows`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct PointRows<'a> {
@@ -733,7 +1280,7 @@ impl<'de> serde::de::Visitor<'de> for NoDuplicatesVisitor {
         let mut keys = std::collections::HashSet::new();
         while let Some(k) = m.next_key::<String>()? {
             if !keys.insert(k.clone()) {
-                return Err(serde::de::Error::custom(format!("duplicate key \"{k}\"")));
+                return Err(duplicate_key(&k));
             }
             m.next_value::<NoDuplicates>()?;
         }
@@ -950,7 +1497,8 @@ impl Out {
     /// Writes the document `{key: [item(0), ..., item(n - 1)], tail...}`
     /// to `w` byte for byte as [`Out::to_text`] lays it out, building one
     /// item at a time (never the array, nor the text of the whole
-    /// document): for outputs of millions of items.
+    /// document): for outputs of millions of items. [`ArrayDoc`] takes the
+    /// items as they come.
     pub fn write_array_doc(
         w: &mut dyn std::io::Write,
         key: &'static str,
@@ -958,49 +1506,107 @@ impl Out {
         item: &mut dyn FnMut(usize) -> Out,
         tail: Vec<(&'static str, Out)>,
     ) -> std::io::Result<()> {
-        const WIDTH: usize = 100;
-        // An array that fits on one line fits in a few items: then the
-        // document is small, and laid out whole.
-        let mut len = 0usize;
-        let mut short = true;
+        let mut doc = ArrayDoc::new(w, key);
         for i in 0..n {
-            match item(i).compact_len(WIDTH.saturating_sub(len)) {
-                Some(l) => len += l + 2,
-                None => {
-                    short = false;
-                    break;
-                }
-            }
-            if len > WIDTH {
-                short = false;
-                break;
-            }
+            doc.push(item(i))?;
         }
-        if short {
-            let mut fields = vec![(key, Out::Arr((0..n).map(&mut *item).collect()))];
-            fields.extend(tail);
-            return w.write_all(Out::Obj(fields).to_text().as_bytes());
+        doc.finish(tail)
+    }
+}
+
+/// The document `{key: [items...], tail...}` written as its items come
+/// ([`ArrayDoc::push`]), byte for byte as [`Out::to_text`] lays out the
+/// whole: an array that fits on one line is held (a few items) and laid
+/// out whole at [`ArrayDoc::finish`]; a longer one is written an item at a
+/// time, so that a run of millions of averages, computed a chunk at a time,
+/// never holds them all.
+pub struct ArrayDoc<'w> {
+    w: &'w mut dyn std::io::Write,
+    key: &'static str,
+    /// The items so far while the array may still fit on one line; `None`
+    /// once it does not (the items are then written as they come).
+    short: Option<Vec<Out>>,
+    /// The compact length of the items held.
+    len: usize,
+    /// Items written (long layout).
+    written: usize,
+    /// Text not yet written.
+    buf: String,
+}
+
+impl<'w> ArrayDoc<'w> {
+    /// Widest array laid out on one line.
+    const WIDTH: usize = 100;
+
+    /// A document whose array is `key`, to be written to `w`.
+    pub fn new(w: &'w mut dyn std::io::Write, key: &'static str) -> Self {
+        ArrayDoc {
+            w,
+            key,
+            short: Some(Vec::new()),
+            len: 0,
+            written: 0,
+            buf: String::new(),
+        }
+    }
+
+    /// The next item of the array.
+    pub fn push(&mut self, item: Out) -> std::io::Result<()> {
+        let Some(held) = &mut self.short else {
+            return self.write_long(&item);
+        };
+        let fits = match item.compact_len(Self::WIDTH.saturating_sub(self.len)) {
+            Some(l) => {
+                self.len += l + 2;
+                self.len <= Self::WIDTH
+            }
+            None => false,
+        };
+        held.push(item);
+        if fits {
+            return Ok(());
         }
         // As `pretty` expands an object and an array too long for a line.
-        let mut o = format!("{{\n  \"{key}\": [\n");
-        for i in 0..n {
-            push_indent(&mut o, 4);
-            item(i).pretty(&mut o, 4, 4);
-            o.push_str(if i + 1 < n { ",\n" } else { "\n" });
-            if o.len() >= 1 << 16 {
-                w.write_all(o.as_bytes())?;
-                o.clear();
-            }
+        let held = self.short.take().expect("held items");
+        self.buf = format!("{{\n  \"{}\": [\n", self.key);
+        for item in &held {
+            self.write_long(item)?;
         }
-        o.push_str("  ]");
+        Ok(())
+    }
+
+    fn write_long(&mut self, item: &Out) -> std::io::Result<()> {
+        if self.written > 0 {
+            self.buf.push_str(",\n");
+        }
+        push_indent(&mut self.buf, 4);
+        item.pretty(&mut self.buf, 4, 4);
+        self.written += 1;
+        if self.buf.len() >= 1 << 16 {
+            self.w.write_all(self.buf.as_bytes())?;
+            self.buf.clear();
+        }
+        Ok(())
+    }
+
+    /// Ends the array, writes the `tail` fields after it and the rest of
+    /// the document.
+    pub fn finish(mut self, tail: Vec<(&'static str, Out)>) -> std::io::Result<()> {
+        if let Some(held) = self.short.take() {
+            let mut fields = vec![(self.key, Out::Arr(held))];
+            fields.extend(tail);
+            return self.w.write_all(Out::Obj(fields).to_text().as_bytes());
+        }
+        let o = &mut self.buf;
+        o.push_str("\n  ]");
         for (k, v) in &tail {
             o.push_str(",\n  \"");
             o.push_str(k);
             o.push_str("\": ");
-            v.pretty(&mut o, 2, 2 + k.len() + 4);
+            v.pretty(o, 2, 2 + k.len() + 4);
         }
         o.push_str("\n}\n");
-        w.write_all(o.as_bytes())
+        self.w.write_all(self.buf.as_bytes())
     }
 }
 

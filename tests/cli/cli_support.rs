@@ -177,14 +177,16 @@ pub fn check_growth(what: &str, small: (u64, u64), large: (u64, u64)) {
     );
 }
 
-/// The binary without `SPHSPLINE_BACKEND`, `SPHSPLINE_ADAPTER` and
-/// `SPHSPLINE_CHUNK_CURVES` from the test's own environment; with
+/// The binary without `SPHSPLINE_BACKEND`, `SPHSPLINE_ADAPTER`,
+/// `SPHSPLINE_CHUNK_CURVES` and `SPHSPLINE_CHUNK_SETS` from the test's own
+/// environment; with
 /// `SPHSPLINE_BACKEND=cpu` when `cpu`.
 pub fn command(cpu: bool) -> Command {
     let mut c = Command::new(BIN);
     c.env_remove("SPHSPLINE_BACKEND")
         .env_remove("SPHSPLINE_ADAPTER")
-        .env_remove("SPHSPLINE_CHUNK_CURVES");
+        .env_remove("SPHSPLINE_CHUNK_CURVES")
+        .env_remove("SPHSPLINE_CHUNK_SETS");
     if cpu {
         c.env("SPHSPLINE_BACKEND", "cpu");
     }

@@ -182,14 +182,17 @@ fn binding_limit() -> Option<u64> {
     }
 }
 
-/// Issue 14 item 3: a batch whose points array is beyond the GPU's limit
-/// for one storage buffer binding (128 MiB on lavapipe: 65,536 sets of 129
-/// points, 16 bytes each on the GPU). `--backend auto` computes it on the
-/// CPU, says why on standard error, and writes exactly what `--backend cpu`
-/// writes; `--backend gpu` fails with exit 1, naming the limit and what to
-/// do.
+/// Issue 14 item 3, after issue 24 item 5: an input whose points are beyond
+/// the GPU's limit for one storage buffer binding (128 MiB on lavapipe:
+/// 65,536 sets of 129 points, 16 bytes each on the GPU) was one batch,
+/// which `--backend auto` handed to the CPU and `--backend gpu` refused.
+/// The command now reads NPY sets a chunk of 2^20 points at a time, so
+/// each batch fits one binding: `--backend gpu` and `--backend auto` (at
+/// its threshold, 65,536 sets) average it on the GPU without a note, every
+/// average within the documented 1e-6 rad of `--backend cpu`'s. (The
+/// hand-over of a batch beyond the limits is the library's, tested below.)
 #[test]
-fn auto_hands_a_batch_beyond_the_gpu_binding_limit_to_the_cpu() {
+fn a_batch_beyond_the_gpu_binding_limit_runs_on_the_gpu_in_chunks() {
     let Some(limit) = binding_limit() else {
         return;
     };
@@ -236,33 +239,25 @@ fn auto_hands_a_batch_beyond_the_gpu_binding_limit_to_the_cpu() {
         );
         (r.code, r.stderr)
     };
-    let (code, err) = run("auto", "auto.npy");
-    assert_eq!(code, 0, "{err}");
-    assert!(
-        err.contains("note: ")
-            && err.contains("points")
-            && err.contains(&format!("limit of {limit} bytes"))
-            && err.contains("--backend auto computes it on the CPU instead"),
-        "{err}"
-    );
     let (code, err) = run("cpu", "cpu.npy");
     assert_eq!(code, 0, "{err}");
     assert!(err.is_empty(), "{err}");
-    let auto = std::fs::read(d.join("auto.npy")).unwrap();
-    assert!(auto.len() as u64 > m * 3 * 8);
-    assert!(
-        auto == std::fs::read(d.join("cpu.npy")).unwrap(),
-        "auto = cpu"
-    );
-    let (code, err) = run("gpu", "gpu.npy");
-    assert_eq!(code, 1, "{err}");
-    assert!(
-        err.contains(&format!("limit of {limit} bytes"))
-            && err.contains("split the batch")
-            && err.contains("give --backend auto or cpu"),
-        "{err}"
-    );
-    assert!(!d.join("gpu.npy").exists());
+    let (_, cpu) = cli_support::npy_read(&d.join("cpu.npy"));
+    assert_eq!(cpu.len() as u64, m * 3);
+    for backend in ["auto", "gpu"] {
+        let out = format!("{backend}.npy");
+        let (code, err) = run(backend, &out);
+        assert_eq!(code, 0, "{backend}: {err}");
+        assert!(!err.contains("note: "), "{backend}: {err}");
+        let (shape, got) = cli_support::npy_read(&d.join(&out));
+        assert_eq!(shape, [m as usize, 3]);
+        let worst = got
+            .chunks_exact(3)
+            .zip(cpu.chunks_exact(3))
+            .map(|(g, c)| sphspline::sphere::angle_between(g, c))
+            .fold(0.0f64, f64::max);
+        assert!(worst <= 1e-6, "{backend}: {worst:e} rad from the CPU");
+    }
 }
 
 /// The same at the library level: an [`sphspline::Engine`] with

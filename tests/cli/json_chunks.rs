@@ -1,10 +1,11 @@
-//! JSON curve inputs read chunk by chunk (issue 14): `eval` and
+//! JSON inputs read chunk by chunk (issues 14 and 24): `eval` and
 //! `interpolate` of a JSON input of more curves than a chunk holds
-//! (`SPHSPLINE_CHUNK_CURVES`, a test knob) give the same bytes as the whole
-//! input in one chunk, in every output format, with `--keep-going`, and
-//! with the errors of the whole run (an input error in a late curve is found
-//! before any curve is built; a curve that fails in a later chunk leaves no
-//! output behind).
+//! (`SPHSPLINE_CHUNK_CURVES`, a test knob), and `average` of a batch of more
+//! sets than a chunk holds (`SPHSPLINE_CHUNK_SETS`), give the same bytes as
+//! the whole input in one chunk, in every output format, with
+//! `--keep-going`, and with the errors of the whole run (an input error in a
+//! late curve or set is found before any is computed; one that fails in a
+//! later chunk leaves no output behind).
 //!
 //! Byte equality is the right test when every curve asks for evenly spaced
 //! samples: both runs build every curve with the same library calls on the
@@ -24,6 +25,14 @@ use sphspline::random::{path_around, rng};
 
 use crate::cli_support;
 use cli_support::{files, status_codes, Cli, Run};
+
+/// The bytes of the files `names` in `dir`.
+fn contents(dir: &Path, names: &[&str]) -> Vec<Vec<u8>> {
+    names
+        .iter()
+        .map(|n| std::fs::read(dir.join(n)).unwrap_or_else(|e| panic!("{n}: {e}")))
+        .collect()
+}
 
 fn run(dir: &Path, args: &[&str], stdin: &str, chunk: Option<usize>) -> Run {
     Cli::cpu().dir(dir).chunk_curves(chunk).run(args, stdin)
@@ -293,4 +302,169 @@ fn errors_are_the_whole_runs() {
             );
         }
     }
+}
+
+/// `average` of the JSON `input` with `args`, in chunks of `chunk` sets
+/// (None: the default, one chunk here).
+fn average(dir: &Path, args: &[&str], input: &str, chunk: Option<usize>) -> Run {
+    let mut a = vec!["average", "-"];
+    a.extend(args);
+    let mut c = Cli::cpu().dir(dir);
+    if let Some(k) = chunk {
+        c = c.env("SPHSPLINE_CHUNK_SETS", &k.to_string());
+    }
+    c.run(&a, input)
+}
+
+/// A batch of `m` sets of 3 points (sets 2 and 11 with a zero point, set
+/// 14 with a negative weight, when `bad`).
+fn average_batch(m: usize, bad: bool) -> String {
+    let mut r = rng(71);
+    let sets: Vec<String> = (0..m)
+        .map(|i| {
+            let mut pts = path_around(&mut r, 3, 3, 0.5);
+            if bad && (i == 2 || i == 11) {
+                pts[1] = vec![0.0, 0.0, 0.0];
+            }
+            let mut w: Vec<f64> = (0..3).map(|_| r.random_range(0.5..2.0)).collect();
+            if bad && i == 14 {
+                w[0] = -1.0;
+            }
+            let ws: Vec<String> = w.iter().map(|x| format!("{x:?}")).collect();
+            format!(
+                "{{\"points\": {}, \"weights\": [{}]}}",
+                points(&pts),
+                ws.join(", ")
+            )
+        })
+        .collect();
+    format!("{{\"batch\": [{}]}}", sets.join(",\n"))
+}
+
+/// `average` of a JSON batch in chunks of 1, 3 and 7 sets gives the bytes
+/// of one chunk in every format, with `--keep-going` over failed sets in
+/// several chunks (results, status files and messages in input order).
+#[test]
+fn average_json_in_chunks_is_one_chunk_byte_for_byte() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    for bad in [false, true] {
+        let input = average_batch(17, bad);
+        let flags: Vec<&str> = if bad { vec!["--keep-going"] } else { vec![] };
+        for out in ["-", "A.json", "A.csv", "A.npy"] {
+            let mut args = flags.clone();
+            if out != "-" {
+                args.extend(["-o", out]);
+            }
+            let names: Vec<&str> = match (out, bad) {
+                ("-", _) => vec![],
+                ("A.json", _) | (_, false) => vec![out],
+                _ => vec![out, "A.status.npy"],
+            };
+            let whole = average(dir, &args, &input, None);
+            assert_eq!(whole.code, i32::from(bad), "{out}: {}", whole.stderr);
+            let want = contents(dir, &names);
+            for chunk in [1, 3, 7] {
+                let r = average(dir, &args, &input, Some(chunk));
+                assert_eq!(r.code, whole.code, "{out}, chunks of {chunk}: {}", r.stderr);
+                assert_eq!(r.stderr, whole.stderr, "{out}, chunks of {chunk}");
+                assert!(
+                    r.raw == whole.raw,
+                    "{out}, chunks of {chunk}: standard output"
+                );
+                assert!(contents(dir, &names) == want, "{out}, chunks of {chunk}");
+            }
+        }
+    }
+}
+
+/// Without `--keep-going`, a set with no average in a later chunk is the
+/// whole run's error, with no output left behind; an input error in a late
+/// set (and a key given twice, and a syntax error after it) is found before
+/// any set is averaged, so it wins over a failure in an earlier set.
+#[test]
+fn average_json_errors_in_a_later_chunk_are_the_whole_runs() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    let input = average_batch(12, false);
+    let sets: Vec<&str> = input.split(",\n").collect();
+    let zero = r#"{"points": [[1, 0, 0], [0, 0, 0]]}"#;
+    let antipodal = r#"{"points": [[1, 0, 0], [-1, 0, 0]]}"#;
+    let with = |k: usize, set: &str| -> String {
+        let mut s: Vec<String> = sets.iter().map(|x| x.to_string()).collect();
+        let last = k == s.len() - 1;
+        s[k] = match (k, last) {
+            (0, _) => format!("{{\"batch\": [{set}"),
+            (_, true) => format!("{set}]}}"),
+            _ => set.to_string(),
+        };
+        s.join(",\n")
+    };
+    let late = with(9, zero);
+    let whole = average(dir, &["-o", "A.npy"], &late, None);
+    assert_eq!(whole.code, 2, "{}", whole.stderr);
+    assert!(whole.stderr.contains("average 9"), "{}", whole.stderr);
+    for chunk in [1, 4, 5] {
+        let r = average(dir, &["-o", "A.npy"], &late, Some(chunk));
+        assert_eq!((r.code, &r.stderr), (2, &whole.stderr), "chunks of {chunk}");
+        assert!(!dir.join("A.npy").exists());
+    }
+    // Set 0 has no average (exit 1 once computed); later, an input error.
+    let early = with(0, antipodal);
+    for (what, bad, code, want) in [
+        (
+            "a set that is not one",
+            r#"{"points": 5}"#,
+            2,
+            "average 10: ",
+        ),
+        (
+            "an unknown field",
+            r#"{"points": [[1, 0, 0]], "weight": [1]}"#,
+            2,
+            "unknown field",
+        ),
+        (
+            "a key twice",
+            r#"{"points": [[1, 0, 0]], "points": [[0, 1, 0]]}"#,
+            2,
+            "each key may appear once",
+        ),
+        (
+            "a syntax error",
+            r#"{"points": [[1, 0, 0]]"#,
+            2,
+            "invalid JSON at line",
+        ),
+    ] {
+        let s: Vec<String> = early.split(",\n").map(String::from).collect();
+        let mut s = s;
+        s[10] = bad.to_string();
+        let text = s.join(",\n");
+        let whole = average(dir, &["-o", "A.json"], &text, None);
+        assert_eq!(whole.code, code, "{what}: {}", whole.stderr);
+        assert!(whole.stderr.contains(want), "{what}: {}", whole.stderr);
+        for chunk in [1, 4] {
+            let r = average(dir, &["-o", "A.json"], &text, Some(chunk));
+            assert_eq!(
+                (r.code, &r.stderr),
+                (code, &whole.stderr),
+                "{what}, chunks of {chunk}"
+            );
+            assert!(!dir.join("A.json").exists());
+        }
+    }
+    // A key twice before a syntax error: the syntax error is the one
+    // reported (as when the whole text was parsed first).
+    let text = format!(
+        "{{\"batch\": [{{\"points\": [[1, 0, 0]], \"points\": [[0, 1, 0]]}}, {}",
+        r#"{"points": [[1, 0, 0]]}"#
+    );
+    let r = average(dir, &["-o", "A.json"], &text, Some(1));
+    assert_eq!(r.code, 2, "{}", r.stderr);
+    assert!(
+        r.stderr.contains("invalid JSON at line") && !r.stderr.contains("key"),
+        "{}",
+        r.stderr
+    );
 }

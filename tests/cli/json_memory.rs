@@ -3,11 +3,18 @@
 //! for inputs of any size, so each run is made on two inputs, one a tenth
 //! of the other, and the peak may grow at most a byte a byte of input
 //! ([`cli_support::check_growth`]). `SPHSPLINE_JSON_MB` sets the larger
-//! input's size (default 20 MB: seconds; docs/cli.md's figure: 400).
+//! input's size (default 20 MB: seconds; docs/cli.md's figure: 400), with
+//! `cargo test --release --test cli json_memory:: -- --nocapture`.
 //!
-//! Ignored: both commands hold several bytes a byte of JSON input today
-//! (the parsed tree, the sets, the batch and the results at once), so the
-//! check fails; run with
+//! `average` reads its JSON in passes, a chunk of sets at a time: checked
+//! here in CI for a batch of many small sets, to JSON and to NPY, from a
+//! file and from standard input (a file and a pipe). One large set stays
+//! ignored (the engine's own working copies, see the test). `eval`'s
+//! check stays ignored too:
+//! it parses its JSON whole into a compact tree (about half a byte a byte
+//! of points, `json::Value`) and builds curves from that tree, which the
+//! passes of `average` do not replace without reworking `eval`'s and
+//! `interpolate`'s readers (`curves::parse_eval`); run it with
 //! `cargo test --release --test cli json_memory:: -- --ignored --nocapture`.
 
 use std::io::Write;
@@ -55,21 +62,99 @@ fn points_input(path: &Path, bytes: u64) -> u64 {
     std::fs::metadata(path).unwrap().len()
 }
 
-#[test]
-#[ignore = "fails today: average holds several bytes a byte of JSON input"]
-fn average_json_memory_is_bounded() {
+/// A batch of sets of 2 points, `{"batch": [{"points": [...]}, ...]}`, of
+/// about `bytes` bytes, written to `path`; returns the input's size (issue
+/// 24 measured 1.97 GB for 281 MB of these, to JSON).
+fn batch_input(path: &Path, bytes: u64) -> u64 {
+    let mut f = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
+    let mut r = rng(13);
+    let mut written = 0u64;
+    f.write_all(b"{\"batch\": [").unwrap();
+    while written < bytes {
+        let sep = if written == 0 { "" } else { ",\n" };
+        let set = format!(
+            "{sep}{{\"points\": [{}, {}]}}",
+            point(&mut r),
+            point(&mut r)
+        );
+        f.write_all(set.as_bytes()).unwrap();
+        written += set.len() as u64;
+    }
+    f.write_all(b"]}\n").unwrap();
+    drop(f);
+    std::fs::metadata(path).unwrap().len()
+}
+
+/// Peak RSS of `average` on the input in `path` piped through `cat`
+/// (standard input that is not a file: read through a temporary copy).
+fn peak_kb_piped(dir: &Path, path: &Path, out: &str) -> u64 {
+    let bin = env!("CARGO_BIN_EXE_sphspline");
+    let script = format!(
+        "cat '{}' | /usr/bin/time -v '{bin}' average - -o {out} 2>&1 >/dev/null",
+        path.display()
+    );
+    let o = std::process::Command::new("sh")
+        .arg("-c")
+        .arg(&script)
+        .current_dir(dir)
+        .env("SPHSPLINE_BACKEND", "cpu")
+        .env_remove("SPHSPLINE_CHUNK_SETS")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{script}: {err}");
+    err.lines()
+        .find_map(|l| {
+            l.trim()
+                .strip_prefix("Maximum resident set size (kbytes): ")
+                .and_then(|v| v.parse().ok())
+        })
+        .unwrap_or_else(|| panic!("no peak in {err}"))
+}
+
+/// Runs `average` on inputs from `write` of a tenth of the target size
+/// and of the target size, from a file, from standard input redirected
+/// from it, and piped, to JSON and to NPY, and checks the growth.
+fn check_average(what: &str, write: fn(&Path, u64) -> u64) {
     let d = tempfile::tempdir().unwrap();
     let path = d.path().join("P.json");
-    let mut runs = Vec::new();
-    for bytes in [target_bytes() / 10, target_bytes()] {
-        let input = points_input(&path, bytes);
-        let kb = peak_kb(d.path(), &["average", "P.json", "-o", "A.json"], None);
-        // The same input on standard input, redirected from the file.
-        let stdin = peak_kb(d.path(), &["average", "-", "-o", "A.json"], Some(&path));
-        runs.push(((input, kb), (input, stdin)));
+    for out in ["A.json", "A.npy"] {
+        let mut runs = Vec::new();
+        for bytes in [target_bytes() / 10, target_bytes()] {
+            let input = write(&path, bytes);
+            let kb = peak_kb(d.path(), &["average", "P.json", "-o", out], None);
+            let stdin = peak_kb(d.path(), &["average", "-", "-o", out], Some(&path));
+            let piped = peak_kb_piped(d.path(), &path, out);
+            runs.push([(input, kb), (input, stdin), (input, piped)]);
+        }
+        for (k, how) in ["a file", "standard input", "a pipe"].iter().enumerate() {
+            check(
+                &format!("average ({what}, from {how}, to {out})"),
+                runs[0][k],
+                runs[1][k],
+            );
+        }
     }
-    check("average", runs[0].0, runs[1].0);
-    check("average (standard input)", runs[0].1, runs[1].1);
+}
+
+/// A batch of many small sets (the issue's case): read in passes, a chunk
+/// of sets at a time, so the peak does not grow with the input.
+#[test]
+fn average_json_batch_memory_is_bounded() {
+    check_average("a batch of sets of 2 points", batch_input);
+}
+
+/// One set of many points: its points are held flat (24 bytes a point of
+/// about 65 bytes of text) and copied into the batch (40 bytes a point),
+/// and the CPU engine then works on a set that large with about 70 bytes a
+/// point of its own (a flat copy of the set in `src/cpu.rs`'s
+/// `evaluate_average_set`, and the hemisphere test's), so the peak grows
+/// by about 2 bytes a byte of input. Ignored until the engine averages one
+/// large set in place.
+#[test]
+#[ignore = "the CPU engine's own working copies of one large set cost about a byte a byte of JSON"]
+fn average_json_one_set_memory_is_bounded() {
+    check_average("one set", points_input);
 }
 
 /// Curves of 4 control points, 4 samples each, to NPY:

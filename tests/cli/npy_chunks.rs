@@ -1,8 +1,10 @@
-//! NPY curve inputs read chunk by chunk (issues 8 and 14): `eval
+//! NPY inputs read chunk by chunk (issues 8, 14 and 24): `eval
 //! --control-points C.npy` and `interpolate --points P.npy` give the same
 //! bytes as the same curves given as JSON (one chunk, the per-curve path),
 //! whatever the chunk size (`SPHSPLINE_CHUNK_CURVES`, a test knob), in every
-//! output format; errors in a later chunk are the ones the whole run
+//! output format, and `average --points P.npy` the same bytes in chunks
+//! of any size (`SPHSPLINE_CHUNK_SETS`) as in one and as the same sets
+//! given as JSON; errors in a later chunk are the ones the whole run
 //! reports; and memory stays bounded (a measurement at CI's size, a knob
 //! for the full one).
 //!
@@ -423,4 +425,233 @@ fn eval_npy_memory_is_bounded() {
         small,
         large,
     );
+}
+
+/// `average --points P.npy` with `args` and `-o out`, in chunks of `chunk`
+/// sets (None: the default, one chunk here).
+fn average_npy(dir: &Path, args: &[&str], out: &str, chunk: Option<usize>) -> Run {
+    let mut a = vec!["average", "--points", "P.npy"];
+    a.extend(args);
+    if out != "-" {
+        a.extend(["-o", out]);
+    }
+    let mut c = Cli::cpu().dir(dir);
+    if let Some(k) = chunk {
+        c = c.env("SPHSPLINE_CHUNK_SETS", &k.to_string());
+    }
+    c.run(&a, "")
+}
+
+/// The sets of `P.npy` in chunks of 1, 3 and 7 give the bytes of one chunk
+/// (and of the same sets as JSON) in every format, with weights, with
+/// `--latlon`, and with `--keep-going` over failed sets in several chunks
+/// (their rows, status codes and messages in input order).
+#[test]
+fn average_npy_in_chunks_is_one_chunk_byte_for_byte() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    let (m, n) = (17, 3);
+    let flat = point_sets(m, n, 3, 61);
+    let mut r = rng(62);
+    let weights: Vec<f64> = (0..m * n).map(|_| r.random_range(0.5..2.0)).collect();
+    // Sets 2 and 11: the zero vector (no average); set 14: a negative weight.
+    let mut bad = flat.clone();
+    bad[(2 * n) * 3..(2 * n + 1) * 3].fill(0.0);
+    bad[(11 * n + 1) * 3..(11 * n + 2) * 3].fill(0.0);
+    let mut bad_w = weights.clone();
+    bad_w[14 * n] = -1.0;
+    let latlon: Vec<f64> = flat
+        .chunks_exact(3)
+        .flat_map(|p| [p[2].asin().to_degrees(), p[1].atan2(p[0]).to_degrees()])
+        .collect();
+    // (what, points, shape, weights, flags)
+    type Case<'a> = (
+        &'a str,
+        Vec<f64>,
+        Vec<usize>,
+        Option<Vec<f64>>,
+        Vec<&'a str>,
+    );
+    let cases: Vec<Case> = vec![
+        ("plain", flat.clone(), vec![m, n, 3], None, vec![]),
+        (
+            "weights",
+            flat.clone(),
+            vec![m, n, 3],
+            Some(weights.clone()),
+            vec![],
+        ),
+        ("latlon", latlon, vec![m, n, 2], None, vec!["--latlon"]),
+        (
+            "keep going",
+            bad,
+            vec![m, n, 3],
+            Some(bad_w),
+            vec!["--keep-going"],
+        ),
+    ];
+    for (what, points, shape, w, flags) in cases {
+        write_npy(&dir.join("P.npy"), &shape, &points);
+        let mut args = flags.clone();
+        if let Some(w) = &w {
+            write_npy(&dir.join("W.npy"), &[m, n], w);
+            args.extend(["--weights", "W.npy"]);
+        }
+        let keep = flags.contains(&"--keep-going");
+        for (out, files) in [
+            ("A.json", vec!["A.json"]),
+            ("A.csv", vec!["A.csv", "A.status.npy"]),
+            ("A.npy", vec!["A.npy", "A.status.npy"]),
+        ] {
+            let files: Vec<&str> = if keep { files } else { files[..1].to_vec() };
+            let whole = average_npy(dir, &args, out, None);
+            let want_code = if keep { 1 } else { 0 };
+            assert_eq!(whole.code, want_code, "{what}, {out}: {}", whole.stderr);
+            let want = read_all(dir, &files);
+            for chunk in [1, 3, 7] {
+                let r = average_npy(dir, &args, out, Some(chunk));
+                assert_eq!(
+                    r.code, want_code,
+                    "{what}, {out}, chunks of {chunk}: {}",
+                    r.stderr
+                );
+                assert_eq!(r.stderr, whole.stderr, "{what}, {out}, chunks of {chunk}");
+                let got = read_all(dir, &files);
+                for (f, (g, w)) in files.iter().zip(got.iter().zip(&want)) {
+                    assert!(
+                        g == w,
+                        "{what}: {f} in chunks of {chunk} differs from one chunk"
+                    );
+                }
+            }
+        }
+        // Standard output (JSON), in chunks.
+        let whole = average_npy(dir, &args, "-", None);
+        let r = average_npy(dir, &args, "-", Some(2));
+        assert_eq!(r.code, whole.code, "{what}: {}", r.stderr);
+        assert!(
+            r.raw == whole.raw,
+            "{what}: standard output differs in chunks"
+        );
+        // The same sets as JSON give the same averages, byte for byte.
+        if what == "plain" || what == "weights" {
+            let sets: Vec<String> = (0..m)
+                .map(|i| {
+                    let pts: Vec<String> = (0..n)
+                        .map(|j| {
+                            let p = &points[(i * n + j) * 3..(i * n + j + 1) * 3];
+                            format!("[{:?}, {:?}, {:?}]", p[0], p[1], p[2])
+                        })
+                        .collect();
+                    match &w {
+                        Some(w) => {
+                            let ws: Vec<String> = w[i * n..(i + 1) * n]
+                                .iter()
+                                .map(|x| format!("{x:?}"))
+                                .collect();
+                            format!(
+                                "{{\"points\": [{}], \"weights\": [{}]}}",
+                                pts.join(", "),
+                                ws.join(", ")
+                            )
+                        }
+                        None => format!("{{\"points\": [{}]}}", pts.join(", ")),
+                    }
+                })
+                .collect();
+            let json = format!("{{\"batch\": [{}]}}", sets.join(",\n"));
+            let j = Cli::cpu().dir(dir).run(&["average", "-"], &json);
+            assert_eq!(j.code, 0, "{}", j.stderr);
+            assert!(
+                j.raw == whole.raw,
+                "{what}: the JSON input's averages differ"
+            );
+        }
+    }
+}
+
+/// A set with no average in a later chunk, without `--keep-going`: the
+/// whole run's message and exit code, numbered as in the input, and no
+/// output left behind. A bad `[lat, lon]` pair in a later chunk is exit 2
+/// before any average is computed (so before a failure in an earlier set).
+#[test]
+fn average_errors_in_a_later_chunk_are_the_whole_runs() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    let (m, n) = (12, 3);
+    let mut flat = point_sets(m, n, 3, 63);
+    flat[(9 * n + 1) * 3..(9 * n + 2) * 3].fill(0.0);
+    write_npy(&dir.join("P.npy"), &[m, n, 3], &flat);
+    let whole = average_npy(dir, &[], "A.npy", None);
+    assert_eq!(whole.code, 2, "{}", whole.stderr);
+    assert!(
+        whole.stderr.contains("average 9, point 1"),
+        "{}",
+        whole.stderr
+    );
+    for chunk in [1, 4, 5] {
+        let r = average_npy(dir, &[], "A.npy", Some(chunk));
+        assert_eq!((r.code, &r.stderr), (2, &whole.stderr), "chunks of {chunk}");
+        assert!(!dir.join("A.npy").exists());
+    }
+    // [lat, lon]: set 0 antipodal pairs (no average: exit 1 if computed),
+    // set 10 a latitude of 91 degrees (exit 2, found before any work).
+    let mut ll: Vec<f64> = (0..m * n).flat_map(|k| [10.0, k as f64]).collect();
+    ll[..6].copy_from_slice(&[0.0, 0.0, 0.0, 180.0, 0.0, 90.0]);
+    ll[(10 * n + 2) * 2] = 91.0;
+    write_npy(&dir.join("P.npy"), &[m, n, 2], &ll);
+    let whole = average_npy(dir, &["--latlon"], "A.json", None);
+    assert_eq!(whole.code, 2, "{}", whole.stderr);
+    assert!(
+        whole.stderr.contains("average 10, point 2: latitude 91"),
+        "{}",
+        whole.stderr
+    );
+    for chunk in [1, 4] {
+        let r = average_npy(dir, &["--latlon"], "A.json", Some(chunk));
+        assert_eq!((r.code, &r.stderr), (2, &whole.stderr), "chunks of {chunk}");
+        assert!(!dir.join("A.json").exists());
+    }
+}
+
+/// Peak memory of `average --points P.npy` over sets of 2 points on S^2,
+/// to NPY and to JSON (issue 24 measured 1.08 GB for a 240 MB input, read
+/// whole). Run on two inputs, one ten times the other: the peak may grow
+/// at most a byte a byte of input ([`cli_support::check_growth`]), and
+/// stay within the input's size plus 512 MiB. `SPHSPLINE_NPY_SETS` sets
+/// the larger input's sets (default 400,000, a 19 MB input and a few
+/// seconds), with
+/// `cargo test --release --test cli npy_chunks::average_npy_memory -- --nocapture`.
+#[test]
+fn average_npy_memory_is_bounded() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    let m = cli_support::knob("SPHSPLINE_NPY_SETS", 400_000) as usize;
+    let n = 2;
+    for out in ["A.npy", "A.json"] {
+        let run = |m: usize| {
+            let mut r = rng(8);
+            let flat: Vec<f64> = (0..m * n)
+                .flat_map(|_| [r.random_range(-0.5..0.5), r.random_range(-0.5..0.5), 1.0])
+                .collect();
+            write_npy(&dir.join("P.npy"), &[m, n, 3], &flat);
+            drop(flat);
+            let input = std::fs::metadata(dir.join("P.npy")).unwrap().len();
+            let kb = Cli::cpu()
+                .dir(dir)
+                .peak_rss_kb(&["average", "--points", "P.npy", "-o", out], None);
+            if out == "A.npy" {
+                let written = std::fs::metadata(dir.join(out)).unwrap().len();
+                assert_eq!(written, 128 + (m * 3 * 8) as u64, "every average written");
+            }
+            (input, kb)
+        };
+        let small = run(m / 10);
+        let large = run(m);
+        cli_support::check_growth(
+            &format!("average ({m} sets of {n} points, NPY to {out})"),
+            small,
+            large,
+        );
+    }
 }

@@ -50,8 +50,10 @@ proptest! {
                 let n: u64 = shape.iter().product();
                 prop_assert_eq!(a.data.len() as u64, n);
                 prop_assert!(n * 8 <= b.len() as u64);
-                if let Ok(sets) = averages::NpySets::new(a, "p.npy", None, false) {
-                    let _ = averages::from_npy(&sets);
+                drop(a);
+                let mut open = || npy::rows_from("p.npy", &b[..], b.len() as u64);
+                if let Ok(mut chunks) = averages::NpyChunks::from_rows("p.npy", &mut open, None, false) {
+                    while let Ok(Some(_)) = chunks.next_data() {}
                 }
             }
             Err(e) => prop_assert!(e.message.starts_with("p.npy: "), "{}", e.message),
@@ -136,8 +138,9 @@ fn npy_sets_of_nothing_are_refused_before_any_set_is_made() {
         ([1u64 << 20, 1 << 10, 0], "points of no coordinates"),
     ] {
         let b = npy_bytes(&shape, 0);
-        let a = npy::read_from("p.npy", &b[..], b.len() as u64).expect("a valid empty array");
-        let e = averages::NpySets::new(a, "p.npy", None, false)
+        npy::read_from("p.npy", &b[..], b.len() as u64).expect("a valid empty array");
+        let mut open = || npy::rows_from("p.npy", &b[..], b.len() as u64);
+        let e = averages::NpyChunks::from_rows("p.npy", &mut open, None, false)
             .err()
             .expect("no data is no sets");
         assert!(e.message.starts_with("p.npy: "), "{}", e.message);
