@@ -43,6 +43,9 @@ pub fn json_input(data: &[u8]) {
         keep_going: false,
     };
     let _ = averages::parse_json(&doc, latlon);
+    // The passes of `average` over a JSON batch: the same text, streamed.
+    let marked = super::json::Marked::new(text.as_bytes());
+    let _ = super::json::stream_field(marked, "batch", true, &mut |_| Ok(()));
     if let Ok(jobs) = curves::parse_eval(&doc, &s) {
         let _ = curves::check_total_samples(&jobs);
     }

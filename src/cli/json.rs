@@ -469,9 +469,15 @@ pub struct Marked<R> {
 impl<R: std::io::Read> Marked<R> {
     /// The text of `inner`, marked.
     pub fn new(inner: R) -> Self {
+        Self::with_block(inner, 1 << 16)
+    }
+
+    /// As [`Marked::new`], reading `block` bytes at a time (more than
+    /// [`MARK_LOOKAHEAD`]; small ones test the boundaries).
+    fn with_block(inner: R, block: usize) -> Self {
         Marked {
             inner,
-            buf: vec![0; 1 << 16],
+            buf: vec![0; block.max(2 * MARK_LOOKAHEAD)],
             start: 0,
             ready: 0,
             end: 0,
@@ -996,19 +1002,20 @@ impl Input {
         };
         let mut text = input.pass()?;
         std::io::copy(&mut text, &mut std::io::sink()).map_err(cannot)?;
-        input.marked = text.marked();
+        input.marked = text.get_ref().marked();
         Ok(input)
     }
 
-    /// The text from its start, as [`Doc::parse`] reads it ([`Marked`]).
-    pub fn pass(&self) -> CliResult<Marked<std::io::BufReader<std::fs::File>>> {
+    /// The text from its start, as [`Doc::parse`] reads it ([`Marked`]),
+    /// buffered again for serde_json, which reads a byte at a time.
+    pub fn pass(&self) -> CliResult<std::io::BufReader<Marked<std::fs::File>>> {
         use std::io::Seek;
         let cannot =
             |e: std::io::Error| CliError::input(format!("{}: cannot read: {e}", self.name));
         let mut f = self.file.try_clone().map_err(cannot)?;
         f.seek(std::io::SeekFrom::Start(self.start))
             .map_err(cannot)?;
-        Ok(Marked::new(std::io::BufReader::with_capacity(1 << 16, f)))
+        Ok(std::io::BufReader::with_capacity(1 << 16, Marked::new(f)))
     }
 
     /// A document of no value that words messages about this input as
@@ -1627,6 +1634,85 @@ pub fn fmt_f64(x: f64) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Marking a block at a time ([`Marked`]) gives the bytes of marking
+    /// the whole text ([`mark_nonfinite`], what [`Doc::parse`] does, after
+    /// dropping a byte order mark), whatever the block size: tokens split
+    /// across blocks, in strings, escaped quotes, next to letters.
+    #[test]
+    fn marked_blocks_mark_as_the_whole_text() {
+        use rand::{Rng, SeedableRng};
+        let pieces = [
+            "NaN",
+            "Infinity",
+            "-Infinity",
+            "NaNx",
+            "xNaN",
+            "\"NaN\"",
+            "\"a\\\"NaN\"",
+            ", ",
+            "[",
+            "]",
+            "1.5",
+            " ",
+            "\n",
+            "-",
+            "Inf",
+            "\u{e9}",
+        ];
+        let mut r = rand::rngs::StdRng::seed_from_u64(5);
+        for case in 0..300 {
+            let mut text = String::new();
+            if case % 7 == 0 {
+                text.push('\u{feff}');
+            }
+            for _ in 0..r.random_range(0..60) {
+                text.push_str(pieces[r.random_range(0..pieces.len())]);
+            }
+            let mut whole = text.strip_prefix('\u{feff}').unwrap_or(&text).to_string();
+            let marked = mark_nonfinite(&mut whole);
+            for block in [2 * MARK_LOOKAHEAD, 23, 64, 1 << 16] {
+                let mut m = Marked::with_block(text.as_bytes(), block);
+                let mut out = Vec::new();
+                std::io::Read::read_to_end(&mut m, &mut out).unwrap();
+                assert_eq!(
+                    String::from_utf8(out).unwrap(),
+                    whole,
+                    "{text:?}, blocks of {block}"
+                );
+                assert_eq!(m.marked(), marked, "{text:?}");
+            }
+        }
+    }
+
+    /// The UTF-8 check of a text read a block at a time words its error
+    /// as `String::from_utf8` does for the whole text, at the same index.
+    #[test]
+    fn text_check_words_utf8_errors_as_the_whole_text() {
+        let texts: [&[u8]; 5] = [
+            b"{\"a\": \"\xc3\xa9\xc3\"}",
+            b"[1, 2, \xff]",
+            b"[\"\xe2\x82\xac\"] \xe2\x82",
+            b"  \xe2\x82\xac  ",
+            b"\t\n ",
+        ];
+        for t in texts {
+            let want = String::from_utf8(t.to_vec()).err().map(|e| e.to_string());
+            for block in 1..=t.len() {
+                let mut c = TextCheck::default();
+                let got = t
+                    .chunks(block)
+                    .try_for_each(|b| c.feed(Some(b)))
+                    .and_then(|()| c.feed(None))
+                    .err();
+                assert_eq!(got, want, "{t:?}, blocks of {block}");
+                if want.is_none() {
+                    let text = std::str::from_utf8(t).unwrap();
+                    assert_eq!(c.content, !text.trim().is_empty(), "{t:?}");
+                }
+            }
+        }
+    }
 
     /// The streamed layout is the whole tree's, byte for byte: short
     /// arrays (on one line), long ones, items that fit a line and items
