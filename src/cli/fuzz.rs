@@ -43,6 +43,9 @@ pub fn json_input(data: &[u8]) {
         keep_going: false,
     };
     let _ = averages::parse_json(&doc, latlon);
+    // The passes of `average` over a JSON batch: the same text, streamed.
+    let marked = super::json::Marked::new(text.as_bytes());
+    let _ = super::json::stream_field(marked, "batch", true, &mut |_| Ok(()));
     if let Ok(jobs) = curves::parse_eval(&doc, &s) {
         let _ = curves::check_total_samples(&jobs);
     }
@@ -57,9 +60,12 @@ pub fn npy_input(data: &[u8]) {
     let Ok(a) = npy::read_from("fuzz.npy", data, data.len() as u64) else {
         return;
     };
+    let len = data.len() as u64;
     for latlon in [false, true] {
-        if let Ok(sets) = averages::NpySets::new(a.clone(), "fuzz.npy", None, latlon) {
-            let _ = averages::from_npy(&sets);
+        let mut open = || npy::rows_from("fuzz.npy", data, len);
+        if let Ok(mut chunks) = averages::NpyChunks::from_rows("fuzz.npy", &mut open, None, latlon)
+        {
+            while let Ok(Some(_)) = chunks.next_data() {}
         }
     }
     if let Some(&m) = a.shape.first() {
