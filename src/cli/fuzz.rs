@@ -4,12 +4,13 @@
 //! same code (`tests/cli/fuzz_corpus.rs`). Errors are fine; a panic, an abort
 //! or a hang is a finding.
 
-use super::{averages, curves, json::Doc, npy};
-use sphspline::{InterpolationParams, Iteration, Parametrization};
+use super::{averages, curves, fit, json::Doc, npy};
+use sphspline::{FitParams, InterpolationParams, Iteration, Parametrization};
 
 /// Any bytes (first byte: flags for `--latlon`, `--samples`, `--degree`,
-/// `--closed`, velocities) as the JSON input of `average`, `eval` and
-/// `interpolate`.
+/// `--closed`, velocities) as the JSON input of `average`, `eval`,
+/// `interpolate` and `fit`. A fit that succeeds with a residual that is not
+/// a finite angle is a finding too (it panics).
 pub fn json_input(data: &[u8]) {
     let Some((&flags, rest)) = data.split_first() else {
         return;
@@ -48,7 +49,49 @@ pub fn json_input(data: &[u8]) {
     }
     if text.len() < 2000 {
         let _ = curves::parse_interpolate(&doc, &s);
+        if small_fits(&doc) {
+            let f = fit::FitSettings {
+                control_points: None,
+                smoothing: None,
+                params: FitParams {
+                    max_iterations: 20,
+                    ..FitParams::default()
+                },
+            };
+            if let Ok(fitted) = fit::parse_json(&doc, &s, &f) {
+                for job in &fitted.jobs {
+                    let info = job.fit.as_ref().expect("a fitted curve has its data");
+                    assert!(
+                        info.residuals.iter().all(|r| r.is_finite() && *r >= 0.0),
+                        "fit residuals {:?}",
+                        info.residuals
+                    );
+                }
+            }
+        }
     }
+}
+
+/// Whether every curve of `doc` asks for at most 64 control points and
+/// degree 8 (or leaves them to the defaults, or gives values `fit` refuses):
+/// the fit's cost grows with both (a banded system of `m` control points and
+/// bandwidth `k + 1`, solved for each smoothing GCV tries), and up to the
+/// command's limits (2^20 and 2^16) a 2,000-byte input could ask for minutes
+/// of work that is correct, not a finding.
+fn small_fits(doc: &Doc) -> bool {
+    let Ok((_, curves)) = curves::top_and_curves(doc) else {
+        return true;
+    };
+    curves.iter().all(|c| {
+        let Some(m) = c.as_object() else {
+            return true;
+        };
+        let small = |key: &str, max: u64| match m.get(key) {
+            Some(v) => doc.count(v, key).map_or(true, |n| n <= max),
+            None => true,
+        };
+        small("control_points", 64) && small("degree", 8)
+    })
 }
 
 /// Any bytes as an NPY file, split into point sets and rows as the commands
