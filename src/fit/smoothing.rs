@@ -189,13 +189,13 @@ impl<D: Dim> GcvSearch<'_, D> {
         // A value whose solve fails (normal equations singular, no
         // convergence) is skipped; the last such error is reported only
         // when no value of the grid could be solved.
-        let failed: std::cell::RefCell<Option<(f64, Error)>> = Default::default();
+        let failed: std::cell::RefCell<Option<Error>> = Default::default();
         let mut consider = |e: f64, from: State, work: &mut Work, best: &mut Option<GcvPoint>| {
             tried += 1;
             let (score, state, its) = match self.score(e, from, work) {
                 Ok(r) => r,
                 Err(err) => {
-                    *failed.borrow_mut() = Some((self.scale * 10f64.powf(e), err));
+                    *failed.borrow_mut() = Some(err);
                     return None;
                 }
             };
@@ -211,16 +211,14 @@ impl<D: Dim> GcvSearch<'_, D> {
             }
         }
         let Some((e_best, _, _)) = best else {
-            let last = failed.take().map_or(String::new(), |(lambda, err)| {
-                format!(" (the last, smoothing {lambda:e}: {err})")
-            });
-            return Err(Error::NoConvergence {
+            // The last failure itself is the cause (its iterations and
+            // residual are the truth): a NoConvergence made up here said
+            // "after 0 iterations (residual inf)".
+            let err = failed.take().unwrap_or(Error::NoConvergence {
                 iterations: spent,
                 residual: f64::INFINITY,
-            }
-            .at(format!(
-                "fit: no smoothing weight on the GCV grid could be solved{last}"
-            )));
+            });
+            return Err(err.at("fit: no smoothing weight on the GCV grid could be solved; the last tried"));
         };
         let (lo, hi) = (*GCV_DECADES.start() as f64, *GCV_DECADES.end() as f64);
         let (mut a, mut b) = ((e_best - 1.0).max(lo), (e_best + 1.0).min(hi));

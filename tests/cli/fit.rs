@@ -415,3 +415,36 @@ fn fit_keep_going_marks_the_failed_curve_and_writes_the_others() {
         }
     }
 }
+
+/// Automatic smoothing where every value of the GCV grid fails to converge
+/// (three points, the default eight control points, a cap of 20
+/// iterations): the error is the last failure itself, with its true count
+/// of iterations and residual. Was: "... could be solved (the last, ...):
+/// no convergence after 0 iterations (residual inf)", an error made up
+/// from the successful solves, of which there were none. (The input is a
+/// fuzz corpus seed, `nofit_unnormalised_points_in_20_iterations.json`.)
+#[test]
+fn gcv_that_solves_no_grid_value_reports_the_last_failure_as_it_was() {
+    let input = r#"{"curves": [{"points": [[0.0, 0.0, 0.05], [0.9553, 0.295, -1.35], [312.0272, 0.9738, 5.10]]}]}"#;
+    let r = run(&["fit", "-", "--max-iterations", "20"], input);
+    assert_eq!(r.code, 1, "{}", r.stderr);
+    assert!(
+        r.stderr.contains(
+            "curve 0, fit: no smoothing weight on the GCV grid could be solved; the last tried, \
+             fit at smoothing "
+        ),
+        "{}",
+        r.stderr
+    );
+    assert!(
+        r.stderr
+            .contains(": no convergence after 20 iterations (residual "),
+        "{}",
+        r.stderr
+    );
+    assert!(!r.stderr.contains("after 0 iterations"), "{}", r.stderr);
+    assert!(!r.stderr.contains("residual inf"), "{}", r.stderr);
+    // With the default cap the same data fit.
+    let r = run(&["fit", "-"], input);
+    assert_eq!(r.code, 0, "{}", r.stderr);
+}
