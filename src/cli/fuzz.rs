@@ -11,16 +11,17 @@ use sphspline::{FitParams, InterpolationParams, Iteration, Parametrization};
 /// `--closed`, velocities) as the JSON input of `average`, `eval`,
 /// `interpolate` and `fit`. A fit that succeeds with a residual that is not
 /// a finite angle is a finding too (it panics).
-pub fn json_input(data: &[u8]) {
+pub fn json_input(data: &[u8]) -> Accepted {
+    let mut ok = Accepted::default();
     let Some((&flags, rest)) = data.split_first() else {
-        return;
+        return ok;
     };
     let Ok(text) = std::str::from_utf8(rest) else {
-        return;
+        return ok;
     };
     let latlon = flags & 1 != 0;
     let Ok(doc) = Doc::parse("fuzz.json", text.to_string()) else {
-        return;
+        return ok;
     };
     // Keep each run short: the solver's cost is not what is fuzzed.
     let interpolation = InterpolationParams {
@@ -43,12 +44,12 @@ pub fn json_input(data: &[u8]) {
         },
         keep_going: false,
     };
-    let _ = averages::parse_json(&doc, latlon);
+    ok.average = averages::parse_json(&doc, latlon).is_ok();
     if let Ok(jobs) = curves::parse_eval(&doc, &s) {
-        let _ = curves::check_total_samples(&jobs);
+        ok.eval = curves::check_total_samples(&jobs).is_ok();
     }
     if text.len() < 2000 {
-        let _ = curves::parse_interpolate(&doc, &s);
+        ok.interpolate = curves::parse_interpolate(&doc, &s).is_ok();
         if small_fits(&doc) {
             let f = fit::FitSettings {
                 control_points: None,
@@ -67,9 +68,26 @@ pub fn json_input(data: &[u8]) {
                         info.residuals
                     );
                 }
+                ok.fit = !fitted.jobs.is_empty();
             }
         }
     }
+    ok
+}
+
+/// Which commands' readers [`json_input`] ran to the end without an error
+/// (for `fit`: with at least one curve fitted), so that a replay of the
+/// corpus can tell that its seeds reach what they were written for.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Accepted {
+    /// `average`'s reader.
+    pub average: bool,
+    /// `eval`'s reader and its total-samples check.
+    pub eval: bool,
+    /// `interpolate`'s reader (which interpolates).
+    pub interpolate: bool,
+    /// `fit`'s reader (which fits).
+    pub fit: bool,
 }
 
 /// Whether every curve of `doc` asks for at most 64 control points and

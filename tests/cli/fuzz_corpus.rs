@@ -31,8 +31,13 @@ fn fuzz_corpus_replays_through_the_targets_without_a_panic() {
         .collect();
     // The committed seeds are there: a replay of nothing would pass.
     assert!(!json.is_empty() && !npy.is_empty(), "no corpus found");
-    for (_, data) in &json {
-        sphspline::cli::fuzz::json_input(data);
+    for (name, data) in &json {
+        let ok = sphspline::cli::fuzz::json_input(data);
+        // The fit seeds reach the fit's solver: a seed that its reader
+        // refused would replay nothing of it.
+        if name.contains("/fit") {
+            assert!(ok.fit, "{name} was not fitted: {ok:?}");
+        }
     }
     for (name, data) in npy.iter().chain(&regressions) {
         let start = std::time::Instant::now();

@@ -6,4 +6,6 @@
 
 use libfuzzer_sys::fuzz_target;
 
-fuzz_target!(|data: &[u8]| sphspline::cli::fuzz::json_input(data));
+fuzz_target!(|data: &[u8]| {
+    sphspline::cli::fuzz::json_input(data);
+});
