@@ -185,13 +185,9 @@ fn verify_keys(
         if !sound {
             let k = curve.degree();
             let span = curve.knots().span(ti)?;
-            let pts: Vec<f64> = (span - k..=span)
-                .flat_map(|j| curve.control_point(j).to_vec())
-                .collect();
-            let margin = match crate::hemisphere::find_hemisphere(&pts, dim, |_| true, None) {
-                crate::hemisphere::Hemisphere::Open { margin, .. } => margin,
-                crate::hemisphere::Hemisphere::None { .. } => 0.0,
-            };
+            let mut pts = Vec::with_capacity((k + 1) * dim);
+            span_points(curve, span, &mut pts);
+            let margin = open_margin(&pts, dim);
             return Err(Error::Infeasible {
                 degree: k,
                 point: i,
@@ -203,6 +199,25 @@ fn verify_keys(
         }
     }
     Ok(())
+}
+
+/// The control points `p_(s-k)..p_s` that knot span `s` blends, written
+/// (flat) into `out`.
+fn span_points(curve: &SphereBSpline, s: usize, out: &mut Vec<f64>) {
+    out.clear();
+    for j in s - curve.degree()..=s {
+        out.extend_from_slice(curve.control_point(j));
+    }
+}
+
+/// How far the points (flat, `dim` each) clear the edge of their best open
+/// hemisphere (the distance from the origin to their convex hull), or 0
+/// when no open hemisphere holds them.
+fn open_margin(pts: &[f64], dim: usize) -> f64 {
+    match crate::hemisphere::find_hemisphere(pts, dim, |_| true, None) {
+        crate::hemisphere::Hemisphere::Open { margin, .. } => margin,
+        crate::hemisphere::Hemisphere::None { .. } => 0.0,
+    }
 }
 
 /// Control points of a knot span that clear every open hemisphere's edge
@@ -248,11 +263,9 @@ fn verify_spans(curve: &SphereBSpline, t: &[f64], params: &InterpolationParams) 
     let mut pts = Vec::with_capacity((k + 1) * dim);
     let mut mean = vec![0.0; dim];
     for s in knots.spans() {
-        pts.clear();
+        span_points(curve, s, &mut pts);
         mean.fill(0.0);
-        for j in s - k..=s {
-            let p = curve.control_point(j);
-            pts.extend_from_slice(p);
+        for p in pts.chunks_exact(dim) {
             mean.iter_mut().zip(p).for_each(|(m, x)| *m += x);
         }
         let len = norm(&mean);
@@ -263,10 +276,7 @@ fn verify_spans(curve: &SphereBSpline, t: &[f64], params: &InterpolationParams) 
         {
             continue;
         }
-        let margin = match crate::hemisphere::find_hemisphere(&pts, dim, |_| true, None) {
-            crate::hemisphere::Hemisphere::Open { margin, .. } => margin,
-            crate::hemisphere::Hemisphere::None { .. } => 0.0,
-        };
+        let margin = open_margin(&pts, dim);
         if margin >= EDGE_MARGIN {
             continue;
         }
