@@ -7,9 +7,9 @@
 //! compute and read-back are also timed separately and printed.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion, Throughput};
+use sphspline::batch::CurveBatch;
 use sphspline::cpu;
 use sphspline::gpu::{GpuEngine, GpuParams};
-use sphspline::CurveBatch;
 use sphspline::Iteration;
 
 mod support;

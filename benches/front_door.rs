@@ -2,9 +2,14 @@
 //! Issue 8's overhead target: 200,000 sets of 4 points on S^3 (within 60
 //! degrees of a random centre, random weights), averaged on the CPU engine.
 //!
+//! - `front_door/from_arrays`: building the batch from the flat arrays
+//!   alone (the engine's internal path);
 //! - `front_door/engine`: `Engine::evaluate_averages` on the built batch;
 //! - `front_door/from_arrays+engine`: building the batch from the flat
-//!   arrays, then the same.
+//!   arrays, then the same;
+//! - `front_door/list`: the public front door, `AverageRequest::from_arrays`
+//!   and `Engine::evaluate_average_list` (a `Result` per set), the path the
+//!   Python package takes.
 //!
 //! The inputs are also written to `target/front_door/P.npy` and `W.npy`, so
 //! that `sphspline average --points target/front_door/P.npy --weights
@@ -15,7 +20,8 @@ use std::time::Duration;
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use npyz::WriterBuilder;
-use sphspline::{AverageBatch, Backend, Engine, Iteration};
+use sphspline::batch::AverageBatch;
+use sphspline::{AverageRequest, Backend, Engine, Iteration};
 
 mod support;
 
@@ -66,6 +72,11 @@ fn front_door(c: &mut Criterion) {
     let batch = AverageBatch::from_arrays(&p, Some(&w), SETS, POINTS, DIM).expect("batch");
     let mut g = c.benchmark_group("front_door");
     g.sample_size(10).measurement_time(Duration::from_secs(8));
+    g.bench_function("from_arrays", |b| {
+        b.iter(|| {
+            black_box(AverageBatch::from_arrays(&p, Some(&w), SETS, POINTS, DIM).expect("batch"))
+        })
+    });
     g.bench_function("engine", |b| {
         b.iter(|| {
             black_box(
@@ -81,6 +92,17 @@ fn front_door(c: &mut Criterion) {
             black_box(
                 engine
                     .evaluate_averages(&batch, &Iteration::default())
+                    .expect("averages"),
+            )
+        })
+    });
+    g.bench_function("list", |b| {
+        b.iter(|| {
+            let sets =
+                AverageRequest::from_arrays(&p, Some(&w), SETS, POINTS, DIM).expect("requests");
+            black_box(
+                engine
+                    .evaluate_average_list(&sets, &Iteration::default())
                     .expect("averages"),
             )
         })

@@ -12,10 +12,11 @@
 
 use std::time::Instant;
 
+use sphspline::batch::CurveBatch;
 use sphspline::cpu;
 use sphspline::gpu::{GpuEngine, GpuParams};
 use sphspline::Iteration;
-use sphspline::{CurveBatch, Precision};
+use sphspline::Precision;
 
 fn arg(name: &str, default: usize) -> usize {
     let args: Vec<String> = std::env::args().collect();

@@ -9,6 +9,7 @@
 //! ([`Location::Average`], [`Location::Curve`]).
 
 use crate::average::{normalize_point_into, normalize_weights_into};
+use crate::average_list::AverageRequest;
 use crate::batch::{AverageBatch, AverageDesc, CurveBatch};
 use crate::curve::SphereBSpline;
 use crate::error::{Error, Result};
@@ -70,7 +71,8 @@ impl AverageBatch {
     /// and, inside it, the point or weight.
     ///
     /// ```
-    /// use sphspline::{AverageBatch, Backend, Engine, Iteration};
+    /// use sphspline::{Backend, Engine, Iteration};
+    /// use sphspline::batch::AverageBatch;
     /// // Two sets of two points on S^2.
     /// let points = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 1.0];
     /// let batch = AverageBatch::from_arrays(&points, None, 2, 2, 3).unwrap();
@@ -107,82 +109,173 @@ impl AverageBatch {
                 "batch too large: the point count exceeds {MAX_INDEX} entries"
             )));
         }
+        // The requests of AverageRequest::from_arrays, made one by one: no
+        // list of them is held.
+        let set = |i: usize| AverageRequest {
+            points: &points[i * n * dim..(i + 1) * n * dim],
+            dim,
+            weights: weights.map(|w| &w[i * n..(i + 1) * n]),
+        };
+        let taken = AverageBatch::from_sets(m, set)?;
+        match taken.refused.into_iter().next() {
+            Some((_, e)) => Err(e),
+            None => Ok(taken.batch),
+        }
+    }
+
+    /// The batch of the sets of `sets` in 3 or 4 coordinates, checked and
+    /// normalised as [`AverageBatch::push`] does, in parallel chunks and
+    /// without an allocation per set, with which sets it holds and which
+    /// it refuses and why. The points of a refused set keep their place in
+    /// the batch's buffers, unused.
+    ///
+    /// # Errors
+    /// Only a batch too large as a whole (the point count beyond
+    /// [`crate::MAX_SAMPLES`]).
+    pub(crate) fn from_requests(sets: &[AverageRequest]) -> Result<Taken> {
+        AverageBatch::from_sets(sets.len(), |i| sets[i])
+    }
+
+    /// [`AverageBatch::from_requests`] of the `m` sets `set(0)`, ...,
+    /// `set(m - 1)`.
+    fn from_sets<'a>(m: usize, set: impl Fn(usize) -> AverageRequest<'a> + Sync) -> Result<Taken> {
+        let count = |r: &AverageRequest| match r.dim {
+            3 | 4 => r.points.len() / r.dim,
+            _ => 0,
+        };
+        let counts: Vec<usize> = (0..m).map(|i| count(&set(i))).collect();
+        let total = counts.iter().fold(0usize, |t, &c| t.saturating_add(c));
+        if total > MAX_INDEX {
+            return Err(Error::InvalidParameter(format!(
+                "batch too large: the point count exceeds {MAX_INDEX} entries"
+            )));
+        }
         // Zeroed buffers come from the allocator untouched (calloc), so
         // their pages are first written, in parallel, by the chunks below.
+        let mut points = vec![[0.0; 4]; total];
+        let mut weights = vec![0.0; total];
+        // Runs of consecutive sets of about SETS_CHUNK_POINTS points (at
+        // least one set each), with their parts of the buffers.
+        let mut chunks = Vec::new();
+        let (mut ps, mut ws) = (&mut points[..], &mut weights[..]);
+        let mut start = 0;
+        while start < m {
+            let (mut end, mut len) = (start, 0);
+            while end < m && (end == start || len + counts[end] <= SETS_CHUNK_POINTS) {
+                len += counts[end];
+                end += 1;
+            }
+            let (p, p_rest) = std::mem::take(&mut ps).split_at_mut(len);
+            let (w, w_rest) = std::mem::take(&mut ws).split_at_mut(len);
+            (ps, ws) = (p_rest, w_rest);
+            chunks.push((start, end, p, w));
+            start = end;
+        }
+        // The refusals only (usually none), in order.
+        let refused: Vec<(usize, Error)> = chunks
+            .into_par_iter()
+            .flat_map_iter(|(start, end, p, w)| {
+                let mut at = 0;
+                let mut bad = Vec::new();
+                for (i, &n) in counts.iter().enumerate().take(end).skip(start) {
+                    let r = &set(i);
+                    let (pi, wi) = (&mut p[at..at + n], &mut w[at..at + n]);
+                    at += n;
+                    if matches!(r.dim, 3 | 4)
+                        && let Err(e) = fill_set(r, pi, wi)
+                    {
+                        bad.push((i, e.at(Location::Average { index: i })));
+                    }
+                }
+                bad
+            })
+            .collect();
         let mut batch = AverageBatch {
             sets: Vec::new(),
-            points: vec![[0.0; 4]; m * n],
-            weights: vec![0.0; m * n],
+            points,
+            weights,
         };
-        if m == 0 {
-            return Ok(batch);
-        }
-        // Sets in chunks of about SETS_CHUNK_POINTS points, checked and
-        // normalised in parallel, each chunk in order up to its first bad
-        // set; the first failing chunk's error is then the lowest-index
-        // one, as in a sequential pass.
-        let per = (SETS_CHUNK_POINTS / n).max(1);
-        let failures: Vec<Option<Error>> = batch
-            .points
-            .par_chunks_mut(per * n)
-            .zip(batch.weights.par_chunks_mut(per * n))
-            .enumerate()
-            .map(|(c, (pts, wts))| fill_sets(points, weights, c * per, n, dim, pts, wts).err())
-            .collect();
-        if let Some(e) = failures.into_iter().flatten().next() {
-            return Err(e);
-        }
-        batch.sets = (0..m)
-            .map(|i| AverageDesc {
-                point_offset: (i * n) as u32,
+        let mut in_batch = Vec::new();
+        let (mut offset, mut next_refused) = (0, refused.iter().map(|(i, _)| *i).peekable());
+        for (i, &n) in counts.iter().enumerate() {
+            let dim = set(i).dim;
+            let first = offset;
+            offset += n;
+            if next_refused.next_if_eq(&i).is_some() || !matches!(dim, 3 | 4) {
+                continue;
+            }
+            batch.sets.push(AverageDesc {
+                point_offset: first as u32,
                 point_count: n as u32,
                 dim: dim as u32,
                 _pad: 0,
-            })
-            .collect();
-        Ok(batch)
+            });
+            in_batch.push(i);
+        }
+        Ok(Taken {
+            batch,
+            in_batch,
+            refused,
+        })
     }
 }
 
-/// Points per parallel chunk of [`AverageBatch::from_arrays`]: large enough
-/// that a chunk's work (about 20 ns a point) dwarfs handing it to a thread.
+/// What [`AverageBatch::from_requests`] made of a list of sets.
+pub(crate) struct Taken {
+    /// The batch of the sets it holds.
+    pub batch: AverageBatch,
+    /// For each set of the batch, its index in the list.
+    pub in_batch: Vec<usize>,
+    /// The sets in 3 or 4 coordinates it refuses, by index in the list
+    /// (ascending), and why (located at [`Location::Average`] with that
+    /// index). The sets in other dimensions are in neither.
+    pub refused: Vec<(usize, Error)>,
+}
+
+/// Points per parallel chunk of [`AverageBatch::from_requests`]: large
+/// enough that a chunk's work (about 20 ns a point) dwarfs handing it to a
+/// thread.
 const SETS_CHUNK_POINTS: usize = 8192;
 
-/// Checks and normalises the sets from `first` on whose points fill `pts`
-/// (`n` each, padded to 4 coordinates) and weights fill `wts`; stops at the
-/// first bad set, its error located there.
-fn fill_sets(
-    points: &[f64],
-    weights: Option<&[f64]>,
-    first: usize,
-    n: usize,
-    dim: usize,
-    pts: &mut [[f64; 4]],
-    wts: &mut [f64],
-) -> Result<()> {
-    let equal = [1.0; 64];
-    let mut equal_long = Vec::new();
-    let equal: &[f64] = if n <= equal.len() {
-        &equal[..n]
-    } else {
-        equal_long.resize(n, 1.0);
-        &equal_long
-    };
-    for (s, (ps, ws)) in pts
-        .chunks_exact_mut(n)
-        .zip(wts.chunks_exact_mut(n))
-        .enumerate()
-    {
-        let i = first + s;
-        let at = |e: Error| e.at(Location::Average { index: i });
-        for (j, p) in ps.iter_mut().enumerate() {
-            let from = &points[(i * n + j) * dim..][..dim];
-            normalize_point_into(from, dim, j, &mut p[..dim]).map_err(at)?;
-        }
-        let w = weights.map_or(equal, |w| &w[i * n..(i + 1) * n]);
-        normalize_weights_into(w, ws).map_err(at)?;
+/// Checks and normalises the set `r` (3 or 4 coordinates) into `pts` (its
+/// points, padded to 4 coordinates) and `wts` (its weights, normalised to
+/// sum 1), with the checks and errors of [`AverageBatch::push`].
+fn fill_set(r: &AverageRequest, pts: &mut [[f64; 4]], wts: &mut [f64]) -> Result<()> {
+    if !r.points.len().is_multiple_of(r.dim) {
+        return Err(Error::InvalidParameter(format!(
+            "{} coordinates are not a whole number of points of {} coordinates",
+            r.points.len(),
+            r.dim
+        )));
     }
-    Ok(())
+    if pts.is_empty() {
+        return Err(Error::Empty);
+    }
+    if let Some(w) = r.weights.filter(|w| w.len() != pts.len()) {
+        return Err(Error::LengthMismatch {
+            points: pts.len(),
+            weights: w.len(),
+        });
+    }
+    // The dimension as a constant, so that the loops over coordinates unroll.
+    fn points<const D: usize>(from: &[f64], pts: &mut [[f64; 4]]) -> Result<()> {
+        for (j, (p, from)) in pts.iter_mut().zip(from.chunks_exact(D)).enumerate() {
+            normalize_point_into(from, D, j, &mut p[..D])?;
+        }
+        Ok(())
+    }
+    match r.dim {
+        3 => points::<3>(r.points, pts)?,
+        _ => points::<4>(r.points, pts)?,
+    }
+    match r.weights {
+        Some(w) => normalize_weights_into(w, wts),
+        None => {
+            wts.fill(1.0);
+            let equal = wts.to_vec();
+            normalize_weights_into(&equal, wts)
+        }
+    }
 }
 
 impl CurveBatch {
@@ -194,7 +287,8 @@ impl CurveBatch {
     /// curve 1's, and so on.
     ///
     /// ```
-    /// use sphspline::{Backend, CurveBatch, Engine, Iteration, Samples};
+    /// use sphspline::{Backend, Engine, Iteration, Samples};
+    /// use sphspline::batch::CurveBatch;
     /// // One quadratic on S^2, sampled at t = 0, 0.5 and 1.
     /// let cps = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
     /// let batch = CurveBatch::from_arrays(&cps, 1, 3, 3, 2, None, Samples::At(&[0.0, 0.5, 1.0])).unwrap();
@@ -288,7 +382,8 @@ impl CurveBatch {
     /// Adds `curve` with `samples` evenly spaced samples; returns its index.
     ///
     /// ```
-    /// use sphspline::{Backend, CurveBatch, Engine, Iteration, SphereBSpline};
+    /// use sphspline::{Backend, Engine, Iteration, SphereBSpline};
+    /// use sphspline::batch::CurveBatch;
     /// let curve = SphereBSpline::new(&[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], 2, None).unwrap();
     /// let mut batch = CurveBatch::new();
     /// assert_eq!(batch.push_spline(&curve, 9).unwrap(), 0);
@@ -308,5 +403,132 @@ impl CurveBatch {
             Some(curve.knots().knots().to_vec()),
             samples,
         )
+    }
+}
+
+impl<'a> AverageRequest<'a> {
+    /// The list of `m` point sets of `n` points in `dim` coordinates (any
+    /// `dim >= 2`) held in one row-major array of `m * n * dim` numbers,
+    /// with `m * n` weights (`None`: equal weights): each request borrows
+    /// its rows of the arrays, nothing is copied. The sets are checked when
+    /// they are averaged ([`Engine::evaluate_average_list`](crate::Engine::evaluate_average_list)),
+    /// each with its own error; here only the shape.
+    ///
+    /// ```
+    /// use sphspline::{AverageRequest, Backend, Engine, Iteration};
+    /// // Two sets of two points on S^2.
+    /// let points = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 1.0];
+    /// let sets = AverageRequest::from_arrays(&points, None, 2, 2, 3).unwrap();
+    /// assert_eq!(sets[1].points, &points[6..]);
+    /// let out = Engine::new(Backend::Auto)
+    ///     .unwrap()
+    ///     .evaluate_average_list(&sets, &Iteration::default())
+    ///     .unwrap();
+    /// assert_eq!(out.averages[1].as_ref().unwrap().point, [0.0, 0.0, 1.0]);
+    /// // A shape that does not match the numbers given is an error.
+    /// assert!(AverageRequest::from_arrays(&points, None, 3, 2, 3).is_err());
+    /// ```
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for lengths that do not match the shape,
+    /// or a shape that overflows; [`Error::DimensionTooSmall`] for
+    /// `dim < 2`; [`Error::Empty`] (at set 0) for `n = 0`.
+    pub fn from_arrays(
+        points: &'a [f64],
+        weights: Option<&'a [f64]>,
+        m: usize,
+        n: usize,
+        dim: usize,
+    ) -> Result<Vec<AverageRequest<'a>>> {
+        let len = shape("points", &[m, n, dim])?;
+        check_len("points", points.len(), len, "m * n * dim")?;
+        if let Some(w) = weights {
+            check_len("weights", w.len(), shape("weights", &[m, n])?, "m * n")?;
+        }
+        if m == 0 {
+            return Ok(Vec::new());
+        }
+        if dim < 2 {
+            return Err(Error::DimensionTooSmall { found: dim });
+        }
+        if n == 0 {
+            return Err(Error::Empty.at(Location::Average { index: 0 }));
+        }
+        Ok(points
+            .chunks_exact(n * dim)
+            .enumerate()
+            .map(|(i, p)| AverageRequest {
+                points: p,
+                dim,
+                weights: weights.map(|w| &w[i * n..(i + 1) * n]),
+            })
+            .collect())
+    }
+}
+
+impl SphereBSpline {
+    /// `m` curves of `n` control points in `dim` coordinates (any
+    /// `dim >= 2`) and degree `degree`, from one row-major array of
+    /// `m * n * dim` numbers; `knots` has `m * (n + degree + 1)` numbers,
+    /// one knot vector per row (`None`: clamped uniform on `[0, 1]`). Each
+    /// curve is built as [`SphereBSpline::new`] builds it.
+    ///
+    /// ```
+    /// use sphspline::{Backend, CurveRequest, Engine, Iteration, Samples, SphereBSpline};
+    /// // Two quadratics on S^2, three samples each.
+    /// let cps = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0, 1.0, 0.0, 0.0];
+    /// let curves = SphereBSpline::from_arrays(&cps, 2, 3, 3, 2, None).unwrap();
+    /// let requests: Vec<CurveRequest> =
+    ///     curves.iter().map(|c| CurveRequest { curve: c, samples: Samples::Even(3) }).collect();
+    /// let out = Engine::new(Backend::Auto)
+    ///     .unwrap()
+    ///     .evaluate_splines(&requests, &Iteration::default())
+    ///     .unwrap();
+    /// assert_eq!(out.curves[1].as_ref().unwrap().point(2), &[1.0, 0.0, 0.0][..]);
+    /// ```
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for lengths that do not match the shape
+    /// (or a shape that overflows); [`Error::DimensionTooSmall`] for
+    /// `dim < 2`; the errors of [`SphereBSpline::new`], located at their
+    /// curve ([`Location::Curve`]).
+    pub fn from_arrays(
+        control_points: &[f64],
+        m: usize,
+        n: usize,
+        dim: usize,
+        degree: usize,
+        knots: Option<&[f64]>,
+    ) -> Result<Vec<SphereBSpline>> {
+        let len = shape("control points", &[m, n, dim])?;
+        check_len("control points", control_points.len(), len, "m * n * dim")?;
+        let per_curve = n
+            .checked_add(degree)
+            .and_then(|x| x.checked_add(1))
+            .ok_or_else(|| {
+                Error::InvalidParameter(format!(
+                    "knots: n + degree + 1 = {n} + {degree} + 1 overflows"
+                ))
+            })?;
+        if let Some(k) = knots {
+            let want = shape("knots", &[m, per_curve])?;
+            check_len("knots", k.len(), want, "m * (n + degree + 1)")?;
+        }
+        if m == 0 {
+            return Ok(Vec::new());
+        }
+        if dim < 2 {
+            return Err(Error::DimensionTooSmall { found: dim });
+        }
+        let mut rows: Vec<&[f64]> = Vec::with_capacity(n);
+        (0..m)
+            .map(|i| {
+                rows.clear();
+                rows.extend(control_points[i * n * dim..(i + 1) * n * dim].chunks_exact(dim));
+                let kv = knots.map(|k| k[i * per_curve..(i + 1) * per_curve].to_vec());
+                SphereBSpline::new(&rows, degree, kv)
+                    .map_err(|e| e.at(Location::Curve { index: i }))
+            })
+            .collect()
     }
 }

@@ -12,6 +12,7 @@
 
 use rayon::prelude::*;
 
+use crate::arrays::Taken;
 use crate::average::{weighted_average, Average};
 use crate::batch::AverageBatch;
 use crate::engine::Engine;
@@ -96,7 +97,8 @@ impl AverageBatch {
     /// [`AverageBatch::push`] with its own reason.
     ///
     /// ```
-    /// use sphspline::{AverageBatch, AverageRequest};
+    /// use sphspline::{AverageRequest};
+    /// use sphspline::batch::AverageBatch;
     /// let mut batch = AverageBatch::new();
     /// let pts = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0];
     /// let r = AverageRequest { points: &pts, dim: 3, weights: None };
@@ -197,6 +199,40 @@ impl Engine {
         self.average_list(sets, it, true)
     }
 
+    /// Averages the sets on the GPU engine and on the CPU engine, both
+    /// iterated as `it`, and compares them: the check that the GPU's
+    /// answers are the CPU's to the precision asked for. The sets must lie
+    /// on `S^2` or `S^3` (the GPU's batch layout).
+    ///
+    /// # Errors
+    /// [`Error::NoAdapter`] without a GPU (or with [`Backend::Cpu`](crate::Backend::Cpu));
+    /// a set the batch does not take (another dimension, a zero point, a
+    /// weight count that does not match), located at its index; GPU
+    /// failures.
+    pub fn validate_average_list(
+        &self,
+        sets: &[AverageRequest],
+        it: &Iteration,
+    ) -> Result<crate::engine::ValidationReport> {
+        it.check()?;
+        if let Some((i, r)) = sets
+            .iter()
+            .enumerate()
+            .find(|(_, r)| !matches!(r.dim, 3 | 4))
+        {
+            return Err(Error::InvalidParameter(format!(
+                "batches hold points on S^2 or S^3 (3 or 4 coordinates), got {}",
+                r.dim
+            ))
+            .at(Location::Average { index: i }));
+        }
+        let taken = AverageBatch::from_requests(sets)?;
+        if let Some((_, e)) = taken.refused.into_iter().next() {
+            return Err(e);
+        }
+        self.validate_averages(&taken.batch, it)
+    }
+
     /// [`Engine::evaluate_average_list`], or with `until_error`
     /// [`Engine::evaluate_average_list_until_error`].
     fn average_list(
@@ -209,33 +245,24 @@ impl Engine {
         let at = |i: usize, e: Error| e.at(Location::Average { index: i });
         let mut averages: Vec<Option<Result<Average>>> = vec![None; sets.len()];
         let mut batched = vec![false; sets.len()];
-        let mut in_batch: Vec<usize> = Vec::new();
-        let mut batch = AverageBatch::new();
+        let Taken {
+            mut batch,
+            mut in_batch,
+            refused,
+        } = AverageBatch::from_requests(sets)?;
         // The sets evaluated: all, or those up to the first refused one.
         let mut end = sets.len();
-        for (i, r) in sets.iter().enumerate() {
-            if !matches!(r.dim, 3 | 4) {
-                continue;
-            }
-            match batch.push_request(r) {
-                Ok(_) => {
-                    in_batch.push(i);
-                    batched[i] = true;
-                }
-                // Located at the batch's index: this set's input is bad.
-                Err(Error::At {
-                    location: Location::Average { .. },
-                    source,
-                }) => {
-                    averages[i] = Some(Err(at(i, *source)));
-                    if until_error {
-                        end = i + 1;
-                        break;
-                    }
-                }
-                // The batch as a whole is too large: the call's failure.
-                Err(e) => return Err(e),
-            }
+        if until_error && let Some((first, _)) = refused.first() {
+            end = first + 1;
+            in_batch.retain(|&i| i < end);
+            // Sets after it are checked but not evaluated.
+            batch.sets.truncate(in_batch.len());
+        }
+        for (i, e) in refused.into_iter().take_while(|(i, _)| *i < end) {
+            averages[i] = Some(Err(e));
+        }
+        for &i in &in_batch {
+            batched[i] = true;
         }
         let (backend, handoff) = if in_batch.is_empty() {
             (UsedBackend::Cpu, None)

@@ -540,7 +540,8 @@ impl BatchOutput {
     /// [`Error::NoConvergence`] or [`Error::IllPosed`].
     ///
     /// ```
-    /// use sphspline::{AverageBatch, Backend, Engine, Error, Iteration, Location};
+    /// use sphspline::{Backend, Engine, Error, Iteration, Location};
+    /// use sphspline::batch::AverageBatch;
     /// // Set 1 is two antipodal points: no average exists.
     /// let points = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0, 0.0, -1.0, 0.0, 0.0];
     /// let batch = AverageBatch::from_arrays(&points, None, 2, 2, 3).unwrap();

@@ -51,16 +51,16 @@ pub struct Ran {
 /// A ready engine: the [`Policy`], and the GPU engine once one is needed.
 ///
 /// ```
-/// use sphspline::{AverageBatch, Backend, Engine, Iteration, UsedBackend};
+/// use sphspline::{AverageRequest, Backend, Engine, Iteration, UsedBackend};
 /// // Constructing an engine for CPU work opens no device.
 /// let engine = Engine::new(Backend::Cpu).unwrap();
 /// let points = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0];
-/// let batch = AverageBatch::from_arrays(&points, None, 1, 2, 3).unwrap();
-/// let out = engine.evaluate_averages(&batch, &Iteration::default()).unwrap();
-/// out.check().unwrap();
+/// let sets = AverageRequest::from_arrays(&points, None, 1, 2, 3).unwrap();
+/// let out = engine.evaluate_average_list(&sets, &Iteration::default()).unwrap();
 /// let h = 0.5f64.sqrt();
-/// assert!((out.point(0)[0] - h).abs() < 1e-15 && (out.point(0)[1] - h).abs() < 1e-15);
-/// assert_eq!(out.backend(), UsedBackend::Cpu);
+/// let p = &out.averages[0].as_ref().unwrap().point;
+/// assert!((p[0] - h).abs() < 1e-15 && (p[1] - h).abs() < 1e-15);
+/// assert_eq!(out.backend, UsedBackend::Cpu);
 /// ```
 pub struct Engine {
     policy: Policy,
@@ -289,10 +289,12 @@ impl Engine {
         }
     }
 
+    #[doc(hidden)]
     /// Evaluates every sample of `batch`, each iterated as `it`.
     ///
     /// ```
-    /// use sphspline::{Backend, CurveBatch, Engine, Iteration, Samples};
+    /// use sphspline::{Backend, Engine, Iteration, Samples};
+    /// use sphspline::batch::CurveBatch;
     /// let cps = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
     /// let batch = CurveBatch::from_arrays(&cps, 1, 3, 3, 2, None, Samples::Even(5)).unwrap();
     /// let engine = Engine::new(Backend::Cpu).unwrap();
@@ -321,6 +323,7 @@ impl Engine {
         Ok(out)
     }
 
+    #[doc(hidden)]
     /// Evaluates `batch` in pieces, calling `sink(first_sample, piece)` in
     /// order, so that a batch far larger than memory can be streamed to a
     /// file (pieces of `piece` samples on the CPU; the GPU engine cuts its
@@ -368,6 +371,7 @@ impl Engine {
         Ok(ran)
     }
 
+    #[doc(hidden)]
     /// Evaluates every average of `batch`, iterated as `it`, with the
     /// residual of each in `f64`.
     ///
@@ -394,6 +398,7 @@ impl Engine {
         Ok(out)
     }
 
+    #[doc(hidden)]
     /// Runs `batch` on the GPU engine and on the CPU engine, both iterated
     /// as `it`, and compares them.
     ///
@@ -405,6 +410,7 @@ impl Engine {
         validate_curves(self.require_gpu()?, batch, &GpuParams::from(it), it)
     }
 
+    #[doc(hidden)]
     /// Runs the averages of `batch` on both engines and compares them.
     ///
     /// # Errors

@@ -90,7 +90,6 @@ pub use rotation::{align_signs, point_to_quat, quat_to_point, Frame, RotationSpl
 // Many at once: the engine, its requests and outputs.
 pub use arrays::Samples;
 pub use average_list::{AverageList, AverageRequest};
-pub use batch::{AverageBatch, BatchOutput, CurveBatch, Status};
 pub use engine::{Engine, Ran, ValidationReport};
 pub use gpu::{enumerate_adapters, MAX_GPU_DEGREE, MAX_GPU_SET_POINTS};
 pub use many::{interpolate_each, InterpolationSpec};

@@ -237,6 +237,24 @@ impl Engine {
         })
     }
 
+    /// Evaluates the curves on the GPU engine and on the CPU engine, both
+    /// iterated as `it`, and compares them sample by sample: the check that
+    /// the GPU's answers are the CPU's to the precision asked for. The
+    /// curves must lie on `S^2` or `S^3` (the GPU's batch layout).
+    ///
+    /// # Errors
+    /// [`Error::NoAdapter`] without a GPU (or with [`Backend::Cpu`](crate::Backend::Cpu));
+    /// a curve the batch does not take (another dimension, a parameter
+    /// outside its domain), located at its index; GPU failures.
+    pub fn validate_splines(
+        &self,
+        curves: &[CurveRequest],
+        it: &Iteration,
+    ) -> Result<crate::engine::ValidationReport> {
+        it.check()?;
+        self.validate_curves(&CurveBatch::from_requests(curves)?, it)
+    }
+
     /// Evaluates a list of curves as [`Engine::evaluate_splines`] does,
     /// handing every sample to `sink` in curve order, sample order, and
     /// returns how the call ran ([`Ran`]: the engine that ran the batch,
@@ -397,7 +415,8 @@ impl CurveBatch {
     /// to the engine.
     ///
     /// ```
-    /// use sphspline::{CurveBatch, CurveRequest, Samples, SphereBSpline};
+    /// use sphspline::{CurveRequest, Samples, SphereBSpline};
+    /// use sphspline::batch::CurveBatch;
     /// let c = SphereBSpline::new(&[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], 2, None).unwrap();
     /// let b = CurveBatch::from_requests(&[
     ///     CurveRequest { curve: &c, samples: Samples::Even(5) },

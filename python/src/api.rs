@@ -2,17 +2,17 @@
 //!
 //! The Python module only converts arrays and exceptions; what is computed,
 //! and on which engine, is decided by the library's front door: flat arrays
-//! in ([`AverageBatch::from_arrays`], [`CurveBatch::from_arrays`],
-//! [`InterpolationSpec::from_arrays`]), an [`Engine`] for the call's [`Backend`] and the
-//! call's [`Iteration`], a
-//! [`BatchOutput`] out whose [`BatchOutput::check`] gives the located error.
+//! in ([`AverageRequest::from_arrays`], [`SphereBSpline::from_arrays`],
+//! [`InterpolationSpec::from_arrays`]), an [`Engine`] for the call's
+//! [`Backend`] and the call's [`Iteration`], the library's list output
+//! (a `Result` per item) out.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use sphspline::{
-    interpolate_each, AverageBatch, AverageRequest, Backend, BatchOutput, CurveBatch, CurveRequest,
-    Engine, Error, Interpolant, InterpolationParams, InterpolationSpec, Iteration, Location,
-    Precision, Samples, SphereBSpline, UsedBackend,
+    interpolate_each, AverageRequest, Backend, CurveRequest, Engine, Error, Interpolant,
+    InterpolationParams, InterpolationSpec, Iteration, Location, Precision, Samples, SphereBSpline,
+    UsedBackend,
 };
 
 /// An error and, for batch calls, the index of the item it belongs to.
@@ -55,22 +55,10 @@ impl Failure {
         }
     }
 
-    fn item(what: fn(usize) -> Location, index: usize, batch: bool, error: Error) -> Failure {
-        Failure::located(error.at(what(index)), batch)
-    }
-
     /// The message Python shows: the located error.
     pub fn message(&self) -> String {
         self.error.to_string()
     }
-}
-
-fn average_at(index: usize) -> Location {
-    Location::Average { index }
-}
-
-fn curve_at(index: usize) -> Location {
-    Location::Curve { index }
 }
 
 /// Result of this layer.
@@ -155,8 +143,8 @@ pub fn validate(
     samples: usize,
     precision: Precision,
 ) -> Outcome<sphspline::ValidationReport> {
-    let batch =
-        CurveBatch::from_arrays(control_points, m, n, dim, 3, None, Samples::Even(samples))?;
+    let curves = SphereBSpline::from_arrays(control_points, m, n, dim, 3, None)?;
+    let requests = requests(&curves.iter().collect::<Vec<_>>(), &Want::Even(samples));
     let knobs = Knobs {
         backend: Backend::Gpu,
         iteration: Iteration {
@@ -164,7 +152,7 @@ pub fn validate(
             ..Iteration::default()
         },
     };
-    Ok(engine(&knobs)?.validate_curves(&batch, &knobs.iteration)?)
+    Ok(engine(&knobs)?.validate_splines(&requests, &knobs.iteration)?)
 }
 
 /// The points of one item as rows (slices into the caller's array); no rows
@@ -210,30 +198,8 @@ pub fn averages(
 ) -> Outcome<Averages> {
     knobs.check()?;
     check_dim(dim)?;
-    if dim == 3 || dim == 4 {
-        let b = AverageBatch::from_arrays(points, weights, m, n, dim)
-            .map_err(|e| Failure::located(e, batch))?;
-        let out: BatchOutput = engine(knobs)?.evaluate_averages(&b, &knobs.iteration)?;
-        out.check().map_err(|e| Failure::located(e, batch))?;
-        return Ok(Averages {
-            points: out.coords(),
-            iterations: out.iterations().to_vec(),
-            residuals: out.residuals().map_or_else(Vec::new, <[f64]>::to_vec),
-            backend: ran(out.backend()),
-        });
-    }
-    // Other spheres: the library's list of point sets, which averages them
-    // set by set on the CPU, in parallel; the first failure in order.
-    if n == 0 {
-        return Err(Failure::item(average_at, 0, batch, Error::Empty));
-    }
-    let sets: Vec<AverageRequest> = (0..m)
-        .map(|i| AverageRequest {
-            points: &points[i * n * dim..(i + 1) * n * dim],
-            dim,
-            weights: weights.map(|w| &w[i * n..(i + 1) * n]),
-        })
-        .collect();
+    let sets = AverageRequest::from_arrays(points, weights, m, n, dim)
+        .map_err(|e| Failure::located(e, batch))?;
     let list = engine(knobs)?.evaluate_average_list_until_error(&sets, &knobs.iteration)?;
     let mut out = Averages {
         points: Vec::with_capacity(m * dim),
@@ -266,13 +232,6 @@ impl Want<'_> {
             Want::Even(k) | Want::At(_, k) => *k,
         }
     }
-
-    fn samples(&self) -> Samples<'_> {
-        match self {
-            Want::Even(k) => Samples::Even(*k),
-            Want::At(t, _) => Samples::At(t),
-        }
-    }
 }
 
 /// Samples of a batch of curves: `m * k * dim` coordinates.
@@ -281,15 +240,6 @@ pub struct Sampled {
     pub points: Vec<f64>,
     /// `"cpu"` or `"gpu"`.
     pub backend: &'static str,
-}
-
-fn run_curves(b: &CurveBatch, knobs: &Knobs, batch: bool) -> Outcome<Sampled> {
-    let out = engine(knobs)?.evaluate_curves(b, &knobs.iteration)?;
-    out.check().map_err(|e| Failure::located(e, batch))?;
-    Ok(Sampled {
-        points: out.coords(),
-        backend: ran(out.backend()),
-    })
 }
 
 /// `m` curves of `n` control points in `dim` coordinates, one degree, knots
@@ -308,59 +258,14 @@ pub fn evaluate_arrays(
 ) -> Outcome<Sampled> {
     knobs.check()?;
     check_dim(dim)?;
-    if dim == 3 || dim == 4 {
-        let b = CurveBatch::from_arrays(control_points, m, n, dim, degree, knots, want.samples())
-            .map_err(|e| Failure::located(e, batch))?;
-        return run_curves(&b, knobs, batch);
-    }
-    let per = n + degree + 1;
-    let curves = (0..m)
-        .map(|i| {
-            SphereBSpline::new(
-                &rows(&control_points[i * n * dim..(i + 1) * n * dim], dim),
-                degree,
-                knots.map(|k| k[i * per..(i + 1) * per].to_vec()),
-            )
-            .map_err(|e| Failure::item(curve_at, i, batch, e))
-        })
-        .collect::<Outcome<Vec<_>>>()?;
-    let refs: Vec<&SphereBSpline> = curves.iter().collect();
-    evaluate_splines(&refs, want, knobs, batch)
+    let curves = SphereBSpline::from_arrays(control_points, m, n, dim, degree, knots)
+        .map_err(|e| Failure::located(e, batch))?;
+    evaluate_splines(&curves.iter().collect::<Vec<_>>(), want, knobs, batch)
 }
 
-/// Samples of library curves (any lengths, degrees and knots; one dimension).
-pub fn evaluate_splines(
-    curves: &[&SphereBSpline],
-    want: &Want<'_>,
-    knobs: &Knobs,
-    batch: bool,
-) -> Outcome<Sampled> {
-    knobs.check()?;
-    let dim = curves.first().map_or(3, |c| c.dim());
-    let k = want.per_curve();
-    if dim == 3 || dim == 4 {
-        let mut b = CurveBatch::new();
-        let even = match want {
-            Want::Even(k) => *k,
-            Want::At(..) => 0,
-        };
-        for (i, c) in curves.iter().enumerate() {
-            b.push_spline(c, even)
-                .map_err(|e| Failure::item(curve_at, i, batch, e))?;
-        }
-        if let Want::At(t, k) = want {
-            for i in 0..curves.len() {
-                for &tj in &t[i * k..(i + 1) * k] {
-                    b.push_sample(i as u32, tj)
-                        .map_err(|e| Failure::item(curve_at, i, batch, e))?;
-                }
-            }
-        }
-        return run_curves(&b, knobs, batch);
-    }
-    // Other spheres: the library's list of curves, which evaluates them
-    // curve by curve on the CPU, in parallel; the first failure in order.
-    let requests: Vec<CurveRequest> = curves
+/// The library's requests for `curves`, each with its row of `want`.
+fn requests<'a>(curves: &[&'a SphereBSpline], want: &Want<'a>) -> Vec<CurveRequest<'a>> {
+    curves
         .iter()
         .enumerate()
         .map(|(i, c)| CurveRequest {
@@ -370,8 +275,21 @@ pub fn evaluate_splines(
                 Want::At(t, k) => Samples::At(&t[i * k..(i + 1) * k]),
             },
         })
-        .collect();
-    let out = engine(knobs)?.evaluate_splines(&requests, &knobs.iteration)?;
+        .collect()
+}
+
+/// Samples of library curves (any lengths, degrees and knots; one dimension),
+/// routed by the library's list of curves; the first failure in order.
+pub fn evaluate_splines(
+    curves: &[&SphereBSpline],
+    want: &Want<'_>,
+    knobs: &Knobs,
+    batch: bool,
+) -> Outcome<Sampled> {
+    knobs.check()?;
+    let dim = curves.first().map_or(3, |c| c.dim());
+    let k = want.per_curve();
+    let out = engine(knobs)?.evaluate_splines(&requests(curves, want), &knobs.iteration)?;
     let mut flat = Vec::with_capacity(curves.len() * k * dim);
     for r in out.curves {
         flat.extend_from_slice(&r.map_err(|e| Failure::located(e, batch))?.points);
@@ -449,9 +367,9 @@ pub fn bench_engine_averages(
     let (mut build, mut eval) = (Vec::new(), Vec::new());
     for _ in 0..repeats.max(1) {
         let t0 = std::time::Instant::now();
-        let b = AverageBatch::from_arrays(points, None, m, n, dim)?;
+        let sets = AverageRequest::from_arrays(points, None, m, n, dim)?;
         let t1 = std::time::Instant::now();
-        let out = engine.evaluate_averages(&b, &Iteration::default())?;
+        let out = engine.evaluate_average_list(&sets, &Iteration::default())?;
         let t2 = std::time::Instant::now();
         std::hint::black_box(out);
         build.push((t1 - t0).as_secs_f64());

@@ -7,7 +7,8 @@
 
 use std::borrow::Cow;
 
-use sphspline::{Average, AverageBatch, AverageRequest, BatchOutput, Error, Location};
+use sphspline::batch::{AverageBatch, BatchOutput};
+use sphspline::{Average, AverageRequest, Error, Location};
 
 use super::backend::Runner;
 use super::error::{CliError, CliResult, Files};

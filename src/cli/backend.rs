@@ -6,10 +6,10 @@
 
 use std::cell::RefCell;
 
+use sphspline::batch::{AverageBatch, BatchOutput, CurveBatch};
 use sphspline::{
-    AverageBatch, AverageList, AverageRequest, Backend, BatchOutput, CurveBatch, CurveRequest,
-    CurveSample, Engine, Iteration, Policy, Ran, Result, UsedBackend, ValidationReport,
-    BACKEND_ENV,
+    AverageList, AverageRequest, Backend, CurveRequest, CurveSample, Engine, Iteration, Policy,
+    Ran, Result, UsedBackend, ValidationReport, BACKEND_ENV,
 };
 
 use super::error::{CliError, CliResult};

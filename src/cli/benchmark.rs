@@ -9,9 +9,10 @@ use std::time::{Duration, Instant};
 
 use serde::Serialize;
 
+use sphspline::batch::AverageBatch;
 use sphspline::{
-    interpolate, weighted_average, Algorithm, AverageBatch, Backend, Engine, InterpolationParams,
-    Iteration, Parametrization, Result,
+    interpolate, weighted_average, Algorithm, Backend, Engine, InterpolationParams, Iteration,
+    Parametrization, Result,
 };
 
 use super::random;

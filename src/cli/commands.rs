@@ -3,7 +3,8 @@
 
 use std::io::Write as _;
 
-use sphspline::{AverageBatch, Backend, Engine, ValidationReport, ADAPTER_ENV, BACKEND_ENV};
+use sphspline::batch::AverageBatch;
+use sphspline::{Backend, Engine, ValidationReport, ADAPTER_ENV, BACKEND_ENV};
 
 use super::args::{
     AverageArgs, Cli, Command, EvalArgs, FitArgs, InfoArgs, InterpolateArgs, ReportFormat,
@@ -258,7 +259,7 @@ fn fit_cmd(a: &FitArgs) -> CliResult {
 
 /// What `validate` compares.
 enum Work {
-    Curves(sphspline::CurveBatch),
+    Curves(sphspline::batch::CurveBatch),
     Averages(AverageBatch),
 }
 

@@ -12,8 +12,9 @@ use std::ops::Range;
 
 use rayon::prelude::*;
 
+use sphspline::batch::CurveBatch;
 use sphspline::{
-    interpolate_each, Construction, CurveBatch, CurveDerivatives, CurveRequest, Error, FitReport,
+    interpolate_each, Construction, CurveDerivatives, CurveRequest, Error, FitReport,
     InterpolationParams, InterpolationSpec, Iteration, Location, Parametrization, Result,
     Samples as LibSamples, SphereBSpline, UsedBackend,
 };

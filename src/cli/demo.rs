@@ -13,10 +13,9 @@ use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
 
+use sphspline::batch::{CurveBatch, Status};
 use sphspline::sphere::{angle_between, exp_map, normalize};
-use sphspline::{
-    interpolate, CurveBatch, Interpolant, InterpolationParams, Parametrization, Status,
-};
+use sphspline::{interpolate, Interpolant, InterpolationParams, Parametrization};
 
 use super::args::DemoArgs;
 use super::backend::Runner;

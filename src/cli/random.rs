@@ -5,7 +5,8 @@
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
 
-use sphspline::{CurveBatch, Result};
+use sphspline::batch::CurveBatch;
+use sphspline::Result;
 
 /// A seeded generator, the same on every run and platform.
 pub fn rng(seed: u64) -> rand::rngs::StdRng {

@@ -267,7 +267,8 @@ fn a_batch_beyond_the_gpu_binding_limit_runs_on_the_gpu_in_chunks() {
 /// `Error::BatchTooLarge` naming the limit.
 #[test]
 fn library_auto_computes_a_batch_beyond_the_gpu_limits_on_the_cpu() {
-    use sphspline::{AverageBatch, Backend, Engine, UsedBackend};
+    use sphspline::batch::AverageBatch;
+    use sphspline::{Backend, Engine, UsedBackend};
     let Some(gpu) = sphspline::gpu::engine_for_tests() else {
         return;
     };

@@ -13,10 +13,10 @@ use std::path::Path;
 
 use rand::Rng;
 use serde_json::Value;
+use sphspline::batch::{CurveBatch, Status};
 use sphspline::random::{path_around, points_around, rng, unit};
 use sphspline::{
-    interpolate, Backend, CurveBatch, Engine, Error, InterpolationParams, Iteration,
-    Parametrization, Refine, Status,
+    interpolate, Backend, Engine, Error, InterpolationParams, Iteration, Parametrization, Refine,
 };
 
 use crate::cli_support;

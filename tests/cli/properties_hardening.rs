@@ -6,8 +6,9 @@
 //! targets reach them.
 
 use proptest::prelude::*;
+use sphspline::batch::{AverageBatch, CurveBatch};
 use sphspline::cli::{averages, curves, json::Doc, limits, npy};
-use sphspline::{AverageBatch, CurveBatch, InterpolationParams, Iteration, Parametrization};
+use sphspline::{InterpolationParams, Iteration, Parametrization};
 
 use crate::cli_support;
 

@@ -4,7 +4,7 @@
 //! error of the lowest-index bad set, exactly as a sequential pass does.
 
 use proptest::prelude::*;
-use sphspline::AverageBatch;
+use sphspline::batch::AverageBatch;
 
 /// The sequential reference: one `push` per set, stopping at the first
 /// error.

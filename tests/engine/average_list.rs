@@ -9,9 +9,10 @@
 use crate::support;
 
 use proptest::prelude::*;
+use sphspline::batch::AverageBatch;
 use sphspline::{
-    weighted_average, AverageBatch, AverageRequest, Backend, Engine, Error, Iteration, Location,
-    Policy, UsedBackend,
+    weighted_average, AverageRequest, Backend, Engine, Error, Iteration, Location, Policy,
+    UsedBackend,
 };
 use support::{angle, reference::Reference, Gen};
 

@@ -9,10 +9,11 @@ use crate::curve_support;
 use crate::support;
 
 use curve_support as cs;
+use sphspline::batch::{AverageBatch, CurveBatch, Status};
 use sphspline::cpu::{
     evaluate_averages, evaluate_curve_range, evaluate_curves, evaluate_sample, CHUNK,
 };
-use sphspline::{weighted_average, AverageBatch, CurveBatch, Iteration, SphereBSpline, Status};
+use sphspline::{weighted_average, Iteration, SphereBSpline};
 use support::{angle, norm, Gen};
 
 /// One curve of a test batch, with the reference curve built from the same

@@ -5,11 +5,12 @@
 //! GPU tests skip locally without an adapter (saying so) and fail when `CI` is
 //! set to anything non-empty.
 
+use sphspline::batch::{AverageBatch, CurveBatch, Status};
 use sphspline::random::{points_around, rng, unit, weights};
 use sphspline::{
-    interpolate, interpolate_each, Algorithm, AverageBatch, Backend, CurveBatch, Engine, Error,
-    InterpolationParams, InterpolationSpec, Iteration, Location, Parametrization, Policy, Samples,
-    SphereBSpline, Status, UsedBackend,
+    interpolate, interpolate_each, Algorithm, Backend, Engine, Error, InterpolationParams,
+    InterpolationSpec, Iteration, Location, Parametrization, Policy, Samples, SphereBSpline,
+    UsedBackend,
 };
 
 fn cpu() -> Engine {
@@ -522,4 +523,134 @@ fn auto_opens_the_gpu_lazily_for_big_work() {
         }
     }
     out.check().unwrap();
+}
+
+/// The public list builders from flat arrays, in every dimension: each
+/// request borrows its rows, and the engine's list (the batch on `S^2` and
+/// `S^3`, the per-set path elsewhere) agrees with `weighted_average` set by
+/// set; a bad set is its own error, at its index, and loses nothing of the
+/// others.
+#[test]
+fn average_requests_from_arrays_match_weighted_average_in_every_dimension() {
+    use sphspline::AverageRequest;
+    for dim in 2..=6 {
+        let (m, n) = (23, 5);
+        let (mut p, w) = flat_sets(300 + dim as u64, m, n, dim);
+        p[(7 * n + 2) * dim] = f64::INFINITY;
+        for weighted in [false, true] {
+            let ws = weighted.then_some(&w[..]);
+            let sets = AverageRequest::from_arrays(&p, ws, m, n, dim).unwrap();
+            assert_eq!(sets.len(), m);
+            let out = cpu()
+                .evaluate_average_list(&sets, &Iteration::default())
+                .unwrap();
+            for (i, (r, got)) in sets.iter().zip(&out.averages).enumerate() {
+                assert_eq!(r.points, &p[i * n * dim..(i + 1) * n * dim]);
+                let pts: Vec<&[f64]> = r.points.chunks(dim).collect();
+                let equal = vec![1.0; n];
+                let wi = if weighted {
+                    &w[i * n..(i + 1) * n]
+                } else {
+                    &equal[..]
+                };
+                if i == 7 {
+                    let e = got.as_ref().unwrap_err();
+                    assert_eq!(e.to_string(), "average 7: point 2: not a finite number");
+                    continue;
+                }
+                let one = sphspline::weighted_average(&pts, wi, &Iteration::default()).unwrap();
+                let a = &got.as_ref().unwrap().point;
+                let d = a
+                    .iter()
+                    .zip(&one.point)
+                    .map(|(x, y)| (x - y).abs())
+                    .fold(0.0, f64::max);
+                assert!(
+                    d < 1e-14,
+                    "dim {dim}, set {i}: {a:?} against {:?}",
+                    one.point
+                );
+            }
+            // The bad set never enters the batch.
+            let batched: Vec<bool> = (0..m).map(|i| i != 7 && matches!(dim, 3 | 4)).collect();
+            assert_eq!(out.batched, batched, "dim {dim}");
+        }
+    }
+}
+
+#[test]
+fn average_requests_from_arrays_refuse_bad_shapes() {
+    use sphspline::AverageRequest;
+    let (p, w) = flat_sets(8, 4, 3, 3);
+    for (len, m, n, dim) in [(35, 4, 3, 3), (36, 4, 3, 2), (36, 4, 3, 4)] {
+        let e = AverageRequest::from_arrays(&p[..len], None, m, n, dim).unwrap_err();
+        assert!(matches!(e, Error::InvalidParameter(_)), "{e:?}");
+    }
+    let e = AverageRequest::from_arrays(&p, Some(&w[1..]), 4, 3, 3).unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "invalid parameter: weights: 11 numbers, expected 12 (m * n)"
+    );
+    let e = AverageRequest::from_arrays(&p, None, usize::MAX, 2, 3).unwrap_err();
+    assert!(matches!(e, Error::InvalidParameter(_)), "{e:?}");
+    // dim 0 makes any m * n hold no numbers: the weights' count still must fit.
+    let e = AverageRequest::from_arrays(&[], Some(&[]), usize::MAX, 4, 0).unwrap_err();
+    assert!(matches!(e, Error::InvalidParameter(_)), "{e:?}");
+    let e = AverageRequest::from_arrays(&p[..4], None, 4, 1, 1).unwrap_err();
+    assert_eq!(e, Error::DimensionTooSmall { found: 1 });
+    let e = AverageRequest::from_arrays(&[], None, 3, 0, 3).unwrap_err();
+    assert_eq!(e.to_string(), "average 0: no points were given");
+    assert!(AverageRequest::from_arrays(&[], None, 0, 5, 3)
+        .unwrap()
+        .is_empty());
+}
+
+/// `SphereBSpline::from_arrays` builds what `SphereBSpline::new` builds row
+/// by row, in every dimension; the engine's list samples them as `eval`
+/// does; a bad curve is named.
+#[test]
+fn splines_from_arrays_sample_as_each_curve_evaluates() {
+    use sphspline::CurveRequest;
+    for dim in 2..=5 {
+        let (m, n, k) = (6, 5, 3);
+        let cps = flat_curves(400 + dim as u64, m, n, dim);
+        let curves = SphereBSpline::from_arrays(&cps, m, n, dim, k, None).unwrap();
+        let ts = [0.0, 0.1, 0.37, 0.5, 0.9, 1.0];
+        let requests: Vec<CurveRequest> = curves
+            .iter()
+            .map(|c| CurveRequest {
+                curve: c,
+                samples: Samples::At(&ts),
+            })
+            .collect();
+        let out = cpu()
+            .evaluate_splines(&requests, &Iteration::default())
+            .unwrap();
+        for (i, c) in curves.iter().enumerate() {
+            let rows: Vec<&[f64]> = cps[i * n * dim..(i + 1) * n * dim].chunks(dim).collect();
+            let by_hand = SphereBSpline::new(&rows, k, None).unwrap();
+            assert_eq!(c, &by_hand);
+            let got = out.curves[i].as_ref().unwrap();
+            for (j, &t) in ts.iter().enumerate() {
+                let want = by_hand.eval(t).unwrap();
+                let d = got
+                    .point(j)
+                    .iter()
+                    .zip(&want)
+                    .map(|(x, y)| (x - y).abs())
+                    .fold(0.0, f64::max);
+                assert!(d < 1e-14, "dim {dim}, curve {i}, t {t}: {d:e}");
+            }
+        }
+    }
+    let mut cps = flat_curves(9, 3, 4, 3);
+    cps[(2 * 4 + 1) * 3] = f64::NAN;
+    let e = SphereBSpline::from_arrays(&cps, 3, 4, 3, 2, None).unwrap_err();
+    assert_eq!(e.locations(), [&Location::Curve { index: 2 }]);
+    let e = SphereBSpline::from_arrays(&cps[1..], 3, 4, 3, 2, None).unwrap_err();
+    assert!(matches!(e, Error::InvalidParameter(_)), "{e:?}");
+    let e = SphereBSpline::from_arrays(&cps, 3, 4, 3, 2, Some(&[0.0; 5])).unwrap_err();
+    assert!(matches!(e, Error::InvalidParameter(_)), "{e:?}");
+    let e = SphereBSpline::from_arrays(&cps, 3, 4, 3, usize::MAX, None).unwrap_err();
+    assert!(matches!(e, Error::InvalidParameter(_)), "{e:?}");
 }

@@ -14,11 +14,12 @@
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
+use sphspline::batch::{AverageBatch, BatchOutput, CurveBatch, Status};
 use sphspline::chunking::ChunkLimits;
 use sphspline::cpu;
 use sphspline::gpu::{engine_for_tests, GpuEngine, GpuParams};
 use sphspline::Iteration;
-use sphspline::{Algorithm, AverageBatch, BatchOutput, CurveBatch, Policy, Status};
+use sphspline::{Algorithm, Policy};
 
 /// Angle between two points, `2 atan2(|a - b|, |a + b|)`: accurate over all
 /// of `[0, pi]` (independent of the crate's own helpers).

@@ -13,10 +13,11 @@ use crate::port;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
+use sphspline::batch::{AverageBatch, BatchOutput, CurveBatch, Status};
 use sphspline::cpu;
 use sphspline::gpu::{engine_for_tests, even_blocks, prepare_curves, GpuParams};
+use sphspline::Algorithm;
 use sphspline::Iteration;
-use sphspline::{Algorithm, AverageBatch, BatchOutput, CurveBatch, Status};
 
 use port::{PortParams, Solved};
 

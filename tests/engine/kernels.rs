@@ -15,8 +15,9 @@
 use crate::support;
 
 use sphspline::average::weighted_average_general;
+use sphspline::batch::CurveBatch;
 use sphspline::cpu;
-use sphspline::{weighted_average, CurveBatch, Iteration, SphereBSpline};
+use sphspline::{weighted_average, Iteration, SphereBSpline};
 use support::*;
 
 const EPS: f64 = f64::EPSILON;

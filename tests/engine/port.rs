@@ -16,11 +16,11 @@
 #![allow(clippy::excessive_precision, clippy::approx_constant)]
 
 use sphspline::batch::CurveDesc;
+use sphspline::batch::{AverageBatch, CurveBatch};
 use sphspline::gpu::{
     GpuEvenBlock, GpuKnot, GpuSamplePair, PreparedCurves, EVEN_BLOCK, F32_RESIDUAL_FLOOR,
     HEMISPHERE_MARGIN, MAX_GPU_SET_POINTS, MIN_PIVOT_F32, STATUS_UNDECIDED,
 };
-use sphspline::{AverageBatch, CurveBatch};
 
 type V4 = [f32; 4];
 

@@ -8,10 +8,11 @@
 use crate::support;
 
 use proptest::prelude::*;
+use sphspline::batch::CurveBatch;
 use sphspline::random::{path_around, rng};
 use sphspline::{
-    Backend, CurveBatch, CurveRequest, Engine, Error, Iteration, Location, Policy, Samples,
-    SphereBSpline, UsedBackend, MAX_GPU_DEGREE,
+    Backend, CurveRequest, Engine, Error, Iteration, Location, Policy, Samples, SphereBSpline,
+    UsedBackend, MAX_GPU_DEGREE,
 };
 use support::angle;
 

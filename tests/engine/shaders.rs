@@ -85,7 +85,7 @@ fn constant(module: &naga::Module, name: &str) -> naga::Literal {
 fn shader_constants_match_rust() {
     let module = parse("curve", gpu::CURVE_SHADER);
     use naga::Literal::{F32, U32};
-    use sphspline::Status;
+    use sphspline::batch::Status;
     assert_eq!(
         constant(&module, "WORKGROUP_SIZE"),
         U32(gpu::WORKGROUP_SIZE)

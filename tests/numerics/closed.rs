@@ -205,7 +205,8 @@ fn closed_rotation_loop_of_one_turn_is_refused() {
 /// reason without an adapter, except under CI) give the library's samples.
 #[test]
 fn closed_curves_run_on_both_engines_unchanged() {
-    use sphspline::{Backend, CurveBatch, Engine, Iteration};
+    use sphspline::batch::CurveBatch;
+    use sphspline::{Backend, Engine, Iteration};
     let mut r = rng(29);
     let mut batch = CurveBatch::new();
     let mut curves = Vec::new();

@@ -7,10 +7,8 @@
 
 use arbitrary::Arbitrary;
 use libfuzzer_sys::fuzz_target;
-use sphspline::{
-    interpolate, weighted_average, AverageBatch, Backend, CurveBatch, Engine,
-    InterpolationParams, Iteration, Parametrization, Samples, SphereBSpline,
-};
+use sphspline::{interpolate, weighted_average, Backend, Engine, InterpolationParams, Iteration, Parametrization, Samples, SphereBSpline};
+use sphspline::batch::{AverageBatch, CurveBatch};
 
 #[derive(Debug, Arbitrary)]
 enum Case {
