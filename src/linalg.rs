@@ -304,6 +304,15 @@ impl BlockLu {
         lblk.resize(nn, 0.0);
     }
 
+    /// Zeroes the blocks and the right-hand side, keeping the profile laid
+    /// out by the last [`BlockLu::shape`]: for another matrix of the same
+    /// pattern (the next Newton step of one interpolation), without laying
+    /// the profile out again.
+    pub(crate) fn clear(&mut self) {
+        self.blocks.fill(0.0);
+        self.rhs.fill(0.0);
+    }
+
     /// Where block `(i, j)` (inside the profile) starts in `blocks`, for
     /// blocks of `nn` entries.
     #[inline(always)]

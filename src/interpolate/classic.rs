@@ -178,27 +178,63 @@ fn verify_keys(
     params: &InterpolationParams,
 ) -> Result<()> {
     let dim = curve.dim();
-    for (i, (&ti, key)) in t.iter().zip(flat.chunks_exact(dim)).enumerate() {
-        let sound = curve
-            .eval_with(ti, None, &params.average)
-            .is_ok_and(|s| angle(&s.point, key) <= params.tolerance + VERIFY_ROUNDING);
-        if !sound {
-            let k = curve.degree();
-            let span = curve.knots().span(ti)?;
-            let mut pts = Vec::with_capacity((k + 1) * dim);
-            span_points(curve, span, &mut pts);
-            let margin = open_margin(&pts, dim);
-            return Err(Error::Infeasible {
-                degree: k,
-                point: i,
-                t: ti,
-                margin,
-                left: false,
-                refine: false,
+    let Some(i) = dispatch_dim!(dim, |d| first_unsound_key(d, curve, flat, t, params)) else {
+        return Ok(());
+    };
+    let k = curve.degree();
+    let span = curve.knots().span(t[i])?;
+    let mut pts = Vec::with_capacity((k + 1) * dim);
+    span_points(curve, span, &mut pts);
+    let margin = open_margin(&pts, dim);
+    Err(Error::Infeasible {
+        degree: k,
+        point: i,
+        t: t[i],
+        margin,
+        left: false,
+        refine: false,
+    })
+}
+
+/// The first point `i` at which `curve`, evaluated afresh at `t_i`, fails
+/// or misses point `i` by more than the tolerance plus [`VERIFY_ROUNDING`]:
+/// each evaluation is that of `curve.eval_with(t_i, None, &params.average)`
+/// (a cold start from the normalised mean, no angles carried from the
+/// previous key), through the sample kernel with one scratch for all the
+/// keys instead of a sweep's buffers and a result `Vec` for each.
+fn first_unsound_key<D: Dim>(
+    d: D,
+    curve: &SphereBSpline,
+    flat: &[f64],
+    t: &[f64],
+    params: &InterpolationParams,
+) -> Option<usize> {
+    let n = d.n();
+    let kernel = SampleKernel::new(d, &params.average);
+    let mut scratch = SampleScratch::default();
+    let knots = curve.knots().knots();
+    let (degree, count) = (curve.degree(), curve.len());
+    (0..t.len()).find(|&i| {
+        // Cold: as a sweep of one sample, nothing carried in.
+        scratch.carry.invalidate();
+        let sound = kernel
+            .eval(
+                &mut scratch,
+                knots,
+                degree,
+                count,
+                |j| curve.control_point(j),
+                t[i],
+                None,
+                false,
+            )
+            .is_ok_and(|s| {
+                s.converged
+                    && angle(s.point.as_ref(), &flat[i * n..(i + 1) * n])
+                        <= params.tolerance + VERIFY_ROUNDING
             });
-        }
-    }
-    Ok(())
+        !sound
+    })
 }
 
 /// The control points `p_(s-k)..p_s` that knot span `s` blends, written
@@ -456,6 +492,7 @@ fn solve_control_points_in<D: Dim>(
         Solver::Collocation | Solver::Newton => Some(collocation(t, knots)?),
         Solver::FixedPoint => None,
     };
+    work.new_matrix();
     ctrl.clear();
     ctrl.extend_from_slice(targets);
     if let Some(lu) = &lu {

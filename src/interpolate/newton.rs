@@ -63,9 +63,18 @@ pub(super) fn newton_step<D: Dim>(
         ws,
         angles,
         largest_rhs,
+        laid_out,
     } = work;
     *largest_rhs = 0.0;
-    system.shape(n, count, k, |i, j| lu.entry(i, j) != 0.0);
+    // The profile depends on `lu`'s pattern alone, the same at every step
+    // of one interpolation: laid out at its first step, zeroed at the others
+    // (laying it out again cost 3% of a 12-point interpolation).
+    if *laid_out {
+        system.clear();
+    } else {
+        system.shape(n, count, k, |i, j| lu.entry(i, j) != 0.0);
+        *laid_out = true;
+    }
     angles.resize(2 * k + 1, Angle::default());
     for i in 0..count {
         let s_i = &on_curve[i * n..(i + 1) * n];
@@ -144,6 +153,7 @@ pub(super) fn chord_step<D: Dim>(
         ws,
         angles,
         largest_rhs,
+        ..
     } = work;
     *largest_rhs = 0.0;
     for i in 0..count {
@@ -429,6 +439,18 @@ pub(super) struct BlockWork {
     pts: Vec<f64>,
     ws: Vec<f64>,
     angles: Vec<Angle>,
+    /// Whether `system` holds the block profile of the collocation matrix
+    /// the steps are for (see [`BlockWork::new_matrix`]).
+    laid_out: bool,
+}
+
+impl BlockWork {
+    /// Forgets the block profile: the next [`newton_step`] is for another
+    /// collocation matrix (the next interpolation) and lays its profile out
+    /// afresh. Every step until then must be for the same matrix.
+    pub(super) fn new_matrix(&mut self) {
+        self.laid_out = false;
+    }
 }
 
 /// Replaces the residuals `e_i = l_(s_i)(c_i)` in `resid` by the Newton
