@@ -397,6 +397,11 @@ pub(crate) fn log_base_derivative_apply(u: &[f64], cc: f64, v: &mut [f64]) {
 /// from `q` along the tangent vector `v` for `|v|` radians,
 /// `exp_q(v) = cos|v| q + sin|v| / |v| v`, renormalised (rounding drifts off
 /// the sphere). `v` must be tangent at `q` (`v . q = 0`).
+///
+/// Always inlined: in the averages' iteration the lengths are then
+/// compile-time constants and the loops unroll (as a call it cost about
+/// 200 instructions a step of a 4-point average on `S^2`).
+#[inline(always)]
 pub fn exp_map(q: &[f64], v: &[f64], out: &mut [f64]) {
     let (cos_a, sinc_a) = cos_sinc(norm(v));
     for ((o, qk), vk) in out.iter_mut().zip(q).zip(v) {
