@@ -192,14 +192,22 @@ pub enum Error {
         index: usize,
     },
 
-    /// The keyframe times given for an interpolation do not match the points
-    /// in number.
-    #[error("{points} points but {times} times: the lengths must match")]
+    /// The keyframe times given for an interpolation (or the data times of
+    /// a fit) do not match the points in number: an open curve takes one
+    /// time a point, a closed one `n + 1` for `n` points (the last is when
+    /// the loop is back at the first point).
+    #[error("{points} points but {times} times: {}", if *closed {
+        format!("a closed curve through {points} points takes {} times (the last closes the loop)", points + 1)
+    } else {
+        "the lengths must match".to_string()
+    })]
     TimesMismatch {
         /// Number of points.
         points: usize,
         /// Number of times.
         times: usize,
+        /// Whether the curve is closed (`points + 1` times expected).
+        closed: bool,
     },
 
     /// The Hessian of the averaging energy `sum_i w_i d(q, p_i)^2 / 2` is

@@ -128,6 +128,7 @@ pub(crate) fn check_times(ts: &[f64], points: usize, want: usize, order: TimeOrd
         return Err(Error::TimesMismatch {
             points,
             times: ts.len(),
+            closed: want != points,
         });
     }
     if let Some(i) = ts.iter().position(|x| !x.is_finite()) {

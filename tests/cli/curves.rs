@@ -118,8 +118,12 @@ fn interpolate_closed_passes_through_its_points_and_loops() {
     let short = r#"{"curves": [{"points": [[1,0,0],[0.6,0.8,0],[0,1,0.2]], "params": [0, 1, 2], "closed": true}]}"#;
     let r = run(&["interpolate", "-"], short);
     assert_eq!(r.code, 2, "{}", r.stderr);
+    // The message says what a loop takes (issue 24: it said "the lengths
+    // must match", which 3 points and 3 times do).
     assert!(
-        r.stderr.contains("3 points but 3 times") || r.stderr.contains("times"),
+        r.stderr.contains(
+            "3 points but 3 times: a closed curve through 3 points takes 4 times (the last closes the loop)"
+        ),
         "{}",
         r.stderr
     );

@@ -200,6 +200,42 @@ fn closed_rotation_loop_of_one_turn_is_refused() {
     assert!(e.to_string().contains("odd number of full turns"), "{e}");
 }
 
+/// A loop through `n` points takes `n + 1` times (the last is when it is
+/// back at the first point): `n` times is refused with a message that says
+/// so, not "the lengths must match" (issue 21's leftover, issue 24), and
+/// an open curve keeps its message.
+#[test]
+fn closed_curve_with_one_time_a_point_says_it_needs_one_more() {
+    use sphspline::Error;
+    let pts = path_around(&mut rng(31), 3, 5, 60f64.to_radians());
+    let five: Vec<f64> = (0..5).map(f64::from).collect();
+    let closed = InterpolationParams {
+        closed: true,
+        ..Default::default()
+    };
+    let e = interpolate(&pts, Some(&five), &closed).unwrap_err();
+    assert_eq!(
+        e.root(),
+        &Error::TimesMismatch {
+            points: 5,
+            times: 5,
+            closed: true
+        }
+    );
+    assert_eq!(
+        e.root().to_string(),
+        "5 points but 5 times: a closed curve through 5 points takes 6 times (the last closes the loop)"
+    );
+    let six: Vec<f64> = (0..6).map(f64::from).collect();
+    assert!(interpolate(&pts, Some(&six), &closed).is_ok());
+    let open = InterpolationParams::default();
+    let e = interpolate(&pts, Some(&six), &open).unwrap_err();
+    assert_eq!(
+        e.root().to_string(),
+        "5 points but 6 times: the lengths must match"
+    );
+}
+
 /// Closed curves go through the ordinary batch layout (stored control
 /// points and knots): the CPU engine and the GPU engine (f32; skipped with a
 /// reason without an adapter, except under CI) give the library's samples.

@@ -647,7 +647,8 @@ fn fit_bad_input_is_a_located_error() {
         err(&y, Some(&t[1..]), None, &p),
         Error::TimesMismatch {
             points: 40,
-            times: 39
+            times: 39,
+            closed: false
         }
     ));
     // Weights: all zero, negative, not finite, wrong length.

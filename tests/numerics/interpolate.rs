@@ -616,7 +616,8 @@ fn bad_keyframe_times_are_rejected() {
         e.root(),
         &Error::TimesMismatch {
             points: 4,
-            times: 3
+            times: 3,
+            closed: false
         },
         "{e:?}"
     );
