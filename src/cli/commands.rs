@@ -15,7 +15,7 @@ use super::bench;
 use super::config::Config;
 use super::curves::{self, CurveChunks};
 use super::demo;
-use super::error::{CliError, CliResult, Files};
+use super::error::{CliError, CliResult, Files, STDOUT};
 use super::fit as fitting;
 use super::json::{Doc, Out};
 use super::output;
@@ -586,7 +586,7 @@ fn info(a: &InfoArgs) -> CliResult {
     .and_then(|_| {
         std::io::stdout()
             .flush()
-            .map_err(|e| CliError::write("standard output", &e))
+            .map_err(|e| CliError::write(STDOUT, &e))
     })
 }
 

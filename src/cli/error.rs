@@ -72,14 +72,22 @@ impl CliError {
         CliError { kind, message }
     }
 
-    /// An I/O error while writing `what` (standard output: a broken pipe
-    /// is not an error).
+    /// An I/O error while writing `what`: [`STDOUT`] or an output file's
+    /// name. A broken pipe on standard output is not an error (`head`
+    /// has read what it wanted); on a named output (`-o` a FIFO whose
+    /// reader went away) it is: the output asked for was not written whole
+    /// (issue 24 item 7).
     pub fn write(what: &str, e: &std::io::Error) -> Self {
         if e.kind() == std::io::ErrorKind::BrokenPipe {
-            return CliError {
-                kind: Kind::BrokenPipe,
-                message: String::new(),
-            };
+            if what == STDOUT {
+                return CliError {
+                    kind: Kind::BrokenPipe,
+                    message: String::new(),
+                };
+            }
+            return CliError::runtime(format!(
+                "{what}: the reader closed it before the output was written whole ({e})"
+            ));
         }
         CliError::runtime(format!("{what}: {e}"))
     }
@@ -93,6 +101,9 @@ impl CliError {
         }
     }
 }
+
+/// Standard output's name in messages, and for [`CliError::write`].
+pub const STDOUT: &str = "standard output";
 
 impl fmt::Display for CliError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::sync::Mutex;
 
-use super::error::{CliError, CliResult, Kind};
+use super::error::{CliError, CliResult, Kind, STDOUT};
 use super::json::Out;
 
 /// The resolved output format.
@@ -72,7 +72,7 @@ impl TextOut {
     pub fn name(&self) -> String {
         match self {
             TextOut::File(_, n) => n.clone(),
-            TextOut::Stdout(_) => "standard output".into(),
+            TextOut::Stdout(_) => STDOUT.into(),
         }
     }
 
@@ -88,9 +88,7 @@ impl TextOut {
     pub fn finish(self) -> CliResult {
         match self {
             TextOut::File(f, _) => f.commit(),
-            TextOut::Stdout(mut w) => w
-                .flush()
-                .map_err(|e| CliError::write("standard output", &e)),
+            TextOut::Stdout(mut w) => w.flush().map_err(|e| CliError::write(STDOUT, &e)),
         }
     }
 }
@@ -102,7 +100,7 @@ pub fn write_stdout(bytes: &[u8]) -> CliResult {
     let mut out = io::stdout().lock();
     out.write_all(bytes)
         .and_then(|_| out.flush())
-        .map_err(|e| CliError::write("standard output", &e))
+        .map_err(|e| CliError::write(STDOUT, &e))
 }
 
 /// Refuses a closed standard output (`>&-`), a runtime error (exit 1).

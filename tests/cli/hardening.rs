@@ -260,6 +260,59 @@ fn symlinks_are_followed_and_devices_and_fifos_written_in_place() {
     assert!(tmp_files(dir).is_empty());
 }
 
+/// An output FIFO whose reader closes it early: the output asked for was
+/// not written whole, so exit 1 naming the output and the broken pipe
+/// (issue 24 item 7; was exit 0 with nothing said). Standard output closed
+/// early by its reader stays exit 0 (`commands.rs`'s
+/// `a_closed_stdout_is_not_an_error`), and a FIFO read to the end exit 0
+/// (above).
+#[test]
+fn an_output_fifo_closed_early_by_its_reader_is_exit_1_with_the_write_error() {
+    use std::io::Read;
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    let made = Command::new("mkfifo")
+        .arg(dir.join("pipe"))
+        .status()
+        .unwrap();
+    assert!(made.success());
+    for format in ["json", "csv"] {
+        let f2 = dir.join("pipe");
+        // Reads a little of the output and closes the FIFO.
+        let reader = std::thread::spawn(move || {
+            let mut first = [0u8; 16];
+            std::fs::File::open(f2)
+                .unwrap()
+                .read_exact(&mut first)
+                .unwrap();
+        });
+        let r = run_in(
+            &[
+                "eval",
+                "-",
+                "-o",
+                "pipe",
+                "--format",
+                format,
+                "--samples",
+                "1000000",
+            ],
+            CURVE,
+            dir,
+        );
+        reader.join().unwrap();
+        assert_eq!(r.code, 1, "{format}: {}", r.stderr);
+        assert!(
+            r.stderr
+                .contains("pipe: the reader closed it before the output was written whole")
+                && r.stderr.contains("Broken pipe"),
+            "{format}: {}",
+            r.stderr
+        );
+        assert!(tmp_files(dir).is_empty());
+    }
+}
+
 #[test]
 fn an_interrupted_run_leaves_no_temporary_file() {
     let d = tempfile::tempdir().unwrap();
