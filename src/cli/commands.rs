@@ -17,7 +17,7 @@ use super::curves::{self, CurveChunks};
 use super::demo;
 use super::error::{CliError, CliResult, Files, STDOUT};
 use super::fit as fitting;
-use super::json::{Doc, Out};
+use super::json::{self, Doc, Out};
 use super::output;
 
 /// Runs the command line.
@@ -211,10 +211,7 @@ fn eval(a: &EvalArgs) -> CliResult {
     let s = cfg.curves.as_ref().expect("eval has curve settings");
     let mut chunks = match &a.control_points {
         Some(c) => curves::eval_from_npy(c, a.knots.as_deref(), s)?,
-        None => {
-            let (name, text) = output::read_input(a.input.as_deref())?;
-            curves::parse_eval_all(Doc::parse(&name, text)?, s)?
-        }
+        None => curves::parse_eval_all(json::Input::open(a.input.as_deref())?, s)?,
     };
     finish_curves(&mut chunks, &cfg, "sphspline eval")
 }
@@ -224,10 +221,7 @@ fn interpolate_cmd(a: &InterpolateArgs) -> CliResult {
     let s = cfg.curves.as_ref().expect("interpolate has curve settings");
     let mut chunks = match &a.points {
         Some(p) => curves::interpolate_from_npy(p, a.params.as_deref(), s)?,
-        None => {
-            let (name, text) = output::read_input(a.input.as_deref())?;
-            curves::parse_interpolate_all(Doc::parse(&name, text)?, s)?
-        }
+        None => curves::parse_interpolate_all(json::Input::open(a.input.as_deref())?, s)?,
     };
     finish_curves(&mut chunks, &cfg, "sphspline interpolate")
 }

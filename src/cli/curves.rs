@@ -20,7 +20,7 @@ use sphspline::{
 
 use super::backend::Runner;
 use super::error::{CliError, CliResult, Files};
-use super::json::{join, xyz_to_latlon, Doc, Map, Out, Value};
+use super::json::{join, xyz_to_latlon, Doc, Input, Map, Out, Value};
 use super::limits;
 use super::npy;
 use super::output::{self, AtomicFile, Format, Target};
@@ -373,16 +373,20 @@ pub fn parse_samples(
 
 pub fn top_and_curves(doc: &Doc) -> CliResult<(&Map, &[Value])> {
     let top = doc.object(&doc.root, "")?;
+    let curves = check_top(doc, top)?;
+    Ok((top, doc.objects(curves, "\"curves\"", "curve")?))
+}
+
+/// The checks of a curve input's top-level object, and its `"curves"`.
+fn check_top<'a>(doc: &Doc, top: &'a Map) -> CliResult<&'a Value> {
     doc.check_fields(
         top,
         "",
         &["curves", "samples", "sample_params"],
         &["backend"],
     )?;
-    let curves = top
-        .get("curves")
-        .ok_or_else(|| doc.err("", "missing field \"curves\" (see --help for the format)"))?;
-    Ok((top, doc.objects(curves, "\"curves\"", "curve")?))
+    top.get("curves")
+        .ok_or_else(|| doc.err("", "missing field \"curves\" (see --help for the format)"))
 }
 
 pub fn degree_of(doc: &Doc, m: &Map, at: &str) -> CliResult<Option<usize>> {
@@ -401,13 +405,13 @@ pub fn degree_of(doc: &Doc, m: &Map, at: &str) -> CliResult<Option<usize>> {
 /// (and its errors reported) before the first is built, and each chunk is
 /// built, sampled and written before the next, so that the curves of a
 /// large input are never all in memory besides the parsed document.
-pub fn parse_eval_all(doc: Doc, s: &Settings) -> CliResult<CurveChunks> {
-    CurveChunks::from_json(ChunkKind::Eval, doc, s)
+pub fn parse_eval_all(input: Input, s: &Settings) -> CliResult<CurveChunks> {
+    CurveChunks::from_json(ChunkKind::Eval, input, s)
 }
 
 /// Reads `interpolate` input as [`parse_eval_all`] does.
-pub fn parse_interpolate_all(doc: Doc, s: &Settings) -> CliResult<CurveChunks> {
-    CurveChunks::from_json(ChunkKind::Interpolate, doc, s)
+pub fn parse_interpolate_all(input: Input, s: &Settings) -> CliResult<CurveChunks> {
+    CurveChunks::from_json(ChunkKind::Interpolate, input, s)
 }
 
 /// The number of curves of a curve input.
@@ -438,9 +442,21 @@ pub fn parse_interpolate(doc: &Doc, s: &Settings) -> CliResult<Vec<Job>> {
 /// The curves `range` of an `eval` input, as read.
 fn eval_specs(doc: &Doc, s: &Settings, range: Range<usize>) -> CliResult<Vec<Spec>> {
     let (top, curves) = top_and_curves(doc)?;
-    let mut specs = Vec::with_capacity(range.len());
-    for (i, c) in curves[range.clone()].iter().enumerate() {
-        let i = range.start + i;
+    eval_specs_of(doc, top, &curves[range.clone()], range.start, s)
+}
+
+/// The curves `curves` of an `eval` input (whose top-level object is
+/// `top`), the first of them curve `first`, as read.
+fn eval_specs_of(
+    doc: &Doc,
+    top: &Map,
+    curves: &[Value],
+    first: usize,
+    s: &Settings,
+) -> CliResult<Vec<Spec>> {
+    let mut specs = Vec::with_capacity(curves.len());
+    for (i, c) in curves.iter().enumerate() {
+        let i = first + i;
         let at = format!("curve {i}");
         let m = doc.object(c, &at)?;
         doc.check_fields(
@@ -489,9 +505,20 @@ fn eval_specs(doc: &Doc, s: &Settings, range: Range<usize>) -> CliResult<Vec<Spe
 /// The curves `range` of an `interpolate` input, as read.
 fn interpolate_specs(doc: &Doc, s: &Settings, range: Range<usize>) -> CliResult<Vec<InterpSpec>> {
     let (top, curves) = top_and_curves(doc)?;
-    let mut specs = Vec::with_capacity(range.len());
-    for (i, c) in curves[range.clone()].iter().enumerate() {
-        let i = range.start + i;
+    interpolate_specs_of(doc, top, &curves[range.clone()], range.start, s)
+}
+
+/// The curves `curves` of an `interpolate` input, as [`eval_specs_of`].
+fn interpolate_specs_of(
+    doc: &Doc,
+    top: &Map,
+    curves: &[Value],
+    first: usize,
+    s: &Settings,
+) -> CliResult<Vec<InterpSpec>> {
+    let mut specs = Vec::with_capacity(curves.len());
+    for (i, c) in curves.iter().enumerate() {
+        let i = first + i;
         let at = format!("curve {i}");
         let m = doc.object(c, &at)?;
         doc.check_fields(
@@ -755,31 +782,65 @@ impl CurveChunks {
         })
     }
 
-    /// The curves of a JSON input: in one chunk when they fit, else parsed
-    /// once through (every input error found before any curve is built,
-    /// as for one chunk) and then built chunk by chunk.
-    fn from_json(kind: ChunkKind, doc: Doc, s: &Settings) -> CliResult<Self> {
-        let count = curve_count(&doc)?;
+    /// The curves of a JSON input, read in passes as `average` reads its
+    /// batches ([`super::json::stream_field`]), so that neither the text
+    /// nor a tree of all the curves is held (issue 24 item 2): the first
+    /// checks the whole document and keeps its top-level fields (which may
+    /// follow `"curves"`), the second reads every curve (every input error
+    /// found before any curve is built, in the order and with the messages
+    /// of the parsed document's readers) keeping only its samples, and
+    /// then a reader on another thread hands the curves on a chunk at a
+    /// time, each built, sampled and written before the next.
+    fn from_json(kind: ChunkKind, input: Input, s: &Settings) -> CliResult<Self> {
+        let base = input.doc();
+        let mut count = 0usize;
+        let streamed = super::json::stream_field(input.pass()?, "curves", true, &mut |_| {
+            count += 1;
+            Ok(())
+        })
+        .map_err(|e| input.parse_error(e))?;
+        if let Some(v) = &streamed.not_object {
+            base.object(v, "")?;
+        }
+        let doc = base.with_root(Value::Object(Map::from_fields(streamed.fields)));
+        let top = doc.object(&doc.root, "")?;
+        let curves = check_top(&doc, top)?;
+        if !streamed.streamed {
+            // Not an array: the error of the parsed document's reader.
+            doc.objects(curves, "\"curves\"", "curve")?;
+        }
+        let mut counts = Vec::with_capacity(count);
+        let mut failed: Option<CliError> = None;
+        let mut i = 0usize;
+        let r = super::json::stream_field(input.pass()?, "curves", false, &mut |v| {
+            let one = std::slice::from_ref(&v);
+            let samples = match kind {
+                ChunkKind::Eval => eval_specs_of(&doc, top, one, i, s)
+                    .map(|sp| sp.iter().map(|x| x.samples.len()).sum::<usize>()),
+                ChunkKind::Interpolate => interpolate_specs_of(&doc, top, one, i, s)
+                    .map(|sp| sp.iter().map(|x| x.samples.len()).sum::<usize>()),
+            };
+            i += 1;
+            match samples {
+                Ok(n) => {
+                    counts.push(n);
+                    Ok(())
+                }
+                Err(e) => {
+                    let m = e.message.clone();
+                    failed = Some(e);
+                    Err(m)
+                }
+            }
+        });
+        if let Some(e) = failed {
+            return Err(e);
+        }
+        r.map_err(|e| input.parse_error(e))?;
         let size = chunk_curves();
         let mut ends = Vec::new();
         let mut total = Ok(0);
         if count > size {
-            let mut counts = Vec::with_capacity(count);
-            for start in (0..count).step_by(size) {
-                let range = start..(start + size).min(count);
-                match kind {
-                    ChunkKind::Eval => counts.extend(
-                        eval_specs(&doc, s, range)?
-                            .iter()
-                            .map(|sp| sp.samples.len()),
-                    ),
-                    ChunkKind::Interpolate => counts.extend(
-                        interpolate_specs(&doc, s, range)?
-                            .iter()
-                            .map(|sp| sp.samples.len()),
-                    ),
-                }
-            }
             total = limits::total_samples(counts.iter().copied());
             // With --keep-going a chunk's samples are held until its
             // curves are known good: chunks of about 2^20 samples.
@@ -795,16 +856,68 @@ impl CurveChunks {
             }
         }
         ends.push(count);
+        drop(counts);
         let name = doc.name.clone();
+        let chunks = read_curve_chunks(input, ends.clone());
         CurveChunks::from_chunker(Chunker {
             kind,
-            source: Source::Json { doc, ends, total },
+            source: Source::Json {
+                doc,
+                ends,
+                total,
+                chunks,
+            },
             name,
             s: s.clone(),
             size,
             start: 0,
         })
     }
+}
+
+/// Reads the curves of `input` once more on another thread, handing them
+/// on a chunk at a time (the chunk ending before curve `ends[k]`; one
+/// empty chunk for no curves), at most one chunk ahead of the one being
+/// built; it stops when the receiver is dropped.
+fn read_curve_chunks(
+    input: Input,
+    ends: Vec<usize>,
+) -> std::sync::mpsc::Receiver<CliResult<Vec<Value>>> {
+    let (tx, rx) = std::sync::mpsc::sync_channel(1);
+    std::thread::spawn(move || {
+        let text = match input.pass() {
+            Ok(t) => t,
+            Err(e) => {
+                let _ = tx.send(Err(e));
+                return;
+            }
+        };
+        let (mut chunk, mut k, mut start) = (Vec::new(), 0usize, 0usize);
+        let mut stopped = false;
+        let r = super::json::stream_field(text, "curves", false, &mut |v| {
+            chunk.push(v);
+            if start + chunk.len() == ends[k] {
+                start = ends[k];
+                k += 1;
+                if tx.send(Ok(std::mem::take(&mut chunk))).is_err() {
+                    stopped = true;
+                    return Err("stopped".into());
+                }
+            }
+            Ok(())
+        });
+        match r {
+            Err(_) if stopped => {}
+            Err(e) => {
+                let _ = tx.send(Err(input.parse_error(e)));
+            }
+            Ok(_) if k == 0 => {
+                let _ = tx.send(Ok(chunk));
+            }
+            Ok(_) => {}
+        }
+    });
+    rx
 }
 
 /// A chunk: its first curve's index, its curves, and those of them that
@@ -833,12 +946,15 @@ enum Source {
         n: usize,
         d: usize,
     },
-    /// A parsed JSON input, its curves already checked: the end of each
-    /// chunk, and the samples in all.
+    /// A JSON input, its curves already checked: its top-level object (the
+    /// document's root, `"curves"` left out), the end of each chunk, the
+    /// samples in all, and the chunks' curves as they are read again
+    /// ([`read_curve_chunks`]).
     Json {
         doc: Doc,
         ends: Vec<usize>,
         total: CliResult<usize>,
+        chunks: std::sync::mpsc::Receiver<CliResult<Vec<Value>>>,
     },
 }
 
@@ -884,15 +1000,22 @@ impl Chunker {
         let start = self.start;
         let s = &self.s;
         let (k, built) = match &mut self.source {
-            Source::Json { doc, ends, .. } => {
+            Source::Json {
+                doc, ends, chunks, ..
+            } => {
                 let end = ends.iter().copied().find(|&e| e > start).unwrap_or(m);
+                let curves = chunks.recv().map_err(|_| {
+                    CliError::runtime(format!("{}: the reader of the input stopped", doc.name))
+                })??;
+                debug_assert_eq!(curves.len(), end - start);
+                let top = doc.object(&doc.root, "")?;
                 let built = match self.kind {
                     ChunkKind::Eval => {
-                        let specs = eval_specs(doc, s, start..end)?;
+                        let specs = eval_specs_of(doc, top, &curves, start, s)?;
                         build(&doc.name, None, start, specs, s)?
                     }
                     ChunkKind::Interpolate => {
-                        let specs = interpolate_specs(doc, s, start..end)?;
+                        let specs = interpolate_specs_of(doc, top, &curves, start, s)?;
                         build_interpolated(&doc.name, start, specs, s)?
                     }
                 };

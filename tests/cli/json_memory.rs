@@ -9,13 +9,9 @@
 //! `average` reads its JSON in passes, a chunk of sets at a time: checked
 //! here in CI for a batch of many small sets, to JSON and to NPY, from a
 //! file and from standard input (a file and a pipe). One large set stays
-//! ignored (the engine's own working copies, see the test). `eval`'s
-//! check stays ignored too:
-//! it parses its JSON whole into a compact tree (about half a byte a byte
-//! of points, `json::Value`) and builds curves from that tree, which the
-//! passes of `average` do not replace without reworking `eval`'s and
-//! `interpolate`'s readers (`curves::parse_eval`); run it with
-//! `cargo test --release --test cli json_memory:: -- --ignored --nocapture`.
+//! ignored (the engine's own working copies, see the test). `eval` reads
+//! its JSON in passes too, its curves handed on a chunk at a time: checked
+//! here in CI.
 
 use std::io::Write;
 use std::path::Path;
@@ -144,24 +140,36 @@ fn average_json_batch_memory_is_bounded() {
     check_average("a batch of sets of 2 points", batch_input);
 }
 
-/// One set of many points: its points are held flat (24 bytes a point of
-/// about 65 bytes of text) and copied into the batch (40 bytes a point),
-/// and the CPU engine then works on a set that large with about 70 bytes a
-/// point of its own (a flat copy of the set in `src/cpu.rs`'s
-/// `evaluate_average_set`, and the hemisphere test's), so the peak grows
-/// by about 2 bytes a byte of input. Ignored until the engine averages one
-/// large set in place.
+/// One set of many points. Measured with valgrind's massif at the peak
+/// of `average` on one set of 300,000 points (19.3 MB of JSON, 64 bytes a
+/// point; 2026-12-25): the parsed tree holds the points flat (24 bytes a
+/// point, `json::Value`), the batch copies them
+/// (`AverageBatch::push_request`, `src/average_list.rs`: 32 bytes a padded
+/// point and 8 a weight), the CPU engine copies the set flat again
+/// (`cpu::evaluate_average_set`: 24 bytes a point, 28 with the `Vec`'s
+/// growth) and the solver keeps two angles a point (`average::solve_with`:
+/// 48 bytes a point): 140 bytes a point, about 2.2 bytes a byte of input.
+/// The solver's angles alone outgrow a byte a byte of this text with the
+/// points held once, so the bound needs `src/average.rs` to average one
+/// large set without a per-point cache (and the batch to take the set
+/// without a copy). Ignored until then.
 #[test]
-#[ignore = "the CPU engine's own working copies of one large set cost about a byte a byte of JSON"]
+#[ignore = "one large set costs about 140 bytes a point (64 of JSON): tree, batch copy, engine copy and the solver's per-point angles"]
 fn average_json_one_set_memory_is_bounded() {
     check_average("one set", points_input);
 }
 
 /// Curves of 4 control points, 4 samples each, to NPY:
-/// `{"curves": [{"control_points": [...]}, ...]}`.
+/// `{"curves": [{"control_points": [...]}, ...]}`, read in passes and
+/// built a chunk at a time (issue 24 item 2; it was parsed whole, about
+/// 4 bytes of peak a byte of input). In chunks of 8,192 curves (a chunk
+/// costs about a kilobyte a curve, held while it is built and sampled, and
+/// the next read ahead), so that the inputs here span several chunks;
+/// `SPHSPLINE_CHUNK_CURVES` sets it (the default, 65,536, with
+/// `SPHSPLINE_JSON_MB=400`: docs/cli.md's figure).
 #[test]
-#[ignore = "fails today: eval holds more than a byte a byte of JSON input"]
 fn eval_json_memory_is_bounded() {
+    let chunk = std::env::var("SPHSPLINE_CHUNK_CURVES").unwrap_or_else(|_| "8192".into());
     let d = tempfile::tempdir().unwrap();
     let path = d.path().join("C.json");
     let mut runs = Vec::new();
@@ -182,11 +190,10 @@ fn eval_json_memory_is_bounded() {
         f.write_all(b"]}\n").unwrap();
         drop(f);
         let input = std::fs::metadata(&path).unwrap().len();
-        let kb = peak_kb(
-            d.path(),
-            &["eval", "C.json", "--samples", "4", "-o", "S.npy"],
-            None,
-        );
+        let kb = Cli::cpu()
+            .dir(d.path())
+            .env("SPHSPLINE_CHUNK_CURVES", &chunk)
+            .peak_rss_kb(&["eval", "C.json", "--samples", "4", "-o", "S.npy"], None);
         let samples = std::fs::metadata(d.path().join("S.npy")).unwrap().len();
         assert_eq!(samples, 128 + curves * 4 * 3 * 8, "every sample written");
         runs.push((input, kb));
