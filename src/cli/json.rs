@@ -1055,6 +1055,24 @@ impl Input {
                 }
             }
         }
+        // The key given twice: where `Doc::parse` names it. A reader's
+        // position after a key differs from a slice's by the white space
+        // it has peeked at (a column either way), so the text is read
+        // whole for this one message: the input's size, within the bound.
+        let mut text = String::new();
+        if let Ok(mut r) = self.pass() {
+            if std::io::Read::read_to_string(&mut r, &mut text).is_ok() {
+                if let Err(e) = serde_json::from_str::<NoDuplicates>(&text) {
+                    return CliError::input(format!(
+                        "{name}: invalid JSON at line {} column {}: {} (each key may appear once in an object)",
+                        e.line(),
+                        e.column(),
+                        strip_position(&e.to_string())
+                    ));
+                }
+            }
+        }
+        drop(text);
         CliError::input(format!(
             "{name}: invalid JSON at line {} column {}: {} (each key may appear once in an object)",
             e.line(),

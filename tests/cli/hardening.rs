@@ -313,6 +313,48 @@ fn an_output_fifo_closed_early_by_its_reader_is_exit_1_with_the_write_error() {
     }
 }
 
+/// A key given twice is named where the whole-document parser names it
+/// (serde_json's position just before the `:` after the key: the colon's
+/// 0-based column on its line) by every reader that reads its JSON in
+/// passes (`eval`, `interpolate`, `average`), from a file and from a pipe
+/// (issue 24 items 2 and 8: a pass reads through a reader, whose position
+/// after a key depended on the white space it had peeked at).
+#[test]
+fn a_key_given_twice_is_named_where_the_document_parser_names_it() {
+    let d = tempfile::tempdir().unwrap();
+    for (cmd, text, key) in [
+        (
+            "eval",
+            r#"{"curves": [{"control_points": [[1,0,0]], "a": 1, "a": 2}]}"#,
+            "a",
+        ),
+        (
+            "interpolate",
+            r#"{"curves": [{"points": [[1,0,0]], "a": 1, "a"   : 2}]}"#,
+            "a",
+        ),
+        (
+            "average",
+            r#"{"batch": [{"points": [[1,0,0]], "a": 1, "a":2}]}"#,
+            "a",
+        ),
+        (
+            "eval",
+            "{\"samples\": 2,\n \"curves\": [],\n \"samples\"\n: 3}",
+            "samples",
+        ),
+    ] {
+        let second = text.rfind(&format!("\"{key}\"")).unwrap();
+        let colon = second + text[second..].find(':').unwrap();
+        let line = text[..colon].matches('\n').count() + 1;
+        let column = colon - text[..colon].rfind('\n').map_or(0, |i| i + 1);
+        std::fs::write(d.path().join("in.json"), text).unwrap();
+        let want = format!("invalid JSON at line {line} column {column}: duplicate key \"{key}\"");
+        fails_in(&[cmd, "in.json"], "", d.path(), 2, &want);
+        fails_in(&[cmd, "-"], text, d.path(), 2, &want);
+    }
+}
+
 #[test]
 fn an_interrupted_run_leaves_no_temporary_file() {
     let d = tempfile::tempdir().unwrap();
