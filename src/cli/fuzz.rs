@@ -134,3 +134,118 @@ pub fn npy_input(data: &[u8]) {
         let _ = curves::check_rows(&a.shape, "fuzz.npy", m, Some(3), "parameters");
     }
 }
+
+/// Bytes read in order by [`library_fit`]: small numbers one byte each,
+/// values two bytes each (`i16 / 1024`, so that most inputs are points,
+/// times and weights a fit takes), or, after the escape `i16::MIN`, the
+/// next 8 bytes as any `f64` (NaN, infinities, 1e300, subnormals).
+struct Bytes<'a>(&'a [u8]);
+
+impl Bytes<'_> {
+    fn byte(&mut self) -> Option<u8> {
+        let (&b, rest) = self.0.split_first()?;
+        self.0 = rest;
+        Some(b)
+    }
+
+    fn value(&mut self) -> Option<f64> {
+        let v = i16::from_le_bytes([self.byte()?, self.byte()?]);
+        if v != i16::MIN {
+            return Some(f64::from(v) / 1024.0);
+        }
+        let mut b = [0u8; 8];
+        for x in &mut b {
+            *x = self.byte()?;
+        }
+        Some(f64::from_le_bytes(b))
+    }
+
+    fn values(&mut self, n: usize) -> Option<Vec<f64>> {
+        (0..n).map(|_| self.value()).collect()
+    }
+}
+
+/// Any bytes as a call of the library's [`sphspline::fit`] (the `library`
+/// fuzz target's fit case, here so that `cargo test` replays its seeds):
+/// a header of five bytes (coordinates 2 to 5; degree 0 to 5; control
+/// points 0 to 19, or with the high bit knots; flags: times given (as
+/// running sums of the values' sizes, or as they are), weights given,
+/// fixed smoothing `0`, any value or `10^e` with `e` from -16 to 300, or
+/// GCV, the parametrisation; points 0 to 64), then the values (see
+/// [`Bytes`]). Returns whether a curve was fitted; a fitted curve with a
+/// control point, residual or diagnostic that is not finite is a finding
+/// (it panics).
+pub fn library_fit(data: &[u8]) -> bool {
+    use sphspline::{ControlPoints, Smoothing};
+    let mut b = Bytes(data);
+    let Some(head) = (0..5).map(|_| b.byte()).collect::<Option<Vec<u8>>>() else {
+        return false;
+    };
+    let dim = 2 + usize::from(head[0] % 4);
+    let degree = usize::from(head[1] % 6);
+    let flags = head[3];
+    let n = usize::from(head[4] % 65);
+    let Some(flat) = b.values(n * dim) else {
+        return false;
+    };
+    let points: Vec<&[f64]> = flat.chunks_exact(dim).collect();
+    let times = match flags & 3 {
+        0 => None,
+        1 => b.values(n).map(|v| -> Vec<f64> {
+            // Running sums: non-decreasing, as a fit's times must be.
+            v.iter()
+                .scan(0.0, |t, x| {
+                    *t += x.abs();
+                    Some(*t)
+                })
+                .collect()
+        }),
+        _ => b.values(n),
+    };
+    let weights = if flags & 4 != 0 {
+        b.values(n)
+            .map(|v| v.iter().map(|x| x.abs()).collect::<Vec<f64>>())
+    } else {
+        None
+    };
+    let smoothing = match (flags >> 3) & 3 {
+        0 => Smoothing::Gcv,
+        1 => Smoothing::Fixed(0.0),
+        2 => Smoothing::Fixed(b.value().unwrap_or(0.0)),
+        _ => Smoothing::Fixed(10f64.powi(i32::from(b.byte().unwrap_or(0) % 0x80) * 5 / 2 - 16)),
+    };
+    let control_points = if head[2] & 0x80 != 0 {
+        let len = usize::from(head[2] % 32);
+        ControlPoints::Knots(b.values(len).unwrap_or_default())
+    } else {
+        ControlPoints::Count(usize::from(head[2] % 20))
+    };
+    let params = FitParams {
+        control_points,
+        degree,
+        smoothing,
+        parametrization: match (flags >> 5) % 3 {
+            0 => Parametrization::Uniform,
+            1 => Parametrization::Chordal,
+            _ => Parametrization::Centripetal,
+        },
+        max_iterations: 20,
+        ..FitParams::default()
+    };
+    let Ok(f) = sphspline::fit(&points, times.as_deref(), weights.as_deref(), &params) else {
+        return false;
+    };
+    let r = &f.report;
+    assert!(
+        f.curve.control_points().flatten().all(|x| x.is_finite())
+            && f.residuals.iter().all(|x| x.is_finite() && *x >= 0.0)
+            && [r.rms_residual, r.max_residual, r.rss, r.roughness]
+                .iter()
+                .all(|x| x.is_finite() && *x >= 0.0)
+            && r.lambda >= 0.0
+            && r.effective_dof.is_finite(),
+        "a fit that is not finite: {:?}",
+        r
+    );
+    true
+}

@@ -2,8 +2,10 @@
 //! `tests/fuzz/corpus/{json_input,npy_input}/` and every regression input
 //! of `tests/fuzz/regressions/` runs through the fuzz target's own body
 //! (`sphspline::cli::fuzz`), so that a finding fixed once stays fixed in
-//! CI without cargo-fuzz. (The `library` target's inputs are `arbitrary`
-//! cases, decoded by the fuzz crate only; they are not replayed here.)
+//! CI without cargo-fuzz. The `library` target's inputs are `arbitrary`
+//! cases that only the fuzz crate decodes, except its fit case, whose bytes
+//! after the four that choose it are `sphspline::cli::fuzz::library_fit`'s:
+//! the `fit-*` seeds of `corpus/library/` replay through that.
 
 use std::path::Path;
 
@@ -38,6 +40,20 @@ fn fuzz_corpus_replays_through_the_targets_without_a_panic() {
         if name.contains("/fit") {
             assert!(ok.fit, "{name} was not fitted: {ok:?}");
         }
+    }
+    // The library target's fit seeds: `ff ff ff ff` chooses its last
+    // variant (`Case::Fit`), the rest is the fit's. Each seed is fitted.
+    let fits: Vec<_> = inputs("tests/fuzz/corpus/library")
+        .into_iter()
+        .filter(|(name, _)| name.contains("/fit-"))
+        .collect();
+    assert!(fits.len() >= 4, "no fit seeds of the library target");
+    for (name, data) in &fits {
+        let rest = data.strip_prefix(&[0xff; 4][..]).expect("Case::Fit");
+        assert!(
+            sphspline::cli::fuzz::library_fit(rest),
+            "{name} was not fitted"
+        );
     }
     for (name, data) in npy.iter().chain(&regressions) {
         let start = std::time::Instant::now();

@@ -1,6 +1,8 @@
 //! The library's entry points with arbitrary shapes and values: one
 //! weighted average, one curve (built, evaluated, sampled), one
-//! interpolation, and flat batches from arrays on the CPU engine.
+//! interpolation, flat batches from arrays on the CPU engine, and one fit
+//! (`sphspline::cli::fuzz::library_fit`, which `cargo test` replays on the
+//! `fit-*` seeds of `corpus/library/`).
 //! Errors are fine; a panic, an abort, or a NaN in a successful result is
 //! a finding.
 #![no_main]
@@ -43,6 +45,9 @@ enum Case {
         knots: Option<Vec<f64>>,
         count: u8,
     },
+    /// The last variant, its bytes decoded by `library_fit` itself: a
+    /// seed is `ff ff ff ff` (this variant) and the fit's bytes.
+    Fit { data: Vec<u8> },
 }
 
 fn rows(values: &[f64], dim: u8) -> Vec<Vec<f64>> {
@@ -148,6 +153,9 @@ fuzz_target!(|case: Case| {
                     }
                 }
             }
+        }
+        Case::Fit { data } => {
+            sphspline::cli::fuzz::library_fit(&data);
         }
     }
 });
