@@ -201,24 +201,35 @@ pub fn evaluate_average_set(
     let desc = &batch.sets[set];
     let range = desc.point_offset as usize..(desc.point_offset + desc.point_count) as usize;
     let (pts, w) = (&batch.points[range.clone()], &batch.weights[range]);
+    // The solver and the hemisphere test take the points flat, `$n`
+    // coordinates each: on `S^3` the padded rows are that already, so a
+    // large set is not copied (issue 24 item 5: 24 bytes a point less);
+    // on `S^2` they are copied without the padding.
+    let copied: Vec<f64>;
+    let flat: &[f64] = if desc.dim == 3 {
+        copied = pts.iter().flat_map(|p| p[..3].iter().copied()).collect();
+        &copied
+    } else {
+        bytemuck::cast_slice(pts)
+    };
     macro_rules! run {
         ($n:literal) => {{
             let d = Const::<$n>;
-            let flat: Vec<f64> = pts.iter().flat_map(|p| p[..$n].iter().copied()).collect();
+            let flat = &flat[..pts.len() * $n];
             let mut mean = d.vector();
             for (p, &wi) in flat.chunks_exact($n).zip(w) {
                 for k in 0..$n {
                     mean[k] += wi * p[k];
                 }
             }
-            let r = match find_hemisphere(&flat, $n, |i| w[i] > 0.0, Some(&mean)) {
+            let r = match find_hemisphere(flat, $n, |i| w[i] > 0.0, Some(&mean)) {
                 Hemisphere::None { margin } => Err(Error::IllPosed { margin }),
                 Hemisphere::Open { centre, .. } => {
                     let mut q = d.vector();
                     q.copy_from_slice(&centre);
                     let s = solve(
                         d,
-                        &flat,
+                        flat,
                         w,
                         q,
                         params.algorithm,
