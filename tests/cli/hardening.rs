@@ -260,6 +260,101 @@ fn symlinks_are_followed_and_devices_and_fifos_written_in_place() {
     assert!(tmp_files(dir).is_empty());
 }
 
+/// An output FIFO whose reader closes it early: the output asked for was
+/// not written whole, so exit 1 naming the output and the broken pipe
+/// (issue 24 item 7; was exit 0 with nothing said). Standard output closed
+/// early by its reader stays exit 0 (`commands.rs`'s
+/// `a_closed_stdout_is_not_an_error`), and a FIFO read to the end exit 0
+/// (above).
+#[test]
+fn an_output_fifo_closed_early_by_its_reader_is_exit_1_with_the_write_error() {
+    use std::io::Read;
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    let made = Command::new("mkfifo")
+        .arg(dir.join("pipe"))
+        .status()
+        .unwrap();
+    assert!(made.success());
+    for format in ["json", "csv"] {
+        let f2 = dir.join("pipe");
+        // Reads a little of the output and closes the FIFO.
+        let reader = std::thread::spawn(move || {
+            let mut first = [0u8; 16];
+            std::fs::File::open(f2)
+                .unwrap()
+                .read_exact(&mut first)
+                .unwrap();
+        });
+        let r = run_in(
+            &[
+                "eval",
+                "-",
+                "-o",
+                "pipe",
+                "--format",
+                format,
+                "--samples",
+                "1000000",
+            ],
+            CURVE,
+            dir,
+        );
+        reader.join().unwrap();
+        assert_eq!(r.code, 1, "{format}: {}", r.stderr);
+        assert!(
+            r.stderr
+                .contains("pipe: the reader closed it before the output was written whole")
+                && r.stderr.contains("Broken pipe"),
+            "{format}: {}",
+            r.stderr
+        );
+        assert!(tmp_files(dir).is_empty());
+    }
+}
+
+/// A key given twice is named where the whole-document parser names it
+/// (serde_json's position just before the `:` after the key: the colon's
+/// 0-based column on its line) by every reader that reads its JSON in
+/// passes (`eval`, `interpolate`, `average`), from a file and from a pipe
+/// (issue 24 items 2 and 8: a pass reads through a reader, whose position
+/// after a key depended on the white space it had peeked at).
+#[test]
+fn a_key_given_twice_is_named_where_the_document_parser_names_it() {
+    let d = tempfile::tempdir().unwrap();
+    for (cmd, text, key) in [
+        (
+            "eval",
+            r#"{"curves": [{"control_points": [[1,0,0]], "a": 1, "a": 2}]}"#,
+            "a",
+        ),
+        (
+            "interpolate",
+            r#"{"curves": [{"points": [[1,0,0]], "a": 1, "a"   : 2}]}"#,
+            "a",
+        ),
+        (
+            "average",
+            r#"{"batch": [{"points": [[1,0,0]], "a": 1, "a":2}]}"#,
+            "a",
+        ),
+        (
+            "eval",
+            "{\"samples\": 2,\n \"curves\": [],\n \"samples\"\n: 3}",
+            "samples",
+        ),
+    ] {
+        let second = text.rfind(&format!("\"{key}\"")).unwrap();
+        let colon = second + text[second..].find(':').unwrap();
+        let line = text[..colon].matches('\n').count() + 1;
+        let column = colon - text[..colon].rfind('\n').map_or(0, |i| i + 1);
+        std::fs::write(d.path().join("in.json"), text).unwrap();
+        let want = format!("invalid JSON at line {line} column {column}: duplicate key \"{key}\"");
+        fails_in(&[cmd, "in.json"], "", d.path(), 2, &want);
+        fails_in(&[cmd, "-"], text, d.path(), 2, &want);
+    }
+}
+
 #[test]
 fn an_interrupted_run_leaves_no_temporary_file() {
     let d = tempfile::tempdir().unwrap();
