@@ -12,12 +12,12 @@
 
 use rayon::prelude::*;
 
-use crate::arrays::Taken;
-use crate::average::{weighted_average, Average};
-use crate::batch::AverageBatch;
+use crate::average::{normalize_point_into, normalize_weights_into, weighted_average, Average};
+use crate::batch::{AverageBatch, AverageDesc};
 use crate::engine::Engine;
 use crate::error::{Error, Result};
 use crate::iteration::Iteration;
+use crate::limits::MAX_SAMPLES as MAX_INDEX;
 use crate::location::Location;
 use crate::policy::UsedBackend;
 
@@ -117,6 +117,165 @@ impl AverageBatch {
         let set = self.len();
         let pts = whole_rows(r).map_err(|e| e.at(Location::Average { index: set }))?;
         self.push(&pts, &weights_of(r, pts.len()))
+    }
+}
+
+impl AverageBatch {
+    /// The batch of the sets of `sets` in 3 or 4 coordinates, checked and
+    /// normalised as [`AverageBatch::push`] does, in parallel chunks and
+    /// without an allocation per set, with which sets it holds and which
+    /// it refuses and why. The points of a refused set keep their place in
+    /// the batch's buffers, unused.
+    ///
+    /// # Errors
+    /// Only a batch too large as a whole (the point count beyond
+    /// [`crate::MAX_SAMPLES`]).
+    pub(crate) fn from_requests(sets: &[AverageRequest]) -> Result<Taken> {
+        AverageBatch::from_sets(sets.len(), |i| sets[i])
+    }
+
+    /// [`AverageBatch::from_requests`] of the `m` sets `set(0)`, ...,
+    /// `set(m - 1)`.
+    pub(crate) fn from_sets<'a>(
+        m: usize,
+        set: impl Fn(usize) -> AverageRequest<'a> + Sync,
+    ) -> Result<Taken> {
+        let count = |r: &AverageRequest| match r.dim {
+            3 | 4 => r.points.len() / r.dim,
+            _ => 0,
+        };
+        let counts: Vec<usize> = (0..m).map(|i| count(&set(i))).collect();
+        let total = counts.iter().fold(0usize, |t, &c| t.saturating_add(c));
+        if total > MAX_INDEX {
+            return Err(Error::InvalidParameter(format!(
+                "batch too large: the point count exceeds {MAX_INDEX} entries"
+            )));
+        }
+        // Zeroed buffers come from the allocator untouched (calloc), so
+        // their pages are first written, in parallel, by the chunks below.
+        let mut points = vec![[0.0; 4]; total];
+        let mut weights = vec![0.0; total];
+        // Runs of consecutive sets of about SETS_CHUNK_POINTS points (at
+        // least one set each), with their parts of the buffers.
+        let mut chunks = Vec::new();
+        let (mut ps, mut ws) = (&mut points[..], &mut weights[..]);
+        let mut start = 0;
+        while start < m {
+            let (mut end, mut len) = (start, 0);
+            while end < m && (end == start || len + counts[end] <= SETS_CHUNK_POINTS) {
+                len += counts[end];
+                end += 1;
+            }
+            let (p, p_rest) = std::mem::take(&mut ps).split_at_mut(len);
+            let (w, w_rest) = std::mem::take(&mut ws).split_at_mut(len);
+            (ps, ws) = (p_rest, w_rest);
+            chunks.push((start, end, p, w));
+            start = end;
+        }
+        // The refusals only (usually none), in order.
+        let refused: Vec<(usize, Error)> = chunks
+            .into_par_iter()
+            .flat_map_iter(|(start, end, p, w)| {
+                let mut at = 0;
+                let mut bad = Vec::new();
+                for (i, &n) in counts.iter().enumerate().take(end).skip(start) {
+                    let r = &set(i);
+                    let (pi, wi) = (&mut p[at..at + n], &mut w[at..at + n]);
+                    at += n;
+                    if matches!(r.dim, 3 | 4)
+                        && let Err(e) = fill_set(r, pi, wi)
+                    {
+                        bad.push((i, e.at(Location::Average { index: i })));
+                    }
+                }
+                bad
+            })
+            .collect();
+        let mut batch = AverageBatch {
+            sets: Vec::new(),
+            points,
+            weights,
+        };
+        let mut in_batch = Vec::new();
+        let (mut offset, mut next_refused) = (0, refused.iter().map(|(i, _)| *i).peekable());
+        for (i, &n) in counts.iter().enumerate() {
+            let dim = set(i).dim;
+            let first = offset;
+            offset += n;
+            if next_refused.next_if_eq(&i).is_some() || !matches!(dim, 3 | 4) {
+                continue;
+            }
+            batch.sets.push(AverageDesc {
+                point_offset: first as u32,
+                point_count: n as u32,
+                dim: dim as u32,
+                _pad: 0,
+            });
+            in_batch.push(i);
+        }
+        Ok(Taken {
+            batch,
+            in_batch,
+            refused,
+        })
+    }
+}
+
+/// What [`AverageBatch::from_requests`] made of a list of sets.
+pub(crate) struct Taken {
+    /// The batch of the sets it holds.
+    pub batch: AverageBatch,
+    /// For each set of the batch, its index in the list.
+    pub in_batch: Vec<usize>,
+    /// The sets in 3 or 4 coordinates it refuses, by index in the list
+    /// (ascending), and why (located at [`Location::Average`] with that
+    /// index). The sets in other dimensions are in neither.
+    pub refused: Vec<(usize, Error)>,
+}
+
+/// Points per parallel chunk of [`AverageBatch::from_requests`]: large
+/// enough that a chunk's work (about 20 ns a point) dwarfs handing it to a
+/// thread.
+const SETS_CHUNK_POINTS: usize = 8192;
+
+/// Checks and normalises the set `r` (3 or 4 coordinates) into `pts` (its
+/// points, padded to 4 coordinates) and `wts` (its weights, normalised to
+/// sum 1), with the checks and errors of [`AverageBatch::push`].
+fn fill_set(r: &AverageRequest, pts: &mut [[f64; 4]], wts: &mut [f64]) -> Result<()> {
+    if !r.points.len().is_multiple_of(r.dim) {
+        return Err(Error::InvalidParameter(format!(
+            "{} coordinates are not a whole number of points of {} coordinates",
+            r.points.len(),
+            r.dim
+        )));
+    }
+    if pts.is_empty() {
+        return Err(Error::Empty);
+    }
+    if let Some(w) = r.weights.filter(|w| w.len() != pts.len()) {
+        return Err(Error::LengthMismatch {
+            points: pts.len(),
+            weights: w.len(),
+        });
+    }
+    // The dimension as a constant, so that the loops over coordinates unroll.
+    fn points<const D: usize>(from: &[f64], pts: &mut [[f64; 4]]) -> Result<()> {
+        for (j, (p, from)) in pts.iter_mut().zip(from.chunks_exact(D)).enumerate() {
+            normalize_point_into(from, D, j, &mut p[..D])?;
+        }
+        Ok(())
+    }
+    match r.dim {
+        3 => points::<3>(r.points, pts)?,
+        _ => points::<4>(r.points, pts)?,
+    }
+    match r.weights {
+        Some(w) => normalize_weights_into(w, wts),
+        None => {
+            wts.fill(1.0);
+            let equal = wts.to_vec();
+            normalize_weights_into(&equal, wts)
+        }
     }
 }
 
