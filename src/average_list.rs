@@ -25,6 +25,20 @@ use crate::policy::UsedBackend;
 /// `points.len() / dim` points of `dim` coordinates each, row after row (not
 /// necessarily unit vectors: they are normalised), and one weight per point
 /// (`None`: equal weights).
+///
+/// ```
+/// use sphspline::{AverageRequest, Backend, Engine, Iteration};
+/// let engine = Engine::new(Backend::Cpu)?;
+/// // Weights 1 and 2 on the ends of a quarter circle: on a great circle the
+/// // spherical average is the weighted mean angle, 2/3 of 90 degrees.
+/// let ends = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0];
+/// let r = AverageRequest { points: &ends, dim: 3, weights: Some(&[1.0, 2.0]) };
+/// let out = engine.evaluate_average_list(&[r], &Iteration::default())?;
+/// let p = &out.averages[0].as_ref().unwrap().point;
+/// let a = std::f64::consts::FRAC_PI_3;
+/// assert!((p[0] - a.cos()).abs() < 1e-15 && (p[1] - a.sin()).abs() < 1e-15);
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AverageRequest<'a> {
     /// The points, row-major.
@@ -38,6 +52,22 @@ pub struct AverageRequest<'a> {
 /// What [`Engine::evaluate_average_list`] returns, in the order the sets
 /// were given ([`Engine::evaluate_average_list_until_error`]: the sets up
 /// to the first without an average).
+///
+/// ```
+/// use sphspline::{AverageRequest, Backend, Engine, Error, Iteration, Location};
+/// let engine = Engine::new(Backend::Cpu)?;
+/// let good = [0.0, 0.0, 1.0, 0.0, 1.0, 0.0];
+/// let bad = [0.0, 0.0, 1.0, 0.0, 0.0, 0.0]; // its point 1 is the zero vector
+/// let sets = [&good, &bad].map(|p| AverageRequest { points: p, dim: 3, weights: None });
+/// let out = engine.evaluate_average_list(&sets, &Iteration::default())?;
+/// // One bad set loses nothing of the others, and its error says where it is.
+/// assert_eq!((out.averages.len(), out.batched.len()), (2, 2));
+/// assert!(out.averages[0].as_ref().unwrap().residual < 1e-15);
+/// let e = out.averages[1].as_ref().unwrap_err();
+/// assert_eq!(e.locations(), [&Location::Average { index: 1 }]);
+/// assert_eq!(e.root(), &Error::ZeroVector { index: 1 });
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct AverageList {
     /// Per set: its average (with iterations and residual), or why it has
@@ -50,7 +80,7 @@ pub struct AverageList {
     /// through it); the sets outside it ran on the CPU.
     pub backend: UsedBackend,
     /// Why the batch, large enough for the GPU, ran on the CPU, if it did
-    /// ([`BatchOutput::handoff`](crate::BatchOutput::handoff)).
+    /// (as [`Ran::handoff`](crate::Ran::handoff)).
     pub handoff: Option<String>,
 }
 

@@ -26,6 +26,22 @@ use crate::sphere::{dot, project_tangent};
 /// Construction checks every non-empty knot span: the `k + 1` control
 /// points that blend there must lie in an open hemisphere, so that the curve
 /// is defined on its whole domain.
+///
+/// ```
+/// use sphspline::SphereBSpline;
+/// let h = 0.5f64.sqrt();
+/// let pts = [[1.0, 0.0, 0.0], [h, h, 0.0], [0.0, h, h], [0.0, 0.0, 1.0]];
+/// let c = SphereBSpline::new(&pts, 3, None)?; // clamped uniform knots on [0, 1]
+/// let near = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-15);
+/// // Clamped knots: the curve starts at p_0 and ends at p_n.
+/// assert!(near(&c.eval(0.0)?, &pts[0]) && near(&c.eval(1.0)?, &pts[3]));
+/// // Averages commute with rotations: rotating the control points
+/// // (x -> y -> z -> x) rotates the curve.
+/// let turned: Vec<[f64; 3]> = pts.iter().map(|p| [p[2], p[0], p[1]]).collect();
+/// let (p, q) = (c.eval(0.37)?, SphereBSpline::new(&turned, 3, None)?.eval(0.37)?);
+/// assert!(near(&q, &[p[2], p[0], p[1]]));
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct SphereBSpline {
     dim: usize,

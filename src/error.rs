@@ -10,6 +10,19 @@ use thiserror::Error;
 use crate::location::Location;
 
 /// Everything that can go wrong in `sphspline`.
+///
+/// ```
+/// use sphspline::{weighted_average, Error, Iteration, Location};
+/// let pts = [[1.0, 0.0, 0.0], [f64::NAN, 0.0, 1.0]];
+/// let e = weighted_average(&pts, &[1.0, 1.0], &Iteration::default()).unwrap_err();
+/// // The error names the offending input by its index, as data and in words.
+/// assert_eq!(e, Error::NonFinitePoint { index: 1 });
+/// assert_eq!(e.to_string(), "point 1: not a finite number");
+/// // A list's entry wraps it in where it is; `root` and `locations` unwrap.
+/// let located = e.clone().at(Location::Curve { index: 3 });
+/// assert_eq!(located.to_string(), "curve 3: point 1: not a finite number");
+/// assert_eq!((located.root(), located.locations()), (&e, vec![&Location::Curve { index: 3 }]));
+/// ```
 #[derive(Debug, Clone, PartialEq, Error)]
 #[non_exhaustive]
 pub enum Error {

@@ -9,17 +9,31 @@ use std::fmt;
 
 /// The place in the input an error refers to. Indices count from 0 in the
 /// order the caller gave the items.
+///
+/// ```
+/// use sphspline::{Error, Location, SphereBSpline};
+/// // A polyline (degree 1) whose second leg joins antipodal points: that
+/// // span's control points lie in no open hemisphere.
+/// let e = SphereBSpline::new(&[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, -1.0, 0.0]], 1, None)
+///     .unwrap_err();
+/// assert!(matches!(
+///     e.locations()[..],
+///     [Location::Span { index: 2, lo: 0.5, hi: 1.0, first_control_point: 1 }]
+/// ));
+/// assert!(matches!(e.root(), Error::IllPosed { .. }));
+/// assert!(e.to_string().starts_with("span 2 (t in [0.5, 1], control points 1..=2): "));
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 #[non_exhaustive]
 pub enum Location {
-    /// Point set `index` of an [`AverageBatch`](crate::AverageBatch) (or of
-    /// the caller's list of averages).
+    /// Point set `index` of a list of averages
+    /// ([`Engine::evaluate_average_list`](crate::Engine::evaluate_average_list)).
     Average {
         /// Index of the set.
         index: usize,
     },
-    /// Curve `index` of a [`CurveBatch`](crate::CurveBatch) or of a list of
-    /// curves.
+    /// Curve `index` of a list of curves
+    /// ([`Engine::evaluate_splines`](crate::Engine::evaluate_splines)).
     Curve {
         /// Index of the curve.
         index: usize,

@@ -24,6 +24,18 @@ pub const ADAPTER_ENV: &str = "SPHSPLINE_ADAPTER";
 const AUTO_GPU_MIN_WORK: usize = 65_536;
 
 /// Which engine a caller asks to evaluate a batch.
+///
+/// ```
+/// use sphspline::{Backend, Engine, Iteration, UsedBackend};
+/// // Names as the command line and SPHSPLINE_BACKEND take them.
+/// assert_eq!(" GPU ".parse::<Backend>()?, Backend::Gpu);
+/// let e = "fpga".parse::<Backend>().unwrap_err();
+/// assert!(e.to_string().ends_with("expected auto, cpu or gpu"));
+/// // The CPU backend opens no device and runs work of any size, in f64.
+/// let engine = Engine::new(Backend::Cpu)?;
+/// assert_eq!(engine.backend_for(1 << 30, &Iteration::default()), UsedBackend::Cpu);
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
 pub enum Backend {
     /// The GPU for batches of at least [`Policy::auto_gpu_min_work`] items

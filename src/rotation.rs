@@ -67,6 +67,22 @@ pub enum Frame {
 }
 
 /// An orientation spline: a B-spline curve on `S^3` through key rotations.
+///
+/// ```
+/// use glam::{DQuat, DVec3};
+/// use sphspline::{InterpolationParams, RotationSpline};
+/// // A steady turn about z, pi/3 radians a second, keyed every second.
+/// let w = std::f64::consts::FRAC_PI_3;
+/// let keys: Vec<DQuat> = (0..4).map(|i| DQuat::from_rotation_z(w * i as f64)).collect();
+/// let times = [0.0, 1.0, 2.0, 3.0];
+/// let path = RotationSpline::interpolate(&keys, Some(&times), &InterpolationParams::default())?;
+/// // Keys on one great circle of S^3 at even times: the spline is that
+/// // uniform rotation, between the keys too.
+/// let t = 1.7;
+/// assert!(path.eval(t)?.abs_diff_eq(DQuat::from_rotation_z(w * t), 1e-12));
+/// assert!(path.angular_velocity(t)?.abs_diff_eq(DVec3::new(0.0, 0.0, w), 1e-12));
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct RotationSpline {
     interp: Interpolant,

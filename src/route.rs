@@ -31,6 +31,23 @@ const PIECE: usize = 1 << 16;
 /// wanted of it: [`Samples::Even`] (this many, evenly spaced over its
 /// domain, both ends included) or [`Samples::At`] (at these parameters, in
 /// this order).
+///
+/// ```
+/// use sphspline::{Backend, CurveRequest, Engine, Iteration, Samples, SphereBSpline};
+/// // A closed quadratic through the octant's corners, in a loop.
+/// let c = SphereBSpline::closed(&[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], 2, None)?;
+/// let engine = Engine::new(Backend::Cpu)?;
+/// let req = CurveRequest { curve: &c, samples: Samples::Even(7) };
+/// let out = engine.evaluate_splines(&[req], &Iteration::default())?;
+/// let s = out.curves[0].as_ref().unwrap();
+/// assert_eq!(s.params, c.even_params(7)); // both ends of the domain included
+/// let near = |a: &[f64], b: [f64; 3]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-15);
+/// // The loop closes, and turning the corners (x -> y -> z -> x) moves it
+/// // on by a third of its period (two of the six steps).
+/// let a = s.point(0);
+/// assert!(near(s.point(6), [a[0], a[1], a[2]]) && near(s.point(2), [a[2], a[0], a[1]]));
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CurveRequest<'a> {
     /// The curve (any dimension, any degree, open or closed).
@@ -97,6 +114,26 @@ impl SampledCurve {
 
 /// What [`Engine::evaluate_splines`] returns: every curve's samples or its
 /// first failure, in the order the curves were given.
+///
+/// ```
+/// use sphspline::{Backend, CurveRequest, Engine, Error, Iteration, Location, Samples, SphereBSpline};
+/// use std::f64::consts::FRAC_PI_8;
+/// let c = SphereBSpline::new(&[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], 1, None)?;
+/// let engine = Engine::new(Backend::Cpu)?;
+/// let out = engine.evaluate_splines(&[
+///     CurveRequest { curve: &c, samples: Samples::At(&[0.25]) },
+///     CurveRequest { curve: &c, samples: Samples::At(&[0.5, 2.0]) }, // 2 is past [0, 1]
+/// ], &Iteration::default())?;
+/// // Degree 1 is the slerp between the control points: a quarter of the way
+/// // along a quarter circle.
+/// let p = out.curves[0].as_ref().unwrap().point(0);
+/// assert!((p[0] - FRAC_PI_8.cos()).abs() < 1e-15 && (p[1] - FRAC_PI_8.sin()).abs() < 1e-15);
+/// // The second curve's first failure, located at the curve, then the sample.
+/// let e = out.curves[1].as_ref().unwrap_err();
+/// assert!(matches!(e.locations()[..], [Location::Curve { index: 1 }, Location::Sample { index: 1, .. }]));
+/// assert!(matches!(e.root(), Error::OutOfDomain { t: 2.0, .. }));
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct SplineOutput {
     /// Per curve: its samples, or the first of them that failed (located at

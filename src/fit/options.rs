@@ -60,6 +60,24 @@ pub const GCV_STEP_TOLERANCE: f64 = 1e-7;
 pub const GCV_LOG_TOLERANCE: f64 = 0.05;
 
 /// Knobs of [`fit`](super::fit).
+///
+/// ```
+/// use sphspline::{fit, ControlPoints, FitParams, Smoothing};
+/// // A constant-speed great-circle motion has no roughness (it is the
+/// // penalty's null space), so no smoothing weight moves the fit off it.
+/// let times: Vec<f64> = (0..20).map(|i| i as f64 / 19.0).collect();
+/// let data: Vec<[f64; 3]> = times.iter().map(|&t| [t.cos(), t.sin(), 0.0]).collect();
+/// for smoothing in [Smoothing::Fixed(0.0), Smoothing::Fixed(1e6)] {
+///     let params = FitParams {
+///         control_points: ControlPoints::Count(5),
+///         smoothing,
+///         ..FitParams::default()
+///     };
+///     let f = fit(&data, Some(&times), None, &params)?;
+///     assert!(f.report.max_residual < 1e-10);
+/// }
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct FitParams {
     /// How many control points, or the knots.
@@ -128,6 +146,23 @@ pub struct FitReport {
 }
 
 /// A fitted curve and how it was found.
+///
+/// ```
+/// use sphspline::{fit, FitParams};
+/// let data: Vec<[f64; 3]> = (0..30)
+///     .map(|i| { let a = 0.05 * i as f64; [a.cos(), a.sin(), 0.02 * (7.0 * a).sin()] })
+///     .collect();
+/// let f = fit(&data, None, None, &FitParams::default())?; // chordal times, GCV
+/// assert_eq!((f.times[0], f.times[29], f.residuals.len()), (0.0, 1.0, 30));
+/// // A residual is the angle from the curve at the point's time to the point.
+/// let (s, y) = (f.curve.eval(f.times[7])?, data[7]);
+/// let dot: f64 = s.iter().zip(&y).map(|(a, b)| a * b).sum();
+/// let norm = y.iter().map(|v| v * v).sum::<f64>().sqrt();
+/// assert!(((dot / norm).min(1.0).acos() - f.residuals[7]).abs() < 1e-12);
+/// let max = f.residuals.iter().copied().fold(0.0, f64::max);
+/// assert_eq!(f.report.max_residual, max);
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct Fit {
     /// The curve.

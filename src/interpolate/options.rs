@@ -94,6 +94,25 @@ pub const ANTIPODAL_ANGLE: f64 = 1e-9;
 pub const DEFAULT_INTERPOLATION_TOLERANCE: f64 = 1e-14;
 
 /// Knobs of the interpolation.
+///
+/// ```
+/// use sphspline::{interpolate, InterpolationParams};
+/// use std::f64::consts::FRAC_PI_4;
+/// // Eight points around the equator, in a loop back to the first at t = 8.
+/// let keys: Vec<[f64; 3]> = (0..8)
+///     .map(|i| [(FRAC_PI_4 * i as f64).cos(), (FRAC_PI_4 * i as f64).sin(), 0.0])
+///     .collect();
+/// let times: Vec<f64> = (0..=8).map(f64::from).collect();
+/// let params = InterpolationParams { closed: true, ..InterpolationParams::default() };
+/// let lp = interpolate(&keys, Some(&times), &params)?;
+/// assert!(lp.curve.is_closed());
+/// // Evenly spaced on a great circle: the loop is the equator at constant speed.
+/// for t in [0.5, 3.3, 7.9] {
+///     let (p, a) = (lp.curve.eval(t)?, FRAC_PI_4 * t);
+///     assert!((p[0] - a.cos()).abs() < 1e-13 && (p[1] - a.sin()).abs() < 1e-13);
+/// }
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct InterpolationParams {
     /// Degree wanted (lowered to `n` when there are only `n + 1` points).
@@ -131,6 +150,27 @@ impl Default for InterpolationParams {
 }
 
 /// An interpolating curve and how it was found.
+///
+/// ```
+/// use sphspline::{interpolate, Construction, InterpolationParams, Refine};
+/// let h = 0.5f64.sqrt();
+/// let keys = [[1.0, 0.0, 0.0], [h, h, 0.0], [0.0, h, h]];
+/// let params = InterpolationParams::default(); // a cubic is asked for
+/// let it = interpolate(&keys, None, &params)?;
+/// // Three points carry at most a quadratic: the degree is lowered, and says so.
+/// assert!(it.degree_lowered() && it.curve.degree() == 2);
+/// assert!(it.residual <= params.tolerance);
+/// assert_eq!((it.construction, it.curve.len()), (Construction::Classic, 3));
+/// // Refined: points inserted between these 45-degree steps, more control
+/// // points, and still through every key.
+/// let fine = interpolate(&keys, None, &InterpolationParams { refine: Refine::Always, ..params })?;
+/// assert!(fine.construction == Construction::Refined && fine.curve.len() > 3);
+/// for (t, key) in fine.params.iter().zip(&keys) {
+///     let p = fine.curve.eval(*t)?;
+///     assert!(p.iter().zip(key).all(|(a, b)| (a - b).abs() < 1e-13));
+/// }
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct Interpolant {
     /// The curve; `curve.eval(params[i])` is `points[i]` to within `residual`.
