@@ -63,6 +63,18 @@ pub const NOISE_FLOOR_FACTOR: f64 = 16.0;
 pub const NEWTON_STEP_FACTOR: f64 = 0.25;
 
 /// A computed spherical weighted average.
+///
+/// ```
+/// use sphspline::{weighted_average, Iteration};
+/// // Equal weights on the octant's corners: by symmetry, the centre (1, 1, 1) / sqrt 3.
+/// let corners = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+/// let it = Iteration::default();
+/// let avg = weighted_average(&corners, &[1.0, 1.0, 1.0], &it)?;
+/// assert!(avg.point.iter().all(|x| (x - 3f64.sqrt().recip()).abs() < 1e-15));
+/// // The residual is the gradient left at the answer: below the tolerance asked.
+/// assert!(avg.residual <= it.tolerance && avg.iterations <= it.max_iterations);
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct Average {
     /// The average, a unit vector.

@@ -10,6 +10,21 @@
 use crate::error::{Error, Result};
 
 /// A validated knot vector for a given degree and number of control points.
+///
+/// ```
+/// use sphspline::KnotVector;
+/// // The Bezier knots of a cubic: the basis is the Bernstein polynomials.
+/// let kv = KnotVector::bezier(4)?;
+/// assert_eq!((kv.knots(), kv.domain()), (&[0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0][..], (0.0, 1.0)));
+/// let (t, mut n) = (0.3, [0.0; 4]);
+/// kv.basis(kv.span(t)?, t, &mut n);
+/// let s = 1.0 - t;
+/// let bernstein = [s * s * s, 3.0 * t * s * s, 3.0 * t * t * s, t * t * t];
+/// assert!(n.iter().zip(bernstein).all(|(a, b)| (a - b).abs() < 1e-15));
+/// let e = KnotVector::new(vec![0.0, 0.0, 1.0, 0.5], 1, 2).unwrap_err();
+/// assert!(e.to_string().contains("knots must be non-decreasing"));
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct KnotVector {
     knots: Vec<f64>,

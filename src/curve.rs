@@ -737,6 +737,23 @@ pub const MAX_EXTRAPOLATION_STEPS: usize = 1024;
 /// A curve's point and derivatives at one parameter, from
 /// [`SphereBSpline::derivatives`]. Units: radians per unit of `t` (and per
 /// unit of `t` squared).
+///
+/// ```
+/// use sphspline::SphereBSpline;
+/// use std::f64::consts::FRAC_PI_2;
+/// // Degree 1 between two points 90 degrees apart: a great circle at the
+/// // constant speed pi/2, so s' = (pi/2) (-sin a, cos a, 0) at the angle a
+/// // and s'' = -(pi/2)^2 s, with no tangential part.
+/// let c = SphereBSpline::new(&[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], 1, None)?;
+/// let d = c.derivatives(0.3)?;
+/// let a = 0.3 * FRAC_PI_2;
+/// let v = [-FRAC_PI_2 * a.sin(), FRAC_PI_2 * a.cos(), 0.0];
+/// assert!(d.velocity.iter().zip(v).all(|(x, y)| (x - y).abs() < 1e-14));
+/// let w2 = FRAC_PI_2 * FRAC_PI_2;
+/// assert!(d.acceleration.iter().zip(&d.point).all(|(x, s)| (x + w2 * s).abs() < 1e-14));
+/// assert!(d.tangential_acceleration.iter().all(|x| x.abs() < 1e-14));
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct CurveDerivatives {
     /// `s(t)`, a unit vector.

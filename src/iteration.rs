@@ -12,6 +12,19 @@ use std::str::FromStr;
 use crate::error::{Error, Result};
 
 /// The iteration used to find the average.
+///
+/// ```
+/// use sphspline::{weighted_average, Algorithm, Iteration};
+/// let corners = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+/// let run = |algorithm| {
+///     weighted_average(&corners, &[1.0, 2.0, 3.0], &Iteration { algorithm, ..Iteration::default() })
+/// };
+/// let (a1, a2) = (run(Algorithm::A1)?, run(Algorithm::A2)?);
+/// // The same average; Newton (A2) needs fewer iterations than the fixed point.
+/// assert!(a1.point.iter().zip(&a2.point).all(|(x, y)| (x - y).abs() < 1e-15));
+/// assert!(a2.iterations < a1.iterations);
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
 pub enum Algorithm {
     /// Tangent-plane fixed point `q <- exp_q(sum w_i l_q(p_i))`: cheap
@@ -154,6 +167,18 @@ impl fmt::Display for Algorithm {
 /// `sin` and `cos`), to within `1e-15` rad of the CPU engine. `F64` needs an
 /// adapter with `SHADER_F64`: without it [`Backend::Gpu`](crate::Backend::Gpu) is an error that
 /// says so and [`Backend::Auto`](crate::Backend::Auto) uses the CPU.
+///
+/// ```
+/// use sphspline::{AverageRequest, Backend, Engine, Iteration, Precision};
+/// assert_eq!("F64".parse::<Precision>()?, Precision::F64);
+/// // The CPU engine computes in f64 whatever the GPU is asked for.
+/// let engine = Engine::new(Backend::Cpu)?;
+/// let pts = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+/// let sets = [AverageRequest { points: &pts, dim: 3, weights: Some(&[1.0, 2.0, 3.0]) }];
+/// let run = |precision| engine.evaluate_average_list(&sets, &Iteration { precision, ..Iteration::default() });
+/// assert_eq!(run(Precision::F32)?.averages, run(Precision::F64)?.averages);
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
 pub enum Precision {
     /// `f32` kernels alone.

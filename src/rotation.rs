@@ -19,6 +19,16 @@ use crate::interpolate::{interpolate, Interpolant, InterpolationParams};
 use crate::SphereBSpline;
 
 /// The point `[x, y, z, w]` of `S^3` for a quaternion.
+///
+/// ```
+/// use glam::DQuat;
+/// use sphspline::{point_to_quat, quat_to_point};
+/// let q = DQuat::from_rotation_x(0.5);
+/// let p = quat_to_point(q); // vector part first, scalar last
+/// assert_eq!(p, [0.25f64.sin(), 0.0, 0.0, 0.25f64.cos()]);
+/// assert_eq!(point_to_quat(&p)?, q);
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 pub fn quat_to_point(q: DQuat) -> [f64; 4] {
     [q.x, q.y, q.z, q.w]
 }
@@ -27,6 +37,15 @@ pub fn quat_to_point(q: DQuat) -> [f64; 4] {
 ///
 /// # Errors
 /// [`Error::DimensionMismatch`] unless `p` has 4 coordinates.
+///
+/// ```
+/// use sphspline::{point_to_quat, Error};
+/// let q = point_to_quat(&[0.0, 0.0, 1.0, 0.0])?; // half a turn about z
+/// assert!(q.mul_vec3(glam::DVec3::X).abs_diff_eq(-glam::DVec3::X, 1e-15));
+/// let e = point_to_quat(&[0.0, 0.0, 1.0]).unwrap_err();
+/// assert_eq!(e, Error::DimensionMismatch { index: 0, expected: 4, found: 3 });
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 pub fn point_to_quat(p: &[f64]) -> Result<DQuat> {
     match p {
         [x, y, z, w] => Ok(DQuat::from_xyzw(*x, *y, *z, *w)),
@@ -41,6 +60,19 @@ pub fn point_to_quat(p: &[f64]) -> Result<DQuat> {
 /// Flips the signs of quaternions (in place) so that each has a
 /// non-negative dot product with its predecessor: same rotations, shortest
 /// arcs between neighbours.
+///
+/// ```
+/// use glam::{DQuat, DVec3};
+/// use sphspline::{align_signs, point_to_quat, quat_to_point};
+/// let keys = [DQuat::from_rotation_z(0.1), -DQuat::from_rotation_z(0.2)];
+/// let mut pts = keys.map(quat_to_point);
+/// align_signs(&mut pts);
+/// // Neighbours now on one side (q and -q are one rotation, turning alike).
+/// assert!(pts[0].iter().zip(&pts[1]).map(|(a, b)| a * b).sum::<f64>() >= 0.0);
+/// let v = DVec3::new(1.0, 2.0, 3.0);
+/// assert!(point_to_quat(&pts[1])?.mul_vec3(v).abs_diff_eq(keys[1].mul_vec3(v), 1e-15));
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 pub fn align_signs(points: &mut [[f64; 4]]) {
     for i in 1..points.len() {
         let d: f64 = (0..4).map(|k| points[i][k] * points[i - 1][k]).sum();
@@ -57,6 +89,21 @@ pub fn align_signs(points: &mut [[f64; 4]]) {
 /// = conj(q) w_s q`. scipy's `RotationSpline(t, 1)` and `(t, 2)` are in the
 /// body frame. Since `d/dt (q w_b conj(q)) = q w_b' conj(q) + w_s x w_s`,
 /// the accelerations are related by the same rotation: `a_s = q a_b conj(q)`.
+///
+/// ```
+/// use glam::{DQuat, DVec3};
+/// use sphspline::{Frame, InterpolationParams, RotationSpline};
+/// // A body tipped 90 degrees about x, then turned about the world's z at w rad/s.
+/// let (w, tip) = (0.5, DQuat::from_rotation_x(std::f64::consts::FRAC_PI_2));
+/// let keys: Vec<DQuat> = (0..4).map(|i| DQuat::from_rotation_z(w * f64::from(i)) * tip).collect();
+/// let path = RotationSpline::interpolate(&keys, Some(&[0.0, 1.0, 2.0, 3.0]), &InterpolationParams::default())?;
+/// // The world sees a turn about z; the body, about its own y (the tip takes z to y).
+/// let space = path.angular_velocity_in(1.3, Frame::Space)?;
+/// let body = path.angular_velocity_in(1.3, Frame::Body)?;
+/// assert!(space.abs_diff_eq(DVec3::new(0.0, 0.0, w), 1e-12));
+/// assert!(body.abs_diff_eq(DVec3::new(0.0, w, 0.0), 1e-12));
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
 pub enum Frame {
     /// The world (space, fixed) frame.

@@ -5,6 +5,20 @@ use crate::interpolate::Parametrization;
 use crate::iteration::Iteration;
 
 /// The control points of the fitted curve: how many, or the knots.
+///
+/// ```
+/// use sphspline::{fit, ControlPoints, FitParams, Smoothing};
+/// let times: Vec<f64> = (0..30).map(|i| i as f64 / 29.0).collect();
+/// let data: Vec<[f64; 3]> = times.iter().map(|&t| [t.cos(), t.sin(), 0.05 * (9.0 * t).sin()]).collect();
+/// let with = |control_points| FitParams { control_points, smoothing: Smoothing::Fixed(0.0), ..FitParams::default() };
+/// // Five cubic control points on the data's range [0, 1] are these clamped knots.
+/// let by_count = fit(&data, Some(&times), None, &with(ControlPoints::Count(5)))?;
+/// let knots = vec![0.0, 0.0, 0.0, 0.0, 0.5, 1.0, 1.0, 1.0, 1.0];
+/// let by_knots = fit(&data, Some(&times), None, &with(ControlPoints::Knots(knots.clone())))?;
+/// assert_eq!(by_count.curve.knots().knots(), &knots[..]);
+/// assert_eq!(by_count.curve, by_knots.curve);
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub enum ControlPoints {
     /// This many control points, on clamped knots evenly spaced over the
@@ -16,6 +30,22 @@ pub enum ControlPoints {
 }
 
 /// How much to smooth.
+///
+/// ```
+/// use sphspline::{fit, ControlPoints, FitParams, Smoothing};
+/// let times: Vec<f64> = (0..30).map(|i| i as f64 / 29.0).collect();
+/// let data: Vec<[f64; 3]> = times.iter().map(|&t| [t.cos(), t.sin(), 0.05 * (9.0 * t).sin()]).collect();
+/// let with = |smoothing| FitParams { control_points: ControlPoints::Count(8), smoothing, ..FitParams::default() };
+/// let loose = fit(&data, Some(&times), None, &with(Smoothing::Fixed(1e-4)))?.report;
+/// let stiff = fit(&data, Some(&times), None, &with(Smoothing::Fixed(1e-2)))?.report;
+/// // More smoothing trades closeness to the data for a smoother curve.
+/// assert!(stiff.rss > loose.rss && stiff.roughness < loose.roughness);
+/// assert!(stiff.effective_dof < loose.effective_dof);
+/// // GCV searches for its own lambda; a fixed one is used as given.
+/// let gcv = fit(&data, Some(&times), None, &with(Smoothing::Gcv))?.report;
+/// assert!(gcv.lambdas_tried > 0 && loose.lambdas_tried == 0 && loose.lambda == 1e-4);
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Smoothing {
     /// This `lambda >= 0` (0: least squares).
@@ -115,6 +145,20 @@ impl Default for FitParams {
 }
 
 /// Diagnostics of a fit.
+///
+/// ```
+/// use sphspline::{fit, FitParams};
+/// let data: Vec<[f64; 3]> = (0..30)
+///     .map(|i| { let a = 0.05 * i as f64; [a.cos(), a.sin(), 0.02 * (7.0 * a).sin()] })
+///     .collect();
+/// let f = fit(&data, None, None, &FitParams::default())?;
+/// // Equal weights: the RSS and RMS are those of the residuals themselves.
+/// let rss: f64 = f.residuals.iter().map(|r| r * r).sum();
+/// assert!((f.report.rss - rss).abs() <= 1e-15 * rss);
+/// assert!((f.report.rms_residual - (rss / 30.0).sqrt()).abs() < 1e-15);
+/// assert!(f.report.iterations <= f.report.total_iterations);
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct FitReport {
     /// Levenberg-Marquardt trials for the final `lambda` (accepted and rejected).

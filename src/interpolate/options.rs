@@ -7,6 +7,19 @@ use crate::iteration::Iteration;
 use super::params::Parametrization;
 
 /// The iteration that solves for the control points.
+///
+/// ```
+/// use sphspline::{interpolate, InterpolationParams, Solver};
+/// let h = 0.5f64.sqrt();
+/// let keys = [[1.0, 0.0, 0.0], [h, h, 0.0], [0.0, h, h], [0.0, 0.0, 1.0], [h, 0.0, h]];
+/// let by = |solver| interpolate(&keys, None, &InterpolationParams { solver, ..Default::default() });
+/// let (slow, newton) = (by(Solver::FixedPoint)?, by(Solver::Newton)?);
+/// // One interpolant, whichever iteration finds it; Newton in far fewer steps.
+/// let (a, b) = (slow.curve.eval(0.4)?, newton.curve.eval(0.4)?);
+/// assert!(a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-13));
+/// assert!(newton.iterations < slow.iterations);
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
 pub enum Solver {
     /// Buss & Fillmore's iteration: each control point moves by its own
@@ -35,6 +48,20 @@ pub enum Solver {
 /// every given point to the tolerance, with more control points than points.
 /// Closed curves are refined alike (the closing interval too, by the
 /// closed solver).
+///
+/// ```
+/// use sphspline::{interpolate, Construction, Error, InterpolationParams, Refine};
+/// // A zigzag with steps of about 60 degrees: no classic cubic through it.
+/// let keys: Vec<[f64; 3]> = (0..6)
+///     .map(|i| [f64::from(i).cos(), f64::from(i).sin(), if i % 2 == 0 { 0.5 } else { -0.5 }])
+///     .collect();
+/// let never = InterpolationParams { refine: Refine::Never, ..Default::default() };
+/// let e = interpolate(&keys, None, &never).unwrap_err();
+/// assert!(matches!(e.root(), Error::Infeasible { .. }));
+/// let auto = interpolate(&keys, None, &InterpolationParams::default())?;
+/// assert!(auto.construction == Construction::Refined && auto.curve.len() > keys.len());
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
 pub enum Refine {
     /// The classic interpolant when it exists (and evaluates soundly, see

@@ -8,6 +8,21 @@ use crate::linalg::BandedLu;
 use crate::sphere::angle;
 
 /// How the parameters `t_i` of the interpolated points are chosen.
+///
+/// ```
+/// use sphspline::{interpolate, InterpolationParams, Parametrization};
+/// // Points at 0, 30 and 90 degrees along the equator: steps of 30 and 60 degrees.
+/// let deg = |a: f64| [a.to_radians().cos(), a.to_radians().sin(), 0.0];
+/// let keys = [deg(0.0), deg(30.0), deg(90.0)];
+/// let t = |parametrization| {
+///     let p = InterpolationParams { parametrization, ..Default::default() };
+///     interpolate(&keys, None, &p).map(|i| i.params[1])
+/// };
+/// assert_eq!(t(Parametrization::Uniform)?, 0.5);
+/// assert!((t(Parametrization::Chordal)? - 1.0 / 3.0).abs() < 1e-15); // 30 / 90
+/// assert!((t(Parametrization::Centripetal)? - 1.0 / (1.0 + 2f64.sqrt())).abs() < 1e-15);
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
 pub enum Parametrization {
     /// `t_i = i / n`.
