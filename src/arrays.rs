@@ -21,6 +21,25 @@ use crate::limits::MAX_SAMPLES as MAX_INDEX;
 
 /// The samples wanted of each curve of [`CurveBatch::from_arrays`] (or of
 /// one curve, [`CurveRequest`](crate::CurveRequest)).
+///
+/// ```
+/// use sphspline::{Backend, CurveRequest, Engine, Iteration, Samples, SphereBSpline};
+/// let c = SphereBSpline::new(&[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], 2, None)?;
+/// let even = c.even_params(5);
+/// let reqs = [
+///     CurveRequest { curve: &c, samples: Samples::Even(5) },
+///     CurveRequest { curve: &c, samples: Samples::At(&even) },
+///     CurveRequest { curve: &c, samples: Samples::At(&[0.75, 0.25]) },
+/// ];
+/// let out = Engine::new(Backend::Cpu)?.evaluate_splines(&reqs, &Iteration::default())?;
+/// let [e, a, r] = [0, 1, 2].map(|i| out.curves[i].as_ref().unwrap());
+/// // Even(n) is At(the curve's even parameters); At keeps the caller's order.
+/// assert_eq!(e.params, a.params);
+/// assert!(e.points.iter().zip(&a.points).all(|(x, y)| (x - y).abs() < 1e-15));
+/// assert_eq!(r.params, [0.75, 0.25]);
+/// assert!(r.point(0).iter().zip(c.eval(0.75)?).all(|(x, y)| (x - y).abs() < 1e-15));
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Samples<'a> {
     /// This many evenly spaced samples per curve, both ends of its domain

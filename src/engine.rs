@@ -40,6 +40,18 @@ static PROCESS_GPU: OnceLock<Result<GpuEngine>> = OnceLock::new();
 /// How a call ran: the engine that ran its batch, and why work meant for the
 /// GPU ran on the CPU, if it did (what `f32` cannot represent, a batch
 /// beyond the GPU's limits, `f64` precision without `SHADER_F64`).
+///
+/// ```
+/// use sphspline::{Backend, CurveRequest, Engine, Iteration, Ran, Samples, SphereBSpline, UsedBackend};
+/// let c = SphereBSpline::new(&[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], 1, None)?;
+/// let req = CurveRequest { curve: &c, samples: Samples::Even(10) };
+/// // Ten samples are too few for a device to pay: Auto keeps them on the CPU,
+/// // which is the policy's choice, not a hand-over.
+/// let engine = Engine::new(Backend::Auto)?;
+/// let ran = engine.evaluate_splines_streaming(&[req], &Iteration::default(), &mut |_| Ok(()))?;
+/// assert_eq!(ran, Ran { backend: UsedBackend::Cpu, handoff: None });
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 #[derive(Debug, Clone, PartialEq, Eq, Default)]
 pub struct Ran {
     /// The engine that ran the batch.
@@ -571,6 +583,16 @@ fn average_residuals(batch: &AverageBatch, out: &BatchOutput) -> Vec<f64> {
 }
 
 /// GPU-against-CPU comparison of one batch.
+///
+/// ```
+/// use sphspline::{Backend, CurveRequest, Engine, Error, Iteration, Samples, SphereBSpline};
+/// let c = SphereBSpline::new(&[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], 1, None)?;
+/// let req = CurveRequest { curve: &c, samples: Samples::Even(100) };
+/// // The comparison needs a GPU: an engine kept on the CPU says so.
+/// let e = Engine::new(Backend::Cpu)?.validate_splines(&[req], &Iteration::default()).unwrap_err();
+/// assert!(matches!(e.root(), Error::NoAdapter(_)));
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct ValidationReport {
     /// The GPU adapter used.

@@ -19,6 +19,13 @@ pub const MAX_SAMPLES: usize = u32::MAX as usize - 1;
 /// allocated now (tried once and given back at once, so a memory limit
 /// such as `ulimit -v` gives this error rather than an abort half way
 /// through). Nothing is kept: the caller then allocates as usual.
+///
+/// ```
+/// use sphspline::{check_samples, Error, MAX_SAMPLES};
+/// assert!(check_samples("samples", 1000, 24).is_ok());
+/// let e = check_samples("samples", MAX_SAMPLES + 1, 24).unwrap_err();
+/// assert!(matches!(e, Error::TooLarge(_)) && e.to_string().contains("per call"));
+/// ```
 pub fn check_samples(what: &str, count: usize, bytes_each: usize) -> Result<()> {
     if count > MAX_SAMPLES {
         return Err(Error::TooLarge(format!(
@@ -33,6 +40,14 @@ pub fn check_samples(what: &str, count: usize, bytes_each: usize) -> Result<()> 
 /// overflows the address space or the allocator refuses it. The block is
 /// reserved (not touched, so it costs no physical memory) and given back
 /// at once.
+///
+/// ```
+/// use sphspline::{check_room, Error};
+/// assert!(check_room("points", 1 << 20, 8, "points").is_ok());
+/// // A size that overflows the address space is refused before any allocation.
+/// let e = check_room("points", usize::MAX / 2, 8, "points").unwrap_err();
+/// assert!(matches!(e, Error::TooLarge(_)) && e.to_string().starts_with("too large: points: "));
+/// ```
 pub fn check_room(what: &str, count: usize, bytes_each: usize, unit: &str) -> Result<()> {
     let refused = |bytes: String| {
         Error::TooLarge(format!(

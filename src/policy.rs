@@ -94,6 +94,16 @@ impl fmt::Display for Backend {
 }
 
 /// The engine that actually evaluated a batch (never "auto").
+///
+/// ```
+/// use sphspline::{Backend, UsedBackend};
+/// // The names written in reports read back as the backend to ask for.
+/// for used in [UsedBackend::Cpu, UsedBackend::Gpu] {
+///     let asked: Backend = used.to_string().parse()?;
+///     assert_eq!(asked.name(), used.name());
+/// }
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
 pub enum UsedBackend {
     /// The CPU engine, in `f64`.

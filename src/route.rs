@@ -57,6 +57,29 @@ pub struct CurveRequest<'a> {
 }
 
 /// One sample handed over by [`Engine::evaluate_splines_streaming`].
+///
+/// ```
+/// use sphspline::{Backend, CurveRequest, CurveSample, Engine, Iteration, Samples, SphereBSpline, UsedBackend};
+/// let c = SphereBSpline::new(&[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], 2, None)?;
+/// let reqs = [
+///     CurveRequest { curve: &c, samples: Samples::Even(3) },
+///     CurveRequest { curve: &c, samples: Samples::At(&[0.5, 7.0, 0.25]) }, // 7 is past [0, 1]
+/// ];
+/// let mut seen = Vec::new();
+/// let engine = Engine::new(Backend::Cpu)?;
+/// let ran = engine.evaluate_splines_streaming(&reqs, &Iteration::default(), &mut |s: &CurveSample| {
+///     seen.push((s.curve, s.index, s.t, s.point.map(<[f64]>::to_vec).map_err(Clone::clone)));
+///     Ok(())
+/// })?;
+/// // Curve order, then sample order, each curve up to its first failure.
+/// let order: Vec<(usize, usize)> = seen.iter().map(|s| (s.0, s.1)).collect();
+/// assert_eq!(order, [(0, 0), (0, 1), (0, 2), (1, 0), (1, 1)]);
+/// for (_, _, t, p) in &seen[..4] {
+///     assert!(p.as_ref().unwrap().iter().zip(c.eval(*t)?).all(|(a, b)| (a - b).abs() < 1e-15));
+/// }
+/// assert!(seen[4].3.is_err() && ran.backend == UsedBackend::Cpu);
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CurveSample<'a> {
     /// The curve's index in the list.
@@ -82,6 +105,22 @@ pub struct CurveSample<'a> {
 }
 
 /// The samples of one curve from [`Engine::evaluate_splines`].
+///
+/// ```
+/// use sphspline::{Backend, CurveRequest, Engine, Iteration, Samples, SphereBSpline};
+/// // Degree 1 on S^3: the slerp from the first axis to the fourth.
+/// let c = SphereBSpline::new(&[[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]], 1, None)?;
+/// let req = CurveRequest { curve: &c, samples: Samples::At(&[0.0, 1.0 / 3.0, 1.0]) };
+/// let out = Engine::new(Backend::Cpu)?.evaluate_splines(&[req], &Iteration::default())?;
+/// let s = out.curves[0].as_ref().unwrap();
+/// // Rows of `dim` coordinates, one a sample.
+/// assert_eq!((s.len(), s.dim, s.points.len()), (3, 4, 12));
+/// assert_eq!(s.point(1), &s.points[4..8]);
+/// // A third of the way along a quarter circle: 30 degrees.
+/// let p = s.point(1);
+/// assert!((p[0] - 30f64.to_radians().cos()).abs() < 1e-15 && (p[3] - 0.5).abs() < 1e-15);
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct SampledCurve {
     /// The parameter of each sample.

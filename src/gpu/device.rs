@@ -64,6 +64,14 @@ fn vulkan_compute_instance(desc: &wgpu::InstanceDescriptor) -> Option<wgpu::Inst
 /// Every adapter wgpu can see through the engine's compute-only instance
 /// (no window-system extensions, so nothing contacts a display server), for
 /// an `info` command: names, features and limits.
+///
+/// ```
+/// // Lists what `SPHSPLINE_ADAPTER` can pick from (possibly nothing).
+/// for adapter in sphspline::enumerate_adapters() {
+///     let info = adapter.get_info();
+///     println!("{} ({:?}, {:?})", info.name, info.device_type, info.backend);
+/// }
+/// ```
 pub fn enumerate_adapters() -> Vec<wgpu::Adapter> {
     pollster::block_on(compute_instance().enumerate_adapters(wgpu::Backends::all()))
 }
