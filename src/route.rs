@@ -31,6 +31,23 @@ const PIECE: usize = 1 << 16;
 /// wanted of it: [`Samples::Even`] (this many, evenly spaced over its
 /// domain, both ends included) or [`Samples::At`] (at these parameters, in
 /// this order).
+///
+/// ```
+/// use sphspline::{Backend, CurveRequest, Engine, Iteration, Samples, SphereBSpline};
+/// // A closed quadratic through the octant's corners, in a loop.
+/// let c = SphereBSpline::closed(&[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], 2, None)?;
+/// let engine = Engine::new(Backend::Cpu)?;
+/// let req = CurveRequest { curve: &c, samples: Samples::Even(7) };
+/// let out = engine.evaluate_splines(&[req], &Iteration::default())?;
+/// let s = out.curves[0].as_ref().unwrap();
+/// assert_eq!(s.params, c.even_params(7)); // both ends of the domain included
+/// let near = |a: &[f64], b: [f64; 3]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-15);
+/// // The loop closes, and turning the corners (x -> y -> z -> x) moves it
+/// // on by a third of its period (two of the six steps).
+/// let a = s.point(0);
+/// assert!(near(s.point(6), [a[0], a[1], a[2]]) && near(s.point(2), [a[2], a[0], a[1]]));
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CurveRequest<'a> {
     /// The curve (any dimension, any degree, open or closed).
@@ -40,6 +57,29 @@ pub struct CurveRequest<'a> {
 }
 
 /// One sample handed over by [`Engine::evaluate_splines_streaming`].
+///
+/// ```
+/// use sphspline::{Backend, CurveRequest, CurveSample, Engine, Iteration, Samples, SphereBSpline, UsedBackend};
+/// let c = SphereBSpline::new(&[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], 2, None)?;
+/// let reqs = [
+///     CurveRequest { curve: &c, samples: Samples::Even(3) },
+///     CurveRequest { curve: &c, samples: Samples::At(&[0.5, 7.0, 0.25]) }, // 7 is past [0, 1]
+/// ];
+/// let mut seen = Vec::new();
+/// let engine = Engine::new(Backend::Cpu)?;
+/// let ran = engine.evaluate_splines_streaming(&reqs, &Iteration::default(), &mut |s: &CurveSample| {
+///     seen.push((s.curve, s.index, s.t, s.point.map(<[f64]>::to_vec).map_err(Clone::clone)));
+///     Ok(())
+/// })?;
+/// // Curve order, then sample order, each curve up to its first failure.
+/// let order: Vec<(usize, usize)> = seen.iter().map(|s| (s.0, s.1)).collect();
+/// assert_eq!(order, [(0, 0), (0, 1), (0, 2), (1, 0), (1, 1)]);
+/// for (_, _, t, p) in &seen[..4] {
+///     assert!(p.as_ref().unwrap().iter().zip(c.eval(*t)?).all(|(a, b)| (a - b).abs() < 1e-15));
+/// }
+/// assert!(seen[4].3.is_err() && ran.backend == UsedBackend::Cpu);
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CurveSample<'a> {
     /// The curve's index in the list.
@@ -65,6 +105,22 @@ pub struct CurveSample<'a> {
 }
 
 /// The samples of one curve from [`Engine::evaluate_splines`].
+///
+/// ```
+/// use sphspline::{Backend, CurveRequest, Engine, Iteration, Samples, SphereBSpline};
+/// // Degree 1 on S^3: the slerp from the first axis to the fourth.
+/// let c = SphereBSpline::new(&[[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]], 1, None)?;
+/// let req = CurveRequest { curve: &c, samples: Samples::At(&[0.0, 1.0 / 3.0, 1.0]) };
+/// let out = Engine::new(Backend::Cpu)?.evaluate_splines(&[req], &Iteration::default())?;
+/// let s = out.curves[0].as_ref().unwrap();
+/// // Rows of `dim` coordinates, one a sample.
+/// assert_eq!((s.len(), s.dim, s.points.len()), (3, 4, 12));
+/// assert_eq!(s.point(1), &s.points[4..8]);
+/// // A third of the way along a quarter circle: 30 degrees.
+/// let p = s.point(1);
+/// assert!((p[0] - 30f64.to_radians().cos()).abs() < 1e-15 && (p[3] - 0.5).abs() < 1e-15);
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct SampledCurve {
     /// The parameter of each sample.
@@ -97,6 +153,26 @@ impl SampledCurve {
 
 /// What [`Engine::evaluate_splines`] returns: every curve's samples or its
 /// first failure, in the order the curves were given.
+///
+/// ```
+/// use sphspline::{Backend, CurveRequest, Engine, Error, Iteration, Location, Samples, SphereBSpline};
+/// use std::f64::consts::FRAC_PI_8;
+/// let c = SphereBSpline::new(&[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], 1, None)?;
+/// let engine = Engine::new(Backend::Cpu)?;
+/// let out = engine.evaluate_splines(&[
+///     CurveRequest { curve: &c, samples: Samples::At(&[0.25]) },
+///     CurveRequest { curve: &c, samples: Samples::At(&[0.5, 2.0]) }, // 2 is past [0, 1]
+/// ], &Iteration::default())?;
+/// // Degree 1 is the slerp between the control points: a quarter of the way
+/// // along a quarter circle.
+/// let p = out.curves[0].as_ref().unwrap().point(0);
+/// assert!((p[0] - FRAC_PI_8.cos()).abs() < 1e-15 && (p[1] - FRAC_PI_8.sin()).abs() < 1e-15);
+/// // The second curve's first failure, located at the curve, then the sample.
+/// let e = out.curves[1].as_ref().unwrap_err();
+/// assert!(matches!(e.locations()[..], [Location::Curve { index: 1 }, Location::Sample { index: 1, .. }]));
+/// assert!(matches!(e.root(), Error::OutOfDomain { t: 2.0, .. }));
+/// # Ok::<(), sphspline::Error>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct SplineOutput {
     /// Per curve: its samples, or the first of them that failed (located at
