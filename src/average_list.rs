@@ -432,13 +432,16 @@ impl Engine {
     ) -> Result<AverageList> {
         it.check()?;
         let at = |i: usize, e: Error| e.at(Location::Average { index: i });
-        let mut averages: Vec<Option<Result<Average>>> = vec![None; sets.len()];
-        let mut batched = vec![false; sets.len()];
         let Taken {
             mut batch,
             mut in_batch,
             refused,
         } = AverageBatch::from_requests(sets)?;
+        let mut averages: Vec<Option<Result<Average>>> = Vec::new();
+        if in_batch.len() < sets.len() {
+            averages.resize(sets.len(), None);
+        }
+        let mut batched = vec![false; sets.len()];
         // The sets evaluated: all, or those up to the first refused one.
         let mut end = sets.len();
         if until_error && let Some((first, _)) = refused.first() {
@@ -458,15 +461,36 @@ impl Engine {
         } else {
             let out = self.evaluate_averages(&batch, it)?;
             let residuals = out.residuals().unwrap_or_default();
-            for (k, &i) in in_batch.iter().enumerate() {
-                averages[i] = Some(match batch.error(&out, k, it) {
+            // Made in parallel: a point's `Vec` each is most of the cost.
+            let made: Vec<Result<Average>> = in_batch
+                .par_iter()
+                .enumerate()
+                .map(|(k, &i)| match batch.error(&out, k, it) {
                     Some(e) => Err(at(i, e.root().clone())),
                     None => Ok(Average {
                         point: out.point(k).to_vec(),
                         iterations: out.iterations()[k] as usize,
                         residual: residuals[k],
                     }),
+                })
+                .collect();
+            if in_batch.len() == sets.len() {
+                // Every set went through the batch, in order: `made` is the
+                // whole list (no scatter, no per-set path).
+                let mut averages = made;
+                if until_error && let Some(k) = averages.iter().position(Result::is_err) {
+                    averages.truncate(k + 1);
+                    batched.truncate(k + 1);
+                }
+                return Ok(AverageList {
+                    averages,
+                    batched,
+                    backend: out.backend(),
+                    handoff: out.handoff,
                 });
+            }
+            for (&i, a) in in_batch.iter().zip(made) {
+                averages[i] = Some(a);
             }
             (out.backend(), out.handoff)
         };

@@ -70,6 +70,11 @@ fn vulkan_compute_instance(desc: &wgpu::InstanceDescriptor) -> Option<wgpu::Inst
 /// for adapter in sphspline::enumerate_adapters() {
 ///     let info = adapter.get_info();
 ///     println!("{} ({:?}, {:?})", info.name, info.device_type, info.backend);
+///     // Each is one `SPHSPLINE_ADAPTER` can name: a compute-capable one.
+///     assert!(!info.name.is_empty());
+///     assert!(adapter.get_downlevel_capabilities().flags.contains(
+///         sphspline::wgpu::DownlevelFlags::COMPUTE_SHADERS
+///     ));
 /// }
 /// ```
 pub fn enumerate_adapters() -> Vec<wgpu::Adapter> {
