@@ -71,6 +71,34 @@ fn check_len(what: &str, got: usize, want: usize, dims: &str) -> Result<()> {
     Ok(())
 }
 
+/// Checks that `m` curves of `n` control points in `dim` coordinates and
+/// degree `degree` match the lengths of `control_points` and `knots`;
+/// returns the knots per curve, `n + degree + 1`.
+fn curve_shape(
+    control_points: &[f64],
+    m: usize,
+    n: usize,
+    dim: usize,
+    degree: usize,
+    knots: Option<&[f64]>,
+) -> Result<usize> {
+    let len = shape("control points", &[m, n, dim])?;
+    check_len("control points", control_points.len(), len, "m * n * dim")?;
+    let per_curve = n
+        .checked_add(degree)
+        .and_then(|x| x.checked_add(1))
+        .ok_or_else(|| {
+            Error::InvalidParameter(format!(
+                "knots: n + degree + 1 = {n} + {degree} + 1 overflows"
+            ))
+        })?;
+    if let Some(k) = knots {
+        let want = shape("knots", &[m, per_curve])?;
+        check_len("knots", k.len(), want, "m * (n + degree + 1)")?;
+    }
+    Ok(per_curve)
+}
+
 fn check_dim(dim: usize) -> Result<()> {
     if dim != 3 && dim != 4 {
         return Err(Error::InvalidParameter(format!(
@@ -177,20 +205,7 @@ impl CurveBatch {
         samples: Samples,
     ) -> Result<CurveBatch> {
         check_dim(dim)?;
-        let len = shape("control points", &[m, n, dim])?;
-        check_len("control points", control_points.len(), len, "m * n * dim")?;
-        let per_curve = n
-            .checked_add(degree)
-            .and_then(|x| x.checked_add(1))
-            .ok_or_else(|| {
-                Error::InvalidParameter(format!(
-                    "knots: n + degree + 1 = {n} + {degree} + 1 overflows"
-                ))
-            })?;
-        if let Some(k) = knots {
-            let want = shape("knots", &[m, per_curve])?;
-            check_len("knots", k.len(), want, "m * (n + degree + 1)")?;
-        }
+        let per_curve = curve_shape(control_points, m, n, dim, degree, knots)?;
         let (even, at) = match samples {
             Samples::Even(c) => (c, None),
             Samples::At(ts) => {
@@ -363,20 +378,7 @@ impl SphereBSpline {
         degree: usize,
         knots: Option<&[f64]>,
     ) -> Result<Vec<SphereBSpline>> {
-        let len = shape("control points", &[m, n, dim])?;
-        check_len("control points", control_points.len(), len, "m * n * dim")?;
-        let per_curve = n
-            .checked_add(degree)
-            .and_then(|x| x.checked_add(1))
-            .ok_or_else(|| {
-                Error::InvalidParameter(format!(
-                    "knots: n + degree + 1 = {n} + {degree} + 1 overflows"
-                ))
-            })?;
-        if let Some(k) = knots {
-            let want = shape("knots", &[m, per_curve])?;
-            check_len("knots", k.len(), want, "m * (n + degree + 1)")?;
-        }
+        let per_curve = curve_shape(control_points, m, n, dim, degree, knots)?;
         if m == 0 {
             return Ok(Vec::new());
         }
