@@ -7,7 +7,6 @@
 
 use std::borrow::Cow;
 
-use sphspline::batch::{AverageBatch, BatchOutput};
 use sphspline::{Average, AverageRequest, Error, Location};
 
 use super::backend::Runner;
@@ -271,12 +270,10 @@ fn chunk_sets(n: usize, most: usize) -> usize {
 }
 
 /// `--points P.npy [--weights W.npy]` (`[m, n, d]` and `[m, n]`), read a
-/// chunk of sets at a time ([`NpyChunks::next_chunk`]). Sets on `S^2` and
-/// `S^3` go straight into a flat batch ([`AverageBatch::from_arrays`]);
-/// other spheres, and a chunk holding a set the batch refuses (a zero
-/// point, negative weights), go through the library's list
-/// ([`compute`]), so that the first failure in input order is the one
-/// reported, or each failed set is marked alone (`--keep-going`).
+/// chunk of sets at a time ([`NpyChunks::next_chunk`]), each chunk through
+/// the library's list ([`compute`]), so that the first failure in input
+/// order is the one reported, or each failed set is marked alone
+/// (`--keep-going`).
 pub struct NpyChunks<'r> {
     points: npy::Rows<'r>,
     weights: Option<npy::Rows<'r>>,
@@ -287,8 +284,6 @@ pub struct NpyChunks<'r> {
     /// Coordinates a point, after `--latlon`.
     dim: usize,
     latlon: bool,
-    /// Whether the sets go into a flat batch (points on `S^2` or `S^3`).
-    flat: bool,
     size: usize,
     done: usize,
     started: bool,
@@ -377,7 +372,6 @@ impl<'r> NpyChunks<'r> {
             n,
             dim,
             latlon,
-            flat,
             size,
             done: 0,
             started: false,
@@ -446,21 +440,6 @@ impl<'r> NpyChunks<'r> {
             ..Files::one(&self.pname)
         };
         let (n, dim) = (self.n, self.dim);
-        if self.flat {
-            match AverageBatch::from_arrays(&data, weights.as_deref(), k, n, dim) {
-                Ok(batch) => {
-                    let (backend, out, errors) =
-                        compute_flat(&batch, runner, &self.pname, keep_going, first)?;
-                    return Ok(Some(Chunk {
-                        items: avgs_of(&out, errors),
-                        backend,
-                    }));
-                }
-                // A set the batch refuses: the chunk goes set by set.
-                Err(e) if matches!(e.locations().first(), Some(Location::Average { .. })) => {}
-                Err(e) => return Err(files.error(&e)),
-            }
-        }
         let sets: Vec<Set> = (0..k)
             .map(|i| Set {
                 points: Cow::Borrowed(&data[i * n * dim..(i + 1) * n * dim]),
@@ -573,52 +552,6 @@ pub fn compute(
         "cpu"
     };
     Ok((backend, items))
-}
-
-/// Computes the averages of a flat batch (whose first set is set `first`
-/// of the input); returns the backend name, the output and the error of
-/// each average (`None` where it converged). Without `keep_going` the first
-/// failure is the error.
-fn compute_flat(
-    batch: &AverageBatch,
-    runner: &Runner,
-    name: &str,
-    keep_going: bool,
-    first: usize,
-) -> CliResult<(&'static str, BatchOutput, Vec<Option<CliError>>)> {
-    let res = runner
-        .evaluate_averages(batch)
-        .map_err(|e| CliError::from_lib(name, &e))?;
-    if !keep_going {
-        res.check()
-            .map_err(|e| failure(&e, |k| first + k, name, false))?;
-    }
-    let errors = (0..res.len())
-        .map(|k| {
-            runner
-                .average_error(batch, &res, k)
-                .map(|e| failure(&e, |k| first + k, name, false))
-        })
-        .collect();
-    Ok((res.backend().name(), res, errors))
-}
-
-/// The averages of a flat output, for the JSON and CSV writers: `errors`
-/// in place of the failed ones.
-pub fn avgs_of(out: &BatchOutput, errors: Vec<Option<CliError>>) -> Vec<Item> {
-    let residuals = out.residuals().unwrap_or_default();
-    errors
-        .into_iter()
-        .enumerate()
-        .map(|(k, e)| match e {
-            Some(e) => Err(e),
-            None => Ok(Average {
-                point: out.point(k).to_vec(),
-                iterations: out.iterations()[k] as usize,
-                residual: residuals.get(k).copied().unwrap_or(0.0),
-            }),
-        })
-        .collect()
 }
 
 /// Reports each failed item on standard error, in order, and returns the

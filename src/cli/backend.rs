@@ -160,15 +160,6 @@ impl Runner {
         r
     }
 
-    /// Evaluates every average of `batch`.
-    pub fn evaluate_averages(&self, batch: &AverageBatch) -> Result<BatchOutput> {
-        let r = self.engine.evaluate_averages(batch, &self.iteration);
-        if let Ok(out) = &r {
-            self.note_handoff(out.backend(), out.handoff());
-        }
-        r
-    }
-
     /// Averages a list of point sets, routed by the library
     /// ([`Engine::evaluate_average_list`]).
     pub fn evaluate_average_list(&self, sets: &[AverageRequest]) -> Result<AverageList> {
@@ -192,16 +183,6 @@ impl Runner {
             self.note_handoff(out.backend, out.handoff.as_deref());
         }
         r
-    }
-
-    /// Why average `k` of `out` has no result ([`AverageBatch::error`]).
-    pub fn average_error(
-        &self,
-        batch: &AverageBatch,
-        out: &BatchOutput,
-        k: usize,
-    ) -> Option<sphspline::Error> {
-        batch.error(out, k, &self.iteration)
     }
 
     /// Runs `batch` on the GPU and on the CPU and compares them; `None`
