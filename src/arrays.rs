@@ -302,7 +302,7 @@ impl<'a> AverageRequest<'a> {
     ///     .unwrap()
     ///     .evaluate_average_list(&sets, &Iteration::default())
     ///     .unwrap();
-    /// assert_eq!(out.averages[1].as_ref().unwrap().point, [0.0, 0.0, 1.0]);
+    /// assert_eq!(out.averages[1].as_ref().unwrap().point[..], [0.0, 0.0, 1.0]);
     /// // A shape that does not match the numbers given is an error.
     /// assert!(AverageRequest::from_arrays(&points, None, 3, 2, 3).is_err());
     /// ```

@@ -77,8 +77,10 @@ pub const NEWTON_STEP_FACTOR: f64 = 0.25;
 /// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct Average {
-    /// The average, a unit vector.
-    pub point: Vec<f64>,
+    /// The average, a unit vector; held inline up to 4 coordinates (`S^1`
+    /// to `S^3`: no allocation), on the heap beyond. It dereferences to a
+    /// `[f64]`; `to_vec()` gives a `Vec`.
+    pub point: smallvec::SmallVec<[f64; 4]>,
     /// Iterations taken (steps applied, including rejected Newton trials).
     pub iterations: usize,
     /// `|sum_i w_i l_q(p_i)|` at the returned point (radians). Where A2
@@ -446,7 +448,7 @@ impl<V: AsRef<[f64]>> Solved<V> {
             });
         }
         Ok(Average {
-            point: self.point.as_ref().to_vec(),
+            point: smallvec::SmallVec::from_slice(self.point.as_ref()),
             iterations: self.iterations,
             residual: self.residual,
         })

@@ -468,7 +468,7 @@ impl Engine {
                 .map(|(k, &i)| match batch.error(&out, k, it) {
                     Some(e) => Err(at(i, e.root().clone())),
                     None => Ok(Average {
-                        point: out.point(k).to_vec(),
+                        point: smallvec::SmallVec::from_slice(out.point(k)),
                         iterations: out.iterations()[k] as usize,
                         residual: residuals[k],
                     }),

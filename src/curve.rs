@@ -441,7 +441,7 @@ impl SphereBSpline {
             }
         }
         Ok(Average {
-            point: q.as_ref().to_vec(),
+            point: smallvec::SmallVec::from_slice(q.as_ref()),
             iterations,
             residual,
         })
@@ -449,7 +449,10 @@ impl SphereBSpline {
 
     /// `s(t)`, with default parameters (A2 to full `f64` accuracy).
     pub fn eval(&self, t: f64) -> Result<Vec<f64>> {
-        Ok(self.eval_with(t, None, &Iteration::default())?.point)
+        Ok(self
+            .eval_with(t, None, &Iteration::default())?
+            .point
+            .into_vec())
     }
 
     /// `s(t)` with explicit parameters and an optional warm start (for
@@ -480,7 +483,7 @@ impl SphereBSpline {
             self.span_at(t)?;
         }
         match self.eval_sweep(ts, None, params) {
-            (out, None) => Ok(out.into_iter().map(|a| a.point).collect()),
+            (out, None) => Ok(out.into_iter().map(|a| a.point.into_vec()).collect()),
             (_, Some((i, e))) => Err(e.at(Location::Sample {
                 index: i,
                 t: Some(ts[i]),
@@ -513,7 +516,7 @@ impl SphereBSpline {
             None => (ts.len(), None),
         };
         let (out, failed) = self.eval_sweep(&ts[..valid], None, params);
-        let points = out.into_iter().map(|a| a.point).collect();
+        let points = out.into_iter().map(|a| a.point.into_vec()).collect();
         (points, failed.map(|(i, e)| at(i, e)).or(bad))
     }
 
