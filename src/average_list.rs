@@ -301,10 +301,11 @@ fn fill_set(r: &AverageRequest, pts: &mut [[f64; 4]], wts: &mut [f64]) -> Result
     }
     match r.weights {
         Some(w) => normalize_weights_into(w, wts),
+        // Equal weights: n ones sum to n exactly, so normalize_weights_into
+        // would give each 1 * (1 / n), this very number.
         None => {
-            wts.fill(1.0);
-            let equal = wts.to_vec();
-            normalize_weights_into(&equal, wts)
+            wts.fill(1.0 / pts.len() as f64);
+            Ok(())
         }
     }
 }
